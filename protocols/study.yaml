@@ -1,0 +1,86 @@
+# The study of de Heuvel et al., "Immersive Explainability" (see ../shared/SPEC.md).
+# Everything the study fixes is here as data; study.protocol.load_protocol validates it.
+# Units: metres, radians, seconds.
+schema_version: 1
+name: immersive-xai
+title: "Immersive Explainability: XAI semantic scene projections in VR"
+
+# Two within factors, XAI x Lidar, fully crossed; one block per condition.
+conditions:
+  - {name: "None", xai: false, lidar: false}
+  - {name: "XAI", xai: true, lidar: false}
+  - {name: "Lidar", xai: false, lidar: true}
+  - {name: "XAI+Lidar", xai: true, lidar: true}
+
+design:
+  trials_per_block: 12
+  training_trials: 2
+  objects_per_scenario: 5
+
+timing:
+  drive_s: 3.0      # the robot drives with the policy in the loop
+  hold_s: 1.0       # visualisations stay after the halt
+  policy_hz: 10.0
+
+lidar:
+  rays: 360         # 1 deg apart, ray 0 along the heading, counter-clockwise
+  range_m: 6.0
+  sectors: 15       # min-pooled, sector 0 centred on the heading
+
+robot:
+  radius_m: 0.25
+
+goal:
+  reached_m: 0.3
+  distance_cap_m: 10.0
+
+action:             # the network acts in [-1, 1]^2, mapped affinely to these
+  v_min: 0.0
+  v_max: 0.5
+  omega_min: -1.0
+  omega_max: 1.0
+
+reward:
+  goal: 20.0
+  collision: -20.0
+  timeout: -1.0
+  jerk_weight: 1.0e-7
+  time: -0.001
+  proximity: -0.001
+  proximity_m: 0.4
+
+questionnaire:
+  scale:
+    min: 1
+    max: 7
+    labels:
+      - {value: 1, text: "Totally disagree"}
+      - {value: 7, text: "Totally agree"}
+  items:
+    - {id: Q1, construct: perception, text: "It was clear to me which information the robot collected."}
+    - {id: Q2, construct: perception, text: "I could not tell what information the robot was able to perceive."}
+    - {id: Q3, construct: understanding, text: "I understood how the collected information led to the robot's behaviour."}
+    - {id: Q4, construct: understanding, text: "The robot's information processing was incomprehensible to me."}
+    - {id: Q5, construct: prediction, text: "With the information shown to me, I could foresee the robot's behaviour."}
+    - {id: Q6, construct: prediction, text: "The robot's behaviour was unpredictable to me."}
+    - {id: Q7, construct: trust, text: "The visualisation lets me judge when I should trust and not trust the robot."}
+    - {id: Q8, construct: plausibility, text: "The visualised information was plausible to me."}
+  reverse_coded: [Q2, Q4, Q6]   # score = 8 - x; also the attention checks
+  scales:
+    - {name: SIPA, items: [Q1, Q2, Q3, Q4, Q5, Q6]}
+  subscales:
+    - {name: perception, items: [Q1, Q2]}
+    - {name: understanding, items: [Q3, Q4]}
+    - {name: prediction, items: [Q5, Q6]}
+
+demographics:
+  - {id: age, label: "Age (years)", type: integer, min: 18, max: 99}
+  - {id: gender, label: "Gender", type: choice, choices: [woman, man, diverse, "prefer not to say"]}
+  - {id: vision, label: "Normal or corrected-to-normal vision", type: choice, choices: [normal, corrected, "not normal"]}
+  - {id: experience_arvr, label: "Experience with AR/VR (1 = none at all, 7 = a lot)", type: integer, min: 1, max: 7}
+  - {id: experience_robotics, label: "Experience with robotics (1 = none at all, 7 = a lot)", type: integer, min: 1, max: 7}
+  - {id: experience_ai, label: "Experience with AI (1 = none at all, 7 = a lot)", type: integer, min: 1, max: 7}
+
+freeform:
+  - {id: FQ1, text: "What rules do you think the robot followed when choosing a path?"}
+  - {id: FQ2, text: "Which strategy did you use for ranking objects' influence?"}

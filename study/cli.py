@@ -1,0 +1,53 @@
+"""The ``xvr`` command line: one subcommand per capability.
+
+Each entry of :data:`COMMANDS` names a module with ``add_parser(subparsers)``
+that registers its subcommand and sets ``func`` (taking the parsed arguments,
+returning an exit code). Every module is imported to build the parser, so
+command modules import heavy libraries (torch, matplotlib) inside ``func``.
+
+A :class:`~study.errors.StudyError` ends the command with exit code 2 and its
+message as the one-line reason.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from study import __version__
+from study.errors import StudyError
+
+COMMANDS: tuple[str, ...] = ("study.demo",)
+"""Modules that each contribute one ``xvr`` subcommand (in ``--help`` order)."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="xvr",
+        description="Run, record and analyse immersive-explainability VR user studies.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for module_name in COMMANDS:
+        importlib.import_module(module_name).add_parser(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``xvr`` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        code: int = args.func(args)
+    except StudyError as exc:
+        print(f"xvr {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"xvr {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""The TD3 navigation policy: training, evaluation and the shipped actor."""

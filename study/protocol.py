@@ -1,0 +1,322 @@
+"""The study protocol as data: ``protocols/study.yaml`` loaded into frozen dataclasses.
+
+>>> protocol = load_protocol(DEFAULT_PROTOCOL_PATH)
+>>> [c.name for c in protocol.conditions]
+['None', 'XAI', 'Lidar', 'XAI+Lidar']
+>>> protocol.timing.drive_s, protocol.questionnaire.reverse_coded
+(3.0, ('Q2', 'Q4', 'Q6'))
+
+Loading validates the file completely (unknown keys, types, missing items and
+the cross-references below) and raises one :class:`~study.errors.ProtocolError`
+naming the file, the key path and what is expected. Every loaded protocol
+carries :attr:`Protocol.content_hash`, which each recorded session stores.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from collections.abc import Callable
+from typing import Literal, NoReturn
+
+from study.config import build, content_hash, read_yaml_mapping
+from study.errors import ProtocolError
+
+PROTOCOLS_DIR = Path(__file__).resolve().parent.parent / "protocols"
+DEFAULT_PROTOCOL_PATH = PROTOCOLS_DIR / "study.yaml"
+SCHEMA_VERSION = 1
+
+Fail = Callable[[str, str], NoReturn]
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One visualisation condition: which of the XAI outlines and lidar rays are shown."""
+
+    name: str
+    xai: bool
+    lidar: bool
+
+
+@dataclass(frozen=True)
+class Design:
+    """Counts fixed by the design; there is one block per condition."""
+
+    trials_per_block: int
+    training_trials: int
+    objects_per_scenario: int
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Trial timing in seconds and the policy rate in Hz."""
+
+    drive_s: float
+    hold_s: float
+    policy_hz: float
+
+    @property
+    def drive_steps(self) -> int:
+        """Policy steps in one drive phase (30 at 3.0 s and 10 Hz)."""
+        return round(self.drive_s * self.policy_hz)
+
+
+@dataclass(frozen=True)
+class LidarSettings:
+    """The 2-D lidar: ray count, range and the min-pooled sectors of the state."""
+
+    rays: int
+    range_m: float
+    sectors: int
+
+
+@dataclass(frozen=True)
+class RobotSettings:
+    """The robot disc."""
+
+    radius_m: float
+
+
+@dataclass(frozen=True)
+class GoalSettings:
+    """Goal-reached radius and the distance cap of the goal's state entry."""
+
+    reached_m: float
+    distance_cap_m: float
+
+
+@dataclass(frozen=True)
+class ActionSettings:
+    """Physical action limits; the network acts in [-1, 1]^2 and is mapped affinely."""
+
+    v_min: float
+    v_max: float
+    omega_min: float
+    omega_max: float
+
+
+@dataclass(frozen=True)
+class RewardSettings:
+    """Reward terms of SPEC section 3."""
+
+    goal: float
+    collision: float
+    timeout: float
+    jerk_weight: float
+    time: float
+    proximity: float
+    proximity_m: float
+
+
+@dataclass(frozen=True)
+class ScaleLabel:
+    """The text shown at one point of the Likert scale."""
+
+    value: int
+    text: str
+
+
+@dataclass(frozen=True)
+class LikertScale:
+    """A Likert scale from ``min`` to ``max`` with labelled points (at least both ends)."""
+
+    min: int
+    max: int
+    labels: tuple[ScaleLabel, ...]
+
+    def reverse(self, answer: int) -> int:
+        """Reverse-code an answer: 8 - x on the 1-7 scale."""
+        return self.min + self.max - answer
+
+
+@dataclass(frozen=True)
+class QuestionItem:
+    """One questionnaire item and the construct it measures."""
+
+    id: str
+    text: str
+    construct: str
+
+
+@dataclass(frozen=True)
+class ItemScale:
+    """A named scale or subscale: the mean of its items after reverse coding."""
+
+    name: str
+    items: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Questionnaire:
+    """The post-block questionnaire."""
+
+    scale: LikertScale
+    items: tuple[QuestionItem, ...]
+    reverse_coded: tuple[str, ...]
+    scales: tuple[ItemScale, ...]
+    subscales: tuple[ItemScale, ...]
+
+    @property
+    def item_ids(self) -> tuple[str, ...]:
+        return tuple(item.id for item in self.items)
+
+
+@dataclass(frozen=True)
+class DemographicField:
+    """One demographics form field; ``integer`` fields have a range, ``choice`` fields choices."""
+
+    id: str
+    label: str
+    type: Literal["integer", "choice", "text"]
+    min: int | None = None
+    max: int | None = None
+    choices: tuple[str, ...] | None = None
+
+
+@dataclass(frozen=True)
+class FreeformQuestion:
+    """A free-text question asked after the last block."""
+
+    id: str
+    text: str
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """The whole study, as loaded from a protocol YAML file."""
+
+    schema_version: int
+    name: str
+    title: str
+    conditions: tuple[Condition, ...]
+    design: Design
+    timing: Timing
+    lidar: LidarSettings
+    robot: RobotSettings
+    goal: GoalSettings
+    action: ActionSettings
+    reward: RewardSettings
+    questionnaire: Questionnaire
+    demographics: tuple[DemographicField, ...]
+    freeform: tuple[FreeformQuestion, ...]
+    source: str = field(default="", compare=False)
+    content_hash: str = field(default="", compare=False)
+
+    @property
+    def blocks(self) -> int:
+        """One block per condition."""
+        return len(self.conditions)
+
+    @property
+    def study_trials(self) -> int:
+        """Analysed trials per participant (48 in the paper)."""
+        return self.blocks * self.design.trials_per_block
+
+    def condition(self, name: str) -> Condition:
+        """The condition called ``name``."""
+        for condition in self.conditions:
+            if condition.name == name:
+                return condition
+        raise KeyError(f"no condition {name!r}; the protocol has {[c.name for c in self.conditions]}")
+
+
+def load_protocol(path: str | Path = DEFAULT_PROTOCOL_PATH) -> Protocol:
+    """Load and validate a study protocol file."""
+    path = Path(path)
+    data = read_yaml_mapping(path)
+    protocol = build(Protocol, data, file=str(path))
+    _validate(protocol, str(path))
+    return replace(protocol, source=str(path), content_hash=content_hash(data))
+
+
+
+
+def _validate(p: Protocol, file: str) -> None:
+    """Cross-field checks that types alone cannot express."""
+
+    def fail(key: str, problem: str) -> NoReturn:
+        raise ProtocolError(file, key, problem)
+
+    if p.schema_version != SCHEMA_VERSION:
+        fail("schema_version", f"this software reads version {SCHEMA_VERSION}")
+    if len(p.conditions) == 0:
+        fail("conditions", "at least one condition is required")
+    _unique([c.name for c in p.conditions], "conditions", "name", fail)
+    flags = [(c.xai, c.lidar) for c in p.conditions]
+    if len(set(flags)) != len(flags):
+        fail("conditions", "two conditions have the same xai/lidar flags")
+    for key in ("trials_per_block", "objects_per_scenario"):
+        if getattr(p.design, key) < 1:
+            fail(f"design.{key}", "expected a positive integer")
+    if p.design.training_trials < 0:
+        fail("design.training_trials", "expected zero or more")
+    for key in ("drive_s", "policy_hz"):
+        if getattr(p.timing, key) <= 0:
+            fail(f"timing.{key}", f"expected a positive duration or rate, got {getattr(p.timing, key)}")
+    if p.timing.hold_s < 0:
+        fail("timing.hold_s", f"expected a duration of zero or more, got {p.timing.hold_s}")
+    if p.lidar.rays < 1 or p.lidar.sectors < 1 or p.lidar.rays % p.lidar.sectors:
+        fail("lidar.sectors", "rays must be a positive multiple of sectors")
+    if p.lidar.range_m <= 0:
+        fail("lidar.range_m", "expected a positive distance")
+    if p.robot.radius_m <= 0:
+        fail("robot.radius_m", "expected a positive distance")
+    if p.goal.reached_m <= 0 or p.goal.distance_cap_m <= 0:
+        fail("goal", "expected positive distances")
+    if p.action.v_min >= p.action.v_max:
+        fail("action.v_max", "expected v_max > v_min")
+    if p.action.omega_min >= p.action.omega_max:
+        fail("action.omega_max", "expected omega_max > omega_min")
+    _validate_questionnaire(p.questionnaire, fail)
+    _validate_demographics(p.demographics, fail)
+    _unique([q.id for q in p.freeform], "freeform", "id", fail)
+
+
+def _unique(values: list[str], key: str, attr: str, fail: Fail) -> None:
+    seen: set[str] = set()
+    for i, value in enumerate(values):
+        if value in seen:
+            fail(f"{key}[{i}].{attr}", f"duplicate {attr} {value!r}")
+        seen.add(value)
+
+
+def _validate_questionnaire(q: Questionnaire, fail: Fail) -> None:
+    scale = q.scale
+    if scale.min >= scale.max:
+        fail("questionnaire.scale.max", "expected max > min")
+    label_values = {label.value for label in scale.labels}
+    if not {scale.min, scale.max} <= label_values:
+        fail(
+            "questionnaire.scale.labels",
+            f"a scale needs labels for both ends ({scale.min} and {scale.max})",
+        )
+    for i, label in enumerate(scale.labels):
+        if not scale.min <= label.value <= scale.max:
+            fail(f"questionnaire.scale.labels[{i}].value", "label outside the scale")
+    if not q.items:
+        fail("questionnaire.items", "at least one item is required")
+    _unique([item.id for item in q.items], "questionnaire.items", "id", fail)
+    ids = set(q.item_ids)
+    for i, item_id in enumerate(q.reverse_coded):
+        if item_id not in ids:
+            fail(
+                f"questionnaire.reverse_coded[{i}]",
+                f"reverse-coded item {item_id!r} does not exist; items are {sorted(ids)}",
+            )
+    for group in ("scales", "subscales"):
+        for i, item_scale in enumerate(getattr(q, group)):
+            for j, item_id in enumerate(item_scale.items):
+                if item_id not in ids:
+                    fail(
+                        f"questionnaire.{group}[{i}].items[{j}]",
+                        f"item {item_id!r} does not exist; items are {sorted(ids)}",
+                    )
+
+
+def _validate_demographics(fields: tuple[DemographicField, ...], fail: Fail) -> None:
+    _unique([f.id for f in fields], "demographics", "id", fail)
+    for i, f in enumerate(fields):
+        if f.type == "integer" and (f.min is None or f.max is None or f.min > f.max):
+            fail(f"demographics[{i}]", "an integer field needs min <= max")
+        if f.type == "choice" and not f.choices:
+            fail(f"demographics[{i}].choices", "a choice field needs choices")
