@@ -43,7 +43,8 @@ def pooled_ray_index(distances: FloatArray, sectors: int) -> NDArray[np.int64]:
     """Per sector, the ray with the smallest distance (the ray min-pooling keeps).
 
 Ties go to the ray nearest the sector's centre; between two rays equally
-near, the clockwise one (lower offset) wins. Works on one scan (R,).
+near, the clockwise one (lower offset) wins. Works on one scan (R,) or a
+batch (..., R), giving (sectors,) or (..., sectors).
 """
     index = sector_ray_index(distances.shape[-1], sectors)
     width = index.shape[1]
@@ -51,7 +52,7 @@ near, the clockwise one (lower offset) wins. Works on one scan (R,).
     offsets = np.arange(width) - width // 2
     centre_first = np.argsort(np.abs(offsets) * 2 - (offsets < 0), kind="stable")
     ordered = index[:, centre_first]
-    choice = np.argmin(distances[ordered], axis=1)
+    choice = np.argmin(distances[..., ordered], axis=-1)
     return ordered[np.arange(index.shape[0]), choice]
 
 
