@@ -1,0 +1,32 @@
+"""Errors of the recorder; each says what is wrong and what to do.
+
+- :class:`RecordingError`: base class.
+- :class:`ParticipantExistsError`: the participant's folder already holds a session.
+- :class:`NothingToResumeError`: ``resume=True`` for a participant with no recorded session.
+- :class:`RecordValidationError`: a record does not match the table's schema.
+- :class:`RecordConflictError`: a record's key was already written with different content.
+"""
+
+from __future__ import annotations
+
+from study.errors import StudyError
+
+
+class RecordingError(StudyError):
+    """A recorded session cannot be written or read as asked."""
+
+
+class ParticipantExistsError(RecordingError):
+    """Refusing to write over a participant's existing recordings."""
+
+
+class NothingToResumeError(RecordingError):
+    """Asked to resume a participant that has no recorded session."""
+
+
+class RecordValidationError(RecordingError):
+    """A record does not match its table's schema; nothing was written."""
+
+
+class RecordConflictError(RecordingError):
+    """A key already on disk was sent again with different content; the first stays."""
