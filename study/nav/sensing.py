@@ -46,14 +46,25 @@ Ties go to the ray nearest the sector's centre; between two rays equally
 near, the clockwise one (lower offset) wins. Works on one scan (R,) or a
 batch (..., R), giving (sectors,) or (..., sectors).
 """
-    index = sector_ray_index(distances.shape[-1], sectors)
+    ordered = _centre_first_ray_index(distances.shape[-1], sectors)
+    choice = np.argmin(distances[..., ordered], axis=-1)
+    return ordered[np.arange(sectors), choice]
+
+
+@cache
+def _centre_first_ray_index(rays: int, sectors: int) -> IntArray:
+    """:func:`sector_ray_index` with each sector's rays ordered by distance from its centre.
+
+    argmin's first-wins then picks the ray nearest the centre (cached: the
+    live explanation path calls :func:`pooled_ray_index` every policy step).
+    """
+    index = sector_ray_index(rays, sectors)
     width = index.shape[1]
-    # Order each sector's rays by distance from its centre so argmin's first-wins picks the nearest.
     offsets = np.arange(width) - width // 2
     centre_first = np.argsort(np.abs(offsets) * 2 - (offsets < 0), kind="stable")
     ordered = index[:, centre_first]
-    choice = np.argmin(distances[..., ordered], axis=-1)
-    return ordered[np.arange(index.shape[0]), choice]
+    ordered.setflags(write=False)
+    return ordered
 
 
 def wrap_angle(angle: float) -> float:
