@@ -1,0 +1,93 @@
+"""Durable file primitives: atomic replace and an fsynced append-only log.
+
+A file written by :func:`write_atomic` is either absent or complete on disk:
+the bytes go to a temporary file in the same folder, which is flushed,
+fsynced and renamed over the target, and then the folder itself is fsynced so
+the rename survives a power loss. :class:`AppendLog` fsyncs every line it
+appends; a torn last line (a crash mid-write) is skipped on reading.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+TEMP_SUFFIX = ".tmp"
+"""Suffix of files being written; a leftover one is an unfinished write and is ignored."""
+
+
+def fsync_dir(folder: Path) -> None:
+    """Make a folder's entries (new files, renames) durable."""
+    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` so that ``path`` is never seen half-written."""
+    temp = path.with_name(f".{path.name}.{os.getpid()}{TEMP_SUFFIX}")
+    with open(temp, "wb") as handle:
+        handle.write(data)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(temp, path)
+    fsync_dir(path.parent)
+
+
+def make_dirs_durable(folder: Path) -> None:
+    """Create ``folder`` and its missing parents, fsyncing each new entry's parent."""
+    missing = []
+    current = folder
+    while not current.exists():
+        missing.append(current)
+        current = current.parent
+    for created in reversed(missing):
+        created.mkdir()
+        fsync_dir(created.parent)
+
+
+def to_json_line(record: dict[str, Any]) -> bytes:
+    """One compact JSON line (NaN is not JSON: callers pass None instead)."""
+    return (json.dumps(record, separators=(",", ":"), allow_nan=False) + "\n").encode("utf-8")
+
+
+class AppendLog:
+    """A JSON-lines file opened for appending; :meth:`append` fsyncs each line by default."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        created = not path.exists()
+        self._handle = open(path, "ab")  # noqa: SIM115 - held open for the session
+        if created:
+            fsync_dir(path.parent)
+
+    def append(self, record: dict[str, Any], *, sync: bool = True) -> None:
+        """Append one line; with ``sync`` (the default) it is on disk when this returns."""
+        self._handle.write(to_json_line(record))
+        self._handle.flush()
+        if sync:
+            os.fsync(self._handle.fileno())
+
+    def sync(self) -> None:
+        """Make every appended line durable."""
+        self._handle.flush()
+        os.fsync(self._handle.fileno())
+
+    def close(self) -> None:
+        self._handle.close()
+
+
+def read_json_lines(path: Path) -> Iterator[dict[str, Any]]:
+    """The complete records of a JSON-lines log; a torn last line from a crash is skipped."""
+    if not path.exists():
+        return
+    with open(path, "rb") as handle:
+        for line in handle:
+            if not line.endswith(b"\n"):
+                return  # the write in progress when the process died
+            yield json.loads(line)

@@ -1,0 +1,30 @@
+"""Run by the crash test in a subprocess: record trials of one participant until killed.
+
+Usage: ``python crash_writer.py ROOT`` records study trials 1, 2, ... with 30
+steps each, logging an event per step, printing each finished trial index.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from helpers import record_full_trial
+
+from study.recording.writer import SessionRecorder, example_info
+
+
+def main(root: str) -> None:
+    recorder = SessionRecorder.open(root, "crash", "P001", info=example_info())
+    for trial_index in range(1, 49):
+        for step in range(5):
+            recorder.log_event("headset", "state", {"step": step}, key=f"h:{trial_index}:{step}")
+        record_full_trial(recorder, trial_index)
+        print(trial_index, flush=True)
+    recorder.finish()
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])

@@ -1,0 +1,252 @@
+"""The session recorder: durability, no overwrite, resume, idempotency, schema validation."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from study.protocol import load_protocol
+from study.recording.errors import (
+    NothingToResumeError,
+    ParticipantExistsError,
+    RecordingError,
+    RecordValidationError,
+)
+from study.recording.reader import read_table
+from study.recording.schema import SCHEMA_VERSION, VERSION_KEY, read_session, validate_table
+from study.recording.writer import SessionRecorder, TrialKey, example_info
+from tests.recording.helpers import outcome, record_full_trial, step_row, trial_keys
+
+PROTOCOL = load_protocol()
+
+
+def open_new(root: Path, participant: str = "P001") -> SessionRecorder:
+    return SessionRecorder.open(root, "demo", participant, info=example_info())
+
+
+def test_a_finished_session_has_every_table_valid_and_versioned(tmp_path: Path) -> None:
+    recorder = open_new(tmp_path)
+    answers: dict[str, object] = {f.id: 3 for f in PROTOCOL.demographics}
+    answers["age"] = 30
+    answers.update({f.id: f.choices[0] for f in PROTOCOL.demographics if f.choices})
+    assert recorder.record_demographics(answers, PROTOCOL.demographics)
+    record_full_trial(recorder, 1, phase="training")
+    record_full_trial(recorder, 1)
+    block = {"block": 1, "condition": "XAI", "xai": True, "lidar": False}
+    items = dict.fromkeys(PROTOCOL.questionnaire.item_ids, 6)
+    assert recorder.record_questionnaire(block, items, PROTOCOL.questionnaire, t=12.0)
+    freeform = {q.id: "it avoids boxes" for q in PROTOCOL.freeform}
+    assert recorder.record_freeform(freeform, PROTOCOL.freeform)
+    recorder.finish()
+
+    folder = tmp_path / "demo" / "P001"
+    session = read_session(folder)
+    assert session["status"] == "completed" and session["ended_at"] is not None
+    assert session["protocol_hash"] == example_info()["protocol_hash"]
+    for path in folder.rglob("*.parquet"):
+        assert pq.read_schema(path).metadata[VERSION_KEY] == str(SCHEMA_VERSION).encode()
+    trials = read_table(folder, "trials")
+    assert trials.num_rows == 2
+    assert read_table(folder, "steps").num_rows == 60
+    assert read_table(folder, "trials").column("response_time_s").to_pylist() == [3.5, 3.5]
+    questionnaire = read_table(folder, "questionnaire").to_pylist()
+    scores = {row["item"]: row["score"] for row in questionnaire}
+    assert scores["Q2"] == 2 and scores["Q1"] == 6  # reverse coded: 8 - 6
+    assert read_table(folder, "demographics").num_rows == len(PROTOCOL.demographics)
+    assert read_table(folder, "freeform").num_rows == 2
+
+
+def test_events_parquet_holds_exactly_the_log(tmp_path: Path) -> None:
+    recorder = open_new(tmp_path)
+    for i in range(7):
+        recorder.log_event("headset", "state", {"value": float(i), "bad": float("nan")})
+    record_full_trial(recorder, 1)
+    recorder.log_event("console", "note", {"text": "participant sneezed"})
+    recorder.finish()
+    folder = tmp_path / "demo" / "P001"
+    events = read_table(folder, "events")
+    validate_table("events", events)
+    seqs = events.column("seq").to_pylist()
+    assert seqs == list(range(len(seqs)))
+    lines = [json.loads(line) for line in (folder / "events.jsonl").read_text().splitlines()]
+    assert [line["seq"] for line in lines] == seqs
+    assert json.loads(events.column("payload")[1].as_py()) == {"value": 0.0, "bad": None}
+
+
+def test_an_existing_participant_is_never_overwritten(tmp_path: Path) -> None:
+    recorder = open_new(tmp_path)
+    record_full_trial(recorder, 1)
+    recorder.close()
+    folder = tmp_path / "demo" / "P001"
+    before = {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+    with pytest.raises(ParticipantExistsError, match="--resume"):
+        open_new(tmp_path)
+    after = {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+    assert after == before
+
+
+def test_resume_needs_a_recorded_session(tmp_path: Path) -> None:
+    with pytest.raises(NothingToResumeError):
+        SessionRecorder.open(tmp_path, "demo", "P002", resume=True)
+
+
+def test_resume_refuses_a_completed_session_or_changed_inputs(tmp_path: Path) -> None:
+    recorder = open_new(tmp_path)
+    recorder.close()
+    changed = {**example_info(), "seeds": {"study_seed": 1, "trial_order_seed": 2}}
+    with pytest.raises(RecordingError, match="seeds"):
+        SessionRecorder.open(tmp_path, "demo", "P001", info=changed, resume=True)
+    SessionRecorder.open(tmp_path, "demo", "P001", resume=True).finish()
+    with pytest.raises(RecordingError, match="already completed"):
+        SessionRecorder.open(tmp_path, "demo", "P001", resume=True)
+
+
+def test_resume_marks_the_interrupted_attempt_aborted_and_continues_after_it(
+    tmp_path: Path,
+) -> None:
+    recorder = open_new(tmp_path)
+    for index in (1, 2):
+        record_full_trial(recorder, index)
+    rng = np.random.default_rng(0)
+    recorder.begin_trial(trial_keys(3))
+    recorder.record_step(step_row(0, rng))
+    del recorder  # the process dies here: trial 3 is in progress
+
+    resumed = SessionRecorder.open(tmp_path, "demo", "P001", info=example_info(), resume=True)
+    point = resumed.resume_point
+    assert point is not None and point.interrupted is not None
+    assert TrialKey.of(point.interrupted) == TrialKey("study", 3, 1)
+    assert point.last_trial is not None and point.last_trial["status"] == "aborted"
+    assert [point.is_done("study", i) for i in (1, 2, 3)] == [True, True, False]
+    assert point.next_attempt("study", 3) == 2
+    record_full_trial(resumed, 3, attempt=2)
+    resumed.finish()
+
+    trials = read_table(tmp_path / "demo" / "P001", "trials").to_pylist()
+    assert [(t["trial_index"], t["attempt"], t["status"]) for t in trials] == [
+        (1, 1, "completed"),
+        (2, 1, "completed"),
+        (3, 1, "aborted"),
+        (3, 2, "completed"),
+    ]
+    session = read_session(tmp_path / "demo" / "P001")
+    assert len(session["resumed_at"]) == 1
+
+
+def test_the_session_clock_continues_across_a_resume(tmp_path: Path) -> None:
+    recorder = open_new(tmp_path)
+    time.sleep(0.05)
+    recorder.close()
+    resumed = SessionRecorder.open(tmp_path, "demo", "P001", resume=True)
+    assert resumed.now() >= 0.05
+    resumed.close()
+
+
+def test_a_resent_trial_or_event_is_written_once(tmp_path: Path) -> None:
+    recorder = open_new(tmp_path)
+    assert record_full_trial(recorder, 1)
+    assert not record_full_trial(recorder, 1)
+    assert not recorder.record_trial({**trial_keys(1), **outcome()})
+    assert recorder.log_event("headset", "ranking", {}, key="headset:41") is not None
+    assert recorder.log_event("headset", "ranking", {}, key="headset:41") is None
+    recorder.close()
+    resumed = SessionRecorder.open(tmp_path, "demo", "P001", resume=True)
+    assert resumed.log_event("headset", "ranking", {}, key="headset:41") is None
+    assert not record_full_trial(resumed, 1)
+    resumed.close()
+    folder = tmp_path / "demo" / "P001"
+    assert read_table(folder, "trials").num_rows == 1
+    assert read_table(folder, "steps").num_rows == 30
+    kinds = read_table(folder, "events").column("kind").to_pylist()
+    assert kinds.count("ranking") == 1
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"status": "done"}, "status"),
+        ({"tau": "high"}, "tau"),
+        ({"colour": "red"}, "unknown columns"),
+        ({"revisions": None}, "revisions"),
+    ],
+)
+def test_a_record_that_breaks_the_schema_is_refused_and_nothing_written(
+    tmp_path: Path, change: dict[str, object], message: str
+) -> None:
+    recorder = open_new(tmp_path)
+    row = {**trial_keys(1), **outcome(), **change}
+    with pytest.raises(RecordValidationError, match=message):
+        recorder.record_trial(row)
+    assert not list((tmp_path / "demo" / "P001" / "trials").iterdir())
+    recorder.close()
+
+
+def test_a_step_with_a_wrong_vector_length_is_refused(tmp_path: Path) -> None:
+    recorder = open_new(tmp_path)
+    bad = {**step_row(0, np.random.default_rng(0)), "g_star": np.zeros(14, np.float32)}
+    with pytest.raises(RecordValidationError, match="g_star"):
+        recorder.record_trial({**trial_keys(1), **outcome()}, [bad])
+    assert not list((tmp_path / "demo" / "P001" / "steps").iterdir())
+    recorder.close()
+
+
+def test_out_of_scale_questionnaire_answers_are_refused(tmp_path: Path) -> None:
+    recorder = open_new(tmp_path)
+    block = {"block": 1, "condition": "XAI", "xai": True, "lidar": False}
+    answers = {**dict.fromkeys(PROTOCOL.questionnaire.item_ids, 4), "Q3": 8}
+    with pytest.raises(RecordValidationError, match="Q3"):
+        recorder.record_questionnaire(block, answers, PROTOCOL.questionnaire)
+    recorder.close()
+
+
+@pytest.mark.slow
+def test_a_killed_writer_leaves_every_finished_trial_readable(tmp_path: Path) -> None:
+    """SIGKILL a recording subprocess at random moments; what it finished is on disk."""
+    script = Path(__file__).with_name("crash_writer.py")
+    rng = np.random.default_rng(5)
+    folder = tmp_path / "crash" / "P001"
+    for delay in rng.uniform(0.8, 1.6, size=3):
+        shutil_rmtree(tmp_path / "crash")
+        process = subprocess.Popen(
+            [sys.executable, str(script), str(tmp_path)], stdout=subprocess.PIPE, text=True
+        )
+        time.sleep(float(delay))
+        process.send_signal(signal.SIGKILL)
+        reported = [int(line) for line in process.communicate()[0].split()]
+        trials = read_table(folder, "trials").to_pylist()
+        indices = [t["trial_index"] for t in trials]
+        assert indices == list(range(1, len(indices) + 1))  # no gap, nothing half-written
+        assert set(reported) <= set(indices)  # every trial reported as finished is on disk
+        steps = read_table(folder, "steps").column("trial_index").to_pylist()
+        for index in indices:
+            assert steps.count(index) == 30  # a recorded trial has all its steps
+        assert set(steps) - set(indices) <= {len(indices) + 1}  # or the attempt in progress
+        resumed = SessionRecorder.open(tmp_path, "crash", "P001", resume=True)
+        assert resumed.resume_point is not None
+        next_index = len(indices) + 1
+        interrupted = resumed.resume_point.interrupted
+        attempt = resumed.resume_point.next_attempt("study", next_index)
+        if interrupted is not None:
+            assert interrupted["trial_index"] == next_index and attempt == 2
+        record_full_trial(resumed, next_index, attempt=attempt)
+        resumed.finish()
+        completed = [
+            t["trial_index"]
+            for t in read_table(folder, "trials").to_pylist()
+            if t["status"] == "completed"
+        ]
+        assert completed == list(range(1, next_index + 1))
+
+
+def shutil_rmtree(path: Path) -> None:
+    import shutil
+
+    shutil.rmtree(path, ignore_errors=True)
