@@ -1,0 +1,251 @@
+"""The order ledger: which participant number (and so which counterbalanced order) runs next.
+
+The ledger is an append-only audit trail, one JSON object per line::
+
+    {"time": "2026-12-13T09:00:00.123456+00:00", "action": "assign", "participant": 3,
+     "reason": null, "forced": false}
+
+with ``action`` one of ``assign``, ``complete``, ``abort``. Its state is derived
+by replaying the trail (:func:`replay`); nothing is ever rewritten. Rules:
+
+- :meth:`Ledger.assign_next` hands out the smallest participant number that
+  is neither completed nor in progress, so only completed sessions use up an
+  order and an aborted session frees its number for the next person.
+- Assigning a participant who is in progress or completed is an error unless
+  forced with a reason (recorded in the trail).
+- Only a participant in progress can be completed or aborted; an abort needs a reason.
+
+Every append is flushed and fsynced under an exclusive ``flock``, so two
+consoles cannot hand out one number twice and a crash loses at most the line
+being written (a torn last line is reported, never silently dropped).
+"""
+
+from __future__ import annotations
+
+import enum
+import fcntl
+import json
+import os
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import IO, Literal
+
+from study.design.errors import LedgerError
+
+LEDGER_DIR = Path(__file__).resolve().parents[2] / "data" / "ledger"
+
+Action = Literal["assign", "complete", "abort"]
+ACTIONS: tuple[Action, ...] = ("assign", "complete", "abort")
+
+
+class Status(enum.Enum):
+    """A participant number's state in the ledger."""
+
+    FREE = "free"
+    IN_PROGRESS = "in progress"
+    COMPLETED = "completed"
+
+
+@dataclass(frozen=True)
+class LedgerEvent:
+    """One line of the audit trail."""
+
+    time: str
+    action: Action
+    participant: int
+    reason: str | None = None
+    forced: bool = False
+
+
+@dataclass(frozen=True)
+class ParticipantRecord:
+    """What the trail says about one participant number."""
+
+    status: Status
+    assignments: int
+    completions: int
+    aborts: int
+
+
+@dataclass(frozen=True)
+class LedgerState:
+    """The ledger's state: a record per participant number that appears in the trail."""
+
+    records: dict[int, ParticipantRecord]
+
+    def status(self, participant: int) -> Status:
+        record = self.records.get(participant)
+        return record.status if record else Status.FREE
+
+    @property
+    def completed(self) -> tuple[int, ...]:
+        return tuple(sorted(p for p, r in self.records.items() if r.status is Status.COMPLETED))
+
+    @property
+    def in_progress(self) -> tuple[int, ...]:
+        return tuple(sorted(p for p, r in self.records.items() if r.status is Status.IN_PROGRESS))
+
+    def next_participant(self) -> int:
+        """The smallest participant number that is neither completed nor in progress."""
+        p = 1
+        while self.status(p) is not Status.FREE:
+            p += 1
+        return p
+
+
+def replay(events: Iterable[LedgerEvent]) -> LedgerState:
+    """Derive the state from the trail; the last event decides, a completion is never undone.
+
+    A participant is in progress after an ``assign`` until its ``complete`` or
+    ``abort``; after an abort it is completed if any earlier session of it
+    completed, otherwise free.
+    """
+    counts: dict[int, list[int]] = {}
+    last: dict[int, Action] = {}
+    for event in events:
+        tally = counts.setdefault(event.participant, [0, 0, 0])
+        tally[ACTIONS.index(event.action)] += 1
+        last[event.participant] = event.action
+    records = {}
+    for p, (assignments, completions, aborts) in counts.items():
+        if last[p] == "assign":
+            status = Status.IN_PROGRESS
+        else:
+            status = Status.COMPLETED if completions else Status.FREE
+        records[p] = ParticipantRecord(status, assignments, completions, aborts)
+    return LedgerState(records)
+
+
+def check_assign(state: LedgerState, participant: int, *, force: bool, reason: str | None) -> None:
+    """Raise :class:`LedgerError` unless ``participant`` may be assigned now."""
+    _check_participant(participant)
+    if force and not (reason and reason.strip()):
+        raise LedgerError("a forced assignment needs a reason (--reason TEXT) for the audit trail")
+    status = state.status(participant)
+    if status is not Status.FREE and not force:
+        raise LedgerError(
+            f"participant {participant} is already {status.value}; pick another number, or "
+            "force it with a reason if this is intended (e.g. re-running lost data)"
+        )
+
+
+def check_finish(state: LedgerState, participant: int, action: Action, reason: str | None) -> None:
+    """Raise :class:`LedgerError` unless ``participant`` may be completed or aborted now."""
+    _check_participant(participant)
+    if action == "abort" and not (reason and reason.strip()):
+        raise LedgerError("an abort needs a reason (--reason TEXT) for the audit trail")
+    status = state.status(participant)
+    if status is not Status.IN_PROGRESS:
+        raise LedgerError(
+            f"cannot {action} participant {participant}: it is {status.value}, not in progress; "
+            "assign it first"
+        )
+
+
+def _check_participant(participant: object) -> None:
+    if isinstance(participant, bool) or not isinstance(participant, int) or participant < 1:
+        raise LedgerError(f"a participant number is a whole number from 1, got {participant!r}")
+
+
+def default_ledger_path(study: str) -> Path:
+    """``data/ledger/<study>.jsonl`` (git-ignored: it holds session history, not design)."""
+    return LEDGER_DIR / f"{study}.jsonl"
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat()
+
+
+class Ledger:
+    """The audit-trail file of one study, with the guarded actions the session controller calls.
+
+    Parameters
+    ----------
+    path
+        The JSON-lines file; created (with its folder) on the first action.
+    clock
+        Returns the ISO-8601 time stamped on each event (UTC now by default).
+    """
+
+    def __init__(self, path: str | Path, *, clock: Callable[[], str] = _now) -> None:
+        self.path = Path(path)
+        self.clock = clock
+
+    def events(self) -> list[LedgerEvent]:
+        """The trail as recorded (empty if the file does not exist yet)."""
+        if not self.path.exists():
+            return []
+        with self.path.open("r", encoding="utf-8") as handle:
+            return list(self._parse(handle))
+
+    def state(self) -> LedgerState:
+        return replay(self.events())
+
+    def assign_next(self) -> int:
+        """Assign and return the next free participant number."""
+        with self._locked() as handle:
+            participant = replay(self._parse(handle)).next_participant()
+            self._append(handle, LedgerEvent(self.clock(), "assign", participant))
+        return participant
+
+    def assign(self, participant: int, *, force: bool = False, reason: str | None = None) -> int:
+        """Assign a chosen participant number (an error if taken, unless forced with a reason)."""
+        with self._locked() as handle:
+            check_assign(replay(self._parse(handle)), participant, force=force, reason=reason)
+            event = LedgerEvent(self.clock(), "assign", participant, reason, force)
+            self._append(handle, event)
+        return participant
+
+    def mark_completed(self, participant: int) -> None:
+        """Record that ``participant``'s session finished: its order is used up."""
+        self._finish(participant, "complete", None)
+
+    def mark_aborted(self, participant: int, reason: str) -> None:
+        """Record that ``participant``'s session was aborted: its number is free again."""
+        self._finish(participant, "abort", reason)
+
+    def _finish(self, participant: int, action: Action, reason: str | None) -> None:
+        with self._locked() as handle:
+            check_finish(replay(self._parse(handle)), participant, action, reason)
+            self._append(handle, LedgerEvent(self.clock(), action, participant, reason))
+
+    @contextmanager
+    def _locked(self) -> Iterator[IO[str]]:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with self.path.open("a+", encoding="utf-8") as handle:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
+            try:
+                handle.seek(0)
+                yield handle
+            finally:
+                fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
+
+    def _parse(self, lines: Iterable[str]) -> Iterator[LedgerEvent]:
+        for number, line in enumerate(lines, start=1):
+            if not line.strip():
+                continue
+            try:
+                data = json.loads(line)
+                event = LedgerEvent(**data)
+                valid = event.action in ACTIONS and isinstance(event.participant, int)
+            except (json.JSONDecodeError, TypeError) as exc:
+                raise self._damaged(number, str(exc)) from exc
+            if not valid:
+                raise self._damaged(number, f"unknown action or participant in {line.strip()!r}")
+            yield event
+
+    def _damaged(self, number: int, problem: str) -> LedgerError:
+        return LedgerError(
+            f"{self.path}: line {number} is damaged ({problem}); the file is an append-only "
+            "audit trail: repair that line by hand from a backup, never delete the file"
+        )
+
+    @staticmethod
+    def _append(handle: IO[str], event: LedgerEvent) -> None:
+        handle.seek(0, os.SEEK_END)
+        handle.write(json.dumps(asdict(event)) + "\n")
+        handle.flush()
+        os.fsync(handle.fileno())

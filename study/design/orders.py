@@ -1,0 +1,180 @@
+"""Counterbalancing: block orders, scenario sets per condition and trial order per participant.
+
+Block orders
+    :func:`block_orders` lists all ``n!`` orders of the protocol's conditions
+    as ``itertools.permutations`` of the protocol order yields them
+    (lexicographic by condition index). Participant ``p`` (from 1) gets order
+    ``(p - 1) mod n!``, so orders repeat in cycles of 24 beyond 24 participants.
+Scenario sets
+    :func:`set_assignment` gives each condition one of the ``n`` scenario sets,
+    a Latin square over participants: across every complete cycle of ``n!``
+    participants each set meets each condition ``(n - 1)!`` times (6 of 24).
+    With 4 conditions the square is also orthogonal to the block orders, so
+    each set is also seen ``(n - 1)!`` times in each block position: with
+    ``f`` the first condition of the participant's order and ``*`` the
+    multiplication of GF(4) (condition indices 0..3 as field elements,
+    ``+`` = XOR),
+
+    .. math:: \\text{set}(c) = f + 2 * (c + f)
+
+    For any ``n`` other than 4 the square is cyclic, ``set(c) = (c + i) mod n``
+    for order index ``i``, which balances sets against conditions only.
+Trial order
+    Within each block the set's 12 scenarios are shuffled by
+    ``numpy.random.default_rng(SeedSequence([study_seed, p]))``, one
+    permutation per block in block order. The two training scenarios come first,
+    in file order.
+
+>>> block_order(1), block_order(2), block_order(25) == block_order(1)
+(('None', 'XAI', 'Lidar', 'XAI+Lidar'), ('None', 'XAI', 'XAI+Lidar', 'Lidar'), True)
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from functools import cache
+from typing import NamedTuple
+
+import numpy as np
+
+from study.design.errors import DesignError
+from study.design.scenario_file import ScenarioSet
+from study.protocol import load_protocol
+
+GF4_TIMES_TWO = (0, 2, 3, 1)
+"""Multiplication by the element 2 of GF(4) (elements 0..3, addition = XOR)."""
+
+
+class BlockPlan(NamedTuple):
+    """One block of a participant's session."""
+
+    position: int
+    condition: str
+    scenario_set: int
+    scenario_ids: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class ParticipantPlan:
+    """What the session controller runs for one participant: training first, then the blocks."""
+
+    participant: int
+    study_seed: int
+    order_index: int
+    training: tuple[str, ...]
+    blocks: tuple[BlockPlan, ...]
+
+    @property
+    def trial_ids(self) -> tuple[str, ...]:
+        """Every scenario id in session order, training first."""
+        return self.training + tuple(i for block in self.blocks for i in block.scenario_ids)
+
+
+@cache
+def block_orders(n_conditions: int) -> tuple[tuple[int, ...], ...]:
+    """All orders of ``n_conditions`` condition indices, in ``itertools.permutations`` order."""
+    return tuple(itertools.permutations(range(n_conditions)))
+
+
+def _check_positive_int(value: object, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise DesignError(f"{name} must be a whole number from 1, got {value!r}")
+    return int(value)
+
+
+def order_index(participant: int, n_conditions: int) -> int:
+    """Index into :func:`block_orders` of participant ``participant`` (from 1)."""
+    p = _check_positive_int(participant, "participant")
+    return (p - 1) % math.factorial(n_conditions)
+
+
+@cache
+def _protocol_conditions() -> tuple[str, ...]:
+    return tuple(c.name for c in load_protocol().conditions)
+
+
+def block_order(participant: int, conditions: tuple[str, ...] | None = None) -> tuple[str, ...]:
+    """Condition names in block order for ``participant`` (the shipped protocol's by default)."""
+    names = conditions or _protocol_conditions()
+    order = block_orders(len(names))[order_index(participant, len(names))]
+    return tuple(names[c] for c in order)
+
+
+def set_assignment(participant: int, n_conditions: int) -> tuple[int, ...]:
+    """Scenario set number (from 1) of each condition index, for ``participant``."""
+    index = order_index(participant, n_conditions)
+    if n_conditions == 4:
+        first = block_orders(4)[index][0]
+        return tuple(1 + (first ^ GF4_TIMES_TWO[c ^ first]) for c in range(4))
+    return tuple(1 + (c + index) % n_conditions for c in range(n_conditions))
+
+
+def trial_rng(study_seed: int, participant: int) -> np.random.Generator:
+    """The generator that shuffles ``participant``'s trials: ``SeedSequence([study_seed, p])``."""
+    whole = isinstance(study_seed, int | np.integer) and not isinstance(study_seed, bool)
+    if not whole or study_seed < 0:
+        raise DesignError(f"the study seed must be a whole number >= 0, got {study_seed!r}")
+    p = _check_positive_int(participant, "participant")
+    return np.random.default_rng(np.random.SeedSequence([int(study_seed), p]))
+
+
+def participant_plan(
+    participant: int,
+    scenario_set: ScenarioSet,
+    study_seed: int,
+    *,
+    conditions: tuple[str, ...] | None = None,
+) -> ParticipantPlan:
+    """``participant``'s session: training ids, then (position, condition, set, ids) per block."""
+    names = conditions or _protocol_conditions()
+    sets = scenario_set.sets
+    if len(sets) != len(names):
+        raise DesignError(
+            f"the scenario file has {len(sets)} sets but the protocol {len(names)} conditions; "
+            "generate one set per condition"
+        )
+    rng = trial_rng(study_seed, participant)
+    index = order_index(participant, len(names))
+    assignment = set_assignment(participant, len(names))
+    blocks = []
+    for position, condition in enumerate(block_orders(len(names))[index], start=1):
+        number = assignment[condition]
+        ids = sorted(sets[number - 1])
+        shuffled = tuple(ids[i] for i in rng.permutation(len(ids)))
+        blocks.append(BlockPlan(position, names[condition], number, shuffled))
+    return ParticipantPlan(
+        participant=int(participant),
+        study_seed=int(study_seed),
+        order_index=index,
+        training=tuple(s.id for s in scenario_set.training),
+        blocks=tuple(blocks),
+    )
+
+
+def orders_rows(
+    participants: int,
+    scenario_set: ScenarioSet,
+    study_seed: int,
+    *,
+    conditions: tuple[str, ...] | None = None,
+) -> list[dict[str, object]]:
+    """One row per participant and block: the content of ``orders.csv``."""
+    count = _check_positive_int(participants, "the number of participants")
+    rows: list[dict[str, object]] = []
+    for p in range(1, count + 1):
+        plan = participant_plan(p, scenario_set, study_seed, conditions=conditions)
+        for block in plan.blocks:
+            row: dict[str, object] = {
+                "participant": p,
+                "order_index": plan.order_index,
+                "study_seed": plan.study_seed,
+                "block_position": block.position,
+                "condition": block.condition,
+                "scenario_set": block.scenario_set,
+                "training": " ".join(plan.training),
+            }
+            row.update({f"trial_{i:02d}": sid for i, sid in enumerate(block.scenario_ids, 1)})
+            rows.append(row)
+    return rows

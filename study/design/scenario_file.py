@@ -1,0 +1,301 @@
+"""The scenario file ``data/design/scenarios.json``: records, JSON form and validated loading.
+
+The file holds the 48 study scenarios and 2 training scenarios, each a
+:class:`~study.nav.geometry.Scene` (obstacle ids ``o1``..``o5``) with the
+participant's observer pose, the expected drive under the shipped policy and
+the expected ground truth at its halt state. Its layout is versioned
+(:data:`SCHEMA_VERSION`), described by the JSON Schema
+``study/design/scenarios.schema.json`` and documented in ``docs/design.md``.
+
+Coordinates are world 2-D (SPEC 1): metres, radians counter-clockwise from +x.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from functools import cache
+from pathlib import Path
+from typing import Any, Literal
+
+from study.design.errors import ScenarioFileError
+from study.errors import SceneError
+from study.nav.geometry import Pose, Scene
+
+SCHEMA_NAME = "xvr.scenarios"
+SCHEMA_VERSION = 1
+SCHEMA_PATH = Path(__file__).with_name("scenarios.schema.json")
+DEFAULT_SCENARIOS_PATH = Path(__file__).resolve().parents[2] / "data" / "design" / "scenarios.json"
+
+Kind = Literal["study", "training"]
+
+
+@dataclass(frozen=True)
+class Expected:
+    """The scenario driven by the shipped policy for the trial's drive, and its ground truth.
+
+    Attributes
+    ----------
+    path
+        Poses ``p_0 .. p_T``: the start and the pose after each of the ``T`` policy steps.
+    halt_step
+        Index ``t`` of the last policy step (``T - 1``); its state, at pose
+        ``path[t]``, is the ground-truth state (SPEC 6).
+    importance
+        Per-object importance at the halt state, aligned with the scene's obstacles.
+    ranking
+        Object ids, most important first.
+    ranks
+        Average ranks (1 = most important), aligned with the obstacles.
+    ties
+        Number of zero gaps between neighbours of the ranking (0 = no ties).
+    min_gap
+        Smallest difference between neighbouring importances of the ranking.
+    """
+
+    path: tuple[Pose, ...]
+    halt_step: int
+    importance: tuple[float, ...]
+    ranking: tuple[str, ...]
+    ranks: tuple[float, ...]
+    ties: int
+    min_gap: float
+
+    @property
+    def halt_pose(self) -> Pose:
+        return self.path[self.halt_step]
+
+
+@dataclass(frozen=True)
+class Difficulty:
+    """Features of how hard a scenario's ranking is, used to balance the scenario sets.
+
+    Attributes
+    ----------
+    min_gap
+        Smallest neighbouring importance gap (small = hard to tell apart).
+    mean_gap
+        Mean neighbouring importance gap.
+    turn_rad
+        Total absolute heading change over the drive (path complexity).
+    min_clearance_m
+        Smallest obstacle clearance of the robot centre along the drive (proximity).
+    nearest_first_tau
+        Kendall's tau-b between the ground truth and the naive "nearer is more
+        important" ranking from the halt pose (high = the naive strategy works).
+    """
+
+    min_gap: float
+    mean_gap: float
+    turn_rad: float
+    min_clearance_m: float
+    nearest_first_tau: float
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One trial's world: the scene, where the participant stands, what the policy will do."""
+
+    id: str
+    kind: Kind
+    set_index: int | None
+    scene: Scene
+    observer: Pose
+    expected: Expected
+    difficulty: Difficulty
+
+    @property
+    def expected_importance(self) -> tuple[float, ...]:
+        """Importance per obstacle (aligned with ``scene.obstacles``) at the halt state."""
+        return self.expected.importance
+
+    @property
+    def expected_ranking(self) -> tuple[str, ...]:
+        return self.expected.ranking
+
+
+@dataclass(frozen=True)
+class ScenarioSet:
+    """All scenarios of a study and how they were made.
+
+    ``study`` holds the 48 analysed scenarios, ``training`` the 2 training
+    ones; ``sets`` lists the study scenario ids of each set (set ``k`` is
+    ``sets[k - 1]``, sets are numbered from 1).
+    """
+
+    study: tuple[Scenario, ...]
+    training: tuple[Scenario, ...]
+    seed: int
+    policy_hash: str
+    protocol_hash: str
+    fov_deg: float
+    settings: dict[str, Any] = field(default_factory=dict, compare=False)
+    balance: dict[str, Any] = field(default_factory=dict, compare=False)
+
+    @property
+    def sets(self) -> tuple[tuple[str, ...], ...]:
+        numbers = sorted({s.set_index for s in self.study if s.set_index is not None})
+        return tuple(tuple(s.id for s in self.study if s.set_index == k) for k in numbers)
+
+    def by_id(self, scenario_id: str) -> Scenario:
+        for scenario in (*self.training, *self.study):
+            if scenario.id == scenario_id:
+                return scenario
+        raise KeyError(f"no scenario {scenario_id!r}")
+
+
+def pose_dict(pose: Pose) -> dict[str, float]:
+    return {"x": pose.x, "y": pose.y, "yaw": pose.yaw}
+
+
+def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
+    """The JSON form of one scenario (the scene's keys plus observer, expected, difficulty)."""
+    scene = scenario.scene.to_dict()
+    expected = scenario.expected
+    ids = scenario.scene.obstacle_ids
+    return {
+        "id": scenario.id,
+        "kind": scenario.kind,
+        "set": scenario.set_index,
+        "start": scene["start"],
+        "goal": scene["goal"],
+        "obstacles": scene["obstacles"],
+        "observer": pose_dict(scenario.observer),
+        "expected": {
+            "halt_step": expected.halt_step,
+            "halt_pose": pose_dict(expected.halt_pose),
+            "importance": dict(zip(ids, expected.importance, strict=True)),
+            "ranking": list(expected.ranking),
+            "ranks": dict(zip(ids, expected.ranks, strict=True)),
+            "ties": expected.ties,
+            "min_gap": expected.min_gap,
+            "path": [[p.x, p.y, p.yaw] for p in expected.path],
+        },
+        "difficulty": asdict(scenario.difficulty),
+    }
+
+
+def scenario_set_to_dict(scenarios: ScenarioSet) -> dict[str, Any]:
+    """The whole file's JSON form."""
+    return {
+        "schema": SCHEMA_NAME,
+        "schema_version": SCHEMA_VERSION,
+        "frame": (
+            "world 2-D: metres, radians counter-clockwise from +x; Unity: world x -> Unity x, "
+            "world y -> Unity z, Unity yaw (deg, about +y) = 90 - degrees(yaw)"
+        ),
+        "seed": scenarios.seed,
+        "policy_content_hash": scenarios.policy_hash,
+        "protocol_content_hash": scenarios.protocol_hash,
+        "observer_fov_deg": scenarios.fov_deg,
+        "settings": scenarios.settings,
+        "sets": [
+            {"set": k, "scenarios": list(ids)} for k, ids in enumerate(scenarios.sets, start=1)
+        ],
+        "balance": scenarios.balance,
+        "scenarios": [scenario_to_dict(s) for s in (*scenarios.training, *scenarios.study)],
+    }
+
+
+def write_scenarios(scenarios: ScenarioSet, path: Path) -> None:
+    """Write the file atomically (temporary file, fsync, rename) so a crash leaves the old one."""
+    text = json.dumps(scenario_set_to_dict(scenarios), indent=1, allow_nan=False) + "\n"
+    temporary = path.with_name(path.name + ".tmp")
+    with temporary.open("w", encoding="utf-8") as handle:
+        handle.write(text)
+        handle.flush()
+        os.fsync(handle.fileno())
+    temporary.replace(path)
+
+
+@cache
+def _schema() -> dict[str, Any]:
+    schema: dict[str, Any] = json.loads(SCHEMA_PATH.read_text(encoding="utf-8"))
+    return schema
+
+
+def load_scenarios(path: str | Path = DEFAULT_SCENARIOS_PATH) -> ScenarioSet:
+    """Load and validate a scenario file (JSON Schema, then cross-field checks)."""
+    import jsonschema
+
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioFileError(
+            f"scenario file {path} not found; generate one with `xvr design generate`"
+        )
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ScenarioFileError(f"{path}: not valid JSON ({exc})") from exc
+    if isinstance(data, dict) and data.get("schema_version") != SCHEMA_VERSION:
+        raise ScenarioFileError(
+            f"{path}: schema_version {data.get('schema_version')!r}; this software reads "
+            f"version {SCHEMA_VERSION}, regenerate the file with `xvr design generate`"
+        )
+    try:
+        jsonschema.validate(data, _schema())
+    except jsonschema.ValidationError as exc:
+        where = "/".join(str(p) for p in exc.absolute_path) or "<root>"
+        raise ScenarioFileError(f"{path}: at '{where}': {exc.message}") from exc
+    try:
+        records = [_scenario_from_dict(item) for item in data["scenarios"]]
+    except SceneError as exc:
+        raise ScenarioFileError(f"{path}: {exc}") from exc
+    ids = [r.id for r in records]
+    duplicates = sorted({i for i in ids if ids.count(i) > 1})
+    if duplicates:
+        raise ScenarioFileError(f"{path}: duplicate scenario ids {duplicates}")
+    study = tuple(r for r in records if r.kind == "study")
+    listed = {i: k["set"] for k in data["sets"] for i in k["scenarios"]}
+    for scenario in study:
+        if listed.get(scenario.id) != scenario.set_index:
+            raise ScenarioFileError(
+                f"{path}: scenario {scenario.id} is in set {scenario.set_index} but the 'sets' "
+                f"list puts it in {listed.get(scenario.id)}"
+            )
+    return ScenarioSet(
+        study=study,
+        training=tuple(r for r in records if r.kind == "training"),
+        seed=data["seed"],
+        policy_hash=data["policy_content_hash"],
+        protocol_hash=data["protocol_content_hash"],
+        fov_deg=data["observer_fov_deg"],
+        settings=data["settings"],
+        balance=data["balance"],
+    )
+
+
+def _scenario_from_dict(item: dict[str, Any]) -> Scenario:
+    scene = Scene.from_dict(item)
+    ids = scene.obstacle_ids
+    expected = item["expected"]
+    for key in ("importance", "ranks"):
+        if set(expected[key]) != set(ids):
+            raise SceneError(
+                f"scenario {scene.id!r}: expected.{key} names {sorted(expected[key])}, "
+                f"the obstacles are {sorted(ids)}"
+            )
+    if item["kind"] == "study" and item["set"] is None:
+        raise SceneError(f"scenario {scene.id!r}: a study scenario needs a set number")
+    path = tuple(Pose(*p) for p in expected["path"])
+    if not 0 <= expected["halt_step"] < len(path):
+        raise SceneError(f"scenario {scene.id!r}: halt_step outside the expected path")
+    return Scenario(
+        id=scene.id,
+        kind=item["kind"],
+        set_index=item["set"],
+        scene=scene,
+        observer=Pose(**item["observer"]),
+        expected=Expected(
+            path=path,
+            halt_step=expected["halt_step"],
+            importance=tuple(float(expected["importance"][i]) for i in ids),
+            ranking=tuple(expected["ranking"]),
+            ranks=tuple(float(expected["ranks"][i]) for i in ids),
+            ties=expected["ties"],
+            min_gap=float(expected["min_gap"]),
+        ),
+        difficulty=Difficulty(**item["difficulty"]),
+    )
+

@@ -1,0 +1,164 @@
+"""The order ledger: each rule, the audit trail it derives state from, durability of appends."""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+from pathlib import Path
+
+import pytest
+
+from study.design.errors import LedgerError
+from study.design.ledger import Ledger, LedgerEvent, Status, default_ledger_path, replay
+
+
+@pytest.fixture
+def ledger(tmp_path: Path) -> Ledger:
+    return Ledger(tmp_path / "ledger" / "study.jsonl", clock=lambda: "2026-12-13T09:00:00+00:00")
+
+
+def lines(ledger: Ledger) -> list[dict]:
+    return [json.loads(line) for line in ledger.path.read_text().splitlines()]
+
+
+def test_assign_next_hands_out_numbers_in_turn(ledger: Ledger) -> None:
+    assert [ledger.assign_next() for _ in range(3)] == [1, 2, 3]
+    assert ledger.state().in_progress == (1, 2, 3)
+
+
+def test_an_aborted_session_frees_its_number(ledger: Ledger) -> None:
+    for _ in range(3):
+        ledger.assign_next()
+    ledger.mark_completed(1)
+    ledger.mark_aborted(2, "headset battery died")
+    assert ledger.assign_next() == 2
+    assert ledger.assign_next() == 4
+    state = ledger.state()
+    assert state.completed == (1,) and state.in_progress == (2, 3, 4)
+    assert state.records[2].assignments == 2 and state.records[2].aborts == 1
+
+
+def test_only_completed_sessions_use_up_orders(ledger: Ledger) -> None:
+    assert [ledger.assign_next() for _ in range(24)] == list(range(1, 25))
+    for p in range(1, 25):
+        if p % 2:
+            ledger.mark_completed(p)
+        else:
+            ledger.mark_aborted(p, "no-show")
+    assert ledger.assign_next() == 2
+
+
+def test_audit_trail_records_time_action_participant_reason(ledger: Ledger) -> None:
+    ledger.assign_next()
+    ledger.mark_aborted(1, "participant felt unwell")
+    assert lines(ledger) == [
+        {"time": "2026-12-13T09:00:00+00:00", "action": "assign", "participant": 1,
+         "reason": None, "forced": False},
+        {"time": "2026-12-13T09:00:00+00:00", "action": "abort", "participant": 1,
+         "reason": "participant felt unwell", "forced": False},
+    ]
+
+
+def test_state_is_derived_from_the_file_alone(ledger: Ledger) -> None:
+    ledger.assign_next()
+    ledger.mark_completed(1)
+    assert Ledger(ledger.path).state().status(1) is Status.COMPLETED
+    assert Ledger(ledger.path).assign_next() == 2
+
+
+def test_assigning_the_same_participant_twice_is_an_error(ledger: Ledger) -> None:
+    ledger.assign(5)
+    with pytest.raises(LedgerError, match="participant 5 is already in progress"):
+        ledger.assign(5)
+
+
+def test_assigning_a_completed_participant_is_an_error(ledger: Ledger) -> None:
+    ledger.assign(5)
+    ledger.mark_completed(5)
+    with pytest.raises(LedgerError, match="participant 5 is already completed"):
+        ledger.assign(5)
+
+
+def test_forcing_needs_a_reason_and_is_recorded(ledger: Ledger) -> None:
+    ledger.assign(5)
+    ledger.mark_completed(5)
+    for reason in (None, "  "):
+        with pytest.raises(LedgerError, match="needs a reason"):
+            ledger.assign(5, force=True, reason=reason)
+    ledger.assign(5, force=True, reason="recording lost, re-run")
+    assert lines(ledger)[-1]["forced"] is True
+    assert lines(ledger)[-1]["reason"] == "recording lost, re-run"
+    ledger.mark_aborted(5, "re-run cancelled")
+    assert ledger.state().status(5) is Status.COMPLETED, "an abort never undoes a completion"
+
+
+def test_finishing_needs_a_session_in_progress(ledger: Ledger) -> None:
+    with pytest.raises(LedgerError, match="cannot complete participant 1: it is free"):
+        ledger.mark_completed(1)
+    ledger.assign_next()
+    ledger.mark_completed(1)
+    with pytest.raises(LedgerError, match="it is completed"):
+        ledger.mark_completed(1)
+    with pytest.raises(LedgerError, match="cannot abort participant 1"):
+        ledger.mark_aborted(1, "late")
+
+
+def test_an_abort_needs_a_reason(ledger: Ledger) -> None:
+    ledger.assign_next()
+    with pytest.raises(LedgerError, match="abort needs a reason"):
+        ledger.mark_aborted(1, "")
+
+
+@pytest.mark.parametrize("participant", [0, -1, 2.0, True])
+def test_bad_participant_numbers(ledger: Ledger, participant: object) -> None:
+    with pytest.raises(LedgerError, match="whole number from 1"):
+        ledger.assign(participant)  # type: ignore[arg-type]
+
+
+def test_a_damaged_line_is_reported_and_nothing_is_appended(ledger: Ledger) -> None:
+    ledger.assign_next()
+    with ledger.path.open("a") as handle:
+        handle.write('{"time": "t", "action": "assi')
+    before = ledger.path.read_bytes()
+    with pytest.raises(LedgerError, match="line 2 is damaged"):
+        ledger.assign_next()
+    assert ledger.path.read_bytes() == before
+
+
+def test_appends_are_fsynced(ledger: Ledger, monkeypatch: pytest.MonkeyPatch) -> None:
+    synced: list[int] = []
+    real = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(fd), real(fd)))
+    ledger.assign_next()
+    ledger.mark_completed(1)
+    assert len(synced) == 2
+
+
+def test_concurrent_consoles_never_share_a_number(ledger: Ledger) -> None:
+    results: list[int] = []
+    threads = [
+        threading.Thread(target=lambda: results.append(Ledger(ledger.path).assign_next()))
+        for _ in range(8)
+    ]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert sorted(results) == list(range(1, 9))
+
+
+def test_replay_is_pure_and_last_event_decides() -> None:
+    events = [
+        LedgerEvent("t", "assign", 1),
+        LedgerEvent("t", "abort", 1, "x"),
+        LedgerEvent("t", "assign", 2),
+    ]
+    state = replay(events)
+    assert state.status(1) is Status.FREE and state.status(2) is Status.IN_PROGRESS
+    assert state.next_participant() == 1
+
+
+def test_default_location_is_the_git_ignored_ledger_folder() -> None:
+    path = default_ledger_path("immersive-xai")
+    assert path.parts[-3:] == ("data", "ledger", "immersive-xai.jsonl")
