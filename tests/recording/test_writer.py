@@ -213,14 +213,16 @@ def test_a_killed_writer_leaves_every_finished_trial_readable(tmp_path: Path) ->
     script = Path(__file__).with_name("crash_writer.py")
     rng = np.random.default_rng(5)
     folder = tmp_path / "crash" / "P001"
-    for delay in rng.uniform(0.8, 1.6, size=3):
+    for delay in rng.uniform(0.0, 0.4, size=3):
         shutil_rmtree(tmp_path / "crash")
         process = subprocess.Popen(
             [sys.executable, str(script), str(tmp_path)], stdout=subprocess.PIPE, text=True
         )
+        assert process.stdout is not None
+        first = int(process.stdout.readline())  # recording is under way
         time.sleep(float(delay))
         process.send_signal(signal.SIGKILL)
-        reported = [int(line) for line in process.communicate()[0].split()]
+        reported = [first, *(int(line) for line in process.communicate()[0].split())]
         trials = read_table(folder, "trials").to_pylist()
         indices = [t["trial_index"] for t in trials]
         assert indices == list(range(1, len(indices) + 1))  # no gap, nothing half-written
