@@ -1,0 +1,184 @@
+"""The console's wire format, sans I/O: control requests in, console events out.
+
+A console sends JSON text frames of one kind, ``control``::
+
+    {"kind": "control", "action": "repeat", "reason": "participant sneezed", "request_id": 7}
+
+:func:`parse_control` validates one into a :class:`ControlRequest` (or raises
+:class:`~study.errors.ControlRequestError` naming the problem). Every frame the
+server sends is a JSON object with a ``kind``; :func:`console_event` prepares a
+hub event for the page (it adds, for a ``step``, the ray that min-pooling keeps
+in each lidar sector, so the page draws exactly the rays the policy saw without
+re-implementing :func:`study.nav.sensing.pooled_ray_index`).
+
+Access rules are pure functions too: :func:`token_matches` (constant time) and
+:func:`same_origin`, which refuses a page of another site that tries to drive a
+console socket on this machine from the experimenter's browser.
+"""
+
+from __future__ import annotations
+
+import hmac
+import ipaddress
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+from urllib.parse import urlsplit
+
+import numpy as np
+
+from study.console.errors import ControlRequestError
+from study.nav.sensing import pooled_ray_index
+
+CONTROL_ACTIONS: tuple[str, ...] = ("pause", "resume", "repeat", "skip", "abort", "note", "consent")
+"""Actions a console may ask of the session hub."""
+
+REASON_REQUIRED: frozenset[str] = frozenset({"repeat", "skip", "abort"})
+"""Actions refused without a reason: the reason goes into the participant's event log."""
+
+MAX_TEXT_CHARS = 2000
+"""Longest reason or note accepted; a longer one is refused rather than cut."""
+
+UNAUTHORIZED_CLOSE_CODE = 4401
+"""WebSocket close code for a console without the right token (the page then asks for it)."""
+
+
+@dataclass(frozen=True)
+class ControlRequest:
+    """One experimenter action, validated; ``request_id`` is echoed in the reply."""
+
+    action: str
+    reason: str | None = None
+    note: str | None = None
+    request_id: int | str | None = None
+
+
+def parse_control(text: str) -> ControlRequest:
+    """Validate one control frame from a console.
+
+    Raises
+    ------
+    ControlRequestError
+        The frame is not JSON, not a ``control`` object, names an unknown action,
+        lacks a required reason or note, or carries over-long text.
+    """
+    try:
+        message = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ControlRequestError(f"a control frame must be JSON ({exc.msg})") from None
+    if not isinstance(message, dict) or message.get("kind") != "control":
+        raise ControlRequestError('a console may only send {"kind": "control", "action": ...}')
+    action = message.get("action")
+    if action not in CONTROL_ACTIONS:
+        raise ControlRequestError(
+            f"unknown action {action!r}; expected one of {list(CONTROL_ACTIONS)}"
+        )
+    request_id = message.get("request_id")
+    if request_id is not None and (
+        isinstance(request_id, bool) or not isinstance(request_id, int | str)
+    ):
+        raise ControlRequestError("request_id must be an integer or a text")
+    reason = _optional_text(message, "reason")
+    note = _optional_text(message, "note")
+    if action in REASON_REQUIRED and reason is None:
+        raise ControlRequestError(f"'{action}' needs a reason; it is recorded in the event log")
+    if action == "note" and note is None:
+        raise ControlRequestError("'note' needs the note's text")
+    return ControlRequest(action=action, reason=reason, note=note, request_id=request_id)
+
+
+def _optional_text(message: Mapping[str, Any], key: str) -> str | None:
+    value = message.get(key)
+    if value is None:
+        return None
+    if not isinstance(value, str):
+        raise ControlRequestError(f"{key} must be a text, got {type(value).__name__}")
+    value = value.strip()
+    if len(value) > MAX_TEXT_CHARS:
+        raise ControlRequestError(f"{key} is longer than {MAX_TEXT_CHARS} characters; shorten it")
+    return value or None
+
+
+def control_reply(
+    request: ControlRequest | None, *, ok: bool, error: str | None = None
+) -> dict[str, Any]:
+    """The frame answering one control request."""
+    return {
+        "kind": "control_result",
+        "request_id": request.request_id if request else None,
+        "action": request.action if request else None,
+        "ok": ok,
+        "error": error,
+    }
+
+
+def console_event(event: Mapping[str, Any]) -> dict[str, Any]:
+    """A hub event as sent to the page; a ``step`` with a full scan gains ``sector_rays``.
+
+    ``sector_rays[k] = [ray index, distance]`` is the ray min-pooling keeps in
+    sector ``k``; the page colours it by ``g_star[k]``.
+    """
+    prepared = dict(event)
+    if prepared.get("kind") == "step":
+        distances = prepared.get("distances")
+        g_star = prepared.get("g_star")
+        if isinstance(distances, list) and isinstance(g_star, list) and distances and g_star:
+            prepared["sector_rays"] = sector_rays(distances, len(g_star))
+    return prepared
+
+
+def sector_rays(distances: list[float], sectors: int) -> list[list[float]]:
+    """Per sector, ``[ray index, distance]`` of the ray that min-pooling keeps."""
+    scan = np.asarray(distances, dtype=float)
+    if scan.ndim != 1 or scan.size % sectors:
+        return []
+    rays = pooled_ray_index(scan, sectors)
+    return [[int(ray), float(scan[ray])] for ray in rays]
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` with non-finite floats as ``None``, since JSON has no NaN (tau may be NaN)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.generic):
+        return json_safe(value.item())
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    return value
+
+
+def token_matches(expected: str | None, given: str | None) -> bool:
+    """Whether a console presented the session's token; ``expected=None`` means none is needed."""
+    if expected is None:
+        return True
+    return given is not None and hmac.compare_digest(expected.encode(), given.encode())
+
+
+def same_origin(origin: str | None, host: str | None) -> bool:
+    """Whether a browser's ``Origin`` header names the server it talks to.
+
+    A request without an ``Origin`` (not from a browser page) passes; a page
+    served by another site is refused even on loopback, where no token is asked.
+    """
+    if origin is None:
+        return True
+    if host is None:
+        return False
+    parts = urlsplit(origin)
+    return parts.scheme in ("http", "https") and parts.netloc.lower() == host.lower()
+
+
+def is_loopback(address: str | None) -> bool:
+    """Whether a socket address is a loopback address (127.0.0.0/8 or ::1)."""
+    if not address:
+        return False
+    try:
+        return ipaddress.ip_address(address.split("%")[0]).is_loopback
+    except ValueError:
+        return address == "localhost"

@@ -1,0 +1,560 @@
+// The experimenter console: folds the server's events into one state and renders it.
+// Frames in: {"kind": "snapshot" | "session" | "headset" | "phase" | "paused" | "trial" | "step" |
+// "ranking" | "questionnaire" | "form" | "log" | "control" | "summary" | "control_result", ...}
+// (docs/console.md). Frames out: {"kind": "control", "action", "reason", "note", "request_id"}.
+"use strict";
+
+(() => {
+  const UNAUTHORIZED = 4401;
+  const MAX_LOG = 500;
+  const TRIAL_PHASES = new Set(["training", "trial", "block"]);
+  const FINAL_PHASES = new Set(["done", "aborted"]);
+
+  const state = {
+    connected: false,
+    session: null,
+    headset: { connected: false },
+    phase: { phase: "setup" },
+    paused: false,
+    trial: null,
+    path: [],
+    step: null,
+    frame: null,
+    rankings: new Map(),
+    lastRanking: null,
+    questionnaire: [],
+    forms: {},
+    log: [],
+    summary: null,
+  };
+  window.consoleState = state; // read-only view for debugging from the browser's devtools
+
+  const $ = (id) => document.getElementById(id);
+  const params = new URLSearchParams(location.search);
+  let token = params.get("token");
+  let socket = null;
+  let requestCounter = 0;
+  let reconnectDelay = 500;
+  let drawPending = false;
+
+  // ---------- formatting ----------
+  const fmt = (value, digits = 2) => (value == null || !Number.isFinite(Number(value)) ? "–" : Number(value).toFixed(digits));
+  const clock = (t) => (t == null ? "–" : new Date(t * 1000).toLocaleTimeString([], { hour12: false }));
+  const duration = (s) => {
+    if (s == null || !Number.isFinite(s)) return "–";
+    const m = Math.floor(s / 60);
+    return m > 0 ? `${m} min ${Math.round(s - 60 * m)} s` : `${s.toFixed(1)} s`;
+  };
+  function el(tag, attrs = {}, ...children) {
+    const node = document.createElement(tag);
+    for (const [k, v] of Object.entries(attrs)) {
+      if (k === "class") node.className = v; else node.setAttribute(k, v);
+    }
+    for (const child of children) node.append(child instanceof Node ? child : document.createTextNode(child ?? ""));
+    return node;
+  }
+
+  // ---------- state ----------
+  function applyEvent(ev) {
+    switch (ev.kind) {
+      case "snapshot": return applySnapshot(ev);
+      case "session": state.session = { ...(state.session || {}), ...ev }; break;
+      case "headset": state.headset = { ...state.headset, ...ev }; break;
+      case "phase":
+        state.phase = ev;
+        if (typeof ev.paused === "boolean") state.paused = ev.paused;
+        break;
+      case "paused": state.paused = Boolean(ev.paused); break;
+      case "trial":
+        state.trial = ev;
+        state.path = [];
+        state.step = null;
+        state.frame = ev.scene ? SceneView.bounds(ev.scene, []) : null;
+        break;
+      case "step":
+        if (state.trial && ev.trial_id && state.trial.trial_id && ev.trial_id !== state.trial.trial_id) break;
+        state.step = ev;
+        if (ev.pose) state.path.push(ev.pose);
+        break;
+      case "ranking":
+        state.rankings.set(ev.trial_id ?? `${ev.block}:${ev.trial}`, ev);
+        state.lastRanking = ev;
+        break;
+      case "questionnaire": state.questionnaire.push(ev); break;
+      case "form": state.forms[ev.form] = ev.answers || {}; break;
+      case "log": pushLog(ev); break;
+      case "control": pushLog({ ...ev, level: "control", source: "console", message: describeControl(ev) }); break;
+      case "summary": state.summary = ev; break;
+      case "control_result": showControlResult(ev); return;
+      default: return;
+    }
+    render(ev.kind);
+  }
+
+  function applySnapshot(snap) {
+    state.session = snap.session || null;
+    state.headset = snap.headset || { connected: false };
+    state.phase = snap.phase || { phase: "setup" };
+    state.paused = Boolean(snap.paused ?? state.phase.paused);
+    state.trial = snap.trial || null;
+    state.path = (snap.path || []).slice();
+    state.step = snap.step || null;
+    state.frame = state.trial && state.trial.scene ? SceneView.bounds(state.trial.scene, state.path) : null;
+    state.rankings = new Map();
+    for (const r of snap.rankings || []) state.rankings.set(r.trial_id ?? `${r.block}:${r.trial}`, r);
+    const rankingList = snap.rankings || [];
+    state.lastRanking = rankingList.length ? rankingList[rankingList.length - 1] : null;
+    state.questionnaire = (snap.questionnaire || []).slice();
+    state.forms = { ...(snap.forms || {}) };
+    state.log = [];
+    for (const entry of snap.log || []) pushLog(entry);
+    state.summary = snap.summary || null;
+    render("snapshot");
+  }
+
+  function pushLog(entry) {
+    state.log.push(entry);
+    if (state.log.length > MAX_LOG) state.log.splice(0, state.log.length - MAX_LOG);
+  }
+
+  function describeControl(ev) {
+    const extra = ev.reason ? `: ${ev.reason}` : ev.note ? `: ${ev.note}` : "";
+    return `${ev.action}${extra}`;
+  }
+
+  function isStudyRanking(r) {
+    return !r.training && r.condition != null && r.phase !== "training";
+  }
+
+  // Mean of the finite taus of the last attempt of every study trial, per condition.
+  function meanTauByCondition() {
+    const groups = new Map();
+    for (const name of conditionNames()) groups.set(name, []);
+    for (const r of state.rankings.values()) {
+      if (!isStudyRanking(r)) continue;
+      const name = typeof r.condition === "object" ? r.condition.name : r.condition;
+      if (!groups.has(name)) groups.set(name, []);
+      if (r.tau != null && Number.isFinite(r.tau)) groups.get(name).push(r.tau);
+    }
+    return [...groups.entries()].map(([name, taus]) => ({
+      name, n: taus.length, mean: taus.length ? taus.reduce((a, b) => a + b, 0) / taus.length : null,
+    }));
+  }
+
+  function conditionNames() {
+    const order = (state.session && state.session.order) || [];
+    return order.map((b) => (typeof b.condition === "object" ? b.condition.name : b.condition));
+  }
+
+  // ---------- rendering ----------
+  function render(kind) {
+    if (kind === "step") {
+      scheduleDraw();
+      renderHeadset();
+      return;
+    }
+    renderHeader();
+    renderPhase();
+    renderSession();
+    renderControls();
+    renderRanking();
+    renderTau();
+    renderQuestionnaire();
+    renderLog();
+    renderSummary();
+    scheduleDraw();
+  }
+
+  function scheduleDraw() {
+    if (drawPending) return;
+    drawPending = true;
+    requestAnimationFrame(() => {
+      drawPending = false;
+      drawScene();
+    });
+  }
+
+  function drawScene() {
+    const canvas = $("scene-canvas");
+    const trial = state.trial;
+    if (trial && trial.scene) {
+      // Grow the frame if the robot drives out of it; never shrink mid-trial.
+      const frame = SceneView.bounds(trial.scene, state.path);
+      if (state.frame) {
+        frame.minX = Math.min(frame.minX, state.frame.minX); frame.maxX = Math.max(frame.maxX, state.frame.maxX);
+        frame.minY = Math.min(frame.minY, state.frame.minY); frame.maxY = Math.max(frame.maxY, state.frame.maxY);
+      }
+      state.frame = frame;
+    }
+    SceneView.draw(canvas, trial ? {
+      scene: trial.scene, condition: trial.condition, path: state.path, step: state.step, frame: state.frame,
+    } : null);
+    renderViewLabels();
+  }
+
+  function renderViewLabels() {
+    const trial = state.trial;
+    const shows = $("shows-label");
+    shows.replaceChildren();
+    if (!trial) {
+      $("scenario-label").textContent = "no scenario loaded";
+      return;
+    }
+    const condition = trial.condition || {};
+    const attempt = trial.attempt && trial.attempt > 1 ? ` · attempt ${trial.attempt}` : "";
+    const step = state.step && state.step.step != null ? ` · step ${state.step.step}` : "";
+    $("scenario-label").textContent = `scenario ${trial.scenario_id ?? (trial.scene && trial.scene.id) ?? "?"}${attempt}${step}`;
+    shows.append(el("span", { class: "muted" }, "participant sees:"));
+    shows.append(el("span", { class: `tag ${condition.xai ? "tag-on" : "tag-off"}` }, "XAI outlines"));
+    shows.append(el("span", { class: `tag ${condition.lidar ? "tag-on" : "tag-off"}` }, "lidar rays"));
+  }
+
+  function renderHeader() {
+    const s = state.session;
+    $("study-name").textContent = s ? `study ${s.study}` : "study –";
+    $("participant-id").textContent = s && s.participant ? `participant ${s.participant}` : "participant –";
+    const link = $("console-link");
+    link.className = `status ${state.connected ? "status-ok" : "status-bad"}`;
+    link.lastElementChild.textContent = state.connected ? "console live" : "console offline";
+    renderHeadset();
+  }
+
+  function renderHeadset() {
+    const h = state.headset || {};
+    const box = $("headset-status");
+    box.className = `status ${h.connected ? "status-ok" : "status-bad"}`;
+    const device = h.device_id ? ` (${h.device_id})` : "";
+    $("headset-text").textContent = h.connected ? `headset connected${device}` : "headset not connected";
+    $("latency").textContent = `RTT ${h.latency_ms != null ? `${fmt(h.latency_ms, 1)} ms` : "–"}`;
+    renderHeartbeat();
+  }
+
+  function renderHeartbeat() {
+    const h = state.headset || {};
+    const node = $("heartbeat");
+    if (h.last_heartbeat == null) {
+      node.textContent = "heartbeat –";
+      return;
+    }
+    const age = Math.max(0, Date.now() / 1000 - h.last_heartbeat);
+    node.textContent = `heartbeat ${age < 60 ? `${age.toFixed(1)} s` : duration(age)} ago`;
+    node.style.color = h.connected && age > 5 ? "#fbbf24" : "";
+  }
+
+  function phaseSteps() {
+    const blocks = (state.session && state.session.order) || [];
+    const n = blocks.length || state.phase.blocks || 4;
+    const steps = [["consent", "Consent"], ["demographics", "Demographics"], ["instructions", "Instructions"], ["training", "Training"]];
+    for (let b = 1; b <= n; b++) {
+      const name = blocks[b - 1] ? (typeof blocks[b - 1].condition === "object" ? blocks[b - 1].condition.name : blocks[b - 1].condition) : "";
+      steps.push([`block${b}`, `Block ${b}${name ? ` · ${name}` : ""}`]);
+    }
+    steps.push(["freeform", "Freeform"], ["done", "Done"]);
+    return steps;
+  }
+
+  function currentStepKey() {
+    const p = state.phase.phase;
+    if (["trial", "block", "questionnaire"].includes(p) && state.phase.block) return `block${state.phase.block}`;
+    if (p === "aborted") return "done";
+    if (p === "setup" || p === "waiting") return "consent";
+    return p;
+  }
+
+  function renderPhase() {
+    const steps = phaseSteps();
+    const key = currentStepKey();
+    const index = steps.findIndex(([k]) => k === key);
+    const list = $("phase-steps");
+    list.replaceChildren(...steps.map(([k, label], i) => el("li", {
+      class: i === index ? "current" : i < index ? "done" : "", "data-step": k,
+    }, label)));
+    const p = state.phase;
+    const condition = p.condition && typeof p.condition === "object" ? p.condition.name : p.condition;
+    let title = "Waiting for the session";
+    let detail = "";
+    switch (p.phase) {
+      case "setup": case "waiting": case "consent":
+        title = "Before the session";
+        detail = state.session && state.session.consent ? "consent confirmed; waiting for the headset" : "confirm consent, then pair the headset";
+        break;
+      case "demographics": title = "Demographics"; detail = "participant fills in the form"; break;
+      case "instructions": title = "Instructions"; break;
+      case "training": title = "Training"; detail = `trial ${p.trial ?? "–"} of ${p.trials ?? 2}`; break;
+      case "trial": case "block":
+        title = `Block ${p.block} of ${p.blocks ?? steps.length - 6} · ${condition ?? ""}`;
+        detail = `trial ${p.trial ?? "–"} of ${p.trials ?? 12}${p.step_name ? ` · ${p.step_name}` : ""}`;
+        break;
+      case "questionnaire":
+        title = `Block ${p.block} of ${p.blocks ?? steps.length - 6} · ${condition ?? ""}`;
+        detail = "questionnaire";
+        break;
+      case "freeform": title = "Freeform questions"; break;
+      case "done": title = "Session complete"; break;
+      case "aborted": title = "Session aborted"; detail = p.reason || ""; break;
+      default: title = p.phase || title;
+    }
+    $("phase-title").textContent = title;
+    $("phase-detail").textContent = detail;
+    $("paused-banner").hidden = !state.paused;
+  }
+
+  function renderSession() {
+    const s = state.session || {};
+    $("fact-study").textContent = s.study ? `${s.study}${s.title ? ` — ${s.title}` : ""}` : "–";
+    $("fact-participant").textContent = s.participant
+      ? `${s.participant}${s.participant_source ? ` (${s.participant_source})` : ""}` : "–";
+    $("fact-token").textContent = s.pairing_token || (s.token_required === false ? "not needed (loopback only)" : "–");
+    $("fact-data").textContent = s.data_path || "–";
+    const consent = $("consent-state");
+    consent.className = `tag ${s.consent ? "tag-ok" : "tag-warn"}`;
+    consent.textContent = s.consent ? "consent confirmed" : "consent not confirmed";
+    const currentBlock = ["trial", "block", "questionnaire"].includes(state.phase.phase) ? state.phase.block : null;
+    const rows = (s.order || []).map((b) => {
+      const name = typeof b.condition === "object" ? b.condition.name : b.condition;
+      const scenarios = (b.scenarios || []).join(" ");
+      return el("tr", { class: b.block === currentBlock ? "current" : "" },
+        el("td", {}, `${b.block}`), el("td", {}, name ?? ""), el("td", {}, `${b.scenario_set ?? "–"}`),
+        el("td", { class: "mono", title: scenarios }, scenarios.length > 40 ? `${scenarios.slice(0, 40)}…` : scenarios));
+    });
+    if (s.training && s.training.length) {
+      rows.unshift(el("tr", { class: state.phase.phase === "training" ? "current" : "" },
+        el("td", {}, "T"), el("td", {}, "training"), el("td", {}, "–"), el("td", { class: "mono" }, s.training.join(" "))));
+    }
+    $("order-table").tBodies[0].replaceChildren(...rows);
+  }
+
+  function renderControls() {
+    const p = state.phase.phase;
+    const live = state.connected && state.session != null;
+    const final = FINAL_PHASES.has(p);
+    $("btn-pause").hidden = state.paused;
+    $("btn-resume").hidden = !state.paused;
+    $("btn-pause").disabled = !live || final;
+    $("btn-resume").disabled = !live || final;
+    $("btn-repeat").disabled = !live || !TRIAL_PHASES.has(p);
+    $("btn-skip").disabled = !live || !TRIAL_PHASES.has(p);
+    $("btn-abort").disabled = !live || final;
+    $("btn-note").disabled = !state.connected;
+    $("btn-consent").hidden = !(live && state.session.consent === false && !final);
+  }
+
+  function objectLabel(id) {
+    const scene = state.trial && state.trial.scene;
+    const o = scene && scene.obstacles.find((x) => x.id === id);
+    return o ? `${id} · ${o.class}` : `${id}`;
+  }
+
+  function renderRanking() {
+    const r = state.lastRanking;
+    const body = $("ranking-table").tBodies[0];
+    if (!r) {
+      body.replaceChildren();
+      $("ranking-label").textContent = "none yet";
+      $("ranking-tau").textContent = "–";
+      return;
+    }
+    const name = typeof r.condition === "object" ? r.condition?.name : r.condition;
+    $("ranking-label").textContent = r.training ? `training trial ${r.trial ?? ""}` : `block ${r.block ?? "–"} · ${name ?? ""} · trial ${r.trial ?? "–"}`;
+    const truth = r.ground_truth || [];
+    const importance = r.ground_truth_importance || r.importance || {};
+    const rows = (r.ranking || []).map((id, i) => el("tr", {},
+      el("td", {}, `${i + 1}`),
+      el("td", { class: truth[i] === id ? "match" : "" }, objectLabel(id)),
+      el("td", {}, truth[i] != null ? objectLabel(truth[i]) : "–"),
+      el("td", {}, truth[i] != null ? fmt(importance[truth[i]], 3) : "–")));
+    body.replaceChildren(...rows);
+    $("ranking-tau").textContent = r.tau == null ? "n/a (constant ground truth)" : fmt(r.tau, 3);
+  }
+
+  function renderTau() {
+    const rows = meanTauByCondition().map(({ name, n, mean }) => {
+      const bar = el("div", { class: `bar${mean != null && mean < 0 ? " neg" : ""}` });
+      bar.style.width = `${mean == null ? 0 : Math.round(Math.abs(mean) * 100)}%`;
+      return el("tr", { "data-condition": name }, el("td", {}, name), el("td", {}, `${n}`),
+        el("td", { class: "mean" }, fmt(mean, 3)), el("td", { style: "width: 35%" }, bar));
+    });
+    $("tau-table").tBodies[0].replaceChildren(...rows);
+  }
+
+  function renderQuestionnaire() {
+    const answers = state.questionnaire;
+    const table = $("questionnaire-table");
+    const items = (state.session && state.session.questionnaire_items) || [...new Set(answers.map((a) => a.item))].sort();
+    const reverse = new Set((state.session && state.session.reverse_coded) || answers.filter((a) => a.reverse_coded).map((a) => a.item));
+    const blocks = ((state.session && state.session.order) || []).map((b) => ({
+      block: b.block, name: typeof b.condition === "object" ? b.condition.name : b.condition,
+    }));
+    for (const a of answers) if (!blocks.some((b) => b.block === a.block)) blocks.push({ block: a.block, name: a.condition });
+    table.tHead.replaceChildren(el("tr", {}, el("th", {}, "item"), ...blocks.map((b) => el("th", {}, `B${b.block} ${b.name ?? ""}`))));
+    const value = (item, block) => {
+      const hit = answers.filter((a) => a.item === item && a.block === block).pop();
+      return hit ? `${hit.answer}` : "";
+    };
+    table.tBodies[0].replaceChildren(...items.map((item) => el("tr", {},
+      el("td", {}, `${item}${reverse.has(item) ? " (r)" : ""}`),
+      ...blocks.map((b) => el("td", { "data-item": item, "data-block": `${b.block}` }, value(item, b.block))))));
+    const forms = $("forms");
+    forms.replaceChildren(...Object.entries(state.forms).flatMap(([form, values]) => [
+      el("div", { class: "muted" }, form),
+      ...Object.entries(values).map(([k, v]) => el("div", { class: "form-answer" }, el("b", {}, k), `${v}`)),
+    ]));
+  }
+
+  function renderLog() {
+    const list = $("event-log");
+    const entries = state.log.slice(-200).reverse();
+    list.replaceChildren(...entries.map((e) => el("li", { class: e.level || "info" },
+      el("span", { class: "t" }, clock(e.t)), el("span", { class: "src" }, e.source || e.level || ""),
+      el("span", { class: "msg" }, e.message || ""))));
+    $("log-count").textContent = `${state.log.length} entries`;
+  }
+
+  function renderSummary() {
+    const card = $("summary-card");
+    const s = state.summary;
+    card.hidden = !s;
+    if (!s) return;
+    $("summary-state").textContent = s.status || state.phase.phase;
+    $("summary-state").className = `tag ${s.status === "aborted" || state.phase.phase === "aborted" ? "tag-bad" : "tag-ok"}`;
+    const means = s.mean_tau || Object.fromEntries(meanTauByCondition().map((c) => [c.name, c.mean]));
+    const facts = [
+      ["trials done", `${s.trials_done ?? "–"}${s.trials_total ? ` of ${s.trials_total}` : ""}`],
+      ["aborted attempts", `${s.aborted_attempts ?? 0}`],
+      ["session", duration(s.duration_s)],
+      ...(s.block_durations || []).map((b) => [`block ${b.block} ${b.condition ?? ""}`, duration(b.duration_s)]),
+      ...Object.entries(means).map(([name, mean]) => [`mean τ ${name}`, fmt(mean, 3)]),
+      ["data", s.data_path || (state.session && state.session.data_path) || "–"],
+    ];
+    $("summary-facts").replaceChildren(...facts.flatMap(([k, v]) => [el("dt", {}, k), el("dd", { class: k === "data" ? "mono" : "" }, v)]));
+  }
+
+  // ---------- controls ----------
+  function feedback(text, kind) {
+    const node = $("control-feedback");
+    node.textContent = text;
+    node.className = `feedback ${kind}`;
+  }
+
+  function showControlResult(reply) {
+    if (reply.ok) {
+      feedback(`${reply.action} applied`, "ok");
+      if (["repeat", "skip", "abort"].includes(reply.action)) $("reason-input").value = "";
+      if (reply.action === "note") $("note-input").value = "";
+    } else {
+      feedback(reply.error || `${reply.action} refused`, "error");
+    }
+  }
+
+  function send(action, extra = {}) {
+    if (!socket || socket.readyState !== WebSocket.OPEN) {
+      feedback("not connected to the server", "error");
+      return;
+    }
+    requestCounter += 1;
+    socket.send(JSON.stringify({ kind: "control", action, request_id: requestCounter, ...extra }));
+  }
+
+  function withReason(action) {
+    const input = $("reason-input");
+    const reason = input.value.trim();
+    if (!reason) {
+      input.classList.add("invalid");
+      input.focus();
+      feedback(`a reason is required to ${action}`, "error");
+      return null;
+    }
+    input.classList.remove("invalid");
+    return reason;
+  }
+
+  let abortArmed = null;
+  function bindControls() {
+    $("btn-pause").addEventListener("click", () => send("pause"));
+    $("btn-resume").addEventListener("click", () => send("resume"));
+    $("btn-consent").addEventListener("click", () => send("consent"));
+    $("btn-repeat").addEventListener("click", () => {
+      const reason = withReason("repeat the trial");
+      if (reason) send("repeat", { reason });
+    });
+    $("btn-skip").addEventListener("click", () => {
+      const reason = withReason("skip the trial");
+      if (reason) send("skip", { reason });
+    });
+    $("btn-abort").addEventListener("click", () => {
+      const reason = withReason("abort the session");
+      if (!reason) return;
+      const button = $("btn-abort");
+      if (!abortArmed) {
+        button.classList.add("armed");
+        button.textContent = "Click again to abort";
+        abortArmed = setTimeout(disarmAbort, 4000);
+        return;
+      }
+      disarmAbort();
+      send("abort", { reason });
+    });
+    $("reason-input").addEventListener("input", (e) => e.target.classList.remove("invalid"));
+    const addNote = () => {
+      const note = $("note-input").value.trim();
+      if (!note) {
+        $("note-input").classList.add("invalid");
+        feedback("type the note first", "error");
+        return;
+      }
+      $("note-input").classList.remove("invalid");
+      send("note", { note });
+    };
+    $("btn-note").addEventListener("click", addNote);
+    $("note-input").addEventListener("keydown", (e) => { if (e.key === "Enter") addNote(); });
+    $("login-form").addEventListener("submit", (e) => {
+      e.preventDefault();
+      token = $("login-token").value.trim();
+      const url = new URL(location.href);
+      url.searchParams.set("token", token);
+      history.replaceState(null, "", url);
+      $("login").hidden = true;
+      connect();
+    });
+  }
+
+  function disarmAbort() {
+    clearTimeout(abortArmed);
+    abortArmed = null;
+    const button = $("btn-abort");
+    button.classList.remove("armed");
+    button.textContent = "Abort session";
+  }
+
+  // ---------- connection ----------
+  function connect() {
+    const scheme = location.protocol === "https:" ? "wss" : "ws";
+    const query = token ? `?token=${encodeURIComponent(token)}` : "";
+    socket = new WebSocket(`${scheme}://${location.host}/ws/console${query}`);
+    socket.addEventListener("open", () => { reconnectDelay = 500; });
+    socket.addEventListener("message", (message) => {
+      if (!state.connected) { state.connected = true; }
+      applyEvent(JSON.parse(message.data));
+    });
+    socket.addEventListener("close", (event) => {
+      state.connected = false;
+      render("close");
+      if (event.code === UNAUTHORIZED) {
+        $("login-reason").textContent = event.reason
+          ? `The server refused this console: ${event.reason}. Enter the pairing token that xvr serve printed.`
+          : "Enter the pairing token that xvr serve printed.";
+        $("login").hidden = false;
+        return;
+      }
+      setTimeout(connect, reconnectDelay);
+      reconnectDelay = Math.min(reconnectDelay * 2, 5000);
+    });
+  }
+
+  document.addEventListener("DOMContentLoaded", () => {
+    bindControls();
+    render("init");
+    setInterval(renderHeartbeat, 500);
+    connect();
+  });
+})();

@@ -1,0 +1,182 @@
+"""The console page in headless Chromium, driven by a scripted session through a FakeHub.
+
+These tests read what an experimenter reads (the page's text) and press what
+they press; the hub records what reached the session.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from tests.console.conftest import ConsoleServer
+from tests.console.fake_hub import ScriptedSession
+
+pytestmark = [pytest.mark.network, pytest.mark.slow]
+
+
+def start_session(console: ConsoleServer, **options: Any) -> ScriptedSession:
+    async def create() -> ScriptedSession:
+        session = ScriptedSession(console.hub, **options)
+        asyncio.get_running_loop().create_task(session.run())
+        return session
+
+    return console.server.call(create())
+
+
+def wait_until(predicate: Any, timeout: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, "condition not reached in time"
+        time.sleep(0.02)
+
+
+def test_phase_and_trial_counter_advance_to_the_summary(
+    console_server: ConsoleServer, page: Any
+) -> None:
+    page.goto(console_server.page_url())
+    page.wait_for_selector("#console-link.status-ok")
+    session = start_session(console_server, blocks=2, trials=3, step_s=0.03)
+    seen: list[str] = []
+    deadline = time.monotonic() + 15
+    while "Session complete" not in seen and time.monotonic() < deadline:
+        text = f"{page.inner_text('#phase-title')} | {page.inner_text('#phase-detail')}"
+        if not seen or seen[-1] != text:
+            seen.append(text)
+        if page.inner_text("#phase-title") == "Session complete":
+            seen.append("Session complete")
+        time.sleep(0.01)
+    study_views = [s for s in seen if s.startswith("Block")]
+    assert "Block 1 of 2 · XAI | trial 1 of 3" in study_views
+    assert "Block 1 of 2 · XAI | trial 3 of 3" in study_views
+    assert "Block 2 of 2 · None | trial 2 of 3" in study_views
+    assert study_views.index("Block 1 of 2 · XAI | trial 1 of 3") < study_views.index(
+        "Block 2 of 2 · None | trial 2 of 3"
+    )
+    assert page.locator("#phase-steps li.current").inner_text() == "Done"
+    assert page.is_visible("#summary-card")
+    summary = page.inner_text("#summary-facts")
+    assert "6 of 6" in summary and "data/raw/demo/P007" in summary
+    # Running mean tau per condition equals numpy's mean of the session's taus.
+    for condition in ("XAI", "None"):
+        taus = [tau for name, tau in session.taus if name == condition]
+        row = page.locator(f"#tau-table tr[data-condition='{condition}']")
+        assert row.locator("td.mean").inner_text() == f"{np.mean(taus):.3f}"
+        assert row.locator("td").nth(1).inner_text() == str(len(taus))
+    # Questionnaire answers arrived in the table (Q3 of block 2: 1 + (3 + 1) % 7).
+    assert page.inner_text("#questionnaire-table td[data-item='Q3'][data-block='2']") == "5"
+
+
+def test_pause_holds_the_next_trial_until_resume(console_server: ConsoleServer, page: Any) -> None:
+    page.goto(console_server.page_url())
+    session = start_session(console_server, blocks=1, trials=3, steps=10, step_s=0.03)
+    page.wait_for_function(
+        "document.querySelector('#phase-detail').textContent.startsWith('trial 1 of 3')"
+    )
+    page.click("#btn-pause")
+    page.wait_for_selector("#paused-banner:not([hidden])")
+    held_at = len(session.presented)
+    time.sleep(1.0)  # several trials' worth of time
+    assert len(session.presented) == held_at, "a trial started while paused"
+    assert page.is_visible("#btn-resume") and not page.is_visible("#btn-pause")
+    page.click("#btn-resume")
+    wait_until(lambda: len(session.presented) > held_at)
+    page.wait_for_selector("#paused-banner", state="hidden")
+    assert [a for a, _, _ in console_server.hub.controls] == ["pause", "resume"]
+    log = page.inner_text("#event-log")
+    assert "pause" in log and "resume" in log
+
+
+def test_repeat_needs_a_reason_records_it_and_represents_the_trial(
+    console_server: ConsoleServer, page: Any, artifacts_dir: Path
+) -> None:
+    page.goto(console_server.page_url())
+    session = start_session(console_server, blocks=1, trials=2, steps=40, step_s=0.05)
+    page.wait_for_function(
+        "document.querySelector('#phase-title').textContent.startsWith('Block 1')"
+    )
+    page.wait_for_function("window.consoleState.path.length > 6")
+    page.screenshot(path=str(artifacts_dir / "console_live_view.png"), full_page=True)
+    page.locator("#scene-canvas").screenshot(path=str(artifacts_dir / "console_canvas.png"))
+
+    page.click("#btn-repeat")
+    assert "reason is required" in page.inner_text("#control-feedback")
+    assert console_server.hub.controls == []
+    reason = "participant pressed A before looking"
+    page.fill("#reason-input", reason)
+    page.click("#btn-repeat")
+    page.wait_for_selector("#control-feedback.ok")
+    assert console_server.hub.controls == [("repeat", reason, None)]
+    page.wait_for_function(
+        "document.querySelector('#scenario-label').textContent.includes('attempt 2')"
+    )
+    first_trial = session.presented[2][0]  # after the two training trials
+    assert session.presented[2:4] == [(first_trial, 1), (first_trial, 2)]
+    assert reason in page.inner_text("#event-log")
+    assert page.input_value("#reason-input") == ""
+
+
+def test_abort_asks_twice_and_ends_the_session(console_server: ConsoleServer, page: Any) -> None:
+    page.goto(console_server.page_url())
+    start_session(console_server, blocks=1, trials=3, steps=30, step_s=0.05)
+    page.wait_for_function("document.querySelector('#phase-title').textContent === 'Training'")
+    page.fill("#reason-input", "participant felt unwell")
+    page.click("#btn-abort")
+    assert page.inner_text("#btn-abort") == "Click again to abort"
+    assert console_server.hub.controls == []
+    page.click("#btn-abort")
+    page.wait_for_function(
+        "document.querySelector('#phase-title').textContent === 'Session aborted'"
+    )
+    assert console_server.hub.controls == [("abort", "participant felt unwell", None)]
+    assert page.is_visible("#summary-card") and page.is_disabled("#btn-pause")
+
+
+def test_notes_are_timestamped_in_the_log(console_server: ConsoleServer, page: Any) -> None:
+    page.goto(console_server.page_url())
+    page.wait_for_selector("#console-link.status-ok")
+    page.fill("#note-input", "participant adjusted the strap")
+    page.press("#note-input", "Enter")
+    page.wait_for_selector("#control-feedback.ok")
+    entry = page.locator("#event-log li").first
+    assert "participant adjusted the strap" in entry.inner_text()
+    assert entry.locator(".t").inner_text().count(":") == 2
+    assert console_server.hub.controls == [("note", None, "participant adjusted the strap")]
+
+
+def test_a_late_console_sees_the_session_so_far(console_server: ConsoleServer, page: Any) -> None:
+    session = start_session(console_server, blocks=1, trials=2, step_s=0.01)
+    wait_until(lambda: session.phase == "done")
+    page.goto(console_server.page_url())
+    page.wait_for_function(
+        "document.querySelector('#phase-title').textContent === 'Session complete'"
+    )
+    assert page.inner_text("#participant-id") == "participant P007"
+    assert page.locator("#order-table tbody tr").count() == 2  # training row + one block
+    assert page.inner_text("#ranking-tau") != "–"
+
+
+def test_a_guarded_console_shows_nothing_until_the_token_is_given(
+    guarded_console_server: ConsoleServer, page: Any
+) -> None:
+    console = guarded_console_server
+    console.hub.publish({"kind": "session", "study": "demo", "participant": "P011", "order": []})
+    page.goto(console.page_url())
+    page.wait_for_selector("#login:not([hidden])")
+    assert page.inner_text("#participant-id") == "participant –"
+    page.fill("#login-token", "wrong")
+    page.click("#login-form button")
+    page.wait_for_selector("#login:not([hidden])")
+    assert page.inner_text("#participant-id") == "participant –"
+    page.fill("#login-token", console.token)
+    page.click("#login-form button")
+    page.wait_for_function(
+        "document.querySelector('#participant-id').textContent === 'participant P011'"
+    )
+    assert page.is_hidden("#login")
+    assert f"token={console.token}" in page.url

@@ -1,0 +1,126 @@
+"""The console's sans-I/O wire format: control parsing, event preparation, access rules."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from study.console.errors import ControlRequestError
+from study.console.messages import (
+    MAX_TEXT_CHARS,
+    ControlRequest,
+    console_event,
+    is_loopback,
+    json_safe,
+    parse_control,
+    same_origin,
+    sector_rays,
+    token_matches,
+)
+from study.errors import StudyError
+from study.nav import World
+from study.nav.sensing import pool_sectors
+from tests.console.fake_hub import make_scene
+
+
+def frame(**fields: object) -> str:
+    return json.dumps({"kind": "control", **fields})
+
+
+def test_parse_control_keeps_action_reason_note_and_request_id() -> None:
+    request = parse_control(frame(action="repeat", reason="  sneezed  ", request_id=3))
+    assert request == ControlRequest(action="repeat", reason="sneezed", note=None, request_id=3)
+    assert parse_control(frame(action="note", note="adjusted strap")).note == "adjusted strap"
+    assert parse_control(frame(action="pause")).reason is None
+
+
+@pytest.mark.parametrize("action", ["repeat", "skip", "abort"])
+@pytest.mark.parametrize("reason", [None, "", "   "])
+def test_actions_that_change_the_record_need_a_reason(action: str, reason: str | None) -> None:
+    with pytest.raises(ControlRequestError, match="needs a reason"):
+        parse_control(frame(action=action, reason=reason))
+
+
+@pytest.mark.parametrize(
+    ("text", "problem"),
+    [
+        ("not json", "must be JSON"),
+        (json.dumps(["control"]), "may only send"),
+        (json.dumps({"kind": "state", "action": "pause"}), "may only send"),
+        (frame(action="reboot"), "unknown action 'reboot'"),
+        (frame(action="note"), "needs the note"),
+        (frame(action="pause", reason=5), "reason must be a text"),
+        (frame(action="pause", request_id=True), "request_id"),
+        (frame(action="note", note="x" * (MAX_TEXT_CHARS + 1)), "longer than"),
+    ],
+)
+def test_malformed_control_frames_are_refused_with_the_reason(text: str, problem: str) -> None:
+    with pytest.raises(ControlRequestError, match=problem) as caught:
+        parse_control(text)
+    assert isinstance(caught.value, StudyError)
+
+
+def test_sector_rays_are_the_rays_min_pooling_keeps() -> None:
+    scene = make_scene(3)
+    world = World(scene)
+    scan = world.scan(scene.start)
+    rays = sector_rays(scan.distances.tolist(), 15)
+    assert len(rays) == 15
+    # Each kept ray's distance is its sector's pooled minimum (study.nav.sensing.pool_sectors).
+    np.testing.assert_allclose([d for _, d in rays], pool_sectors(scan.distances, 15))
+    # ... and lies inside its sector: sector k is centred on ray 24 k.
+    for k, (ray, _) in enumerate(rays):
+        offset = (ray - 24 * k + 180) % 360 - 180
+        assert -12 <= offset <= 11
+
+
+def test_console_event_adds_sector_rays_only_to_steps_with_a_scan() -> None:
+    step = {"kind": "step", "distances": [6.0] * 360, "g_star": [0.0] * 15}
+    prepared = console_event(step)
+    assert len(prepared["sector_rays"]) == 15 and "sector_rays" not in step
+    assert "sector_rays" not in console_event({"kind": "step", "g_star": [0.0] * 15})
+    assert console_event({"kind": "log", "message": "x"}) == {"kind": "log", "message": "x"}
+    assert sector_rays([1.0] * 359, 15) == []
+
+
+def test_json_safe_turns_nan_tau_into_null() -> None:
+    value = json_safe(
+        {"tau": math.nan, "g": np.array([1.0, np.inf]), "n": np.int64(3), "ok": [1.5]}
+    )
+    assert value == {"tau": None, "g": [1.0, None], "n": 3, "ok": [1.5]}
+    json.dumps(value, allow_nan=False)
+
+
+def test_token_matches_only_the_exact_token() -> None:
+    assert token_matches(None, None)
+    assert token_matches("abc", "abc")
+    assert not token_matches("abc", None)
+    assert not token_matches("abc", "abd")
+    assert not token_matches("abc", "")
+
+
+def test_same_origin_refuses_pages_of_other_sites() -> None:
+    assert same_origin(None, "127.0.0.1:8765")
+    assert same_origin("http://127.0.0.1:8765", "127.0.0.1:8765")
+    assert not same_origin("http://127.0.0.1:9999", "127.0.0.1:8765")
+    assert not same_origin("http://evil.example", "127.0.0.1:8765")
+    assert not same_origin("null", "127.0.0.1:8765")
+
+
+@pytest.mark.parametrize(
+    ("address", "loopback"),
+    [
+        ("127.0.0.1", True),
+        ("127.3.2.1", True),
+        ("::1", True),
+        ("0.0.0.0", False),
+        ("192.168.1.20", False),
+        ("", False),
+        (None, False),
+    ],
+)
+def test_is_loopback(address: str | None, loopback: bool) -> None:
+    assert is_loopback(address) is loopback

@@ -1,0 +1,176 @@
+"""The console's aiohttp routes over real loopback sockets (aiohttp's test server on port 0)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from collections.abc import Awaitable, Callable
+from typing import Any
+
+import pytest
+from aiohttp import WSMsgType, web
+from aiohttp.test_utils import TestClient, TestServer
+
+from study.console import CONSOLE_SOCKET_PATH, add_console_routes
+from study.console.messages import UNAUTHORIZED_CLOSE_CODE
+from tests.console.fake_hub import FakeHub, ScriptedSession
+
+pytestmark = pytest.mark.network
+TOKEN = "pairing-token-42"
+
+
+def run(
+    scenario: Callable[[TestClient, FakeHub], Awaitable[None]], *, token: str | None = None
+) -> None:
+    async def main() -> None:
+        hub = FakeHub()
+        app = web.Application()
+        add_console_routes(app, hub, token=token)
+        async with TestClient(TestServer(app, host="127.0.0.1", port=0)) as client:
+            await scenario(client, hub)
+
+    asyncio.run(main())
+
+
+async def receive(ws: Any, timeout: float = 2.0) -> dict[str, Any]:
+    message = await ws.receive(timeout)
+    assert message.type == WSMsgType.TEXT, message
+    return json.loads(message.data)
+
+
+def test_page_and_its_files_are_served() -> None:
+    async def scenario(client: TestClient, hub: FakeHub) -> None:
+        page = await client.get("/")
+        assert page.status == 200 and "Experimenter console" in await page.text()
+        for name in ("console.js", "scene.js", "console.css"):
+            response = await client.get(f"/console/{name}")
+            assert response.status == 200, name
+
+    run(scenario)
+
+
+def test_console_gets_the_snapshot_then_every_event() -> None:
+    async def scenario(client: TestClient, hub: FakeHub) -> None:
+        hub.publish({"kind": "session", "study": "demo", "participant": "P003"})
+        ws = await client.ws_connect(CONSOLE_SOCKET_PATH)
+        snapshot = await receive(ws)
+        assert snapshot["kind"] == "snapshot" and snapshot["session"]["participant"] == "P003"
+        hub.publish({"kind": "ranking", "trial_id": "s01", "tau": float("nan")})
+        ranking = await receive(ws)
+        assert ranking["kind"] == "ranking" and ranking["tau"] is None  # NaN is not JSON
+        await ws.close()
+
+    run(scenario)
+
+
+def test_controls_reach_the_hub_and_each_gets_a_reply() -> None:
+    async def scenario(client: TestClient, hub: FakeHub) -> None:
+        ws = await client.ws_connect(CONSOLE_SOCKET_PATH)
+        await receive(ws)
+        await ws.send_json(
+            {"kind": "control", "action": "repeat", "reason": "sneezed", "request_id": 1}
+        )
+        frames = [await receive(ws), await receive(ws)]
+        reply = next(f for f in frames if f["kind"] == "control_result")
+        assert reply == {
+            "kind": "control_result",
+            "request_id": 1,
+            "action": "repeat",
+            "ok": True,
+            "error": None,
+        }
+        assert hub.controls == [("repeat", "sneezed", None)]
+        await ws.send_json({"kind": "control", "action": "skip", "request_id": 2})
+        refused = await receive(ws)
+        assert refused["ok"] is False and "needs a reason" in refused["error"]
+        await ws.send_str("{not json")
+        assert "must be JSON" in (await receive(ws))["error"]
+        assert hub.controls == [("repeat", "sneezed", None)]
+        await ws.close()
+
+    run(scenario)
+
+
+def test_a_control_the_session_refuses_is_answered_with_the_sessions_reason() -> None:
+    async def scenario(client: TestClient, hub: FakeHub) -> None:
+        ScriptedSession(hub)  # in state 'setup': there is no trial to repeat
+        ws = await client.ws_connect(CONSOLE_SOCKET_PATH)
+        await receive(ws)
+        await ws.send_json(
+            {"kind": "control", "action": "repeat", "reason": "x", "request_id": "r"}
+        )
+        reply = await receive(ws)
+        assert (
+            reply["ok"] is False and "state setup" in reply["error"] and reply["request_id"] == "r"
+        )
+        assert hub.controls == []
+        await ws.close()
+
+    run(scenario)
+
+
+@pytest.mark.parametrize("query", ["", "?token=", "?token=pairing-token-41"])
+def test_without_the_token_a_console_sees_nothing_and_changes_nothing(query: str) -> None:
+    async def scenario(client: TestClient, hub: FakeHub) -> None:
+        hub.publish({"kind": "session", "study": "demo", "participant": "P003"})
+        ws = await client.ws_connect(CONSOLE_SOCKET_PATH + query)
+        await ws.send_json({"kind": "control", "action": "abort", "reason": "x"})
+        message = await ws.receive(2.0)
+        assert message.type == WSMsgType.CLOSE and message.data == UNAUTHORIZED_CLOSE_CODE
+        assert hub.controls == [] and hub.queues == []
+
+    run(scenario, token=TOKEN)
+
+
+def test_with_the_token_a_guarded_console_works() -> None:
+    async def scenario(client: TestClient, hub: FakeHub) -> None:
+        ws = await client.ws_connect(f"{CONSOLE_SOCKET_PATH}?token={TOKEN}")
+        assert (await receive(ws))["kind"] == "snapshot"
+        await ws.send_json({"kind": "control", "action": "pause"})
+        frames = [await receive(ws), await receive(ws)]
+        assert any(f["kind"] == "control_result" and f["ok"] for f in frames)
+        assert hub.controls == [("pause", None, None)]
+        await ws.close()
+
+    run(scenario, token=TOKEN)
+
+
+def test_a_page_from_another_origin_is_refused() -> None:
+    async def scenario(client: TestClient, hub: FakeHub) -> None:
+        response = await client.get(
+            CONSOLE_SOCKET_PATH,
+            headers={
+                "Origin": "http://elsewhere.invalid",
+                "Connection": "Upgrade",
+                "Upgrade": "websocket",
+                "Sec-WebSocket-Version": "13",
+                "Sec-WebSocket-Key": "dGhlIHNhbXBsZSBub25jZQ==",
+            },
+        )
+        assert response.status == 403
+        assert hub.queues == []
+
+    run(scenario)
+
+
+def test_several_consoles_follow_and_one_leaving_does_not_disturb_the_others() -> None:
+    async def scenario(client: TestClient, hub: FakeHub) -> None:
+        consoles = [await client.ws_connect(CONSOLE_SOCKET_PATH) for _ in range(3)]
+        for ws in consoles:
+            await receive(ws)
+        assert len(hub.queues) == 3
+        hub.publish({"kind": "log", "message": "first"})
+        for ws in consoles:
+            assert (await receive(ws))["message"] == "first"
+        await consoles[0].close()
+        for _ in range(50):
+            if len(hub.queues) == 2:
+                break
+            await asyncio.sleep(0.01)
+        assert len(hub.queues) == 2  # the leaving console unsubscribed
+        hub.publish({"kind": "log", "message": "second"})
+        for ws in consoles[1:]:
+            assert (await receive(ws))["message"] == "second"
+            await ws.close()
+
+    run(scenario)
