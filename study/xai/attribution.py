@@ -1,0 +1,350 @@
+"""Vanilla-Gradient attributions, their normalisation and their mapping onto objects (SPEC 5, 6).
+
+The four steps of the paper's explanation pipeline, each a pure function:
+
+1. :func:`vanilla_gradient`: ``g = d out_v / d s`` for the linear-velocity
+   output of the actor (torch autograd; the reference implementation).
+2. :func:`postprocess`: Eq. 2, ``g* = (|g| - min|g|) / (max|g| - min|g|)``
+   per state over the 15 lidar entries.
+3. :func:`object_importance`: each object's importance from ``g*`` and the
+   full lidar scan (modes ``argmin`` and ``sector``).
+4. :func:`ground_truth`: importance to a ranking with ties made explicit.
+
+State layout (SPEC 2): ``s = [L (15), G (2)]``; ``g[..., :15]`` is the lidar
+part that is projected, ``g[..., 15:]`` the goal part, kept for Fig. 5.
+
+>>> import numpy as np
+>>> g_star, degenerate = postprocess(np.array([0.5, -2.0, 1.0]))
+>>> g_star.tolist(), degenerate
+([0.0, 1.0, 0.3333333333333333], False)
+>>> # 4 rays in 2 sectors: sector 0 holds rays 3 and 0, sector 1 rays 1 and 2.
+>>> object_importance(
+...     np.array([1.0, 0.25]), np.array([1.0, 2.0, 3.0, 0.5]), np.array([0, 0, 1, 1]), 3
+... ).tolist()
+[0.25, 1.0, 0.0]
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, TypeVar
+
+import numpy as np
+import torch
+from numpy.typing import ArrayLike, NDArray
+from scipy.stats import rankdata
+
+from study.nav.geometry import NO_HIT
+from study.nav.sensing import pooled_ray_index, sector_ray_index
+from study.nav.settings import NavSettings, default_settings
+from study.policy.network import ActorNetwork
+from study.xai.errors import AttributionError
+
+Output = Literal["pre_tanh", "tanh", "velocity"]
+MappingMode = Literal["argmin", "sector"]
+OUTPUTS: tuple[Output, ...] = ("pre_tanh", "tanh", "velocity")
+MAPPING_MODES: tuple[MappingMode, ...] = ("argmin", "sector")
+LINEAR_VELOCITY = 0
+"""Index of the linear velocity among the actor's outputs (the one explained)."""
+
+Number = TypeVar("Number", float, NDArray[np.floating], torch.Tensor)
+
+
+def affine_from_unit(a: Number, low: float, high: float) -> Number:
+    """Map a network action component in [-1, 1] to [low, high]: ``low + (a + 1) / 2 (high - low)``.
+
+    Works on floats, numpy arrays and torch tensors alike (SPEC 2: the
+    network acts in [-1, 1]^2 and is mapped affinely to (v, omega)).
+    """
+    return low + (a + 1.0) / 2.0 * (high - low)
+
+
+def vanilla_gradient(
+    actor: ActorNetwork,
+    states: ArrayLike,
+    *,
+    output: Output = "pre_tanh",
+    settings: NavSettings | None = None,
+) -> NDArray[np.float32]:
+    """The gradient of the actor's linear-velocity output with respect to the state.
+
+    Parameters
+    ----------
+    actor
+        The policy's actor; ``actor.pre_activation`` gives ``z``, ``actor(s)``
+        gives ``tanh(z)``.
+    states
+        One state (17,) or a batch (N, 17).
+    output
+        What is differentiated: ``"pre_tanh"`` the activation ``z_v`` (for
+        ``g*``: tanh saturates to an exactly zero float32 gradient),
+        ``"tanh"`` the network action ``a_v = tanh(z_v)``, or ``"velocity"``
+        the physical ``v`` in m/s (raw ``g`` for the distribution figure).
+    settings
+        Action limits for ``"velocity"``; the shipped protocol's by default.
+
+    Returns
+    -------
+    numpy.ndarray
+        float32 gradient of the same shape as ``states``.
+
+    Notes
+    -----
+    Eq. 1 of the paper before the restriction to the lidar entries:
+
+    .. math:: g = \\partial \\pi(s)_v / \\partial s
+
+    with :math:`\\pi(s)_v` one of :math:`z_v`, :math:`a_v = \\tanh z_v` or
+    :math:`v = v_{min} + (a_v + 1) / 2 \\, (v_{max} - v_{min})`. The three differ
+    per state by the positive factors :math:`1 - a_v^2` and
+    :math:`(v_{max} - v_{min}) / 2`, so Eq. 2 maps all three to the same ``g*``.
+    Each output depends on its own state only, so one backward pass of the
+    batch sum gives every state's gradient.
+    """
+    if output not in OUTPUTS:
+        raise AttributionError(f"output must be one of {list(OUTPUTS)}, got {output!r}")
+    array = np.asarray(states, dtype=np.float32)
+    state_size = actor.state_size
+    if array.shape[-1:] != (state_size,) or array.ndim > 2:
+        raise AttributionError(
+            f"states must have shape ({state_size},) or (N, {state_size}), got {array.shape}"
+        )
+    batch = torch.from_numpy(array.reshape(-1, state_size).copy()).requires_grad_(True)
+    with torch.enable_grad():
+        if output == "pre_tanh":
+            explained = actor.pre_activation(batch)[:, LINEAR_VELOCITY]
+        else:
+            explained = actor(batch)[:, LINEAR_VELOCITY]
+            if output == "velocity":
+                limits = (settings or default_settings()).action
+                explained = affine_from_unit(explained, limits.v_min, limits.v_max)
+        (gradient,) = torch.autograd.grad(explained.sum(), batch)
+    result: NDArray[np.float32] = gradient.numpy().reshape(array.shape)
+    return result
+
+
+def postprocess(g_lidar: ArrayLike) -> tuple[NDArray[np.floating], bool | NDArray[np.bool_]]:
+    """Eq. 2 per state: the lidar attributions rescaled to [0, 1] by magnitude.
+
+    Parameters
+    ----------
+    g_lidar
+        The lidar part of the gradient, one state (15,) or a batch (N, 15).
+
+    Returns
+    -------
+    g_star
+        Same shape and float dtype as ``g_lidar``, values in [0, 1]; the
+        largest magnitude maps to exactly 1, the smallest to exactly 0.
+    degenerate
+        ``True`` (a bool, or a bool array (N,) for a batch) where
+        ``max|g| == min|g|`` or ``g`` is not finite; that state's ``g*`` is
+        all zeros, never NaN.
+
+    Notes
+    -----
+    .. math:: g^* = \\frac{|g| - \\min |g|}{\\max |g| - \\min |g|}
+    """
+    magnitude = np.abs(np.asarray(g_lidar))
+    if not np.issubdtype(magnitude.dtype, np.floating):
+        magnitude = magnitude.astype(np.float64)
+    if magnitude.ndim == 1:  # the live path: one state, scalar arithmetic is faster
+        low, high = magnitude.min(), magnitude.max()
+        span = high - low
+        if np.isfinite(span) and span > 0:
+            return (magnitude - low) / span, False
+        return np.zeros_like(magnitude), True
+    low = magnitude.min(axis=-1, keepdims=True)
+    span = magnitude.max(axis=-1, keepdims=True) - low
+    usable = np.isfinite(span) & (span > 0)
+    with np.errstate(invalid="ignore"):
+        g_star = np.where(usable, (magnitude - low) / np.where(usable, span, 1), 0).astype(
+            magnitude.dtype, copy=False
+        )
+    degenerate = ~usable[..., 0]
+    return g_star, bool(degenerate) if degenerate.ndim == 0 else degenerate
+
+
+def object_importance(
+    g_star: ArrayLike,
+    distances: ArrayLike,
+    hit_index: ArrayLike,
+    n_objects: int,
+    *,
+    mode: MappingMode = "argmin",
+) -> NDArray[np.floating]:
+    """Per-object importance: the sector scores ``g*`` carried to the objects the rays hit.
+
+    Parameters
+    ----------
+    g_star
+        Normalised sector scores, one state (S,) or a batch (N, S).
+    distances, hit_index
+        The full lidar scan, (R,) or (N, R) with R a multiple of S: per-ray
+        distance and the hit object's index in the scene's obstacle tuple
+        (``study.nav.geometry.NO_HIT`` = -1 where nothing is hit).
+    n_objects
+        Number of obstacles in the scene.
+    mode
+        ``"argmin"`` (the paper's): sector k's score goes to the object hit
+        by the sector's shortest ray (ties: the ray nearest the sector
+        centre, :func:`study.nav.sensing.pooled_ray_index`). ``"sector"``:
+        to every object hit by any ray of sector k.
+
+    Returns
+    -------
+    numpy.ndarray
+        (n_objects,) or (N, n_objects), in [0, 1]; objects not hit get 0.
+
+    Notes
+    -----
+    .. math:: I_o = \\max_{k \\in K_o} g^*_k
+
+    where :math:`K_o` holds the sectors whose chosen ray (``argmin``) or any
+    ray (``sector``) hits object ``o``, and :math:`I_o = 0` if :math:`K_o`
+    is empty.
+    """
+    scores = np.asarray(g_star)
+    distances = np.asarray(distances)
+    hit_index = np.asarray(hit_index)
+    _check_mapping_inputs(scores, distances, hit_index, n_objects, mode)
+    sectors = scores.shape[-1]
+    dtype = np.result_type(scores.dtype, np.float32)
+    if mode == "argmin" and scores.ndim == 1:  # the live path: one state
+        hits = hit_index[pooled_ray_index(distances, sectors)]
+        seen = hits != NO_HIT
+        importance = np.zeros(n_objects, dtype=dtype)
+        np.maximum.at(importance, hits[seen], scores[seen])
+        return importance
+    if mode == "argmin":
+        hits = np.take_along_axis(hit_index, pooled_ray_index(distances, sectors), axis=-1)
+        values = scores
+    else:
+        hits = hit_index[..., sector_ray_index(distances.shape[-1], sectors)]
+        values = np.broadcast_to(scores[..., None], hits.shape)
+    rows = int(np.prod(scores.shape[:-1]))
+    hits = hits.reshape(rows, -1)
+    values = values.reshape(rows, -1)
+    row, column = np.nonzero(hits != NO_HIT)
+    importance = np.zeros((rows, n_objects), dtype=dtype)
+    np.maximum.at(importance, (row, hits[row, column]), values[row, column])
+    return importance.reshape((*scores.shape[:-1], n_objects))
+
+
+def _check_mapping_inputs(
+    scores: NDArray[np.generic],
+    distances: NDArray[np.generic],
+    hit_index: NDArray[np.generic],
+    n_objects: int,
+    mode: str,
+) -> None:
+    if mode not in MAPPING_MODES:
+        raise AttributionError(f"mode must be one of {list(MAPPING_MODES)}, got {mode!r}")
+    if distances.shape != hit_index.shape:
+        raise AttributionError(
+            f"distances {distances.shape} and hit_index {hit_index.shape} must have one shape"
+        )
+    if scores.ndim == 0 or distances.shape[:-1] != scores.shape[:-1]:
+        raise AttributionError(
+            f"g_star {scores.shape} and the scan {distances.shape} must agree on the batch "
+            "shape: one state (S,) with (R,), or N states (N, S) with (N, R)"
+        )
+    if distances.shape[-1] % scores.shape[-1]:
+        raise AttributionError(
+            f"the scan's {distances.shape[-1]} rays do not divide into {scores.shape[-1]} sectors"
+        )
+    if hit_index.dtype.kind not in "iu":
+        raise AttributionError(f"hit_index must hold integers, got {hit_index.dtype}")
+    if hit_index.size and (hit_index.min() < NO_HIT or hit_index.max() >= n_objects):
+        raise AttributionError(
+            f"hit_index must be in [{NO_HIT}, {n_objects - 1}] for {n_objects} objects, got "
+            f"[{hit_index.min()}, {hit_index.max()}]"
+        )
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """The ground-truth ranking of a trial's objects (SPEC 6).
+
+    Attributes
+    ----------
+    object_ids
+        The objects, in the order the importance was given.
+    importance
+        Importance per object, aligned with ``object_ids``.
+    ranking
+        Ids, most important first; tied objects keep their ``object_ids`` order.
+    ranks
+        Rank per object aligned with ``object_ids``, 1 = most important, tied
+        objects share the average of their ranks (the form Kendall's tau-b takes).
+    tied_groups
+        Groups of two or more objects with exactly equal importance, most
+        important group first, each in ``object_ids`` order.
+    constant
+        All objects are equally important: no ranking exists and the trial's
+        score is NaN (SPEC 6).
+    """
+
+    object_ids: tuple[str, ...]
+    importance: tuple[float, ...]
+    ranking: tuple[str, ...]
+    ranks: tuple[float, ...]
+    tied_groups: tuple[tuple[str, ...], ...]
+    constant: bool
+
+    def rank_of(self, object_id: str) -> float:
+        """The (average) rank of ``object_id``."""
+        return self.ranks[self.object_ids.index(object_id)]
+
+
+def ground_truth(importance: ArrayLike, object_ids: tuple[str, ...] | list[str]) -> GroundTruth:
+    """Turn per-object importance into the ground-truth ranking, ties explicit.
+
+    Parameters
+    ----------
+    importance
+        (n_objects,) finite values, larger = more important (exact equality
+        is a tie: importance values are copies of sector scores, so equal
+        ones are genuinely equal).
+    object_ids
+        The objects' ids, aligned with ``importance``.
+
+    Notes
+    -----
+    Ranks are the average ranks of the descending order,
+
+    .. math:: r_o = 1 + \\#\\{p : I_p > I_o\\} + (\\#\\{p \\ne o : I_p = I_o\\}) / 2,
+
+    which is what ``scipy.stats.rankdata(-I, method="average")`` computes.
+
+    Examples
+    --------
+    >>> truth = ground_truth([0.0, 1.0, 0.0, 0.5], ["o1", "o2", "o3", "o4"])
+    >>> truth.ranking, truth.ranks, truth.tied_groups
+    (('o2', 'o4', 'o1', 'o3'), (3.5, 1.0, 3.5, 2.0), (('o1', 'o3'),))
+    """
+    values = np.asarray(importance, dtype=np.float64)
+    ids = tuple(object_ids)
+    if values.shape != (len(ids),):
+        raise AttributionError(
+            f"importance {values.shape} must have one value per object id ({len(ids)} ids)"
+        )
+    if len(set(ids)) != len(ids):
+        raise AttributionError(f"object ids must be unique, got {list(ids)}")
+    if not np.all(np.isfinite(values)):
+        raise AttributionError(f"importance must be finite, got {values.tolist()}")
+    order = np.argsort(-values, kind="stable")
+    ranks = rankdata(-values, method="average")
+    groups: list[tuple[str, ...]] = []
+    for value in dict.fromkeys(values[order].tolist()):
+        members = tuple(ids[i] for i in order if values[i] == value)
+        if len(members) > 1:
+            groups.append(members)
+    return GroundTruth(
+        object_ids=ids,
+        importance=tuple(values.tolist()),
+        ranking=tuple(ids[i] for i in order),
+        ranks=tuple(float(r) for r in ranks),
+        tied_groups=tuple(groups),
+        constant=len(ids) > 0 and bool(np.all(values == values[0])),
+    )

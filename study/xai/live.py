@@ -1,0 +1,243 @@
+"""The live explanation path: action, gradient, ``g*`` and object importance per policy step.
+
+The server calls :meth:`Explainer.explain` for every state of every headset
+at the policy rate, so the path avoids torch entirely: the actor is a
+Linear+ReLU MLP, whose forward pass and input gradient are a few small
+float32 matrix products on weights copied once into numpy. Tests check the
+result against torch autograd (:func:`~study.xai.attribution.vanilla_gradient`)
+and captum.
+
+>>> import torch
+>>> from study.nav import World, random_scene
+>>> from study.policy.network import ActorNetwork
+>>> _ = torch.manual_seed(0)
+>>> explainer = Explainer(ActorNetwork(17, 2, (256, 128, 64)))
+>>> scene = random_scene(np.random.default_rng(1), n_obstacles=5)
+>>> world = World(scene)
+>>> scan = world.scan(scene.start)
+>>> step = explainer.explain(world.state(scene.start, scan), scan.distances, scan.hit_index, 5)
+>>> step.g.shape, step.g_star.shape, step.importance.shape
+((17,), (15,), (5,))
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from torch import nn
+
+from study.nav.settings import NavSettings, default_settings
+from study.xai.attribution import (
+    LINEAR_VELOCITY,
+    MappingMode,
+    affine_from_unit,
+    object_importance,
+    postprocess,
+)
+from study.xai.errors import AttributionError
+
+F32 = NDArray[np.float32]
+
+
+@dataclass(frozen=True)
+class StepExplanation:
+    """Everything the live path derives from one state.
+
+    Attributes
+    ----------
+    action
+        (2,) network action in [-1, 1] (SB3 units).
+    velocity
+        (v, omega) in m/s and rad/s.
+    g
+        (17,) raw gradient of ``v`` in m/s per state unit (lidar 0-14, goal 15-16).
+    g_star
+        (15,) Eq. 2 of the pre-tanh gradient's lidar part.
+    degenerate
+        ``g*`` is all zeros because every lidar gradient had one magnitude.
+    importance
+        (n_objects,) per-object importance in [0, 1].
+    """
+
+    action: F32
+    velocity: tuple[float, float]
+    g: F32
+    g_star: F32
+    degenerate: bool
+    importance: F32
+
+
+@dataclass(frozen=True)
+class BatchExplanation:
+    """:class:`StepExplanation` for N states: each field gains a leading axis N.
+
+    ``velocity`` is an (N, 2) array and ``degenerate`` an (N,) bool array.
+    """
+
+    action: F32
+    velocity: F32
+    g: F32
+    g_star: F32
+    degenerate: NDArray[np.bool_]
+    importance: F32
+
+    def __len__(self) -> int:
+        return len(self.action)
+
+
+class Explainer:
+    """Policy, attribution and mapping in one fast call.
+
+    Parameters
+    ----------
+    actor
+        An MLP actor of ``Linear``/``ReLU`` layers ending in ``Tanh`` in a
+        ``mu`` Sequential (:class:`study.policy.network.ActorNetwork`, SB3's
+        TD3 actor). Its weights are copied at construction: build a new
+        Explainer after changing them.
+    settings
+        Lidar sectors and action limits; the shipped protocol's by default.
+
+    Notes
+    -----
+    With :math:`h_0 = s`, :math:`h_i = \\mathrm{relu}(W_i h_{i-1} + b_i)` and
+    :math:`z = W_L h_{L-1} + b_L`, the chain rule gives the input gradient of
+    the linear-velocity activation
+
+    .. math:: \\partial z_v / \\partial s = W_1^T D_1 W_2^T D_2 \\cdots W_{L-1}^T D_{L-1} w_{L,v}
+
+    with :math:`D_i = \\mathrm{diag}(W_i h_{i-1} + b_i > 0)` (ReLU's derivative,
+    0 at 0 like torch's) and :math:`w_{L,v}` the output layer's row of ``v``.
+    Raw ``g`` in m/s is this times :math:`(v_{max} - v_{min}) / 2 \\, (1 - \\tanh^2 z_v)`.
+    """
+
+    def __init__(self, actor: nn.Module, settings: NavSettings | None = None) -> None:
+        self.settings = settings or default_settings()
+        layers = _linear_layers(actor)
+        self._weights = [w for w, _ in layers]
+        self._weights_t = [np.ascontiguousarray(w.T) for w, _ in layers]
+        self._biases = [b for _, b in layers]
+        self._output_row = self._weights[-1][LINEAR_VELOCITY]
+        self.state_size = self._weights[0].shape[1]
+        self.sectors = self.settings.lidar.sectors
+        if self.state_size != self.settings.state_size or self._weights[-1].shape[0] != 2:
+            raise AttributionError(
+                f"the actor maps {self.state_size} states to {self._weights[-1].shape[0]} actions; "
+                f"the protocol needs {self.settings.state_size} to 2"
+            )
+        limits = self.settings.action
+        self._dv_da = (limits.v_max - limits.v_min) / 2.0
+
+    def explain(
+        self,
+        state: ArrayLike,
+        distances: ArrayLike,
+        hit_index: ArrayLike,
+        n_objects: int,
+        *,
+        mode: MappingMode = "argmin",
+    ) -> StepExplanation:
+        """Explain one state (17,) given its full scan (R,) and the scene's object count."""
+        s = np.asarray(state, dtype=np.float32)
+        if s.shape != (self.state_size,):
+            raise AttributionError(f"state must have shape ({self.state_size},), got {s.shape}")
+        action, dz_ds = self._action_and_gradient(s)
+        g_star, degenerate = postprocess(dz_ds[: self.sectors])
+        limits = self.settings.action
+        a_v, a_omega = float(action[0]), float(action[1])
+        return StepExplanation(
+            action=action,
+            velocity=(
+                affine_from_unit(a_v, limits.v_min, limits.v_max),
+                affine_from_unit(a_omega, limits.omega_min, limits.omega_max),
+            ),
+            g=dz_ds * np.float32(self._dv_da * (1.0 - a_v * a_v)),
+            g_star=g_star,
+            degenerate=bool(degenerate),
+            importance=object_importance(g_star, distances, hit_index, n_objects, mode=mode),
+        )
+
+    def explain_batch(
+        self,
+        states: ArrayLike,
+        distances: ArrayLike,
+        hit_index: ArrayLike,
+        n_objects: int,
+        *,
+        mode: MappingMode = "argmin",
+    ) -> BatchExplanation:
+        """Explain N states (N, 17) of scenes with ``n_objects`` obstacles, scans (N, R)."""
+        s = np.asarray(states, dtype=np.float32)
+        if s.ndim != 2 or s.shape[1] != self.state_size:
+            raise AttributionError(f"states must have shape (N, {self.state_size}), got {s.shape}")
+        action, dz_ds = self._action_and_gradient(s)
+        g_star, degenerate = postprocess(dz_ds[:, : self.sectors])
+        limits = self.settings.action
+        a_v = action[:, LINEAR_VELOCITY : LINEAR_VELOCITY + 1]
+        velocity = np.stack(
+            [
+                affine_from_unit(action[:, 0], limits.v_min, limits.v_max),
+                affine_from_unit(action[:, 1], limits.omega_min, limits.omega_max),
+            ],
+            axis=1,
+        )
+        return BatchExplanation(
+            action=action,
+            velocity=velocity,
+            g=dz_ds * (np.float32(self._dv_da) * (1.0 - a_v * a_v)),
+            g_star=g_star,
+            degenerate=np.asarray(degenerate),
+            importance=object_importance(g_star, distances, hit_index, n_objects, mode=mode),
+        )
+
+    def act(self, states: ArrayLike) -> F32:
+        """Network actions in [-1, 1] for one state (17,) or a batch (N, 17): forward pass only."""
+        h = np.asarray(states, dtype=np.float32)
+        for w_t, b in zip(self._weights_t[:-1], self._biases[:-1], strict=True):
+            h = np.maximum(h @ w_t + b, 0)
+        z: F32 = np.tanh(h @ self._weights_t[-1] + self._biases[-1])
+        return z
+
+    def pre_tanh_gradient(self, states: ArrayLike) -> F32:
+        """``d z_v / d s`` for one state (17,) or a batch (N, 17) (float32)."""
+        return self._action_and_gradient(np.asarray(states, dtype=np.float32))[1]
+
+    def _action_and_gradient(self, s: F32) -> tuple[F32, F32]:
+        """Forward pass keeping the ReLU masks, then the chain rule back to the input."""
+        masks = []
+        h = s
+        for w_t, b in zip(self._weights_t[:-1], self._biases[:-1], strict=True):
+            h = h @ w_t
+            h += b
+            mask = h > 0
+            h *= mask
+            masks.append(mask)
+        action = np.tanh(h @ self._weights_t[-1] + self._biases[-1])
+        grad = self._output_row * masks[-1]
+        for w, mask in zip(self._weights[-2:0:-1], masks[-2::-1], strict=True):
+            grad = grad @ w
+            grad *= mask
+        return action, grad @ self._weights[0]
+
+
+def _linear_layers(actor: nn.Module) -> list[tuple[F32, F32]]:
+    """The (weight, bias) float32 pairs of a ``Linear, ReLU, ..., Linear, Tanh`` actor."""
+    modules = list(getattr(actor, "mu", actor).children())
+    kinds = [type(m) for m in modules]
+    hidden = len(modules) // 2 - 1
+    expected = [nn.Linear, nn.ReLU] * hidden + [nn.Linear, nn.Tanh]
+    if kinds != expected or hidden < 1:
+        raise AttributionError(
+            "the Explainer needs an MLP actor of Linear and ReLU layers ending in Linear, Tanh "
+            f"(study.policy.network.ActorNetwork); got {[k.__name__ for k in kinds]}"
+        )
+    return [
+        (
+            m.weight.detach().cpu().numpy().astype(np.float32, copy=True),
+            m.bias.detach().cpu().numpy().astype(np.float32, copy=True),
+        )
+        for m in modules
+        if isinstance(m, nn.Linear)
+    ]

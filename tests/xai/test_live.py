@@ -1,0 +1,115 @@
+"""The fast live path against torch autograd, the actor's forward pass and the pure functions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from study.nav import World, random_scene
+from study.nav.kinematics import to_velocity
+from study.nav.settings import default_settings
+from study.policy.network import ActorNetwork
+from study.xai import (
+    AttributionError,
+    Explainer,
+    object_importance,
+    postprocess,
+    vanilla_gradient,
+)
+from tests.xai.conftest import random_actor, random_states
+
+
+def test_analytic_gradient_equals_torch_autograd(actor: ActorNetwork) -> None:
+    # Reference: torch autograd (vanilla_gradient, itself checked against captum and
+    # finite differences) on the same float32 weights.
+    explainer = Explainer(actor)
+    states = random_states(500, seed=5)
+    np.testing.assert_allclose(
+        explainer.pre_tanh_gradient(states), vanilla_gradient(actor, states), rtol=1e-5, atol=1e-7
+    )
+    for state in states[:20]:
+        np.testing.assert_allclose(
+            explainer.pre_tanh_gradient(state), vanilla_gradient(actor, state), rtol=1e-5, atol=1e-7
+        )
+
+
+def test_explain_matches_the_reference_pipeline(actor: ActorNetwork) -> None:
+    explainer = Explainer(actor)
+    limits = default_settings().action
+    for seed in range(8):
+        scene = random_scene(np.random.default_rng(seed), n_obstacles=5)
+        world = World(scene)
+        scan = world.scan(scene.start)
+        state = world.state(scene.start, scan)
+        step = explainer.explain(state, scan.distances, scan.hit_index, 5)
+        with torch.no_grad():
+            action = actor(torch.from_numpy(state[None]))[0].numpy()
+        np.testing.assert_allclose(step.action, action, rtol=1e-5, atol=1e-6)
+        assert step.velocity == pytest.approx(to_velocity(action, limits), abs=1e-6)
+        g = vanilla_gradient(actor, state, output="velocity")
+        np.testing.assert_allclose(step.g, g, rtol=1e-4, atol=1e-8)
+        g_star, degenerate = postprocess(vanilla_gradient(actor, state)[:15])
+        np.testing.assert_allclose(step.g_star, g_star, atol=1e-5)
+        assert step.degenerate == degenerate
+        np.testing.assert_allclose(
+            step.importance,
+            object_importance(g_star, scan.distances, scan.hit_index, 5),
+            atol=1e-5,
+        )
+        assert step.g.dtype == step.g_star.dtype == step.importance.dtype == np.float32
+
+
+@pytest.mark.parametrize("mode", ["argmin", "sector"])
+def test_explain_batch_equals_explain_per_state(mode: str) -> None:
+    explainer = Explainer(random_actor())
+    scenes = [random_scene(np.random.default_rng(seed), n_obstacles=5) for seed in range(6)]
+    worlds = [World(scene) for scene in scenes]
+    scans = [world.scan(world.scene.start) for world in worlds]
+    states = np.stack(
+        [world.state(world.scene.start, scan) for world, scan in zip(worlds, scans, strict=True)]
+    )
+    distances = np.stack([scan.distances for scan in scans])
+    hits = np.stack([scan.hit_index for scan in scans])
+    batch = explainer.explain_batch(states, distances, hits, 5, mode=mode)  # type: ignore[arg-type]
+    assert len(batch) == 6
+    for i in range(6):
+        step = explainer.explain(states[i], distances[i], hits[i], 5, mode=mode)  # type: ignore[arg-type]
+        np.testing.assert_allclose(batch.action[i], step.action, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(batch.velocity[i], step.velocity, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(batch.g[i], step.g, rtol=1e-4, atol=1e-8)
+        np.testing.assert_allclose(batch.g_star[i], step.g_star, atol=1e-5)
+        np.testing.assert_allclose(batch.importance[i], step.importance, atol=1e-5)
+        assert batch.degenerate[i] == step.degenerate
+
+
+def test_act_is_the_forward_pass() -> None:
+    actor = random_actor()
+    states = random_states(50)
+    with torch.no_grad():
+        expected = actor(torch.from_numpy(states)).numpy()
+    np.testing.assert_allclose(Explainer(actor).act(states), expected, rtol=1e-5, atol=1e-6)
+
+
+def test_explainer_keeps_the_weights_it_was_built_with() -> None:
+    actor = random_actor()
+    explainer = Explainer(actor)
+    state = random_states(1)[0]
+    before = explainer.pre_tanh_gradient(state)
+    with torch.no_grad():
+        actor.mu[0].weight.mul_(2.0)
+    np.testing.assert_array_equal(explainer.pre_tanh_gradient(state), before)
+
+
+def test_explainer_rejects_actors_and_states_it_cannot_explain() -> None:
+    with pytest.raises(AttributionError, match="Linear and ReLU"):
+        Explainer(nn.Sequential(nn.Linear(17, 8), nn.Tanh(), nn.Linear(8, 2), nn.Tanh()))
+    with pytest.raises(AttributionError, match="the protocol needs 17"):
+        Explainer(ActorNetwork(12, 2, (8,)))
+    explainer = Explainer(random_actor())
+    distances, hits = np.full(360, 6.0), np.full(360, -1)
+    with pytest.raises(AttributionError, match=r"shape \(17,\)"):
+        explainer.explain(np.zeros(15), distances, hits, 5)
+    with pytest.raises(AttributionError, match=r"shape \(N, 17\)"):
+        explainer.explain_batch(np.zeros(17), distances, hits, 5)
