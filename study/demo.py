@@ -38,10 +38,14 @@ def run(args: argparse.Namespace) -> int:
         if terminated or truncated:
             break
     assert env.world is not None
-    outcome = "goal" if info.get("is_success") else "collision" if info.get("collision") else "timeout"
+    outcome = (
+        "goal" if info.get("is_success") else "collision" if info.get("collision") else "timeout"
+    )
     sectors = 1.0 - state[:-2]
     args.out.mkdir(parents=True, exist_ok=True)
-    fig = scene_figure(env.world.scene, path[-1], path=path, sector_values=sectors, label_obstacles=True)
+    fig = scene_figure(
+        env.world.scene, path[-1], path=path, sector_values=sectors, label_obstacles=True
+    )
     fig.suptitle(f"seed {args.seed}: {outcome} after {len(path) - 1} steps")
     for suffix in ("png", "pdf"):
         fig.savefig(args.out / f"rollout.{suffix}")

@@ -14,9 +14,9 @@ carries :attr:`Protocol.content_hash`, which each recorded session stores.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from collections.abc import Callable
 from typing import Literal, NoReturn
 
 from study.config import build, content_hash, read_yaml_mapping
@@ -217,7 +217,9 @@ class Protocol:
         for condition in self.conditions:
             if condition.name == name:
                 return condition
-        raise KeyError(f"no condition {name!r}; the protocol has {[c.name for c in self.conditions]}")
+        raise KeyError(
+            f"no condition {name!r}; the protocol has {[c.name for c in self.conditions]}"
+        )
 
 
 def load_protocol(path: str | Path = DEFAULT_PROTOCOL_PATH) -> Protocol:
@@ -227,8 +229,6 @@ def load_protocol(path: str | Path = DEFAULT_PROTOCOL_PATH) -> Protocol:
     protocol = build(Protocol, data, file=str(path))
     _validate(protocol, str(path))
     return replace(protocol, source=str(path), content_hash=content_hash(data))
-
-
 
 
 def _validate(p: Protocol, file: str) -> None:
@@ -252,7 +252,10 @@ def _validate(p: Protocol, file: str) -> None:
         fail("design.training_trials", "expected zero or more")
     for key in ("drive_s", "policy_hz"):
         if getattr(p.timing, key) <= 0:
-            fail(f"timing.{key}", f"expected a positive duration or rate, got {getattr(p.timing, key)}")
+            fail(
+                f"timing.{key}",
+                f"expected a positive duration or rate, got {getattr(p.timing, key)}",
+            )
     if p.timing.hold_s < 0:
         fail("timing.hold_s", f"expected a duration of zero or more, got {p.timing.hold_s}")
     if p.lidar.rays < 1 or p.lidar.sectors < 1 or p.lidar.rays % p.lidar.sectors:

@@ -21,7 +21,12 @@ def test_shipped_protocol_holds_the_papers_study():
     ]
     assert (p.blocks, p.design.trials_per_block, p.design.training_trials) == (4, 12, 2)
     assert p.study_trials == 48
-    assert (p.timing.drive_s, p.timing.hold_s, p.timing.policy_hz, p.timing.drive_steps) == (3.0, 1.0, 10.0, 30)
+    assert (p.timing.drive_s, p.timing.hold_s, p.timing.policy_hz, p.timing.drive_steps) == (
+        3.0,
+        1.0,
+        10.0,
+        30,
+    )
     assert (p.lidar.rays, p.lidar.range_m, p.lidar.sectors) == (360, 6.0, 15)
     q = p.questionnaire
     assert q.item_ids == tuple(f"Q{i}" for i in range(1, 9))
@@ -52,25 +57,89 @@ def write_variant(tmp_path: Path, mutate) -> Path:
 
 
 BAD_FILES = [
-    ("unknown key", lambda d: d["timing"].update(drive_seconds=3), "timing.drive_seconds", "unknown key"),
-    ("wrong type", lambda d: d["design"].update(trials_per_block="twelve"), "design.trials_per_block", "expected an integer"),
-    ("bool as number", lambda d: d["timing"].update(hold_s=True), "timing.hold_s", "expected a number"),
-    ("missing item", lambda d: d["questionnaire"]["items"][2].pop("text"), "questionnaire.items[2].text", "missing"),
+    (
+        "unknown key",
+        lambda d: d["timing"].update(drive_seconds=3),
+        "timing.drive_seconds",
+        "unknown key",
+    ),
+    (
+        "wrong type",
+        lambda d: d["design"].update(trials_per_block="twelve"),
+        "design.trials_per_block",
+        "expected an integer",
+    ),
+    (
+        "bool as number",
+        lambda d: d["timing"].update(hold_s=True),
+        "timing.hold_s",
+        "expected a number",
+    ),
+    (
+        "missing item",
+        lambda d: d["questionnaire"]["items"][2].pop("text"),
+        "questionnaire.items[2].text",
+        "missing",
+    ),
     ("missing section", lambda d: d.pop("reward"), "reward", "missing"),
-    ("scale without labels", lambda d: d["questionnaire"]["scale"].update(labels=[]), "questionnaire.scale.labels", "labels for both ends"),
-    ("reverse-coded item that does not exist", lambda d: d["questionnaire"].update(reverse_coded=["Q2", "Q9"]), "questionnaire.reverse_coded[1]", "'Q9' does not exist"),
-    ("negative duration", lambda d: d["timing"].update(drive_s=-3.0), "timing.drive_s", "positive duration"),
+    (
+        "scale without labels",
+        lambda d: d["questionnaire"]["scale"].update(labels=[]),
+        "questionnaire.scale.labels",
+        "labels for both ends",
+    ),
+    (
+        "reverse-coded item that does not exist",
+        lambda d: d["questionnaire"].update(reverse_coded=["Q2", "Q9"]),
+        "questionnaire.reverse_coded[1]",
+        "'Q9' does not exist",
+    ),
+    (
+        "negative duration",
+        lambda d: d["timing"].update(drive_s=-3.0),
+        "timing.drive_s",
+        "positive duration",
+    ),
     ("negative hold", lambda d: d["timing"].update(hold_s=-1.0), "timing.hold_s", "zero or more"),
-    ("scale item that does not exist", lambda d: d["questionnaire"]["scales"][0]["items"].append("Q12"), "questionnaire.scales[0].items[6]", "does not exist"),
-    ("duplicate condition", lambda d: d["conditions"].append(dict(d["conditions"][0])), "conditions[4].name", "duplicate"),
-    ("literal out of set", lambda d: d["demographics"][0].update(type="date"), "demographics[0].type", "expected one of"),
-    ("choice without choices", lambda d: d["demographics"][1].pop("choices"), "demographics[1].choices", "needs choices"),
-    ("sectors not dividing rays", lambda d: d["lidar"].update(sectors=7), "lidar.sectors", "multiple"),
+    (
+        "scale item that does not exist",
+        lambda d: d["questionnaire"]["scales"][0]["items"].append("Q12"),
+        "questionnaire.scales[0].items[6]",
+        "does not exist",
+    ),
+    (
+        "duplicate condition",
+        lambda d: d["conditions"].append(dict(d["conditions"][0])),
+        "conditions[4].name",
+        "duplicate",
+    ),
+    (
+        "literal out of set",
+        lambda d: d["demographics"][0].update(type="date"),
+        "demographics[0].type",
+        "expected one of",
+    ),
+    (
+        "choice without choices",
+        lambda d: d["demographics"][1].pop("choices"),
+        "demographics[1].choices",
+        "needs choices",
+    ),
+    (
+        "sectors not dividing rays",
+        lambda d: d["lidar"].update(sectors=7),
+        "lidar.sectors",
+        "multiple",
+    ),
 ]
 
 
-@pytest.mark.parametrize(("case", "mutate", "key_path", "message"), BAD_FILES, ids=[c[0] for c in BAD_FILES])
-def test_bad_file_raises_one_error_naming_file_key_and_expectation(tmp_path, case, mutate, key_path, message):
+@pytest.mark.parametrize(
+    ("case", "mutate", "key_path", "message"), BAD_FILES, ids=[c[0] for c in BAD_FILES]
+)
+def test_bad_file_raises_one_error_naming_file_key_and_expectation(
+    tmp_path, case, mutate, key_path, message
+):
     path = write_variant(tmp_path, mutate)
     with pytest.raises(ProtocolError) as info:
         load_protocol(path)

@@ -55,7 +55,7 @@ class NavEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     Truncated after ``max_episode_steps`` steps (default 300, 30 s).
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # noqa: RUF012 (Gymnasium API)
 
     def __init__(
         self,
@@ -81,7 +81,10 @@ class NavEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.pose = Pose(0.0, 0.0, 0.0)
         self.scan: Scan | None = None
         self.steps = 0
-        self._previous_velocities = np.zeros((2, 2))
+        self._previous_velocities: tuple[tuple[float, float], tuple[float, float]] = (
+            (0.0, 0.0),
+            (0.0, 0.0),
+        )
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -93,7 +96,7 @@ class NavEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.world = World(scene, self.settings)
         self.pose = scene.start
         self.steps = 0
-        self._previous_velocities = np.zeros((2, 2))  # at rest before the first step
+        self._previous_velocities = ((0.0, 0.0), (0.0, 0.0))  # at rest before the first step
         self.scan = self.world.scan(self.pose)
         return self.world.state(self.pose, self.scan), self._info()
 
@@ -103,12 +106,12 @@ class NavEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if self.world is None:
             raise RuntimeError("call reset() before step()")
         world = self.world
-        v, omega = to_velocity(action, self.settings.action)
-        velocity = np.array([v, omega])
+        velocity = to_velocity(action, self.settings.action)
+        v, omega = velocity
         self.pose = unicycle_step(self.pose, v, omega, self.settings.dt)
         self.steps += 1
         self.scan = world.scan(self.pose)
-        collided = world.collides(self.pose)
+        collided = world.collides(self.pose, self.scan)
         reached = world.reached_goal(self.pose) and not collided
         timed_out = self.steps >= self.max_episode_steps and not (collided or reached)
         jerk = normalised_jerk(
@@ -118,7 +121,7 @@ class NavEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             j_max=self._j_max,
             policy_hz=self.settings.policy_hz,
         )
-        self._previous_velocities = np.stack([velocity, self._previous_velocities[0]])
+        self._previous_velocities = (velocity, self._previous_velocities[0])
         terms = reward_terms(
             jerk=jerk,
             min_lidar_distance=float(self.scan.distances.min()),
@@ -136,7 +139,7 @@ class NavEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def _info(self) -> dict[str, Any]:
         return {"pose": self.pose, "steps": self.steps}
 
-    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
+    def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode != "rgb_array" or self.world is None:
             return None
         from study.nav.render import scene_to_rgb
@@ -148,4 +151,3 @@ def register() -> None:
     """Register :data:`ENV_ID` with Gymnasium (idempotent)."""
     if ENV_ID not in gym.registry:
         gym.register(id=ENV_ID, entry_point="study.nav.env:NavEnv")
-

@@ -159,7 +159,7 @@ def _positive(value: Any) -> float:
 def _shape(value: Any) -> Shape:
     if value not in ("box", "circle"):
         raise ValueError(f"shape must be 'box' or 'circle', got {value!r}")
-    return value  # type: ignore[no-any-return]
+    return value
 
 
 @dataclass(frozen=True)
@@ -178,6 +178,15 @@ class ObstacleArrays:
     circle_index: IntArray
     circle_center: FloatArray  # (nc, 2)
     circle_radius: FloatArray  # (nc,)
+    box_rotation: FloatArray = field(
+        repr=False
+    )  # (2 nb, 2): world -> box-frame x rows, then y rows
+    box_rotation_t: FloatArray = field(repr=False)  # (2, 2 nb): its transpose, contiguous
+    box_offset: FloatArray = field(repr=False)  # (2 nb,): box centres in their own frames
+    box_half_flat: FloatArray = field(
+        repr=False
+    )  # (2 nb,): half length for x rows, half width for y
+    column_index: IntArray = field(repr=False)  # obstacle index of each cast column (boxes first)
 
     @property
     def count(self) -> int:
@@ -187,17 +196,27 @@ class ObstacleArrays:
     def from_obstacles(cls, obstacles: tuple[Obstacle, ...]) -> ObstacleArrays:
         boxes = [(i, o) for i, o in enumerate(obstacles) if o.shape == "box"]
         circles = [(i, o) for i, o in enumerate(obstacles) if o.shape == "circle"]
+        box_cos = np.array([math.cos(o.yaw) for _, o in boxes], dtype=float)
+        box_sin = np.array([math.sin(o.yaw) for _, o in boxes], dtype=float)
+        box_center = np.array([(o.x, o.y) for _, o in boxes], dtype=float).reshape(-1, 2)
+        rotation = np.concatenate(
+            [np.stack([box_cos, box_sin], axis=1), np.stack([-box_sin, box_cos], axis=1)]
+        ).reshape(-1, 2)
+        half = np.array([(o.length / 2, o.width / 2) for _, o in boxes], dtype=float).reshape(-1, 2)
         return cls(
             box_index=np.array([i for i, _ in boxes], dtype=np.int64),
-            box_center=np.array([(o.x, o.y) for _, o in boxes], dtype=float).reshape(-1, 2),
-            box_cos=np.array([math.cos(o.yaw) for _, o in boxes], dtype=float),
-            box_sin=np.array([math.sin(o.yaw) for _, o in boxes], dtype=float),
-            box_half=np.array([(o.length / 2, o.width / 2) for _, o in boxes], dtype=float).reshape(
-                -1, 2
-            ),
+            box_center=box_center,
+            box_cos=box_cos,
+            box_sin=box_sin,
+            box_half=half,
             circle_index=np.array([i for i, _ in circles], dtype=np.int64),
             circle_center=np.array([(o.x, o.y) for _, o in circles], dtype=float).reshape(-1, 2),
             circle_radius=np.array([o.length / 2 for _, o in circles], dtype=float),
+            box_rotation=rotation,
+            box_rotation_t=np.ascontiguousarray(rotation.T),
+            box_offset=np.einsum("ij,ij->i", rotation, np.concatenate([box_center, box_center])),
+            box_half_flat=np.concatenate([half[:, 0], half[:, 1]]),
+            column_index=np.array([i for i, _ in boxes + circles], dtype=np.int64),
         )
 
 
@@ -212,70 +231,98 @@ def cast_rays(
     pose: Pose,
     directions: FloatArray,
     max_range: float,
-) -> tuple[FloatArray, IntArray]:
+) -> tuple[FloatArray, IntArray, float]:
     """Cast rays from ``pose`` against every obstacle.
 
     ``directions`` are the rays' unit vectors relative to the heading, shape
     (R, 2) (see :func:`ray_directions`). Returns per-ray distances (``max_range``
-    where nothing is hit within range) and the index of the hit obstacle in the
-    scene's obstacle tuple (:data:`NO_HIT` where none). A sensor inside an
-    obstacle reads 0 on every ray that starts inside it.
+    where nothing is hit within range), the index of the hit obstacle in the
+    scene's obstacle tuple (:data:`NO_HIT` where none), and the sensor's
+    :func:`clearance`, which falls out of the same arithmetic. A sensor inside
+    an obstacle reads 0 on every ray.
+
+    Boxes use the slab method in each box's frame, circles the ray-circle
+    quadratic; both run as a few whole-array operations with the obstacles
+    along the short axis (this is the env's hot path: see benchmarks/README.md).
     """
     n_rays = directions.shape[0]
-    hit_distance = np.full((n_rays, arrays.count), np.inf)
-    ox, oy = pose.x, pose.y
-    ch, sh = math.cos(pose.yaw), math.sin(pose.yaw)
-    if len(arrays.box_index):
-        # Rotate the heading-relative rays and the sensor into each box's frame,
-        # then intersect with the axis-aligned slabs |x| <= hx, |y| <= hy.
-        cos_rel = ch * arrays.box_cos + sh * arrays.box_sin  # cos(heading - yaw_b)
-        sin_rel = sh * arrays.box_cos - ch * arrays.box_sin
-        local = directions @ np.concatenate(
-            [np.stack([cos_rel, -sin_rel]), np.stack([sin_rel, cos_rel])], axis=1
-        )
-        nb = len(arrays.box_index)
-        dx, dy = local[:, :nb], local[:, nb:]
-        rx, ry = ox - arrays.box_center[:, 0], oy - arrays.box_center[:, 1]
-        px = arrays.box_cos * rx + arrays.box_sin * ry
-        py = -arrays.box_sin * rx + arrays.box_cos * ry
-        hx, hy = arrays.box_half[:, 0], arrays.box_half[:, 1]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv_x, inv_y = 1.0 / dx, 1.0 / dy
-            ax, bx = (-hx - px) * inv_x, (hx - px) * inv_x
-            ay, by = (-hy - py) * inv_y, (hy - py) * inv_y
-        t_near = np.fmax(np.fmin(ax, bx), np.fmin(ay, by))
-        t_far = np.fmin(np.fmax(ax, bx), np.fmax(ay, by))
-        hit = (t_near <= t_far) & (t_far >= 0)
-        hit_distance[:, arrays.box_index] = np.where(hit, np.maximum(t_near, 0.0), np.inf)
-    if len(arrays.circle_index):
-        world = directions @ np.array([[ch, sh], [-sh, ch]])
-        offset = np.array([ox, oy]) - arrays.circle_center  # (nc, 2)
-        b = world @ offset.T  # (R, nc): projection of the offset on each ray
-        c = np.einsum("ij,ij->i", offset, offset) - arrays.circle_radius**2
-        disc = b * b - c
-        t = -b - np.sqrt(np.maximum(disc, 0.0))
-        inside = c <= 0
-        hit = (disc >= 0) & ((t >= 0) | inside)
-        hit_distance[:, arrays.circle_index] = np.where(hit, np.where(inside, 0.0, t), np.inf)
     if arrays.count == 0:
-        return np.full(n_rays, max_range), np.full(n_rays, NO_HIT, dtype=np.int64)
+        return np.full(n_rays, max_range), np.full(n_rays, NO_HIT, dtype=np.int64), math.inf
+    ch, sh = math.cos(pose.yaw), math.sin(pose.yaw)
+    world = directions @ np.array([[ch, sh], [-sh, ch]])  # rays in the world frame
+    columns = []
+    nearest_surface = math.inf
+    if len(arrays.box_index):
+        sensor = _sensor_in_box_frames(arrays, pose.x, pose.y)
+        columns.append(_box_hits(arrays, sensor, world))
+        nearest_surface = _box_clearance(arrays, sensor)
+    if len(arrays.circle_index):
+        offset = np.array([pose.x, pose.y]) - arrays.circle_center  # (nc, 2)
+        columns.append(_circle_hits(arrays, offset, world))
+        nearest_surface = min(nearest_surface, _circle_clearance(arrays, offset))
+    hit_distance = columns[0] if len(columns) == 1 else np.concatenate(columns, axis=1)
     nearest = np.argmin(hit_distance, axis=1)
-    distance = hit_distance[np.arange(n_rays), nearest]
+    distance = hit_distance.ravel()[np.arange(0, hit_distance.size, arrays.count) + nearest]
     in_range = distance < max_range
-    return np.where(in_range, distance, max_range), np.where(in_range, nearest, NO_HIT)
+    return (
+        np.where(in_range, distance, max_range),
+        np.where(in_range, arrays.column_index[nearest], NO_HIT),
+        nearest_surface,
+    )
 
 
 def clearance(arrays: ObstacleArrays, x: float, y: float) -> float:
     """Signed distance from point (x, y) to the nearest obstacle (negative inside); inf if none."""
     nearest = math.inf
     if len(arrays.box_index):
-        rx, ry = x - arrays.box_center[:, 0], y - arrays.box_center[:, 1]
-        qx = np.abs(arrays.box_cos * rx + arrays.box_sin * ry) - arrays.box_half[:, 0]
-        qy = np.abs(-arrays.box_sin * rx + arrays.box_cos * ry) - arrays.box_half[:, 1]
-        outside = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
-        inside = np.minimum(np.maximum(qx, qy), 0.0)
-        nearest = min(nearest, float(np.min(outside + inside)))
+        nearest = _box_clearance(arrays, _sensor_in_box_frames(arrays, x, y))
     if len(arrays.circle_index):
-        centre_distance = np.hypot(x - arrays.circle_center[:, 0], y - arrays.circle_center[:, 1])
-        nearest = min(nearest, float(np.min(centre_distance - arrays.circle_radius)))
+        offset = np.array([x, y]) - arrays.circle_center
+        nearest = min(nearest, _circle_clearance(arrays, offset))
     return nearest
+
+
+def _sensor_in_box_frames(arrays: ObstacleArrays, x: float, y: float) -> FloatArray:
+    """The point in every box's frame: x coordinates of all boxes, then y, shape (2 nb,)."""
+    sensor: FloatArray = arrays.box_rotation @ np.array([x, y]) - arrays.box_offset
+    return sensor
+
+
+def _box_hits(arrays: ObstacleArrays, sensor: FloatArray, world: FloatArray) -> FloatArray:
+    """Per-ray entry distance into each box (inf on a miss), shape (R, nb)."""
+    # x and y slab columns side by side, (R, 2 nb): |x| <= hx and |y| <= hy
+    local = world @ arrays.box_rotation_t
+    bounds = np.stack([-arrays.box_half_flat - sensor, arrays.box_half_flat - sensor])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        crossings = bounds[:, None, :] / local  # (2, R, 2 nb): where each ray meets each slab side
+    entry, leave = np.fmin(crossings[0], crossings[1]), np.fmax(crossings[0], crossings[1])
+    nb = len(arrays.box_index)
+    t_near = np.maximum(np.fmax(entry[:, :nb], entry[:, nb:]), 0.0)
+    t_far = np.fmin(leave[:, :nb], leave[:, nb:])
+    # a hit needs t_near <= t_far and t_far >= 0; with t_near clamped at 0 one test covers both
+    return np.where(t_near <= t_far, t_near, np.inf)
+
+
+def _box_clearance(arrays: ObstacleArrays, sensor: FloatArray) -> float:
+    excess = np.abs(sensor) - arrays.box_half_flat
+    nb = len(arrays.box_index)
+    qx, qy = excess[:nb], excess[nb:]
+    outside = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
+    inside = np.minimum(np.maximum(qx, qy), 0.0)
+    return float(np.min(outside + inside))
+
+
+def _circle_hits(arrays: ObstacleArrays, offset: FloatArray, world: FloatArray) -> FloatArray:
+    """Per-ray entry distance into each circle (inf on a miss, 0 from inside), shape (R, nc)."""
+    b = world @ offset.T  # projection of the centre offset on each ray, (R, nc)
+    c = (offset * offset).sum(axis=1) - arrays.circle_radius**2
+    with np.errstate(invalid="ignore"):
+        t = -(b + np.sqrt(b * b - c))  # nan where the ray's line misses the circle
+    t = np.where(t >= 0, t, np.inf)
+    if np.any(c <= 0):  # sensor inside a circle: every ray starts inside it
+        t[:, c <= 0] = 0.0
+    return t
+
+
+def _circle_clearance(arrays: ObstacleArrays, offset: FloatArray) -> float:
+    return float(np.min(np.hypot(offset[:, 0], offset[:, 1]) - arrays.circle_radius))

@@ -17,10 +17,13 @@ def to_velocity(action: ArrayLike, limits: ActionSettings) -> tuple[float, float
 
     With the paper's limits: ``v = (a0 + 1) / 2 * 0.5`` and ``omega = a1 * 1.0``.
     """
-    a0, a1 = np.clip(np.asarray(action, dtype=float).reshape(2), -1.0, 1.0)
+    raw = np.asarray(action, dtype=float).reshape(-1)
+    if raw.shape != (2,):
+        raise ValueError(f"an action has 2 values (v, omega), got shape {np.shape(action)}")
+    a0, a1 = (min(max(value, -1.0), 1.0) for value in raw.tolist())
     v = limits.v_min + (a0 + 1.0) / 2.0 * (limits.v_max - limits.v_min)
     omega = limits.omega_min + (a1 + 1.0) / 2.0 * (limits.omega_max - limits.omega_min)
-    return float(v), float(omega)
+    return v, omega
 
 
 def unicycle_step(pose: Pose, v: float, omega: float, dt: float) -> Pose:

@@ -14,18 +14,18 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.axes import Axes  # noqa: E402
-from matplotlib.collections import LineCollection  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.patches import Circle, Polygon  # noqa: E402
-from numpy.typing import NDArray  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Polygon
+from numpy.typing import NDArray
 
-from study.nav.geometry import FloatArray, Pose, Scene  # noqa: E402
-from study.nav.sensing import pooled_ray_index  # noqa: E402
-from study.nav.settings import NavSettings, default_settings  # noqa: E402
-from study.nav.world import World  # noqa: E402
+from study.nav.geometry import FloatArray, Pose, Scene
+from study.nav.sensing import pooled_ray_index
+from study.nav.settings import NavSettings, default_settings
+from study.nav.world import World
 
 RAY_CMAP = "viridis"
 
@@ -48,6 +48,7 @@ def draw_scene(
     for obstacle in scene.obstacles:
         width = 0.6 + 4.0 * (outline_widths or {}).get(obstacle.id, 0.0)
         edge = "black" if outline_widths else "dimgrey"
+        patch: Circle | Polygon
         if obstacle.shape == "circle":
             patch = Circle((obstacle.x, obstacle.y), obstacle.length / 2)
         else:

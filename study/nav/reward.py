@@ -18,12 +18,13 @@ The per-step terms also apply on the step that ends an episode.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
-
-import numpy as np
-from numpy.typing import ArrayLike
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 from study.protocol import ActionSettings, RewardSettings
+
+Velocity = Sequence[float]
+"""A physical action (v in m/s, omega in rad/s)."""
 
 
 @dataclass(frozen=True)
@@ -43,7 +44,14 @@ class RewardTerms:
 
     def as_info(self) -> dict[str, float]:
         """The terms keyed ``reward_<term>`` for a Gymnasium ``info`` dict."""
-        return {f"reward_{name}": value for name, value in asdict(self).items()}
+        return {
+            "reward_goal": self.goal,
+            "reward_collision": self.collision,
+            "reward_timeout": self.timeout,
+            "reward_jerk": self.jerk,
+            "reward_time": self.time,
+            "reward_proximity": self.proximity,
+        }
 
 
 def jerk_max(limits: ActionSettings, policy_hz: float) -> float:
@@ -55,15 +63,18 @@ def jerk_max(limits: ActionSettings, policy_hz: float) -> float:
 
 
 def normalised_jerk(
-    action: ArrayLike, previous: ArrayLike, before_previous: ArrayLike, *, j_max: float, policy_hz: float
+    action: Velocity,
+    previous: Velocity,
+    before_previous: Velocity,
+    *,
+    j_max: float,
+    policy_hz: float,
 ) -> float:
-    """``||(a_t - 2 a_{t-1} + a_{t-2}) f^2||^2 / J_max``, in [0, 1] for actions within the limits."""
-    second_difference = (
-        np.asarray(action, dtype=float)
-        - 2 * np.asarray(previous, dtype=float)
-        + np.asarray(before_previous, dtype=float)
-    ) * policy_hz**2
-    return float(second_difference @ second_difference) / j_max
+    """``||(a_t - 2 a_{t-1} + a_{t-2}) f^2||^2 / J_max``: in [0, 1] for actions within limits."""
+    f2 = policy_hz**2
+    dv = (action[0] - 2 * previous[0] + before_previous[0]) * f2
+    dw = (action[1] - 2 * previous[1] + before_previous[1]) * f2
+    return (dv * dv + dw * dw) / j_max
 
 
 def reward_terms(

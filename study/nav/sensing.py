@@ -42,10 +42,10 @@ def pool_sectors(distances: FloatArray, sectors: int) -> FloatArray:
 def pooled_ray_index(distances: FloatArray, sectors: int) -> NDArray[np.int64]:
     """Per sector, the ray with the smallest distance (the ray min-pooling keeps).
 
-Ties go to the ray nearest the sector's centre; between two rays equally
-near, the clockwise one (lower offset) wins. Works on one scan (R,) or a
-batch (..., R), giving (sectors,) or (..., sectors).
-"""
+    Ties go to the ray nearest the sector's centre; between two rays equally
+    near, the clockwise one (lower offset) wins. Works on one scan (R,) or a
+    batch (..., R), giving (sectors,) or (..., sectors).
+    """
     ordered = _centre_first_ray_index(distances.shape[-1], sectors)
     choice = np.argmin(distances[..., ordered], axis=-1)
     return ordered[np.arange(sectors), choice]

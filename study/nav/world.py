@@ -28,10 +28,12 @@ from study.nav.settings import NavSettings, default_settings
 
 @dataclass(frozen=True)
 class Scan:
-    """One lidar scan: per-ray distance in metres and the hit obstacle's index (or ``NO_HIT``)."""
+    """One lidar scan: per-ray distance in metres, the hit obstacle's index (or ``NO_HIT``),
+    and the sensor's clearance (signed distance to the nearest obstacle surface)."""
 
     distances: FloatArray
     hit_index: IntArray
+    clearance: float
 
     def hit_ids(self, scene: Scene) -> list[str | None]:
         """Per-ray obstacle ids (``None`` where a ray hits nothing)."""
@@ -51,19 +53,19 @@ class World:
         object.__setattr__(self, "directions", ray_directions(self.settings.lidar.rays))
 
     def scan(self, pose: Pose) -> Scan:
-        distances, hit_index = cast_rays(
-            self.scene.arrays, pose, self.directions, self.settings.lidar.range_m
+        return Scan(
+            *cast_rays(self.scene.arrays, pose, self.directions, self.settings.lidar.range_m)
         )
-        return Scan(distances, hit_index)
 
     def state(self, pose: Pose, scan: Scan | None = None) -> NDArray[np.float32]:
         """The policy's 17-value state at ``pose``."""
         scan = scan if scan is not None else self.scan(pose)
         return make_state(scan.distances, pose, self.scene.goal, self.settings)
 
-    def collides(self, pose: Pose) -> bool:
-        """Whether the nearest obstacle is closer than the robot radius."""
-        return clearance(self.scene.arrays, pose.x, pose.y) < self.settings.robot.radius_m
+    def collides(self, pose: Pose, scan: Scan | None = None) -> bool:
+        """Whether the nearest obstacle is closer than the robot radius (``scan``: at ``pose``)."""
+        gap = scan.clearance if scan is not None else clearance(self.scene.arrays, pose.x, pose.y)
+        return gap < self.settings.robot.radius_m
 
     def reached_goal(self, pose: Pose) -> bool:
         return goal_polar(pose, self.scene.goal)[0] < self.settings.goal.reached_m

@@ -46,11 +46,11 @@ class ActorNetwork(nn.Module):
 
     def pre_activation(self, states: torch.Tensor) -> torch.Tensor:
         """``z``: the actor's output before the final tanh."""
-        return self.mu[:-1](states)  # type: ignore[no-any-return]
+        return self.mu[:-1](states)
 
     def forward(self, states: torch.Tensor) -> torch.Tensor:
         """Network actions in [-1, 1] (SB3 convention)."""
-        return self.mu(states)  # type: ignore[no-any-return]
+        return self.mu(states)
 
 
 @dataclass(frozen=True)

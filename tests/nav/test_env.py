@@ -71,7 +71,9 @@ def test_reaching_the_goal_terminates_with_plus_20():
         if terminated:
             break
     assert terminated and not truncated and info["is_success"]
-    assert info["reward_goal"] == 20.0 and reward == pytest.approx(20.0 + info["reward_time"] + info["reward_jerk"])
+    assert info["reward_goal"] == 20.0 and reward == pytest.approx(
+        20.0 + info["reward_time"] + info["reward_jerk"]
+    )
     # 0.05 m per step: d < 0.3 first holds after 15 steps (d = 0.27; after 14 it is 0.32)
     assert info["steps"] == 15
 

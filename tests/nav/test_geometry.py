@@ -20,7 +20,10 @@ def circle(oid: str, x: float, y: float, diameter: float = 1.0):
     return Obstacle(oid, "plant", "circle", x, y, 0.0, diameter, diameter, 1.0)
 
 
-def scan(*obstacles: Obstacle, pose: Pose = Pose(0.0, 0.0, 0.0)):
+ORIGIN = Pose(0.0, 0.0, 0.0)
+
+
+def scan(*obstacles: Obstacle, pose: Pose = ORIGIN):
     scene = Scene(start=pose, goal=(10.0, 0.0), obstacles=obstacles)
     return World(scene).scan(pose)
 
@@ -89,7 +92,9 @@ def test_clearance_of_box_and_circle():
 
 
 def test_scene_round_trips_through_its_dict_form():
-    scene = Scene(Pose(0.5, -1.0, 0.3), (4.0, 2.0), (box("o1", 2, 0, yaw=0.4), circle("o2", 1, 1)), id="s1")
+    scene = Scene(
+        Pose(0.5, -1.0, 0.3), (4.0, 2.0), (box("o1", 2, 0, yaw=0.4), circle("o2", 1, 1)), id="s1"
+    )
     again = Scene.from_dict(scene.to_dict())
     assert again == scene
 
@@ -113,3 +118,60 @@ def test_malformed_scene_description_is_a_clear_error(mutate, message):
 def test_duplicate_obstacle_ids_are_refused():
     with pytest.raises(SceneError, match="unique"):
         Scene(Pose(0, 0, 0), (4, 0), (box("o1", 2, 0), box("o1", 3, 3)))
+
+
+def reference_cast(scene: Scene, pose: Pose, rays: int = 360, max_range: float = 6.0):
+    """One ray at a time, one obstacle at a time: the obviously-correct slow version."""
+    distances, hits = [], []
+    for k in range(rays):
+        a = pose.yaw + 2 * math.pi * k / rays
+        d = (math.cos(a), math.sin(a))
+        best, best_index = math.inf, NO_HIT
+        for index, o in enumerate(scene.obstacles):
+            rx, ry = pose.x - o.x, pose.y - o.y
+            if o.shape == "circle":
+                b = rx * d[0] + ry * d[1]
+                c = rx * rx + ry * ry - (o.length / 2) ** 2
+                disc = b * b - c
+                if disc < 0:
+                    continue
+                t = 0.0 if c <= 0 else -b - math.sqrt(disc)
+            else:
+                cy, sy = math.cos(o.yaw), math.sin(o.yaw)
+                p = (cy * rx + sy * ry, -sy * rx + cy * ry)
+                q = (cy * d[0] + sy * d[1], -sy * d[0] + cy * d[1])
+                near, far = -math.inf, math.inf
+                for axis, half in ((0, o.length / 2), (1, o.width / 2)):
+                    if abs(q[axis]) < 1e-15:
+                        if abs(p[axis]) > half:
+                            near = math.inf
+                        continue
+                    t1, t2 = (-half - p[axis]) / q[axis], (half - p[axis]) / q[axis]
+                    near, far = max(near, min(t1, t2)), min(far, max(t1, t2))
+                if near > far or far < 0:
+                    continue
+                t = max(near, 0.0)
+            if t >= 0 and t < best:
+                best, best_index = t, index
+        if best < max_range:
+            distances.append(best)
+            hits.append(best_index)
+        else:
+            distances.append(max_range)
+            hits.append(NO_HIT)
+    return np.array(distances), np.array(hits)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_vectorised_cast_matches_the_per_ray_reference_in_random_worlds(seed):
+    from study.nav.worlds import random_scene
+
+    rng = np.random.default_rng(seed)
+    scene = random_scene(rng, n_obstacles=5)
+    for _ in range(5):
+        pose = Pose(*rng.uniform(-2, 4, size=2), rng.uniform(-math.pi, math.pi))
+        result = World(scene).scan(pose)
+        distances, hits = reference_cast(scene, pose)
+        np.testing.assert_allclose(result.distances, distances, atol=1e-9)
+        assert np.array_equal(result.hit_index, hits)
+        assert result.clearance == pytest.approx(clearance(scene.arrays, pose.x, pose.y))

@@ -15,7 +15,12 @@ LIMITS = default_settings().action
 
 @pytest.mark.parametrize(
     ("action", "expected"),
-    [((-1, -1), (0.0, -1.0)), ((1, 1), (0.5, 1.0)), ((0, 0), (0.25, 0.0)), ((0.5, -0.3), (0.375, -0.3))],
+    [
+        ((-1, -1), (0.0, -1.0)),
+        ((1, 1), (0.5, 1.0)),
+        ((0, 0), (0.25, 0.0)),
+        ((0.5, -0.3), (0.375, -0.3)),
+    ],
 )
 def test_network_actions_map_affinely(action, expected):
     assert to_velocity(action, LIMITS) == pytest.approx(expected)

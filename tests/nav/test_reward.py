@@ -31,14 +31,16 @@ def terms(**overrides):
 
 def test_j_max_is_the_largest_squared_second_difference():
     # (2 * 0.5 * 100)^2 + (2 * 2.0 * 100)^2 with v in [0, 0.5], omega in [-1, 1], f = 10
-    assert J_MAX == pytest.approx(100.0**2 + 400.0**2)
+    assert pytest.approx(100.0**2 + 400.0**2) == J_MAX
     worst = normalised_jerk([0.5, 1.0], [0.0, -1.0], [0.5, 1.0], j_max=J_MAX, policy_hz=10.0)
     assert worst == pytest.approx(1.0)
 
 
 def test_constant_and_linearly_changing_actions_have_no_jerk():
     assert normalised_jerk([0.3, 0.2], [0.3, 0.2], [0.3, 0.2], j_max=J_MAX, policy_hz=10.0) == 0.0
-    assert normalised_jerk([0.3, 0.3], [0.2, 0.2], [0.1, 0.1], j_max=J_MAX, policy_hz=10.0) == pytest.approx(0.0)
+    assert normalised_jerk(
+        [0.3, 0.3], [0.2, 0.2], [0.1, 0.1], j_max=J_MAX, policy_hz=10.0
+    ) == pytest.approx(0.0)
 
 
 def test_jerk_term_value_on_a_hand_computed_transition():
@@ -76,6 +78,8 @@ def test_total_is_the_sum_of_the_terms_and_info_names_them():
     t = terms(reached_goal=True, min_lidar_distance=0.1, jerk=0.5)
     assert t.total == pytest.approx(20.0 - 0.001 - 0.001 - 0.5e-7)
     info = t.as_info()
-    assert set(info) == {f"reward_{k}" for k in ("goal", "collision", "timeout", "jerk", "time", "proximity")}
+    assert set(info) == {
+        f"reward_{k}" for k in ("goal", "collision", "timeout", "jerk", "time", "proximity")
+    }
     assert math.isclose(sum(info.values()), t.total)
     assert np.isfinite(list(info.values())).all()
