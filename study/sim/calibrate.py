@@ -1,0 +1,309 @@
+"""Calibrating the simulated participants offline: a study's numbers in-process, no sockets.
+
+:func:`study_material` takes the trials from the scenario file (each
+scenario's expected drive and ground truth under the shipped policy) or, when
+there is none yet, rolls random five-object scenes out with a policy.
+:func:`simulate_numbers` runs N simulated participants through the
+counterbalanced design on that material (the same :class:`TrialView` and
+participant functions the virtual headset uses) and returns per-participant
+cell means; :func:`summarise` reduces them to the paper's comparison numbers.
+:func:`calibrate` bisects the two parameters that set the ranking scores
+(judgement noise for tau without XAI, then perception noise for tau with XAI).
+
+``python -m study.sim.calibrate [--write]`` prints the fit and, with
+``--write``, stores the fitted values in ``participant.yaml``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.stats import kendalltau, rankdata
+
+from study.nav.geometry import Pose, Scene
+from study.nav.world import World
+from study.protocol import Protocol, load_protocol
+from study.sim.participant import (
+    DEFAULT_MODEL_PATH,
+    ParticipantModel,
+    SimulatedParticipant,
+    TrialView,
+    load_model,
+)
+
+TARGETS = {"tau_xai": 0.52, "tau_no_xai": 0.42}
+"""The paper's ranking means (SPEC 10) the calibration aims at."""
+
+
+@dataclass(frozen=True)
+class TrialMaterial:
+    """One scenario as driven: the scene, the drive, the ground truth and the halt scan's hits."""
+
+    scenario_id: str
+    scene: Scene
+    path: tuple[Pose, ...]
+    importance: tuple[float, ...]
+    halt_hit_index: tuple[int, ...]
+
+    def view(self, *, xai: bool, lidar: bool) -> TrialView:
+        """What a participant sees in a condition showing ``xai`` / ``lidar``."""
+        return TrialView.of(
+            self.scene,
+            self.path,
+            outline_widths=self.importance if xai else None,
+            hit_index=self.halt_hit_index if lidar else None,
+        )
+
+
+def material_from_scenarios(path: str | Path | None = None) -> list[TrialMaterial]:
+    """The 48 study scenarios of the scenario file with their expected drive."""
+    from study.design import DEFAULT_SCENARIOS_PATH, load_scenarios
+
+    scenarios = load_scenarios(path or DEFAULT_SCENARIOS_PATH)
+    material = []
+    for scenario in scenarios.study:
+        expected = scenario.expected
+        world = World(scenario.scene)
+        scan = world.scan(expected.path[expected.halt_step])
+        material.append(
+            TrialMaterial(
+                scenario.id,
+                scenario.scene,
+                tuple(expected.path),
+                tuple(expected.importance),
+                tuple(int(i) for i in scan.hit_index),
+            )
+        )
+    return material
+
+
+def material_from_rollouts(
+    count: int, *, seed: int, protocol: Protocol | None = None, policy_dir: Path | None = None
+) -> list[TrialMaterial]:
+    """``count`` random five-object scenes driven by the policy (a seeded random actor if none)."""
+    import torch
+
+    from study.nav.settings import NavSettings
+    from study.nav.worlds import random_scene
+    from study.policy.network import ActorNetwork, load_policy
+    from study.xai.live import Explainer
+
+    protocol = protocol or load_protocol()
+    settings = NavSettings.from_protocol(protocol)
+    if policy_dir is not None and (policy_dir / "actor.pt").is_file():
+        actor = load_policy(policy_dir).actor
+    else:
+        torch.manual_seed(seed)
+        actor = ActorNetwork(settings.state_size, 2, (256, 128, 64))
+    explainer = Explainer(actor, settings)
+    rng = np.random.default_rng(seed)
+    material = []
+    for i in range(count):
+        scene = random_scene(rng, n_obstacles=protocol.design.objects_per_scenario)
+        world = World(scene, settings)
+        pose, path = scene.start, [scene.start]
+        for _ in range(protocol.timing.drive_steps):
+            scan = world.scan(pose)
+            step = explainer.explain(world.state(pose, scan), scan.distances, scan.hit_index, 5)
+            pose = world.move(pose, step.action)
+            path.append(pose)
+        material.append(
+            TrialMaterial(
+                f"r{i:03d}",
+                scene,
+                tuple(path),
+                tuple(float(v) for v in step.importance),
+                tuple(int(v) for v in scan.hit_index),
+            )
+        )
+    return material
+
+
+def default_material(seed: int = 0) -> list[TrialMaterial]:
+    """The scenario file's material if it exists, else 48 policy rollouts."""
+    from study.design import DEFAULT_SCENARIOS_PATH
+    from study.policy.network import DEFAULT_POLICY_DIR
+
+    if DEFAULT_SCENARIOS_PATH.is_file():
+        return material_from_scenarios(DEFAULT_SCENARIOS_PATH)
+    return material_from_rollouts(48, seed=seed, policy_dir=DEFAULT_POLICY_DIR)
+
+
+def trial_tau(
+    ranking: Sequence[str], object_ids: Sequence[str], importance: Sequence[float]
+) -> float:
+    """Kendall's tau-b of a ranking against the importance (agreement = +1; NaN if constant)."""
+    position = {obj: rank for rank, obj in enumerate(ranking, start=1)}
+    participant_ranks = [position[obj] for obj in object_ids]
+    truth_ranks = rankdata(-np.asarray(importance, dtype=float))
+    if np.all(truth_ranks == truth_ranks[0]):
+        return float("nan")
+    return float(kendalltau(participant_ranks, truth_ranks).statistic)
+
+
+def simulate_numbers(
+    model: ParticipantModel,
+    material: Sequence[TrialMaterial],
+    *,
+    participants: int = 24,
+    seed: int = 0,
+    protocol: Protocol | None = None,
+) -> pd.DataFrame:
+    """Per participant x condition: mean tau, SIPA, Q7 and Q8, as the analysis computes them.
+
+    Material is split into one set per condition; participant ``p`` meets set
+    ``(c + p) mod n`` in condition ``c`` (a Latin square).
+    """
+    protocol = protocol or load_protocol()
+    conditions = protocol.conditions
+    per_set = len(material) // len(conditions)
+    sets = [material[k * per_set : (k + 1) * per_set] for k in range(len(conditions))]
+    questionnaire = protocol.questionnaire
+    sipa_items = next(s.items for s in questionnaire.scales if s.name == "SIPA")
+    rows = []
+    for p in range(1, participants + 1):
+        person = SimulatedParticipant.create(model, seed=seed, participant=p)
+        for c, condition in enumerate(conditions):
+            taus = []
+            for index, trial in enumerate(sets[(c + p) % len(conditions)], start=1):
+                view = trial.view(xai=condition.xai, lidar=condition.lidar)
+                answer = person.rank(view, phase="study", trial_index=c * 100 + index, attempt=1)
+                taus.append(trial_tau(answer.ranking, view.object_ids, trial.importance))
+            answers = person.questionnaire(
+                questionnaire, block=c + 1, xai=condition.xai, lidar=condition.lidar
+            )
+            scored = {
+                item: questionnaire.scale.reverse(a) if item in questionnaire.reverse_coded else a
+                for item, a in answers.items()
+            }
+            rows.append(
+                {
+                    "participant": p,
+                    "condition": condition.name,
+                    "xai": condition.xai,
+                    "lidar": condition.lidar,
+                    "tau": float(np.nanmean(taus)),
+                    "sipa": float(np.mean([scored[i] for i in sipa_items])),
+                    "q7": float(scored["Q7"]),
+                    "q8": float(scored["Q8"]),
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def summarise(cells: pd.DataFrame) -> dict[str, float]:
+    """The paper's comparison numbers from per-participant cells (SPEC 10)."""
+    by_xai = cells.groupby(["participant", "xai"])["tau"].mean().unstack()
+    summary = {
+        "tau_xai": float(by_xai[True].mean()),
+        "tau_xai_sd": float(by_xai[True].std()),
+        "tau_no_xai": float(by_xai[False].mean()),
+        "tau_no_xai_sd": float(by_xai[False].std()),
+    }
+    for condition, sipa in cells.groupby("condition")["sipa"].mean().items():
+        summary[f"sipa_{condition}"] = float(sipa)
+    by_lidar = cells.groupby("lidar")["q8"].mean()
+    summary["q8_lidar"], summary["q8_no_lidar"] = float(by_lidar[True]), float(by_lidar[False])
+    return summary
+
+
+def _bisect(function: Callable[[float], float], target: float, low: float, high: float) -> float:
+    """The x in [low, high] where a decreasing ``function`` meets ``target`` (10 halvings)."""
+    for _ in range(10):
+        middle = (low + high) / 2
+        if function(middle) > target:
+            low = middle
+        else:
+            high = middle
+    return (low + high) / 2
+
+
+def calibrate(
+    model: ParticipantModel,
+    material: Sequence[TrialMaterial],
+    *,
+    participants: int = 24,
+    seeds: Sequence[int] = (0, 1, 2),
+) -> ParticipantModel:
+    """Fit decision_sd to tau without XAI, then xai_perception_sd to tau with XAI.
+
+    Averages over ``seeds`` simulated studies so the fit is not one sample's luck.
+    """
+
+    def with_ranking(m: ParticipantModel, **changes: float) -> ParticipantModel:
+        return dataclasses.replace(m, ranking=dataclasses.replace(m.ranking, **changes))
+
+    def mean_of(m: ParticipantModel, key: str) -> float:
+        runs = [
+            summarise(simulate_numbers(m, material, participants=participants, seed=s))[key]
+            for s in seeds
+        ]
+        return float(np.mean(runs))
+
+    decision = _bisect(
+        lambda sd: mean_of(with_ranking(model, decision_sd=sd), "tau_no_xai"),
+        TARGETS["tau_no_xai"],
+        0.05,
+        5.0,
+    )
+    model = with_ranking(model, decision_sd=round(decision, 3))
+    perception = _bisect(
+        lambda sd: mean_of(with_ranking(model, xai_perception_sd=sd), "tau_xai"),
+        TARGETS["tau_xai"],
+        0.0,
+        2.0,
+    )
+    return with_ranking(model, xai_perception_sd=round(perception, 3))
+
+
+def write_ranking_values(path: Path, values: dict[str, float]) -> None:
+    """Replace ``key: number`` lines in the model YAML, keeping its comments."""
+    text = path.read_text(encoding="utf-8")
+    for key, value in values.items():
+        text, count = re.subn(
+            rf"^(\s*{key}:\s*)[-0-9.eE]+", rf"\g<1>{value}", text, count=1, flags=re.M
+        )
+        if count != 1:
+            raise KeyError(f"{path} has no line '{key}: <number>'")
+    path.write_text(text, encoding="utf-8")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", type=Path, default=DEFAULT_MODEL_PATH)
+    parser.add_argument("--write", action="store_true", help="store the fit in the model file")
+    args = parser.parse_args(argv)
+    material = default_material()
+    model = load_model(args.model)
+    print("before:", _format(summarise(simulate_numbers(model, material))))
+    fitted = calibrate(model, material)
+    print(
+        f"fitted: decision_sd={fitted.ranking.decision_sd} "
+        f"xai_perception_sd={fitted.ranking.xai_perception_sd}"
+    )
+    print("after: ", _format(summarise(simulate_numbers(fitted, material))))
+    if args.write:
+        write_ranking_values(
+            args.model,
+            {
+                "decision_sd": fitted.ranking.decision_sd,
+                "xai_perception_sd": fitted.ranking.xai_perception_sd,
+            },
+        )
+        print(f"written to {args.model}")
+    return 0
+
+
+def _format(summary: dict[str, float]) -> str:
+    return ", ".join(f"{k}={v:.2f}" for k, v in summary.items())
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

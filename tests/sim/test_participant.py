@@ -1,0 +1,131 @@
+"""Simulated participants: seeded, blind to the ground truth, consistent on reverse-coded items."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from study.nav.worlds import random_scene
+from study.protocol import load_protocol
+from study.sim.calibrate import (
+    TrialMaterial,
+    material_from_rollouts,
+    simulate_numbers,
+    summarise,
+    trial_tau,
+)
+from study.sim.participant import SimulatedParticipant, TrialView, load_model
+
+PROTOCOL = load_protocol()
+MODEL = load_model()
+
+
+@pytest.fixture(scope="module")
+def material() -> list[TrialMaterial]:
+    return material_from_rollouts(8, seed=3)
+
+
+def questionnaire_model(**changes: float) -> object:
+    return dataclasses.replace(
+        MODEL, questionnaire=dataclasses.replace(MODEL.questionnaire, **changes)
+    )
+
+
+def test_answers_are_a_pure_function_of_seed_participant_and_trial(
+    material: list[TrialMaterial],
+) -> None:
+    view = material[0].view(xai=True, lidar=True)
+    first = SimulatedParticipant.create(MODEL, seed=5, participant=2)
+    again = SimulatedParticipant.create(MODEL, seed=5, participant=2)
+    other = SimulatedParticipant.create(MODEL, seed=5, participant=3)
+    key = {"phase": "study", "trial_index": 4, "attempt": 1}
+    assert first.rank(view, **key) == again.rank(view, **key)
+    assert first.traits != other.traits
+    rankings = {
+        first.rank(view, phase="study", trial_index=i, attempt=1).ranking for i in range(20)
+    }
+    assert len(rankings) > 1  # judgement noise differs between trials
+    assert first.demographics(PROTOCOL.demographics) == again.demographics(PROTOCOL.demographics)
+
+
+def test_without_xai_the_ranking_does_not_depend_on_the_ground_truth(
+    material: list[TrialMaterial],
+) -> None:
+    person = SimulatedParticipant.create(MODEL, seed=1, participant=1)
+    trial = material[1]
+    shuffled = dataclasses.replace(trial, importance=tuple(np.roll(trial.importance, 2)))
+    for lidar in (False, True):
+        answers = [
+            person.rank(t.view(xai=False, lidar=lidar), phase="study", trial_index=1, attempt=1)
+            for t in (trial, shuffled)
+        ]
+        assert answers[0] == answers[1]
+    with_xai = [
+        person.rank(t.view(xai=True, lidar=False), phase="study", trial_index=i, attempt=1).ranking
+        for t in (trial, shuffled)
+        for i in range(30)
+    ]
+    assert with_xai[:30] != with_xai[30:]  # with XAI the outlines do matter
+
+
+def test_a_view_counts_the_rays_that_hit_each_object() -> None:
+    scene = random_scene(np.random.default_rng(0), n_obstacles=3)
+    view = TrialView.of(scene, [scene.start], hit_index=[-1, 0, 0, 2, -1])
+    assert view.ray_hits is not None and view.ray_hits.tolist() == [2.0, 0.0, 1.0]
+    assert view.outline_widths is None
+
+
+def test_reverse_coded_items_are_answered_consistently() -> None:
+    model = questionnaire_model(item_sd=0.0, careless_fraction=0.0)
+    person = SimulatedParticipant.create(model, seed=0, participant=4)  # type: ignore[arg-type]
+    answers = person.questionnaire(PROTOCOL.questionnaire, block=1, xai=True, lidar=False)
+    assert answers["Q2"] == 8 - answers["Q1"]
+    assert answers["Q4"] == 8 - answers["Q3"]
+    assert answers["Q6"] == 8 - answers["Q5"]
+    assert all(1 <= a <= 7 for a in answers.values())
+
+
+def test_a_careless_responder_straight_lines_and_fails_the_attention_check() -> None:
+    model = questionnaire_model(careless_fraction=1.0, careless_rate=1.0)
+    person = SimulatedParticipant.create(model, seed=0, participant=4)  # type: ignore[arg-type]
+    answers = person.questionnaire(PROTOCOL.questionnaire, block=2, xai=False, lidar=False)
+    assert len(set(answers.values())) == 1
+    assert answers["Q2"] != 8 - answers["Q1"] or answers["Q1"] == 4
+
+
+def test_demographics_and_freeform_fit_the_protocol_forms() -> None:
+    for participant in range(1, 30):
+        person = SimulatedParticipant.create(MODEL, seed=9, participant=participant)
+        answers = person.demographics(PROTOCOL.demographics)
+        for field in PROTOCOL.demographics:
+            value = answers[field.id]
+            if field.type == "integer":
+                assert isinstance(value, int) and field.min <= value <= (field.max or 0)
+            else:
+                assert value in (field.choices or ())
+        freeform = person.freeform(PROTOCOL.freeform)
+        assert set(freeform) == {"FQ1", "FQ2"} and all(freeform.values())
+
+
+def test_trial_tau_is_kendalls_tau_b_with_agreement_positive() -> None:
+    ids = ["o1", "o2", "o3", "o4", "o5"]
+    importance = [0.9, 0.1, 0.5, 0.0, 0.3]
+    assert trial_tau(["o1", "o3", "o5", "o2", "o4"], ids, importance) == pytest.approx(1.0)
+    assert trial_tau(["o4", "o2", "o5", "o3", "o1"], ids, importance) == pytest.approx(-1.0)
+    assert math.isnan(trial_tau(ids, ids, [0.2] * 5))
+    # Tie of o2 and o4: tau-b with one tied pair in y, by hand: (9 - 0) / sqrt(10 * 9).
+    tied = [0.9, 0.0, 0.5, 0.0, 0.3]
+    assert trial_tau(["o1", "o3", "o5", "o2", "o4"], ids, tied) == pytest.approx(9 / math.sqrt(90))
+
+
+@pytest.mark.slow
+def test_a_simulated_study_shows_the_papers_pattern() -> None:
+    material = material_from_rollouts(48, seed=0)
+    summary = summarise(simulate_numbers(MODEL, material, participants=24, seed=11))
+    assert summary["tau_xai"] > summary["tau_no_xai"] + 0.05
+    sipa = {c.name: summary[f"sipa_{c.name}"] for c in PROTOCOL.conditions}
+    assert min(sipa, key=sipa.__getitem__) == "None"
+    assert summary["q8_lidar"] > summary["q8_no_lidar"]
