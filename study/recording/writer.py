@@ -76,6 +76,8 @@ from study.recording.schema import (
 EVENTS_LOG = "events.jsonl"
 INFO_KEYS = ("protocol_hash", "policy_hash", "scenario_set_hash", "block_order", "seeds")
 """What the caller of :meth:`SessionRecorder.open` states about a new session."""
+EVENT_SYNC_INTERVAL_S = 0.25
+"""Longest time a logged event waits for its fsync (see :meth:`SessionRecorder.log_event`)."""
 FINAL_TRIAL_STATUSES = frozenset({"completed", "skipped"})
 """Statuses after which a trial is not presented again."""
 
@@ -205,6 +207,7 @@ class SessionRecorder:
         self._flushed_seq = _flushed_event_seq(folder)
         self._pending_events = [r for r in records if int(r["seq"]) > self._flushed_seq]
         self._log = AppendLog(folder / EVENTS_LOG)
+        self._last_sync = time.monotonic()
         self._open_trial: _OpenTrial | None = None
         self._closed = False
 
@@ -338,13 +341,17 @@ class SessionRecorder:
         *,
         key: str | None = None,
         t: float | None = None,
-        durable: bool = True,
+        durable: bool | None = None,
     ) -> int | None:
         """Append an event to the log and return its ``seq``; None if ``key`` was logged before.
 
         ``key`` identifies a client event (e.g. ``"headset:<seq>"``) so that a
-        resend after a reconnect is logged once. ``durable=False`` skips the
-        fsync for high-rate events; they become durable with the next record.
+        resend after a reconnect is logged once. The line is fsynced when
+        ``durable`` is true; by default (None) lines are group-committed: fsynced
+        when :data:`EVENT_SYNC_INTERVAL_S` has passed since the last fsync, and
+        always with the next trial, questionnaire or form record. So states
+        streamed at 10 Hz by 24 headsets do not cost an fsync each, and a crash
+        loses at most that interval of events, all of the trial in progress.
         """
         self._check_open()
         if source not in EVENT_SOURCES:
@@ -363,7 +370,11 @@ class SessionRecorder:
         if key is not None:
             record["key"] = key
             self._event_keys.add(key)
-        self._log.append(record, sync=durable)
+        now = time.monotonic()
+        sync = durable if durable is not None else now - self._last_sync >= EVENT_SYNC_INTERVAL_S
+        self._log.append(record, sync=sync)
+        if sync:
+            self._last_sync = now
         self._next_seq += 1
         self._pending_events.append(record)
         return seq
@@ -373,6 +384,7 @@ class SessionRecorder:
         if not self._pending_events:
             return
         self._log.sync()
+        self._last_sync = time.monotonic()
         records = self._pending_events
         first, last = int(records[0]["seq"]), int(records[-1]["seq"])
         columns = {
