@@ -1,0 +1,459 @@
+"""Sans-I/O codec of the headset protocol: frame text in, typed messages or violations out.
+
+``protocols/headset-protocol.md`` is the specification; the JSON Schemas in
+``protocols/schemas/`` are the source of truth for message shapes and this
+module validates against those very files. Nothing here touches a socket.
+
+>>> codec = Codec(rays=4, range_m=6.0)
+>>> codec.decode('{"type": "instructions_done", "seq": 2}')
+InstructionsDone(seq=2)
+>>> codec.decode('{"type": "heartbeat", "t": NaN}').code
+'non_finite_number'
+
+Three things keep :meth:`Codec.decode` fast enough for 24 headsets at 10 Hz:
+the 360-entry lidar arrays of a ``state`` are checked by vectorised rules
+read from the same schema file (``jsonschema`` alone spends about 3 ms on
+them); the rest of each schema is compiled by :mod:`study.server.fastschema`
+into a quick yes/no check, and ``jsonschema`` runs only on a "no", to name
+the violation; a walk for numbers that overflowed to infinity runs only
+when the frame holds a literal that can overflow.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import re
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from enum import StrEnum
+from functools import cache
+from pathlib import Path
+from typing import Any, Final
+
+import jsonschema
+import numpy as np
+from numpy.typing import NDArray
+
+from study.nav.geometry import Pose
+from study.protocol import PROTOCOLS_DIR
+from study.server.fastschema import Check, compile_schema
+
+PROTOCOL_VERSION: Final = "1.0.0"
+"""The protocol this server speaks (semver); see the handshake's version rule."""
+
+SCHEMAS_DIR: Final = PROTOCOLS_DIR / "schemas"
+MAX_FRAME_BYTES: Final = 65_536
+"""Largest frame the protocol allows; larger frames get ``frame_too_large``."""
+
+TRANSPORT_LIMIT_BYTES: Final = 1_048_576
+"""Frames above this are not read at all: the WebSocket is closed with 1009."""
+
+BULK_ARRAYS: Final[Mapping[str, tuple[str, ...]]] = {"state": ("distances", "hit_ids")}
+"""Per message type, the long arrays whose items are checked vectorised."""
+
+
+class ErrorCode(StrEnum):
+    """Codes of ``error`` messages (protocol section 8)."""
+
+    MALFORMED_JSON = "malformed_json"
+    NON_FINITE_NUMBER = "non_finite_number"
+    FRAME_TOO_LARGE = "frame_too_large"
+    SCHEMA_VIOLATION = "schema_violation"
+    WRONG_LENGTH = "wrong_length"
+    OUT_OF_RANGE = "out_of_range"
+    UNKNOWN_OBJECT = "unknown_object"
+    INVALID_RANKING = "invalid_ranking"
+    INVALID_ANSWER = "invalid_answer"
+    GOAL_MISMATCH = "goal_mismatch"
+    WRONG_STATE = "wrong_state"
+    WRONG_TRIAL = "wrong_trial"
+    WRONG_STEP = "wrong_step"
+    OUT_OF_ORDER = "out_of_order"
+    ALREADY_CONNECTED = "already_connected"
+    INTERNAL_ERROR = "internal_error"
+
+
+class RefusalCode(StrEnum):
+    """Codes of ``refused`` messages, with the WebSocket close code each closes with."""
+
+    BAD_TOKEN = "bad_token"
+    VERSION_MISMATCH = "version_mismatch"
+    HELLO_REQUIRED = "hello_required"
+    NO_SESSION = "no_session"
+    REPLACED = "replaced"
+    TIMEOUT = "timeout"
+
+    @property
+    def close_code(self) -> int:
+        return 4001 + list(RefusalCode).index(self)
+
+
+@dataclass(frozen=True)
+class ProtocolViolation:
+    """A frame or event the server does not apply: ``code`` and a reason that says what to fix.
+
+    ``seq`` is the offending event's sequence number when the frame had a
+    readable one, ``message_type`` its ``type`` when known.
+    """
+
+    code: ErrorCode
+    reason: str
+    seq: int | None = None
+    message_type: str | None = None
+
+
+@dataclass(frozen=True)
+class Hello:
+    protocol_version: str
+    app_version: str
+    device_id: str
+    token: str
+    session_id: str | None = None
+    participant: str | None = None
+
+
+@dataclass(frozen=True)
+class Ready:
+    pass
+
+
+@dataclass(frozen=True)
+class Heartbeat:
+    t: float
+
+
+@dataclass(frozen=True)
+class DemographicsAnswers:
+    seq: int
+    answers: Mapping[str, int | str]
+
+
+@dataclass(frozen=True)
+class InstructionsDone:
+    seq: int
+
+
+@dataclass(frozen=True)
+class APress:
+    seq: int
+    trial_id: str
+    attempt: int
+
+
+@dataclass(frozen=True)
+class StateReport:
+    """One policy step's sensing: ``distances`` (R,) in metres, ``hit_ids`` per ray (None: none)."""
+
+    seq: int
+    trial_id: str
+    attempt: int
+    step: int
+    t: float
+    pose: Pose
+    goal: tuple[float, float]
+    distances: NDArray[np.float64]
+    hit_ids: tuple[str | None, ...]
+
+
+@dataclass(frozen=True)
+class RankingAnswer:
+    seq: int
+    trial_id: str
+    attempt: int
+    ranking: tuple[str, ...]
+    revisions: int
+    response_time_s: float
+
+
+@dataclass(frozen=True)
+class QuestionnaireAnswers:
+    seq: int
+    block: int
+    answers: Mapping[str, int]
+
+
+@dataclass(frozen=True)
+class FreeformAnswers:
+    seq: int
+    answers: Mapping[str, str]
+
+
+ClientMessage = (
+    Hello
+    | Ready
+    | Heartbeat
+    | DemographicsAnswers
+    | InstructionsDone
+    | APress
+    | StateReport
+    | RankingAnswer
+    | QuestionnaireAnswers
+    | FreeformAnswers
+)
+ClientEvent = (
+    DemographicsAnswers
+    | InstructionsDone
+    | APress
+    | StateReport
+    | RankingAnswer
+    | QuestionnaireAnswers
+    | FreeformAnswers
+)
+"""Client messages that carry a ``seq`` and are recorded at most once."""
+
+
+def _pose(d: Mapping[str, Any]) -> Pose:
+    return Pose(float(d["x"]), float(d["y"]), float(d["yaw"]))
+
+
+_BUILDERS: Final[Mapping[str, Callable[[dict[str, Any]], ClientMessage]]] = {
+    "hello": lambda m: Hello(
+        m["protocol_version"],
+        m["app_version"],
+        m["device_id"],
+        m["token"],
+        m.get("session_id"),
+        m.get("participant"),
+    ),
+    "ready": lambda m: Ready(),
+    "heartbeat": lambda m: Heartbeat(float(m["t"])),
+    "demographics": lambda m: DemographicsAnswers(int(m["seq"]), m["answers"]),
+    "instructions_done": lambda m: InstructionsDone(int(m["seq"])),
+    "a_press": lambda m: APress(int(m["seq"]), m["trial_id"], int(m["attempt"])),
+    "state": lambda m: StateReport(
+        int(m["seq"]),
+        m["trial_id"],
+        int(m["attempt"]),
+        int(m["step"]),
+        float(m["t"]),
+        _pose(m["pose"]),
+        (float(m["goal"]["x"]), float(m["goal"]["y"])),
+        np.asarray(m["distances"], dtype=np.float64),
+        tuple(m["hit_ids"]),
+    ),
+    "ranking": lambda m: RankingAnswer(
+        int(m["seq"]),
+        m["trial_id"],
+        int(m["attempt"]),
+        tuple(m["ranking"]),
+        int(m["revisions"]),
+        float(m["response_time_s"]),
+    ),
+    "questionnaire": lambda m: QuestionnaireAnswers(
+        int(m["seq"]), int(m["block"]), {k: int(v) for k, v in m["answers"].items()}
+    ),
+    "freeform": lambda m: FreeformAnswers(int(m["seq"]), m["answers"]),
+}
+
+
+@dataclass(frozen=True)
+class _Checker:
+    """A message type's validator, with the bulk arrays' items split off."""
+
+    validator: jsonschema.protocols.Validator
+    fast: Check
+    bulk: Mapping[str, Callable[[list[Any]], str | None]]
+
+
+@cache
+def load_schemas(folder: Path = SCHEMAS_DIR) -> Mapping[str, Mapping[str, dict[str, Any]]]:
+    """Every schema file: ``{"headset": {type: schema}, "server": {type: schema}}``."""
+    schemas: dict[str, dict[str, dict[str, Any]]] = {}
+    for direction in ("headset", "server"):
+        schemas[direction] = {}
+        for path in sorted((folder / direction).glob("*.json")):
+            schema = json.loads(path.read_text(encoding="utf-8"))
+            jsonschema.Draft202012Validator.check_schema(schema)
+            schemas[direction][path.stem] = schema
+    return schemas
+
+
+@cache
+def server_validator(message_type: str) -> jsonschema.protocols.Validator:
+    """The validator of one server -> headset message type (tests check every outgoing one)."""
+    return jsonschema.Draft202012Validator(load_schemas()["server"][message_type])
+
+
+def _checkers() -> dict[str, _Checker]:
+    checkers = {}
+    for message_type, schema in load_schemas()["headset"].items():
+        reduced = copy.deepcopy(schema)
+        bulk = {}
+        for name in BULK_ARRAYS.get(message_type, ()):
+            bulk[name] = _item_checker(name, reduced["properties"][name].pop("items"))
+        checkers[message_type] = _Checker(
+            jsonschema.Draft202012Validator(reduced), compile_schema(reduced), bulk
+        )
+    assert set(checkers) == set(_BUILDERS), "every schema file needs a builder and back"
+    return checkers
+
+
+def _item_checker(name: str, items: Mapping[str, Any]) -> Callable[[list[Any]], str | None]:
+    """A vectorised check of an array's items for the few item schemas bulk arrays use."""
+    kind = items.get("type")
+    assert set(items) <= {"type", "minimum"}, f"bulk item keyword not supported: {items}"
+    if kind == "number":
+        minimum = items.get("minimum", -math.inf)
+
+        def numbers(values: list[Any]) -> str | None:
+            if not all(type(v) is float or type(v) is int for v in values):
+                return f"{name} must hold numbers only"
+            if values and min(values) < minimum:
+                return f"{name} must be >= {minimum}, got {min(values)}"
+            return None
+
+        return numbers
+    assert kind == ["string", "null"], f"bulk item type not supported: {kind}"
+
+    def strings(values: list[Any]) -> str | None:
+        if not all(v is None or type(v) is str for v in values):
+            return f"{name} must hold strings or null only"
+        return None
+
+    return strings
+
+
+class _NonFiniteError(ValueError):
+    pass
+
+
+def _reject_constant(literal: str) -> float:
+    raise _NonFiniteError(literal)
+
+
+_MAYBE_OVERFLOW = re.compile(r"\d[eE][+-]?\d{3}|\d{309}")
+"""A number literal that may overflow float64: a 3-digit exponent or 309+ digits."""
+
+_FLOAT_MAX = float(np.finfo(np.float64).max)
+
+
+def _find_non_finite(value: Any, path: str) -> str | None:
+    """The path of the first number float64 cannot hold (``1e999`` parses to inf)."""
+    if type(value) is float:
+        return None if math.isfinite(value) else path
+    if type(value) is int:
+        return None if abs(value) <= _FLOAT_MAX else path
+    if isinstance(value, dict):
+        for key, item in value.items():
+            found = _find_non_finite(item, f"{path}.{key}" if path else key)
+            if found:
+                return found
+    elif isinstance(value, list):
+        for i, item in enumerate(value):
+            found = _find_non_finite(item, f"{path}[{i}]")
+            if found:
+                return found
+    return None
+
+
+def _schema_reason(error: jsonschema.ValidationError) -> str:
+    where = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in error.absolute_path)
+    return f"at '{where.lstrip('.') or '<message>'}': {error.message}"
+
+
+class Codec:
+    """Decode headset frames into typed messages, checking everything a frame alone can show.
+
+    Parameters
+    ----------
+    rays, range_m
+        The lidar every ``state`` must match (``lidar_rays`` entries within ``[0, range_m]``).
+    max_frame_bytes
+        The protocol's frame limit.
+
+    What needs the session (object ids, the current trial, sequence order,
+    the token) is checked by :mod:`study.server.session`.
+    """
+
+    def __init__(
+        self, *, rays: int, range_m: float, max_frame_bytes: int = MAX_FRAME_BYTES
+    ) -> None:
+        self.rays = rays
+        self.range_m = range_m
+        self.max_frame_bytes = max_frame_bytes
+        self._checkers = _checkers()
+
+    def decode(self, frame: str | bytes) -> ClientMessage | ProtocolViolation:
+        """One frame -> a message, or the first :class:`ProtocolViolation` found in it."""
+        if isinstance(frame, bytes):
+            return ProtocolViolation(
+                ErrorCode.MALFORMED_JSON, "binary frame; send JSON as a WebSocket text frame"
+            )
+        size = len(frame.encode("utf-8")) if len(frame) * 4 > self.max_frame_bytes else len(frame)
+        if size > self.max_frame_bytes:
+            return ProtocolViolation(
+                ErrorCode.FRAME_TOO_LARGE,
+                f"frame of {size} bytes exceeds the limit of {self.max_frame_bytes}",
+            )
+        try:
+            data = json.loads(frame, parse_constant=_reject_constant)
+        except _NonFiniteError as exc:
+            return ProtocolViolation(
+                ErrorCode.NON_FINITE_NUMBER, f"{exc} is not a JSON number; send finite numbers"
+            )
+        except ValueError as exc:
+            return ProtocolViolation(ErrorCode.MALFORMED_JSON, f"not valid JSON ({exc})")
+        if not isinstance(data, dict):
+            return ProtocolViolation(
+                ErrorCode.MALFORMED_JSON, f"expected a JSON object, got {type(data).__name__}"
+            )
+        raw_seq = data.get("seq")
+        seq = (
+            int(raw_seq)
+            if type(raw_seq) is int or (type(raw_seq) is float and raw_seq.is_integer())
+            else None
+        )
+        message_type = data.get("type")
+        checker = self._checkers.get(message_type) if isinstance(message_type, str) else None
+        if checker is None:
+            return ProtocolViolation(
+                ErrorCode.SCHEMA_VIOLATION,
+                f"unknown message type {message_type!r}; expected one of {sorted(self._checkers)}",
+                seq,
+            )
+        assert isinstance(message_type, str)
+
+        def violation(code: ErrorCode, reason: str) -> ProtocolViolation:
+            return ProtocolViolation(code, f"{message_type}: {reason}", seq, message_type)
+
+        non_finite = _MAYBE_OVERFLOW.search(frame) and _find_non_finite(data, "")
+        if non_finite:
+            return violation(ErrorCode.NON_FINITE_NUMBER, f"'{non_finite}' is not finite")
+        if not checker.fast(data):
+            error = next(iter(checker.validator.iter_errors(data)), None)
+            if error is not None:
+                return violation(ErrorCode.SCHEMA_VIOLATION, _schema_reason(error))
+        for name, check in checker.bulk.items():
+            problem = check(data[name])
+            if problem:
+                return violation(ErrorCode.SCHEMA_VIOLATION, problem)
+        message = _BUILDERS[message_type](data)
+        if isinstance(message, StateReport):
+            return self._check_state(message, violation)
+        return message
+
+    def _check_state(
+        self, state: StateReport, violation: Callable[[ErrorCode, str], ProtocolViolation]
+    ) -> StateReport | ProtocolViolation:
+        for name, length in (("distances", len(state.distances)), ("hit_ids", len(state.hit_ids))):
+            if length != self.rays:
+                return violation(
+                    ErrorCode.WRONG_LENGTH, f"{name} has {length} entries, expected {self.rays}"
+                )
+        if not np.isfinite(state.distances).all():
+            return violation(ErrorCode.NON_FINITE_NUMBER, "distances must be finite")
+        largest = float(state.distances.max())
+        if largest > self.range_m:
+            return violation(
+                ErrorCode.OUT_OF_RANGE,
+                f"distance {largest} m exceeds the lidar range {self.range_m} m; "
+                "a ray that hits nothing reads the range",
+            )
+        return state
+
+
+def encode(message: Mapping[str, Any]) -> str:
+    """One server message as compact JSON text (non-finite numbers are a bug, not sent)."""
+    return json.dumps(message, separators=(",", ":"), allow_nan=False)

@@ -1,0 +1,142 @@
+"""A participant's session as a flat sequence of items the session state machine walks.
+
+demographics -> instructions -> training trials -> for each block (its
+trials, then its questionnaire) -> freeform. The order of blocks and trials
+comes from the design (:func:`study.design.participant_plan`); this module
+only lays it out and gives every trial its protocol id (``T1``, ``B2-T07``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+from typing import Protocol as TypingProtocol
+
+from study.design.orders import ParticipantPlan
+from study.nav.geometry import Pose, Scene
+from study.protocol import Condition, Protocol
+
+
+def training_condition(protocol: Protocol) -> Condition:
+    """Training trials show both visualisations ("two training trials with explanations")."""
+    shown = [c for c in protocol.conditions if c.xai and c.lidar]
+    return shown[0] if shown else Condition(name="training", xai=True, lidar=True)
+
+
+class ScenarioLike(TypingProtocol):
+    """What a trial needs of a scenario (:class:`study.design.Scenario` satisfies it)."""
+
+    @property
+    def id(self) -> str: ...
+    @property
+    def scene(self) -> Scene: ...
+    @property
+    def observer(self) -> Pose: ...
+    @property
+    def set_index(self) -> int | None: ...
+
+
+@dataclass(frozen=True)
+class PlannedTrial:
+    """One trial of the session (every attempt of it shares these)."""
+
+    trial_id: str
+    phase: Literal["training", "study"]
+    block: int
+    trial_in_block: int
+    trial_index: int
+    condition: Condition
+    scenario: ScenarioLike
+
+    @property
+    def object_ids(self) -> tuple[str, ...]:
+        return self.scenario.scene.obstacle_ids
+
+
+@dataclass(frozen=True)
+class PlannedQuestionnaire:
+    """The questionnaire after block ``block``."""
+
+    block: int
+    condition: Condition
+
+
+@dataclass(frozen=True)
+class FormItem:
+    """A form without a block: ``demographics``, ``instructions`` or ``freeform``."""
+
+    form: Literal["demographics", "instructions", "freeform"]
+
+
+PlanItem = FormItem | PlannedTrial | PlannedQuestionnaire
+
+
+@dataclass(frozen=True)
+class SessionPlan:
+    """Everything one participant goes through, in order."""
+
+    study: str
+    participant: str
+    items: tuple[PlanItem, ...]
+    block_order: tuple[str, ...]
+
+    @property
+    def trials(self) -> tuple[PlannedTrial, ...]:
+        return tuple(item for item in self.items if isinstance(item, PlannedTrial))
+
+
+def trial_id(phase: str, block: int, trial_in_block: int, trial_index: int) -> str:
+    """The protocol's trial id: ``T<n>`` in training, ``B<block>-T<nn>`` in the study."""
+    if phase == "training":
+        return f"T{trial_index}"
+    return f"B{block}-T{trial_in_block:02d}"
+
+
+def participant_label(number: int) -> str:
+    """``P007`` for participant 7 (the recorded folder name)."""
+    return f"P{number:03d}"
+
+
+def build_plan(
+    protocol: Protocol,
+    participant_plan: ParticipantPlan,
+    scenarios: dict[str, ScenarioLike],
+) -> SessionPlan:
+    """Lay out a design plan as session items; ``scenarios`` maps scenario id -> scenario."""
+    items: list[PlanItem] = [FormItem("demographics"), FormItem("instructions")]
+    for index, scenario_id in enumerate(participant_plan.training, start=1):
+        items.append(
+            PlannedTrial(
+                trial_id("training", 0, index, index),
+                "training",
+                0,
+                index,
+                index,
+                training_condition(protocol),
+                scenarios[scenario_id],
+            )
+        )
+    study_index = 0
+    for block in participant_plan.blocks:
+        condition = protocol.condition(block.condition)
+        for position, scenario_id in enumerate(block.scenario_ids, start=1):
+            study_index += 1
+            items.append(
+                PlannedTrial(
+                    trial_id("study", block.position, position, study_index),
+                    "study",
+                    block.position,
+                    position,
+                    study_index,
+                    condition,
+                    scenarios[scenario_id],
+                )
+            )
+        items.append(PlannedQuestionnaire(block.position, condition))
+    items.append(FormItem("freeform"))
+    return SessionPlan(
+        study=protocol.name,
+        participant=participant_label(participant_plan.participant),
+        items=tuple(items),
+        block_order=tuple(block.condition for block in participant_plan.blocks),
+    )

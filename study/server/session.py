@@ -1,0 +1,1090 @@
+"""The session as a state machine: one enum of phases and one transition function, no I/O.
+
+:func:`transition` takes the session's fixed :class:`SessionContext`, its
+current :class:`SessionState` and one event (a decoded headset message or
+violation, or an experimenter :class:`Control`) and returns a
+:class:`Transition`: the new state, the messages to send to the headset, the
+records to write (:mod:`study.server.records`) and notices for the console.
+Nothing is sent or written here; the server applies records before it sends
+messages.
+
+The phases follow the participant's plan (:mod:`study.server.plan`)::
+
+    demographics -> instructions -> (trial_ready -> driving -> ranking) x 2 training
+    -> 4 x ((trial_ready -> driving -> ranking) x 12 -> questionnaire) -> freeform -> done
+
+with ``paused`` and ``aborted`` reachable by the experimenter. An event that
+does not belong to the current phase is answered with a ``wrong_state`` error
+naming the phase, logged, and not applied.
+
+Every headset event carries a ``seq``; the state holds the highest one
+processed, so a resend after a reconnect (``seq <= last_seq``) is
+acknowledged as a duplicate and never applied or recorded twice.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
+from enum import StrEnum
+from typing import Any
+from typing import Protocol as TypingProtocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import stats
+
+from study.nav.geometry import NO_HIT, Pose
+from study.nav.kinematics import unicycle_step
+from study.nav.sensing import make_state
+from study.nav.settings import NavSettings
+from study.protocol import Protocol
+from study.server.codec import (
+    APress,
+    ClientMessage,
+    DemographicsAnswers,
+    ErrorCode,
+    FreeformAnswers,
+    Heartbeat,
+    Hello,
+    InstructionsDone,
+    ProtocolViolation,
+    QuestionnaireAnswers,
+    RankingAnswer,
+    Ready,
+    StateReport,
+)
+from study.server.plan import FormItem, PlannedQuestionnaire, PlannedTrial, SessionPlan
+from study.server.records import (
+    BeginTrial,
+    DemographicsRecord,
+    EndTrial,
+    EventRecord,
+    FinishSession,
+    FreeformRecord,
+    QuestionnaireRecord,
+    Record,
+)
+
+GOAL_TOLERANCE_M = 0.01
+"""How far a state's reported goal may be from the scenario's."""
+
+Message = dict[str, Any]
+
+
+class Phase(StrEnum):
+    """The session's phases; ``error`` messages name them in ``state``."""
+
+    DEMOGRAPHICS = "demographics"
+    INSTRUCTIONS = "instructions"
+    TRIAL_READY = "trial_ready"
+    DRIVING = "driving"
+    RANKING = "ranking"
+    QUESTIONNAIRE = "questionnaire"
+    FREEFORM = "freeform"
+    PAUSED = "paused"
+    DONE = "done"
+    ABORTED = "aborted"
+
+
+TRIAL_PHASES = frozenset({Phase.TRIAL_READY, Phase.DRIVING, Phase.RANKING})
+
+EXPECTED: Mapping[Phase, str] = {
+    Phase.DEMOGRAPHICS: "a demographics event",
+    Phase.INSTRUCTIONS: "instructions_done",
+    Phase.TRIAL_READY: "a_press",
+    Phase.DRIVING: "state events",
+    Phase.RANKING: "a ranking",
+    Phase.QUESTIONNAIRE: "a questionnaire event",
+    Phase.FREEFORM: "a freeform event",
+    Phase.PAUSED: "no events until the experimenter resumes",
+    Phase.DONE: "no events: the session is complete",
+    Phase.ABORTED: "no events: the session was aborted",
+}
+
+
+class ControlAction(StrEnum):
+    """Experimenter actions (from the console)."""
+
+    PAUSE = "pause"
+    RESUME = "resume"
+    REPEAT = "repeat"
+    SKIP = "skip"
+    ABORT = "abort"
+    NOTE = "note"
+
+
+NEEDS_REASON = frozenset({ControlAction.REPEAT, ControlAction.SKIP, ControlAction.ABORT})
+
+
+class StepExplanationLike(TypingProtocol):
+    @property
+    def action(self) -> NDArray[np.float32]: ...
+    @property
+    def velocity(self) -> tuple[float, float]: ...
+    @property
+    def g(self) -> NDArray[np.float32]: ...
+    @property
+    def g_star(self) -> NDArray[np.float32]: ...
+    @property
+    def degenerate(self) -> bool: ...
+    @property
+    def importance(self) -> NDArray[np.float32]: ...
+
+
+class ExplainerLike(TypingProtocol):
+    """The live path (:class:`study.xai.Explainer`)."""
+
+    def explain(
+        self, state: ArrayLike, distances: ArrayLike, hit_index: ArrayLike, n_objects: int
+    ) -> StepExplanationLike: ...
+
+
+@dataclass(frozen=True)
+class SessionContext:
+    """What stays fixed during a session run."""
+
+    protocol: Protocol
+    plan: SessionPlan
+    explainer: ExplainerLike
+    settings: NavSettings
+    session_id: str
+
+    @property
+    def drive_steps(self) -> int:
+        return self.protocol.timing.drive_steps
+
+
+@dataclass(frozen=True)
+class TrialProgress:
+    """The attempt in progress: times, drive position and the steps so far."""
+
+    attempt: int
+    t_shown: float
+    pose: Pose
+    t_start: float | None = None
+    t_drive_end: float | None = None
+    next_step: int = 0
+    steps: tuple[Mapping[str, Any], ...] = ()
+    importance: tuple[float, ...] | None = None
+    last_reply: tuple[int, tuple[Message, ...]] | None = None
+    """The seq of the last state and the messages that answered it (resent on a duplicate)."""
+
+
+@dataclass(frozen=True)
+class SessionState:
+    """Where the session is. ``item`` indexes the plan's items."""
+
+    phase: Phase
+    item: int
+    last_seq: int = 0
+    trial: TrialProgress | None = None
+    paused_from: Phase | None = None
+    pause_reason: str | None = None
+    abort_reason: str | None = None
+    next_attempts: Mapping[str, int] = field(default_factory=dict)
+    """Attempt number each trial gets when next presented (absent: 1)."""
+
+
+@dataclass(frozen=True)
+class Received:
+    """A decoded headset frame (or the violation decoding found), at session time ``t``."""
+
+    message: ClientMessage | ProtocolViolation
+    t: float
+
+
+@dataclass(frozen=True)
+class Control:
+    """An experimenter action at session time ``t``."""
+
+    action: ControlAction
+    t: float
+    reason: str | None = None
+    note: str | None = None
+
+
+@dataclass(frozen=True)
+class ControlRefusal:
+    """Why an experimenter action was not applied."""
+
+    code: str
+    reason: str
+
+
+SessionEvent = Received | Control
+
+
+@dataclass(frozen=True)
+class Transition:
+    """The result of one event; apply ``records`` before sending ``messages``."""
+
+    state: SessionState
+    messages: tuple[Message, ...] = ()
+    records: tuple[Record, ...] = ()
+    notices: tuple[Message, ...] = ()
+    violation: ProtocolViolation | None = None
+    refusal: ControlRefusal | None = None
+
+
+@dataclass(frozen=True)
+class _Effects:
+    """What a handler adds to a transition (messages without ``ack``)."""
+
+    messages: tuple[Message, ...] = ()
+    records: tuple[Record, ...] = ()
+    notices: tuple[Message, ...] = ()
+
+    def __add__(self, other: _Effects) -> _Effects:
+        return _Effects(
+            self.messages + other.messages,
+            self.records + other.records,
+            self.notices + other.notices,
+        )
+
+
+# -- starting and resuming -------------------------------------------------------------------
+
+
+def initial_state() -> SessionState:
+    """Before :func:`start`: nothing entered yet."""
+    return SessionState(phase=Phase.DEMOGRAPHICS, item=-1)
+
+
+def resumed_state(
+    ctx: SessionContext, done: Callable[[object], bool], attempts: Callable[[PlannedTrial], int]
+) -> SessionState:
+    """The state before :func:`start` for a resumed participant.
+
+    ``done(item)`` says whether a plan item is recorded as finished;
+    ``attempts(trial)`` gives the attempt number a trial gets when presented
+    next. The session continues at the first item not done.
+    """
+    item = next((i for i, it in enumerate(ctx.plan.items) if not done(it)), len(ctx.plan.items))
+    next_attempts = {t.trial_id: attempts(t) for t in ctx.plan.trials}
+    return SessionState(phase=Phase.DEMOGRAPHICS, item=item - 1, next_attempts=next_attempts)
+
+
+def start(ctx: SessionContext, state: SessionState, t: float) -> Transition:
+    """Enter the item after ``state.item`` (the first one for a new session)."""
+    new_state, effects = _enter(ctx, state, state.item + 1, t)
+    return _finish(new_state, effects)
+
+
+# -- the transition function -----------------------------------------------------------------
+
+
+def transition(ctx: SessionContext, state: SessionState, event: SessionEvent) -> Transition:
+    """The session's one transition function; see the module docstring."""
+    if isinstance(event, Control):
+        return _control(ctx, state, event)
+    message, t = event.message, event.t
+    if isinstance(message, ProtocolViolation):
+        if message.seq is not None and message.seq == state.last_seq + 1:
+            state = replace(state, last_seq=message.seq)
+        return _reject(state, message, t)
+    if isinstance(message, Ready):
+        return _finish(state, _Effects(phase_messages(ctx, state)))
+    if isinstance(message, Heartbeat):
+        return _finish(state, _Effects(({"type": "heartbeat_ack", "t": message.t, "server_t": t},)))
+    if isinstance(message, Hello):
+        return _reject(
+            state,
+            ProtocolViolation(
+                ErrorCode.ALREADY_CONNECTED,
+                "hello on a connection that has completed its handshake; open a new connection",
+                message_type="hello",
+            ),
+            t,
+        )
+    seq = message.seq
+    name = _message_type(message)
+    if seq <= state.last_seq:
+        return _duplicate(state, message)
+    if seq > state.last_seq + 1:
+        return _reject(
+            state,
+            ProtocolViolation(
+                ErrorCode.OUT_OF_ORDER,
+                f"{name} has seq {seq} but the next expected seq is {state.last_seq + 1}; "
+                f"resend from {state.last_seq + 1}",
+                None,
+                name,
+            ),
+            t,
+        )
+    state = replace(state, last_seq=seq)
+    handler = _HANDLERS.get((state.phase, type(message)))
+    if handler is None:
+        return _reject(state, _wrong_state(ctx, state, name, seq), t)
+    result = handler(ctx, state, message, t)
+    if isinstance(result, ProtocolViolation):
+        return _reject(state, replace(result, seq=seq, message_type=name), t)
+    new_state, effects = result
+    if not isinstance(message, StateReport):
+        log = EventRecord(
+            "headset",
+            name,
+            {"seq": seq, "phase": state.phase.value},
+            t=t,
+            key=f"{ctx.session_id}:{seq}",
+        )
+        effects = _Effects(records=(log,)) + effects
+    return _finish(new_state, effects)
+
+
+def _finish(state: SessionState, effects: _Effects) -> Transition:
+    messages = tuple({**m, "ack": state.last_seq} for m in effects.messages)
+    return Transition(state, messages, effects.records, effects.notices)
+
+
+def _message_type(message: ClientMessage) -> str:
+    return _TYPE_NAMES[type(message)]
+
+
+def _reject(state: SessionState, violation: ProtocolViolation, t: float) -> Transition:
+    error = {
+        "type": "error",
+        "ack": state.last_seq,
+        "code": violation.code.value,
+        "reason": violation.reason,
+        "state": state.phase.value,
+        "reply_to": violation.seq,
+    }
+    payload = {
+        "code": violation.code.value,
+        "reason": violation.reason,
+        "state": state.phase.value,
+        "seq": violation.seq,
+        "message_type": violation.message_type,
+    }
+    return Transition(
+        state,
+        (error,),
+        (EventRecord("server", "rejected", payload, t=t),),
+        ({"kind": "rejected", **payload},),
+        violation=violation,
+    )
+
+
+def _duplicate(state: SessionState, message: ClientMessage) -> Transition:
+    ack: Message = {"type": "ack", "ack": state.last_seq, "duplicate": message.seq}  # type: ignore[union-attr]
+    resend: tuple[Message, ...] = ()
+    if (
+        isinstance(message, StateReport)
+        and state.trial is not None
+        and state.trial.last_reply is not None
+        and state.trial.last_reply[0] == message.seq
+    ):
+        resend = tuple({**m, "ack": state.last_seq} for m in state.trial.last_reply[1])
+    return Transition(state, (ack, *resend))
+
+
+def _wrong_state(
+    ctx: SessionContext, state: SessionState, name: str, seq: int
+) -> ProtocolViolation:
+    return ProtocolViolation(
+        ErrorCode.WRONG_STATE,
+        f"{name} is not expected in phase '{state.phase.value}'; "
+        f"the session expects {EXPECTED[state.phase]}",
+        seq,
+        name,
+    )
+
+
+# -- entering plan items and the phase commands ----------------------------------------------
+
+
+def _enter(
+    ctx: SessionContext, state: SessionState, item: int, t: float
+) -> tuple[SessionState, _Effects]:
+    """Move to plan item ``item`` (``len(items)``: the session is done)."""
+    items = ctx.plan.items
+    if item >= len(items):
+        new_state = replace(state, phase=Phase.DONE, item=len(items), trial=None, paused_from=None)
+        effects = _Effects(
+            phase_messages(ctx, new_state),
+            (EventRecord("server", "phase", {"phase": "done"}, t=t), FinishSession("completed")),
+            ({"kind": "phase", "phase": "done"},),
+        )
+        return new_state, effects
+    planned = items[item]
+    records: tuple[Record, ...] = ()
+    trial: TrialProgress | None = None
+    if isinstance(planned, PlannedTrial):
+        phase = Phase.TRIAL_READY
+        attempt = state.next_attempts.get(planned.trial_id, 1)
+        trial = TrialProgress(attempt=attempt, t_shown=t, pose=planned.scenario.scene.start)
+        records = (BeginTrial(_trial_keys(planned, attempt)),)
+    elif isinstance(planned, PlannedQuestionnaire):
+        phase = Phase.QUESTIONNAIRE
+    else:
+        phase = {
+            "demographics": Phase.DEMOGRAPHICS,
+            "instructions": Phase.INSTRUCTIONS,
+            "freeform": Phase.FREEFORM,
+        }[planned.form]
+    new_state = replace(
+        state, phase=phase, item=item, trial=trial, paused_from=None, pause_reason=None
+    )
+    where = _where(ctx, new_state)
+    event = EventRecord("server", "phase", where, t=t)
+    return new_state, _Effects(
+        phase_messages(ctx, new_state), (*records, event), ({"kind": "phase", **where},)
+    )
+
+
+def _where(ctx: SessionContext, state: SessionState) -> dict[str, Any]:
+    where: dict[str, Any] = {"phase": state.phase.value, "item": state.item}
+    planned = _planned(ctx, state)
+    if isinstance(planned, PlannedTrial) and state.trial is not None:
+        where.update(
+            trial_id=planned.trial_id,
+            attempt=state.trial.attempt,
+            block=planned.block,
+            condition=planned.condition.name,
+            scenario_id=planned.scenario.id,
+        )
+    elif isinstance(planned, PlannedQuestionnaire):
+        where.update(block=planned.block, condition=planned.condition.name)
+    return where
+
+
+def _planned(
+    ctx: SessionContext, state: SessionState
+) -> FormItem | PlannedTrial | PlannedQuestionnaire | None:
+    if 0 <= state.item < len(ctx.plan.items):
+        return ctx.plan.items[state.item]
+    return None
+
+
+def _current_trial(ctx: SessionContext, state: SessionState) -> tuple[PlannedTrial, TrialProgress]:
+    planned = _planned(ctx, state)
+    assert isinstance(planned, PlannedTrial) and state.trial is not None, state
+    return planned, state.trial
+
+
+def phase_messages(ctx: SessionContext, state: SessionState) -> tuple[Message, ...]:
+    """The command(s) that put a (re)connected headset into the current phase (no ``ack``)."""
+    protocol = ctx.protocol
+    phase = state.phase
+    if phase is Phase.PAUSED:
+        return ({"type": "paused", "reason": state.pause_reason},)
+    if phase is Phase.DONE:
+        return ({"type": "done"},)
+    if phase is Phase.ABORTED:
+        return ({"type": "aborted", "reason": state.abort_reason or "aborted"},)
+    if phase is Phase.DEMOGRAPHICS:
+        fields = []
+        for f in protocol.demographics:
+            entry: Message = {"id": f.id, "label": f.label, "type": f.type}
+            if f.type == "integer":
+                entry.update(min=f.min, max=f.max)
+            if f.type == "choice":
+                entry["choices"] = list(f.choices or ())
+            fields.append(entry)
+        return ({"type": "demographics_form", "fields": fields},)
+    if phase is Phase.INSTRUCTIONS:
+        return (
+            {
+                "type": "instructions",
+                "training_trials": len([t for t in ctx.plan.trials if t.phase == "training"]),
+            },
+        )
+    if phase is Phase.QUESTIONNAIRE:
+        planned = _planned(ctx, state)
+        assert isinstance(planned, PlannedQuestionnaire)
+        q = protocol.questionnaire
+        return (
+            {
+                "type": "questionnaire_form",
+                "block": planned.block,
+                "condition": planned.condition.name,
+                "scale": {
+                    "min": q.scale.min,
+                    "max": q.scale.max,
+                    "labels": [{"value": s.value, "text": s.text} for s in q.scale.labels],
+                },
+                "items": [{"id": i.id, "text": i.text} for i in q.items],
+            },
+        )
+    if phase is Phase.FREEFORM:
+        return (
+            {
+                "type": "freeform_form",
+                "questions": [{"id": f.id, "text": f.text} for f in protocol.freeform],
+            },
+        )
+    planned_trial, progress = _current_trial(ctx, state)
+    messages: list[Message] = [_trial_message(ctx, planned_trial, progress.attempt)]
+    ids = {"trial_id": planned_trial.trial_id, "attempt": progress.attempt}
+    if phase is Phase.DRIVING:
+        messages.append(
+            {
+                "type": "drive",
+                **ids,
+                "next_step": progress.next_step,
+                "pose": _pose_dict(progress.pose),
+            }
+        )
+    elif phase is Phase.RANKING:
+        messages.append(_halt_message(ctx, planned_trial, progress))
+    return tuple(messages)
+
+
+def _trial_message(ctx: SessionContext, planned: PlannedTrial, attempt: int) -> Message:
+    scenario = planned.scenario
+    scene = scenario.scene.to_dict()
+    timing = ctx.protocol.timing
+    return {
+        "type": "trial",
+        "trial_id": planned.trial_id,
+        "attempt": attempt,
+        "phase": planned.phase,
+        "block": planned.block,
+        "trial_in_block": planned.trial_in_block,
+        "trial_index": planned.trial_index,
+        "condition": planned.condition.name,
+        "visualisation": {"xai": planned.condition.xai, "lidar": planned.condition.lidar},
+        "drive_steps": ctx.drive_steps,
+        "policy_hz": timing.policy_hz,
+        "hold_s": timing.hold_s,
+        "scenario": {
+            "id": scenario.id,
+            "observer": _pose_dict(scenario.observer),
+            "start": scene["start"],
+            "goal": scene["goal"],
+            "obstacles": scene["obstacles"],
+        },
+    }
+
+
+def _halt_message(ctx: SessionContext, planned: PlannedTrial, progress: TrialProgress) -> Message:
+    return {
+        "type": "halt",
+        "trial_id": planned.trial_id,
+        "attempt": progress.attempt,
+        "hold_s": ctx.protocol.timing.hold_s,
+        "pose": _pose_dict(progress.pose),
+        "object_ids": list(planned.object_ids),
+    }
+
+
+def _pose_dict(pose: Pose) -> dict[str, float]:
+    return {"x": pose.x, "y": pose.y, "yaw": pose.yaw}
+
+
+def _trial_keys(planned: PlannedTrial, attempt: int) -> dict[str, Any]:
+    return {
+        "phase": planned.phase,
+        "block": planned.block,
+        "trial_in_block": planned.trial_in_block,
+        "trial_index": planned.trial_index,
+        "attempt": attempt,
+        "condition": planned.condition.name,
+        "xai": planned.condition.xai,
+        "lidar": planned.condition.lidar,
+        "scenario_id": planned.scenario.id,
+        "scenario_set": planned.scenario.set_index if planned.phase == "study" else None,
+        "object_ids": list(planned.object_ids),
+    }
+
+
+# -- handlers: (phase, message type) -> new state and effects, or a violation ----------------
+
+HandlerResult = tuple[SessionState, _Effects] | ProtocolViolation
+
+
+def _on_demographics(
+    ctx: SessionContext, state: SessionState, message: DemographicsAnswers, t: float
+) -> HandlerResult:
+    fields = {f.id: f for f in ctx.protocol.demographics}
+    answers = message.answers
+    missing = [name for name in fields if name not in answers]
+    unknown = sorted(set(answers) - set(fields))
+    if missing or unknown:
+        return ProtocolViolation(
+            ErrorCode.INVALID_ANSWER,
+            f"answer every field once: missing {missing}, unknown {unknown}",
+        )
+    for name, value in answers.items():
+        f = fields[name]
+        if f.type == "integer":
+            if not isinstance(value, int) or not (f.min or 0) <= value <= (f.max or 0):
+                return ProtocolViolation(
+                    ErrorCode.INVALID_ANSWER,
+                    f"{name} must be an integer from {f.min} to {f.max}, got {value!r}",
+                )
+        elif f.type == "choice":
+            if value not in (f.choices or ()):
+                return ProtocolViolation(
+                    ErrorCode.INVALID_ANSWER,
+                    f"{name} must be one of {list(f.choices or ())}, got {value!r}",
+                )
+        elif not isinstance(value, str):
+            return ProtocolViolation(
+                ErrorCode.INVALID_ANSWER, f"{name} must be a text, got {value!r}"
+            )
+    new_state, effects = _enter(ctx, state, state.item + 1, t)
+    record = _Effects(
+        records=(DemographicsRecord(dict(answers)),),
+        notices=({"kind": "form", "form": "demographics"},),
+    )
+    return new_state, record + effects
+
+
+def _on_instructions_done(
+    ctx: SessionContext, state: SessionState, message: InstructionsDone, t: float
+) -> HandlerResult:
+    return _enter(ctx, state, state.item + 1, t)
+
+
+def _check_trial(
+    state_trial: tuple[PlannedTrial, TrialProgress], trial_id: str, attempt: int
+) -> ProtocolViolation | None:
+    planned, progress = state_trial
+    if trial_id != planned.trial_id or attempt != progress.attempt:
+        return ProtocolViolation(
+            ErrorCode.WRONG_TRIAL,
+            f"event for trial {trial_id} attempt {attempt}, but the current trial is "
+            f"{planned.trial_id} attempt {progress.attempt}",
+        )
+    return None
+
+
+def _on_a_press(
+    ctx: SessionContext, state: SessionState, message: APress, t: float
+) -> HandlerResult:
+    current = _current_trial(ctx, state)
+    wrong = _check_trial(current, message.trial_id, message.attempt)
+    if wrong:
+        return wrong
+    planned, progress = current
+    progress = replace(progress, t_start=t)
+    new_state = replace(state, phase=Phase.DRIVING, trial=progress)
+    drive = {
+        "type": "drive",
+        "trial_id": planned.trial_id,
+        "attempt": progress.attempt,
+        "next_step": 0,
+        "pose": _pose_dict(progress.pose),
+    }
+    where = _where(ctx, new_state)
+    return new_state, _Effects((drive,), (), ({"kind": "phase", **where},))
+
+
+def _on_state(
+    ctx: SessionContext, state: SessionState, message: StateReport, t: float
+) -> HandlerResult:
+    current = _current_trial(ctx, state)
+    wrong = _check_trial(current, message.trial_id, message.attempt)
+    if wrong:
+        return wrong
+    planned, progress = current
+    if message.step != progress.next_step:
+        return ProtocolViolation(
+            ErrorCode.WRONG_STEP,
+            f"state for step {message.step}, but the next step is {progress.next_step}",
+        )
+    scene = planned.scenario.scene
+    gap = math.hypot(message.goal[0] - scene.goal[0], message.goal[1] - scene.goal[1])
+    if gap > GOAL_TOLERANCE_M:
+        return ProtocolViolation(
+            ErrorCode.GOAL_MISMATCH,
+            f"reported goal {message.goal} is {gap:.3f} m from the scenario's goal {scene.goal}; "
+            "load the scenario of the current trial",
+        )
+    index_of: dict[str | None, int] = {None: NO_HIT}
+    index_of.update((object_id, i) for i, object_id in enumerate(scene.obstacle_ids))
+    codes = list(map(index_of.get, message.hit_ids))
+    if None in codes:
+        unknown = message.hit_ids[codes.index(None)]
+        return ProtocolViolation(
+            ErrorCode.UNKNOWN_OBJECT,
+            f"hit_ids names {unknown!r}, which is not in scenario {planned.scenario.id} "
+            f"(objects {list(scene.obstacle_ids)})",
+        )
+    hit_index = np.array(codes, dtype=np.int64)
+    nav_state = make_state(message.distances, message.pose, scene.goal, ctx.settings)
+    explained = ctx.explainer.explain(nav_state, message.distances, hit_index, len(scene.obstacles))
+    v, omega = explained.velocity
+    importance = explained.importance
+    row = {
+        "step": message.step,
+        "t": t,
+        "x": message.pose.x,
+        "y": message.pose.y,
+        "yaw": message.pose.yaw,
+        "state": nav_state.tolist(),
+        "action": explained.action.tolist(),
+        "v": v,
+        "omega": omega,
+        "g": explained.g.tolist(),
+        "g_star": explained.g_star.tolist(),
+        "degenerate": bool(explained.degenerate),
+        "importance": importance.tolist(),
+    }
+    shown = planned.condition.xai
+    importance_map = dict(zip(scene.obstacle_ids, row["importance"], strict=True))
+    reply: Message = {
+        "type": "step",
+        "trial_id": planned.trial_id,
+        "attempt": progress.attempt,
+        "step": message.step,
+        "action": row["action"],
+        "velocity": {"v": v, "omega": omega},
+        "g_star": row["g_star"] if shown else None,
+        "importance": importance_map if shown else None,
+    }
+    progress = replace(
+        progress,
+        next_step=message.step + 1,
+        pose=unicycle_step(message.pose, v, omega, ctx.settings.dt),
+        steps=(*progress.steps, row),
+        importance=tuple(row["importance"]),
+    )
+    notice = {
+        "kind": "step",
+        "trial_id": planned.trial_id,
+        "attempt": progress.attempt,
+        "step": message.step,
+        "pose": _pose_dict(message.pose),
+        "velocity": {"v": v, "omega": omega},
+        "g_star": row["g_star"],
+        "importance": importance_map,
+    }
+    replies: tuple[Message, ...] = (reply,)
+    records: tuple[Record, ...] = ()
+    phase = Phase.DRIVING
+    if progress.next_step >= ctx.drive_steps:
+        phase = Phase.RANKING
+        progress = replace(progress, t_drive_end=t)
+        replies = (reply, _halt_message(ctx, planned, progress))
+        records = (
+            EventRecord(
+                "server", "halt", {"trial_id": planned.trial_id, "attempt": progress.attempt}, t=t
+            ),
+        )
+    progress = replace(progress, last_reply=(message.seq, replies))
+    new_state = replace(state, phase=phase, trial=progress)
+    notices: tuple[Message, ...] = (notice,)
+    if phase is Phase.RANKING:
+        notices += ({"kind": "phase", **_where(ctx, new_state)},)
+    return new_state, _Effects(replies, records, notices)
+
+
+def ranking_tau(ranks: ArrayLike, importance: ArrayLike) -> float:
+    """Kendall's tau-b of a participant's ranks (1 = most important) against importance.
+
+    The sign is chosen so that full agreement is +1; a constant importance
+    (no ground-truth order) gives NaN.
+    """
+    importance = np.asarray(importance, dtype=float)
+    if np.ptp(importance) == 0:
+        return math.nan
+    result = stats.kendalltau(-np.asarray(ranks, dtype=float), importance, variant="b")
+    return float(result.statistic)
+
+
+def _on_ranking(
+    ctx: SessionContext, state: SessionState, message: RankingAnswer, t: float
+) -> HandlerResult:
+    current = _current_trial(ctx, state)
+    wrong = _check_trial(current, message.trial_id, message.attempt)
+    if wrong:
+        return wrong
+    planned, progress = current
+    ids = planned.object_ids
+    unknown = [o for o in message.ranking if o not in ids]
+    if unknown:
+        return ProtocolViolation(
+            ErrorCode.UNKNOWN_OBJECT,
+            f"the ranking names {unknown}, not in the trial's objects {list(ids)}",
+        )
+    repeated = sorted({o for o in message.ranking if message.ranking.count(o) > 1})
+    missing = [o for o in ids if o not in message.ranking]
+    if repeated or missing:
+        return ProtocolViolation(
+            ErrorCode.INVALID_RANKING,
+            f"the ranking repeats {repeated} and misses {missing}; rank each of {list(ids)} once",
+        )
+    assert progress.importance is not None
+    ranks = [message.ranking.index(o) + 1 for o in ids]
+    tau = ranking_tau(ranks, progress.importance)
+    assert progress.t_drive_end is not None
+    t_hold_end = progress.t_drive_end + ctx.protocol.timing.hold_s
+    outcome = {
+        "status": "completed",
+        "revisions": message.revisions,
+        "ranking": list(message.ranking),
+        "importance": list(progress.importance),
+        "tau": tau,
+        "t_shown": progress.t_shown,
+        "t_start": progress.t_start,
+        "t_drive_end": progress.t_drive_end,
+        "t_hold_end": t_hold_end,
+        "t_confirmed": t,
+        "response_time_s": t - t_hold_end,
+    }
+    detail = {
+        "trial_id": planned.trial_id,
+        "attempt": progress.attempt,
+        "ranking": list(message.ranking),
+        "revisions": message.revisions,
+        "headset_response_time_s": message.response_time_s,
+        "tau": None if math.isnan(tau) else tau,
+    }
+    notice = {
+        "kind": "ranking",
+        **detail,
+        "importance": dict(zip(ids, progress.importance, strict=True)),
+        "ground_truth": [
+            ids[i] for i in np.argsort(-np.asarray(progress.importance), kind="stable")
+        ],
+    }
+    ended = _Effects(
+        records=(EndTrial(outcome, progress.steps), EventRecord("server", "ranking", detail, t=t)),
+        notices=(notice,),
+    )
+    new_state, effects = _enter(ctx, state, state.item + 1, t)
+    return new_state, ended + effects
+
+
+def _on_questionnaire(
+    ctx: SessionContext, state: SessionState, message: QuestionnaireAnswers, t: float
+) -> HandlerResult:
+    planned = _planned(ctx, state)
+    assert isinstance(planned, PlannedQuestionnaire)
+    if message.block != planned.block:
+        return ProtocolViolation(
+            ErrorCode.WRONG_TRIAL,
+            f"questionnaire for block {message.block}, but the current block is {planned.block}",
+        )
+    q = ctx.protocol.questionnaire
+    missing = [i for i in q.item_ids if i not in message.answers]
+    unknown = sorted(set(message.answers) - set(q.item_ids))
+    if missing or unknown:
+        return ProtocolViolation(
+            ErrorCode.INVALID_ANSWER,
+            f"answer every item once: missing {missing}, unknown {unknown}",
+        )
+    outside = {i: a for i, a in message.answers.items() if not q.scale.min <= a <= q.scale.max}
+    if outside:
+        return ProtocolViolation(
+            ErrorCode.INVALID_ANSWER,
+            f"answers {outside} are outside the scale {q.scale.min}-{q.scale.max}",
+        )
+    block = {
+        "block": planned.block,
+        "condition": planned.condition.name,
+        "xai": planned.condition.xai,
+        "lidar": planned.condition.lidar,
+    }
+    recorded = _Effects(
+        records=(QuestionnaireRecord(block, dict(message.answers), t),),
+        notices=(
+            {"kind": "questionnaire", "block": planned.block, "answers": dict(message.answers)},
+        ),
+    )
+    new_state, effects = _enter(ctx, state, state.item + 1, t)
+    return new_state, recorded + effects
+
+
+def _on_freeform(
+    ctx: SessionContext, state: SessionState, message: FreeformAnswers, t: float
+) -> HandlerResult:
+    ids = [f.id for f in ctx.protocol.freeform]
+    missing = [i for i in ids if i not in message.answers]
+    unknown = sorted(set(message.answers) - set(ids))
+    if missing or unknown:
+        return ProtocolViolation(
+            ErrorCode.INVALID_ANSWER,
+            "answer every question once (an empty text is allowed): "
+            f"missing {missing}, unknown {unknown}",
+        )
+    recorded = _Effects(
+        records=(FreeformRecord(dict(message.answers), t),),
+        notices=({"kind": "form", "form": "freeform"},),
+    )
+    new_state, effects = _enter(ctx, state, state.item + 1, t)
+    return new_state, recorded + effects
+
+
+_HANDLERS: Mapping[tuple[Phase, type], Callable[..., HandlerResult]] = {
+    (Phase.DEMOGRAPHICS, DemographicsAnswers): _on_demographics,
+    (Phase.INSTRUCTIONS, InstructionsDone): _on_instructions_done,
+    (Phase.TRIAL_READY, APress): _on_a_press,
+    (Phase.DRIVING, StateReport): _on_state,
+    (Phase.RANKING, RankingAnswer): _on_ranking,
+    (Phase.QUESTIONNAIRE, QuestionnaireAnswers): _on_questionnaire,
+    (Phase.FREEFORM, FreeformAnswers): _on_freeform,
+}
+
+_TYPE_NAMES: Mapping[type, str] = {
+    DemographicsAnswers: "demographics",
+    InstructionsDone: "instructions_done",
+    APress: "a_press",
+    StateReport: "state",
+    RankingAnswer: "ranking",
+    QuestionnaireAnswers: "questionnaire",
+    FreeformAnswers: "freeform",
+}
+
+
+# -- experimenter control --------------------------------------------------------------------
+
+
+def _control(ctx: SessionContext, state: SessionState, control: Control) -> Transition:
+    action = control.action
+    effective = state.paused_from if state.phase is Phase.PAUSED else state.phase
+
+    def refuse(code: str, reason: str) -> Transition:
+        payload = {
+            "action": action.value,
+            "code": code,
+            "reason": reason,
+            "state": state.phase.value,
+        }
+        return Transition(
+            state,
+            (),
+            (EventRecord("console", "control_refused", payload, t=control.t),),
+            ({"kind": "control", "ok": False, **payload},),
+            refusal=ControlRefusal(code, reason),
+        )
+
+    if action in NEEDS_REASON and not (control.reason or "").strip():
+        return refuse("reason_required", f"{action.value} needs a reason; say why, it is recorded")
+    if action is ControlAction.NOTE and not (control.note or "").strip():
+        return refuse("note_required", "a note needs its text")
+    if state.phase in (Phase.DONE, Phase.ABORTED) and action is not ControlAction.NOTE:
+        return refuse(
+            "wrong_state",
+            f"cannot {action.value} in phase '{state.phase.value}': the session has ended",
+        )
+    if action is ControlAction.RESUME and state.phase is not Phase.PAUSED:
+        return refuse(
+            "wrong_state",
+            f"cannot resume in phase '{state.phase.value}': the session is not paused",
+        )
+    if action is ControlAction.PAUSE and state.phase is Phase.PAUSED:
+        return refuse(
+            "wrong_state", "cannot pause in phase 'paused': the session is already paused"
+        )
+    if action in (ControlAction.REPEAT, ControlAction.SKIP) and effective not in TRIAL_PHASES:
+        return refuse(
+            "wrong_state",
+            f"cannot {action.value} in phase '{state.phase.value}': "
+            "only a trial can be repeated or skipped",
+        )
+    payload = {
+        "action": action.value,
+        "reason": control.reason,
+        "note": control.note,
+        **_where(ctx, state),
+    }
+    log = _Effects(
+        records=(EventRecord("console", "control", payload, t=control.t),),
+        notices=({"kind": "control", "ok": True, **payload},),
+    )
+    t = control.t
+    if action is ControlAction.NOTE:
+        return _finish(state, log)
+    if action is ControlAction.PAUSE:
+        new_state = replace(
+            state, phase=Phase.PAUSED, paused_from=state.phase, pause_reason=control.reason
+        )
+        return _finish(
+            new_state,
+            log
+            + _Effects(
+                phase_messages(ctx, new_state), (), ({"kind": "phase", **_where(ctx, new_state)},)
+            ),
+        )
+    if action is ControlAction.RESUME:
+        assert state.paused_from is not None
+        new_state = replace(state, phase=state.paused_from, paused_from=None, pause_reason=None)
+        return _finish(
+            new_state,
+            log
+            + _Effects(
+                phase_messages(ctx, new_state), (), ({"kind": "phase", **_where(ctx, new_state)},)
+            ),
+        )
+    ended = _end_attempt(
+        ctx,
+        state,
+        {
+            ControlAction.REPEAT: "repeated",
+            ControlAction.SKIP: "skipped",
+            ControlAction.ABORT: "aborted",
+        }[action],
+    )
+    if action is ControlAction.ABORT:
+        new_state = replace(
+            state, phase=Phase.ABORTED, trial=None, paused_from=None, abort_reason=control.reason
+        )
+        effects = _Effects(
+            phase_messages(ctx, new_state),
+            (EventRecord("server", "phase", {"phase": "aborted"}, t=t), FinishSession("aborted")),
+            ({"kind": "phase", "phase": "aborted"},),
+        )
+        return _finish(new_state, log + ended + effects)
+    if action is ControlAction.REPEAT:
+        planned, progress = _current_trial(ctx, state)
+        attempts = {**state.next_attempts, planned.trial_id: progress.attempt + 1}
+        new_state, effects = _enter(ctx, replace(state, next_attempts=attempts), state.item, t)
+        return _finish(new_state, log + ended + effects)
+    new_state, effects = _enter(ctx, state, state.item + 1, t)
+    return _finish(new_state, log + ended + effects)
+
+
+def _end_attempt(ctx: SessionContext, state: SessionState, status: str) -> _Effects:
+    """Record the attempt in progress (if any) with ``status`` and whatever it reached."""
+    effective = state.paused_from if state.phase is Phase.PAUSED else state.phase
+    if effective not in TRIAL_PHASES:
+        return _Effects()
+    _, progress = _current_trial(ctx, state)
+    outcome = {
+        "status": status,
+        "revisions": 0,
+        "importance": list(progress.importance)
+        if progress.t_drive_end is not None and progress.importance
+        else None,
+        "t_shown": progress.t_shown,
+        "t_start": progress.t_start,
+        "t_drive_end": progress.t_drive_end,
+    }
+    return _Effects(records=(EndTrial(outcome, progress.steps),))
+
+
+class Session:
+    """A session's context and current state, advanced by :func:`transition` (still no I/O)."""
+
+    def __init__(self, ctx: SessionContext, state: SessionState | None = None) -> None:
+        self.ctx = ctx
+        self.state = state or initial_state()
+
+    def start(self, t: float) -> Transition:
+        result = start(self.ctx, self.state, t)
+        self.state = result.state
+        return result
+
+    def handle(self, event: SessionEvent) -> Transition:
+        result = transition(self.ctx, self.state, event)
+        self.state = result.state
+        return result
+
+    def receive(self, message: ClientMessage | ProtocolViolation, t: float) -> Transition:
+        return self.handle(Received(message, t))
+
+    def control(
+        self,
+        action: ControlAction | str,
+        t: float,
+        *,
+        reason: str | None = None,
+        note: str | None = None,
+    ) -> Transition:
+        return self.handle(Control(ControlAction(action), t, reason, note))
