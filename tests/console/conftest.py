@@ -124,9 +124,14 @@ def guarded_console_server() -> Iterator[ConsoleServer]:
     yield from start_console_server(token="s3cret-pairing-token")
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser_context(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
-    """Headless Debian Chromium with a fresh profile, driven by Playwright."""
+    """Headless Debian Chromium with a fresh profile, driven by Playwright.
+
+    Module-scoped on purpose: Playwright's sync API keeps an event loop running
+    in the main thread while it is open, which would break ``asyncio.run`` in
+    every later test module.
+    """
     if not CHROMIUM.exists() or shutil.which(str(CHROMIUM)) is None:
         pytest.skip("browser tests need Debian's chromium: apt-get install -y chromium")
     sync_api = pytest.importorskip(

@@ -151,11 +151,13 @@ class ScriptedSession:
     hub: FakeHub
     blocks: int = 2
     trials: int = 3
+    training_trials: int = 2
     steps: int = 8
     step_s: float = 0.02
     ranking_seed: int = 0
     taus: list[tuple[str, float]] = field(default_factory=list)
     presented: list[tuple[str, int]] = field(default_factory=list)
+    repeated: list[tuple[str, int]] = field(default_factory=list)
     _resumed: asyncio.Event = field(default_factory=asyncio.Event)
     _repeat: bool = False
     _abort: str | None = None
@@ -180,6 +182,7 @@ class ScriptedSession:
             self.hub.publish({"kind": "paused", "paused": False})
         elif action == "repeat":
             self._repeat = True
+            self.repeated.append(self.presented[-1])
             self.hub.publish(
                 {
                     "kind": "log",
@@ -237,9 +240,9 @@ class ScriptedSession:
             {"kind": "form", "form": "demographics", "answers": {"age": 24, "gender": "woman"}}
         )
         self._set_phase("training")
-        for t in range(2):
+        for t in range(self.training_trials):
             if not await self._trial(
-                f"t0{t + 1}", None, t + 1, 2, make_scene(100 + t), CONDITIONS[2]
+                f"t0{t + 1}", None, t + 1, self.training_trials, make_scene(100 + t), CONDITIONS[2]
             ):
                 return
         for b, block in enumerate(order):

@@ -96,7 +96,9 @@ def test_repeat_needs_a_reason_records_it_and_represents_the_trial(
     console_server: ConsoleServer, page: Any, artifacts_dir: Path
 ) -> None:
     page.goto(console_server.page_url())
-    session = start_session(console_server, blocks=1, trials=2, steps=40, step_s=0.05)
+    session = start_session(
+        console_server, blocks=1, trials=2, training_trials=0, steps=40, step_s=0.03
+    )
     page.wait_for_function(
         "document.querySelector('#phase-title').textContent.startsWith('Block 1')"
     )
@@ -115,8 +117,10 @@ def test_repeat_needs_a_reason_records_it_and_represents_the_trial(
     page.wait_for_function(
         "document.querySelector('#scenario-label').textContent.includes('attempt 2')"
     )
-    first_trial = session.presented[2][0]  # after the two training trials
-    assert session.presented[2:4] == [(first_trial, 1), (first_trial, 2)]
+    (repeated,) = session.repeated
+    assert repeated[1] == 1
+    position = session.presented.index(repeated)
+    assert session.presented[position + 1] == (repeated[0], 2)
     assert reason in page.inner_text("#event-log")
     assert page.input_value("#reason-input") == ""
 

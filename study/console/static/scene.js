@@ -141,7 +141,9 @@ const SceneView = (() => {
       const value = importance[o.id];
       const lines = [`${o.id} · ${o.class}`];
       if (value != null) lines.push(`imp ${Number(value).toFixed(2)}`);
-      const cx = t.x(o.x), cy = t.y(o.y);
+      // Above the footprint, so the label never hides the outline it describes.
+      const cx = t.x(o.x);
+      const cy = t.y(o.y + obstacleReach(o)) - 8 - 8 * lines.length;
       ctx.font = "600 12px system-ui, sans-serif";
       const width = Math.max(...lines.map((l) => ctx.measureText(l).width)) + 10;
       const height = 16 * lines.length + 2;
