@@ -75,8 +75,9 @@ class Difficulty:
     ----------
     min_gap
         Smallest neighbouring importance gap (small = hard to tell apart).
-    mean_gap
-        Mean neighbouring importance gap.
+    top_gap
+        Gap between the most and the second most important object (small =
+        no obvious winner).
     turn_rad
         Total absolute heading change over the drive (path complexity).
     min_clearance_m
@@ -87,7 +88,7 @@ class Difficulty:
     """
 
     min_gap: float
-    mean_gap: float
+    top_gap: float
     turn_rad: float
     min_clearance_m: float
     nearest_first_tau: float

@@ -1,0 +1,227 @@
+"""``xvr design``: generate and inspect the scenario set, write the orders, run the order ledger.
+
+Subcommands: ``generate``, ``show``, ``orders``, ``assign``, ``complete``,
+``abort``, ``ledger``. See ``docs/design.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from study.design.errors import DesignError
+from study.design.scenario_file import DEFAULT_SCENARIOS_PATH
+
+DEFAULT_DESIGN_DIR = DEFAULT_SCENARIOS_PATH.parent
+DEFAULT_SHEET = Path("reports/design/scenarios.pdf")
+SCENARIOS_FILE = "scenarios.json"
+ORDERS_FILE = "orders.csv"
+
+
+def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    parser = subparsers.add_parser(
+        "design", help="scenario set, counterbalanced orders and the order ledger"
+    )
+    commands = parser.add_subparsers(dest="design_command", metavar="ACTION", required=True)
+
+    generate = commands.add_parser("generate", help="generate scenarios.json (seeded)")
+    generate.add_argument("--seed", required=True, help="generation seed (whole number >= 0)")
+    generate.add_argument("--out", type=Path, default=DEFAULT_DESIGN_DIR, help="output folder")
+    generate.add_argument("--policy", type=Path, default=None, help="policy folder (data/policy)")
+    generate.add_argument("--protocol", type=Path, default=None, help="study protocol YAML")
+    generate.add_argument("--min-gap", type=float, default=None, help="smallest importance gap")
+    generate.add_argument("--fov", type=float, default=None, help="observer field of view, deg")
+    generate.add_argument("--max-attempts", type=int, default=None, help="candidate budget")
+    generate.add_argument(
+        "--study-count", type=int, default=None, help="fewer study scenarios (a preview)"
+    )
+    generate.add_argument("--force", action="store_true", help="overwrite an existing file")
+    generate.set_defaults(func=run_generate)
+
+    show = commands.add_parser("show", help="contact-sheet PDF of every scenario")
+    show.add_argument("--scenarios", type=Path, default=DEFAULT_SCENARIOS_PATH)
+    show.add_argument("--out", type=Path, default=DEFAULT_SHEET, help="PDF to write")
+    show.add_argument("--png", action="store_true", help="also write one PNG per page")
+    show.add_argument("--force", action="store_true", help="overwrite an existing PDF")
+    show.set_defaults(func=run_show)
+
+    orders = commands.add_parser("orders", help="write orders.csv for N participants")
+    orders.add_argument("--participants", type=int, default=24)
+    orders.add_argument("--scenarios", type=Path, default=DEFAULT_SCENARIOS_PATH)
+    orders.add_argument(
+        "--study-seed", default=None, help="trial-shuffle seed (default: the scenario file's seed)"
+    )
+    orders.add_argument("--protocol", type=Path, default=None, help="study protocol YAML")
+    orders.add_argument("--out", type=Path, default=DEFAULT_DESIGN_DIR / ORDERS_FILE)
+    orders.add_argument("--force", action="store_true", help="overwrite an existing file")
+    orders.set_defaults(func=run_orders)
+
+    for name, text in (
+        ("assign", "hand out the next participant number (or --participant N)"),
+        ("complete", "record that a participant's session completed"),
+        ("abort", "record that a participant's session was aborted (frees its number)"),
+        ("ledger", "show the order ledger"),
+    ):
+        sub = commands.add_parser(name, help=text)
+        sub.add_argument("--ledger", type=Path, default=None, help="ledger file")
+        sub.add_argument("--protocol", type=Path, default=None, help="study protocol YAML")
+        if name == "assign":
+            sub.add_argument("--participant", type=int, default=None)
+            sub.add_argument("--force", action="store_true", help="assign even if taken")
+        if name in ("complete", "abort"):
+            sub.add_argument("participant", type=int)
+        if name in ("assign", "abort"):
+            sub.add_argument("--reason", default=None, help="recorded in the audit trail")
+        sub.set_defaults(func=run_ledger, ledger_action=name)
+
+
+def parse_seed(text: str, what: str = "--seed") -> int:
+    """A seed from the command line: a whole number >= 0."""
+    try:
+        seed = int(text)
+    except ValueError:
+        raise DesignError(f"{what} must be a whole number >= 0, got {text!r}") from None
+    if seed < 0:
+        raise DesignError(f"{what} must be a whole number >= 0, got {text!r}")
+    return seed
+
+
+def _refuse_overwrite(path: Path, force: bool) -> None:
+    if path.exists() and not force:
+        raise DesignError(f"{path} exists; pass --force to overwrite it")
+    if path.exists() and not path.is_file():
+        raise DesignError(f"{path} exists and is not a file; choose another path")
+
+
+def run_generate(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from tqdm import tqdm
+
+    from study.design.scenario_file import write_scenarios
+    from study.design.scenarios import GenerationSettings, generate_scenarios
+    from study.policy.network import DEFAULT_POLICY_DIR, load_policy
+    from study.protocol import DEFAULT_PROTOCOL_PATH, load_protocol
+
+    seed = parse_seed(args.seed)
+    if args.out.exists() and not args.out.is_dir():
+        raise DesignError(f"--out {args.out} is a file; pass the folder to write into")
+    target = args.out / SCENARIOS_FILE
+    _refuse_overwrite(target, args.force)
+    protocol = load_protocol(args.protocol or DEFAULT_PROTOCOL_PATH)
+    policy = load_policy(args.policy or DEFAULT_POLICY_DIR)
+    overrides = {
+        key: value
+        for key, value in (
+            ("min_importance_gap", args.min_gap),
+            ("fov_deg", args.fov),
+            ("max_attempts", args.max_attempts),
+        )
+        if value is not None
+    }
+    settings = replace(GenerationSettings(), **overrides)
+    study_count = args.study_count or protocol.study_trials
+    started = time.perf_counter()
+    with tqdm(total=study_count + protocol.design.training_trials, desc="scenarios") as bar:
+        scenarios = generate_scenarios(
+            policy.actor,
+            seed=seed,
+            protocol=protocol,
+            policy_hash=policy.content_hash,
+            settings=settings,
+            study_count=study_count,
+            progress=lambda kept: bar.update(kept - bar.n),
+        )
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_scenarios(scenarios, target)
+    elapsed = time.perf_counter() - started
+    worst = max(f["max_smd"] for f in scenarios.balance["by_feature"].values())
+    print(
+        f"{len(scenarios.study)} study + {len(scenarios.training)} training scenarios in "
+        f"{elapsed:.1f} s ({scenarios.settings['attempts']} attempts; rejected: "
+        f"{scenarios.settings['rejections']}); sets balanced to max SMD {worst:.2f}; "
+        f"policy {policy.content_hash[:19]} -> {target}"
+    )
+    return 0
+
+
+def run_show(args: argparse.Namespace) -> int:
+    from study.design.scenario_file import load_scenarios
+    from study.design.sheet import write_sheet
+
+    _refuse_overwrite(args.out, args.force)
+    scenarios = load_scenarios(args.scenarios)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    pages = write_sheet(scenarios, args.out, png=args.png)
+    count = len(scenarios.study) + len(scenarios.training)
+    print(f"{count} scenarios on {pages} pages -> {args.out}")
+    return 0
+
+
+def run_orders(args: argparse.Namespace) -> int:
+    import csv
+
+    from study.design.orders import orders_rows
+    from study.design.scenario_file import load_scenarios
+    from study.protocol import DEFAULT_PROTOCOL_PATH, load_protocol
+
+    _refuse_overwrite(args.out, args.force)
+    scenarios = load_scenarios(args.scenarios)
+    protocol = load_protocol(args.protocol or DEFAULT_PROTOCOL_PATH)
+    seed = (
+        scenarios.seed if args.study_seed is None else parse_seed(args.study_seed, "--study-seed")
+    )
+    rows = orders_rows(
+        args.participants,
+        scenarios,
+        seed,
+        conditions=tuple(c.name for c in protocol.conditions),
+    )
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    temporary = args.out.with_name(args.out.name + ".tmp")
+    with temporary.open("w", newline="", encoding="utf-8") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    temporary.replace(args.out)
+    print(
+        f"{args.participants} participants x {protocol.blocks} blocks "
+        f"(study seed {seed}) -> {args.out}"
+    )
+    return 0
+
+
+def run_ledger(args: argparse.Namespace) -> int:
+    from study.design.ledger import Ledger, default_ledger_path
+    from study.design.orders import block_order
+    from study.protocol import DEFAULT_PROTOCOL_PATH, load_protocol
+
+    protocol = load_protocol(args.protocol or DEFAULT_PROTOCOL_PATH)
+    conditions = tuple(c.name for c in protocol.conditions)
+    ledger = Ledger(args.ledger or default_ledger_path(protocol.name))
+    action = args.ledger_action
+    if action == "assign":
+        if args.participant is None:
+            if args.force:
+                raise DesignError("--force applies to --participant N only")
+            participant = ledger.assign_next()
+        else:
+            participant = ledger.assign(args.participant, force=args.force, reason=args.reason)
+        order = " > ".join(block_order(participant, conditions))
+        print(f"participant {participant}: block order {order} (ledger {ledger.path})")
+    elif action == "complete":
+        ledger.mark_completed(args.participant)
+        print(f"participant {args.participant}: completed")
+    elif action == "abort":
+        ledger.mark_aborted(args.participant, args.reason)
+        print(f"participant {args.participant}: aborted; the number is free again")
+    else:
+        state = ledger.state()
+        print(f"ledger {ledger.path}: next participant {state.next_participant()}")
+        for p, record in sorted(state.records.items()):
+            print(
+                f"  {p:4d}  {record.status.value:<12} assigned {record.assignments}x, "
+                f"completed {record.completions}x, aborted {record.aborts}x"
+            )
+    return 0

@@ -1,0 +1,116 @@
+"""The contact sheet of a scenario file: every scenario top-down, one page per set.
+
+Each panel reuses :func:`study.nav.render.draw_scene`: the robot (black
+triangle) at its start, the expected drive (dotted) to the halt, the goal
+(green), obstacles labelled id and class with the expected importance as
+outline width; this module adds the observer (blue dot) and its field of view
+(blue wedge) and a title with the expected ranking.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_pdf import PdfPages
+from matplotlib.figure import Figure
+from matplotlib.patches import Wedge
+
+from study.design.scenario_file import Scenario, ScenarioSet
+from study.nav.render import draw_scene
+
+COLUMNS = 4
+ROWS = 3
+VIEW_LENGTH_M = 2.0
+PAGE_INCHES = (16.5, 11.7)  # A3 landscape: 12 panels stay legible
+PNG_DPI = 80
+
+
+def draw_scenario(ax: Axes, scenario: Scenario, fov_deg: float) -> None:
+    """One panel: the scene, its expected drive and importance, the observer and its view."""
+    expected = scenario.expected
+    ids = scenario.scene.obstacle_ids
+    draw_scene(
+        ax,
+        scenario.scene,
+        path=expected.path,
+        label_obstacles=True,
+        outline_widths=dict(zip(ids, expected.importance, strict=True)),
+        add_colorbar=False,
+    )
+    observer = scenario.observer
+    heading = math.degrees(observer.yaw)
+    ax.add_patch(
+        Wedge(
+            (observer.x, observer.y),
+            VIEW_LENGTH_M,
+            heading - fov_deg / 2,
+            heading + fov_deg / 2,
+            color="tab:blue",
+            alpha=0.18,
+            zorder=1,
+        )
+    )
+    ax.plot(observer.x, observer.y, "o", color="tab:blue", markersize=6, zorder=6)
+    _include_observer(ax, scenario)
+    kind = "training" if scenario.set_index is None else f"set {scenario.set_index}"
+    ax.set_title(
+        f"{scenario.id} ({kind}): {' > '.join(expected.ranking)}\n"
+        f"min gap {expected.min_gap:.2f}, ties {expected.ties}",
+        fontsize=7,
+    )
+
+
+def _include_observer(ax: Axes, scenario: Scenario) -> None:
+    """Widen the 1 m grid so the observer is on the panel."""
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    ox, oy = scenario.observer.x, scenario.observer.y
+    x0, x1 = math.floor(min(x0, ox - 0.5)), math.ceil(max(x1, ox + 0.5))
+    y0, y1 = math.floor(min(y0, oy - 0.5)), math.ceil(max(y1, oy + 0.5))
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_xticks(np.arange(x0, x1 + 1))
+    ax.set_yticks(np.arange(y0, y1 + 1))
+
+
+def sheet_pages(scenarios: ScenarioSet) -> list[Figure]:
+    """Figures of the contact sheet: training first, then one page per set."""
+    groups: list[tuple[str, Sequence[Scenario]]] = [("training", scenarios.training)]
+    for number, ids in enumerate(scenarios.sets, start=1):
+        groups.append((f"set {number}", [scenarios.by_id(i) for i in ids]))
+    pages = []
+    for name, members in groups:
+        for start in range(0, len(members), COLUMNS * ROWS):
+            chunk = members[start : start + COLUMNS * ROWS]
+            fig, axes = plt.subplots(ROWS, COLUMNS, figsize=PAGE_INCHES, constrained_layout=True)
+            for ax, scenario in zip(axes.flat, chunk, strict=False):
+                draw_scenario(ax, scenario, scenarios.fov_deg)
+            for ax in list(axes.flat)[len(chunk) :]:
+                ax.axis("off")
+            fig.suptitle(
+                f"{name}: start (black), drive to the halt (dotted), goal (green), observer and "
+                f"its {scenarios.fov_deg:g} deg view (blue); outline width = expected importance",
+                fontsize=9,
+            )
+            pages.append(fig)
+    return pages
+
+
+def write_sheet(scenarios: ScenarioSet, path: Path, *, png: bool = False) -> int:
+    """Write the contact sheet PDF (and ``<stem>-<page>.png`` if ``png``); returns its pages."""
+    pages = sheet_pages(scenarios)
+    with PdfPages(path) as pdf:
+        for number, fig in enumerate(pages, start=1):
+            pdf.savefig(fig)
+            if png:
+                fig.savefig(path.with_name(f"{path.stem}-{number}.png"), dpi=PNG_DPI)
+            plt.close(fig)
+    return len(pages)

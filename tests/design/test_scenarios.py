@@ -1,0 +1,222 @@
+"""Scenario generation: every validity and quality promise, rechecked independently.
+
+A small set (8 study + 2 training scenarios) from a seeded random actor keeps
+this fast; the shipped set is checked the same way in test_shipped.py.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from study.design.errors import GenerationError
+from study.design.scenario_file import ScenarioSet
+from study.design.scenarios import GenerationSettings, generate_scenarios
+from study.nav.catalog import default_catalog
+from study.nav.geometry import Pose, cast_rays, clearance
+from study.nav.settings import default_settings
+from study.nav.world import World
+from study.policy.network import ActorNetwork, state_dict_hash
+from study.protocol import load_protocol
+from study.xai import object_importance, postprocess, vanilla_gradient
+
+PROTOCOL = load_protocol()
+SETTINGS = GenerationSettings()
+
+
+def random_actor(seed: int = 0) -> ActorNetwork:
+    torch.manual_seed(seed)
+    return ActorNetwork(17, 2, (256, 128, 64)).eval()
+
+
+def small_set(seed: int = 3, actor_seed: int = 0, **overrides: object) -> ScenarioSet:
+    actor = random_actor(actor_seed)
+    return generate_scenarios(
+        actor,
+        seed=seed,
+        protocol=PROTOCOL,
+        policy_hash=state_dict_hash(actor.mu.state_dict()),
+        settings=replace(SETTINGS, **overrides),  # type: ignore[arg-type]
+        study_count=8,
+    )
+
+
+@pytest.fixture(scope="module")
+def generated() -> ScenarioSet:
+    return small_set()
+
+
+@pytest.fixture(scope="module")
+def actor() -> ActorNetwork:
+    return random_actor(0)
+
+
+def all_scenarios(s: ScenarioSet) -> tuple:
+    return (*s.training, *s.study)
+
+
+def test_counts_ids_and_sets(generated: ScenarioSet) -> None:
+    assert [s.id for s in generated.study] == [f"S{i:02d}" for i in range(1, 9)]
+    assert [s.id for s in generated.training] == ["T1", "T2"]
+    assert [len(ids) for ids in generated.sets] == [2, 2, 2, 2]
+    assert all(s.set_index is None for s in generated.training)
+
+
+def test_each_scenario_has_five_catalog_obstacles_o1_to_o5(generated: ScenarioSet) -> None:
+    catalog = default_catalog()
+    for s in all_scenarios(generated):
+        assert s.scene.obstacle_ids == ("o1", "o2", "o3", "o4", "o5")
+        for o in s.scene.obstacles:
+            furniture = catalog.get(o.semantic_class)
+            assert o.shape == furniture.shape
+            assert o.height == pytest.approx(o.length / furniture.length * furniture.height)
+
+
+def test_layouts_do_not_overlap_and_start_goal_are_clear(generated: ScenarioSet) -> None:
+    radius = default_settings().robot.radius_m
+    for s in all_scenarios(generated):
+        obstacles = s.scene.obstacles
+        for i, a in enumerate(obstacles):
+            for b in obstacles[i + 1 :]:
+                gap = math.hypot(a.x - b.x, a.y - b.y) - a.bounding_radius - b.bounding_radius
+                assert gap >= SETTINGS.obstacle_gap - 1e-9
+        start, goal = s.scene.start, s.scene.goal
+        assert clearance(s.scene.arrays, start.x, start.y) >= radius + SETTINGS.start_margin
+        assert clearance(s.scene.arrays, *goal) >= radius + SETTINGS.goal_margin
+
+
+def test_robot_starts_facing_a_goal_out_of_reach(generated: ScenarioSet) -> None:
+    for s in all_scenarios(generated):
+        start, goal = s.scene.start, s.scene.goal
+        assert start.yaw == pytest.approx(math.atan2(goal[1] - start.y, goal[0] - start.x))
+        assert SETTINGS.min_goal_distance <= math.dist((start.x, start.y), goal)
+        assert math.dist((start.x, start.y), goal) <= SETTINGS.max_goal_distance
+
+
+def test_torch_replay_of_the_drive_never_collides_and_matches_the_path(
+    generated: ScenarioSet, actor: ActorNetwork
+) -> None:
+    steps = PROTOCOL.timing.drive_steps
+    for s in all_scenarios(generated):
+        world = World(s.scene)
+        pose = s.scene.start
+        path = [pose]
+        for _ in range(steps):
+            with torch.no_grad():
+                action = actor(torch.as_tensor(world.state(pose))).numpy()
+            pose = world.move(pose, action)
+            path.append(pose)
+            assert not world.collides(pose), s.id
+        assert len(s.expected.path) == steps + 1
+        assert s.expected.halt_step == steps - 1
+        np.testing.assert_allclose(
+            [(p.x, p.y, p.yaw) for p in path],
+            [(p.x, p.y, p.yaw) for p in s.expected.path],
+            atol=1e-4,
+        )
+
+
+def test_expected_importance_matches_torch_autograd_at_the_halt_state(
+    generated: ScenarioSet, actor: ActorNetwork
+) -> None:
+    """Reference: study.xai.vanilla_gradient (torch autograd), not the generator's numpy path."""
+    for s in all_scenarios(generated):
+        world = World(s.scene)
+        halt = s.expected.halt_pose
+        scan = world.scan(halt)
+        g = vanilla_gradient(actor, world.state(halt, scan))
+        g_star, _ = postprocess(g[:15])
+        importance = object_importance(g_star, scan.distances, scan.hit_index, 5)
+        np.testing.assert_allclose(s.expected.importance, importance, atol=1e-5)
+
+
+def test_rankings_are_not_degenerate_and_gaps_reported(generated: ScenarioSet) -> None:
+    for s in all_scenarios(generated):
+        values = np.array(s.expected.importance)
+        ordered = np.sort(values)[::-1]
+        gaps = -np.diff(ordered)
+        assert np.count_nonzero(values == 0) <= 1
+        assert gaps.min() >= SETTINGS.min_importance_gap
+        assert s.expected.min_gap == pytest.approx(gaps.min())
+        assert s.expected.ties == 0
+        ids = s.scene.obstacle_ids
+        assert [values[ids.index(i)] for i in s.expected.ranking] == list(ordered)
+        assert sorted(s.expected.ranks) == [1.0, 2.0, 3.0, 4.0, 5.0]
+
+
+def test_observer_stands_clear_and_sees_every_object(generated: ScenarioSet) -> None:
+    half = math.radians(SETTINGS.fov_deg / 2)
+    for s in all_scenarios(generated):
+        o = s.observer
+        assert clearance(s.scene.arrays, o.x, o.y) >= SETTINGS.observer_clearance
+        for p in (*s.expected.path, Pose(*s.scene.goal, 0.0)):
+            assert math.dist((o.x, o.y), (p.x, p.y)) >= SETTINGS.observer_path_clearance
+        for obstacle in s.scene.obstacles:
+            corners = (
+                obstacle.corners()
+                if obstacle.shape == "box"
+                else np.array([[obstacle.x, obstacle.y]])
+            )
+            for x, y in corners:
+                bearing = math.remainder(math.atan2(y - o.y, x - o.x) - o.yaw, 2 * math.pi)
+                assert abs(bearing) <= half
+        angles = np.radians(np.arange(-45.0, 45.0, 0.25))
+        rays = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+        hits = cast_rays(s.scene.arrays, o, rays, 50.0)[1]
+        assert set(hits[hits >= 0].tolist()) == {0, 1, 2, 3, 4}, s.id
+
+
+def test_generation_is_deterministic_and_seeded(generated: ScenarioSet) -> None:
+    again = small_set()
+    assert again == generated
+    assert again.settings == generated.settings and again.balance == generated.balance
+    other = small_set(seed=4)
+    assert other.study[0].scene != generated.study[0].scene
+
+
+def test_settings_policy_and_rejections_are_recorded(generated: ScenarioSet, actor) -> None:
+    assert generated.policy_hash == state_dict_hash(actor.mu.state_dict())
+    assert generated.protocol_hash == PROTOCOL.content_hash
+    assert generated.settings["min_importance_gap"] == SETTINGS.min_importance_gap
+    rejected = sum(generated.settings["rejections"].values())
+    assert generated.settings["attempts"] == rejected + 10
+
+
+def test_scenarios_are_unique(generated: ScenarioSet) -> None:
+    layouts = {tuple((o.x, o.y) for o in s.scene.obstacles) for s in all_scenarios(generated)}
+    assert len(layouts) == 10
+
+
+def test_gives_up_after_bounded_attempts_naming_the_failed_checks() -> None:
+    with pytest.raises(GenerationError, match=r"kept \d+ of 10 scenarios after 5 attempts") as info:
+        small_set(max_attempts=5, min_importance_gap=0.2)
+    assert "importance gap" in str(info.value) or "several objects at zero" in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ({"min_importance_gap": 0.3}, "cannot separate 5 importances"),
+        ({"min_goal_distance": 1.5}, "could reach the goal"),
+        ({"fov_deg": 8.0}, "fov_deg"),
+        ({"max_attempts": 0}, "max_attempts"),
+    ],
+)
+def test_impossible_settings_are_refused_up_front(override: dict, message: str) -> None:
+    with pytest.raises(GenerationError, match=message):
+        small_set(**override)
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, "3", True])
+def test_bad_seeds_are_refused(seed: object) -> None:
+    with pytest.raises(GenerationError, match="seed must be a whole number"):
+        small_set(seed=seed)  # type: ignore[arg-type]
+
+
+def test_study_count_must_split_into_equal_sets(actor: ActorNetwork) -> None:
+    with pytest.raises(GenerationError, match="cannot be split into 4 equal sets"):
+        generate_scenarios(actor, seed=1, protocol=PROTOCOL, policy_hash="x", study_count=6)
