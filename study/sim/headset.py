@@ -1,0 +1,491 @@
+"""The virtual headset: plays the Quest app's part of ``protocols/headset-protocol.md``.
+
+Two layers, after websockets' model:
+
+:class:`HeadsetCore` (sans-I/O)
+    Takes each decoded server message and returns what to send, each with the
+    participant's delay before it (in participant seconds). It integrates the
+    robot from the server's velocities with the same Euler step as the server
+    (:func:`study.nav.kinematics.unicycle_step`), casts the lidar in a
+    :class:`study.nav.World`, keeps every event until an ``ack`` covers it,
+    and lets a :class:`~study.sim.participant.SimulatedParticipant` press A,
+    rank, and fill in the forms from what it was shown.
+:func:`run_headset` (asyncio, aiohttp)
+    Connects, shakes hands, heartbeats, paces the core's sends by ``speed``,
+    reconnects with back-off, and, for fault injection, drops its own
+    connection at random moments.
+
+The headset never sees the ground truth: the server sends outline importance
+only in XAI conditions and never the ground truth; the view the participant
+ranks from is built from those messages and the headset's own lidar.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from study.nav.geometry import Pose, Scene
+from study.nav.kinematics import unicycle_step
+from study.nav.settings import NavSettings, default_settings
+from study.nav.world import Scan, World
+from study.protocol import DemographicField, FreeformQuestion, Protocol, load_protocol
+from study.sim.errors import HeadsetRefusedError
+from study.sim.participant import SimulatedParticipant, TrialView
+
+PROTOCOL_VERSION = "1.0.0"
+APP_VERSION = "xvr-sim-0.1.0"
+
+RECONNECTABLE_REFUSALS = frozenset({"replaced", "timeout"})
+"""Refusals after which the headset connects again (the others are final)."""
+
+PARTICIPANT_DELAYS_S = {
+    "demographics": 40.0,
+    "instructions": 20.0,
+    "a_press": 1.5,
+    "questionnaire": 30.0,
+    "freeform": 60.0,
+}
+"""How long the simulated participant takes before each answer (participant seconds)."""
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Send:
+    """A message to send after ``delay_s`` participant seconds; events get their seq on sending."""
+
+    message: dict[str, Any]
+    delay_s: float = 0.0
+    event: bool = True
+
+
+@dataclass
+class _Trial:
+    """The trial the headset has loaded."""
+
+    message: dict[str, Any]
+    world: World
+    path: list[Pose]
+    drive_steps: int
+    dt: float
+    importance: dict[str, float] | None = None
+    last_scan: Scan | None = None
+    next_step: int = 0
+    halted: bool = False
+
+    @property
+    def key(self) -> tuple[str, int]:
+        return self.message["trial_id"], int(self.message["attempt"])
+
+    def ids(self) -> dict[str, Any]:
+        return {"trial_id": self.message["trial_id"], "attempt": self.message["attempt"]}
+
+
+@dataclass
+class HeadsetStats:
+    """What a run of the virtual headset saw, for reports and tests."""
+
+    connections: int = 0
+    drops: int = 0
+    resent: int = 0
+    errors: list[dict[str, Any]] = field(default_factory=list)
+    latencies_s: list[float] = field(default_factory=list)
+    trials_ranked: int = 0
+    finished: str | None = None
+
+
+class HeadsetCore:
+    """The headset's protocol logic without I/O (see the module docstring)."""
+
+    def __init__(
+        self,
+        participant: SimulatedParticipant,
+        *,
+        protocol: Protocol | None = None,
+        settings: NavSettings | None = None,
+    ) -> None:
+        self.participant = participant
+        self.protocol = protocol or load_protocol()
+        self.settings = settings or default_settings()
+        self.session_id: str | None = None
+        self.next_seq = 1
+        self.acked = 0
+        self.unacked: list[dict[str, Any]] = []
+        self.trial: _Trial | None = None
+        self.finished: str | None = None
+        self.stats = HeadsetStats()
+
+    # -- events and acknowledgements -------------------------------------------------------
+
+    def emit(self, message: Mapping[str, Any]) -> dict[str, Any]:
+        """Give an event its ``seq`` and keep it until acknowledged."""
+        event = {"type": message["type"], "seq": self.next_seq, **message}
+        self.next_seq += 1
+        self.unacked.append(event)
+        return event
+
+    def hello(self, token: str, participant_id: str | None) -> dict[str, Any]:
+        return {
+            "type": "hello",
+            "protocol_version": PROTOCOL_VERSION,
+            "app_version": APP_VERSION,
+            "device_id": f"sim-{self.participant.participant:03d}",
+            "token": token,
+            "session_id": self.session_id,
+            "participant": participant_id,
+        }
+
+    def _acknowledge(self, ack: int) -> None:
+        if ack > self.acked:
+            self.acked = ack
+        self.unacked = [e for e in self.unacked if e["seq"] > self.acked]
+
+    def _pending(self, event_type: str, **fields: Any) -> bool:
+        """Whether an unacknowledged event of this type with these fields is waiting."""
+        return any(
+            e["type"] == event_type and all(e.get(k) == v for k, v in fields.items())
+            for e in self.unacked
+        )
+
+    # -- server messages -------------------------------------------------------------------
+
+    def handle(self, message: Mapping[str, Any]) -> list[Send]:
+        """React to one server message: what to send, and after which participant delay."""
+        if "ack" in message and isinstance(message["ack"], int):
+            self._acknowledge(message["ack"])
+        kind = message.get("type")
+        handler = getattr(self, f"_on_{kind}", None)
+        if handler is None:
+            log.warning("virtual headset: unexpected message %r", kind)
+            return []
+        sends: list[Send] = handler(message)
+        return sends
+
+    def _on_welcome(self, message: Mapping[str, Any]) -> list[Send]:
+        if not message["resumed"]:
+            # A new session (or a restarted server): earlier events are gone (protocol section 4).
+            self.unacked, self.next_seq, self.acked = [], 1, 0
+            self.trial = None
+        self.session_id = message["session_id"]
+        self._acknowledge(int(message["ack"]))
+        resend = [Send(dict(e), event=False) for e in self.unacked]
+        self.stats.resent += len(resend)
+        return [*resend, Send({"type": "ready"}, event=False)]
+
+    def _on_refused(self, message: Mapping[str, Any]) -> list[Send]:
+        if message.get("code") in RECONNECTABLE_REFUSALS:
+            return []  # the server closes this connection; the runner reconnects
+        raise HeadsetRefusedError(message.get("code", "?"), message.get("reason", ""))
+
+    def _on_heartbeat_ack(self, message: Mapping[str, Any]) -> list[Send]:
+        self.stats.latencies_s.append(time.monotonic() - float(message["t"]))
+        return []
+
+    def _on_ack(self, message: Mapping[str, Any]) -> list[Send]:
+        return []
+
+    def _on_error(self, message: Mapping[str, Any]) -> list[Send]:
+        self.stats.errors.append(dict(message))
+        log.warning("virtual headset: server error %s: %s", message["code"], message["reason"])
+        return []
+
+    def _on_demographics_form(self, message: Mapping[str, Any]) -> list[Send]:
+        if self._pending("demographics"):
+            return []
+        fields = [_field(f) for f in message["fields"]]
+        answers = self.participant.demographics(fields)
+        return [
+            Send({"type": "demographics", "answers": answers}, PARTICIPANT_DELAYS_S["demographics"])
+        ]
+
+    def _on_instructions(self, message: Mapping[str, Any]) -> list[Send]:
+        if self._pending("instructions_done"):
+            return []
+        return [Send({"type": "instructions_done"}, PARTICIPANT_DELAYS_S["instructions"])]
+
+    def _on_trial(self, message: Mapping[str, Any]) -> list[Send]:
+        key = (message["trial_id"], int(message["attempt"]))
+        if self.trial is None or self.trial.key != key:
+            scene = _scene(message["scenario"])
+            dt = 1.0 / float(message["policy_hz"])
+            self.trial = _Trial(
+                dict(message),
+                World(scene, self.settings),
+                [scene.start],
+                int(message["drive_steps"]),
+                dt,
+            )
+        if self._pending("a_press", **self.trial.ids()):
+            return []
+        return [Send({"type": "a_press", **self.trial.ids()}, PARTICIPANT_DELAYS_S["a_press"])]
+
+    def _on_drive(self, message: Mapping[str, Any]) -> list[Send]:
+        trial = self._current(message)
+        if trial is None:
+            return []
+        step = int(message["next_step"])
+        pose = _pose(message["pose"])
+        del trial.path[step:]
+        trial.path.append(pose)
+        trial.next_step = step
+        trial.halted = False
+        if self._pending("state", **trial.ids(), step=step):
+            return []
+        return [self._state(trial, 0.0)]
+
+    def _on_step(self, message: Mapping[str, Any]) -> list[Send]:
+        trial = self._current(message)
+        if trial is None or int(message["step"]) != trial.next_step or trial.halted:
+            return []  # the reply to a resent state: already applied
+        if message.get("importance") is not None:
+            trial.importance = {k: float(v) for k, v in message["importance"].items()}
+        velocity = message["velocity"]
+        pose = unicycle_step(
+            trial.path[-1], float(velocity["v"]), float(velocity["omega"]), trial.dt
+        )
+        trial.path.append(pose)
+        trial.next_step += 1
+        if trial.next_step >= trial.drive_steps:
+            return []  # the halt follows
+        return [self._state(trial, trial.dt)]
+
+    def _on_halt(self, message: Mapping[str, Any]) -> list[Send]:
+        trial = self._current(message)
+        if trial is None or self._pending("ranking", **trial.ids()):
+            return []
+        trial.halted = True
+        shown = trial.message["visualisation"]
+        scene = trial.world.scene
+        view = TrialView.of(
+            scene,
+            trial.path,
+            outline_widths=(
+                [trial.importance.get(i, 0.0) for i in scene.obstacle_ids]
+                if shown["xai"] and trial.importance is not None
+                else None
+            ),
+            hit_index=(
+                trial.last_scan.hit_index
+                if shown["lidar"] and trial.last_scan is not None
+                else None
+            ),
+        )
+        answer = self.participant.rank(
+            view,
+            phase=trial.message["phase"],
+            trial_index=int(trial.message["trial_index"]),
+            attempt=int(trial.message["attempt"]),
+        )
+        self.stats.trials_ranked += 1
+        ranking = {
+            "type": "ranking",
+            **trial.ids(),
+            "ranking": list(answer.ranking),
+            "revisions": answer.revisions,
+            "response_time_s": round(answer.response_time_s, 3),
+        }
+        return [Send(ranking, float(message["hold_s"]) + answer.response_time_s)]
+
+    def _on_questionnaire_form(self, message: Mapping[str, Any]) -> list[Send]:
+        block = int(message["block"])
+        if self._pending("questionnaire", block=block):
+            return []
+        condition = self.protocol.condition(message["condition"])
+        answers = self.participant.questionnaire(
+            self.protocol.questionnaire, block=block, xai=condition.xai, lidar=condition.lidar
+        )
+        asked = [item["id"] for item in message["items"]]
+        event = {"type": "questionnaire", "block": block, "answers": {i: answers[i] for i in asked}}
+        return [Send(event, PARTICIPANT_DELAYS_S["questionnaire"])]
+
+    def _on_freeform_form(self, message: Mapping[str, Any]) -> list[Send]:
+        if self._pending("freeform"):
+            return []
+        questions = [FreeformQuestion(q["id"], q["text"]) for q in message["questions"]]
+        answers = self.participant.freeform(questions)
+        return [Send({"type": "freeform", "answers": answers}, PARTICIPANT_DELAYS_S["freeform"])]
+
+    def _on_paused(self, message: Mapping[str, Any]) -> list[Send]:
+        return []
+
+    def _on_done(self, message: Mapping[str, Any]) -> list[Send]:
+        self.finished = self.stats.finished = "done"
+        return []
+
+    def _on_aborted(self, message: Mapping[str, Any]) -> list[Send]:
+        self.finished = self.stats.finished = "aborted"
+        return []
+
+    # -- helpers ---------------------------------------------------------------------------
+
+    def _current(self, message: Mapping[str, Any]) -> _Trial | None:
+        key = (message["trial_id"], int(message["attempt"]))
+        if self.trial is None or self.trial.key != key:
+            log.warning(
+                "virtual headset: %s for trial %s, which is not loaded", message["type"], key
+            )
+            return None
+        return self.trial
+
+    def _state(self, trial: _Trial, delay_s: float) -> Send:
+        pose = trial.path[-1]
+        scan = trial.world.scan(pose)
+        trial.last_scan = scan
+        goal = trial.world.scene.goal
+        state = {
+            "type": "state",
+            **trial.ids(),
+            "step": trial.next_step,
+            "t": round(trial.next_step * trial.dt, 6),
+            "pose": {"x": pose.x, "y": pose.y, "yaw": pose.yaw},
+            "goal": {"x": goal[0], "y": goal[1]},
+            "distances": np.round(scan.distances, 5).tolist(),
+            "hit_ids": scan.hit_ids(trial.world.scene),
+        }
+        return Send(state, delay_s)
+
+
+def _pose(data: Mapping[str, Any]) -> Pose:
+    return Pose(float(data["x"]), float(data["y"]), float(data["yaw"]))
+
+
+def _scene(scenario: Mapping[str, Any]) -> Scene:
+    return Scene.from_dict({**scenario, "id": scenario["id"]})
+
+
+def _field(data: Mapping[str, Any]) -> DemographicField:
+    choices = data.get("choices")
+    return DemographicField(
+        id=data["id"],
+        label=data.get("label", data["id"]),
+        type=data["type"],
+        min=data.get("min"),
+        max=data.get("max"),
+        choices=tuple(choices) if choices is not None else None,
+    )
+
+
+# -- the asyncio runner ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class HeadsetOptions:
+    """How the virtual headset runs.
+
+    ``speed`` divides every participant delay (``math.inf``: no waiting);
+    ``drop_rate`` is the chance, after each message received, that the
+    headset drops its connection abruptly (fault injection).
+    """
+
+    url: str
+    token: str
+    participant_id: str | None = None
+    speed: float = 1.0
+    drop_rate: float = 0.0
+    drop_seed: int = 0
+    heartbeat_s: float = 1.0
+    server_silence_s: float = 3.0
+    max_reconnect_s: float = 60.0
+
+
+RECONNECT_DELAYS_S = (0.5, 1.0, 2.0)
+"""Back-off between reconnects (protocol section 4); then every 2 s."""
+
+
+async def run_headset(core: HeadsetCore, options: HeadsetOptions) -> HeadsetStats:
+    """Play the session to its end (``done`` or ``aborted``), reconnecting after every drop."""
+    import aiohttp
+
+    rng = np.random.default_rng(options.drop_seed)
+    failures = 0
+    lost_since: float | None = None
+    # Back-off waits shrink with the speed-up, but never below 1/20 of the protocol's.
+    pace = max(1.0, min(options.speed, 20.0))
+    async with aiohttp.ClientSession() as http:
+        while core.finished is None:
+            try:
+                async with http.ws_connect(options.url, autoping=True) as ws:
+                    failures, lost_since = 0, None
+                    core.stats.connections += 1
+                    await _play(ws, core, options, rng)
+            except (aiohttp.ClientError, ConnectionError, TimeoutError) as exc:
+                log.info("virtual headset %s: connection lost (%s)", options.participant_id, exc)
+            if core.finished is not None:
+                break
+            lost_since = lost_since or time.monotonic()
+            if time.monotonic() - lost_since > options.max_reconnect_s:
+                raise ConnectionError(
+                    f"no connection to {options.url} for {options.max_reconnect_s:.0f} s; "
+                    "is the server running?"
+                )
+            delay = RECONNECT_DELAYS_S[min(failures, len(RECONNECT_DELAYS_S) - 1)]
+            failures += 1
+            await asyncio.sleep(delay / pace)
+    return core.stats
+
+
+async def _play(
+    ws: Any, core: HeadsetCore, options: HeadsetOptions, rng: np.random.Generator
+) -> None:
+    import aiohttp
+
+    send_lock = asyncio.Lock()
+    pending: set[asyncio.Task[None]] = set()
+
+    async def send(item: Send) -> None:
+        if item.delay_s > 0 and math.isfinite(options.speed):
+            await asyncio.sleep(item.delay_s / options.speed)
+        message = core.emit(item.message) if item.event else item.message
+        async with send_lock:
+            await ws.send_str(json.dumps(message, separators=(",", ":")))
+
+    async def heartbeat() -> None:
+        while True:
+            async with send_lock:
+                await ws.send_str(json.dumps({"type": "heartbeat", "t": time.monotonic()}))
+            await asyncio.sleep(options.heartbeat_s)
+
+    await ws.send_str(json.dumps(core.hello(options.token, options.participant_id)))
+    beat = asyncio.create_task(heartbeat())
+    try:
+        while core.finished is None:
+            frame = await ws.receive(timeout=options.server_silence_s)
+            if frame.type != aiohttp.WSMsgType.TEXT:
+                return  # closed by the server, or an error: reconnect
+            message = json.loads(frame.data)
+            sends = core.handle(message)
+            if message.get("type") not in ("ack", "heartbeat_ack", "error", "step"):
+                for task in pending:  # a new command supersedes what the participant was doing
+                    task.cancel()
+            for item in sends:
+                if item.delay_s == 0:
+                    await send(item)
+                else:
+                    task = asyncio.create_task(send(item))
+                    pending.add(task)
+                    task.add_done_callback(pending.discard)
+            if options.drop_rate and rng.random() < options.drop_rate:
+                core.stats.drops += 1
+                _abort(ws)
+                return
+    finally:
+        beat.cancel()
+        for task in pending:
+            task.cancel()
+
+
+def _abort(ws: Any) -> None:
+    """Drop the connection without a closing handshake, as a headset losing Wi-Fi would."""
+    connection = getattr(ws, "_conn", None)
+    transport = getattr(connection, "transport", None)
+    assert transport is not None, "aiohttp's client WebSocket exposes its connection"
+    transport.abort()
