@@ -41,13 +41,31 @@ def test_every_column_and_session_key_is_documented() -> None:
 
 def _steps_row(state_length: int = 17) -> dict[str, list[object]]:
     return {
-        "study": ["s"], "participant": ["P001"], "phase": ["study"], "block": [1],
-        "trial_in_block": [1], "trial_index": [1], "attempt": [1], "condition": ["XAI"],
-        "xai": [True], "lidar": [False], "scenario_id": ["s01"], "step": [0], "t": [1.0],
-        "x": [0.0], "y": [0.0], "yaw": [0.0], "state": [[0.5] * state_length],
-        "action": [[0.0, 0.0]], "v": [0.25], "omega": [0.0], "g": [[0.0] * 17],
-        "g_star": [[0.0] * 15], "degenerate": [True], "importance": [[0.0] * 5],
-    }  # fmt: skip
+        "study": ["s"],
+        "participant": ["P001"],
+        "phase": ["study"],
+        "block": [1],
+        "trial_in_block": [1],
+        "trial_index": [1],
+        "attempt": [1],
+        "condition": ["XAI"],
+        "xai": [True],
+        "lidar": [False],
+        "scenario_id": ["s01"],
+        "step": [0],
+        "t": [1.0],
+        "x": [0.0],
+        "y": [0.0],
+        "yaw": [0.0],
+        "state": [[0.5] * state_length],
+        "action": [[0.0, 0.0]],
+        "v": [0.25],
+        "omega": [0.0],
+        "g": [[0.0] * 17],
+        "g_star": [[0.0] * 15],
+        "degenerate": [True],
+        "importance": [[0.0] * 5],
+    }
 
 
 def test_problems_name_missing_column_wrong_type_null_length_and_version() -> None:
@@ -89,12 +107,19 @@ def test_file_of_another_table_is_refused() -> None:
 
 def test_session_json_is_validated(tmp_path: Path) -> None:
     session = {
-        "schema_version": 1, "study": "s", "participant": "P001", "protocol_hash": "sha256:0",
-        "policy_hash": "sha256:1", "scenario_set_hash": "sha256:2",
-        "block_order": ["None", "XAI", "Lidar", "XAI+Lidar"], "seeds": {"study_seed": 1},
-        "software": {"xvr": "0.1.0"}, "started_at": "2026-01-01T00:00:00Z", "ended_at": None,
+        "schema_version": 1,
+        "study": "s",
+        "participant": "P001",
+        "protocol_hash": "sha256:0",
+        "policy_hash": "sha256:1",
+        "scenario_set_hash": "sha256:2",
+        "block_order": ["None", "XAI", "Lidar", "XAI+Lidar"],
+        "seeds": {"study_seed": 1},
+        "software": {"xvr": "0.1.0"},
+        "started_at": "2026-01-01T00:00:00Z",
+        "ended_at": None,
         "status": "in_progress",
-    }  # fmt: skip
+    }
     (tmp_path / "session.json").write_text(json.dumps(session), encoding="utf-8")
     assert schema.read_session(tmp_path)["participant"] == "P001"
     del session["seeds"]

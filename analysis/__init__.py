@@ -1,0 +1,16 @@
+"""Analysis of recorded study data: the paper's tables, figures, results and report.
+
+Modules, in pipeline order:
+
+- :mod:`analysis.loading`: read every participant folder of a study, validated.
+- :mod:`analysis.exclusions`: the explicit, configurable exclusion policy.
+- :mod:`analysis.ranking`: Kendall's tau-b per trial and the ranking cells.
+- :mod:`analysis.questionnaire`: reverse coding, SIPA, Cronbach's alpha, attention checks.
+- :mod:`analysis.anova`: two-way repeated-measures ANOVA with partial eta squared.
+- :mod:`analysis.demographics`: the sample description and the freeform answers.
+- :mod:`analysis.tables`, :mod:`analysis.apa`, :mod:`analysis.figures`,
+  :mod:`analysis.report`: CSV/LaTeX/Markdown tables, APA sentences, figures, report.pdf.
+- :mod:`analysis.pipeline`: everything above for ``xvr analyze``.
+- :mod:`analysis.power`: analytic and Monte-Carlo power of the 2x2 within design.
+- :mod:`analysis.synthetic`: a synthetic study with a known effect, for tests and benchmarks.
+"""

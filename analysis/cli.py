@@ -1,0 +1,170 @@
+"""``xvr analyze DATA_DIR --out reports/NAME``: the paper's tables, figures, results and report.
+
+Exclusions follow an :class:`~analysis.exclusions.ExclusionPolicy` from
+``--policy FILE.yaml`` with the flags below applied on top (docs/analysis.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from analysis.errors import DataError
+from study.errors import StudyError
+
+if TYPE_CHECKING:
+    from analysis.outputs import ScenarioLookup
+    from analysis.pipeline import Results
+    from study.nav.geometry import Scene
+
+STAGES = ("load", "analyse", "tables", "figures", "report")
+
+
+def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    parser = subparsers.add_parser(
+        "analyze",
+        help="analyse a recorded study: tables, figures, results.md, report.pdf",
+        description="Analyse every participant folder of DATA_DIR (data/raw/<study>).",
+    )
+    parser.add_argument("data_dir", type=Path, metavar="DATA_DIR", help="data/raw/<study>")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="output folder (default reports/<study>)"
+    )
+    parser.add_argument(
+        "--protocol",
+        type=Path,
+        default=None,
+        help="study protocol YAML (default protocols/study.yaml)",
+    )
+    parser.add_argument("--policy", type=Path, default=None, help="exclusion policy YAML")
+    parser.add_argument(
+        "--exclude",
+        action="append",
+        default=[],
+        metavar="PID",
+        help="exclude a participant (repeatable)",
+    )
+    parser.add_argument(
+        "--attention-check",
+        choices=["report", "exclude_block", "exclude_participant"],
+        default=None,
+        help="what a failed reverse-coded attention check does (default report)",
+    )
+    parser.add_argument(
+        "--incomplete",
+        choices=["exclude", "error"],
+        default=None,
+        help="participants missing a condition: leave out of that ANOVA or stop",
+    )
+    parser.add_argument(
+        "--constant-ground-truth",
+        choices=["drop", "error"],
+        default=None,
+        help="trials whose ground truth is constant: drop (default) or stop",
+    )
+    parser.add_argument(
+        "--scenarios",
+        type=Path,
+        default=None,
+        help="scenario set for the example scenes (default data/design/scenarios.json)",
+    )
+    parser.add_argument("--no-report", action="store_true", help="skip report.pdf")
+    parser.add_argument("--quiet", action="store_true", help="no progress display")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from analysis.exclusions import ExclusionPolicy, load_policy, with_overrides
+    from analysis.loading import load_study, study_folder
+    from analysis.outputs import write_outputs
+    from analysis.pipeline import analyse
+    from study.protocol import DEFAULT_PROTOCOL_PATH, load_protocol
+
+    protocol = load_protocol(args.protocol or DEFAULT_PROTOCOL_PATH)
+    policy = load_policy(args.policy) if args.policy else ExclusionPolicy()
+    policy = with_overrides(
+        policy,
+        exclude=tuple(args.exclude),
+        attention_action=args.attention_check,
+        incomplete=args.incomplete,
+        constant_ground_truth=args.constant_ground_truth,
+    )
+    folder = study_folder(args.data_dir)
+    out = args.out or Path("reports") / folder.name
+    if out.resolve().is_relative_to(folder.resolve()):
+        raise DataError(f"--out {out} lies inside the recorded data {folder}; choose reports/NAME")
+    bar = tqdm(total=len(STAGES), disable=args.quiet, desc="analyze", unit="stage", leave=False)
+
+    def step(name: str) -> None:
+        bar.set_postfix_str(name)
+        bar.update(1)
+
+    bar.set_postfix_str("load")
+    data = load_study(folder, progress=not args.quiet)
+    step("analyse")
+    results = analyse(data, protocol, policy)
+    hashes = set(data.sessions["protocol_hash"])
+    protocol_note = (
+        []
+        if hashes <= {protocol.content_hash}
+        else [
+            f"sessions were recorded with protocol hash(es) {sorted(hashes)}, "
+            f"analysed with {protocol.content_hash} ({protocol.source})"
+        ]
+    )
+    written = write_outputs(
+        results,
+        out,
+        protocol,
+        scenario_lookup=_scenario_lookup(args.scenarios),
+        report=not args.no_report,
+        step=step,
+    )
+    bar.update(len(STAGES) - bar.n)
+    bar.close()
+    _summary(results, out, [*protocol_note, *written.skipped])
+    return 0
+
+
+def _scenario_lookup(path: Path | None) -> ScenarioLookup | None:
+    """A scenario-id -> Scene lookup from the design's scenario set.
+
+    Without ``--scenarios`` a missing default file only skips the example scenes;
+    an explicit path that does not load is an error.
+    """
+    from study.design.scenario_file import DEFAULT_SCENARIOS_PATH, load_scenarios
+
+    if path is None and not DEFAULT_SCENARIOS_PATH.is_file():
+        return None
+    scenarios = load_scenarios(path or DEFAULT_SCENARIOS_PATH)
+
+    def lookup(scenario_id: str) -> Scene | None:
+        try:
+            return scenarios.by_id(scenario_id).scene
+        except (KeyError, StudyError):
+            return None
+
+    return lookup
+
+
+def _summary(results: Results, out: Path, notes: list[str]) -> None:
+    ranking = results.ranking_anova
+    print(
+        f"{results.study}: {results.n_loaded} participants loaded; "
+        f"N = {ranking.n} in the ranking ANOVA (error df {ranking.table['df2'].iloc[0]}), "
+        + ", ".join(
+            f"{m.column} N = {a.n}"
+            for m, a in zip(results.measures, results.questionnaire_anovas, strict=True)
+        )
+    )
+    excluded = results.exclusions
+    if len(excluded):
+        counts = excluded.groupby("reason")["count"].sum()
+        print("excluded: " + "; ".join(f"{reason}: {int(n)}" for reason, n in counts.items()))
+    for note in [*results.notes, *notes]:
+        print(f"note: {note}", file=sys.stderr)
+    print(f"results -> {out / 'results.md'}; report -> {out / 'report.pdf'}")

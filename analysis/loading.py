@@ -1,0 +1,177 @@
+"""Loading a recorded study: every participant folder, validated, as one frame per table.
+
+``load_study(folder)`` reads ``folder/P001 ...`` (docs/data-format.md). Every
+file's schema is checked before anything is read (version, columns, types)
+and every value-level rule after (nulls, vector lengths); a problem raises
+:class:`~analysis.errors.DataError` naming the file, column and participant.
+Files are read in bulk by Arrow (no per-row Python), so a 1,000-participant
+study loads in seconds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from analysis.errors import DataError
+from study.recording.reader import part_files
+from study.recording.schema import (
+    PARTICIPANT_ID,
+    SESSION_FILE,
+    SchemaError,
+    read_session,
+    schema,
+    table_problems,
+)
+
+FRAME_TABLES = ("trials", "questionnaire", "demographics", "freeform")
+"""Tables loaded as pandas frames; ``steps`` stays an Arrow table (it is large)."""
+
+
+@dataclass(frozen=True)
+class StudyData:
+    """One study's recorded data as loaded, before any exclusion."""
+
+    folder: Path
+    sessions: pd.DataFrame
+    trials: pd.DataFrame
+    questionnaire: pd.DataFrame
+    demographics: pd.DataFrame
+    freeform: pd.DataFrame
+    steps: pa.Table | None
+
+    @property
+    def participants(self) -> tuple[str, ...]:
+        return tuple(self.sessions["participant"])
+
+
+def study_folder(data_dir: str | Path) -> Path:
+    """The study folder holding participant folders: ``data_dir`` itself or its only study."""
+    data_dir = Path(data_dir)
+    if not data_dir.is_dir():
+        raise DataError(f"{data_dir}: no such folder; pass data/raw/<study>")
+    if _participant_dirs(data_dir):
+        return data_dir
+    studies = sorted(d for d in data_dir.iterdir() if d.is_dir() and _participant_dirs(d))
+    if len(studies) == 1:
+        return studies[0]
+    if studies:
+        names = ", ".join(d.name for d in studies)
+        raise DataError(f"{data_dir}: holds several studies ({names}); pass one of them")
+    raise DataError(f"{data_dir}: no participant folders (P001, ...) found; pass data/raw/<study>")
+
+
+def load_study(
+    data_dir: str | Path, *, with_steps: bool = True, progress: bool = False
+) -> StudyData:
+    """Read and validate every participant folder of a study."""
+    folder = study_folder(data_dir)
+    participants = _participant_dirs(folder)
+    sessions = pd.DataFrame(
+        [_session_row(d, folder.name) for d in _progress(participants, progress, "sessions")]
+    )
+    names = [*FRAME_TABLES, "steps"] if with_steps else list(FRAME_TABLES)
+    tables = {
+        name: _read_table(name, participants) for name in _progress(names, progress, "tables")
+    }
+    for name, table in tables.items():
+        _check_participants(name, table, {d.name for d in participants})
+    frames = {name: tables[name].to_pandas() for name in FRAME_TABLES}
+    return StudyData(
+        folder=folder,
+        sessions=sessions,
+        steps=tables.get("steps"),
+        **frames,
+    )
+
+
+def _participant_dirs(folder: Path) -> list[Path]:
+    return sorted(d for d in folder.iterdir() if d.is_dir() and PARTICIPANT_ID.match(d.name))
+
+
+def _session_row(folder: Path, study: str) -> dict[str, object]:
+    if not (folder / SESSION_FILE).is_file():
+        raise DataError(f"{folder}: no {SESSION_FILE}; every participant folder needs one")
+    try:
+        session = read_session(folder)
+    except SchemaError as exc:
+        raise DataError(str(exc)) from exc
+    if session["participant"] != folder.name:
+        raise DataError(
+            f"{folder / SESSION_FILE}: participant {session['participant']!r} "
+            f"differs from the folder name {folder.name!r}"
+        )
+    return {
+        "participant": folder.name,
+        "study": session["study"],
+        "status": session["status"],
+        "block_order": " > ".join(session["block_order"]),
+        "protocol_hash": session["protocol_hash"],
+        "policy_hash": session["policy_hash"],
+        "scenario_set_hash": session["scenario_set_hash"],
+        "started_at": session["started_at"],
+        "ended_at": session["ended_at"],
+    }
+
+
+def _read_table(name: str, participants: list[Path]) -> pa.Table:
+    files = [path for d in participants for path in part_files(d, name)]
+    target = schema(name)
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        schemas = list(pool.map(pq.read_schema, files))
+    for path, file_schema in zip(files, schemas, strict=True):
+        problems = table_problems(name, file_schema.empty_table())
+        if problems:
+            raise DataError(f"{path}: " + "; ".join(problems))
+    if not files:
+        return target.empty_table()
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        parts = list(pool.map(lambda p: pq.read_table(p, columns=target.names), files))
+    table = pa.concat_tables([t.cast(target) for t in parts]).replace_schema_metadata(
+        target.metadata
+    )
+    problems = table_problems(name, table)
+    if problems:
+        raise DataError(_locate(name, files, parts) or f"{name}: " + "; ".join(problems))
+    return table
+
+
+def _locate(name: str, files: list[Path], parts: list[pa.Table]) -> str:
+    """The first file whose values break the format, with its problems (slow path, errors only)."""
+    for path, part in zip(files, parts, strict=True):
+        problems = table_problems(name, part.cast(schema(name)))
+        if problems:
+            return f"{path}: " + "; ".join(problems)
+    return ""
+
+
+def _check_participants(name: str, table: pa.Table, folders: set[str]) -> None:
+    if table.num_rows == 0:
+        return
+    recorded = set(table.column("participant").unique().to_pylist())
+    strangers = sorted(recorded - folders)
+    if strangers:
+        raise DataError(
+            f"{name}: rows name participant(s) {strangers} that have no folder of their own; "
+            "a file was copied into the wrong participant folder"
+        )
+
+
+def _progress(items: Iterable[Path] | Iterable[str], enabled: bool, what: str) -> Iterator:
+    if not enabled:
+        yield from items
+        return
+    from tqdm import tqdm
+
+    yield from tqdm(
+        list(items),
+        desc=f"loading {what}",
+        unit=what[:-1] if what.endswith("s") else what,
+        leave=False,
+    )

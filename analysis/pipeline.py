@@ -1,0 +1,369 @@
+"""The whole analysis of one study, as a pure function of the loaded data.
+
+:func:`analyse` applies the exclusions, scores every trial, runs the ranking
+rmANOVA (Table I) and the questionnaire rmANOVAs (Table II), and collects the
+descriptives, reliability, demographics and freeform answers into
+:class:`Results`. Writing them out is :mod:`analysis.outputs`'s job.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+
+from analysis.anova import AnovaResult, rm_anova_two_way
+from analysis.demographics import demographics_summary, freeform_answers
+from analysis.errors import DataError, PolicyError
+from analysis.exclusions import Exclusion, ExclusionPolicy, attention_failures, exclusion_frame
+from analysis.loading import StudyData
+from analysis.questionnaire import (
+    cronbach_alpha,
+    item_scores,
+    scale_items,
+    scale_scores,
+    score_answers,
+)
+from analysis.ranking import cell_means, ranking_tau, ranks_from_rankings
+from study.protocol import Protocol, Questionnaire
+
+TAU_TOLERANCE = 1e-9
+ATTEMPT_KEYS = ["participant", "phase", "trial_index", "attempt"]
+
+
+@dataclass(frozen=True)
+class Measure:
+    """One rmANOVA dependent variable of Table II: its column and its label (``Q1-6: SIPA``)."""
+
+    column: str
+    label: str
+
+
+@dataclass(frozen=True)
+class Results:
+    """Everything ``xvr analyze`` reports."""
+
+    study: str
+    n_loaded: int
+    exclusions: pd.DataFrame
+    trials: pd.DataFrame
+    ranking_cells: pd.DataFrame
+    ranking_anova: AnovaResult
+    ranking_by_condition: pd.DataFrame
+    ranking_by_xai: pd.DataFrame
+    measures: tuple[Measure, ...]
+    questionnaire_cells: pd.DataFrame
+    questionnaire_anovas: tuple[AnovaResult, ...]
+    questionnaire_by_condition: pd.DataFrame
+    items_by_condition: pd.DataFrame
+    alpha: tuple[float, tuple[float, float]]
+    attention: pd.DataFrame
+    demographics: pd.DataFrame
+    freeform: pd.DataFrame
+    notes: tuple[str, ...]
+    steps: pa.Table | None
+    conditions: tuple[str, ...]
+
+
+def questionnaire_measures(protocol: Protocol) -> tuple[Measure, ...]:
+    """Table II's rows: each scale (``Q1-6: SIPA``), then each item in no scale (``Q7: Trust``)."""
+    q = protocol.questionnaire
+    measures = [
+        Measure(s.name, f"{s.items[0]}-{s.items[-1].lstrip('Q')}: {s.name}") for s in q.scales
+    ]
+    in_scales = {i for s in q.scales for i in s.items}
+    measures += [
+        Measure(item.id, f"{item.id}: {item.construct.capitalize()}")
+        for item in q.items
+        if item.id not in in_scales
+    ]
+    return tuple(measures)
+
+
+def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Results:
+    """Run the whole analysis of ``data`` under ``policy``."""
+    exclusions: list[Exclusion] = []
+    notes: list[str] = []
+    manual = {m.participant: m.reason for m in policy.exclude_participants}
+    unknown = sorted(set(manual) - set(data.participants))
+    if unknown:
+        raise PolicyError(f"excluded participant(s) {unknown} are not in {data.folder}")
+    exclusions += [
+        Exclusion("participant", p, f"excluded by the experimenter: {r}", 1)
+        for p, r in manual.items()
+    ]
+    kept = [p for p in data.participants if p not in manual]
+
+    trials = _analysed_trials(
+        data.trials[data.trials["participant"].isin(kept)], policy, exclusions, notes
+    )
+    cells = cell_means(trials)
+    ranking = _anova(cells, "tau", "ranking", policy, exclusions)
+    analysed = sorted(ranking.table.attrs.get("participants", []))
+    ranking_cells = cells[cells["participant"].isin(analysed)]
+
+    q = protocol.questionnaire
+    scored = _scored_questionnaire(data.questionnaire, q, kept, notes)
+    attention = attention_failures(scored, q, policy.attention_check)
+    scored = _apply_attention(scored, attention, policy, exclusions)
+    measures = questionnaire_measures(protocol)
+    q_cells = _questionnaire_cells(scored, protocol, measures)
+    anovas = tuple(
+        _anova(q_cells, m.column, f"questionnaire {m.label}", policy, exclusions) for m in measures
+    )
+    sipa_items = q.scales[0].items if q.scales else q.item_ids
+    conditions = tuple(c.name for c in protocol.conditions)
+    q_participants = sorted(set().union(*(a.table.attrs["participants"] for a in anovas)))
+    return Results(
+        study=data.folder.name,
+        n_loaded=len(data.participants),
+        exclusions=exclusion_frame(exclusions),
+        trials=trials,
+        ranking_cells=ranking_cells,
+        ranking_anova=ranking,
+        ranking_by_condition=describe(ranking_cells, "tau", conditions),
+        ranking_by_xai=describe_by_factor(ranking_cells, "tau", "xai"),
+        measures=measures,
+        questionnaire_cells=q_cells,
+        questionnaire_anovas=anovas,
+        questionnaire_by_condition=pd.concat(
+            [
+                describe(_complete(q_cells, a), m.column, conditions).assign(measure=m.label)
+                for m, a in zip(measures, anovas, strict=True)
+            ],
+            ignore_index=True,
+        ),
+        items_by_condition=_items_by_condition(scored, q_participants, conditions),
+        alpha=cronbach_alpha(scored[scored["participant"].isin(q_participants)], sipa_items),
+        attention=attention,
+        demographics=demographics_summary(
+            data.demographics, protocol.demographics, sorted(set(analysed) | set(q_participants))
+        ),
+        freeform=freeform_answers(data.freeform, kept),
+        notes=tuple(notes),
+        steps=_analysed_steps(data.steps, trials),
+        conditions=conditions,
+    )
+
+
+def describe(cells: pd.DataFrame, value: str, conditions: tuple[str, ...]) -> pd.DataFrame:
+    """M, SD, SE and n of ``value`` across participants, per condition (protocol order)."""
+    grouped = cells.groupby("condition", observed=True)[value]
+    table = grouped.agg(M="mean", SD="std", n="count").reindex(list(conditions)).reset_index()
+    table["SE"] = table["SD"] / np.sqrt(table["n"])
+    return table[["condition", "M", "SD", "SE", "n"]]
+
+
+def describe_by_factor(cells: pd.DataFrame, value: str, factor: str) -> pd.DataFrame:
+    """M and SD across participants of each participant's mean over the other factor's levels."""
+    per_participant = cells.groupby(["participant", factor], observed=True)[value].mean()
+    table = per_participant.groupby(level=factor).agg(M="mean", SD="std", n="count").reset_index()
+    return table.rename(columns={factor: "level"})
+
+
+def _analysed_trials(
+    trials: pd.DataFrame, policy: ExclusionPolicy, exclusions: list[Exclusion], notes: list[str]
+) -> pd.DataFrame:
+    """Study-phase, completed attempts with a recomputed ``tau``; every drop counted."""
+    for participant, count in (
+        trials[trials["phase"] != "study"].groupby("participant").size().items()
+    ):
+        exclusions.append(
+            Exclusion("trial", str(participant), "training trial (by rule)", int(count))
+        )
+    study = trials[trials["phase"] == "study"]
+    for (participant, status), count in (
+        study[study["status"] != "completed"].groupby(["participant", "status"]).size().items()
+    ):
+        exclusions.append(
+            Exclusion("trial", str(participant), f"attempt {status} (by rule)", int(count))
+        )
+    done = study[study["status"] == "completed"].copy()
+    duplicated = done.duplicated(["participant", "trial_index"], keep=False)
+    if duplicated.any():
+        first = done[duplicated].iloc[0]
+        raise DataError(
+            f"participant {first['participant']}: trial {first['trial_index']} has more than one "
+            "completed attempt; mark superseded attempts 'repeated'"
+        )
+    done["tau_recorded"] = done["tau"]
+    done["tau"] = _recompute_tau(done)
+    recorded = done["tau_recorded"].to_numpy(float)
+    both = np.isfinite(recorded) & np.isfinite(done["tau"].to_numpy(float))
+    differs = both & (np.abs(recorded - done["tau"].to_numpy(float)) > TAU_TOLERANCE)
+    if differs.any():
+        notes.append(
+            f"{int(differs.sum())} trial(s) have a recorded tau that differs from the "
+            "recomputed one; the recomputed tau is analysed"
+        )
+    constant = done[done["tau"].isna()]
+    if len(constant) and policy.constant_ground_truth == "error":
+        row = constant.iloc[0]
+        raise PolicyError(
+            f"participant {row['participant']} trial {row['trial_index']} has a constant ground "
+            "truth (no tau); set constant_ground_truth: drop to leave such trials out"
+        )
+    for participant, count in constant.groupby("participant").size().items():
+        exclusions.append(
+            Exclusion(
+                "trial", str(participant), "constant ground truth: no tau (dropped)", int(count)
+            )
+        )
+    return done.reset_index(drop=True)
+
+
+def _recompute_tau(done: pd.DataFrame) -> np.ndarray:
+    if done.empty:
+        return np.array([], float)
+    widths = done["object_ids"].map(len)
+    lengths_ok = (done["ranking"].map(lambda r: r is not None and len(r)) == widths) & (
+        done["importance"].map(lambda r: r is not None and len(r)) == widths
+    )
+    if not lengths_ok.all() or widths.nunique() != 1:
+        row = done[~lengths_ok].iloc[0] if not lengths_ok.all() else done.iloc[0]
+        raise DataError(
+            f"participant {row['participant']} trial {row['trial_index']}: ranking and importance "
+            "must list every object of the trial, and every trial the same number of objects"
+        )
+    ids = np.stack(done["object_ids"].to_numpy())
+    ranks = ranks_from_rankings(np.stack(done["ranking"].to_numpy()), ids)
+    bad = np.isnan(ranks).any(axis=1)
+    if bad.any():
+        row = done[bad].iloc[0]
+        raise DataError(
+            f"participant {row['participant']} trial {row['trial_index']}: ranking "
+            f"{list(row['ranking'])} is not a permutation of the objects {list(row['object_ids'])}"
+        )
+    return ranking_tau(ranks, np.stack(done["importance"].to_numpy()).astype(float))
+
+
+def _anova(
+    cells: pd.DataFrame, dv: str, what: str, policy: ExclusionPolicy, exclusions: list[Exclusion]
+) -> AnovaResult:
+    result = rm_anova_two_way(cells, dv=dv)
+    if len(result.incomplete) and policy.incomplete_participants == "error":
+        row = result.incomplete.iloc[0]
+        raise PolicyError(
+            f"{what}: participant {row['participant']} has no {dv} in condition(s) "
+            f"{row['missing_cells']}; set incomplete_participants: exclude to leave them out"
+        )
+    for row in result.incomplete.itertuples():
+        exclusions.append(
+            Exclusion(
+                f"{what} ANOVA",
+                str(row.participant),
+                f"no {dv} in xai/lidar cell(s) {row.missing_cells}",
+                int(row.n_missing),
+            )
+        )
+    complete = cells[~cells["participant"].isin(result.incomplete["participant"])]
+    result.table.attrs["participants"] = sorted(
+        complete.dropna(subset=[dv])["participant"].unique()
+    )
+    return result
+
+
+def _complete(cells: pd.DataFrame, anova: AnovaResult) -> pd.DataFrame:
+    return cells[cells["participant"].isin(anova.table.attrs["participants"])]
+
+
+def _scored_questionnaire(
+    answers: pd.DataFrame, questionnaire: Questionnaire, kept: list[str], notes: list[str]
+) -> pd.DataFrame:
+    answers = answers[answers["participant"].isin(kept)]
+    unknown = sorted(set(answers["item"]) - set(questionnaire.item_ids))
+    if unknown:
+        raise DataError(
+            f"questionnaire: item(s) {unknown} are not in the protocol's "
+            f"{list(questionnaire.item_ids)}; analyse with the protocol used"
+        )
+    scale = questionnaire.scale
+    out_of_range = answers[(answers["answer"] < scale.min) | (answers["answer"] > scale.max)]
+    if len(out_of_range):
+        row = out_of_range.iloc[0]
+        raise DataError(
+            f"questionnaire: participant {row['participant']} block {row['block']} "
+            f"{row['item']} answer {row['answer']} is outside {scale.min}-{scale.max}"
+        )
+    scored = score_answers(answers.rename(columns={"score": "score_recorded"}), questionnaire)
+    differs = scored["score_recorded"] != scored["score"]
+    if differs.any():
+        notes.append(
+            f"{int(differs.sum())} questionnaire answer(s) have a recorded score that "
+            "differs from the protocol's reverse coding; the recomputed score is analysed"
+        )
+    return scored
+
+
+def _apply_attention(
+    scored: pd.DataFrame,
+    failures: pd.DataFrame,
+    policy: ExclusionPolicy,
+    exclusions: list[Exclusion],
+) -> pd.DataFrame:
+    action = policy.attention_check.action
+    for participant, blocks in failures.groupby("participant")["block"]:
+        verdict = {
+            "report": "kept",
+            "exclude_block": "block(s) dropped",
+            "exclude_participant": "all questionnaire answers dropped",
+        }[action]
+        exclusions.append(
+            Exclusion(
+                "questionnaire",
+                str(participant),
+                f"attention check failed in block(s) {sorted(blocks.tolist())}: {verdict}",
+                len(blocks),
+            )
+        )
+    if action == "exclude_block":
+        failed = pd.MultiIndex.from_frame(failures[["participant", "block"]])
+        keys = pd.MultiIndex.from_frame(scored[["participant", "block"]])
+        return scored[~keys.isin(failed)]
+    if action == "exclude_participant":
+        return scored[~scored["participant"].isin(failures["participant"])]
+    return scored
+
+
+def _questionnaire_cells(
+    scored: pd.DataFrame, protocol: Protocol, measures: tuple[Measure, ...]
+) -> pd.DataFrame:
+    keys = ["participant", "block", "condition", "xai", "lidar"]
+    q = protocol.questionnaire
+    frames = [
+        scale_scores(scored, scale_items(q, m.column), m.column)
+        if m.column in {s.name for s in q.scales}
+        else item_scores(scored, m.column, m.column)
+        for m in measures
+    ]
+    cells = frames[0]
+    for frame in frames[1:]:
+        cells = cells.merge(frame, on=keys, how="outer")
+    return cells
+
+
+def _items_by_condition(
+    scored: pd.DataFrame, participants: list[str], conditions: tuple[str, ...]
+) -> pd.DataFrame:
+    """Raw answers per item x condition: M, SD, SE, n across participants (the survey figure)."""
+    data = scored[scored["participant"].isin(participants)]
+    grouped = data.groupby(["item", "condition"], observed=True)["answer"]
+    table = grouped.agg(M="mean", SD="std", n="count").reset_index()
+    table["SE"] = table["SD"] / np.sqrt(table["n"])
+    table["condition"] = pd.Categorical(table["condition"], categories=list(conditions))
+    return table.sort_values(["item", "condition"]).reset_index(drop=True)
+
+
+def _analysed_steps(steps: pa.Table | None, trials: pd.DataFrame) -> pa.Table | None:
+    """The recorded steps of the analysed attempts only."""
+    if steps is None:
+        return None
+    keys = trials[ATTEMPT_KEYS].assign(_keep=True)
+    step_keys = steps.select(ATTEMPT_KEYS).to_pandas()
+    keep = step_keys.merge(keys, on=ATTEMPT_KEYS, how="left")["_keep"].fillna(False)
+    return steps.filter(pa.array(keep.to_numpy(bool)))
+
+
+__all__ = ["Measure", "Results", "analyse", "describe", "describe_by_factor"]

@@ -1,0 +1,180 @@
+"""``report.pdf``: typeset text and tables (reportlab) with the vector figures merged in (pypdf).
+
+reportlab lays out the pages and typesets every table as real PDF text; each
+figure gets a reserved slot of its aspect ratio, and afterwards the figure's
+own matplotlib PDF page is merged into the slot, so figures stay vector with
+searchable text. No TeX installation is needed.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+from pathlib import Path
+
+from pypdf import PdfReader, PdfWriter, Transformation
+from reportlab.lib import colors
+from reportlab.lib.pagesizes import A4
+from reportlab.lib.styles import ParagraphStyle, getSampleStyleSheet
+from reportlab.lib.units import cm
+from reportlab.pdfbase import pdfmetrics
+from reportlab.pdfbase.ttfonts import TTFont
+from reportlab.platypus import (
+    Flowable,
+    KeepTogether,
+    Paragraph,
+    SimpleDocTemplate,
+    Spacer,
+    Table,
+    TableStyle,
+)
+
+FIGURE_WIDTH = 16 * cm
+FONT = "DejaVuSans"
+"""The report's font: matplotlib's DejaVu Sans (it has τ, η and ×), embedded as TrueType."""
+
+
+@dataclass(frozen=True)
+class Section:
+    """A heading with paragraphs, tables (header row first, bold flags per row) and figures."""
+
+    heading: str
+    paragraphs: tuple[str, ...] = ()
+    tables: tuple[tuple[str, list[list[str]], list[bool]], ...] = ()
+    figures: tuple[tuple[str, Path], ...] = ()
+
+
+@dataclass
+class _Slot:
+    pdf: Path
+    page: int = -1
+    x: float = 0.0
+    y: float = 0.0
+    width: float = 0.0
+    height: float = 0.0
+
+
+class _FigureSlot(Flowable):
+    """Empty space of the figure's size that records where on which page it landed."""
+
+    def __init__(self, slot: _Slot, width: float, height: float) -> None:
+        super().__init__()
+        self.slot, self.width, self.height = slot, width, height
+
+    def wrap(self, available_width: float, available_height: float) -> tuple[float, float]:
+        return self.width, self.height
+
+    def draw(self) -> None:
+        x, y = self.canv.absolutePosition(0, 0)
+        self.slot.page = self.canv.getPageNumber() - 1
+        self.slot.x, self.slot.y, self.slot.width, self.slot.height = x, y, self.width, self.height
+
+
+def build_report(path: Path, title: str, sections: list[Section]) -> Path:
+    """Typeset ``sections`` into ``path`` (a PDF) and return it."""
+    _register_fonts()
+    styles = getSampleStyleSheet()
+    for name in ("Title", "Heading2"):
+        styles[name].fontName = f"{FONT}-Bold"
+    body = ParagraphStyle(
+        "body", parent=styles["BodyText"], fontName=FONT, fontSize=9.5, leading=12.5
+    )
+    caption = ParagraphStyle(
+        "caption", parent=body, fontSize=8.5, textColor=colors.HexColor("#333333")
+    )
+    story: list[Flowable] = [Paragraph(_escape(title), styles["Title"])]
+    slots: list[_Slot] = []
+    for section in sections:
+        story.append(Paragraph(_escape(section.heading), styles["Heading2"]))
+        story += [Paragraph(_escape(p), body) for p in section.paragraphs]
+        for table_caption, rows, bold in section.tables:
+            story.append(
+                KeepTogether(
+                    [
+                        Paragraph(_escape(table_caption), caption),
+                        Spacer(1, 3),
+                        _booktabs(rows, bold),
+                        Spacer(1, 8),
+                    ]
+                )
+            )
+        for figure_caption, pdf in section.figures:
+            box = PdfReader(pdf).pages[0].mediabox
+            width = min(FIGURE_WIDTH, float(box.width))
+            slot = _Slot(pdf)
+            slots.append(slot)
+            height = width * float(box.height) / float(box.width)
+            story.append(
+                KeepTogether(
+                    [
+                        _FigureSlot(slot, width, height),
+                        Spacer(1, 3),
+                        Paragraph(_escape(figure_caption), caption),
+                        Spacer(1, 8),
+                    ]
+                )
+            )
+    buffer = io.BytesIO()
+    document = SimpleDocTemplate(
+        buffer,
+        pagesize=A4,
+        title=title,
+        leftMargin=2 * cm,
+        rightMargin=2 * cm,
+        topMargin=2 * cm,
+        bottomMargin=2 * cm,
+    )
+    document.build(story)
+    buffer.seek(0)
+    writer = PdfWriter(clone_from=PdfReader(buffer))
+    for slot in slots:
+        figure = PdfReader(slot.pdf).pages[0]
+        scale = slot.width / float(figure.mediabox.width)
+        placed = Transformation().translate(
+            -float(figure.mediabox.left), -float(figure.mediabox.bottom)
+        )
+        placed = placed.scale(scale, scale).translate(slot.x, slot.y)
+        writer.pages[slot.page].merge_transformed_page(figure, placed)
+    with path.open("wb") as handle:
+        writer.write(handle)
+    return path
+
+
+def _booktabs(rows: list[list[str]], bold: list[bool]) -> Table:
+    """A table with top, mid and bottom rules only (booktabs style)."""
+    table = Table(rows, hAlign="LEFT", repeatRows=1)
+    style = [
+        ("FONT", (0, 0), (-1, -1), FONT, 8.5),
+        ("FONT", (0, 0), (-1, 0), f"{FONT}-Oblique", 8.5),
+        ("LINEABOVE", (0, 0), (-1, 0), 1.0, colors.black),
+        ("LINEBELOW", (0, 0), (-1, 0), 0.5, colors.black),
+        ("LINEBELOW", (0, -1), (-1, -1), 1.0, colors.black),
+        ("ALIGN", (1, 0), (-1, -1), "CENTER"),
+        ("TOPPADDING", (0, 0), (-1, -1), 1.5),
+        ("BOTTOMPADDING", (0, 0), (-1, -1), 1.5),
+    ]
+    style += [
+        ("FONT", (0, i + 1), (-1, i + 1), f"{FONT}-Bold", 8.5) for i, b in enumerate(bold) if b
+    ]
+    table.setStyle(TableStyle(style))
+    return table
+
+
+def _register_fonts() -> None:
+    if FONT in pdfmetrics.getRegisteredFontNames():
+        return
+    import matplotlib
+
+    folder = Path(matplotlib.get_data_path()) / "fonts" / "ttf"
+    faces = {
+        FONT: "DejaVuSans.ttf",
+        f"{FONT}-Bold": "DejaVuSans-Bold.ttf",
+        f"{FONT}-Oblique": "DejaVuSans-Oblique.ttf",
+    }
+    for name, file in faces.items():
+        pdfmetrics.registerFont(TTFont(name, str(folder / file)))
+    pdfmetrics.registerFontFamily(FONT, normal=FONT, bold=f"{FONT}-Bold", italic=f"{FONT}-Oblique")
+
+
+def _escape(text: str) -> str:
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")

@@ -1,0 +1,64 @@
+"""``xvr analyze``: every output on a synthetic study, and a one-line reason on bad input."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+from pypdf import PdfReader
+
+from study.cli import main
+
+
+@pytest.mark.slow
+def test_analyze_writes_tables_figures_results_and_report(
+    synthetic_study: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "report"
+    assert main(["analyze", str(synthetic_study), "--out", str(out), "--quiet"]) == 0
+    for stem in ("table1_ranking_anova", "table2_questionnaire_anova"):
+        for suffix in (".csv", ".tex", ".md"):
+            assert (out / f"{stem}{suffix}").stat().st_size > 0
+    for figure in ("ranking", "survey", "attribution_distribution"):
+        for suffix in (".pdf", ".png"):
+            assert (out / "figures" / f"{figure}{suffix}").stat().st_size > 0
+    latex = (out / "table1_ranking_anova.tex").read_text(encoding="utf-8")
+    assert r"\toprule" in latex and r"\textbf{XAI}" in latex
+    results = (out / "results.md").read_text(encoding="utf-8")
+    assert "a significant main effect of XAI, F(1, 7) = " in results
+    text = "".join(page.extract_text() for page in PdfReader(out / "report.pdf").pages)
+    assert "Table I" in text and "XAI × Lidar" in text and "Kendall's τ" in text
+    assert "raw gradient" in text  # the merged vector figure's own text is searchable
+    printed = capsys.readouterr().out
+    assert "N = 8 in the ranking ANOVA (error df 7)" in printed
+
+
+def test_missing_folder_exits_2_with_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["analyze", str(tmp_path / "nowhere"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("xvr analyze: error: ") and "no such folder" in err
+    assert len(err.splitlines()) == 1
+
+
+def test_malformed_table_exits_2_naming_file_and_column(
+    study_copy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = study_copy / "P002" / "questionnaire.parquet"
+    pq.write_table(pq.read_table(path).drop_columns(["answer"]), path)
+    assert main(["analyze", str(study_copy), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "P002/questionnaire.parquet: column 'answer' is missing" in err
+
+
+def test_output_inside_the_recorded_data_is_refused(
+    synthetic_study: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert (
+        main(["analyze", str(synthetic_study), "--out", str(synthetic_study / "out"), "--quiet"])
+        == 2
+    )
+    assert "inside the recorded data" in capsys.readouterr().err
+    assert not (synthetic_study / "out").exists()

@@ -1,0 +1,125 @@
+"""The whole analysis on a synthetic study with a known effect, and its exclusions."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+import pytest
+
+from analysis.errors import DataError, PolicyError
+from analysis.exclusions import ExclusionPolicy, ManualExclusion, load_policy
+from analysis.loading import load_study
+from analysis.pipeline import analyse
+from study.protocol import load_protocol
+
+from .conftest import N_PARTICIPANTS
+
+PROTOCOL = load_protocol()
+
+
+def _trials_path(study: Path, participant: str) -> Path:
+    return study / participant / "trials.parquet"
+
+
+def _rewrite_trials(study: Path, participant: str, change) -> None:  # type: ignore[no-untyped-def]
+    path = _trials_path(study, participant)
+    pq.write_table(change(pq.read_table(path)), path)
+
+
+def test_known_xai_effect_is_found(synthetic_study: Path) -> None:
+    results = analyse(load_study(synthetic_study), PROTOCOL, ExclusionPolicy())
+    table = results.ranking_anova.table.set_index("effect")
+    assert table.at["XAI", "p"] < 0.01
+    assert table.at["XAI", "df2"] == N_PARTICIPANTS - 1
+    by_xai = results.ranking_by_xai.set_index("level")
+    assert by_xai.at[True, "M"] > by_xai.at[False, "M"] + 0.15
+    assert results.ranking_anova.n == N_PARTICIPANTS
+    assert [m.label for m in results.measures] == ["Q1-6: SIPA", "Q7: Trust", "Q8: Plausibility"]
+    assert all(a.n == N_PARTICIPANTS for a in results.questionnaire_anovas)
+    assert results.notes == ()
+
+
+def test_rule_based_exclusions_are_counted(synthetic_study: Path) -> None:
+    data = load_study(synthetic_study)
+    results = analyse(data, PROTOCOL, ExclusionPolicy())
+    reasons = results.exclusions.groupby("reason")["count"].sum()
+    trials = data.trials
+    assert reasons["training trial (by rule)"] == (trials["phase"] == "training").sum()
+    study = trials[trials["phase"] == "study"]
+    assert reasons.get("attempt repeated (by rule)", 0) == (study["status"] == "repeated").sum()
+    analysed = len(results.trials)
+    assert analysed == (study["status"] == "completed").sum()
+    assert (
+        reasons.get("constant ground truth: no tau (dropped)", 0)
+        == results.trials["tau"].isna().sum()
+    )
+
+
+def test_participant_missing_a_condition_is_reported_and_left_out(study_copy: Path) -> None:
+    def drop_block(table: pa.Table) -> pa.Table:
+        return table.filter(pc.invert(pc.equal(table["condition"], "Lidar")))
+
+    _rewrite_trials(study_copy, "P002", drop_block)
+    results = analyse(load_study(study_copy), PROTOCOL, ExclusionPolicy())
+    assert results.ranking_anova.n == N_PARTICIPANTS - 1
+    assert results.ranking_anova.table["df2"].tolist() == [N_PARTICIPANTS - 2] * 3
+    row = results.exclusions[results.exclusions["stage"] == "ranking ANOVA"]
+    assert row["participant"].tolist() == ["P002"]
+    assert "False/True" in row["reason"].iloc[0]
+    with pytest.raises(PolicyError, match="P002 has no tau"):
+        analyse(load_study(study_copy), PROTOCOL, ExclusionPolicy(incomplete_participants="error"))
+
+
+def test_manual_exclusion_from_a_policy_file(synthetic_study: Path, tmp_path: Path) -> None:
+    policy_file = tmp_path / "policy.yaml"
+    policy_file.write_text(
+        "exclude_participants:\n  - {participant: P004, reason: fell asleep}\n"
+        "attention_check: {action: exclude_block}\n",
+        encoding="utf-8",
+    )
+    policy = load_policy(policy_file)
+    assert policy.exclude_participants == (ManualExclusion("P004", "fell asleep"),)
+    results = analyse(load_study(synthetic_study), PROTOCOL, policy)
+    assert results.ranking_anova.n == N_PARTICIPANTS - 1
+    assert "P004" not in set(results.ranking_cells["participant"])
+    assert "excluded by the experimenter: fell asleep" in set(results.exclusions["reason"])
+
+
+def test_malformed_policy_names_the_key(tmp_path: Path) -> None:
+    policy_file = tmp_path / "policy.yaml"
+    policy_file.write_text("attention_check: {action: ignore}\n", encoding="utf-8")
+    with pytest.raises(PolicyError, match=r"attention_check\.action"):
+        load_policy(policy_file)
+
+
+def test_recorded_tau_that_differs_is_noted(study_copy: Path) -> None:
+    def corrupt(table: pa.Table) -> pa.Table:
+        i = table.column_names.index("tau")
+        return table.set_column(i, "tau", pc.add(table["tau"], 0.5))
+
+    _rewrite_trials(study_copy, "P001", corrupt)
+    results = analyse(load_study(study_copy), PROTOCOL, ExclusionPolicy())
+    assert any("recorded tau that differs" in note for note in results.notes)
+
+
+def test_missing_column_names_file_and_column(study_copy: Path) -> None:
+    _rewrite_trials(study_copy, "P003", lambda t: t.drop_columns(["ranking"]))
+    with pytest.raises(DataError, match=r"P003/trials\.parquet: column 'ranking' is missing"):
+        load_study(study_copy)
+
+
+def test_a_ranking_that_is_not_a_permutation_names_the_trial(study_copy: Path) -> None:
+    def duplicate_first(table: pa.Table) -> pa.Table:
+        rankings = table["ranking"].to_pylist()
+        rankings[5] = [rankings[5][0]] * 5
+        i = table.column_names.index("ranking")
+        return table.set_column(
+            i, "ranking", pa.array(rankings, table.schema.field("ranking").type)
+        )
+
+    _rewrite_trials(study_copy, "P005", duplicate_first)
+    with pytest.raises(DataError, match=r"participant P005 trial .* not a permutation"):
+        analyse(load_study(study_copy), PROTOCOL, ExclusionPolicy())

@@ -1,0 +1,57 @@
+"""Table formatting (LaTeX booktabs, Markdown) and APA strings."""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from analysis.anova import AnovaResult
+from analysis.apa import apa_f, format_p, no_leading_zero
+from analysis.tables import table_one, table_two, to_latex, to_markdown
+
+
+def _result(p: list[float]) -> AnovaResult:
+    table = pd.DataFrame(
+        {
+            "effect": ["XAI", "Lidar", "XAI × Lidar"],
+            "df1": [1, 1, 1],
+            "df2": [23, 23, 23],
+            "F": [15.2, 0.2, 0.92],
+            "p": p,
+            "np2": [0.398, 0.0086, 0.038],
+        }
+    )
+    return AnovaResult("tau", table, 24, pd.DataFrame(), 0.0)
+
+
+def test_table_one_latex_has_booktabs_rules_and_bold_significant_rows() -> None:
+    latex = to_latex(table_one(_result([0.0007, 0.657, 0.346])))
+    lines = latex.splitlines()
+    assert lines[1] == r"\begin{tabular}{rccccc}"
+    assert r"\toprule" in lines and r"\midrule" in lines and r"\bottomrule" in lines
+    assert (
+        r"\textbf{XAI} & \textbf{1} & \textbf{23} & \textbf{15.20} & \textbf{$<$ .001} & "
+        r"\textbf{0.40} \\"
+    ) in lines
+    assert r"Lidar & 1 & 23 & 0.20 & .657 & 0.01 \\" in lines
+    assert r"XAI \( \times \) Lidar & 1 & 23 & 0.92 & .346 & 0.04 \\" in lines
+
+
+def test_table_two_groups_rows_by_measure_with_multirow() -> None:
+    table = table_two(
+        [_result([0.03, 0.046, 0.015]), _result([0.2, 0.2, 0.4])], ["Q1-6: SIPA", "Q7: Trust"]
+    )
+    latex = to_latex(table)
+    assert latex.count(r"\multirow{3}{*}") == 2
+    assert r"\multirow{3}{*}{Q1-6: SIPA} & \textbf{XAI}" in latex
+    markdown = to_markdown(table)
+    assert "| Q7: Trust | XAI | 1 | 23 | 15.20 | .200 | 0.40 |" in markdown
+    assert "| Q1-6: SIPA | **XAI** |" in markdown
+
+
+def test_apa_formatting() -> None:
+    assert (
+        apa_f(1, 23, 15.2, 0.0004, 0.40) == "F(1, 23) = 15.20, p < .001, partial eta squared = .40"
+    )
+    assert format_p(0.0304) == "= .030"
+    assert no_leading_zero(0.5, 2) == ".50"
+    assert no_leading_zero(1.5, 2) == "1.50"
