@@ -6,19 +6,16 @@ Block orders
     (lexicographic by condition index). Participant ``p`` (from 1) gets order
     ``(p - 1) mod n!``, so orders repeat in cycles of 24 beyond 24 participants.
 Scenario sets
-    :func:`set_assignment` gives each condition one of the ``n`` scenario sets,
-    a Latin square over participants: across every complete cycle of ``n!``
-    participants each set meets each condition ``(n - 1)!`` times (6 of 24).
-    With 4 conditions the square is also orthogonal to the block orders, so
-    each set is also seen ``(n - 1)!`` times in each block position: with
-    ``f`` the first condition of the participant's order and ``*`` the
-    multiplication of GF(4) (condition indices 0..3 as field elements,
-    ``+`` = XOR),
-
-    .. math:: \\text{set}(c) = f + 2 * (c + f)
-
-    For any ``n`` other than 4 the square is cyclic, ``set(c) = (c + i) mod n``
-    for order index ``i``, which balances sets against conditions only.
+    :func:`set_assignment` gives each condition one of the ``n`` scenario sets.
+    The assignments of the ``n!`` order indices (:func:`set_square`) form a
+    Latin square in every run of ``n`` consecutive participants (1-4, 5-8, ...):
+    within each run every set meets every condition once, so after every
+    ``n``-th participant sets and conditions are balanced, and across a cycle
+    of 24 each set meets each condition 6 times. Among such squares the
+    listing is the first, in a depth-first search over permutations in
+    lexicographic order, that also shows each set ``(n - 1)!`` times in each
+    block position over the cycle (6 of 24 for 4 conditions). Where no such
+    listing exists (2 conditions) the search drops the position constraint.
 Trial order
     Within each block the set's 12 scenarios are shuffled by
     ``numpy.random.default_rng(SeedSequence([study_seed, p]))``, one
@@ -42,9 +39,6 @@ import numpy as np
 from study.design.errors import DesignError
 from study.design.scenario_file import ScenarioSet
 from study.protocol import load_protocol
-
-GF4_TIMES_TWO = (0, 2, 3, 1)
-"""Multiplication by the element 2 of GF(4) (elements 0..3, addition = XOR)."""
 
 
 class BlockPlan(NamedTuple):
@@ -102,13 +96,56 @@ def block_order(participant: int, conditions: tuple[str, ...] | None = None) -> 
     return tuple(names[c] for c in order)
 
 
+@cache
+def set_square(n_conditions: int) -> tuple[tuple[int, ...], ...]:
+    """Set index (from 0) per condition index, for each order index (see the module notes)."""
+    square = _search_square(n_conditions, balance_positions=True)
+    if square is None:
+        square = _search_square(n_conditions, balance_positions=False)
+    assert square is not None, "a cyclic Latin square always exists"
+    return square
+
+
+def _search_square(
+    n_conditions: int, *, balance_positions: bool
+) -> tuple[tuple[int, ...], ...] | None:
+    """Depth-first search, candidates in lexicographic order; ``None`` if none exists."""
+    orders = block_orders(n_conditions)
+    candidates = tuple(itertools.permutations(range(n_conditions)))
+    per_position = len(orders) // n_conditions
+    positions = np.arange(n_conditions)
+    chosen: list[tuple[int, ...]] = []
+    seen = np.zeros((n_conditions, n_conditions), dtype=int)  # block position x set
+
+    def fits(sets: tuple[int, ...]) -> bool:
+        i = len(chosen)
+        run = chosen[i - i % n_conditions :]
+        if any(a == b for other in run for a, b in zip(other, sets, strict=True)):
+            return False
+        shown = [sets[c] for c in orders[i]]
+        return not balance_positions or bool(np.all(seen[positions, shown] < per_position))
+
+    def extend() -> bool:
+        if len(chosen) == len(orders):
+            return True
+        for sets in candidates:
+            if fits(sets):
+                shown = [sets[c] for c in orders[len(chosen)]]
+                chosen.append(sets)
+                seen[positions, shown] += 1
+                if extend():
+                    return True
+                chosen.pop()
+                seen[positions, shown] -= 1
+        return False
+
+    return tuple(chosen) if extend() else None
+
+
 def set_assignment(participant: int, n_conditions: int) -> tuple[int, ...]:
     """Scenario set number (from 1) of each condition index, for ``participant``."""
-    index = order_index(participant, n_conditions)
-    if n_conditions == 4:
-        first = block_orders(4)[index][0]
-        return tuple(1 + (first ^ GF4_TIMES_TWO[c ^ first]) for c in range(4))
-    return tuple(1 + (c + index) % n_conditions for c in range(n_conditions))
+    sets = set_square(n_conditions)[order_index(participant, n_conditions)]
+    return tuple(s + 1 for s in sets)
 
 
 def trial_rng(study_seed: int, participant: int) -> np.random.Generator:

@@ -16,6 +16,7 @@ from study.design.orders import (
     orders_rows,
     participant_plan,
     set_assignment,
+    set_square,
     trial_rng,
 )
 from study.design.scenario_file import ScenarioSet
@@ -46,6 +47,18 @@ def test_each_set_six_times_under_each_condition(scenario_set: ScenarioSet) -> N
         (b.condition, b.scenario_set) for plan in plans(scenario_set) for b in plan.blocks
     )
     assert len(counts) == 16 and set(counts.values()) == {6}
+
+
+def test_sets_meet_conditions_once_in_every_run_of_four_participants(
+    scenario_set: ScenarioSet,
+) -> None:
+    for run in range(6):
+        pairs = Counter(
+            (b.condition, b.scenario_set)
+            for plan in plans(scenario_set)[4 * run : 4 * run + 4]
+            for b in plan.blocks
+        )
+        assert len(pairs) == 16 and set(pairs.values()) == {1}
 
 
 def test_each_set_six_times_in_each_position(scenario_set: ScenarioSet) -> None:
@@ -99,16 +112,24 @@ def test_orders_cycle_beyond_24_with_fresh_shuffles(scenario_set: ScenarioSet) -
     assert set(counts.values()) == {12}
 
 
-def test_other_condition_counts_keep_sets_balanced_against_conditions() -> None:
+def test_three_conditions_balance_sets_against_conditions_and_positions() -> None:
     names = ("A", "B", "C")
     small = synthetic_set(n_sets=3, per_set=2)
-    counts = Counter(
-        (b.condition, b.scenario_set)
+    blocks = [
+        b
         for p in range(1, math.factorial(3) + 1)
         for b in participant_plan(p, small, 0, conditions=names).blocks
-    )
-    assert len(counts) == 9 and set(counts.values()) == {2}
+    ]
+    by_condition = Counter((b.condition, b.scenario_set) for b in blocks)
+    by_position = Counter((b.position, b.scenario_set) for b in blocks)
+    assert len(by_condition) == 9 and set(by_condition.values()) == {2}
+    assert len(by_position) == 9 and set(by_position.values()) == {2}
     assert all(sorted(set_assignment(p, 3)) == [1, 2, 3] for p in range(1, 7))
+
+
+def test_two_conditions_fall_back_to_condition_balance_only() -> None:
+    """Two orders cannot balance sets over positions too (proof: enumerate both squares)."""
+    assert set_square(2) == ((0, 1), (1, 0))
 
 
 def test_set_count_must_match_conditions() -> None:
