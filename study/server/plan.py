@@ -101,8 +101,13 @@ def build_plan(
     protocol: Protocol,
     participant_plan: ParticipantPlan,
     scenarios: dict[str, ScenarioLike],
+    *,
+    study: str | None = None,
 ) -> SessionPlan:
-    """Lay out a design plan as session items; ``scenarios`` maps scenario id -> scenario."""
+    """Lay out a design plan as session items; ``scenarios`` maps scenario id -> scenario.
+
+    ``study`` names the study (the data folder); the protocol's name by default.
+    """
     items: list[PlanItem] = [FormItem("demographics"), FormItem("instructions")]
     for index, scenario_id in enumerate(participant_plan.training, start=1):
         items.append(
@@ -135,7 +140,7 @@ def build_plan(
         items.append(PlannedQuestionnaire(block.position, condition))
     items.append(FormItem("freeform"))
     return SessionPlan(
-        study=protocol.name,
+        study=study or protocol.name,
         participant=participant_label(participant_plan.participant),
         items=tuple(items),
         block_order=tuple(block.condition for block in participant_plan.blocks),

@@ -428,14 +428,15 @@ def _enter(
     new_state = replace(
         state, phase=phase, item=item, trial=trial, paused_from=None, pause_reason=None
     )
-    where = _where(ctx, new_state)
+    where = describe(ctx, new_state)
     event = EventRecord("server", "phase", where, t=t)
     return new_state, _Effects(
         phase_messages(ctx, new_state), (*records, event), ({"kind": "phase", **where},)
     )
 
 
-def _where(ctx: SessionContext, state: SessionState) -> dict[str, Any]:
+def describe(ctx: SessionContext, state: SessionState) -> dict[str, Any]:
+    """Where the session is: phase, item and the trial or block (for logs and the console)."""
     where: dict[str, Any] = {"phase": state.phase.value, "item": state.item}
     planned = _planned(ctx, state)
     if isinstance(planned, PlannedTrial) and state.trial is not None:
@@ -670,7 +671,7 @@ def _on_a_press(
         "next_step": 0,
         "pose": _pose_dict(progress.pose),
     }
-    where = _where(ctx, new_state)
+    where = describe(ctx, new_state)
     return new_state, _Effects((drive,), (), ({"kind": "phase", **where},))
 
 
@@ -770,7 +771,7 @@ def _on_state(
     new_state = replace(state, phase=phase, trial=progress)
     notices: tuple[Message, ...] = (notice,)
     if phase is Phase.RANKING:
-        notices += ({"kind": "phase", **_where(ctx, new_state)},)
+        notices += ({"kind": "phase", **describe(ctx, new_state)},)
     return new_state, _Effects(replies, records, notices)
 
 
@@ -982,7 +983,7 @@ def _control(ctx: SessionContext, state: SessionState, control: Control) -> Tran
         "action": action.value,
         "reason": control.reason,
         "note": control.note,
-        **_where(ctx, state),
+        **describe(ctx, state),
     }
     log = _Effects(
         records=(EventRecord("console", "control", payload, t=control.t),),
@@ -999,7 +1000,7 @@ def _control(ctx: SessionContext, state: SessionState, control: Control) -> Tran
             new_state,
             log
             + _Effects(
-                phase_messages(ctx, new_state), (), ({"kind": "phase", **_where(ctx, new_state)},)
+                phase_messages(ctx, new_state), (), ({"kind": "phase", **describe(ctx, new_state)},)
             ),
         )
     if action is ControlAction.RESUME:
@@ -1009,7 +1010,7 @@ def _control(ctx: SessionContext, state: SessionState, control: Control) -> Tran
             new_state,
             log
             + _Effects(
-                phase_messages(ctx, new_state), (), ({"kind": "phase", **_where(ctx, new_state)},)
+                phase_messages(ctx, new_state), (), ({"kind": "phase", **describe(ctx, new_state)},)
             ),
         )
     ended = _end_attempt(

@@ -1,0 +1,517 @@
+"""The thin asyncio server: aiohttp WebSockets around the sans-I/O codec and session.
+
+``/ws/headset`` speaks ``protocols/headset-protocol.md``; the console's
+routes come from ``study.console.add_console_routes(app, hub)`` when that
+module exists. Everything the study decides happens in
+:mod:`study.server.session`; this module only moves frames, stamps times,
+writes records (in a worker thread, before the messages they precede are
+sent) and keeps one live connection per session.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import importlib
+import itertools
+import logging
+import secrets
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from aiohttp import WSMsgType, web
+
+from study import __version__
+from study.server.codec import (
+    MAX_FRAME_BYTES,
+    PROTOCOL_VERSION,
+    TRANSPORT_LIMIT_BYTES,
+    Codec,
+    ErrorCode,
+    Hello,
+    ProtocolViolation,
+    RefusalCode,
+    encode,
+)
+from study.server.hub import SessionHub
+from study.server.records import EndTrial, FinishSession, Recorder, apply_records
+from study.server.session import ControlAction, Session, Transition, describe
+
+log = logging.getLogger("study.server")
+
+HUB_KEY: web.AppKey[SessionHub] = web.AppKey("hub", SessionHub)
+SERVER_KEY: web.AppKey[Any] = web.AppKey("server", object)
+
+
+@dataclass(frozen=True)
+class ServerConfig:
+    """Network settings; ``token`` is the pairing token every headset must present."""
+
+    token: str
+    host: str = "127.0.0.1"
+    port: int = 8765
+    heartbeat_s: float = 1.0
+    timeout_s: float = 10.0
+    max_frame_bytes: int = MAX_FRAME_BYTES
+
+
+def new_token() -> str:
+    """A fresh pairing token: 16 URL-safe characters, easy to type on a headset."""
+    return secrets.token_urlsafe(12)
+
+
+class ConnectionLog(logging.LoggerAdapter):  # type: ignore[type-arg]
+    """Prefixes every line with the connection id, like websockets' per-connection loggers."""
+
+    def process(self, msg: Any, kwargs: Any) -> tuple[Any, Any]:
+        return f"[{self.extra['connection_id']}] {msg}", kwargs  # type: ignore[index]
+
+
+class SessionRuntime:
+    """One participant's live session: the state machine, its recorder and its headset link.
+
+    Parameters
+    ----------
+    session
+        The sans-I/O session (context and state).
+    recorder
+        Where records go (None: nothing is recorded, for tests and benchmarks).
+    hub
+        Where console events go.
+    clock
+        The session clock in seconds (the recorder's, so it runs on across a resume).
+    on_finish
+        Called once with ``"completed"`` or ``"aborted"`` when the session ends
+        (e.g. to update the order ledger).
+    """
+
+    def __init__(
+        self,
+        session: Session,
+        *,
+        recorder: Recorder | None,
+        hub: SessionHub,
+        clock: Callable[[], float] | None = None,
+        on_finish: Callable[[str], None] | None = None,
+    ) -> None:
+        self.session = session
+        self.recorder = recorder
+        self.hub = hub
+        self.participant = session.ctx.plan.participant
+        origin = time.monotonic()
+        self.clock = clock or (lambda: time.monotonic() - origin)
+        self.on_finish = on_finish
+        self.lock = asyncio.Lock()
+        self.connection: web.WebSocketResponse | None = None
+        self.connection_id: str | None = None
+        self.device_id: str | None = None
+        self.finished: str | None = None
+        self.completed_trials = 0
+        self.step_ms: float | None = None
+        self.done_event = asyncio.Event()
+
+    @property
+    def session_id(self) -> str:
+        return self.session.ctx.session_id
+
+    async def begin(self) -> None:
+        """Enter the first unfinished plan item (records the trial shown, if any)."""
+        async with self.lock:
+            await self._commit(self.session.start(self.clock()), send=False)
+
+    async def receive(self, message: Any, received_at: float) -> Transition:
+        async with self.lock:
+            result = self.session.receive(message, self.clock())
+            await self._commit(result)
+            if result.messages and result.messages[0]["type"] == "step":
+                self.step_ms = (time.perf_counter() - received_at) * 1e3
+            return result
+
+    async def control(self, action: str, reason: str | None, note: str | None) -> dict[str, Any]:
+        try:
+            parsed = ControlAction(action)
+        except ValueError:
+            return {
+                "ok": False,
+                "code": "unknown_action",
+                "reason": f"unknown action {action!r}; "
+                f"use one of {[a.value for a in ControlAction]}",
+            }
+        async with self.lock:
+            result = self.session.control(parsed, self.clock(), reason=reason, note=note)
+            await self._commit(result)
+        if result.refusal is not None:
+            return {"ok": False, "code": result.refusal.code, "reason": result.refusal.reason}
+        return {"ok": True, "code": None, "reason": None}
+
+    async def _commit(self, result: Transition, *, send: bool = True) -> None:
+        """Records first (durable), then console notices, then the headset's messages."""
+        if result.records:
+            if self.recorder is not None and self.finished is None:
+                protocol = self.session.ctx.protocol
+                await asyncio.to_thread(apply_records, self.recorder, result.records, protocol)
+            for record in result.records:
+                if isinstance(record, FinishSession):
+                    self._finished(record.status)
+                elif isinstance(record, EndTrial) and record.outcome["status"] == "completed":
+                    self.completed_trials += 1
+        t = self.clock()
+        for notice in result.notices:
+            self.hub.publish({**notice, "participant": self.participant, "t": t})
+        if send and self.connection is not None and not self.connection.closed:
+            for message in result.messages:
+                await self.connection.send_str(encode(message))
+
+    def _finished(self, status: str) -> None:
+        if self.finished is None:
+            self.finished = status
+            self.done_event.set()
+            if self.on_finish is not None:
+                self.on_finish(status)
+
+    def snapshot(self) -> dict[str, Any]:
+        state = self.session.state
+        return {
+            "participant": self.participant,
+            "session_id": self.session_id,
+            **describe(self.session.ctx, state),
+            "paused_from": state.paused_from.value if state.paused_from else None,
+            "items": len(self.session.ctx.plan.items),
+            "last_seq": state.last_seq,
+            "connected": self.connection is not None and not self.connection.closed,
+            "connection_id": self.connection_id,
+            "device_id": self.device_id,
+            "completed_trials": self.completed_trials,
+            "step_ms": self.step_ms,
+            "finished": self.finished,
+            "block_order": list(self.session.ctx.plan.block_order),
+        }
+
+
+def check_hello(hello: Hello, *, token: str) -> tuple[RefusalCode, str] | None:
+    """Why a ``hello`` is refused (version rule, then token), or None to accept it."""
+    try:
+        major, minor, _ = (int(part) for part in hello.protocol_version.split("."))
+        own_major, own_minor, _ = (int(part) for part in PROTOCOL_VERSION.split("."))
+    except ValueError:
+        return (
+            RefusalCode.HELLO_REQUIRED,
+            f"protocol_version {hello.protocol_version!r} is not semver",
+        )
+    if major != own_major or minor > own_minor:
+        return (
+            RefusalCode.VERSION_MISMATCH,
+            f"the headset speaks protocol {hello.protocol_version}, "
+            f"this server {PROTOCOL_VERSION}; "
+            f"install an app for protocol {own_major}.x (x <= {own_minor}) or update the server",
+        )
+    if not secrets.compare_digest(hello.token.encode(), token.encode()):
+        return RefusalCode.BAD_TOKEN, "the pairing token is wrong; use the token xvr serve printed"
+    return None
+
+
+class HeadsetEndpoint:
+    """The ``/ws/headset`` handler: handshake, then frames in and messages out."""
+
+    def __init__(self, runtimes: Sequence[SessionRuntime], config: ServerConfig, codec: Codec):
+        self.runtimes = {r.participant: r for r in runtimes}
+        self.by_session_id = {r.session_id: r for r in runtimes}
+        self.config = config
+        self.codec = codec
+        self._ids = itertools.count(1)
+
+    def _pick(self, hello: Hello) -> SessionRuntime | tuple[RefusalCode, str]:
+        if hello.session_id and hello.session_id in self.by_session_id:
+            return self.by_session_id[hello.session_id]
+        if hello.participant:
+            runtime = self.runtimes.get(hello.participant)
+            if runtime is None:
+                return RefusalCode.NO_SESSION, (
+                    f"participant {hello.participant!r} is not served here; "
+                    f"this server runs {sorted(self.runtimes)}"
+                )
+            return runtime
+        free = [r for r in self.runtimes.values() if r.connection is None and r.finished is None]
+        if len(self.runtimes) == 1:
+            return next(iter(self.runtimes.values()))
+        if not free:
+            return RefusalCode.NO_SESSION, "every session here has a headset or is done"
+        return free[0]
+
+    async def handle(self, request: web.Request) -> web.WebSocketResponse:
+        ws = web.WebSocketResponse(max_msg_size=TRANSPORT_LIMIT_BYTES, autoping=True)
+        await ws.prepare(request)
+        connection_id = f"c{next(self._ids)}"
+        clog = ConnectionLog(log, {"connection_id": connection_id})
+        clog.info("connected from %s", request.remote)
+        runtime = await self._handshake(ws, clog, connection_id)
+        if runtime is None:
+            return ws
+        try:
+            await self._serve(ws, runtime, clog)
+        finally:
+            if runtime.connection is ws:
+                runtime.connection = None
+                self._publish_connection(runtime, connected=False)
+            clog.info("disconnected (close code %s)", ws.close_code)
+        return ws
+
+    async def _refuse(
+        self, ws: web.WebSocketResponse, clog: logging.LoggerAdapter, code: RefusalCode, reason: str
+    ) -> None:  # type: ignore[type-arg]
+        clog.warning("refused: %s (%s)", code.value, reason)
+        await ws.send_str(encode({"type": "refused", "code": code.value, "reason": reason}))
+        await ws.close(code=code.close_code, message=code.value.encode())
+
+    async def _handshake(
+        self,
+        ws: web.WebSocketResponse,
+        clog: logging.LoggerAdapter,
+        connection_id: str,  # type: ignore[type-arg]
+    ) -> SessionRuntime | None:
+        try:
+            frame = await ws.receive(timeout=self.config.timeout_s)
+        except TimeoutError:
+            await self._refuse(ws, clog, RefusalCode.TIMEOUT, "no hello within the timeout")
+            return None
+        if frame.type is not WSMsgType.TEXT:
+            if frame.type in (
+                WSMsgType.CLOSE,
+                WSMsgType.CLOSING,
+                WSMsgType.CLOSED,
+                WSMsgType.ERROR,
+            ):
+                return None
+            await self._refuse(
+                ws, clog, RefusalCode.HELLO_REQUIRED, "the first frame must be a text hello"
+            )
+            return None
+        hello = self.codec.decode(frame.data)
+        if not isinstance(hello, Hello):
+            why = (
+                hello.reason
+                if isinstance(hello, ProtocolViolation)
+                else f"got {type(hello).__name__}"
+            )
+            await self._refuse(
+                ws, clog, RefusalCode.HELLO_REQUIRED, f"the first frame must be hello ({why})"
+            )
+            return None
+        refusal = check_hello(hello, token=self.config.token)
+        if refusal is not None:
+            await self._refuse(ws, clog, *refusal)
+            return None
+        picked = self._pick(hello)
+        if isinstance(picked, tuple):
+            await self._refuse(ws, clog, *picked)
+            return None
+        runtime = picked
+        resumed = hello.session_id == runtime.session_id
+        old = runtime.connection
+        runtime.connection, runtime.connection_id, runtime.device_id = (
+            ws,
+            connection_id,
+            hello.device_id,
+        )
+        if old is not None and not old.closed:
+            clog.info("replaces connection %s of %s", runtime.connection_id, runtime.participant)
+            await old.send_str(
+                encode(
+                    {
+                        "type": "refused",
+                        "code": "replaced",
+                        "reason": "a newer connection took over this session",
+                    }
+                )
+            )
+            await old.close(code=RefusalCode.REPLACED.close_code, message=b"replaced")
+        ctx = runtime.session.ctx
+        protocol = ctx.protocol
+        await ws.send_str(
+            encode(
+                {
+                    "type": "welcome",
+                    "ack": runtime.session.state.last_seq,
+                    "session_id": runtime.session_id,
+                    "resumed": resumed,
+                    "protocol_version": PROTOCOL_VERSION,
+                    "server_version": __version__,
+                    "study": ctx.plan.study,
+                    "participant": runtime.participant,
+                    "connection_id": connection_id,
+                    "policy_hz": protocol.timing.policy_hz,
+                    "drive_steps": protocol.timing.drive_steps,
+                    "hold_s": protocol.timing.hold_s,
+                    "lidar_rays": protocol.lidar.rays,
+                    "lidar_range_m": protocol.lidar.range_m,
+                    "heartbeat_s": self.config.heartbeat_s,
+                    "timeout_s": self.config.timeout_s,
+                    "max_frame_bytes": self.config.max_frame_bytes,
+                }
+            )
+        )
+        clog.info(
+            "hello from %s (app %s): participant %s, %s",
+            hello.device_id,
+            hello.app_version,
+            runtime.participant,
+            "resumed" if resumed else "new link",
+        )
+        self._publish_connection(runtime, connected=True, resumed=resumed)
+        return runtime
+
+    def _publish_connection(
+        self, runtime: SessionRuntime, *, connected: bool, resumed: bool = False
+    ) -> None:
+        runtime.hub.publish(
+            {
+                "kind": "connection",
+                "participant": runtime.participant,
+                "t": runtime.clock(),
+                "connected": connected,
+                "resumed": resumed,
+                "connection_id": runtime.connection_id,
+                "device_id": runtime.device_id,
+            }
+        )
+
+    async def _serve(
+        self, ws: web.WebSocketResponse, runtime: SessionRuntime, clog: logging.LoggerAdapter
+    ) -> None:  # type: ignore[type-arg]
+        while True:
+            try:
+                frame = await ws.receive(timeout=self.config.timeout_s)
+            except TimeoutError:
+                await self._refuse(
+                    ws, clog, RefusalCode.TIMEOUT, f"no frame for {self.config.timeout_s} s"
+                )
+                return
+            received_at = time.perf_counter()
+            if frame.type is WSMsgType.TEXT:
+                message = self.codec.decode(frame.data)
+            elif frame.type is WSMsgType.BINARY:
+                message = ProtocolViolation(
+                    ErrorCode.MALFORMED_JSON, "binary frame; send JSON as a text frame"
+                )
+            else:
+                if frame.type is WSMsgType.ERROR:
+                    clog.warning("transport error: %s", ws.exception())
+                return
+            if runtime.connection is not ws:
+                return
+            try:
+                result = await runtime.receive(message, received_at)
+            except Exception:
+                clog.exception(
+                    "internal error on a %s frame",
+                    getattr(message, "message_type", type(message).__name__),
+                )
+                await ws.send_str(
+                    encode(
+                        {
+                            "type": "error",
+                            "ack": runtime.session.state.last_seq,
+                            "code": ErrorCode.INTERNAL_ERROR.value,
+                            "reason": "the server failed on this frame; "
+                            "it is logged and the session goes on",
+                            "state": runtime.session.state.phase.value,
+                            "reply_to": getattr(message, "seq", None),
+                        }
+                    )
+                )
+                continue
+            if result.violation is not None:
+                clog.warning(
+                    "rejected %s: %s", result.violation.code.value, result.violation.reason
+                )
+                runtime.hub.publish(
+                    {
+                        "kind": "log",
+                        "participant": runtime.participant,
+                        "t": runtime.clock(),
+                        "level": "warning",
+                        "message": f"[{runtime.connection_id}] "
+                        f"{result.violation.code.value}: {result.violation.reason}",
+                    }
+                )
+
+
+def build_app(
+    runtimes: Sequence[SessionRuntime], hub: SessionHub, config: ServerConfig
+) -> web.Application:
+    """The aiohttp application: ``/ws/headset`` plus the console's routes if installed."""
+    protocol = runtimes[0].session.ctx.protocol
+    codec = Codec(
+        rays=protocol.lidar.rays,
+        range_m=protocol.lidar.range_m,
+        max_frame_bytes=config.max_frame_bytes,
+    )
+    endpoint = HeadsetEndpoint(runtimes, config, codec)
+    app = web.Application()
+    app[HUB_KEY] = hub
+    app.router.add_get("/ws/headset", endpoint.handle)
+    try:
+        console = importlib.import_module("study.console")
+    except ModuleNotFoundError as exc:
+        if exc.name not in ("study.console",):
+            raise
+        console = None
+    add_routes = getattr(console, "add_console_routes", None)
+    if add_routes is not None:
+        add_routes(app, hub)
+    return app
+
+
+class StudyServer:
+    """A running server: start it, read :attr:`port` and :attr:`token`, stop it.
+
+    >>> # server = StudyServer(runtimes, hub, ServerConfig(token=new_token(), port=0))
+    >>> # port = await server.start(); ...; await server.stop()
+    """
+
+    def __init__(
+        self, runtimes: Sequence[SessionRuntime], hub: SessionHub, config: ServerConfig
+    ) -> None:
+        self.runtimes = list(runtimes)
+        self.hub = hub
+        self.config = config
+        self.app = build_app(self.runtimes, hub, config)
+        self._runner: web.AppRunner | None = None
+        self.port: int | None = None
+
+    @property
+    def token(self) -> str:
+        return self.config.token
+
+    @property
+    def url(self) -> str:
+        host = "127.0.0.1" if self.config.host in ("0.0.0.0", "::", "") else self.config.host
+        return f"ws://{host}:{self.port}/ws/headset"
+
+    async def start(self) -> int:
+        """Enter every session's first item, bind, and return the bound port (``port=0``: any)."""
+        for runtime in self.runtimes:
+            await runtime.begin()
+        self._runner = web.AppRunner(self.app, access_log=None, handle_signals=False)
+        await self._runner.setup()
+        site = web.TCPSite(self._runner, self.config.host, self.config.port)
+        await site.start()
+        sockets = site._server.sockets if site._server is not None else []  # type: ignore[union-attr]
+        self.port = int(sockets[0].getsockname()[1])
+        self.hub.server_info.update(host=self.config.host, port=self.port, url=self.url)
+        log.info("serving %d session(s) on %s", len(self.runtimes), self.url)
+        return self.port
+
+    async def wait_done(self) -> None:
+        """Return when every session has finished (completed or aborted)."""
+        await asyncio.gather(*(r.done_event.wait() for r in self.runtimes))
+
+    async def stop(self) -> None:
+        """Close every connection (1001) and stop listening; recorders stay resumable."""
+        for runtime in self.runtimes:
+            if runtime.connection is not None and not runtime.connection.closed:
+                await runtime.connection.close(code=1001, message=b"server shutting down")
+        if self._runner is not None:
+            await self._runner.cleanup()
+            self._runner = None

@@ -1,0 +1,108 @@
+"""The in-process hub the experimenter's console uses: live events, control and a snapshot.
+
+The console (``study.console``) calls exactly three things:
+
+- ``hub.subscribe()`` -> an :class:`asyncio.Queue` of JSON-able event dicts;
+  ``hub.unsubscribe(queue)`` when the console disconnects. Each event has
+  ``kind`` (``phase``, ``step``, ``ranking``, ``questionnaire``, ``form``,
+  ``rejected``, ``control``, ``connection``, ``log``), ``participant``, ``t``
+  (session clock, s) and the fields listed in ``docs/server.md``.
+- ``await hub.control(action, reason=None, note=None, participant=None)`` with
+  ``action`` one of pause, resume, repeat, skip, abort, note -> a dict
+  ``{"ok": bool, "code": str | None, "reason": str | None}``.
+- ``hub.snapshot()`` -> the current state of every session, for a console
+  that has just connected.
+
+A subscriber that does not keep up loses its oldest events (its queue is
+bounded), so a stuck console never slows the headsets down.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from collections.abc import Awaitable, Callable, Mapping
+from typing import Any
+from typing import Protocol as TypingProtocol
+
+QUEUE_SIZE = 2000
+
+
+class ControlledSession(TypingProtocol):
+    """What the hub needs of a running session (:class:`study.server.app.SessionRuntime`)."""
+
+    participant: str
+
+    def snapshot(self) -> dict[str, Any]: ...
+
+    def control(
+        self, action: str, reason: str | None, note: str | None
+    ) -> Awaitable[dict[str, Any]]: ...
+
+
+class SessionHub:
+    """Fan-out of session events to console subscribers, and the console's way back in."""
+
+    def __init__(self, study: str) -> None:
+        self.study = study
+        self._sessions: dict[str, ControlledSession] = {}
+        self._queues: list[asyncio.Queue[dict[str, Any]]] = []
+        self.server_info: dict[str, Any] = {}
+        self.on_publish: Callable[[Mapping[str, Any]], None] | None = None
+
+    def add_session(self, session: ControlledSession) -> None:
+        self._sessions[session.participant] = session
+
+    @property
+    def participants(self) -> tuple[str, ...]:
+        return tuple(self._sessions)
+
+    def subscribe(self) -> asyncio.Queue[dict[str, Any]]:
+        queue: asyncio.Queue[dict[str, Any]] = asyncio.Queue(QUEUE_SIZE)
+        self._queues.append(queue)
+        return queue
+
+    def unsubscribe(self, queue: asyncio.Queue[dict[str, Any]]) -> None:
+        with contextlib.suppress(ValueError):
+            self._queues.remove(queue)
+
+    def publish(self, event: Mapping[str, Any]) -> None:
+        """Hand one event to every subscriber (never blocks)."""
+        for queue in self._queues:
+            if queue.full():
+                with contextlib.suppress(asyncio.QueueEmpty):
+                    queue.get_nowait()
+            queue.put_nowait(dict(event))
+        if self.on_publish is not None:
+            self.on_publish(event)
+
+    async def control(
+        self,
+        action: str,
+        reason: str | None = None,
+        note: str | None = None,
+        participant: str | None = None,
+    ) -> dict[str, Any]:
+        """Apply an experimenter action to a session (the only one, or ``participant``'s)."""
+        if participant is None:
+            if len(self._sessions) != 1:
+                return {
+                    "ok": False,
+                    "code": "participant_required",
+                    "reason": f"this server runs {len(self._sessions)} sessions; "
+                    f"name the participant, one of {sorted(self._sessions)}",
+                }
+            participant = next(iter(self._sessions))
+        session = self._sessions.get(participant)
+        if session is None:
+            return {
+                "ok": False,
+                "code": "unknown_participant",
+                "reason": f"no session of {participant!r}; sessions: {sorted(self._sessions)}",
+            }
+        return await session.control(action, reason, note)
+
+    def snapshot(self) -> dict[str, Any]:
+        """Every session's current state (and the server's address)."""
+        sessions = [s.snapshot() for s in self._sessions.values()]
+        return {"study": self.study, "server": dict(self.server_info), "sessions": sessions}
