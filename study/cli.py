@@ -19,7 +19,12 @@ from collections.abc import Sequence
 from study import __version__
 from study.errors import StudyError
 
-COMMANDS: tuple[str, ...] = ("study.demo", "study.policy.cli", "study.design.cli", "analysis.cli", "study.xai.cli", "study.server.cli")
+COMMANDS: tuple[str, ...] = (
+    "study.demo",
+    "study.policy.cli",
+    "study.design.cli",
+    "study.xai.cli",
+)
 """Modules that each contribute one ``xvr`` subcommand (in ``--help`` order)."""
 
 

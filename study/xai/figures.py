@@ -1,0 +1,137 @@
+"""The paper's attribution figures from arrays: Fig. 5 (distribution) and Fig. 6 (example scenes).
+
+Both functions take arrays (from :mod:`study.xai.sampling` or from recorded
+steps) and return a matplotlib :class:`~matplotlib.figure.Figure`; saving is
+the caller's business.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import Normalize
+from matplotlib.figure import Figure
+from numpy.typing import ArrayLike, NDArray
+
+from study.nav.geometry import Pose, Scene
+from study.nav.render import RAY_CMAP, draw_scene
+from study.nav.settings import NavSettings
+
+LIDAR_COLOUR = "tab:blue"
+GOAL_COLOUR = "tab:red"
+
+
+def attribution_distribution_figure(
+    g_lidar: ArrayLike, g_goal: ArrayLike, g_star: ArrayLike, *, bins: int = 60
+) -> Figure:
+    """Paper Fig. 5: (a) raw lidar (blue) and goal (red) attributions, log counts; (b) ``g*``.
+
+    Parameters
+    ----------
+    g_lidar
+        Raw lidar attributions, any shape (e.g. (N, 15)), in m/s per state unit.
+    g_goal
+        Raw goal attributions, any shape (e.g. (N, 2)), same unit.
+    g_star
+        Normalised lidar attributions, any shape, in [0, 1].
+    bins
+        Bins per histogram; panel (a) shares its bin edges between lidar and goal.
+    """
+    lidar = np.asarray(g_lidar, dtype=float).ravel()
+    goal = np.asarray(g_goal, dtype=float).ravel()
+    star = np.asarray(g_star, dtype=float).ravel()
+    fig = Figure(figsize=(7.0, 2.8), layout="constrained")
+    ax_raw, ax_star = fig.subplots(1, 2)
+    both = np.concatenate([lidar, goal])
+    edges = np.histogram_bin_edges(both if both.size else [0.0, 1.0], bins=bins)
+    ax_raw.hist(
+        lidar, bins=edges, color=LIDAR_COLOUR, alpha=0.75, label=f"lidar $L$ ({lidar.size:,})"
+    )
+    ax_raw.hist(goal, bins=edges, color=GOAL_COLOUR, alpha=0.75, label=f"goal $G$ ({goal.size:,})")
+    ax_raw.set_yscale("log")
+    ax_raw.set_xlabel(r"raw attribution $g$ (m/s per state unit)")
+    ax_raw.set_ylabel("count")
+    ax_raw.set_title("a)", loc="left")
+    ax_raw.legend(frameon=False, fontsize=8)
+    ax_star.hist(star, bins=np.linspace(0.0, 1.0, bins + 1), color=LIDAR_COLOUR, alpha=0.75)
+    ax_star.set_xlim(0.0, 1.0)
+    ax_star.set_xlabel(r"post-processed attribution $g^*$")
+    ax_star.set_ylabel("count")
+    ax_star.set_title("b)", loc="left")
+    return fig
+
+
+@dataclass(frozen=True)
+class ExamplePanel:
+    """One example scene: the robot at ``pose`` in ``scene`` with its sector scores ``g_star``.
+
+    ``importance`` (per obstacle, in the scene's obstacle order) is drawn as
+    the outline width, as the headset does (SPEC 5); omit it for the paper's look.
+    """
+
+    scene: Scene
+    pose: Pose
+    g_star: NDArray[np.floating]
+    title: str = ""
+    importance: NDArray[np.floating] | None = None
+
+
+def example_scene_figure(
+    panels: Sequence[ExamplePanel],
+    *,
+    settings: NavSettings | None = None,
+    columns: int | None = None,
+    label_obstacles: bool = False,
+) -> Figure:
+    """Paper Fig. 6: top-down scenes with the 15 min-pooled rays coloured by ``g*``.
+
+    The robot is a black triangle, obstacles grey, the goal a green dot, ticks
+    1 m apart (:func:`study.nav.render.draw_scene`); one shared colour bar.
+    """
+    if not panels:
+        raise ValueError("example_scene_figure needs at least one panel")
+    columns = columns or min(len(panels), 2)
+    rows = math.ceil(len(panels) / columns)
+    fig = Figure(figsize=(3.2 * columns + 0.6, 3.2 * rows), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(rows, columns, squeeze=False)).ravel()
+    for index, (ax, panel) in enumerate(zip(axes, panels, strict=False)):
+        widths = None
+        if panel.importance is not None:
+            widths = dict(zip(panel.scene.obstacle_ids, map(float, panel.importance), strict=True))
+        draw_scene(
+            ax,
+            panel.scene,
+            panel.pose,
+            sector_values=panel.g_star,
+            settings=settings,
+            outline_widths=widths,
+            label_obstacles=label_obstacles,
+            add_colorbar=False,
+        )
+        ax.set_title(panel.title or f"{chr(ord('a') + index)})", loc="left", fontsize=9)
+    aspect = _share_one_metre_view(axes[: len(panels)])
+    fig.set_size_inches(3.2 * columns + 0.6, 3.2 * aspect * rows + 0.4)
+    for ax in axes[len(panels) :]:
+        ax.set_axis_off()
+    colours = ScalarMappable(norm=Normalize(0.0, 1.0), cmap=RAY_CMAP)
+    fig.colorbar(colours, ax=list(axes[: len(panels)]), shrink=0.8, label="$g^*$")
+    return fig
+
+
+def _share_one_metre_view(axes: Sequence[Axes]) -> float:
+    """Give every panel the union of their views (1 m looks alike in each); returns height/width."""
+    x0 = min(ax.get_xlim()[0] for ax in axes)
+    x1 = max(ax.get_xlim()[1] for ax in axes)
+    y0 = min(ax.get_ylim()[0] for ax in axes)
+    y1 = max(ax.get_ylim()[1] for ax in axes)
+    for ax in axes:
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_xticks(np.arange(math.ceil(x0), math.floor(x1) + 1))
+        ax.set_yticks(np.arange(math.ceil(y0), math.floor(y1) + 1))
+    return (y1 - y0) / (x1 - x0)

@@ -1,0 +1,150 @@
+"""Attributions over many states: the policy driving in seeded random worlds.
+
+The distribution figure (paper Fig. 5) needs ``g``, ``g*`` over many states.
+Until recorded study data exists it is drawn from drives that look like the
+study's trials: five obstacles, the robot starting at rest facing the goal,
+one drive of the protocol's length (3 s at 10 Hz = 30 steps), ended early by
+a collision or the goal.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from study.nav.geometry import Obstacle, Pose, Scene
+from study.nav.settings import NavSettings
+from study.nav.world import World
+from study.nav.worlds import WorldDistribution, random_scene
+from study.xai.live import Explainer
+
+STUDY_LIKE_WORLDS = WorldDistribution(facing_goal_fraction=1.0)
+"""Random worlds whose robot starts facing the goal, as in the study's scenarios (SPEC 7)."""
+
+
+@dataclass(frozen=True)
+class AttributionSample:
+    """Per-step attributions of many drives; row i is one policy step.
+
+    ``g`` is the raw gradient of ``v`` (m/s per state unit, lidar 0-14 and
+    goal 15-16), ``g_star`` Eq. 2 of the lidar part, ``importance`` the
+    objects' (argmin mode), ``episode`` and ``step`` locate the row.
+    """
+
+    states: NDArray[np.float32]
+    g: NDArray[np.float32]
+    g_star: NDArray[np.float32]
+    degenerate: NDArray[np.bool_]
+    importance: NDArray[np.float32]
+    episode: NDArray[np.int64]
+    step: NDArray[np.int64]
+
+    @property
+    def g_lidar(self) -> NDArray[np.float32]:
+        return self.g[:, :-2]
+
+    @property
+    def g_goal(self) -> NDArray[np.float32]:
+        return self.g[:, -2:]
+
+    def __len__(self) -> int:
+        return len(self.states)
+
+
+def study_like_scene(seed: int, episode: int, *, n_obstacles: int = 5) -> Scene:
+    """The random world of ``episode`` under ``seed``, in the robot's frame (start at 0, yaw 0)."""
+    scene = random_scene(
+        np.random.default_rng([seed, episode]),
+        STUDY_LIKE_WORLDS,
+        n_obstacles=n_obstacles,
+        scene_id=f"random-{seed}-{episode}",
+    )
+    return in_robot_frame(scene)
+
+
+def in_robot_frame(scene: Scene) -> Scene:
+    """The same scene moved and turned so the robot starts at the origin facing +x (right)."""
+    x0, y0, yaw0 = scene.start.x, scene.start.y, scene.start.yaw
+    c, s = math.cos(yaw0), math.sin(yaw0)
+
+    def to_robot(x: float, y: float) -> tuple[float, float]:
+        dx, dy = x - x0, y - y0
+        return c * dx + s * dy, -s * dx + c * dy
+
+    def turned(obstacle: Obstacle) -> Obstacle:
+        x, y = to_robot(obstacle.x, obstacle.y)
+        return replace(obstacle, x=x, y=y, yaw=math.remainder(obstacle.yaw - yaw0, 2 * math.pi))
+
+    return Scene(
+        start=Pose(0.0, 0.0, 0.0),
+        goal=to_robot(*scene.goal),
+        obstacles=tuple(turned(o) for o in scene.obstacles),
+        id=scene.id,
+    )
+
+
+def drive(
+    explainer: Explainer, scene: Scene, steps: int, settings: NavSettings | None = None
+) -> tuple[list[Pose], AttributionSample]:
+    """Drive ``scene`` with the policy for up to ``steps`` steps, explaining every state.
+
+    Stops after a step that collides or reaches the goal. Returns the poses
+    (start included) and one sample row per explained state.
+    """
+    world = World(scene, settings or explainer.settings)
+    n_objects = len(scene.obstacles)
+    pose = scene.start
+    poses = [pose]
+    rows: list[tuple[NDArray[np.float32], ...]] = []
+    for _ in range(steps):
+        scan = world.scan(pose)
+        state = world.state(pose, scan)
+        step = explainer.explain(state, scan.distances, scan.hit_index, n_objects)
+        rows.append((state, step.g, step.g_star, np.asarray(step.degenerate), step.importance))
+        pose = world.move(pose, step.action)
+        poses.append(pose)
+        if world.collides(pose) or world.reached_goal(pose):
+            break
+    states, g, g_star, degenerate, importance = (
+        np.stack(column) for column in zip(*rows, strict=True)
+    )
+    return poses, AttributionSample(
+        states=states,
+        g=g,
+        g_star=g_star,
+        degenerate=degenerate.astype(bool),
+        importance=importance,
+        episode=np.zeros(len(rows), dtype=np.int64),
+        step=np.arange(len(rows), dtype=np.int64),
+    )
+
+
+def rollout_attributions(
+    explainer: Explainer,
+    *,
+    episodes: int,
+    steps: int,
+    seed: int = 0,
+    n_obstacles: int = 5,
+    progress: Callable[[Iterable[int]], Iterable[int]] = iter,
+) -> AttributionSample:
+    """Attributions of ``episodes`` seeded study-like drives of up to ``steps`` steps each.
+
+    ``progress`` wraps the episode loop (e.g. ``tqdm``).
+    """
+    settings = explainer.settings
+    samples = []
+    for episode in progress(range(episodes)):
+        scene = study_like_scene(seed, episode, n_obstacles=n_obstacles)
+        _, sample = drive(explainer, scene, steps, settings)
+        samples.append(replace(sample, episode=np.full(len(sample), episode, dtype=np.int64)))
+    return AttributionSample(
+        **{
+            name: np.concatenate([getattr(s, name) for s in samples])
+            for name in AttributionSample.__dataclass_fields__
+        }
+    )

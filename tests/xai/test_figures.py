@@ -1,0 +1,47 @@
+"""The attribution figures draw what they are given."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
+
+from study.xai.figures import ExamplePanel, attribution_distribution_figure, example_scene_figure
+from study.xai.sampling import study_like_scene
+
+
+def test_distribution_figure_counts_every_value_and_logs_panel_a() -> None:
+    rng = np.random.default_rng(0)
+    g_lidar, g_goal = rng.normal(0, 0.01, (40, 15)), rng.normal(0, 0.002, (40, 2))
+    g_star = rng.uniform(0, 1, (40, 15))
+    fig = attribution_distribution_figure(g_lidar, g_goal, g_star, bins=20)
+    assert isinstance(fig, Figure)
+    raw, star = fig.axes
+    assert raw.get_yscale() == "log" and star.get_yscale() == "linear"
+    heights = [sum(p.get_height() for p in container) for container in raw.containers]
+    assert heights == [600, 80]
+    assert sum(p.get_height() for p in star.containers[0]) == 600
+    assert [c.patches[0].get_facecolor()[:3] for c in raw.containers] == [
+        pytest.approx((0.1216, 0.4667, 0.7059), abs=1e-3),  # tab:blue: lidar
+        pytest.approx((0.8392, 0.1529, 0.1569), abs=1e-3),  # tab:red: goal
+    ]
+
+
+def test_example_scene_figure_colours_the_15_pooled_rays_by_g_star() -> None:
+    scenes = [study_like_scene(0, episode) for episode in range(3)]
+    values = [np.linspace(0, 1, 15), np.zeros(15), np.linspace(1, 0, 15)]
+    panels = [ExamplePanel(s, s.start, v) for s, v in zip(scenes, values, strict=True)]
+    fig = example_scene_figure(panels)
+    drawn = [ax for ax in fig.axes if ax.get_title(loc="left")]
+    assert len(drawn) == 3
+    for ax, expected in zip(drawn, values, strict=True):
+        (rays,) = [c for c in ax.collections if isinstance(c, LineCollection)]
+        assert len(rays.get_segments()) == 15
+        np.testing.assert_array_equal(rays.get_array(), expected)
+        assert ax.get_xlim() == drawn[0].get_xlim() and ax.get_ylim() == drawn[0].get_ylim()
+
+
+def test_example_scene_figure_needs_a_panel() -> None:
+    with pytest.raises(ValueError, match="at least one panel"):
+        example_scene_figure([])
