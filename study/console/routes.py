@@ -24,6 +24,7 @@ from study.console.messages import (
     ControlRequest,
     console_event,
     control_reply,
+    hub_call,
     is_loopback,
     json_safe,
     parse_control,
@@ -133,10 +134,17 @@ class _ConsoleSocket:
         request: ControlRequest | None = None
         try:
             request = parse_control(text)
-            await self.hub.control(request.action, reason=request.reason, note=request.note)
+            action, reason, note = hub_call(request)
+            await self.hub.control(action, reason=reason, note=note)
         except StudyError as exc:
             log.info("console %d: control refused: %s", console_id, exc)
             return control_reply(request, ok=False, error=str(exc))
+        except Exception:
+            # A bug in the hub must not cost the experimenter their console.
+            log.exception("console %d: control failed", console_id)
+            return control_reply(
+                request, ok=False, error="the server failed on this control; see its log"
+            )
         log.info("console %d: %s applied", console_id, request.action)
         return control_reply(request, ok=True)
 

@@ -104,7 +104,9 @@ class FakeHub:
         if self.session is not None:
             self.session.check_control(action)
         self.controls.append((action, reason, note))
-        self.publish({"kind": "control", "action": action, "reason": reason, "note": note})
+        self.publish(
+            {"kind": "control", "ok": True, "action": action, "reason": reason, "note": note}
+        )
         if self.session is not None:
             self.session.apply_control(action, reason)
 
@@ -194,8 +196,6 @@ class ScriptedSession:
         elif action == "abort":
             self._abort = reason
             self._resumed.set()
-        elif action == "consent":
-            self.hub.publish({"kind": "session", "consent": True})
 
     async def run(self) -> None:
         hub = self.hub
@@ -218,7 +218,6 @@ class ScriptedSession:
                 "data_path": "data/raw/demo/P007",
                 "order": order,
                 "training": ["t01", "t02"],
-                "consent": False,
                 "pairing_token": None,
                 "token_required": False,
                 "questionnaire_items": ["Q1", "Q2", "Q3", "Q4", "Q5", "Q6", "Q7", "Q8"],

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from study.console.messages import CONSENT_NOTE
 from tests.console.conftest import ConsoleServer
 from tests.console.fake_hub import ScriptedSession
 
@@ -184,3 +185,25 @@ def test_a_guarded_console_shows_nothing_until_the_token_is_given(
     )
     assert page.is_hidden("#login")
     assert f"token={console.token}" in page.url
+
+
+def test_consent_is_confirmed_once_and_recorded_as_a_note(
+    console_server: ConsoleServer, page: Any, browser_context: Any
+) -> None:
+    console_server.hub.publish({"kind": "session", "study": "demo", "participant": "P002"})
+    page.goto(console_server.page_url())
+    page.wait_for_selector("#btn-consent:not([hidden])")
+    assert page.inner_text("#consent-state") == "consent not confirmed"
+    page.click("#btn-consent")
+    page.wait_for_selector("#btn-consent", state="hidden")
+    assert page.inner_text("#consent-state") == "consent confirmed"
+    assert console_server.hub.controls == [("note", None, CONSENT_NOTE)]
+    late = browser_context.new_page()
+    try:
+        late.goto(console_server.page_url())
+        late.wait_for_function(
+            "document.querySelector('#consent-state').textContent === 'consent confirmed'"
+        )
+        assert late.is_hidden("#btn-consent")
+    finally:
+        late.close()

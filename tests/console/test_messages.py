@@ -10,9 +10,11 @@ import pytest
 
 from study.console.errors import ControlRequestError
 from study.console.messages import (
+    CONSENT_NOTE,
     MAX_TEXT_CHARS,
     ControlRequest,
     console_event,
+    hub_call,
     is_loopback,
     json_safe,
     parse_control,
@@ -124,3 +126,8 @@ def test_same_origin_refuses_pages_of_other_sites() -> None:
 )
 def test_is_loopback(address: str | None, loopback: bool) -> None:
     assert is_loopback(address) is loopback
+
+
+def test_consent_becomes_a_timestamped_note_for_the_hub() -> None:
+    assert hub_call(parse_control(frame(action="consent"))) == ("note", None, CONSENT_NOTE)
+    assert hub_call(parse_control(frame(action="skip", reason="r"))) == ("skip", "r", None)

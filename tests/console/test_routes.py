@@ -174,3 +174,21 @@ def test_several_consoles_follow_and_one_leaving_does_not_disturb_the_others() -
             await ws.close()
 
     run(scenario)
+
+
+def test_a_failing_hub_costs_the_console_nothing_but_that_control() -> None:
+    async def scenario(client: TestClient, hub: FakeHub) -> None:
+        async def broken_control(action: str, reason: str | None = None, note: str | None = None):
+            raise ValueError("bug in the hub")
+
+        hub.control = broken_control  # type: ignore[method-assign]
+        ws = await client.ws_connect(CONSOLE_SOCKET_PATH)
+        await receive(ws)
+        await ws.send_json({"kind": "control", "action": "pause", "request_id": 9})
+        reply = await receive(ws)
+        assert reply["ok"] is False and "failed" in reply["error"] and reply["request_id"] == 9
+        hub.publish({"kind": "log", "message": "still here"})
+        assert (await receive(ws))["message"] == "still here"
+        await ws.close()
+
+    run(scenario)

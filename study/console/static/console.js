@@ -6,8 +6,9 @@
 
 (() => {
   const UNAUTHORIZED = 4401;
+  const CONSENT_NOTE = "consent confirmed by the experimenter"; // study.console.messages.CONSENT_NOTE
   const MAX_LOG = 500;
-  const TRIAL_PHASES = new Set(["training", "trial", "block"]);
+  const TRIAL_PHASES = new Set(["training", "trial"]);
   const FINAL_PHASES = new Set(["done", "aborted"]);
 
   const state = {
@@ -21,6 +22,10 @@
     step: null,
     frame: null,
     rankings: new Map(),
+    trialConditions: new Map(),
+    blockTimes: new Map(),
+    firstT: null,
+    endT: null,
     lastRanking: null,
     questionnaire: [],
     forms: {},
@@ -60,30 +65,25 @@
       case "snapshot": return applySnapshot(ev);
       case "session": state.session = { ...(state.session || {}), ...ev }; break;
       case "headset": state.headset = { ...state.headset, ...ev }; break;
-      case "phase":
-        state.phase = ev;
-        if (typeof ev.paused === "boolean") state.paused = ev.paused;
-        break;
+      case "phase": applyPhase(ev); break;
       case "paused": state.paused = Boolean(ev.paused); break;
-      case "trial":
-        state.trial = ev;
-        state.path = [];
-        state.step = null;
-        state.frame = ev.scene ? SceneView.bounds(ev.scene, []) : null;
-        break;
+      case "trial": applyTrial(ev); break;
       case "step":
         if (state.trial && ev.trial_id && state.trial.trial_id && ev.trial_id !== state.trial.trial_id) break;
+        if (state.trial && ev.attempt && state.trial.attempt && ev.attempt !== state.trial.attempt) break;
         state.step = ev;
         if (ev.pose) state.path.push(ev.pose);
         break;
-      case "ranking":
-        state.rankings.set(ev.trial_id ?? `${ev.block}:${ev.trial}`, ev);
-        state.lastRanking = ev;
-        break;
-      case "questionnaire": state.questionnaire.push(ev); break;
-      case "form": state.forms[ev.form] = ev.answers || {}; break;
+      case "ranking": applyRanking(ev); break;
+      case "questionnaire": state.questionnaire.push(...questionnaireAnswers(ev)); break;
+      case "form": state.forms[ev.form] = ev.answers || state.forms[ev.form] || {}; break;
       case "log": pushLog(ev); break;
-      case "control": pushLog({ ...ev, level: "control", source: "console", message: describeControl(ev) }); break;
+      case "rejected":
+        pushLog({ ...ev, level: "warning", source: "headset", message: `refused ${ev.code ?? ""}: ${ev.reason ?? ""}` });
+        break;
+      case "control":
+        pushLog({ ...ev, level: ev.ok === false ? "warning" : "control", source: "console", message: describeControl(ev) });
+        break;
       case "summary": state.summary = ev; break;
       case "control_result": showControlResult(ev); return;
       default: return;
@@ -94,22 +94,110 @@
   function applySnapshot(snap) {
     state.session = snap.session || null;
     state.headset = snap.headset || { connected: false };
-    state.phase = snap.phase || { phase: "setup" };
-    state.paused = Boolean(snap.paused ?? state.phase.paused);
-    state.trial = snap.trial || null;
+    state.trialConditions = new Map();
+    state.blockTimes = new Map();
+    state.firstT = snap.started_t ?? ((snap.log || []).length ? snap.log[0].t ?? null : null);
+    state.endT = null;
+    state.phase = { phase: "setup" };
+    state.paused = false;
+    if (snap.trial) applyTrial(snap.trial); else state.trial = null;
+    if (snap.phase) applyPhase(snap.phase);
+    if (snap.paused != null) state.paused = Boolean(snap.paused);
     state.path = (snap.path || []).slice();
     state.step = snap.step || null;
     state.frame = state.trial && state.trial.scene ? SceneView.bounds(state.trial.scene, state.path) : null;
     state.rankings = new Map();
-    for (const r of snap.rankings || []) state.rankings.set(r.trial_id ?? `${r.block}:${r.trial}`, r);
-    const rankingList = snap.rankings || [];
-    state.lastRanking = rankingList.length ? rankingList[rankingList.length - 1] : null;
-    state.questionnaire = (snap.questionnaire || []).slice();
+    state.lastRanking = null;
+    for (const r of snap.rankings || []) applyRanking(r);
+    state.questionnaire = (snap.questionnaire || []).flatMap(questionnaireAnswers);
     state.forms = { ...(snap.forms || {}) };
     state.log = [];
     for (const entry of snap.log || []) pushLog(entry);
     state.summary = snap.summary || null;
     render("snapshot");
+  }
+
+  // The trial's number in its block: given, or read from a protocol trial id ("B2-T07", "T1").
+  function trialNumber(ev) {
+    if (ev.trial_in_block != null) return ev.trial_in_block;
+    if (ev.trial != null) return ev.trial;
+    const match = /T(\d+)$/.exec(ev.trial_id || "");
+    return match ? Number(match[1]) : null;
+  }
+
+  function isTraining(ev) {
+    return ev.training === true || ev.phase === "training" || ev.block === 0 || /^T\d+$/.test(ev.trial_id || "");
+  }
+
+  function conditionName(c) {
+    return c && typeof c === "object" ? c.name : c;
+  }
+
+  function trialsInBlock(block) {
+    const s = state.session || {};
+    const entry = (s.order || []).find((b) => b.block === block);
+    if (entry && entry.scenarios && entry.scenarios.length) return entry.scenarios.length;
+    return s.trials_per_block ?? 12;
+  }
+
+  const SERVER_TRIAL_STEPS = { trial_ready: "waiting for the A press", driving: "robot driving", ranking: "ranking" };
+
+  // Phase events, in the console's terms: "training" or "trial" (with step_name), or a form phase.
+  function applyPhase(ev) {
+    const t = ev.t ?? Date.now() / 1000;
+    state.firstT = state.firstT ?? t;
+    if (ev.block != null && ev.block > 0) {
+      const times = state.blockTimes.get(ev.block) || { start: t, end: t, condition: conditionName(ev.condition) };
+      times.end = t;
+      state.blockTimes.set(ev.block, times);
+    }
+    if (ev.phase === "done" || ev.phase === "aborted") state.endT = t;
+    if (ev.phase === "paused") {
+      state.paused = true;
+      return;
+    }
+    const p = { ...ev };
+    if (ev.phase in SERVER_TRIAL_STEPS || ev.phase === "trial" || ev.phase === "training") {
+      p.step_name = ev.step_name ?? SERVER_TRIAL_STEPS[ev.phase];
+      p.phase = isTraining(ev) ? "training" : "trial";
+      p.trial = trialNumber(ev);
+      const training = (state.session && state.session.training) || [];
+      p.trials = ev.trials ?? (p.phase === "training" ? training.length || 2 : trialsInBlock(ev.block));
+      if (ev.trial_id) state.trialConditions.set(ev.trial_id, conditionName(ev.condition));
+    }
+    state.phase = p;
+    state.paused = typeof ev.paused === "boolean" ? ev.paused : false;
+  }
+
+  // A trial presented: its scene (ours: `scene`; the headset command's: `scenario`) and condition.
+  function applyTrial(ev) {
+    const condition = ev.condition && typeof ev.condition === "object"
+      ? ev.condition : { name: ev.condition, ...(ev.visualisation || {}) };
+    const scene = ev.scene || ev.scenario || null;
+    state.trial = { ...ev, condition, scene, scenario_id: ev.scenario_id ?? (scene && scene.id) };
+    if (ev.trial_id) state.trialConditions.set(ev.trial_id, condition.name);
+    state.path = [];
+    state.step = null;
+    state.frame = scene ? SceneView.bounds(scene, []) : null;
+  }
+
+  function applyRanking(ev) {
+    const r = { ...ev };
+    r.condition = conditionName(ev.condition) ?? state.trialConditions.get(ev.trial_id) ?? null;
+    r.training = isTraining(ev);
+    r.trial = trialNumber(ev);
+    r.ground_truth_importance = ev.ground_truth_importance || ev.importance || {};
+    if (r.block == null && state.phase.block != null && r.trial_id === state.phase.trial_id) r.block = state.phase.block;
+    state.rankings.set(ev.trial_id ?? `${ev.block}:${ev.trial}`, r);
+    state.lastRanking = r;
+  }
+
+  // One answer per row, whether the event carries one item or the whole form.
+  function questionnaireAnswers(ev) {
+    if (ev.answers && typeof ev.answers === "object") {
+      return Object.entries(ev.answers).map(([item, answer]) => ({ block: ev.block, condition: ev.condition, item, answer }));
+    }
+    return [ev];
   }
 
   function pushLog(entry) {
@@ -118,12 +206,14 @@
   }
 
   function describeControl(ev) {
+    if (ev.ok === false) return `${ev.action} refused: ${ev.reason ?? ev.code ?? ""}`;
     const extra = ev.reason ? `: ${ev.reason}` : ev.note ? `: ${ev.note}` : "";
-    return `${ev.action}${extra}`;
+    const where = ev.trial_id ? ` (${ev.trial_id}${ev.attempt ? `, attempt ${ev.attempt}` : ""})` : "";
+    return `${ev.action}${extra}${where}`;
   }
 
   function isStudyRanking(r) {
-    return !r.training && r.condition != null && r.phase !== "training";
+    return !r.training && r.condition != null;
   }
 
   // Mean of the finite taus of the last attempt of every study trial, per condition.
@@ -139,6 +229,29 @@
     return [...groups.entries()].map(([name, taus]) => ({
       name, n: taus.length, mean: taus.length ? taus.reduce((a, b) => a + b, 0) / taus.length : null,
     }));
+  }
+
+  function consentConfirmed() {
+    if (state.session && state.session.consent === true) return true;
+    return state.log.some((e) => e.kind === "control" && e.ok !== false && e.note === CONSENT_NOTE);
+  }
+
+  // What the summary shows when the server sends none: counted from the events this console saw.
+  function derivedSummary() {
+    const order = (state.session && state.session.order) || [];
+    const study = [...state.rankings.values()].filter(isStudyRanking);
+    const ended = state.log.filter((e) => e.kind === "control" && e.ok !== false && ["repeat", "skip", "abort"].includes(e.action) && e.trial_id);
+    const end = state.endT ?? Date.now() / 1000;
+    return {
+      status: state.phase.phase,
+      trials_done: study.length,
+      trials_total: order.reduce((n, b) => n + ((b.scenarios && b.scenarios.length) || 0), 0) || null,
+      aborted_attempts: ended.length,
+      duration_s: state.firstT != null ? end - state.firstT : null,
+      block_durations: [...state.blockTimes.entries()].sort((a, b) => a[0] - b[0])
+        .map(([block, times]) => ({ block, condition: times.condition, duration_s: times.end - times.start })),
+      data_path: state.session && state.session.data_path,
+    };
   }
 
   function conditionNames() {
@@ -276,7 +389,7 @@
     switch (p.phase) {
       case "setup": case "waiting": case "consent":
         title = "Before the session";
-        detail = state.session && state.session.consent ? "consent confirmed; waiting for the headset" : "confirm consent, then pair the headset";
+        detail = consentConfirmed() ? "consent confirmed; waiting for the headset" : "confirm consent, then pair the headset";
         break;
       case "demographics": title = "Demographics"; detail = "participant fills in the form"; break;
       case "instructions": title = "Instructions"; break;
@@ -307,8 +420,9 @@
     $("fact-token").textContent = s.pairing_token || (s.token_required === false ? "not needed (loopback only)" : "–");
     $("fact-data").textContent = s.data_path || "–";
     const consent = $("consent-state");
-    consent.className = `tag ${s.consent ? "tag-ok" : "tag-warn"}`;
-    consent.textContent = s.consent ? "consent confirmed" : "consent not confirmed";
+    const confirmed = consentConfirmed();
+    consent.className = `tag ${confirmed ? "tag-ok" : "tag-warn"}`;
+    consent.textContent = confirmed ? "consent confirmed" : "consent not confirmed";
     const currentBlock = ["trial", "block", "questionnaire"].includes(state.phase.phase) ? state.phase.block : null;
     const rows = (s.order || []).map((b) => {
       const name = typeof b.condition === "object" ? b.condition.name : b.condition;
@@ -336,7 +450,7 @@
     $("btn-skip").disabled = !live || !TRIAL_PHASES.has(p);
     $("btn-abort").disabled = !live || final;
     $("btn-note").disabled = !state.connected;
-    $("btn-consent").hidden = !(live && state.session.consent === false && !final);
+    $("btn-consent").hidden = !(live && !consentConfirmed() && !final);
   }
 
   function objectLabel(id) {
@@ -412,7 +526,7 @@
 
   function renderSummary() {
     const card = $("summary-card");
-    const s = state.summary;
+    const s = state.summary || (FINAL_PHASES.has(state.phase.phase) ? derivedSummary() : null);
     card.hidden = !s;
     if (!s) return;
     $("summary-state").textContent = s.status || state.phase.phase;

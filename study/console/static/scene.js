@@ -177,10 +177,34 @@ const SceneView = (() => {
     ctx.restore();
   }
 
+  // Without a scan, g* is drawn as a rose of the sectors around the robot (sector 0 ahead).
+  function drawSectorRose(ctx, t, pose, gStar) {
+    const n = gStar.length;
+    const width = (2 * Math.PI) / n;
+    const radius = 0.9 * t.scale;
+    ctx.save();
+    ctx.globalAlpha = 0.6;
+    gStar.forEach((value, k) => {
+      const centre = pose.yaw + k * width;
+      ctx.fillStyle = viridis(value);
+      ctx.beginPath();
+      ctx.moveTo(t.x(pose.x), t.y(pose.y));
+      // Canvas angles turn clockwise (y down), world angles counter-clockwise.
+      ctx.arc(t.x(pose.x), t.y(pose.y), radius, -(centre + width / 2), -(centre - width / 2));
+      ctx.closePath();
+      ctx.fill();
+    });
+    ctx.restore();
+  }
+
   function drawSectorRays(ctx, t, pose, step) {
     const rays = step.sector_rays;
     const gStar = step.g_star;
-    if (!Array.isArray(rays) || !Array.isArray(gStar)) return;
+    if (!Array.isArray(gStar)) return;
+    if (!Array.isArray(rays) || rays.length !== gStar.length) {
+      drawSectorRose(ctx, t, pose, gStar);
+      return;
+    }
     const n = Array.isArray(step.distances) ? step.distances.length : 360;
     ctx.save();
     ctx.lineCap = "round";
