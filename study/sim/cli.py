@@ -1,0 +1,116 @@
+"""``xvr headset-sim`` (one virtual headset) and ``xvr simulate`` (a whole simulated study).
+
+``xvr headset-sim --url ws://127.0.0.1:8765/ws/headset --token T`` plays one
+participant against a running ``xvr serve``. ``xvr simulate --study demo
+--participants 24`` starts the real server in this process and that many
+virtual headsets over loopback sockets, concurrently, and leaves a complete
+dataset in ``data/raw/<study>/``. See docs/simulation.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+
+def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    headset = subparsers.add_parser(
+        "headset-sim", help="a virtual Quest headset with a simulated participant"
+    )
+    headset.add_argument("--url", required=True, help="the server's ws://HOST:PORT/ws/headset")
+    headset.add_argument("--token", required=True, help="the pairing token xvr serve printed")
+    headset.add_argument("--participant", help="ask for this participant's session (e.g. P003)")
+    _common_options(headset)
+    headset.add_argument(
+        "--drop-rate",
+        type=float,
+        default=0.0,
+        help="fault injection: chance per received message of dropping the connection",
+    )
+    headset.set_defaults(func=run_headset_sim)
+
+    simulate = subparsers.add_parser(
+        "simulate", help="a simulated study: the real server and N virtual headsets"
+    )
+    simulate.add_argument("--study", default="demo", help="study name (folder under the output)")
+    simulate.add_argument("--participants", type=int, default=24, help="how many participants")
+    simulate.add_argument("--out", type=Path, help="output folder (default data/raw/<study>)")
+    simulate.add_argument("--protocol", type=Path, help="study protocol YAML (default: shipped)")
+    simulate.add_argument("--scenarios", type=Path, help="scenario file (default: shipped)")
+    simulate.add_argument("--policy", type=Path, help="policy folder (default: shipped)")
+    _common_options(simulate, default_speed=math.inf)
+    simulate.set_defaults(func=run_simulate)
+
+
+def _common_options(parser: argparse.ArgumentParser, *, default_speed: float = 1.0) -> None:
+    parser.add_argument(
+        "--speed",
+        type=float,
+        default=default_speed,
+        help="times faster than real time ('inf': no waiting; default %(default)s)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the simulated participants")
+    parser.add_argument(
+        "--model", type=Path, help="participant model YAML (default study/sim/participant.yaml)"
+    )
+
+
+def _participant_number(participant: str | None, fallback: int) -> int:
+    if participant and participant[1:].isdigit():
+        return int(participant[1:])
+    return fallback
+
+
+def run_headset_sim(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from study.sim.errors import SimulationError
+    from study.sim.headset import HeadsetCore, HeadsetOptions, run_headset
+    from study.sim.participant import DEFAULT_MODEL_PATH, SimulatedParticipant, load_model
+
+    if not args.url.startswith(("ws://", "wss://")):
+        raise SimulationError(
+            f"--url {args.url!r} must start with ws:// (e.g. ws://127.0.0.1:8765/ws/headset)"
+        )
+    if args.speed <= 0 or not 0 <= args.drop_rate < 1:
+        raise SimulationError("--speed must be positive and --drop-rate in [0, 1)")
+    model = load_model(args.model or DEFAULT_MODEL_PATH)
+    person = SimulatedParticipant.create(
+        model, seed=args.seed, participant=_participant_number(args.participant, 1)
+    )
+    core = HeadsetCore(person)
+    options = HeadsetOptions(
+        url=args.url,
+        token=args.token,
+        participant_id=args.participant,
+        speed=args.speed,
+        drop_rate=args.drop_rate,
+        drop_seed=args.seed,
+    )
+    stats = asyncio.run(run_headset(core, options))
+    print(
+        f"headset-sim: session {stats.finished}; {stats.trials_ranked} rankings, "
+        f"{stats.connections} connections, {stats.drops} drops, {stats.resent} events resent, "
+        f"{len(stats.errors)} server errors"
+    )
+    return 0 if stats.finished == "done" and not stats.errors else 1
+
+
+def run_simulate(args: argparse.Namespace) -> int:
+    from study.sim.study import SimulationSettings, simulate_study
+
+    settings = SimulationSettings(
+        study=args.study,
+        participants=args.participants,
+        out=args.out or Path("data/raw") / args.study,
+        protocol=args.protocol,
+        scenarios=args.scenarios,
+        policy=args.policy,
+        speed=args.speed,
+        seed=args.seed,
+        model=args.model,
+    )
+    report = simulate_study(settings, progress=True)
+    print(report.summary())
+    return 0 if report.complete else 1

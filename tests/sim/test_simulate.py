@@ -1,0 +1,56 @@
+"""Virtual headsets against the real server over loopback sockets: a complete dataset."""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+
+import pytest
+
+from study.recording.reader import read_table
+from study.server.launch import StudyInputs
+from study.sim.study import SimulationSettings, dataset_problems, simulate_async
+
+pytestmark = pytest.mark.network
+
+
+def test_two_virtual_headsets_produce_a_complete_dataset(
+    tmp_path: Path, small_study: StudyInputs
+) -> None:
+    settings = SimulationSettings(study="simtest", participants=2, out=tmp_path / "simtest")
+    report = asyncio.run(simulate_async(settings, inputs=small_study))
+    assert report.complete, report.summary()
+    folder = tmp_path / "simtest" / "P001"
+    trials = read_table(folder, "trials").to_pylist()
+    assert len(trials) == 2 + 4 * 2
+    assert {t["status"] for t in trials} == {"completed"}
+    steps = read_table(folder, "steps")
+    assert steps.num_rows == 30 * len(trials)
+    study_trials = [t for t in trials if t["phase"] == "study"]
+    # the recorded ground truth is the importance of the last recorded step
+    last_steps = {
+        (s["trial_index"], s["attempt"]): s["importance"]
+        for s in steps.to_pylist()
+        if s["phase"] == "study" and s["step"] == 29
+    }
+    for trial in study_trials:
+        truth = last_steps[(trial["trial_index"], trial["attempt"])]
+        assert trial["importance"] == pytest.approx(truth, abs=1e-6)
+    assert read_table(folder, "questionnaire").num_rows == 4 * 8
+    assert report.headsets[0].errors == []
+
+
+def test_dataset_problems_names_what_is_missing(tmp_path: Path, small_study: StudyInputs) -> None:
+    from study.server.launch import plan_for
+
+    plan = plan_for(small_study, 1)
+    problems = dataset_problems(tmp_path / "simtest" / "P001", plan)
+    assert problems and "session.json" in problems[0]
+
+
+def test_out_must_be_the_study_folder(tmp_path: Path) -> None:
+    from study.sim.errors import SimulationError
+
+    settings = SimulationSettings(study="demo", participants=1, out=tmp_path / "elsewhere")
+    with pytest.raises(SimulationError, match="data/raw/demo"):
+        settings.check()
