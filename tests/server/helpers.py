@@ -1,0 +1,222 @@
+"""Test doubles for the server tests: a small study plan and a scripted headset (no sockets)."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from study.design.orders import BlockPlan, ParticipantPlan
+from study.nav import World, random_scene
+from study.nav.geometry import Pose, Scene
+from study.nav.kinematics import unicycle_step
+from study.nav.settings import NavSettings, default_settings
+from study.policy.network import ActorNetwork
+from study.protocol import Protocol, load_protocol
+from study.server.plan import SessionPlan, build_plan
+from study.server.session import SessionContext
+from study.xai import Explainer
+
+
+@dataclass(frozen=True)
+class FakeScenario:
+    """The part of study.design.Scenario a trial needs."""
+
+    id: str
+    scene: Scene
+    observer: Pose
+    set_index: int | None
+
+
+def scenarios(n_study: int, seed: int = 3) -> dict[str, FakeScenario]:
+    """Two training and ``n_study`` study scenarios drawn from the training distribution."""
+    rng = np.random.default_rng(seed)
+    result = {}
+    for i in range(2 + n_study):
+        sid = f"t{i + 1}" if i < 2 else f"s{i - 1:02d}"
+        scene = random_scene(rng, n_obstacles=5, scene_id=sid)
+        result[sid] = FakeScenario(sid, scene, Pose(-1.0, 1.0, 0.0), None if i < 2 else 1)
+    return result
+
+
+def small_plan(
+    protocol: Protocol, trials_per_block: int = 2, participant: int = 1
+) -> tuple[SessionPlan, dict[str, FakeScenario]]:
+    """A plan with the protocol's 4 blocks but only ``trials_per_block`` trials each."""
+    by_id = scenarios(4 * trials_per_block)
+    study_ids = [k for k in by_id if k.startswith("s")]
+    blocks = tuple(
+        BlockPlan(
+            position,
+            condition.name,
+            position,
+            tuple(study_ids[(position - 1) * trials_per_block : position * trials_per_block]),
+        )
+        for position, condition in enumerate(protocol.conditions, start=1)
+    )
+    plan = ParticipantPlan(participant, 0, 0, ("t1", "t2"), blocks)
+    return build_plan(protocol, plan, dict(by_id)), by_id
+
+
+def seeded_explainer(seed: int = 0) -> Explainer:
+    torch.manual_seed(seed)
+    return Explainer(ActorNetwork(17, 2, (256, 128, 64)))
+
+
+def context(
+    trials_per_block: int = 2, session_id: str = "test/P001/run1", participant: int = 1
+) -> SessionContext:
+    protocol = load_protocol()
+    plan, _ = small_plan(protocol, trials_per_block, participant)
+    return SessionContext(protocol, plan, seeded_explainer(), default_settings(), session_id)
+
+
+DEMOGRAPHICS = {
+    "age": 24,
+    "gender": "woman",
+    "vision": "corrected",
+    "experience_arvr": 2,
+    "experience_robotics": 3,
+    "experience_ai": 4,
+}
+QUESTIONNAIRE = {f"Q{i}": 1 + i % 7 for i in range(1, 9)}
+FREEFORM = {"FQ1": "It kept away from big furniture.", "FQ2": ""}
+
+
+class ScriptedHeadset:
+    """Plays the headset's part from the server's messages: one reply per command.
+
+    It integrates the robot with the server's velocity and casts the lidar in
+    the trial's scene, so every state is what a real headset would send.
+    """
+
+    def __init__(self, settings: NavSettings | None = None) -> None:
+        self.settings = settings or default_settings()
+        self.seq = 0
+        self.trial: dict[str, Any] | None = None
+        self.world: World | None = None
+        self.pose: Pose | None = None
+        self.step = 0
+        self.rankings: list[list[str]] = []
+
+    def event(self, body: dict[str, Any]) -> str:
+        self.seq += 1
+        return json.dumps({**body, "seq": self.seq})
+
+    def state_message(self) -> str:
+        assert self.world is not None and self.pose is not None and self.trial is not None
+        scan = self.world.scan(self.pose)
+        scene = self.world.scene
+        return self.event(
+            {
+                "type": "state",
+                "trial_id": self.trial["trial_id"],
+                "attempt": self.trial["attempt"],
+                "step": self.step,
+                "t": self.step * self.settings.dt,
+                "pose": {"x": self.pose.x, "y": self.pose.y, "yaw": self.pose.yaw},
+                "goal": {"x": scene.goal[0], "y": scene.goal[1]},
+                "distances": scan.distances.tolist(),
+                "hit_ids": scan.hit_ids(scene),
+            }
+        )
+
+    def respond(self, message: dict[str, Any]) -> list[str]:
+        """The headset's frames in answer to one server message."""
+        kind = message["type"]
+        if kind == "demographics_form":
+            return [self.event({"type": "demographics", "answers": DEMOGRAPHICS})]
+        if kind == "instructions":
+            return [self.event({"type": "instructions_done"})]
+        if kind == "trial":
+            self.trial = message
+            scene = Scene.from_dict({**message["scenario"], "id": message["scenario"]["id"]})
+            self.world = World(scene, self.settings)
+            self.pose = scene.start
+            return [self.event({"type": "a_press", **self._ids()})]
+        if kind == "drive":
+            p = message["pose"]
+            self.pose = Pose(p["x"], p["y"], p["yaw"])
+            self.step = message["next_step"]
+            return [self.state_message()]
+        if kind == "step":
+            assert self.pose is not None
+            v = message["velocity"]
+            self.pose = unicycle_step(self.pose, v["v"], v["omega"], self.settings.dt)
+            self.step = message["step"] + 1
+            if self.step < message_drive_steps(self.trial):
+                return [self.state_message()]
+            return []
+        if kind == "halt":
+            ranking = list(reversed(message["object_ids"]))
+            self.rankings.append(ranking)
+            return [
+                self.event(
+                    {
+                        "type": "ranking",
+                        **self._ids(),
+                        "ranking": ranking,
+                        "revisions": 0,
+                        "response_time_s": 3.5,
+                    }
+                )
+            ]
+        if kind == "questionnaire_form":
+            return [
+                self.event(
+                    {"type": "questionnaire", "block": message["block"], "answers": QUESTIONNAIRE}
+                )
+            ]
+        if kind == "freeform_form":
+            return [self.event({"type": "freeform", "answers": FREEFORM})]
+        return []
+
+    def _ids(self) -> dict[str, Any]:
+        assert self.trial is not None
+        return {"trial_id": self.trial["trial_id"], "attempt": self.trial["attempt"]}
+
+
+def message_drive_steps(trial: dict[str, Any] | None) -> int:
+    assert trial is not None
+    return int(trial["drive_steps"])
+
+
+def play(
+    session: Any,
+    codec: Any,
+    headset: ScriptedHeadset,
+    *,
+    until: Callable[[dict[str, Any]], bool] | None = None,
+    t0: float = 0.0,
+) -> PlayLog:
+    """Drive a sans-I/O session with the scripted headset from ``ready`` (no event loop)."""
+    from study.server.codec import server_validator
+
+    log = PlayLog()
+    outbox = [json.dumps({"type": "ready"})]
+    t = t0
+    while outbox:
+        frame = outbox.pop(0)
+        t += 0.05
+        result = session.receive(codec.decode(frame), t)
+        log.records.extend(result.records)
+        for message in result.messages:
+            server_validator(message["type"]).validate(message)
+            log.messages.append(message)
+            if until is not None and until(message):
+                return log
+            outbox.extend(headset.respond(message))
+    return log
+
+
+@dataclass
+class PlayLog:
+    messages: list[dict[str, Any]] = field(default_factory=list)
+    records: list[Any] = field(default_factory=list)
+
+    def of(self, kind: type) -> list[Any]:
+        return [r for r in self.records if isinstance(r, kind)]

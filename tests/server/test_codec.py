@@ -1,0 +1,197 @@
+"""The codec on raw frame text, no event loop: every bad input gets a code and a reason."""
+
+from __future__ import annotations
+
+import copy
+import json
+from typing import Any
+
+import jsonschema
+import numpy as np
+import pytest
+
+from study.server.codec import (
+    MAX_FRAME_BYTES,
+    APress,
+    Codec,
+    ErrorCode,
+    Hello,
+    ProtocolViolation,
+    StateReport,
+    load_schemas,
+)
+from study.server.fastschema import UnsupportedSchemaError, compile_schema
+
+
+def state_body(**changes: Any) -> dict[str, Any]:
+    body: dict[str, Any] = {
+        "type": "state",
+        "seq": 7,
+        "trial_id": "B1-T01",
+        "attempt": 1,
+        "step": 0,
+        "t": 0.0,
+        "pose": {"x": 0.0, "y": 0.0, "yaw": 0.0},
+        "goal": {"x": 4.0, "y": 0.0},
+        "distances": [6.0] * 360,
+        "hit_ids": [None] * 360,
+    }
+    body.update(changes)
+    return body
+
+
+def test_decodes_a_state_into_arrays(codec: Codec) -> None:
+    body = state_body(distances=[1.5] * 10 + [6.0] * 350, hit_ids=["o1"] * 10 + [None] * 350)
+    message = codec.decode(json.dumps(body))
+    assert isinstance(message, StateReport)
+    assert message.distances.dtype == np.float64 and message.distances[0] == 1.5
+    assert message.hit_ids[:2] == ("o1", "o1") and message.hit_ids[10] is None
+    assert (message.seq, message.step, message.pose.yaw) == (7, 0, 0.0)
+
+
+def test_decodes_hello_and_events(codec: Codec) -> None:
+    hello = codec.decode(
+        '{"type":"hello","protocol_version":"1.0.0","app_version":"1","device_id":"q","token":"x"}'
+    )
+    assert hello == Hello("1.0.0", "1", "q", "x", None, None)
+    assert codec.decode('{"type":"a_press","seq":3,"trial_id":"T1","attempt":2}') == APress(
+        3, "T1", 2
+    )
+
+
+BAD_FRAMES = [
+    ("{not json", ErrorCode.MALFORMED_JSON),
+    ("[1, 2]", ErrorCode.MALFORMED_JSON),
+    (b'{"type": "ready"}', ErrorCode.MALFORMED_JSON),
+    ('{"type": "heartbeat", "t": NaN}', ErrorCode.NON_FINITE_NUMBER),
+    ('{"type": "heartbeat", "t": Infinity}', ErrorCode.NON_FINITE_NUMBER),
+    ('{"type": "heartbeat", "t": 1e999}', ErrorCode.NON_FINITE_NUMBER),
+    ('{"type": "teleport", "seq": 1}', ErrorCode.SCHEMA_VIOLATION),
+    ('{"type": "a_press", "seq": 1, "trial_id": "T1"}', ErrorCode.SCHEMA_VIOLATION),
+    (
+        '{"type": "a_press", "seq": 1, "trial_id": "T1", "attempt": 1, "x": 0}',
+        ErrorCode.SCHEMA_VIOLATION,
+    ),
+    ('{"type": "a_press", "seq": "1", "trial_id": "T1", "attempt": 1}', ErrorCode.SCHEMA_VIOLATION),
+    ('{"type": "a_press", "seq": 0, "trial_id": "T1", "attempt": 1}', ErrorCode.SCHEMA_VIOLATION),
+    (json.dumps(state_body(distances=[6.0] * 359)), ErrorCode.WRONG_LENGTH),
+    (json.dumps(state_body(hit_ids=[None] * 361)), ErrorCode.WRONG_LENGTH),
+    (json.dumps(state_body(distances=[7.5] * 360)), ErrorCode.OUT_OF_RANGE),
+    (json.dumps(state_body(distances=[-1.0] + [6.0] * 359)), ErrorCode.SCHEMA_VIOLATION),
+    (json.dumps(state_body(distances=["6"] + [6.0] * 359)), ErrorCode.SCHEMA_VIOLATION),
+    (json.dumps(state_body(distances=[True] + [6.0] * 359)), ErrorCode.SCHEMA_VIOLATION),
+    (json.dumps(state_body(hit_ids=[3] + [None] * 359)), ErrorCode.SCHEMA_VIOLATION),
+    (json.dumps(state_body()).replace("6.0", "NaN", 1), ErrorCode.NON_FINITE_NUMBER),
+    (json.dumps(state_body()).replace("6.0", "1e400", 1), ErrorCode.NON_FINITE_NUMBER),
+    (json.dumps(state_body(pose={"x": 0.0, "y": 0.0})), ErrorCode.SCHEMA_VIOLATION),
+    (
+        '{"type": "heartbeat", "t": 0, "pad": "' + "x" * MAX_FRAME_BYTES + '"}',
+        ErrorCode.FRAME_TOO_LARGE,
+    ),
+]
+
+
+@pytest.mark.parametrize(("frame", "code"), BAD_FRAMES)
+def test_bad_frames_become_violations_with_a_reason(
+    codec: Codec, frame: str | bytes, code: ErrorCode
+) -> None:
+    result = codec.decode(frame)
+    assert isinstance(result, ProtocolViolation)
+    assert result.code is code
+    assert len(result.reason) > 10
+
+
+def test_a_violation_keeps_a_readable_seq(codec: Codec) -> None:
+    result = codec.decode('{"type": "a_press", "seq": 12, "trial_id": "T1"}')
+    assert isinstance(result, ProtocolViolation) and result.seq == 12
+    assert "attempt" in result.reason
+
+
+def test_multibyte_text_counts_in_bytes() -> None:
+    small = Codec(rays=360, range_m=6.0, max_frame_bytes=200)
+    text = '{"type": "freeform", "seq": 1, "answers": {"FQ1": "' + "\u00e4" * 90 + '"}}'
+    assert len(text) < 200 < len(text.encode())
+    result = small.decode(text)
+    assert isinstance(result, ProtocolViolation) and result.code is ErrorCode.FRAME_TOO_LARGE
+
+
+def _mutations(instance: Any) -> list[Any]:
+    """Instances near a valid one: each field dropped, retyped, nulled, or an extra key."""
+    out: list[Any] = []
+    if isinstance(instance, dict):
+        for key in instance:
+            dropped = {k: v for k, v in instance.items() if k != key}
+            out.append(dropped)
+            for replacement in (None, "x", -1, 1.5, True, [], {}):
+                out.append({**instance, key: replacement})
+            for inner in _mutations(instance[key])[:20]:
+                out.append({**instance, key: inner})
+        out.append({**instance, "extra": 1})
+    elif isinstance(instance, list) and instance:
+        out.append(instance[:-1])
+        out.append([*instance, instance[0]])
+        for inner in _mutations(instance[0])[:10]:
+            out.append([inner, *instance[1:]])
+    return out
+
+
+EXAMPLES = {
+    "hello": {
+        "type": "hello",
+        "protocol_version": "1.0.0",
+        "app_version": "1",
+        "device_id": "q",
+        "token": "t",
+        "session_id": None,
+        "participant": "P001",
+    },
+    "ready": {"type": "ready"},
+    "heartbeat": {"type": "heartbeat", "t": 1.0},
+    "demographics": {"type": "demographics", "seq": 1, "answers": {"age": 3, "g": "w"}},
+    "instructions_done": {"type": "instructions_done", "seq": 2},
+    "a_press": {"type": "a_press", "seq": 3, "trial_id": "T1", "attempt": 1},
+    "state": state_body(distances=[1.0, 2.0], hit_ids=[None, "o1"]),
+    "ranking": {
+        "type": "ranking",
+        "seq": 4,
+        "trial_id": "T1",
+        "attempt": 1,
+        "ranking": ["o1", "o2"],
+        "revisions": 0,
+        "response_time_s": 2.0,
+    },
+    "questionnaire": {"type": "questionnaire", "seq": 5, "block": 1, "answers": {"Q1": 3}},
+    "freeform": {"type": "freeform", "seq": 6, "answers": {"FQ1": ""}},
+}
+
+
+@pytest.mark.parametrize("message_type", sorted(EXAMPLES))
+def test_compiled_check_agrees_with_jsonschema(message_type: str) -> None:
+    """The fast check is an optimisation only: jsonschema (the reference) decides the same."""
+    schema = load_schemas()["headset"][message_type]
+    fast = compile_schema(schema)
+    reference = jsonschema.Draft202012Validator(schema)
+    instances = [EXAMPLES[message_type], *_mutations(EXAMPLES[message_type])]
+    assert reference.is_valid(instances[0])
+    for instance in instances:
+        assert fast(instance) == reference.is_valid(instance), instance
+
+
+@pytest.mark.parametrize("message_type", sorted(load_schemas()["server"]))
+def test_every_server_schema_compiles(message_type: str) -> None:
+    compile_schema(load_schemas()["server"][message_type])
+
+
+def test_unsupported_keywords_are_refused() -> None:
+    with pytest.raises(UnsupportedSchemaError):
+        compile_schema({"type": "object", "dependentRequired": {"a": ["b"]}})
+
+
+def test_schemas_are_draft_2020_12_and_one_per_message() -> None:
+    schemas = load_schemas()
+    for direction, by_type in schemas.items():
+        for name, schema in by_type.items():
+            assert schema["$schema"] == "https://json-schema.org/draft/2020-12/schema"
+            assert schema["properties"]["type"] == {"const": name}, (direction, name)
+    # The codec refuses to start if a schema lacks a decoder, so this is the whole set.
+    assert copy.deepcopy(sorted(schemas["headset"])) == sorted(EXAMPLES)

@@ -1,0 +1,368 @@
+"""The session state machine fed with raw frame text through the codec, no event loop."""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from study.server.codec import Codec
+from study.server.plan import PlannedTrial
+from study.server.records import (
+    BeginTrial,
+    DemographicsRecord,
+    EndTrial,
+    EventRecord,
+    FinishSession,
+    FreeformRecord,
+    QuestionnaireRecord,
+)
+from study.server.session import (
+    ControlAction,
+    Phase,
+    Session,
+    SessionContext,
+    ranking_tau,
+    resumed_state,
+)
+from tests.server.helpers import ScriptedHeadset, play
+
+
+def fresh(ctx: SessionContext) -> tuple[Session, ScriptedHeadset]:
+    session = Session(ctx)
+    session.start(0.0)
+    return session, ScriptedHeadset()
+
+
+def until_type(kind: str, nth: int = 1) -> Any:
+    seen = {"n": 0}
+
+    def stop(message: dict[str, Any]) -> bool:
+        seen["n"] += message["type"] == kind
+        return seen["n"] >= nth
+
+    return stop
+
+
+def test_a_whole_session_runs_in_order_and_is_recorded(ctx: SessionContext, codec: Codec) -> None:
+    session, headset = fresh(ctx)
+    log = play(session, codec, headset)
+    assert session.state.phase is Phase.DONE
+    assert [m["type"] for m in log.messages if m["type"] == "error"] == []
+    ends = log.of(EndTrial)
+    planned = [item for item in ctx.plan.items if isinstance(item, PlannedTrial)]
+    assert len(ends) == len(planned) == 2 + 4 * 2
+    assert [m["trial_id"] for m in log.messages if m["type"] == "trial"] == [
+        t.trial_id for t in planned
+    ]
+    assert len(log.of(DemographicsRecord)) == 1 and len(log.of(FreeformRecord)) == 1
+    assert [q.block["block"] for q in log.of(QuestionnaireRecord)] == [1, 2, 3, 4]
+    assert log.of(FinishSession) == [FinishSession("completed")]
+    # a questionnaire follows each block's last trial
+    kinds = [m["type"] for m in log.messages if m["type"] in ("trial", "questionnaire_form")]
+    assert kinds == ["trial"] * 4 + [
+        "questionnaire_form",
+        *(["trial"] * 2 + ["questionnaire_form"]) * 3,
+    ]
+
+
+def test_the_drive_lasts_the_protocols_steps_and_ground_truth_is_the_last(
+    ctx: SessionContext, codec: Codec
+) -> None:
+    session, headset = fresh(ctx)
+    log = play(session, codec, headset, until=until_type("questionnaire_form"))
+    for end, ranking in zip(log.of(EndTrial), headset.rankings, strict=True):
+        steps = end.steps
+        assert [s["step"] for s in steps] == list(range(ctx.drive_steps)) == list(range(30))
+        assert end.outcome["importance"] == pytest.approx(steps[-1]["importance"])
+        ranks = [ranking.index(o) + 1 for o in ctx.plan.trials[0].object_ids]
+        expected = ranking_tau(ranks, end.outcome["importance"])
+        assert end.outcome["tau"] == pytest.approx(expected, nan_ok=True)
+        assert end.outcome["status"] == "completed" and end.outcome["ranking"] == ranking
+        assert end.outcome["response_time_s"] == pytest.approx(
+            end.outcome["t_confirmed"] - end.outcome["t_drive_end"] - ctx.protocol.timing.hold_s
+        )
+    halts = [i for i, m in enumerate(log.messages) if m["type"] == "halt"]
+    assert all(log.messages[i - 1]["type"] == "step" for i in halts)
+    assert all(log.messages[i - 1]["step"] == 29 for i in halts)
+
+
+def test_tau_b_matches_a_hand_count_and_scipy() -> None:
+    # importance o1..o5 with one tie (o2 = o3); ranking o1, o3, o2, o4, o5.
+    # 9 concordant pairs, 0 discordant, 1 pair tied in importance only:
+    # tau_b = 9 / sqrt(10 * 9) (Kendall 1945, hand count).
+    importance = [0.9, 0.5, 0.5, 0.2, 0.0]
+    ranks = [1, 3, 2, 4, 5]
+    assert ranking_tau(ranks, importance) == pytest.approx(9 / math.sqrt(90))
+    assert ranking_tau([1, 2, 3, 4, 5], [5, 4, 3, 2, 1]) == pytest.approx(1.0)
+    assert ranking_tau([5, 4, 3, 2, 1], [5, 4, 3, 2, 1]) == pytest.approx(-1.0)
+    assert math.isnan(ranking_tau([1, 2, 3, 4, 5], [0.0] * 5))
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        imp = rng.integers(0, 3, 5) / 2
+        perm = rng.permutation(5) + 1
+        if np.ptp(imp) > 0:
+            # scipy's tau-b of importance against "higher is better" scores (-rank)
+            assert ranking_tau(perm, imp) == pytest.approx(stats.kendalltau(imp, -perm).statistic)
+
+
+def test_attributions_are_sent_only_when_the_condition_shows_them(
+    ctx: SessionContext, codec: Codec
+) -> None:
+    session, headset = fresh(ctx)
+    log = play(session, codec, headset)
+    condition_of = {}
+    for message in log.messages:
+        if message["type"] == "trial":
+            condition_of[message["trial_id"]] = message["visualisation"]["xai"]
+        if message["type"] == "step":
+            shown = condition_of[message["trial_id"]]
+            assert (message["g_star"] is not None) == shown
+            assert (message["importance"] is not None) == shown
+    assert set(condition_of.values()) == {True, False}
+
+
+def _advance_to(
+    session: Session, codec: Codec, headset: ScriptedHeadset, kind: str
+) -> dict[str, Any]:
+    log = play(session, codec, headset, until=until_type(kind))
+    return log.messages[-1]
+
+
+def test_a_resent_event_is_acknowledged_not_applied_twice(
+    ctx: SessionContext, codec: Codec
+) -> None:
+    session, headset = fresh(ctx)
+    form = _advance_to(session, codec, headset, "demographics_form")
+    (frame,) = headset.respond(form)
+    first = session.receive(codec.decode(frame), 1.0)
+    assert len([r for r in first.records if isinstance(r, DemographicsRecord)]) == 1
+    again = session.receive(codec.decode(frame), 2.0)
+    assert again.records == ()
+    assert again.messages == ({"type": "ack", "ack": 1, "duplicate": 1},)
+    assert session.state.phase is Phase.INSTRUCTIONS
+
+
+def test_a_resent_state_gets_its_original_step_and_is_not_recorded_twice(
+    ctx: SessionContext, codec: Codec
+) -> None:
+    session, headset = fresh(ctx)
+    drive = _advance_to(session, codec, headset, "drive")
+    (state0,) = headset.respond(drive)
+    reply = session.receive(codec.decode(state0), 1.0).messages
+    resent = session.receive(codec.decode(state0), 1.1).messages
+    assert resent[0]["type"] == "ack" and resent[0]["duplicate"] == json.loads(state0)["seq"]
+    assert resent[1:] == reply
+    assert session.state.trial is not None and len(session.state.trial.steps) == 1
+
+
+def test_an_event_in_the_wrong_state_is_refused_naming_the_state(
+    ctx: SessionContext, codec: Codec
+) -> None:
+    session, _ = fresh(ctx)
+    result = session.receive(
+        codec.decode('{"type": "a_press", "seq": 1, "trial_id": "T1", "attempt": 1}'), 1.0
+    )
+    (error,) = result.messages
+    assert error["type"] == "error" and error["code"] == "wrong_state"
+    assert error["state"] == "demographics" and "'demographics'" in error["reason"]
+    assert error["reply_to"] == 1
+    assert [r.kind for r in result.records if isinstance(r, EventRecord)] == ["rejected"]
+    assert session.state.phase is Phase.DEMOGRAPHICS
+    # the refused event used its seq; the session goes on with the next one
+    headset = ScriptedHeadset()
+    headset.seq = 1
+    form = play(session, codec, headset, until=until_type("demographics_form")).messages[-1]
+    (frame,) = headset.respond(form)
+    assert session.receive(codec.decode(frame), 2.0).messages[0]["type"] == "instructions"
+
+
+def test_a_gap_in_seq_is_out_of_order_and_not_consumed(ctx: SessionContext, codec: Codec) -> None:
+    session, _ = fresh(ctx)
+    result = session.receive(codec.decode('{"type": "instructions_done", "seq": 5}'), 1.0)
+    assert (
+        result.messages[0]["code"] == "out_of_order"
+        and "expected seq is 1" in result.messages[0]["reason"]
+    )
+    assert session.state.last_seq == 0
+
+
+def _at_ranking(
+    ctx: SessionContext, codec: Codec
+) -> tuple[Session, ScriptedHeadset, dict[str, Any]]:
+    session, headset = fresh(ctx)
+    halt = _advance_to(session, codec, headset, "halt")
+    return session, headset, halt
+
+
+def _ranking_frame(headset: ScriptedHeadset, ranking: list[str], **changes: Any) -> str:
+    assert headset.trial is not None
+    body = {
+        "type": "ranking",
+        "trial_id": headset.trial["trial_id"],
+        "attempt": headset.trial["attempt"],
+        "ranking": ranking,
+        "revisions": 0,
+        "response_time_s": 2.0,
+        **changes,
+    }
+    return headset.event(body)
+
+
+@pytest.mark.parametrize(
+    ("ranking", "changes", "code"),
+    [
+        (["o1", "o1", "o3", "o4", "o5"], {}, "invalid_ranking"),
+        (["o1", "o2", "o3", "o4"], {}, "invalid_ranking"),
+        (["o1", "o2", "o3", "o4", "o9"], {}, "unknown_object"),
+        (["o1", "o2", "o3", "o4", "o5"], {"attempt": 2}, "wrong_trial"),
+        (["o1", "o2", "o3", "o4", "o5"], {"trial_id": "B9-T01"}, "wrong_trial"),
+    ],
+)
+def test_bad_rankings_are_refused_and_the_trial_waits(
+    ctx: SessionContext, codec: Codec, ranking: list[str], changes: dict[str, Any], code: str
+) -> None:
+    session, headset, _ = _at_ranking(ctx, codec)
+    result = session.receive(codec.decode(_ranking_frame(headset, ranking, **changes)), 9.0)
+    assert result.messages[0]["code"] == code and result.messages[0]["state"] == "ranking"
+    assert not any(isinstance(r, EndTrial) for r in result.records)
+    good = session.receive(
+        codec.decode(_ranking_frame(headset, ["o5", "o4", "o3", "o2", "o1"])), 10.0
+    )
+    assert any(isinstance(r, EndTrial) for r in good.records)
+
+
+def _state_frame(headset: ScriptedHeadset, **changes: Any) -> str:
+    body = json.loads(headset.state_message())
+    headset.seq -= 1
+    body.update(changes)
+    body["seq"] = headset.seq + 1
+    headset.seq += 1
+    return json.dumps(body)
+
+
+@pytest.mark.parametrize(
+    ("changes", "code"),
+    [
+        ({"step": 3}, "wrong_step"),
+        ({"attempt": 7}, "wrong_trial"),
+        ({"goal": {"x": 99.0, "y": 0.0}}, "goal_mismatch"),
+        ({"hit_ids": ["o7"] * 360}, "unknown_object"),
+    ],
+)
+def test_bad_states_are_refused_and_the_drive_continues(
+    ctx: SessionContext, codec: Codec, changes: dict[str, Any], code: str
+) -> None:
+    session, headset = fresh(ctx)
+    drive = _advance_to(session, codec, headset, "drive")
+    headset.respond({"type": "drive", **{k: drive[k] for k in ("next_step", "pose")}})
+    headset.seq -= 1
+    result = session.receive(codec.decode(_state_frame(headset, **changes)), 5.0)
+    assert result.messages[0]["code"] == code and result.messages[0]["state"] == "driving"
+    ok = session.receive(codec.decode(_state_frame(headset)), 5.1)
+    assert ok.messages[0]["type"] == "step" and ok.messages[0]["step"] == 0
+
+
+def test_form_answers_are_checked_against_the_protocol(ctx: SessionContext, codec: Codec) -> None:
+    session, headset = fresh(ctx)
+    _advance_to(session, codec, headset, "demographics_form")
+    for answers in (
+        {"age": 24},
+        {
+            "age": 300,
+            "gender": "woman",
+            "vision": "normal",
+            "experience_arvr": 1,
+            "experience_robotics": 1,
+            "experience_ai": 1,
+        },
+    ):
+        result = session.receive(
+            codec.decode(headset.event({"type": "demographics", "answers": answers})), 1.0
+        )
+        assert result.messages[0]["code"] == "invalid_answer"
+    assert session.state.phase is Phase.DEMOGRAPHICS
+
+
+def test_pause_refuses_events_and_resume_restores_the_phase(
+    ctx: SessionContext, codec: Codec
+) -> None:
+    session, headset = fresh(ctx)
+    drive = _advance_to(session, codec, headset, "drive")
+    paused = session.control("pause", 3.0, reason="strap")
+    assert paused.messages[0] == {
+        "type": "paused",
+        "reason": "strap",
+        "ack": session.state.last_seq,
+    }
+    (state0,) = headset.respond(drive)
+    refused = session.receive(codec.decode(state0), 3.5)
+    assert refused.messages[0]["code"] == "wrong_state" and refused.messages[0]["state"] == "paused"
+    resumed = session.control("resume", 4.0)
+    assert [m["type"] for m in resumed.messages] == ["trial", "drive"]
+    assert resumed.messages[1]["next_step"] == 0
+    assert session.state.phase is Phase.DRIVING
+
+
+def test_repeat_records_the_attempt_and_presents_the_trial_again(
+    ctx: SessionContext, codec: Codec
+) -> None:
+    session, headset = fresh(ctx)
+    drive = _advance_to(session, codec, headset, "drive")
+    (state0,) = headset.respond(drive)
+    session.receive(codec.decode(state0), 3.0)
+    refused = session.control(ControlAction.REPEAT, 3.1)
+    assert refused.refusal is not None and refused.refusal.code == "reason_required"
+    result = session.control(ControlAction.REPEAT, 3.2, reason="pressed A by mistake")
+    (end,) = [r for r in result.records if isinstance(r, EndTrial)]
+    assert end.outcome["status"] == "repeated" and len(end.steps) == 1
+    (begin,) = [r for r in result.records if isinstance(r, BeginTrial)]
+    assert begin.keys["attempt"] == 2 and begin.keys["trial_index"] == 1
+    trial = result.messages[0]
+    assert trial["type"] == "trial" and trial["attempt"] == 2 and trial["trial_id"] == "T1"
+    control_log = [r for r in result.records if isinstance(r, EventRecord) and r.kind == "control"]
+    assert control_log[0].payload["reason"] == "pressed A by mistake"
+
+
+def test_skip_and_abort(ctx: SessionContext, codec: Codec) -> None:
+    session, headset = fresh(ctx)
+    _advance_to(session, codec, headset, "trial")
+    skipped = session.control("skip", 2.0, reason="tracking lost")
+    assert [r.outcome["status"] for r in skipped.records if isinstance(r, EndTrial)] == ["skipped"]
+    assert skipped.messages[0]["trial_id"] == "T2"
+    aborted = session.control("abort", 3.0, reason="participant unwell")
+    assert [r.outcome["status"] for r in aborted.records if isinstance(r, EndTrial)] == ["aborted"]
+    assert FinishSession("aborted") in aborted.records
+    assert aborted.messages[0]["type"] == "aborted" and session.state.phase is Phase.ABORTED
+    after = session.control("pause", 4.0)
+    assert after.refusal is not None and "'aborted'" in after.refusal.reason
+
+
+def test_control_in_the_wrong_state_names_it(ctx: SessionContext) -> None:
+    session = Session(ctx)
+    session.start(0.0)
+    result = session.control("repeat", 1.0, reason="why not")
+    assert result.refusal is not None and result.refusal.code == "wrong_state"
+    assert "'demographics'" in result.refusal.reason
+    assert session.control("resume", 1.0).refusal is not None
+    note = session.control("note", 1.0, note="participant asked about the goal")
+    assert note.refusal is None and note.records[0].kind == "control"
+
+
+def test_resume_starts_at_the_first_unfinished_item_with_the_next_attempt(
+    ctx: SessionContext,
+) -> None:
+    trials = ctx.plan.trials
+    finished = {id(trials[0]), id(trials[1]), id(ctx.plan.items[0]), id(ctx.plan.items[1])}
+    state = resumed_state(
+        ctx, lambda item: id(item) in finished, lambda t: 2 if t is trials[2] else 1
+    )
+    session = Session(ctx, state)
+    result = session.start(5.0)
+    assert session.state.phase is Phase.TRIAL_READY
+    trial = result.messages[0]
+    assert (trial["trial_id"], trial["attempt"]) == (trials[2].trial_id, 2)
