@@ -1,13 +1,14 @@
-"""The paper's figures from analysed data: ranking, survey, attribution distribution, scenes.
+"""The paper's ranking and survey figures, and saving figures as PDF and PNG.
 
-Every function returns a matplotlib :class:`~matplotlib.figure.Figure`;
-:func:`save_figure` writes it as PDF (vector, TrueType text, searchable) and PNG.
+The attribution distribution and example scenes are drawn by
+:mod:`study.xai.figures` (shared with the xai package's own figures); this
+module feeds them recorded steps. Every function returns a matplotlib
+:class:`~matplotlib.figure.Figure`; :func:`save_figure` writes it as PDF
+(vector, TrueType text, searchable) and PNG.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import replace
 from pathlib import Path
 
 import matplotlib
@@ -20,7 +21,6 @@ import pandas as pd
 import pyarrow as pa
 from matplotlib.figure import Figure
 
-from study.nav.geometry import Pose, Scene
 from study.protocol import LikertScale
 
 CONDITION_COLOURS = {
@@ -106,65 +106,11 @@ def survey_figure(
     return fig
 
 
-def attribution_distribution_figure(g: np.ndarray, g_star: np.ndarray, n_lidar: int) -> Figure:
-    """(a) raw gradients of the lidar (blue) and goal (red) entries, log counts; (b) g*."""
-    fig, (ax_a, ax_b) = plt.subplots(1, 2, figsize=(7.0, 2.8), constrained_layout=True)
-    lidar, goal = g[:, :n_lidar].ravel(), g[:, n_lidar:].ravel()
-    bins = np.linspace(
-        float(min(lidar.min(), goal.min(), 0)), float(max(lidar.max(), goal.max(), 0)), 60
-    )
-    ax_a.hist(lidar, bins=bins, color="tab:blue", alpha=0.7, label="lidar $g$")
-    ax_a.hist(goal, bins=bins, color="tab:red", alpha=0.7, label="goal $g$")
-    ax_a.set_yscale("log")
-    ax_a.set_xlabel("raw gradient $g$ (m/s per state unit)")
-    ax_a.set_ylabel("count")
-    ax_a.legend(fontsize=7)
-    ax_a.set_title("a", loc="left", fontweight="bold")
-    ax_b.hist(g_star.ravel(), bins=np.linspace(0, 1, 41), color="tab:blue")
-    ax_b.set_xlabel("normalised attribution $g^*$")
-    ax_b.set_title("b", loc="left", fontweight="bold")
-    return fig
-
-
 def step_vectors(steps: pa.Table, column: str) -> np.ndarray:
     """A fixed-length ``list<>`` column of the steps table as one ``(n_steps, k)`` array."""
     values = steps.column(column).combine_chunks()
     flat = values.flatten().to_numpy(zero_copy_only=False)
     return flat.reshape(len(values), -1) if len(values) else flat.reshape(0, 0)
-
-
-def robot_frame(scene: Scene, pose: Pose) -> tuple[Scene, Pose]:
-    """``scene`` rotated about the robot so that it faces +x (right), as in the paper's scenes."""
-    c, s = math.cos(-pose.yaw), math.sin(-pose.yaw)
-
-    def turn(x: float, y: float) -> tuple[float, float]:
-        dx, dy = x - pose.x, y - pose.y
-        return pose.x + c * dx - s * dy, pose.y + s * dx + c * dy
-
-    obstacles = tuple(
-        replace(o, x=turn(o.x, o.y)[0], y=turn(o.x, o.y)[1], yaw=o.yaw - pose.yaw)
-        for o in scene.obstacles
-    )
-    start = Pose(*turn(scene.start.x, scene.start.y), scene.start.yaw - pose.yaw)
-    turned = Scene(start=start, goal=turn(*scene.goal), obstacles=obstacles, id=scene.id)
-    return turned, Pose(pose.x, pose.y, 0.0)
-
-
-def example_scenes_figure(
-    scenes: list[tuple[Scene, Pose, np.ndarray, str]],
-) -> Figure:
-    """One panel per (scene, halt pose, g* of the halt step, title), robot facing right."""
-    from study.nav.render import draw_scene
-
-    n = len(scenes)
-    fig, axes = plt.subplots(1, n, figsize=(2.6 * n, 2.9), constrained_layout=True, squeeze=False)
-    for ax, (scene, pose, g_star, title) in zip(axes[0], scenes, strict=True):
-        turned, facing_right = robot_frame(scene, pose)
-        draw_scene(ax, turned, facing_right, sector_values=g_star, add_colorbar=False)
-        ax.set_title(title, fontsize=8)
-    mappable = plt.cm.ScalarMappable(cmap="viridis", norm=plt.Normalize(0, 1))
-    fig.colorbar(mappable, ax=axes[0].tolist(), fraction=0.03, label="$g^*$")
-    return fig
 
 
 def _initials(text: str) -> str:

@@ -15,7 +15,7 @@ Layout of ``OUT/`` (docs/analysis.md)::
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +28,8 @@ from analysis.pipeline import Results
 from analysis.report import Section, build_report
 from study.nav.geometry import Pose, Scene
 from study.protocol import Protocol
+from study.xai.figures import ExamplePanel, attribution_distribution_figure, example_scene_figure
+from study.xai.sampling import in_robot_frame
 
 ScenarioLookup = Callable[[str], Scene | None]
 EXAMPLE_SCENES = 4
@@ -101,19 +103,21 @@ def write_outputs(
             out / "figures" / "survey",
         ),
     }
+    g_star = np.zeros((0, protocol.lidar.sectors))
     if results.steps is not None and results.steps.num_rows:
         g = figures.step_vectors(results.steps, "g")
         g_star = figures.step_vectors(results.steps, "g_star")
+        lidar = protocol.lidar.sectors
         figure_paths["attribution_distribution"] = figures.save_figure(
-            figures.attribution_distribution_figure(g, g_star, protocol.lidar.sectors),
+            attribution_distribution_figure(g[:, :lidar], g[:, lidar:], g_star),
             out / "figures" / "attribution_distribution",
         )
     else:
         skipped.append("attribution distribution: no recorded steps")
-    scenes, why_not = _example_scenes(results, scenario_lookup)
-    if scenes:
+    panels, why_not = _example_panels(results, g_star, scenario_lookup)
+    if panels:
         figure_paths["example_scenes"] = figures.save_figure(
-            figures.example_scenes_figure(scenes), out / "figures" / "example_scenes"
+            example_scene_figure(panels), out / "figures" / "example_scenes"
         )
     else:
         skipped.append(f"example scenes: {why_not}")
@@ -229,10 +233,10 @@ def _trial_scores(trials: pd.DataFrame) -> pd.DataFrame:
     return frame
 
 
-def _example_scenes(
-    results: Results, lookup: ScenarioLookup | None
-) -> tuple[list[tuple[Scene, Pose, np.ndarray, str]], str]:
-    """The halt state of the first analysed trial of each condition (first participant)."""
+def _example_panels(
+    results: Results, g_star: np.ndarray, lookup: ScenarioLookup | None
+) -> tuple[list[ExamplePanel], str]:
+    """The halt state of the first analysed trial of each condition, robot facing right."""
     if lookup is None:
         return [], "no scenario set to look the recorded scenario ids up in"
     if results.steps is None or not results.steps.num_rows:
@@ -242,8 +246,7 @@ def _example_scenes(
     steps = results.steps.select(
         ["participant", "trial_index", "attempt", "step", "x", "y", "yaw"]
     ).to_pandas()
-    g_star = figures.step_vectors(results.steps, "g_star")
-    scenes = []
+    panels = []
     for pick in picks.itertuples():
         scene = lookup(str(pick.scenario_id))
         if scene is None:
@@ -260,10 +263,11 @@ def _example_scenes(
             float(steps.at[last, "x"]), float(steps.at[last, "y"]), float(steps.at[last, "yaw"])
         )
         title = f"{pick.participant} {pick.scenario_id} ({pick.condition}), τ = {pick.tau:.2f}"
-        scenes.append((scene, pose, g_star[last], title))
-    if not scenes:
+        halted = in_robot_frame(replace(scene, start=pose))
+        panels.append(ExamplePanel(halted, halted.start, g_star[last], title))
+    if not panels:
         return [], "none of the recorded scenario ids is in the scenario set"
-    return scenes, ""
+    return panels, ""
 
 
 def _results_markdown(

@@ -24,6 +24,9 @@ COMMANDS: tuple[str, ...] = (
     "study.policy.cli",
     "study.design.cli",
     "study.xai.cli",
+    "study.server.cli",
+    "analysis.cli",
+    "analysis.power_cli",
 )
 """Modules that each contribute one ``xvr`` subcommand (in ``--help`` order)."""
 

@@ -1,0 +1,139 @@
+"""Power of the 2 x 2 within design: analytic vs statsmodels and Monte-Carlo, F vs the rmANOVA."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from statsmodels.stats.power import TTestPower
+
+from analysis.anova import rm_anova_two_way
+from analysis.errors import AnalysisError
+from analysis.power import (
+    CELLS,
+    EffectSizes,
+    analytic_power,
+    contrast_f,
+    simulated_power,
+    smallest_n,
+)
+from study.cli import main
+
+EFFECTS = EffectSizes.from_summary([0.40, 0.50, 0.42, 0.56], sd=0.15, r=0.5)
+
+
+def test_analytic_power_equals_statsmodels_paired_t_power() -> None:
+    # Source: statsmodels TTestPower (one-sample/paired t, two-sided); a 1-df within
+    # effect's F(1, N-1) is the squared t of its contrast score, so the powers agree.
+    table = analytic_power(EFFECTS, [6, 12, 24, 40])
+    for row in table.itertuples():
+        expected = TTestPower().power(effect_size=abs(row.dz), nobs=row.n, alpha=0.05)
+        assert row.power == pytest.approx(expected, abs=1e-9)
+
+
+def test_monte_carlo_agrees_with_analytic_power() -> None:
+    analytic = analytic_power(EFFECTS, [8, 16]).set_index(["effect", "n"])["power"]
+    simulated = simulated_power(EFFECTS, [8, 16], simulations=4000, seed=3)
+    for row in simulated.itertuples():
+        assert abs(row.power - analytic[(row.effect, row.n)]) < 4 * max(row.se, 0.004)
+
+
+def test_contrast_f_equals_the_rmanova_f() -> None:
+    rng = np.random.default_rng(7)
+    data = rng.multivariate_normal(EFFECTS.means, EFFECTS.covariance, 12)
+    cells = pd.DataFrame(
+        [
+            {"participant": p, "xai": xai, "lidar": lidar, "tau": data[p, k]}
+            for p in range(12)
+            for k, (xai, lidar) in enumerate(CELLS)
+        ]
+    )
+    anova = rm_anova_two_way(cells, dv="tau").table.set_index("effect")["F"]
+    for name, f in contrast_f(data).items():
+        assert f == pytest.approx(anova[name], rel=1e-10)
+
+
+def test_effect_sizes_estimated_from_cells_recover_the_generating_ones() -> None:
+    rng = np.random.default_rng(0)
+    data = rng.multivariate_normal(EFFECTS.means, EFFECTS.covariance, 4000)
+    cells = pd.DataFrame(
+        [
+            {"participant": p, "xai": xai, "lidar": lidar, "tau": data[p, k]}
+            for p in range(len(data))
+            for k, (xai, lidar) in enumerate(CELLS)
+        ]
+    )
+    estimated = EffectSizes.from_cells(cells, "tau", "test")
+    np.testing.assert_allclose(estimated.means, EFFECTS.means, atol=0.01)
+    np.testing.assert_allclose(estimated.covariance, EFFECTS.covariance, atol=0.002)
+
+
+def test_smallest_n_and_bad_inputs() -> None:
+    table = analytic_power(EFFECTS, list(range(4, 41)))
+    needed = smallest_n(table, 0.8)
+    assert needed["XAI"] is not None
+    xai = table[table["effect"] == "XAI"].set_index("n")["power"]
+    assert xai[needed["XAI"]] >= 0.8 > xai[needed["XAI"] - 1]
+    with pytest.raises(AnalysisError, match="sd > 0"):
+        EffectSizes.from_summary([0, 0, 0, 0], sd=0.0, r=0.5)
+
+
+def test_power_command_writes_table_and_curve(tmp_path: Path) -> None:
+    out = tmp_path / "power"
+    args = [
+        "power",
+        "--means",
+        "0.4",
+        "0.5",
+        "0.42",
+        "0.56",
+        "--sd",
+        "0.15",
+        "--n",
+        "4",
+        "20",
+        "4",
+        "--simulations",
+        "500",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
+    assert main(args) == 0
+    table = pd.read_csv(out / "power.csv")
+    assert set(table.columns) >= {"effect", "n", "power", "power_mc", "se_mc"}
+    assert len(table) == 3 * 5
+    assert (out / "power_curve.pdf").stat().st_size > 0
+    assert "| XAI |" in (out / "power.md").read_text(encoding="utf-8")
+
+
+def test_power_command_without_effect_sizes_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["power", "--quiet"]) == 2
+    assert "give DATA_DIR" in capsys.readouterr().err
+
+
+def test_power_from_a_recorded_study(synthetic_study: Path, tmp_path: Path) -> None:
+    out = tmp_path / "p"
+    assert (
+        main(
+            [
+                "power",
+                str(synthetic_study),
+                "--dv",
+                "SIPA",
+                "--n",
+                "4",
+                "12",
+                "4",
+                "--simulations",
+                "0",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    assert "SIPA of immersive-xai (N = 8)" in (out / "power.md").read_text(encoding="utf-8")
