@@ -287,7 +287,8 @@ def transition(ctx: SessionContext, state: SessionState, event: SessionEvent) ->
     if isinstance(message, Ready):
         return _finish(state, _Effects(phase_messages(ctx, state)))
     if isinstance(message, Heartbeat):
-        return _finish(state, _Effects(({"type": "heartbeat_ack", "t": message.t, "server_t": t},)))
+        ack = {"type": "heartbeat_ack", "t": message.t, "server_t": t}
+        return _finish(state, _Effects((ack,), notices=({"kind": "heartbeat"},)))
     if isinstance(message, Hello):
         return _reject(
             state,
@@ -430,9 +431,14 @@ def _enter(
     )
     where = describe(ctx, new_state)
     event = EventRecord("server", "phase", where, t=t)
-    return new_state, _Effects(
-        phase_messages(ctx, new_state), (*records, event), ({"kind": "phase", **where},)
-    )
+    messages = phase_messages(ctx, new_state)
+    # The console draws the scenario the headset is shown (study.console).
+    shown = tuple({"kind": "trial", **_without_type(m)} for m in messages if m["type"] == "trial")
+    return new_state, _Effects(messages, (*records, event), ({"kind": "phase", **where}, *shown))
+
+
+def _without_type(message: Message) -> Message:
+    return {k: v for k, v in message.items() if k != "type"}
 
 
 def describe(ctx: SessionContext, state: SessionState) -> dict[str, Any]:
@@ -754,6 +760,8 @@ def _on_state(
         "velocity": {"v": v, "omega": omega},
         "g_star": row["g_star"],
         "importance": importance_map,
+        "distances": message.distances.tolist(),
+        "hit_ids": list(message.hit_ids),
     }
     replies: tuple[Message, ...] = (reply,)
     records: tuple[Record, ...] = ()
