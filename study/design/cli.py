@@ -64,7 +64,12 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         ("ledger", "show the order ledger"),
     ):
         sub = commands.add_parser(name, help=text)
-        sub.add_argument("--ledger", type=Path, default=None, help="ledger file")
+        sub.add_argument(
+            "--study", default=None, help="study name (default: the protocol's name)"
+        )
+        sub.add_argument(
+            "--ledger", type=Path, default=None, help="ledger file (data/ledger/<study>.jsonl)"
+        )
         sub.add_argument("--protocol", type=Path, default=None, help="study protocol YAML")
         if name == "assign":
             sub.add_argument("--participant", type=int, default=None)
@@ -199,7 +204,7 @@ def run_ledger(args: argparse.Namespace) -> int:
 
     protocol = load_protocol(args.protocol or DEFAULT_PROTOCOL_PATH)
     conditions = tuple(c.name for c in protocol.conditions)
-    ledger = Ledger(args.ledger or default_ledger_path(protocol.name))
+    ledger = Ledger(args.ledger or default_ledger_path(args.study or protocol.name))
     action = args.ledger_action
     if action == "assign":
         if args.participant is None:
