@@ -466,6 +466,14 @@ async def _play(
             if message.get("type") not in ("ack", "heartbeat_ack", "error", "step"):
                 for task in pending:  # a new command supersedes what the participant was doing
                     task.cancel()
+            drop = bool(options.drop_rate) and rng.random() < options.drop_rate
+            if drop and rng.random() < 0.5:
+                # The line dies while the replies are on their way: their events exist
+                # (and must be resent after the reconnect) but the server never got them.
+                for item in sends:
+                    if item.event and item.delay_s == 0:
+                        core.emit(item.message)
+                sends = []
             for item in sends:
                 if item.delay_s == 0:
                     await send(item)
@@ -473,7 +481,7 @@ async def _play(
                     task = asyncio.create_task(send(item))
                     pending.add(task)
                     task.add_done_callback(pending.discard)
-            if options.drop_rate and rng.random() < options.drop_rate:
+            if drop:
                 core.stats.drops += 1
                 _abort(ws)
                 return
