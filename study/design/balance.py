@@ -95,3 +95,15 @@ def balance_report(scenarios: Sequence[Scenario]) -> dict[str, Any]:
             entry.update(kruskal_h=float(test.statistic), kruskal_p=float(test.pvalue))
         report["by_feature"][name] = entry
     return report
+
+
+def balance_table(report: dict[str, Any]) -> str:
+    """The report as a plain-text table: one row per feature, set means, max SMD, KW p."""
+    sets = report["sets"]
+    head = f"{'feature':<18}" + "".join(f"{'set ' + str(k):>9}" for k in sets)
+    lines = [head + f"{'max SMD':>9}{'KW p':>7}"]
+    for name, entry in report["by_feature"].items():
+        means = "".join(f"{m:9.3f}" for m in entry["mean"])
+        p = entry.get("kruskal_p", float("nan"))
+        lines.append(f"{name:<18}{means}{entry['max_smd']:9.2f}{p:7.2f}")
+    return "\n".join(lines)

@@ -104,6 +104,7 @@ def run_generate(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
+    from study.design.balance import balance_table
     from study.design.scenario_file import write_scenarios
     from study.design.scenarios import GenerationSettings, generate_scenarios
     from study.policy.network import DEFAULT_POLICY_DIR, load_policy
@@ -148,6 +149,7 @@ def run_generate(args: argparse.Namespace) -> int:
         f"{scenarios.settings['rejections']}); sets balanced to max SMD {worst:.2f}; "
         f"policy {policy.content_hash[:19]} -> {target}"
     )
+    print(balance_table(scenarios.balance))
     return 0
 
 

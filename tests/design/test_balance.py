@@ -12,6 +12,7 @@ from study.design.balance import (
     FEATURES,
     _zscores,
     balance_report,
+    balance_table,
     balanced_sets,
     imbalance,
     serpentine,
@@ -70,3 +71,22 @@ def test_report_statistics_agree_with_scipy_and_numpy() -> None:
         assert entry["max_smd"] == pytest.approx(spread / overall)
         assert entry["kruskal_p"] == pytest.approx(kruskal(*groups).pvalue)
         assert entry["max_smd"] < 0.3
+
+
+def test_balance_table_lists_every_feature_with_its_set_means() -> None:
+    features = random_features()
+    numbers = balanced_sets(features, 4)
+    scenarios = [
+        replace(s, set_index=k, difficulty=d)
+        for s, k, d in zip(synthetic_set().study, numbers, features, strict=True)
+    ]
+    report = balance_report(scenarios)
+    lines = balance_table(report).splitlines()
+    assert lines[0].split() == ["feature", "set", "1", "set", "2", "set", "3", "set", "4",
+                                "max", "SMD", "KW", "p"]
+    for line, name in zip(lines[1:], FEATURES, strict=True):
+        fields = line.split()
+        assert fields[0] == name
+        assert [float(v) for v in fields[1:5]] == pytest.approx(
+            report["by_feature"][name]["mean"], abs=5e-4
+        )
