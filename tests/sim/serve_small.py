@@ -11,11 +11,11 @@ import sys
 from pathlib import Path
 
 from study.server.launch import start_study_server
-from tests.sim.conftest import small_inputs
+from study.sim.synthetic import synthetic_inputs
 
 
 async def serve(root: Path, protocol: Path, port: int, token: str, resume: bool) -> None:
-    inputs = small_inputs(protocol)
+    inputs = synthetic_inputs(protocol)
     server = await start_study_server(
         inputs.study, [1], data_dir=root, resume=resume, port=port, token=token, inputs=inputs
     )

@@ -18,7 +18,7 @@ from study.server.launch import plan_for
 from study.sim.headset import HeadsetCore, HeadsetOptions, HeadsetStats, run_headset
 from study.sim.participant import SimulatedParticipant, load_model
 from study.sim.study import SimulationSettings, dataset_problems, simulate_async
-from tests.sim.conftest import small_inputs, small_protocol
+from study.sim.synthetic import reduced_protocol, synthetic_inputs
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -26,7 +26,7 @@ pytestmark = [pytest.mark.network, pytest.mark.slow]
 
 
 def test_fifty_dropped_connections_lose_and_duplicate_nothing(tmp_path: Path) -> None:
-    inputs = small_inputs(small_protocol(tmp_path, trials_per_block=2))
+    inputs = synthetic_inputs(reduced_protocol(tmp_path, trials_per_block=2))
     settings = SimulationSettings(
         study="simtest", participants=1, out=tmp_path / "simtest", drop_rate=0.12, seed=3
     )
@@ -60,7 +60,7 @@ def start_server(root: Path, protocol: Path, port: int, *, resume: bool) -> subp
 
 
 def test_a_killed_server_resumed_with_resume_loses_and_duplicates_nothing(tmp_path: Path) -> None:
-    protocol = small_protocol(tmp_path, trials_per_block=2)
+    protocol = reduced_protocol(tmp_path, trials_per_block=2)
     port = free_port()
     folder = tmp_path / "simtest" / "P001"
 
@@ -95,7 +95,7 @@ def test_a_killed_server_resumed_with_resume_loses_and_duplicates_nothing(tmp_pa
 
     stats = asyncio.run(run())
     assert stats.finished == "done" and stats.errors == []
-    inputs = small_inputs(protocol)
+    inputs = synthetic_inputs(protocol)
     assert dataset_problems(folder, plan_for(inputs, 1)) == []
     trials = read_table(folder, "trials").to_pylist()
     attempts = [(t["phase"], t["trial_index"], t["attempt"]) for t in trials]

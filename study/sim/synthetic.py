@@ -1,0 +1,90 @@
+"""A synthetic study for tests and benchmarks: no shipped scenario file or trained policy needed.
+
+Random five-object scenes from the scenario generator's distribution (goal
+3-5 m ahead, facing it) stand in for the scenario file, and a seeded random
+actor for the policy. The data it yields is not a study: it exercises the
+server, the recorder and the virtual headsets at full or reduced size.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from study.design.scenario_file import Difficulty, Expected, Scenario, ScenarioSet
+from study.design.scenarios import GenerationSettings
+from study.nav.geometry import Pose
+from study.nav.settings import NavSettings
+from study.nav.worlds import random_scene
+from study.protocol import DEFAULT_PROTOCOL_PATH, load_protocol
+from study.server.launch import StudyInputs
+
+HASH = "sha256:" + "0" * 64
+
+
+def reduced_protocol(folder: Path, trials_per_block: int) -> Path:
+    """The shipped protocol with fewer trials per block, written to ``folder``."""
+    data = yaml.safe_load(DEFAULT_PROTOCOL_PATH.read_text())
+    data["design"]["trials_per_block"] = trials_per_block
+    path = folder / "reduced-study.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def synthetic_scenario(
+    rng: np.random.Generator, scenario_id: str, set_index: int | None
+) -> Scenario:
+    distribution = GenerationSettings().distribution(robot_radius=0.25)
+    scene = random_scene(rng, distribution, n_obstacles=5, scene_id=scenario_id)
+    expected = Expected(
+        path=(scene.start,), halt_step=0, importance=(0.0,) * 5,
+        ranking=scene.obstacle_ids, ranks=(3.0,) * 5, ties=4, min_gap=0.0,
+    )  # fmt: skip
+    return Scenario(
+        id=scenario_id,
+        kind="study" if set_index is not None else "training",
+        set_index=set_index,
+        scene=scene,
+        observer=Pose(-3.0, 0.0, 0.0),
+        expected=expected,
+        difficulty=Difficulty(0.0, 0.0, 0.0, 1.0, 0.0),
+    )
+
+
+def synthetic_inputs(
+    protocol_path: Path = DEFAULT_PROTOCOL_PATH, *, study: str = "simtest", seed: int = 0
+) -> StudyInputs:
+    """Study inputs without shipped files: synthetic scenarios and a seeded random actor."""
+    import torch
+
+    from study.policy.network import ActorNetwork
+    from study.xai.live import Explainer
+
+    protocol = load_protocol(protocol_path)
+    per_set = protocol.design.trials_per_block
+    rng = np.random.default_rng(seed)
+    study_scenarios = tuple(
+        synthetic_scenario(rng, f"S{k * per_set + i + 1:02d}", k + 1)
+        for k in range(protocol.blocks)
+        for i in range(per_set)
+    )
+    training = tuple(synthetic_scenario(rng, f"T{i}", None) for i in (1, 2))
+    scenario_set = ScenarioSet(
+        study=study_scenarios, training=training, seed=seed, policy_hash=HASH,
+        protocol_hash=protocol.content_hash, fov_deg=90.0,
+    )  # fmt: skip
+    settings = NavSettings.from_protocol(protocol)
+    torch.manual_seed(seed)
+    actor = ActorNetwork(settings.state_size, 2, (256, 128, 64))
+    return StudyInputs(
+        study=study,
+        protocol=protocol,
+        settings=settings,
+        scenario_set=scenario_set,
+        scenario_hash=HASH,
+        explainer=Explainer(actor, settings),
+        policy_hash=HASH,
+        study_seed=seed,
+    )
