@@ -508,10 +508,16 @@ class StudyServer:
         await asyncio.gather(*(r.done_event.wait() for r in self.runtimes))
 
     async def stop(self) -> None:
-        """Close every connection (1001) and stop listening; recorders stay resumable."""
+        """Close every connection (1001), stop listening, close unfinished recorders.
+
+        A closed (not finished) recorder leaves its session resumable.
+        """
         for runtime in self.runtimes:
             if runtime.connection is not None and not runtime.connection.closed:
                 await runtime.connection.close(code=1001, message=b"server shutting down")
+            async with runtime.lock:
+                if runtime.recorder is not None and runtime.finished is None:
+                    await asyncio.to_thread(runtime.recorder.close)
         if self._runner is not None:
             await self._runner.cleanup()
             self._runner = None

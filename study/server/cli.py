@@ -117,8 +117,6 @@ def run(args: argparse.Namespace) -> int:
                 await asyncio.Event().wait()
         finally:
             await server.stop()
-            if runtime.recorder is not None and runtime.finished is None:
-                runtime.recorder.close()
         return 0
 
     return asyncio.run(serve())

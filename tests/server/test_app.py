@@ -1,0 +1,344 @@
+"""The real server on a loopback port: handshake, bad frames, reconnect, takeover, hub, resume."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from collections.abc import Awaitable, Callable
+from pathlib import Path
+from typing import Any
+
+import aiohttp
+import pytest
+
+from study.recording.reader import read_table
+from study.recording.writer import SessionRecorder, example_info
+from study.server.app import ServerConfig, SessionRuntime, StudyServer
+from study.server.hub import SessionHub
+from study.server.launch import resume_progress
+from study.server.session import Phase, Session, SessionContext
+from tests.server.helpers import ScriptedHeadset, context
+
+pytestmark = pytest.mark.network
+
+TOKEN = "test-token-123"
+
+
+def run(coroutine: Awaitable[Any]) -> Any:
+    return asyncio.run(asyncio.wait_for(coroutine, timeout=60))  # type: ignore[arg-type]
+
+
+async def serve(
+    ctxs: list[SessionContext], *, data_dir: Path | None = None, resume: bool = False, **config: Any
+) -> StudyServer:
+    hub = SessionHub("test")
+    runtimes = []
+    for ctx in ctxs:
+        recorder = None
+        session = Session(ctx)
+        if data_dir is not None:
+            recorder = SessionRecorder.open(
+                data_dir, "test", ctx.plan.participant, info=example_info(), resume=resume
+            )
+            if resume:
+                session = Session(ctx, resume_progress(ctx, recorder.resume_point))
+        runtime = SessionRuntime(session, recorder=recorder, hub=hub)
+        hub.add_session(runtime)
+        runtimes.append(runtime)
+    server = StudyServer(runtimes, hub, ServerConfig(token=TOKEN, port=0, **config))
+    await server.start()
+    return server
+
+
+def hello(**changes: Any) -> str:
+    body = {
+        "type": "hello",
+        "protocol_version": "1.0.0",
+        "app_version": "test",
+        "device_id": "pytest",
+        "token": TOKEN,
+        "session_id": None,
+    }
+    body.update(changes)
+    return json.dumps(body)
+
+
+async def receive(ws: aiohttp.ClientWebSocketResponse) -> dict[str, Any]:
+    frame = await ws.receive(timeout=10)
+    assert frame.type is aiohttp.WSMsgType.TEXT, frame
+    return json.loads(frame.data)  # type: ignore[no-any-return]
+
+
+async def drive(
+    ws: aiohttp.ClientWebSocketResponse,
+    headset: ScriptedHeadset,
+    *,
+    stop: Callable[[dict[str, Any]], bool] = lambda m: m["type"] == "done",
+) -> list[dict[str, Any]]:
+    """Play the scripted headset over the socket until ``stop`` holds for a message."""
+    seen = []
+    while True:
+        message = await receive(ws)
+        seen.append(message)
+        if stop(message):
+            return seen
+        for frame in headset.respond(message):
+            await ws.send_str(frame)
+
+
+def test_a_session_runs_and_is_recorded_over_a_real_socket(tmp_path: Path) -> None:
+    async def scenario() -> None:
+        ctx = context(trials_per_block=1)
+        server = await serve([ctx], data_dir=tmp_path)
+        async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
+            await ws.send_str(hello())
+            welcome = await receive(ws)
+            assert welcome["type"] == "welcome" and welcome["participant"] == "P001"
+            await ws.send_str(json.dumps({"type": "ready"}))
+            seen = await drive(ws, ScriptedHeadset())
+            assert [m for m in seen if m["type"] == "error"] == []
+        await server.wait_done()
+        assert server.runtimes[0].finished == "completed"
+        await server.stop()
+
+    run(scenario())
+    trials = read_table(tmp_path / "test" / "P001", "trials").to_pandas()
+    assert len(trials) == 2 + 4 and set(trials["status"]) == {"completed"}
+    steps = read_table(tmp_path / "test" / "P001", "steps").to_pandas()
+    assert len(steps) == 6 * 30
+
+
+@pytest.mark.parametrize(
+    ("first_frame", "code", "close_code"),
+    [
+        (hello(token="wrong"), "bad_token", 4001),
+        (hello(protocol_version="2.0.0"), "version_mismatch", 4002),
+        (hello(protocol_version="1.9.0"), "version_mismatch", 4002),
+        ('{"type": "ready"}', "hello_required", 4003),
+        ("not json", "hello_required", 4003),
+        (hello(participant="P099"), "no_session", 4004),
+    ],
+)
+def test_a_bad_handshake_gets_only_a_refusal(first_frame: str, code: str, close_code: int) -> None:
+    async def scenario() -> None:
+        server = await serve([context(trials_per_block=1)])
+        async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
+            await ws.send_str(first_frame)
+            refusal = await receive(ws)
+            assert refusal["type"] == "refused" and refusal["code"] == code
+            assert set(refusal) == {"type", "code", "reason"}
+            closing = await ws.receive(timeout=10)
+            assert closing.type is aiohttp.WSMsgType.CLOSE and ws.close_code == close_code
+        # the server keeps serving
+        async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
+            await ws.send_str(hello())
+            assert (await receive(ws))["type"] == "welcome"
+        await server.stop()
+
+    run(scenario())
+
+
+def test_bad_frames_mid_session_are_answered_and_the_session_goes_on() -> None:
+    bad = [
+        "{broken",
+        '{"type": "heartbeat", "t": NaN}',
+        '{"type": "a_press", "seq": 1, "trial_id": "T1", "attempt": 1}',
+        '{"type": "instructions_done", "seq": 9}',
+        '{"type": "freeform", "seq": 2, "answers": {"FQ1": "' + "x" * 70_000 + '"}}',
+        hello(),
+    ]
+    expected = [
+        "malformed_json",
+        "non_finite_number",
+        "wrong_state",
+        "out_of_order",
+        "frame_too_large",
+        "already_connected",
+    ]
+
+    async def scenario() -> None:
+        server = await serve([context(trials_per_block=1)])
+        async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
+            await ws.send_str(hello())
+            await receive(ws)
+            codes = []
+            for frame in bad:
+                await ws.send_str(frame)
+                error = await receive(ws)
+                assert error["type"] == "error" and error["reason"]
+                codes.append(error["code"])
+            assert codes == expected
+            await ws.send_bytes(b"\x00\x01")
+            assert (await receive(ws))["code"] == "malformed_json"
+            await ws.send_str(json.dumps({"type": "heartbeat", "t": 1.25}))
+            assert (await receive(ws))["t"] == 1.25
+            headset = ScriptedHeadset()
+            headset.seq = 1  # the refused a_press used seq 1
+            await ws.send_str(json.dumps({"type": "ready"}))
+            await drive(ws, headset, stop=lambda m: m["type"] == "instructions")
+        await server.stop()
+
+    run(scenario())
+
+
+def test_a_frame_beyond_the_transport_limit_closes_only_that_link() -> None:
+    async def scenario() -> None:
+        server = await serve([context(trials_per_block=1)])
+        async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
+            await ws.send_str(hello())
+            await receive(ws)
+            await ws.send_str("x" * 1_100_000)
+            closing = await ws.receive(timeout=10)
+            assert closing.type in (aiohttp.WSMsgType.CLOSE, aiohttp.WSMsgType.CLOSED)
+            assert ws.close_code == 1009
+        async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
+            await ws.send_str(hello())
+            assert (await receive(ws))["type"] == "welcome"
+        await server.stop()
+
+    run(scenario())
+
+
+def test_reconnect_mid_drive_resumes_and_records_each_step_once(tmp_path: Path) -> None:
+    async def scenario() -> None:
+        ctx = context(trials_per_block=1)
+        server = await serve([ctx], data_dir=tmp_path)
+        headset = ScriptedHeadset()
+        async with aiohttp.ClientSession() as client:
+            ws = await client.ws_connect(server.url)
+            await ws.send_str(hello())
+            welcome = await receive(ws)
+            await ws.send_str(json.dumps({"type": "ready"}))
+            # play into the first drive, then send a state and drop before reading its reply
+            await drive(ws, headset, stop=lambda m: m["type"] == "step" and m["step"] == 4)
+            unacked = headset.respond(
+                {"type": "step", "step": 4, "velocity": {"v": 0.0, "omega": 0.0}}
+            )
+            await ws.send_str(unacked[0])
+            await ws.close()
+            ws = await client.ws_connect(server.url)
+            await ws.send_str(hello(session_id=welcome["session_id"]))
+            again = await receive(ws)
+            assert again["resumed"] is True and again["ack"] == json.loads(unacked[0])["seq"]
+            # resend the event the server has already processed: a duplicate, with its reply
+            await ws.send_str(unacked[0])
+            duplicate = await receive(ws)
+            assert duplicate == {"type": "ack", "ack": again["ack"], "duplicate": again["ack"]}
+            step = await receive(ws)
+            assert step["type"] == "step" and step["step"] == 5
+            await ws.send_str(json.dumps({"type": "ready"}))
+            sync = [await receive(ws), await receive(ws)]
+            assert [m["type"] for m in sync] == ["trial", "drive"] and sync[1]["next_step"] == 6
+            # the drive command says where the robot stands; the headset goes on from there
+            for frame in headset.respond(sync[1]):
+                await ws.send_str(frame)
+            await drive(ws, headset)
+            await ws.close()
+        await server.wait_done()
+        await server.stop()
+
+    run(scenario())
+    steps = read_table(tmp_path / "test" / "P001", "steps").to_pandas()
+    first = steps[(steps["phase"] == "training") & (steps["trial_index"] == 1)]
+    assert list(first["step"]) == list(range(30))
+
+
+def test_a_newer_connection_takes_over_the_session() -> None:
+    async def scenario() -> None:
+        server = await serve([context(trials_per_block=1)])
+        async with aiohttp.ClientSession() as client:
+            old = await client.ws_connect(server.url)
+            await old.send_str(hello())
+            welcome = await receive(old)
+            new = await client.ws_connect(server.url)
+            await new.send_str(hello(session_id=welcome["session_id"]))
+            assert (await receive(new))["resumed"] is True
+            replaced = await receive(old)
+            assert replaced == {
+                "type": "refused",
+                "code": "replaced",
+                "reason": "a newer connection took over this session",
+            }
+            await new.close()
+            await old.close()
+        await server.stop()
+
+    run(scenario())
+
+
+def test_the_hub_streams_events_and_pauses_the_headset() -> None:
+    async def scenario() -> None:
+        server = await serve([context(trials_per_block=1)])
+        queue = server.hub.subscribe()
+        async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
+            await ws.send_str(hello())
+            await receive(ws)
+            await ws.send_str(json.dumps({"type": "ready"}))
+            await drive(
+                ws, ScriptedHeadset(), stop=lambda m: m["type"] == "step" and m["step"] == 2
+            )
+            result = await server.hub.control("pause", reason="adjusting the strap")
+            assert result == {"ok": True, "code": None, "reason": None}
+            paused = await receive(ws)
+            while paused["type"] != "paused":
+                paused = await receive(ws)
+            assert paused["reason"] == "adjusting the strap"
+            refused = await server.hub.control("skip")
+            assert refused["ok"] is False and refused["code"] == "reason_required"
+            snapshot = server.hub.snapshot()
+            (session,) = snapshot["sessions"]
+            assert session["phase"] == "paused" and session["paused_from"] == "driving"
+            assert session["connected"] is True
+        kinds = set()
+        while not queue.empty():
+            event = queue.get_nowait()
+            assert event["participant"] == "P001" and "t" in event
+            kinds.add(event["kind"])
+        assert {"connection", "phase", "step", "control"} <= kinds
+        await server.stop()
+
+    run(scenario())
+
+
+def test_a_killed_server_resumes_after_the_last_recorded_trial(tmp_path: Path) -> None:
+    async def first_run() -> str:
+        server = await serve([context(trials_per_block=1)], data_dir=tmp_path)
+        async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
+            await ws.send_str(hello())
+            welcome = await receive(ws)
+            await ws.send_str(json.dumps({"type": "ready"}))
+            # complete the two training trials, stop in the drive of the first study trial
+            await drive(
+                ws,
+                ScriptedHeadset(),
+                stop=lambda m: m["type"] == "step" and m.get("trial_id") == "B1-T01",
+            )
+        await server.stop()
+        return str(welcome["session_id"])
+
+    async def second_run(old_session: str) -> None:
+        restarted = context(trials_per_block=1, session_id="test/P001/run2")
+        server = await serve([restarted], data_dir=tmp_path, resume=True)
+        assert server.runtimes[0].session.state.phase is Phase.TRIAL_READY
+        async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
+            await ws.send_str(hello(session_id=old_session))
+            welcome = await receive(ws)
+            assert welcome["resumed"] is False and welcome["session_id"] != old_session
+            await ws.send_str(json.dumps({"type": "ready"}))
+            trial = await receive(ws)
+            assert (trial["trial_id"], trial["attempt"]) == ("B1-T01", 2)
+            headset = ScriptedHeadset()
+            for frame in headset.respond(trial):
+                await ws.send_str(frame)
+            await drive(ws, headset)
+        await server.wait_done()
+        await server.stop()
+
+    old = run(first_run())
+    run(second_run(old))
+    trials = read_table(tmp_path / "test" / "P001", "trials").to_pandas()
+    keys = list(zip(trials["phase"], trials["trial_index"], trials["attempt"], strict=True))
+    assert len(keys) == len(set(keys))
+    first_study = trials[(trials["phase"] == "study") & (trials["trial_index"] == 1)]
+    assert sorted(first_study["status"]) == ["aborted", "completed"]
+    assert set(trials[trials["status"] == "completed"]["trial_index"]) == {1, 2, 3, 4}
