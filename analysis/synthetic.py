@@ -21,6 +21,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from analysis.ranking import ranking_tau
+from study.design.scenario_file import ScenarioSet
 from study.protocol import Protocol, load_protocol
 from study.recording.schema import (
     SCHEMA_VERSION,
@@ -72,9 +73,16 @@ def write_synthetic_study(
     effects: SyntheticEffects | None = None,
     protocol: Protocol | None = None,
     with_steps: bool = True,
+    scenarios: ScenarioSet | None = None,
 ) -> Path:
-    """Write ``n_participants`` synthetic participants under ``root/<study>/``; return it."""
+    """Write ``n_participants`` synthetic participants under ``root/<study>/``; return it.
+
+    With ``scenarios`` the trials use its scenario ids (set ``(block + p) mod 4`` in
+    block ``block``) and the robot drives straight from each scenario's start, so
+    example scenes can be drawn; otherwise ids are ``s01``.. and poses start at 0.
+    """
     protocol = protocol or load_protocol()
+    names = _ScenarioNames.of(scenarios, protocol)
     effects = effects or SyntheticEffects()
     study = study or protocol.name
     orders = list(itertools.permutations(c.name for c in protocol.conditions))
@@ -84,7 +92,9 @@ def write_synthetic_study(
         folder = participant_dir(root, study, participant)
         folder.mkdir(parents=True, exist_ok=False)
         order = orders[p % len(orders)]
-        trials, steps = _trials_and_steps(rng, protocol, study, participant, order, p, effects)
+        trials, steps = _trials_and_steps(
+            rng, protocol, study, participant, order, p, effects, names
+        )
         pq.write_table(build_table("trials", trials), folder / table_file("trials"))
         if with_steps:
             pq.write_table(build_table("steps", steps), folder / table_file("steps"))
@@ -110,6 +120,7 @@ def _trials_and_steps(
     order: tuple[str, ...],
     p: int,
     effects: SyntheticEffects,
+    names: _ScenarioNames,
 ) -> tuple[dict[str, object], dict[str, object]]:
     per_block = protocol.design.trials_per_block
     n_training = protocol.design.training_trials
@@ -122,8 +133,8 @@ def _trials_and_steps(
     scenario_set = np.r_[
         np.full(n_training, -1), np.repeat((np.arange(len(order)) + p) % 4, per_block)
     ]
-    scenario = [f"t{i:02d}" for i in range(1, n_training + 1)] + [
-        f"s{s * per_block + i:02d}"
+    scenario = list(names.training[:n_training]) + [
+        names.sets[s][i - 1]
         for s, i in zip(scenario_set[n_training:], in_block[n_training:], strict=True)
     ]
     # attempts: a few trials are repeated once (attempt 1 "repeated", attempt 2 completed)
@@ -181,11 +192,39 @@ def _trials_and_steps(
         "response_time_s": pa.array(response, mask=~completed),
         "revisions": rng.poisson(0.3, n),
     }
-    return trials, _steps(rng, trial_keys, importance, t0)
+    starts = np.array([names.starts.get(s, (0.0, 0.0, 0.0)) for s in trial_keys["scenario_id"]])
+    return trials, _steps(rng, trial_keys, importance, t0, starts.reshape(-1, 3))
+
+
+@dataclass(frozen=True)
+class _ScenarioNames:
+    """Scenario ids per set and for training, and each scenario's start pose."""
+
+    sets: tuple[tuple[str, ...], ...]
+    training: tuple[str, ...]
+    starts: dict[str, tuple[float, float, float]]
+
+    @classmethod
+    def of(cls, scenarios: ScenarioSet | None, protocol: Protocol) -> _ScenarioNames:
+        per_block, blocks = protocol.design.trials_per_block, len(protocol.conditions)
+        if scenarios is None:
+            sets = tuple(
+                tuple(f"s{k * per_block + i:02d}" for i in range(1, per_block + 1))
+                for k in range(blocks)
+            )
+            training = tuple(f"t{i:02d}" for i in range(1, protocol.design.training_trials + 1))
+            return cls(sets, training, {})
+        every = (*scenarios.training, *scenarios.study)
+        starts = {s.id: (s.scene.start.x, s.scene.start.y, s.scene.start.yaw) for s in every}
+        return cls(scenarios.sets, tuple(s.id for s in scenarios.training), starts)
 
 
 def _steps(
-    rng: np.random.Generator, trial_keys: dict[str, object], importance: np.ndarray, t0: np.ndarray
+    rng: np.random.Generator,
+    trial_keys: dict[str, object],
+    importance: np.ndarray,
+    t0: np.ndarray,
+    starts: np.ndarray,
 ) -> dict[str, object]:
     from study.xai.attribution import postprocess
 
@@ -210,9 +249,9 @@ def _steps(
         **keys,
         "step": step,
         "t": t0[row] + 2.0 + step / 10.0,
-        "x": step * 0.04,
-        "y": np.zeros(n),
-        "yaw": np.zeros(n),
+        "x": starts[row, 0] + step * 0.04 * np.cos(starts[row, 2]),
+        "y": starts[row, 1] + step * 0.04 * np.sin(starts[row, 2]),
+        "yaw": starts[row, 2],
         "state": _lists(rng.random((n, 17)).astype(np.float32), pa.float32()),
         "action": _lists(action, pa.float32()),
         "v": (action[:, 0] + 1.0) / 2.0 * 0.5,

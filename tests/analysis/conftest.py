@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from analysis.synthetic import write_synthetic_study
+from study.design.scenario_file import load_scenarios
 
 N_PARTICIPANTS = 8
 
@@ -15,7 +16,9 @@ N_PARTICIPANTS = 8
 @pytest.fixture(scope="session")
 def synthetic_study(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A read-only synthetic study folder (copy it with ``study_copy`` before changing it)."""
-    return write_synthetic_study(tmp_path_factory.mktemp("raw"), N_PARTICIPANTS, seed=11)
+    return write_synthetic_study(
+        tmp_path_factory.mktemp("raw"), N_PARTICIPANTS, seed=11, scenarios=load_scenarios()
+    )
 
 
 @pytest.fixture

@@ -20,7 +20,7 @@ def test_analyze_writes_tables_figures_results_and_report(
     for stem in ("table1_ranking_anova", "table2_questionnaire_anova"):
         for suffix in (".csv", ".tex", ".md"):
             assert (out / f"{stem}{suffix}").stat().st_size > 0
-    for figure in ("ranking", "survey", "attribution_distribution"):
+    for figure in ("ranking", "survey", "attribution_distribution", "example_scenes"):
         for suffix in (".pdf", ".png"):
             assert (out / "figures" / f"{figure}{suffix}").stat().st_size > 0
     latex = (out / "table1_ranking_anova.tex").read_text(encoding="utf-8")
@@ -29,7 +29,8 @@ def test_analyze_writes_tables_figures_results_and_report(
     assert "a significant main effect of XAI, F(1, 7) = " in results
     text = "".join(page.extract_text() for page in PdfReader(out / "report.pdf").pages)
     assert "Table I" in text and "XAI × Lidar" in text and "Kendall's τ" in text
-    assert "raw gradient" in text  # the merged vector figure's own text is searchable
+    assert "raw attribution" in text  # the merged vector figure's own text is searchable
+    assert "S0" in text  # example-scene titles name the recorded scenario ids
     printed = capsys.readouterr().out
     assert "N = 8 in the ranking ANOVA (error df 7)" in printed
 
