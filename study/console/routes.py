@@ -1,19 +1,24 @@
 """The console's aiohttp routes: the page at ``/``, its files under ``/console/``, ``/ws/console``.
 
-The socket handler is a thin adapter: it subscribes to the session hub, sends
-the hub's snapshot and then every event (prepared by
-:func:`study.console.messages.console_event`), and turns the console's control
-frames into ``await hub.control(...)`` calls. A console that disconnects only
-ends its own subscription; the headset and the other consoles go on.
+One subscriber (:class:`_Broadcaster`) takes every hub event, folds it into
+the :class:`~study.console.view.ConsoleView` and hands it to each connected
+console's queue; a console gets the view's snapshot first, then the events.
+The socket handler turns the console's control frames into
+``await hub.control(...)`` calls. A console that disconnects only ends its own
+queue; the headset and the other consoles go on.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import inspect
 import itertools
 import json
 import logging
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -22,7 +27,6 @@ from aiohttp import WSMsgType, web
 from study.console.messages import (
     UNAUTHORIZED_CLOSE_CODE,
     ControlRequest,
-    console_event,
     control_reply,
     hub_call,
     is_loopback,
@@ -31,12 +35,16 @@ from study.console.messages import (
     same_origin,
     token_matches,
 )
+from study.console.view import ConsoleView
 from study.errors import StudyError
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 """The page's HTML, CSS and JavaScript, shipped in the package (no build step)."""
 
 CONSOLE_SOCKET_PATH = "/ws/console"
+CONSOLE_QUEUE_SIZE = 5000
+"""Events waiting for one console; a console further behind is sent a fresh snapshot."""
+RESYNC = "resync"
 log = logging.getLogger("study.console")
 _console_ids = itertools.count(1)
 
@@ -61,16 +69,21 @@ def add_console_routes(app: web.Application, hub: ConsoleHub, *, token: str | No
     app
         The server's aiohttp application (the headset's socket lives beside it).
     hub
-        The session hub; if it has ``unsubscribe(queue)``, a closing console calls it.
+        The session hub. The console subscribes once, now, so it misses
+        nothing published before the app starts; if the hub has
+        ``unsubscribe(queue)``, the console calls it when the app stops.
     token
         The pairing token when the server is bound beyond loopback; a console
         must then present it (``?token=`` on the page or the socket). ``None``
         means no token, which the console accepts only on a loopback socket.
     """
-    handler = _ConsoleSocket(hub, token)
+    broadcaster = _Broadcaster(hub)
+    handler = _ConsoleSocket(hub, broadcaster, token)
     app.router.add_get("/", _index)
     app.router.add_get(CONSOLE_SOCKET_PATH, handler.handle)
     app.router.add_static("/console/", STATIC_DIR, append_version=False)
+    app.on_startup.append(broadcaster.start)
+    app.on_cleanup.append(broadcaster.stop)
 
 
 async def _index(request: web.Request) -> web.FileResponse:
@@ -78,19 +91,97 @@ async def _index(request: web.Request) -> web.FileResponse:
     return web.FileResponse(STATIC_DIR / "index.html", headers={"Cache-Control": "no-cache"})
 
 
+@dataclass
+class _Console:
+    """One connected console: who it follows and what is waiting to be sent to it."""
+
+    participant: str | None
+    queue: asyncio.Queue[dict[str, Any]] = field(
+        default_factory=lambda: asyncio.Queue(CONSOLE_QUEUE_SIZE)
+    )
+
+
+class _Broadcaster:
+    """The console side's single hub subscriber: folds every event, then fans it out.
+
+    Folding and fanning out in one place keeps each console's snapshot and the
+    events that follow it consistent: nothing is missed or sent twice.
+    """
+
+    def __init__(self, hub: ConsoleHub) -> None:
+        self.hub = hub
+        self.view = ConsoleView()
+        self.queue = hub.subscribe()
+        self.consoles: list[_Console] = []
+        self.task: asyncio.Task[None] | None = None
+
+    async def start(self, app: web.Application) -> None:
+        self.task = asyncio.create_task(self._pump(), name="console-broadcaster")
+
+    async def stop(self, app: web.Application) -> None:
+        if self.task is not None:
+            self.task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self.task
+        unsubscribe = getattr(self.hub, "unsubscribe", None)
+        if unsubscribe is not None:
+            unsubscribe(self.queue)
+
+    async def _pump(self) -> None:
+        while True:
+            event = await self.queue.get()
+            self.publish(event)
+
+    def publish(self, event: dict[str, Any]) -> None:
+        prepared = self.view.apply(event, time.time())
+        participant = prepared.get("participant")
+        for console in self.consoles:
+            if console.participant is None:
+                console.participant = participant  # opened before any session was known
+            if participant is not None and participant != console.participant:
+                continue
+            if console.queue.full():
+                # A console this far behind gets a fresh snapshot instead of a gap.
+                _drain(console.queue)
+                console.queue.put_nowait({"kind": RESYNC})
+            else:
+                console.queue.put_nowait(prepared)
+
+    def attach(self, requested: str | None) -> tuple[_Console, dict[str, Any]]:
+        """A new console and its first frame, taken together so no event falls between."""
+        hub_snapshot = self.hub.snapshot()
+        participant = self.view.choose(requested, hub_snapshot)
+        console = _Console(participant)
+        self.consoles.append(console)
+        return console, self.view.snapshot(participant, hub_snapshot)
+
+    def detach(self, console: _Console) -> None:
+        with contextlib.suppress(ValueError):
+            self.consoles.remove(console)
+
+    def snapshot(self, console: _Console) -> dict[str, Any]:
+        return self.view.snapshot(console.participant, self.hub.snapshot())
+
+
+def _drain(queue: asyncio.Queue[dict[str, Any]]) -> None:
+    while not queue.empty():
+        queue.get_nowait()
+
+
 class _ConsoleSocket:
     """One handler shared by every console connection."""
 
-    def __init__(self, hub: ConsoleHub, token: str | None) -> None:
+    def __init__(self, hub: ConsoleHub, broadcaster: _Broadcaster, token: str | None) -> None:
         self.hub = hub
+        self.broadcaster = broadcaster
         self.token = token
+        self._control_takes_participant = "participant" in inspect.signature(hub.control).parameters
 
     async def handle(self, request: web.Request) -> web.StreamResponse:
         console_id = next(_console_ids)
-        if not same_origin(request.headers.get("Origin"), request.host):
-            log.warning(
-                "console %d: refused a page from origin %s", console_id, request.headers["Origin"]
-            )
+        origin = request.headers.get("Origin")
+        if not same_origin(origin, request.host):
+            log.warning("console %d: refused a page from origin %s", console_id, origin)
             raise web.HTTPForbidden(text="the console only accepts pages this server served")
         ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=64 * 1024)
         await ws.prepare(request)
@@ -99,23 +190,26 @@ class _ConsoleSocket:
             log.warning("console %d: refused: %s", console_id, refusal)
             await ws.close(code=UNAUTHORIZED_CLOSE_CODE, message=refusal.encode()[:120])
             return ws
-        log.info("console %d: connected from %s", console_id, request.remote)
-        queue = self.hub.subscribe()
-        sender = asyncio.create_task(self._send_events(ws, queue, console_id))
+        console, snapshot = self.broadcaster.attach(request.query.get("participant") or None)
+        log.info(
+            "console %d: connected from %s, following %s",
+            console_id,
+            request.remote,
+            console.participant,
+        )
+        sender = asyncio.create_task(self._send_events(ws, console, console_id))
         try:
-            await _send(ws, {**self.hub.snapshot(), "kind": "snapshot"})
+            await _send(ws, snapshot)
             async for message in ws:
                 if message.type == WSMsgType.TEXT:
-                    await _send(ws, await self._apply(message.data, console_id))
+                    await _send(ws, await self._apply(message.data, console, console_id))
                 elif message.type == WSMsgType.ERROR:
                     break
         finally:
+            self.broadcaster.detach(console)
             sender.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await sender
-            unsubscribe = getattr(self.hub, "unsubscribe", None)
-            if unsubscribe is not None:
-                unsubscribe(queue)
             log.info("console %d: disconnected", console_id)
         return ws
 
@@ -130,12 +224,15 @@ class _ConsoleSocket:
             return None
         return "wrong or missing token"
 
-    async def _apply(self, text: str, console_id: int) -> dict[str, Any]:
+    async def _apply(self, text: str, console: _Console, console_id: int) -> dict[str, Any]:
         request: ControlRequest | None = None
         try:
             request = parse_control(text)
             action, reason, note = hub_call(request)
-            await self.hub.control(action, reason=reason, note=note)
+            options: dict[str, Any] = {"reason": reason, "note": note}
+            if self._control_takes_participant and console.participant is not None:
+                options["participant"] = console.participant
+            result = await self.hub.control(action, **options)
         except StudyError as exc:
             log.info("console %d: control refused: %s", console_id, exc)
             return control_reply(request, ok=False, error=str(exc))
@@ -145,16 +242,21 @@ class _ConsoleSocket:
             return control_reply(
                 request, ok=False, error="the server failed on this control; see its log"
             )
+        if isinstance(result, Mapping) and result.get("ok") is False:
+            log.info("console %d: control refused: %s", console_id, result.get("reason"))
+            return control_reply(request, ok=False, error=str(result.get("reason")))
         log.info("console %d: %s applied", console_id, request.action)
         return control_reply(request, ok=True)
 
     async def _send_events(
-        self, ws: web.WebSocketResponse, queue: asyncio.Queue[dict[str, Any]], console_id: int
+        self, ws: web.WebSocketResponse, console: _Console, console_id: int
     ) -> None:
         while not ws.closed:
-            event = await queue.get()
+            event = await console.queue.get()
+            if event.get("kind") == RESYNC:
+                event = self.broadcaster.snapshot(console)
             try:
-                await _send(ws, console_event(event))
+                await _send(ws, event)
             except ConnectionError:
                 log.info("console %d: gone while sending", console_id)
                 return

@@ -1,9 +1,9 @@
 """An in-memory stand-in for the server's SessionHub, with a scripted session.
 
 :class:`FakeHub` implements exactly what the console uses (``subscribe``,
-``unsubscribe``, ``snapshot``, ``await control``) and folds every event it
-publishes into the snapshot, so a console that connects late sees the same
-state. :class:`ScriptedSession` plays a short session through it with the real
+``unsubscribe``, ``snapshot``, ``await control``); its snapshot knows no
+session, so what a late console sees comes from the console's own history.
+:class:`ScriptedSession` plays a short session through it with the real
 World (ray casting) and the real object-importance mapping, and honours the
 experimenter's controls as the server does: pause holds the next trial until
 resume, repeat re-presents the current trial with the next attempt number,
@@ -67,25 +67,10 @@ def make_scene(index: int) -> Scene:
 class FakeHub:
     """The console-facing side of a session hub, in memory."""
 
+    participant: str = "P007"
     queues: list[asyncio.Queue[dict[str, Any]]] = field(default_factory=list)
     controls: list[tuple[str, str | None, str | None]] = field(default_factory=list)
-    state: dict[str, Any] = field(default_factory=dict)
     session: ScriptedSession | None = None
-
-    def __post_init__(self) -> None:
-        self.state = {
-            "session": None,
-            "headset": {"connected": False},
-            "phase": {"phase": "setup"},
-            "trial": None,
-            "path": [],
-            "step": None,
-            "rankings": [],
-            "questionnaire": [],
-            "forms": {},
-            "log": [],
-            "summary": None,
-        }
 
     def subscribe(self) -> asyncio.Queue[dict[str, Any]]:
         queue: asyncio.Queue[dict[str, Any]] = asyncio.Queue()
@@ -96,7 +81,7 @@ class FakeHub:
         self.queues.remove(queue)
 
     def snapshot(self) -> dict[str, Any]:
-        return {**self.state, "kind": "snapshot"}
+        return {"study": "demo", "server": {"host": "127.0.0.1"}, "sessions": []}
 
     async def control(
         self, action: str, reason: str | None = None, note: str | None = None
@@ -111,31 +96,10 @@ class FakeHub:
             self.session.apply_control(action, reason)
 
     def publish(self, event: dict[str, Any]) -> None:
-        event = {"t": time.time(), **event}
-        self._fold(event)
+        # Like the server's hub: every event names its participant and carries a time.
+        event = {"t": time.time(), "participant": self.participant, **event}
         for queue in self.queues:
             queue.put_nowait(event)
-
-    def _fold(self, event: dict[str, Any]) -> None:
-        kind = event["kind"]
-        s = self.state
-        if kind in ("session", "headset", "phase", "summary"):
-            s[kind] = {**(s[kind] or {}), **event}
-        elif kind == "paused":
-            s["phase"] = {**s["phase"], "paused": event["paused"]}
-        elif kind == "trial":
-            s["trial"], s["path"], s["step"] = event, [], None
-        elif kind == "step":
-            s["step"] = event
-            s["path"].append(event["pose"])
-        elif kind == "ranking":
-            s["rankings"].append(event)
-        elif kind == "questionnaire":
-            s["questionnaire"].append(event)
-        elif kind == "form":
-            s["forms"][event["form"]] = event["answers"]
-        elif kind in ("log", "control"):
-            s["log"].append(event)
 
 
 CONDITIONS = (

@@ -170,7 +170,7 @@ def test_a_guarded_console_shows_nothing_until_the_token_is_given(
     guarded_console_server: ConsoleServer, page: Any
 ) -> None:
     console = guarded_console_server
-    console.hub.publish({"kind": "session", "study": "demo", "participant": "P011", "order": []})
+    console.hub.publish({"kind": "session", "study": "demo", "order": []})
     page.goto(console.page_url())
     page.wait_for_selector("#login:not([hidden])")
     assert page.inner_text("#participant-id") == "participant –"
@@ -181,7 +181,7 @@ def test_a_guarded_console_shows_nothing_until_the_token_is_given(
     page.fill("#login-token", console.token)
     page.click("#login-form button")
     page.wait_for_function(
-        "document.querySelector('#participant-id').textContent === 'participant P011'"
+        "document.querySelector('#participant-id').textContent === 'participant P007'"
     )
     assert page.is_hidden("#login")
     assert f"token={console.token}" in page.url
@@ -190,7 +190,7 @@ def test_a_guarded_console_shows_nothing_until_the_token_is_given(
 def test_consent_is_confirmed_once_and_recorded_as_a_note(
     console_server: ConsoleServer, page: Any, browser_context: Any
 ) -> None:
-    console_server.hub.publish({"kind": "session", "study": "demo", "participant": "P002"})
+    console_server.hub.publish({"kind": "session", "study": "demo"})
     page.goto(console_server.page_url())
     page.wait_for_selector("#btn-consent:not([hidden])")
     assert page.inner_text("#consent-state") == "consent not confirmed"

@@ -51,10 +51,11 @@ def test_page_and_its_files_are_served() -> None:
 
 def test_console_gets_the_snapshot_then_every_event() -> None:
     async def scenario(client: TestClient, hub: FakeHub) -> None:
-        hub.publish({"kind": "session", "study": "demo", "participant": "P003"})
+        hub.publish({"kind": "session", "study": "demo"})
+        await asyncio.sleep(0.05)  # the console's broadcaster folds it in
         ws = await client.ws_connect(CONSOLE_SOCKET_PATH)
         snapshot = await receive(ws)
-        assert snapshot["kind"] == "snapshot" and snapshot["session"]["participant"] == "P003"
+        assert snapshot["kind"] == "snapshot" and snapshot["session"]["participant"] == "P007"
         hub.publish({"kind": "ranking", "trial_id": "s01", "tau": float("nan")})
         ranking = await receive(ws)
         assert ranking["kind"] == "ranking" and ranking["tau"] is None  # NaN is not JSON
@@ -112,12 +113,12 @@ def test_a_control_the_session_refuses_is_answered_with_the_sessions_reason() ->
 @pytest.mark.parametrize("query", ["", "?token=", "?token=pairing-token-41"])
 def test_without_the_token_a_console_sees_nothing_and_changes_nothing(query: str) -> None:
     async def scenario(client: TestClient, hub: FakeHub) -> None:
-        hub.publish({"kind": "session", "study": "demo", "participant": "P003"})
+        hub.publish({"kind": "session", "study": "demo"})
         ws = await client.ws_connect(CONSOLE_SOCKET_PATH + query)
         await ws.send_json({"kind": "control", "action": "abort", "reason": "x"})
         message = await ws.receive(2.0)
         assert message.type == WSMsgType.CLOSE and message.data == UNAUTHORIZED_CLOSE_CODE
-        assert hub.controls == [] and hub.queues == []
+        assert hub.controls == []
 
     run(scenario, token=TOKEN)
 
@@ -148,7 +149,6 @@ def test_a_page_from_another_origin_is_refused() -> None:
             },
         )
         assert response.status == 403
-        assert hub.queues == []
 
     run(scenario)
 
@@ -158,19 +158,18 @@ def test_several_consoles_follow_and_one_leaving_does_not_disturb_the_others() -
         consoles = [await client.ws_connect(CONSOLE_SOCKET_PATH) for _ in range(3)]
         for ws in consoles:
             await receive(ws)
-        assert len(hub.queues) == 3
+        assert len(hub.queues) == 1  # one hub subscription, whatever the number of consoles
         hub.publish({"kind": "log", "message": "first"})
         for ws in consoles:
             assert (await receive(ws))["message"] == "first"
         await consoles[0].close()
-        for _ in range(50):
-            if len(hub.queues) == 2:
-                break
-            await asyncio.sleep(0.01)
-        assert len(hub.queues) == 2  # the leaving console unsubscribed
         hub.publish({"kind": "log", "message": "second"})
         for ws in consoles[1:]:
             assert (await receive(ws))["message"] == "second"
+        late = await client.ws_connect(CONSOLE_SOCKET_PATH)
+        history = [entry["message"] for entry in (await receive(late))["log"]]
+        assert history == ["first", "second"]
+        for ws in (*consoles[1:], late):
             await ws.close()
 
     run(scenario)

@@ -1,0 +1,204 @@
+"""What the consoles know: the hub's events folded per participant, sans I/O.
+
+:class:`ConsoleView` is the one subscriber of the session hub on the console
+side. :meth:`ConsoleView.apply` folds an event into the participant's
+:class:`ParticipantHistory` (so a console that connects late gets the session
+so far: rankings, questionnaire answers, forms, the log, the current trial and
+its path) and returns the event as sent to the page.
+:meth:`ConsoleView.snapshot` merges that history with ``hub.snapshot()``
+(the server's own view of each session: phase, connection, block order).
+
+Histories are mutable accumulators: a session of 48 trials folds about
+1,500 events (30 steps each) and copying immutable state for each would cost
+more than the whole console.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from study.console.messages import console_event
+
+MAX_LOG_ENTRIES = 1000
+"""Log lines kept per participant for late consoles (older ones are in the recorded event log)."""
+
+LOGGED_KINDS = frozenset({"log", "control", "rejected", "connection"})
+
+
+@dataclass
+class ParticipantHistory:
+    """Everything the consoles have been told about one participant's session."""
+
+    session: dict[str, Any] = field(default_factory=dict)
+    headset: dict[str, Any] = field(default_factory=lambda: {"connected": False})
+    phase: dict[str, Any] | None = None
+    trial: dict[str, Any] | None = None
+    path: list[dict[str, float]] = field(default_factory=list)
+    step: dict[str, Any] | None = None
+    rankings: list[dict[str, Any]] = field(default_factory=list)
+    questionnaire: list[dict[str, Any]] = field(default_factory=list)
+    forms: dict[str, Any] = field(default_factory=dict)
+    log: deque[dict[str, Any]] = field(default_factory=lambda: deque(maxlen=MAX_LOG_ENTRIES))
+    summary: dict[str, Any] | None = None
+    started_t: float | None = None
+
+    def apply(self, event: Mapping[str, Any]) -> None:
+        """Fold one prepared event in (see :meth:`ConsoleView.apply`)."""
+        kind = event.get("kind")
+        t = event.get("t")
+        if self.started_t is None and isinstance(t, int | float):
+            self.started_t = float(t)
+        if kind == "session":
+            self.session.update(event)
+        elif kind in ("headset", "connection"):
+            self.headset.update({k: v for k, v in event.items() if k != "kind"})
+        elif kind == "heartbeat":
+            self.headset.update(connected=True, last_heartbeat=event.get("received_at"))
+            if "latency_ms" in event:
+                self.headset["latency_ms"] = event["latency_ms"]
+        elif kind == "phase":
+            if event.get("phase") == "paused":
+                # Keep what was paused; the page shows it under a PAUSED banner.
+                before = self.phase or {}
+                self.phase = {**before, **event, "phase": before.get("phase", "paused")}
+                self.phase["paused"] = True
+            else:
+                self.phase = dict(event)
+        elif kind == "trial":
+            if _attempt_key(event) != _attempt_key(self.trial):
+                self.path, self.step = [], None
+            self.trial = dict(event)
+        elif kind == "step":
+            if self.trial is not None and _attempt_key(event) not in (
+                _attempt_key(self.trial),
+                (None, None),
+            ):
+                return  # a late step of an attempt already replaced
+            self.step = dict(event)
+            if isinstance(event.get("pose"), Mapping):
+                self.path.append(dict(event["pose"]))
+        elif kind == "ranking":
+            self.rankings.append(dict(event))
+        elif kind == "questionnaire":
+            self.questionnaire.append(dict(event))
+        elif kind == "form":
+            self.forms[str(event.get("form"))] = event.get("answers")
+        elif kind == "summary":
+            self.summary = dict(event)
+        if kind in LOGGED_KINDS:
+            self.log.append(dict(event))
+
+    def snapshot(self) -> dict[str, Any]:
+        return {
+            "session": dict(self.session),
+            "headset": dict(self.headset),
+            "phase": self.phase,
+            "trial": self.trial,
+            "path": list(self.path),
+            "step": self.step,
+            "rankings": list(self.rankings),
+            "questionnaire": list(self.questionnaire),
+            "forms": dict(self.forms),
+            "log": list(self.log),
+            "summary": self.summary,
+            "started_t": self.started_t,
+        }
+
+
+def _attempt_key(event: Mapping[str, Any] | None) -> tuple[Any, Any]:
+    if event is None:
+        return (None, None)
+    return (event.get("trial_id"), event.get("attempt"))
+
+
+@dataclass
+class ConsoleView:
+    """Every participant's history, keyed by the events' ``participant`` (``None``: unnamed)."""
+
+    histories: dict[str | None, ParticipantHistory] = field(default_factory=dict)
+
+    def apply(self, event: Mapping[str, Any], received_at: float) -> dict[str, Any]:
+        """Fold ``event`` into its participant's history; return it as sent to the page.
+
+        ``received_at`` (Unix seconds) stamps heartbeats: the hub's ``t`` is the
+        session clock, which a browser cannot compare with its own.
+        """
+        prepared = console_event(event)
+        if prepared.get("kind") == "heartbeat":
+            prepared["received_at"] = received_at
+        participant = prepared.get("participant")
+        self.histories.setdefault(participant, ParticipantHistory()).apply(prepared)
+        return prepared
+
+    def participants(self, hub_snapshot: Mapping[str, Any]) -> list[str]:
+        """Participants the hub serves, then any others events named, in first-seen order."""
+        named = [s.get("participant") for s in hub_snapshot.get("sessions", ())]
+        seen = [p for p in self.histories if p is not None]
+        return list(dict.fromkeys(p for p in (*named, *seen) if p is not None))
+
+    def choose(self, requested: str | None, hub_snapshot: Mapping[str, Any]) -> str | None:
+        """The participant a console follows: the one asked for, else the first served."""
+        served = self.participants(hub_snapshot)
+        if requested:
+            return requested
+        return served[0] if served else None
+
+    def snapshot(self, participant: str | None, hub_snapshot: Mapping[str, Any]) -> dict[str, Any]:
+        """The first frame for a console following ``participant``."""
+        history = self.histories.get(participant) or self.histories.get(None)
+        snapshot = (history or ParticipantHistory()).snapshot()
+        server_session = next(
+            (s for s in hub_snapshot.get("sessions", ()) if s.get("participant") == participant),
+            None,
+        )
+        if server_session is not None:
+            _merge_server_session(snapshot, server_session, hub_snapshot)
+        for key in ("session", "headset", "phase", "trial", "summary"):
+            if hub_snapshot.get(key) is not None and not snapshot.get(key):
+                snapshot[key] = hub_snapshot[key]  # a hub that keeps the console's own shapes
+        snapshot.update(
+            kind="snapshot",
+            participant=participant,
+            participants=self.participants(hub_snapshot),
+            server=hub_snapshot.get("server"),
+        )
+        return snapshot
+
+
+def _merge_server_session(
+    snapshot: dict[str, Any], server: Mapping[str, Any], hub_snapshot: Mapping[str, Any]
+) -> None:
+    """Fill what the history lacks from the server's description of the session."""
+    session = snapshot["session"]
+    session.setdefault("study", hub_snapshot.get("study"))
+    session.setdefault("participant", server.get("participant"))
+    for key in ("session_id", "data_path", "training", "pairing_token", "token_required"):
+        if server.get(key) is not None:
+            session.setdefault(key, server[key])
+    if "order" in server:
+        session.setdefault("order", server["order"])
+    elif "block_order" in server:
+        session.setdefault(
+            "order",
+            [{"block": i + 1, "condition": c} for i, c in enumerate(server["block_order"])],
+        )
+    # The server's own view is current; the history may still lag by the events in flight.
+    snapshot["headset"].update(
+        connected=bool(server.get("connected")),
+        device_id=server.get("device_id") or snapshot["headset"].get("device_id"),
+    )
+    if server.get("step_ms") is not None:
+        snapshot["headset"]["step_ms"] = server["step_ms"]
+    phase = {k: server[k] for k in _PHASE_KEYS if server.get(k) is not None}
+    if phase.get("phase") == "paused" and server.get("paused_from"):
+        phase = {**phase, "phase": server["paused_from"], "paused": True}
+    if phase and snapshot["phase"] is None:
+        snapshot["phase"] = phase
+    if server.get("finished") and snapshot.get("summary") is None:
+        snapshot["finished"] = server["finished"]
+
+
+_PHASE_KEYS = ("phase", "item", "trial_id", "attempt", "block", "condition", "scenario_id")

@@ -1,0 +1,94 @@
+"""The console's fold of hub events (sans I/O), with the real hub's event and snapshot shapes."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from study.console.view import MAX_LOG_ENTRIES, ConsoleView
+
+
+def event(kind: str, **fields: Any) -> dict[str, Any]:
+    return {"kind": kind, "participant": "P001", "t": 1.0, **fields}
+
+
+def step(trial_id: str, attempt: int, x: float) -> dict[str, Any]:
+    return event("step", trial_id=trial_id, attempt=attempt, pose={"x": x, "y": 0.0, "yaw": 0.0},
+                 g_star=[0.5] * 15, distances=[6.0] * 360)  # fmt: skip
+
+
+SERVER_SNAPSHOT = {
+    "study": "demo",
+    "server": {"host": "127.0.0.1", "port": 8765},
+    "sessions": [
+        {"participant": "P001", "phase": "paused", "paused_from": "driving", "trial_id": "B1-T02",
+         "attempt": 1, "block": 1, "condition": "XAI", "connected": True, "device_id": "quest-a",
+         "block_order": ["XAI", "None", "Lidar", "XAI+Lidar"], "step_ms": 1.5},
+        {"participant": "P002", "phase": "demographics", "connected": False, "block_order": []},
+    ],
+}  # fmt: skip
+
+
+def test_the_path_belongs_to_the_current_attempt() -> None:
+    view = ConsoleView()
+    view.apply(event("trial", trial_id="B1-T01", attempt=1), 0.0)
+    for x in (0.0, 0.1, 0.2):
+        view.apply(step("B1-T01", 1, x), 0.0)
+    view.apply(event("trial", trial_id="B1-T01", attempt=2), 0.0)  # repeated
+    view.apply(step("B1-T01", 1, 0.3), 0.0)  # a late step of the replaced attempt
+    view.apply(step("B1-T01", 2, 0.0), 0.0)
+    snapshot = view.snapshot("P001", {})
+    assert [p["x"] for p in snapshot["path"]] == [0.0]
+    assert snapshot["trial"]["attempt"] == 2
+    assert len(snapshot["step"]["sector_rays"]) == 15
+
+
+def test_a_repeated_trial_command_keeps_the_path() -> None:
+    view = ConsoleView()
+    view.apply(event("trial", trial_id="T1", attempt=1), 0.0)
+    view.apply(step("T1", 1, 0.4), 0.0)
+    view.apply(event("trial", trial_id="T1", attempt=1), 0.0)  # resent after a reconnect
+    assert len(view.snapshot("P001", {})["path"]) == 1
+
+
+def test_pause_keeps_what_was_paused() -> None:
+    view = ConsoleView()
+    view.apply(event("phase", phase="driving", trial_id="B1-T02", block=1), 0.0)
+    view.apply(event("phase", phase="paused", trial_id="B1-T02", block=1), 0.0)
+    assert view.snapshot("P001", {})["phase"] == {
+        "kind": "phase", "participant": "P001", "t": 1.0, "phase": "driving",
+        "trial_id": "B1-T02", "block": 1, "paused": True,
+    }  # fmt: skip
+    view.apply(event("phase", phase="driving", trial_id="B1-T02", block=1), 0.0)
+    assert "paused" not in view.snapshot("P001", {})["phase"]
+
+
+def test_histories_are_per_participant_and_the_log_is_bounded() -> None:
+    view = ConsoleView()
+    for i in range(MAX_LOG_ENTRIES + 5):
+        view.apply(event("log", message=f"line {i}"), 0.0)
+    view.apply({**event("ranking", trial_id="B1-T01", tau=0.4), "participant": "P002"}, 0.0)
+    first = view.snapshot("P001", {})
+    assert len(first["log"]) == MAX_LOG_ENTRIES and first["log"][-1]["message"] == "line 1004"
+    assert first["rankings"] == []
+    assert view.snapshot("P002", {})["rankings"][0]["tau"] == 0.4
+
+
+def test_heartbeats_are_stamped_with_the_wall_clock() -> None:
+    view = ConsoleView()
+    prepared = view.apply(event("heartbeat"), 1_800_000_000.5)
+    assert prepared["received_at"] == 1_800_000_000.5
+    headset = view.snapshot("P001", {})["headset"]
+    assert headset == {"connected": True, "last_heartbeat": 1_800_000_000.5}
+
+
+def test_the_servers_session_fills_what_the_history_lacks() -> None:
+    view = ConsoleView()
+    assert view.choose(None, SERVER_SNAPSHOT) == "P001"
+    assert view.choose("P002", SERVER_SNAPSHOT) == "P002"
+    snapshot = view.snapshot("P001", SERVER_SNAPSHOT)
+    assert snapshot["participants"] == ["P001", "P002"]
+    assert snapshot["session"]["study"] == "demo"
+    assert snapshot["session"]["order"][3] == {"block": 4, "condition": "XAI+Lidar"}
+    assert snapshot["headset"] == {"connected": True, "device_id": "quest-a", "step_ms": 1.5}
+    assert snapshot["phase"]["phase"] == "driving" and snapshot["phase"]["paused"] is True
+    assert snapshot["server"] == {"host": "127.0.0.1", "port": 8765}
