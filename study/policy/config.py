@@ -46,6 +46,7 @@ class TD3Config:
     buffer_size: int
     batch_size: int
     gamma: float
+    n_steps: int
     tau: float
     train_freq: int
     gradient_steps: int
@@ -155,6 +156,7 @@ def validate(config: TrainingConfig, file: str) -> None:
         "td3.train_freq": config.td3.train_freq,
         "td3.gradient_steps": config.td3.gradient_steps,
         "td3.policy_delay": config.td3.policy_delay,
+        "td3.n_steps": config.td3.n_steps,
         "evaluation.every_steps": config.evaluation.every_steps,
         "evaluation.validation_episodes": config.evaluation.validation_episodes,
         "evaluation.test_episodes": config.evaluation.test_episodes,

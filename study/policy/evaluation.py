@@ -52,7 +52,10 @@ def wilson_interval(count: int, total: int, confidence: float = 0.95) -> tuple[f
     denominator = 1 + z**2 / total
     centre = (p + z**2 / (2 * total)) / denominator
     half = z * math.sqrt(p * (1 - p) / total + z**2 / (4 * total**2)) / denominator
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # at 0 or ``total`` the bound is exactly 0 or 1; rounding would leave 1e-17 beside it
+    low = 0.0 if count == 0 else centre - half
+    high = 1.0 if count == total else centre + half
+    return low, high
 
 
 @dataclass(frozen=True)

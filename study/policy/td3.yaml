@@ -14,16 +14,17 @@ td3:
   buffer_size: 500000        # holds the whole run
   batch_size: 256
   gamma: 0.99
+  n_steps: 3                 # 3-step returns (SB3 NStepReplayBuffer): faster credit for sparse +-20
   tau: 0.005
   train_freq: 1              # every vectorised step (= n_envs environment steps) ...
   gradient_steps: 1          # ... one gradient step: 0.25 per environment step
-  learning_starts: 10000
+  learning_starts: 5000
   policy_delay: 2
   target_policy_noise: 0.2
   target_noise_clip: 0.5
   action_noise:
     kind: normal             # SB3 NormalActionNoise, mean 0, per action component
-    sigma: 0.2               # in network units ([-1, 1])
+    sigma: 0.1               # in network units ([-1, 1])
 
 worlds:                      # study.nav.worlds.WorldDistribution of training worlds
   min_obstacles: 3
@@ -33,7 +34,10 @@ worlds:                      # study.nav.worlds.WorldDistribution of training wo
   lateral_spread: 1.0
   facing_goal_fraction: 0.5
 
-curriculum: []               # stages {from_step, min_goal_distance, max_goal_distance}
+curriculum:                  # overrides of `worlds` from from_step on (SB3 callback)
+  - {from_step: 0, min_goal_distance: 1.0, max_goal_distance: 4.0, min_obstacles: 0, max_obstacles: 2}
+  - {from_step: 60000, min_goal_distance: 1.5, max_goal_distance: 7.0, min_obstacles: 1, max_obstacles: 5}
+  - {from_step: 150000}        # the full `worlds` distribution above
 
 evaluation:
   every_steps: 50000         # validate (deterministic actor) this often; the best is kept

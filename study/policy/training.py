@@ -88,6 +88,7 @@ def build_model(config: TrainingConfig, env: VecEnv) -> TD3:
         batch_size=td3.batch_size,
         tau=td3.tau,
         gamma=td3.gamma,
+        n_steps=td3.n_steps,
         train_freq=td3.train_freq,
         gradient_steps=td3.gradient_steps,
         action_noise=noise,
