@@ -46,6 +46,7 @@ OUTPUTS: tuple[Output, ...] = ("pre_tanh", "tanh", "velocity")
 MAPPING_MODES: tuple[MappingMode, ...] = ("argmin", "sector")
 LINEAR_VELOCITY = 0
 """Index of the linear velocity among the actor's outputs (the one explained)."""
+assert NO_HIT == -1, "object_importance drops NO_HIT rays by indexing an extra last slot"
 
 Number = TypeVar("Number", float, NDArray[np.floating], torch.Tensor)
 
@@ -146,17 +147,17 @@ def postprocess(g_lidar: ArrayLike) -> tuple[NDArray[np.floating], bool | NDArra
     .. math:: g^* = \\frac{|g| - \\min |g|}{\\max |g| - \\min |g|}
     """
     magnitude = np.abs(np.asarray(g_lidar))
-    if not np.issubdtype(magnitude.dtype, np.floating):
+    if magnitude.dtype.kind != "f":
         magnitude = magnitude.astype(np.float64)
     if magnitude.ndim == 1:  # the live path: one state, scalar arithmetic is faster
         low, high = magnitude.min(), magnitude.max()
         span = high - low
-        if np.isfinite(span) and span > 0:
+        if 0 < span < np.inf:  # False for NaN
             return (magnitude - low) / span, False
         return np.zeros_like(magnitude), True
     low = magnitude.min(axis=-1, keepdims=True)
     span = magnitude.max(axis=-1, keepdims=True) - low
-    usable = np.isfinite(span) & (span > 0)
+    usable = (span > 0) & (span < np.inf)
     with np.errstate(invalid="ignore"):
         g_star = np.where(usable, (magnitude - low) / np.where(usable, span, 1), 0).astype(
             magnitude.dtype, copy=False
@@ -211,11 +212,10 @@ def object_importance(
     sectors = scores.shape[-1]
     dtype = np.result_type(scores.dtype, np.float32)
     if mode == "argmin" and scores.ndim == 1:  # the live path: one state
-        hits = hit_index[pooled_ray_index(distances, sectors)]
-        seen = hits != NO_HIT
-        importance = np.zeros(n_objects, dtype=dtype)
-        np.maximum.at(importance, hits[seen], scores[seen])
-        return importance
+        # NO_HIT (-1) indexes the extra last slot, which is then dropped.
+        importance = np.zeros(n_objects + 1, dtype=dtype)
+        np.maximum.at(importance, hit_index[pooled_ray_index(distances, sectors)], scores)
+        return importance[:n_objects]
     if mode == "argmin":
         hits = np.take_along_axis(hit_index, pooled_ray_index(distances, sectors), axis=-1)
         values = scores

@@ -120,6 +120,8 @@ class Explainer:
         self._weights_t = [np.ascontiguousarray(w.T) for w, _ in layers]
         self._biases = [b for _, b in layers]
         self._output_row = self._weights[-1][LINEAR_VELOCITY]
+        self._hidden = list(zip(self._weights_t[:-1], self._biases[:-1], strict=True))
+        self._backward = self._weights[-2:0:-1]
         self.state_size = self._weights[0].shape[1]
         self.sectors = self.settings.lidar.sectors
         if self.state_size != self.settings.state_size or self._weights[-1].shape[0] != 2:
@@ -146,7 +148,7 @@ class Explainer:
         action, dz_ds = self._action_and_gradient(s)
         g_star, degenerate = postprocess(dz_ds[: self.sectors])
         limits = self.settings.action
-        a_v, a_omega = float(action[0]), float(action[1])
+        a_v, a_omega = action.tolist()
         return StepExplanation(
             action=action,
             velocity=(
@@ -195,7 +197,7 @@ class Explainer:
     def act(self, states: ArrayLike) -> F32:
         """Network actions in [-1, 1] for one state (17,) or a batch (N, 17): forward pass only."""
         h = np.asarray(states, dtype=np.float32)
-        for w_t, b in zip(self._weights_t[:-1], self._biases[:-1], strict=True):
+        for w_t, b in self._hidden:
             h = np.maximum(h @ w_t + b, 0)
         z: F32 = np.tanh(h @ self._weights_t[-1] + self._biases[-1])
         return z
@@ -208,7 +210,7 @@ class Explainer:
         """Forward pass keeping the ReLU masks, then the chain rule back to the input."""
         masks = []
         h = s
-        for w_t, b in zip(self._weights_t[:-1], self._biases[:-1], strict=True):
+        for w_t, b in self._hidden:
             h = h @ w_t
             h += b
             mask = h > 0
@@ -216,7 +218,7 @@ class Explainer:
             masks.append(mask)
         action = np.tanh(h @ self._weights_t[-1] + self._biases[-1])
         grad = self._output_row * masks[-1]
-        for w, mask in zip(self._weights[-2:0:-1], masks[-2::-1], strict=True):
+        for w, mask in zip(self._backward, masks[-2::-1], strict=True):
             grad = grad @ w
             grad *= mask
         return action, grad @ self._weights[0]
