@@ -61,7 +61,7 @@ def new_token() -> str:
     return secrets.token_urlsafe(12)
 
 
-class ConnectionLog(logging.LoggerAdapter):  # type: ignore[type-arg]
+class ConnectionLog(logging.LoggerAdapter[logging.Logger]):
     """Prefixes every line with the connection id, like websockets' per-connection loggers."""
 
     def process(self, msg: Any, kwargs: Any) -> tuple[Any, Any]:
@@ -258,8 +258,8 @@ class HeadsetEndpoint:
         return ws
 
     async def _refuse(
-        self, ws: web.WebSocketResponse, clog: logging.LoggerAdapter, code: RefusalCode, reason: str
-    ) -> None:  # type: ignore[type-arg]
+        self, ws: web.WebSocketResponse, clog: ConnectionLog, code: RefusalCode, reason: str
+    ) -> None:
         clog.warning("refused: %s (%s)", code.value, reason)
         await ws.send_str(encode({"type": "refused", "code": code.value, "reason": reason}))
         await ws.close(code=code.close_code, message=code.value.encode())
@@ -267,8 +267,8 @@ class HeadsetEndpoint:
     async def _handshake(
         self,
         ws: web.WebSocketResponse,
-        clog: logging.LoggerAdapter,
-        connection_id: str,  # type: ignore[type-arg]
+        clog: ConnectionLog,
+        connection_id: str,
     ) -> SessionRuntime | None:
         try:
             frame = await ws.receive(timeout=self.config.timeout_s)
@@ -377,8 +377,8 @@ class HeadsetEndpoint:
         )
 
     async def _serve(
-        self, ws: web.WebSocketResponse, runtime: SessionRuntime, clog: logging.LoggerAdapter
-    ) -> None:  # type: ignore[type-arg]
+        self, ws: web.WebSocketResponse, runtime: SessionRuntime, clog: ConnectionLog
+    ) -> None:
         while True:
             try:
                 frame = await ws.receive(timeout=self.config.timeout_s)
@@ -497,8 +497,7 @@ class StudyServer:
         await self._runner.setup()
         site = web.TCPSite(self._runner, self.config.host, self.config.port)
         await site.start()
-        sockets = site._server.sockets if site._server is not None else []  # type: ignore[union-attr]
-        self.port = int(sockets[0].getsockname()[1])
+        self.port = int(self._runner.addresses[0][1])
         self.hub.server_info.update(host=self.config.host, port=self.port, url=self.url)
         log.info("serving %d session(s) on %s", len(self.runtimes), self.url)
         return self.port

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import logging
+import signal
 import sys
 from pathlib import Path
 from typing import Any
@@ -110,12 +111,17 @@ def run(args: argparse.Namespace) -> int:
         print(f"  pairing token: {server.token}", flush=True)
         if args.host not in LOOPBACK:
             print("  (the headset must be on the same network and present this token)")
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        loop.add_signal_handler(signal.SIGTERM, stop.set)
+        waiters = [asyncio.ensure_future(stop.wait())]
+        if args.exit_when_done:
+            waiters.append(asyncio.ensure_future(server.wait_done()))
         try:
-            if args.exit_when_done:
-                await server.wait_done()
-            else:
-                await asyncio.Event().wait()
+            await asyncio.wait(waiters, return_when=asyncio.FIRST_COMPLETED)
         finally:
+            for waiter in waiters:
+                waiter.cancel()
             await server.stop()
         return 0
 

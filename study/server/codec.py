@@ -15,8 +15,8 @@ the 360-entry lidar arrays of a ``state`` are checked by vectorised rules
 read from the same schema file (``jsonschema`` alone spends about 3 ms on
 them); the rest of each schema is compiled by :mod:`study.server.fastschema`
 into a quick yes/no check, and ``jsonschema`` runs only on a "no", to name
-the violation; a walk for numbers that overflowed to infinity runs only
-when the frame holds a literal that can overflow.
+the violation; numbers that overflowed to infinity (``1e999``) are found
+by a walk that leaves the bulk arrays to NumPy.
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ from __future__ import annotations
 import copy
 import json
 import math
-import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from enum import StrEnum
@@ -323,20 +322,23 @@ def _reject_constant(literal: str) -> float:
     raise _NonFiniteError(literal)
 
 
-_MAYBE_OVERFLOW = re.compile(r"\d[eE][+-]?\d{3}|\d{309}")
-"""A number literal that may overflow float64: a 3-digit exponent or 309+ digits."""
-
 _FLOAT_MAX = float(np.finfo(np.float64).max)
 
 
-def _find_non_finite(value: Any, path: str) -> str | None:
-    """The path of the first number float64 cannot hold (``1e999`` parses to inf)."""
+def _find_non_finite(value: Any, path: str, skip: tuple[str, ...] = ()) -> str | None:
+    """The path of the first number float64 cannot hold (``1e999`` parses to inf).
+
+    Top-level keys in ``skip`` (the bulk arrays) are left out: their numbers are
+    checked vectorised after conversion.
+    """
     if type(value) is float:
         return None if math.isfinite(value) else path
     if type(value) is int:
         return None if abs(value) <= _FLOAT_MAX else path
     if isinstance(value, dict):
         for key, item in value.items():
+            if key in skip:
+                continue
             found = _find_non_finite(item, f"{path}.{key}" if path else key)
             if found:
                 return found
@@ -418,7 +420,7 @@ class Codec:
         def violation(code: ErrorCode, reason: str) -> ProtocolViolation:
             return ProtocolViolation(code, f"{message_type}: {reason}", seq, message_type)
 
-        non_finite = _MAYBE_OVERFLOW.search(frame) and _find_non_finite(data, "")
+        non_finite = _find_non_finite(data, "", tuple(checker.bulk))
         if non_finite:
             return violation(ErrorCode.NON_FINITE_NUMBER, f"'{non_finite}' is not finite")
         if not checker.fast(data):
@@ -429,7 +431,10 @@ class Codec:
             problem = check(data[name])
             if problem:
                 return violation(ErrorCode.SCHEMA_VIOLATION, problem)
-        message = _BUILDERS[message_type](data)
+        try:
+            message = _BUILDERS[message_type](data)
+        except OverflowError:
+            return violation(ErrorCode.NON_FINITE_NUMBER, "a number is too large for float64")
         if isinstance(message, StateReport):
             return self._check_state(message, violation)
         return message

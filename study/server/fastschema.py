@@ -104,7 +104,7 @@ def _numeric(compare: Callable[[Any, Any], bool]) -> Callable[[Any, Mapping[str,
 
 def _length(compare: Callable[[int, int], bool], kind: type) -> Callable[[Any, Any], Check]:
     def build(bound: int, schema: Mapping[str, Any]) -> Check:
-        return lambda x: type(x) is not kind or compare(len(x), bound)
+        return lambda x: type(x) is not kind or compare(len(x), bound)  # type: ignore[arg-type]
 
     return build
 

@@ -84,6 +84,13 @@ BAD_FRAMES = [
     (json.dumps(state_body()).replace("6.0", "NaN", 1), ErrorCode.NON_FINITE_NUMBER),
     (json.dumps(state_body()).replace("6.0", "1e400", 1), ErrorCode.NON_FINITE_NUMBER),
     (json.dumps(state_body(pose={"x": 0.0, "y": 0.0})), ErrorCode.SCHEMA_VIOLATION),
+    (json.dumps(state_body(distances=[10**400] + [6.0] * 359)), ErrorCode.NON_FINITE_NUMBER),
+    (
+        json.dumps(state_body(pose={"x": 1e200 * 1e200, "y": 0.0, "yaw": 0.0})).replace(
+            "Infinity", "1e999"
+        ),
+        ErrorCode.NON_FINITE_NUMBER,
+    ),
     (
         '{"type": "heartbeat", "t": 0, "pad": "' + "x" * MAX_FRAME_BYTES + '"}',
         ErrorCode.FRAME_TOO_LARGE,

@@ -1,0 +1,265 @@
+"""Latency of the study server's live path over a loopback WebSocket.
+
+One "round trip" is what a headset waits for every policy step: it sends a
+``state`` frame (pose, goal, 360 distances and hit ids) and receives the
+``step`` reply (decode, schema check, state, action, gradient, g*, object
+importance, encode, both WebSocket hops).
+
+Run as a script for the figures in ``benchmarks/README.md``; the server runs
+in its own process, as it does beside a real headset::
+
+    nice -n 10 .venv/bin/python benchmarks/bench_server.py [--states 2000] [--seconds 20]
+
+or through pytest-benchmark (the single-headset round trip only)::
+
+    .venv/bin/python -m pytest benchmarks/bench_server.py --benchmark-enable --benchmark-only
+
+A seeded random actor stands in for the policy (same network shape, same cost).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import multiprocessing
+import platform
+import statistics
+import time
+from dataclasses import dataclass, replace
+from typing import Any
+
+import aiohttp
+import numpy as np
+
+from study.design.orders import BlockPlan, ParticipantPlan
+from study.nav import World, random_scene
+from study.nav.geometry import Pose, Scene
+from study.nav.settings import NavSettings
+from study.protocol import load_protocol
+
+TOKEN = "bench"
+LONG_DRIVE_S = 100_000.0
+"""The benchmark's trial never halts, so every frame is a policy step."""
+
+
+@dataclass(frozen=True)
+class _Scenario:
+    id: str
+    scene: Scene
+    observer: Pose
+    set_index: int | None
+
+
+def _scenario() -> _Scenario:
+    scene = random_scene(np.random.default_rng(7), n_obstacles=5, scene_id="bench")
+    return _Scenario("bench", scene, Pose(-1.0, 1.0, 0.0), None)
+
+
+async def start_server(sessions: int) -> Any:
+    """A real StudyServer with ``sessions`` participants whose first trial drives forever."""
+    import torch
+
+    from study.policy.network import ActorNetwork
+    from study.server.app import ServerConfig, SessionRuntime, StudyServer
+    from study.server.hub import SessionHub
+    from study.server.plan import build_plan
+    from study.server.session import Session, SessionContext
+    from study.xai import Explainer
+
+    protocol = load_protocol()
+    protocol = replace(protocol, timing=replace(protocol.timing, drive_s=LONG_DRIVE_S))
+    settings = NavSettings.from_protocol(protocol)
+    torch.manual_seed(0)
+    explainer = Explainer(ActorNetwork(17, 2, (256, 128, 64)), settings)
+    scenario = _scenario()
+    blocks = tuple(
+        BlockPlan(i + 1, c.name, i + 1, ("bench",)) for i, c in enumerate(protocol.conditions)
+    )
+    hub = SessionHub("bench")
+    runtimes = []
+    for p in range(1, sessions + 1):
+        design = ParticipantPlan(p, 0, 0, ("bench",), blocks)
+        plan = build_plan(protocol, design, {"bench": scenario}, study="bench")
+        # start at the training trial: skip demographics and instructions
+        ctx = SessionContext(protocol, plan, explainer, settings, f"bench/P{p:03d}")
+        session = Session(ctx)
+        session.state = replace(session.state, item=1)
+        runtime = SessionRuntime(session, recorder=None, hub=hub)
+        hub.add_session(runtime)
+        runtimes.append(runtime)
+    server = StudyServer(runtimes, hub, ServerConfig(token=TOKEN, port=0, timeout_s=60.0))
+    await server.start()
+    return server
+
+
+def _serve_in_process(sessions: int, port_queue: Any) -> None:
+    async def main() -> None:
+        server = await start_server(sessions)
+        port_queue.put(server.port)
+        await asyncio.Event().wait()
+
+    asyncio.run(main())
+
+
+class BenchHeadset:
+    """A headset streaming a fixed state (the scan does not move: the cost is the server's)."""
+
+    def __init__(self, participant: int) -> None:
+        self.participant = participant
+        self.seq = 0
+        self.step = 0
+        scenario = _scenario()
+        world = World(scenario.scene)
+        scan = world.scan(scenario.scene.start)
+        start = scenario.scene.start
+        body = {
+            "pose": {"x": start.x, "y": start.y, "yaw": start.yaw},
+            "goal": {"x": scenario.scene.goal[0], "y": scenario.scene.goal[1]},
+            "distances": [round(d, 4) for d in scan.distances.tolist()],
+            "hit_ids": scan.hit_ids(scenario.scene),
+        }
+        self._tail = json.dumps(body)[1:]
+        self.ws: aiohttp.ClientWebSocketResponse | None = None
+
+    async def connect(self, client: aiohttp.ClientSession, url: str) -> None:
+        self.ws = await client.ws_connect(url, max_msg_size=0)
+        hello = {
+            "type": "hello",
+            "protocol_version": "1.0.0",
+            "app_version": "bench",
+            "device_id": f"bench-{self.participant}",
+            "token": TOKEN,
+            "participant": f"P{self.participant:03d}",
+        }
+        await self.ws.send_str(json.dumps(hello))
+        await self.ws.receive_json()
+        await self.ws.send_str('{"type": "ready"}')
+        trial = await self.ws.receive_json()
+        self.trial_id, self.attempt = trial["trial_id"], trial["attempt"]
+        await self._event({"type": "a_press"})
+        await self.ws.receive_json()
+
+    async def _event(self, body: dict[str, Any]) -> None:
+        assert self.ws is not None
+        self.seq += 1
+        await self.ws.send_str(
+            json.dumps(
+                {**body, "seq": self.seq, "trial_id": self.trial_id, "attempt": self.attempt}
+            )
+        )
+
+    async def round_trip(self) -> float:
+        """Send one state and wait for its step; seconds."""
+        assert self.ws is not None
+        self.seq += 1
+        head = (
+            f'{{"type": "state", "seq": {self.seq}, "trial_id": "{self.trial_id}", '
+            f'"attempt": {self.attempt}, "step": {self.step}, "t": {self.step / 10}, '
+        )
+        frame = head + self._tail
+        started = time.perf_counter()
+        await self.ws.send_str(frame)
+        reply = await self.ws.receive()
+        elapsed = time.perf_counter() - started
+        assert '"step"' in reply.data[:20], reply.data[:200]
+        self.step += 1
+        return elapsed
+
+
+def percentile(values: list[float], q: float) -> float:
+    return float(np.percentile(np.asarray(values), q))
+
+
+async def measure(url: str, *, states: int, seconds: float, headsets: int) -> dict[str, Any]:
+    async with aiohttp.ClientSession() as client:
+        single = BenchHeadset(1)
+        await single.connect(client, url)
+        for _ in range(50):
+            await single.round_trip()
+        one = [await single.round_trip() for _ in range(states)]
+        await single.ws.close()  # type: ignore[union-attr]
+
+        crowd = [BenchHeadset(p) for p in range(2, headsets + 2)]
+        for h in crowd:
+            await h.connect(client, url)
+        latencies: list[float] = []
+        late = 0
+
+        async def stream(h: BenchHeadset, offset: float) -> None:
+            nonlocal late
+            start = time.perf_counter() + offset
+            for k in range(int(seconds * 10)):
+                due = start + k * 0.1
+                wait = due - time.perf_counter()
+                if wait > 0:
+                    await asyncio.sleep(wait)
+                else:
+                    late += 1
+                latencies.append(await h.round_trip())
+
+        await asyncio.gather(*(stream(h, i * 0.1 / headsets) for i, h in enumerate(crowd)))
+    ms = 1e3
+    return {
+        "single_median_ms": statistics.median(one) * ms,
+        "single_p99_ms": percentile(one, 99) * ms,
+        "single_states": len(one),
+        "crowd_headsets": headsets,
+        "crowd_median_ms": statistics.median(latencies) * ms,
+        "crowd_p99_ms": percentile(latencies, 99) * ms,
+        "crowd_max_ms": max(latencies) * ms,
+        "crowd_states": len(latencies),
+        "crowd_late_sends": late,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--states", type=int, default=2000, help="single-headset round trips")
+    parser.add_argument(
+        "--seconds", type=float, default=20.0, help="duration of the 24-headset run"
+    )
+    parser.add_argument("--headsets", type=int, default=24)
+    args = parser.parse_args()
+    context = multiprocessing.get_context("spawn")
+    ports = context.Queue()
+    server = context.Process(target=_serve_in_process, args=(args.headsets + 1, ports), daemon=True)
+    server.start()
+    try:
+        port = ports.get(timeout=120)
+        url = f"ws://127.0.0.1:{port}/ws/headset"
+        result = asyncio.run(
+            measure(url, states=args.states, seconds=args.seconds, headsets=args.headsets)
+        )
+    finally:
+        server.terminate()
+        server.join()
+    print(f"python {platform.python_version()}, {multiprocessing.cpu_count()} cores")
+    for key, value in result.items():
+        print(f"{key}: {value:.3f}" if isinstance(value, float) else f"{key}: {value}")
+
+
+def test_state_round_trip(benchmark: Any) -> None:
+    """One state -> step round trip on a persistent loopback connection (server in-process)."""
+
+    async def setup() -> tuple[Any, aiohttp.ClientSession, BenchHeadset]:
+        server = await start_server(1)
+        client = aiohttp.ClientSession()
+        headset = BenchHeadset(1)
+        await headset.connect(client, server.url)
+        return server, client, headset
+
+    loop = asyncio.new_event_loop()
+    try:
+        server, client, headset = loop.run_until_complete(setup())
+        benchmark.pedantic(
+            lambda: loop.run_until_complete(headset.round_trip()), rounds=500, warmup_rounds=20
+        )
+        loop.run_until_complete(client.close())
+        loop.run_until_complete(server.stop())
+    finally:
+        loop.close()
+
+
+if __name__ == "__main__":
+    main()
