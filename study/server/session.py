@@ -269,7 +269,39 @@ def resumed_state(
 def start(ctx: SessionContext, state: SessionState, t: float) -> Transition:
     """Enter the item after ``state.item`` (the first one for a new session)."""
     new_state, effects = _enter(ctx, state, state.item + 1, t)
-    return _finish(new_state, effects)
+    return _finish(new_state, _Effects(notices=(outline(ctx),)) + effects)
+
+
+def outline(ctx: SessionContext) -> Message:
+    """The participant's plan at a glance (a console notice): blocks, scenario sets, items."""
+    blocks: dict[int, Message] = {}
+    training: list[str] = []
+    for trial in ctx.plan.trials:
+        if trial.phase == "training":
+            training.append(trial.scenario.id)
+            continue
+        block = blocks.setdefault(
+            trial.block,
+            {
+                "block": trial.block,
+                "condition": trial.condition.name,
+                "scenario_set": trial.scenario.set_index,
+                "scenarios": [],
+            },
+        )
+        block["scenarios"].append(trial.scenario.id)
+    questionnaire = ctx.protocol.questionnaire
+    return {
+        "kind": "session",
+        "study": ctx.plan.study,
+        "title": ctx.protocol.title,
+        "session_id": ctx.session_id,
+        "order": list(blocks.values()),
+        "training": training,
+        "trials_per_block": ctx.protocol.design.trials_per_block,
+        "questionnaire_items": list(questionnaire.item_ids),
+        "reverse_coded": list(questionnaire.reverse_coded),
+    }
 
 
 # -- the transition function -----------------------------------------------------------------
