@@ -211,8 +211,8 @@ def object_importance(
     _check_mapping_inputs(scores, distances, hit_index, n_objects, mode)
     sectors = scores.shape[-1]
     dtype = np.result_type(scores.dtype, np.float32)
+    # NO_HIT (-1) indexes an extra last slot per state, which is then dropped.
     if mode == "argmin" and scores.ndim == 1:  # the live path: one state
-        # NO_HIT (-1) indexes the extra last slot, which is then dropped.
         importance = np.zeros(n_objects + 1, dtype=dtype)
         np.maximum.at(importance, hit_index[pooled_ray_index(distances, sectors)], scores)
         return importance[:n_objects]
@@ -224,11 +224,9 @@ def object_importance(
         values = np.broadcast_to(scores[..., None], hits.shape)
     rows = int(np.prod(scores.shape[:-1]))
     hits = hits.reshape(rows, -1)
-    values = values.reshape(rows, -1)
-    row, column = np.nonzero(hits != NO_HIT)
-    importance = np.zeros((rows, n_objects), dtype=dtype)
-    np.maximum.at(importance, (row, hits[row, column]), values[row, column])
-    return importance.reshape((*scores.shape[:-1], n_objects))
+    importance = np.zeros((rows, n_objects + 1), dtype=dtype)
+    np.maximum.at(importance, (np.arange(rows)[:, None], hits), values.reshape(hits.shape))
+    return importance[:, :n_objects].reshape((*scores.shape[:-1], n_objects))
 
 
 def _check_mapping_inputs(

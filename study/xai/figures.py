@@ -98,7 +98,7 @@ def example_scene_figure(
     columns = columns or min(len(panels), 2)
     rows = math.ceil(len(panels) / columns)
     fig = Figure(figsize=(3.2 * columns + 0.6, 3.2 * rows), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(rows, columns, squeeze=False)).ravel()
+    axes: list[Axes] = list(fig.subplots(rows, columns, squeeze=False).ravel())
     for index, (ax, panel) in enumerate(zip(axes, panels, strict=False)):
         widths = None
         if panel.importance is not None:
@@ -107,7 +107,7 @@ def example_scene_figure(
             ax,
             panel.scene,
             panel.pose,
-            sector_values=panel.g_star,
+            sector_values=np.asarray(panel.g_star, dtype=float),
             settings=settings,
             outline_widths=widths,
             label_obstacles=label_obstacles,
@@ -119,7 +119,7 @@ def example_scene_figure(
     for ax in axes[len(panels) :]:
         ax.set_axis_off()
     colours = ScalarMappable(norm=Normalize(0.0, 1.0), cmap=RAY_CMAP)
-    fig.colorbar(colours, ax=list(axes[: len(panels)]), shrink=0.8, label="$g^*$")
+    fig.colorbar(colours, ax=axes[: len(panels)], shrink=0.8, label="$g^*$")
     return fig
 
 
