@@ -25,6 +25,7 @@ COMMANDS: tuple[str, ...] = (
     "study.design.cli",
     "study.xai.cli",
     "study.server.cli",
+    "study.sim.cli",
     "analysis.cli",
     "analysis.power_cli",
 )

@@ -22,12 +22,6 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     headset.add_argument("--token", required=True, help="the pairing token xvr serve printed")
     headset.add_argument("--participant", help="ask for this participant's session (e.g. P003)")
     _common_options(headset)
-    headset.add_argument(
-        "--drop-rate",
-        type=float,
-        default=0.0,
-        help="fault injection: chance per received message of dropping the connection",
-    )
     headset.set_defaults(func=run_headset_sim)
 
     simulate = subparsers.add_parser(
@@ -40,6 +34,12 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     simulate.add_argument("--scenarios", type=Path, help="scenario file (default: shipped)")
     simulate.add_argument("--policy", type=Path, help="policy folder (default: shipped)")
     _common_options(simulate, default_speed=math.inf)
+    simulate.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="processes running the headsets (0: in the server's process)",
+    )
     simulate.set_defaults(func=run_simulate)
 
 
@@ -53,6 +53,12 @@ def _common_options(parser: argparse.ArgumentParser, *, default_speed: float = 1
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulated participants")
     parser.add_argument(
         "--model", type=Path, help="participant model YAML (default study/sim/participant.yaml)"
+    )
+    parser.add_argument(
+        "--drop-rate",
+        type=float,
+        default=0.0,
+        help="fault injection: chance per received message of dropping the connection",
     )
 
 
@@ -110,7 +116,8 @@ def run_simulate(args: argparse.Namespace) -> int:
         speed=args.speed,
         seed=args.seed,
         model=args.model,
+        drop_rate=args.drop_rate,
     )
-    report = simulate_study(settings, progress=True)
+    report = simulate_study(settings, progress=True, workers=args.workers)
     print(report.summary())
     return 0 if report.complete else 1

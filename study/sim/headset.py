@@ -94,6 +94,7 @@ class _Trial:
 class HeadsetStats:
     """What a run of the virtual headset saw, for reports and tests."""
 
+    participant: int = 0
     connections: int = 0
     drops: int = 0
     resent: int = 0
@@ -122,7 +123,7 @@ class HeadsetCore:
         self.unacked: list[dict[str, Any]] = []
         self.trial: _Trial | None = None
         self.finished: str | None = None
-        self.stats = HeadsetStats()
+        self.stats = HeadsetStats(participant=participant.participant)
 
     # -- events and acknowledgements -------------------------------------------------------
 

@@ -121,87 +121,97 @@ def dataset_problems(folder: Path, plan: SessionPlan) -> list[str]:
     return problems
 
 
-async def run_headsets(
-    url: str,
-    token: str,
-    participants: list[int],
-    *,
-    protocol: Any,
-    seed: int = 0,
-    speed: float = math.inf,
-    drop_rate: float = 0.0,
-    model_path: Path | None = None,
-    max_reconnect_s: float = 60.0,
-    progress: bool = False,
-    total_trials: int | None = None,
-) -> list[HeadsetStats]:
-    """One virtual headset per participant, concurrently, until every session ends."""
-    model = load_model(model_path or DEFAULT_MODEL_PATH)
-    cores = [
-        HeadsetCore(SimulatedParticipant.create(model, seed=seed, participant=p), protocol=protocol)
-        for p in participants
-    ]
-    tasks = [
-        asyncio.create_task(
-            run_headset(
-                core,
-                HeadsetOptions(
-                    url=url,
-                    token=token,
-                    participant_id=participant_label(p),
-                    speed=speed,
-                    drop_rate=drop_rate,
-                    drop_seed=seed * 100_003 + p,
-                    max_reconnect_s=max_reconnect_s,
-                ),
-            )
-        )
-        for core, p in zip(cores, participants, strict=True)
-    ]
-    if progress:
-        from tqdm import tqdm
+@dataclass(frozen=True)
+class FleetSpec:
+    """The virtual headsets one worker runs (picklable, for a worker process)."""
 
-        with tqdm(total=total_trials, unit="trial", desc="simulated trials") as bar:
-            while not all(t.done() for t in tasks):
-                await asyncio.sleep(0.25)
-                bar.update(sum(c.stats.trials_ranked for c in cores) - bar.n)
-    return list(await asyncio.gather(*tasks))
+    url: str
+    token: str
+    participants: tuple[int, ...]
+    protocol_path: Path
+    seed: int = 0
+    speed: float = math.inf
+    drop_rate: float = 0.0
+    model_path: Path | None = None
+    max_reconnect_s: float = 60.0
+
+
+async def run_fleet(spec: FleetSpec) -> list[HeadsetStats]:
+    """One virtual headset per participant of ``spec``, concurrently, until every session ends."""
+    from study.protocol import load_protocol
+
+    protocol = load_protocol(spec.protocol_path)
+    model = load_model(spec.model_path or DEFAULT_MODEL_PATH)
+    runs = []
+    for p in spec.participants:
+        person = SimulatedParticipant.create(model, seed=spec.seed, participant=p)
+        options = HeadsetOptions(
+            url=spec.url,
+            token=spec.token,
+            participant_id=participant_label(p),
+            speed=spec.speed,
+            drop_rate=spec.drop_rate,
+            drop_seed=spec.seed * 100_003 + p,
+            max_reconnect_s=spec.max_reconnect_s,
+        )
+        runs.append(run_headset(HeadsetCore(person, protocol=protocol), options))
+    return list(await asyncio.gather(*runs))
+
+
+def run_fleet_in_process(spec: FleetSpec) -> list[HeadsetStats]:
+    """:func:`run_fleet` in its own event loop (the entry point of a worker process)."""
+    return asyncio.run(run_fleet(spec))
 
 
 async def simulate_async(
-    settings: SimulationSettings, *, inputs: Any = None, progress: bool = False
+    settings: SimulationSettings,
+    *,
+    inputs: Any = None,
+    progress: bool = False,
+    workers: int = 1,
 ) -> SimulationReport:
-    """Run the study; ``inputs`` (:class:`study.server.launch.StudyInputs`) skips loading files."""
+    """Run the study; ``inputs`` (:class:`study.server.launch.StudyInputs`) skips loading files.
+
+    The server runs on this event loop; the virtual headsets run in
+    ``workers`` worker processes (so server and headsets use separate cores),
+    or on this loop too with ``workers=0``.
+    """
     from study.protocol import DEFAULT_PROTOCOL_PATH
     from study.server.launch import start_study_server
 
     settings.check()
     numbers = list(range(1, settings.participants + 1))
     started = time.perf_counter()
+    protocol_path = settings.protocol or DEFAULT_PROTOCOL_PATH
     server = await start_study_server(
         settings.study,
         numbers,
         data_dir=settings.out.parent,
-        protocol_path=settings.protocol or DEFAULT_PROTOCOL_PATH,
+        protocol_path=protocol_path,
         scenarios_path=settings.scenarios,
         policy_dir=settings.policy,
         inputs=inputs,
     )
     try:
         plans = {r.participant: r.session.ctx.plan for r in server.runtimes}
-        protocol = server.runtimes[0].session.ctx.protocol
-        stats = await run_headsets(
-            server.url,
-            server.token,
-            numbers,
-            protocol=protocol,
-            seed=settings.seed,
-            speed=settings.speed,
-            drop_rate=settings.drop_rate,
-            model_path=settings.model,
-            progress=progress,
-            total_trials=sum(len(p.trials) for p in plans.values()),
-        )
+        source = inputs.protocol.source if inputs is not None else str(protocol_path)
+        specs = [
+            FleetSpec(
+                url=server.url,
+                token=server.token,
+                participants=tuple(numbers[k :: max(workers, 1)]),
+                protocol_path=Path(source),
+                seed=settings.seed,
+                speed=settings.speed,
+                drop_rate=settings.drop_rate,
+                model_path=settings.model,
+            )
+            for k in range(min(max(workers, 1), len(numbers)))
+        ]
+        fleets = asyncio.gather(*(_start_fleet(spec, in_process=workers == 0) for spec in specs))
+        if progress:
+            await _show_progress(server, fleets, sum(len(p.trials) for p in plans.values()))
+        stats = [s for fleet in await fleets for s in fleet]
         await asyncio.wait_for(server.wait_done(), timeout=30)
     finally:
         await server.stop()
@@ -212,9 +222,34 @@ async def simulate_async(
     problems = {
         label: dataset_problems(settings.out / label, plan) for label, plan in plans.items()
     }
+    stats.sort(key=lambda h: h.participant)
     return SimulationReport(settings.out, elapsed, stats, problems)
 
 
-def simulate_study(settings: SimulationSettings, *, progress: bool = False) -> SimulationReport:
+async def _start_fleet(spec: FleetSpec, *, in_process: bool) -> list[HeadsetStats]:
+    if in_process:
+        return await run_fleet(spec)
+    import concurrent.futures
+    import multiprocessing
+
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(1, mp_context=context) as pool:
+        loop = asyncio.get_running_loop()
+        return await loop.run_in_executor(pool, run_fleet_in_process, spec)
+
+
+async def _show_progress(server: Any, fleets: asyncio.Future[Any], total: int) -> None:
+    """A tqdm bar of the trials the server has recorded, until the fleets end."""
+    from tqdm import tqdm
+
+    with tqdm(total=total, unit="trial", desc="simulated trials") as bar:
+        while not fleets.done():
+            await asyncio.wait([fleets], timeout=0.25)
+            bar.update(sum(r.completed_trials for r in server.runtimes) - bar.n)
+
+
+def simulate_study(
+    settings: SimulationSettings, *, progress: bool = False, workers: int = 1
+) -> SimulationReport:
     """:func:`simulate_async` in a fresh event loop."""
-    return asyncio.run(simulate_async(settings, progress=progress))
+    return asyncio.run(simulate_async(settings, progress=progress, workers=workers))
