@@ -568,7 +568,7 @@ def phase_messages(ctx: SessionContext, state: SessionState) -> tuple[Message, .
             }
         )
     elif phase is Phase.RANKING:
-        messages.append(_halt_message(ctx, planned_trial, progress))
+        messages.append(_halt_message(ctx, planned_trial, progress.attempt, progress.pose))
     return tuple(messages)
 
 
@@ -599,13 +599,13 @@ def _trial_message(ctx: SessionContext, planned: PlannedTrial, attempt: int) -> 
     }
 
 
-def _halt_message(ctx: SessionContext, planned: PlannedTrial, progress: TrialProgress) -> Message:
+def _halt_message(ctx: SessionContext, planned: PlannedTrial, attempt: int, pose: Pose) -> Message:
     return {
         "type": "halt",
         "trial_id": planned.trial_id,
-        "attempt": progress.attempt,
+        "attempt": attempt,
         "hold_s": ctx.protocol.timing.hold_s,
-        "pose": _pose_dict(progress.pose),
+        "pose": _pose_dict(pose),
         "object_ids": list(planned.object_ids),
     }
 
@@ -776,13 +776,7 @@ def _on_state(
         "g_star": row["g_star"] if shown else None,
         "importance": importance_map if shown else None,
     }
-    progress = replace(
-        progress,
-        next_step=message.step + 1,
-        pose=unicycle_step(message.pose, v, omega, ctx.settings.dt),
-        steps=(*progress.steps, row),
-        importance=tuple(row["importance"]),
-    )
+    next_step = message.step + 1
     notice = {
         "kind": "step",
         "trial_id": planned.trial_id,
@@ -797,17 +791,27 @@ def _on_state(
     }
     replies: tuple[Message, ...] = (reply,)
     records: tuple[Record, ...] = ()
-    phase = Phase.DRIVING
-    if progress.next_step >= ctx.drive_steps:
-        phase = Phase.RANKING
-        progress = replace(progress, t_drive_end=t)
-        replies = (reply, _halt_message(ctx, planned, progress))
+    phase, t_drive_end = Phase.DRIVING, None
+    if next_step >= ctx.drive_steps:
+        phase, t_drive_end = Phase.RANKING, t
         records = (
             EventRecord(
                 "server", "halt", {"trial_id": planned.trial_id, "attempt": progress.attempt}, t=t
             ),
         )
-    progress = replace(progress, last_reply=(message.seq, replies))
+    next_pose = unicycle_step(message.pose, v, omega, ctx.settings.dt)
+    if phase is Phase.RANKING:
+        replies = (reply, _halt_message(ctx, planned, progress.attempt, next_pose))
+    # One replace per dataclass: dataclasses.replace is among the costliest calls of this path.
+    progress = replace(
+        progress,
+        next_step=next_step,
+        pose=next_pose,
+        steps=(*progress.steps, row),
+        importance=tuple(row["importance"]),
+        t_drive_end=t_drive_end,
+        last_reply=(message.seq, replies),
+    )
     new_state = replace(state, phase=phase, trial=progress)
     notices: tuple[Message, ...] = (notice,)
     if phase is Phase.RANKING:
