@@ -1,0 +1,54 @@
+"""``xvr headset-sim`` against a real server running in a background thread."""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from study.cli import main
+from study.server.launch import StudyInputs, plan_for, start_study_server
+from study.sim.study import dataset_problems
+
+pytestmark = pytest.mark.network
+
+
+@pytest.fixture
+def served(tmp_path: Path, small_study: StudyInputs) -> Iterator[Any]:
+    loop = asyncio.new_event_loop()
+    thread = threading.Thread(target=loop.run_forever, daemon=True)
+    thread.start()
+    start = start_study_server(
+        small_study.study, [1], data_dir=tmp_path, inputs=small_study, port=0
+    )
+    server = asyncio.run_coroutine_threadsafe(start, loop).result(timeout=30)
+    try:
+        yield server
+    finally:
+        asyncio.run_coroutine_threadsafe(server.stop(), loop).result(timeout=30)
+        for runtime in server.runtimes:
+            if runtime.recorder is not None and runtime.finished is None:
+                runtime.recorder.close()
+        loop.call_soon_threadsafe(loop.stop)
+        thread.join(timeout=10)
+
+
+def test_headset_sim_plays_a_whole_session(
+    served: Any, tmp_path: Path, small_study: StudyInputs, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["headset-sim", "--url", served.url, "--token", served.token, "--participant", "P001"]
+    assert main([*args, "--speed", "inf", "--seed", "4"]) == 0
+    assert "session done" in capsys.readouterr().out
+    folder = tmp_path / small_study.study / "P001"
+    assert dataset_problems(folder, plan_for(small_study, 1)) == []
+
+
+def test_headset_sim_with_a_wrong_token_says_so(
+    served: Any, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["headset-sim", "--url", served.url, "--token", "wrong"]) == 2
+    assert "bad_token" in capsys.readouterr().err
