@@ -8,7 +8,8 @@ passes every check (the first failing check is counted as the reason):
 2. ``layout``: no two obstacles overlap (bounding discs at least
    ``obstacle_gap`` apart), start and goal clear by their margins.
 3. ``collision``: the policy, driven for the trial's drive (3.0 s at 10 Hz =
-   30 steps) in :class:`study.nav.World`, never collides.
+   30 steps) in :class:`study.nav.World`, never collides; ``stalled``: it
+   ends at least ``min_drive_distance`` from the start (the robot visibly drives).
 4. ``constant ranking`` / ``several objects at zero`` / ``importance gap``: at
    the halt state (the state of the last policy step, SPEC 6) the expected
    importance (:class:`study.xai.Explainer`) is not constant, at most one
@@ -67,6 +68,7 @@ class GenerationSettings:
     obstacle_gap: float = 0.6
     start_margin: float = 0.5
     goal_margin: float = 0.5
+    min_drive_distance: float = 0.5
     min_importance_gap: float = 0.05
     fov_deg: float = 90.0
     fov_margin_deg: float = 5.0
@@ -400,6 +402,9 @@ def _candidate(
     result = drive(world, explainer, protocol.timing.drive_steps)
     if result.collided:
         raise Rejected("collision")
+    end = result.path[-1]
+    if math.hypot(end.x - scene.start.x, end.y - scene.start.y) < settings.min_drive_distance:
+        raise Rejected("stalled")
     expected = expected_outcome(world, explainer, result.path, settings.min_importance_gap)
     observer = place_observer(rng, scene, result.path, settings)
     if observer is None:

@@ -113,6 +113,8 @@ def test_torch_replay_of_the_drive_never_collides_and_matches_the_path(
             assert not world.collides(pose), s.id
         assert len(s.expected.path) == steps + 1
         assert s.expected.halt_step == steps - 1
+        moved = math.dist((path[-1].x, path[-1].y), (path[0].x, path[0].y))
+        assert moved >= SETTINGS.min_drive_distance
         np.testing.assert_allclose(
             [(p.x, p.y, p.yaw) for p in path],
             [(p.x, p.y, p.yaw) for p in s.expected.path],
