@@ -1,54 +1,65 @@
 """``xvr demo``: the main job on embedded defaults, no headset needed.
 
-Until the policy lands this drives a seeded world with a simple goal-seeking
-controller and renders the rollout to ``reports/demo/``.
+1. ``xvr simulate``: the real server and 24 virtual headsets over loopback
+   sockets record a complete simulated study with the shipped protocol,
+   policy and scenario set;
+2. ``xvr analyze``: the paper's tables, figures, results and report from it.
+
+Everything goes to ``reports/demo/`` (``raw/`` the recorded data, the rest the
+analysis). The folder is the demo's own: a rerun replaces the previous demo's
+output, and refuses to touch a folder it did not make.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
+import shutil
 from pathlib import Path
 
+from study.errors import StudyError
+
 DEFAULT_OUT = Path("reports/demo")
+MARKER = ".xvr-demo"
+"""File that marks a folder as demo output, which a rerun may replace."""
 
 
 def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    parser = subparsers.add_parser("demo", help="run the demo on embedded defaults")
+    parser = subparsers.add_parser(
+        "demo", help="simulate a 24-participant study and analyse it (no headset needed)"
+    )
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
-    parser.add_argument("--seed", type=int, default=7, help="world seed")
+    parser.add_argument("--participants", type=int, default=24, help="simulated participants")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the simulated participants")
     parser.set_defaults(func=run)
 
 
+def prepare_output(out: Path) -> None:
+    """Make ``out`` an empty demo folder; replace only a folder an earlier demo made."""
+    if out.exists():
+        if not (out / MARKER).is_file():
+            raise StudyError(
+                f"{out} exists and was not made by xvr demo; pass another --out "
+                "or move the folder away (the demo never writes over other data)"
+            )
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    (out / MARKER).write_text("output of xvr demo; a rerun replaces this folder\n")
+
+
 def run(args: argparse.Namespace) -> int:
-    import matplotlib.pyplot as plt
-    import numpy as np
+    from study.cli import main
 
-    from study.nav import NavEnv
-    from study.nav.render import scene_figure
-
-    env = NavEnv()
-    state, info = env.reset(seed=args.seed)
-    path = [info["pose"]]
-    for _ in range(env.max_episode_steps):
-        bearing = float(state[-1]) * math.pi
-        action = np.array([0.4, np.clip(2.0 * bearing, -1.0, 1.0)], dtype=np.float32)
-        state, _, terminated, truncated, info = env.step(action)
-        path.append(info["pose"])
-        if terminated or truncated:
-            break
-    assert env.world is not None
-    outcome = (
-        "goal" if info.get("is_success") else "collision" if info.get("collision") else "timeout"
-    )
-    sectors = 1.0 - state[:-2]
-    args.out.mkdir(parents=True, exist_ok=True)
-    fig = scene_figure(
-        env.world.scene, path[-1], path=path, sector_values=sectors, label_obstacles=True
-    )
-    fig.suptitle(f"seed {args.seed}: {outcome} after {len(path) - 1} steps")
-    for suffix in ("png", "pdf"):
-        fig.savefig(args.out / f"rollout.{suffix}")
-    plt.close(fig)
-    print(f"rollout: {outcome} after {len(path) - 1} steps -> {args.out / 'rollout.png'}")
+    prepare_output(args.out)
+    raw = args.out / "raw"
+    steps = [
+        ["simulate", "--study", "demo", "--participants", str(args.participants),
+         "--seed", str(args.seed), "--out", str(raw)],
+        ["analyze", str(raw), "--out", str(args.out)],
+    ]  # fmt: skip
+    for step in steps:
+        print(f"xvr demo: xvr {' '.join(step)}", flush=True)
+        code = main(step)
+        if code:
+            return code
+    print(f"xvr demo: done; open {args.out / 'report.pdf'}")
     return 0
