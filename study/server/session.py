@@ -713,6 +713,17 @@ def _on_a_press(
     return new_state, _Effects((drive,), (), ({"kind": "phase", **where},))
 
 
+def _on_a_press_again(
+    ctx: SessionContext, state: SessionState, message: APress, t: float
+) -> HandlerResult:
+    """A second A press in the same attempt (a double press, or a headset re-entering the
+    trial after a reconnect) changes nothing: it is logged and answered with a plain ack."""
+    wrong = _check_trial(_current_trial(ctx, state), message.trial_id, message.attempt)
+    if wrong:
+        return wrong
+    return state, _Effects(({"type": "ack"},))
+
+
 def _on_state(
     ctx: SessionContext, state: SessionState, message: StateReport, t: float
 ) -> HandlerResult:
@@ -960,6 +971,8 @@ _HANDLERS: Mapping[tuple[Phase, type], Callable[..., HandlerResult]] = {
     (Phase.DEMOGRAPHICS, DemographicsAnswers): _on_demographics,
     (Phase.INSTRUCTIONS, InstructionsDone): _on_instructions_done,
     (Phase.TRIAL_READY, APress): _on_a_press,
+    (Phase.DRIVING, APress): _on_a_press_again,
+    (Phase.RANKING, APress): _on_a_press_again,
     (Phase.DRIVING, StateReport): _on_state,
     (Phase.RANKING, RankingAnswer): _on_ranking,
     (Phase.QUESTIONNAIRE, QuestionnaireAnswers): _on_questionnaire,

@@ -366,3 +366,19 @@ def test_resume_starts_at_the_first_unfinished_item_with_the_next_attempt(
     assert session.state.phase is Phase.TRIAL_READY
     trial = result.messages[0]
     assert (trial["trial_id"], trial["attempt"]) == (trials[2].trial_id, 2)
+
+
+def test_a_second_a_press_in_the_same_attempt_changes_nothing(
+    ctx: SessionContext, codec: Codec
+) -> None:
+    session, headset = fresh(ctx)
+    trial = _advance_to(session, codec, headset, "trial")
+    (press,) = headset.respond(trial)
+    session.receive(codec.decode(press), 1.0)
+    (again,) = headset.respond(trial)
+    result = session.receive(codec.decode(again), 1.2)
+    assert result.messages == ({"type": "ack", "ack": json.loads(again)["seq"]},)
+    assert session.state.phase is Phase.DRIVING and session.state.trial is not None
+    assert session.state.trial.next_step == 0
+    stale = headset.event({"type": "a_press", "trial_id": "T1", "attempt": 9})
+    assert session.receive(codec.decode(stale), 1.3).messages[0]["code"] == "wrong_trial"
