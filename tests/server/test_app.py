@@ -342,3 +342,25 @@ def test_a_killed_server_resumes_after_the_last_recorded_trial(tmp_path: Path) -
     first_study = trials[(trials["phase"] == "study") & (trials["trial_index"] == 1)]
     assert sorted(first_study["status"]) == ["aborted", "completed"]
     assert set(trials[trials["status"] == "completed"]["trial_index"]) == {1, 2, 3, 4}
+
+
+def test_a_silent_headset_times_out_and_can_come_back() -> None:
+    async def scenario() -> None:
+        server = await serve([context(trials_per_block=1)], timeout_s=0.3)
+        async with aiohttp.ClientSession() as client:
+            async with client.ws_connect(server.url) as ws:
+                await ws.send_str(hello())
+                welcome = await receive(ws)
+                refusal = await receive(ws)
+                assert refusal["type"] == "refused" and refusal["code"] == "timeout"
+                await ws.receive(timeout=10)
+                assert ws.close_code == 4006
+            async with client.ws_connect(server.url) as ws:
+                await ws.send_str(hello(session_id=welcome["session_id"]))
+                assert (await receive(ws))["resumed"] is True
+                await ws.send_str(json.dumps({"type": "heartbeat", "t": 3.0}))
+                ack = await receive(ws)
+                assert ack["type"] == "heartbeat_ack" and ack["t"] == 3.0
+        await server.stop()
+
+    run(scenario())
