@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import pytest
+import torch
 
 from study.design.scenario_file import Difficulty, Expected, Scenario, ScenarioSet
 from study.nav.geometry import Obstacle, Pose, Scene
@@ -38,3 +41,12 @@ def synthetic_set(n_sets: int = 4, per_set: int = 12) -> ScenarioSet:
 @pytest.fixture
 def scenario_set() -> ScenarioSet:
     return synthetic_set()
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread() -> Iterator[None]:
+    """Single-state forward passes: torch's thread pool only adds contention on 2 shared cores."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
