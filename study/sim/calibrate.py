@@ -22,6 +22,7 @@ import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -237,7 +238,7 @@ def calibrate(
     Averages over ``seeds`` simulated studies so the fit is not one sample's luck.
     """
 
-    def with_ranking(m: ParticipantModel, **changes: float) -> ParticipantModel:
+    def with_ranking(m: ParticipantModel, **changes: Any) -> ParticipantModel:
         return dataclasses.replace(m, ranking=dataclasses.replace(m.ranking, **changes))
 
     def mean_of(m: ParticipantModel, key: str) -> float:

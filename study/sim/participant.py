@@ -349,8 +349,8 @@ def answer_questionnaire(
     for item in items:
         agreement = model.level(item.construct, visualisation) + base
         agreement += float(rng.normal(0.0, model.item_sd))
-        raw = scale.reverse(agreement) if item.id in questionnaire.reverse_coded else agreement
-        answers[item.id] = int(np.clip(round(raw), scale.min, scale.max))
+        value = int(np.clip(round(agreement), scale.min, scale.max))
+        answers[item.id] = scale.reverse(value) if item.id in questionnaire.reverse_coded else value
     return answers
 
 

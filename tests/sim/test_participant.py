@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -17,7 +18,7 @@ from study.sim.calibrate import (
     summarise,
     trial_tau,
 )
-from study.sim.participant import SimulatedParticipant, TrialView, load_model
+from study.sim.participant import ParticipantModel, SimulatedParticipant, TrialView, load_model
 
 PROTOCOL = load_protocol()
 MODEL = load_model()
@@ -28,7 +29,7 @@ def material() -> list[TrialMaterial]:
     return material_from_rollouts(8, seed=3)
 
 
-def questionnaire_model(**changes: float) -> object:
+def questionnaire_model(**changes: Any) -> ParticipantModel:
     return dataclasses.replace(
         MODEL, questionnaire=dataclasses.replace(MODEL.questionnaire, **changes)
     )
@@ -41,8 +42,9 @@ def test_answers_are_a_pure_function_of_seed_participant_and_trial(
     first = SimulatedParticipant.create(MODEL, seed=5, participant=2)
     again = SimulatedParticipant.create(MODEL, seed=5, participant=2)
     other = SimulatedParticipant.create(MODEL, seed=5, participant=3)
-    key = {"phase": "study", "trial_index": 4, "attempt": 1}
-    assert first.rank(view, **key) == again.rank(view, **key)
+    assert first.rank(view, phase="study", trial_index=4, attempt=1) == again.rank(
+        view, phase="study", trial_index=4, attempt=1
+    )
     assert first.traits != other.traits
     rankings = {
         first.rank(view, phase="study", trial_index=i, attempt=1).ranking for i in range(20)
@@ -80,7 +82,7 @@ def test_a_view_counts_the_rays_that_hit_each_object() -> None:
 
 def test_reverse_coded_items_are_answered_consistently() -> None:
     model = questionnaire_model(item_sd=0.0, careless_fraction=0.0)
-    person = SimulatedParticipant.create(model, seed=0, participant=4)  # type: ignore[arg-type]
+    person = SimulatedParticipant.create(model, seed=0, participant=4)
     answers = person.questionnaire(PROTOCOL.questionnaire, block=1, xai=True, lidar=False)
     assert answers["Q2"] == 8 - answers["Q1"]
     assert answers["Q4"] == 8 - answers["Q3"]
@@ -90,7 +92,7 @@ def test_reverse_coded_items_are_answered_consistently() -> None:
 
 def test_a_careless_responder_straight_lines_and_fails_the_attention_check() -> None:
     model = questionnaire_model(careless_fraction=1.0, careless_rate=1.0)
-    person = SimulatedParticipant.create(model, seed=0, participant=4)  # type: ignore[arg-type]
+    person = SimulatedParticipant.create(model, seed=0, participant=4)
     answers = person.questionnaire(PROTOCOL.questionnaire, block=2, xai=False, lidar=False)
     assert len(set(answers.values())) == 1
     assert answers["Q2"] != 8 - answers["Q1"] or answers["Q1"] == 4
@@ -103,7 +105,7 @@ def test_demographics_and_freeform_fit_the_protocol_forms() -> None:
         for field in PROTOCOL.demographics:
             value = answers[field.id]
             if field.type == "integer":
-                assert isinstance(value, int) and field.min <= value <= (field.max or 0)
+                assert isinstance(value, int) and (field.min or 0) <= value <= (field.max or 0)
             else:
                 assert value in (field.choices or ())
         freeform = person.freeform(PROTOCOL.freeform)
