@@ -289,7 +289,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"fitted: decision_sd={fitted.ranking.decision_sd} "
         f"xai_perception_sd={fitted.ranking.xai_perception_sd}"
     )
-    print("after: ", _format(summarise(simulate_numbers(fitted, material))))
+    after = summarise(simulate_numbers(fitted, material))
+    print("after: ", _format(after))
+    for key, target in TARGETS.items():
+        if abs(after[key] - target) > 0.03:
+            print(
+                f"warning: {key} = {after[key]:.2f} cannot reach {target} with this material: "
+                "the scene cues predict this policy's importance too weakly (or too well); "
+                "revisit the heuristic weights in the model file"
+            )
     if args.write:
         write_ranking_values(
             args.model,
