@@ -26,7 +26,7 @@ import multiprocessing
 import platform
 import statistics
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import aiohttp
@@ -39,8 +39,6 @@ from study.nav.settings import NavSettings
 from study.protocol import load_protocol
 
 TOKEN = "bench"
-LONG_DRIVE_S = 100_000.0
-"""The benchmark's trial never halts, so every frame is a policy step."""
 
 
 @dataclass(frozen=True)
@@ -56,35 +54,41 @@ def _scenario() -> _Scenario:
     return _Scenario("bench", scene, Pose(-1.0, 1.0, 0.0), None)
 
 
-async def start_server(sessions: int) -> Any:
-    """A real StudyServer with ``sessions`` participants whose first trial drives forever."""
+def make_sessions(count: int) -> list[Any]:
+    """``count`` sans-I/O sessions, 2 + 4 x 12 trials each, sharing one seeded random actor."""
     import torch
 
     from study.policy.network import ActorNetwork
-    from study.server.app import ServerConfig, SessionRuntime, StudyServer
-    from study.server.hub import SessionHub
     from study.server.plan import build_plan
     from study.server.session import Session, SessionContext
     from study.xai import Explainer
 
     protocol = load_protocol()
-    protocol = replace(protocol, timing=replace(protocol.timing, drive_s=LONG_DRIVE_S))
     settings = NavSettings.from_protocol(protocol)
     torch.manual_seed(0)
     explainer = Explainer(ActorNetwork(17, 2, (256, 128, 64)), settings)
     scenario = _scenario()
+    per_block = ("bench",) * protocol.design.trials_per_block
     blocks = tuple(
-        BlockPlan(i + 1, c.name, i + 1, ("bench",)) for i, c in enumerate(protocol.conditions)
+        BlockPlan(i + 1, c.name, i + 1, per_block) for i, c in enumerate(protocol.conditions)
     )
+    sessions = []
+    for p in range(1, count + 1):
+        design = ParticipantPlan(p, 0, 0, ("bench", "bench"), blocks)
+        plan = build_plan(protocol, design, {"bench": scenario}, study="bench")
+        ctx = SessionContext(protocol, plan, explainer, settings, f"bench/P{p:03d}")
+        sessions.append(Session(ctx))
+    return sessions
+
+
+async def start_server(count: int) -> Any:
+    """A real StudyServer with ``count`` participants and no recording."""
+    from study.server.app import ServerConfig, SessionRuntime, StudyServer
+    from study.server.hub import SessionHub
+
     hub = SessionHub("bench")
     runtimes = []
-    for p in range(1, sessions + 1):
-        design = ParticipantPlan(p, 0, 0, ("bench",), blocks)
-        plan = build_plan(protocol, design, {"bench": scenario}, study="bench")
-        # start at the training trial: skip demographics and instructions
-        ctx = SessionContext(protocol, plan, explainer, settings, f"bench/P{p:03d}")
-        session = Session(ctx)
-        session.state = replace(session.state, item=1)
+    for session in make_sessions(count):
         runtime = SessionRuntime(session, recorder=None, hub=hub)
         hub.add_session(runtime)
         runtimes.append(runtime)
@@ -124,6 +128,7 @@ class BenchHeadset:
 
     async def connect(self, client: aiohttp.ClientSession, url: str) -> None:
         self.ws = await client.ws_connect(url, max_msg_size=0)
+        # Answer the forms before the first trial so only policy steps are timed.
         hello = {
             "type": "hello",
             "protocol_version": "1.0.0",
@@ -135,6 +140,21 @@ class BenchHeadset:
         await self.ws.send_str(json.dumps(hello))
         await self.ws.receive_json()
         await self.ws.send_str('{"type": "ready"}')
+        await self.ws.receive_json()
+        demographics = {
+            "age": 30,
+            "gender": "diverse",
+            "vision": "normal",
+            "experience_arvr": 1,
+            "experience_robotics": 1,
+            "experience_ai": 1,
+        }
+        await self.ws.send_str(
+            json.dumps({"type": "demographics", "seq": 1, "answers": demographics})
+        )
+        await self.ws.receive_json()
+        await self.ws.send_str('{"type": "instructions_done", "seq": 2}')
+        self.seq = 2
         trial = await self.ws.receive_json()
         self.trial_id, self.attempt = trial["trial_id"], trial["attempt"]
         await self._event({"type": "a_press"})
@@ -150,7 +170,7 @@ class BenchHeadset:
         )
 
     async def round_trip(self) -> float:
-        """Send one state and wait for its step; seconds."""
+        """One state -> its step, in seconds; after the halt, rank and start the next trial."""
         assert self.ws is not None
         self.seq += 1
         head = (
@@ -164,7 +184,28 @@ class BenchHeadset:
         elapsed = time.perf_counter() - started
         assert '"step"' in reply.data[:20], reply.data[:200]
         self.step += 1
+        if self.step == 30:
+            await self._next_trial()
         return elapsed
+
+    async def _next_trial(self) -> None:
+        """Rank after the halt, answer a questionnaire if one comes, press A on the next trial."""
+        assert self.ws is not None
+        halt = await self.ws.receive_json()
+        assert halt["type"] == "halt", halt
+        ranking = {"ranking": halt["object_ids"], "revisions": 0, "response_time_s": 1.0}
+        await self._event({"type": "ranking", **ranking})
+        message = await self.ws.receive_json()
+        if message["type"] == "questionnaire_form":
+            self.seq += 1
+            answers = {item["id"]: 4 for item in message["items"]}
+            body = {"type": "questionnaire", "seq": self.seq, "block": message["block"]}
+            await self.ws.send_str(json.dumps({**body, "answers": answers}))
+            message = await self.ws.receive_json()
+        assert message["type"] == "trial", message
+        self.trial_id, self.attempt, self.step = message["trial_id"], message["attempt"], 0
+        await self._event({"type": "a_press"})
+        await self.ws.receive_json()
 
 
 def percentile(values: list[float], q: float) -> float:
@@ -215,7 +256,9 @@ async def measure(url: str, *, states: int, seconds: float, headsets: int) -> di
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--states", type=int, default=2000, help="single-headset round trips")
+    parser.add_argument(
+        "--states", type=int, default=1200, help="single-headset round trips (at most 1500)"
+    )
     parser.add_argument(
         "--seconds", type=float, default=20.0, help="duration of the 24-headset run"
     )
@@ -259,6 +302,45 @@ def test_state_round_trip(benchmark: Any) -> None:
         loop.run_until_complete(server.stop())
     finally:
         loop.close()
+
+
+def test_state_sans_io(benchmark: Any) -> None:
+    """The server's own work per state, no sockets: decode, transition (policy, g*, importance),
+    encode the step. A fresh attempt every 30 states keeps the trial's step list realistic."""
+    from study.server.codec import Codec, encode
+    from study.server.session import Phase
+
+    (session,) = make_sessions(1)
+    session.start(0.0)
+    codec = Codec(rays=360, range_m=6.0)
+    headset = BenchHeadset(1)
+    for frame in (
+        '{"type": "demographics", "seq": 1, "answers": {"age": 30, "gender": "diverse", '
+        '"vision": "normal", "experience_arvr": 1, "experience_robotics": 1, "experience_ai": 1}}',
+        '{"type": "instructions_done", "seq": 2}',
+        '{"type": "a_press", "seq": 3, "trial_id": "T1", "attempt": 1}',
+    ):
+        session.receive(codec.decode(frame), 0.0)
+    headset.seq, headset.trial_id, headset.attempt = 3, "T1", 1
+
+    def one_state() -> None:
+        if session.state.phase is not Phase.DRIVING:
+            session.control("repeat", 0.0, reason="benchmark")
+            headset.seq += 1
+            headset.attempt += 1
+            press = {"type": "a_press", "seq": headset.seq, "trial_id": "T1"}
+            session.receive(codec.decode(json.dumps({**press, "attempt": headset.attempt})), 0.0)
+            headset.step = 0
+        headset.seq += 1
+        frame = (
+            f'{{"type": "state", "seq": {headset.seq}, "trial_id": "T1", '
+            f'"attempt": {headset.attempt}, "step": {headset.step}, "t": 0.0, ' + headset._tail
+        )
+        for message in session.receive(codec.decode(frame), 0.0).messages:
+            encode(message)
+        headset.step += 1
+
+    benchmark.pedantic(one_state, rounds=2000, warmup_rounds=50)
 
 
 if __name__ == "__main__":
