@@ -44,6 +44,8 @@ Output = Literal["pre_tanh", "tanh", "velocity"]
 MappingMode = Literal["argmin", "sector"]
 OUTPUTS: tuple[Output, ...] = ("pre_tanh", "tanh", "velocity")
 MAPPING_MODES: tuple[MappingMode, ...] = ("argmin", "sector")
+MAPPING_CHUNK = 256
+"""States mapped at a time in a batch: keeps the gathered scans in cache (a speed detail only)."""
 LINEAR_VELOCITY = 0
 """Index of the linear velocity among the actor's outputs (the one explained)."""
 assert NO_HIT == -1, "object_importance drops NO_HIT rays by indexing an extra last slot"
@@ -216,17 +218,35 @@ def object_importance(
         importance = np.zeros(n_objects + 1, dtype=dtype)
         np.maximum.at(importance, hit_index[pooled_ray_index(distances, sectors)], scores)
         return importance[:n_objects]
+    rows = int(np.prod(scores.shape[:-1]))
+    flat_scores = scores.reshape(rows, sectors)
+    flat_distances = distances.reshape(rows, -1)
+    flat_hits = hit_index.reshape(rows, -1)
+    importance = np.zeros((rows, n_objects + 1), dtype=dtype)
+    for start in range(0, rows, MAPPING_CHUNK):
+        chunk = slice(start, start + MAPPING_CHUNK)
+        _map_onto(
+            importance[chunk], flat_scores[chunk], flat_distances[chunk], flat_hits[chunk], mode
+        )
+    return importance[:, :n_objects].reshape((*scores.shape[:-1], n_objects))
+
+
+def _map_onto(
+    importance: NDArray[np.floating],
+    scores: NDArray[np.floating],
+    distances: NDArray[np.floating],
+    hit_index: NDArray[np.integer],
+    mode: MappingMode,
+) -> None:
+    """Max-accumulate (rows, S) scores into (rows, n_objects + 1) ``importance`` in place."""
+    sectors = scores.shape[-1]
     if mode == "argmin":
         hits = np.take_along_axis(hit_index, pooled_ray_index(distances, sectors), axis=-1)
         values = scores
     else:
-        hits = hit_index[..., sector_ray_index(distances.shape[-1], sectors)]
-        values = np.broadcast_to(scores[..., None], hits.shape)
-    rows = int(np.prod(scores.shape[:-1]))
-    hits = hits.reshape(rows, -1)
-    importance = np.zeros((rows, n_objects + 1), dtype=dtype)
-    np.maximum.at(importance, (np.arange(rows)[:, None], hits), values.reshape(hits.shape))
-    return importance[:, :n_objects].reshape((*scores.shape[:-1], n_objects))
+        hits = hit_index[:, sector_ray_index(distances.shape[-1], sectors)].reshape(len(scores), -1)
+        values = np.repeat(scores, hits.shape[1] // sectors, axis=1)
+    np.maximum.at(importance, (np.arange(len(hits))[:, None], hits), values)
 
 
 def _check_mapping_inputs(

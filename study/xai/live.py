@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from threadpoolctl import threadpool_limits
 from torch import nn
 
 from study.nav.settings import NavSettings, default_settings
@@ -39,6 +40,8 @@ from study.xai.attribution import (
 from study.xai.errors import AttributionError
 
 F32 = NDArray[np.float32]
+BATCH_CHUNK = 1024
+"""States per matrix product in a batch: keeps activations in cache (a speed detail only)."""
 
 
 @dataclass(frozen=True)
@@ -111,6 +114,11 @@ class Explainer:
     with :math:`D_i = \\mathrm{diag}(W_i h_{i-1} + b_i > 0)` (ReLU's derivative,
     0 at 0 like torch's) and :math:`w_{L,v}` the output layer's row of ``v``.
     Raw ``g`` in m/s is this times :math:`(v_{max} - v_{min}) / 2 \\, (1 - \\tanh^2 z_v)`.
+
+    Everything runs on one thread: a batch limits BLAS to one thread while it
+    runs and works in chunks of :data:`BATCH_CHUNK` states. On the study's
+    shared 2-core machine BLAS threads cost more in synchronisation than they
+    gain, and the server runs one explainer call per headset step anyway.
     """
 
     def __init__(self, actor: nn.Module, settings: NavSettings | None = None) -> None:
@@ -174,8 +182,10 @@ class Explainer:
         s = np.asarray(states, dtype=np.float32)
         if s.ndim != 2 or s.shape[1] != self.state_size:
             raise AttributionError(f"states must have shape (N, {self.state_size}), got {s.shape}")
-        action, dz_ds = self._action_and_gradient(s)
-        g_star, degenerate = postprocess(dz_ds[:, : self.sectors])
+        with threadpool_limits(limits=1, user_api="blas"):
+            action, dz_ds = self._batched_action_and_gradient(s)
+            g_star, degenerate = postprocess(dz_ds[:, : self.sectors])
+            importance = object_importance(g_star, distances, hit_index, n_objects, mode=mode)
         limits = self.settings.action
         a_v = action[:, LINEAR_VELOCITY : LINEAR_VELOCITY + 1]
         velocity = np.stack(
@@ -191,7 +201,7 @@ class Explainer:
             g=dz_ds * (np.float32(self._dv_da) * (1.0 - a_v * a_v)),
             g_star=g_star,
             degenerate=np.asarray(degenerate),
-            importance=object_importance(g_star, distances, hit_index, n_objects, mode=mode),
+            importance=importance,
         )
 
     def act(self, states: ArrayLike) -> F32:
@@ -204,7 +214,20 @@ class Explainer:
 
     def pre_tanh_gradient(self, states: ArrayLike) -> F32:
         """``d z_v / d s`` for one state (17,) or a batch (N, 17) (float32)."""
-        return self._action_and_gradient(np.asarray(states, dtype=np.float32))[1]
+        s = np.asarray(states, dtype=np.float32)
+        if s.ndim == 1:
+            return self._action_and_gradient(s)[1]
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._batched_action_and_gradient(s)[1]
+
+    def _batched_action_and_gradient(self, s: F32) -> tuple[F32, F32]:
+        """:meth:`_action_and_gradient` in chunks of :data:`BATCH_CHUNK` states."""
+        action = np.empty((len(s), self._weights[-1].shape[0]), dtype=np.float32)
+        gradient = np.empty_like(s)
+        for start in range(0, len(s), BATCH_CHUNK):
+            rows = slice(start, start + BATCH_CHUNK)
+            action[rows], gradient[rows] = self._action_and_gradient(s[rows])
+        return action, gradient
 
     def _action_and_gradient(self, s: F32) -> tuple[F32, F32]:
         """Forward pass keeping the ReLU masks, then the chain rule back to the input."""

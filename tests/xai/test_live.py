@@ -18,6 +18,7 @@ from study.xai import (
     postprocess,
     vanilla_gradient,
 )
+from study.xai.live import BATCH_CHUNK
 from tests.xai.conftest import random_actor, random_states
 
 
@@ -33,6 +34,17 @@ def test_analytic_gradient_equals_torch_autograd(actor: ActorNetwork) -> None:
         np.testing.assert_allclose(
             explainer.pre_tanh_gradient(state), vanilla_gradient(actor, state), rtol=1e-5, atol=1e-7
         )
+
+
+def test_batches_larger_than_a_chunk_are_explained_whole() -> None:
+    actor = random_actor()
+    states = random_states(BATCH_CHUNK * 2 + 37, seed=6)
+    np.testing.assert_allclose(
+        Explainer(actor).pre_tanh_gradient(states),
+        vanilla_gradient(actor, states),
+        rtol=1e-5,
+        atol=1e-7,
+    )
 
 
 def test_explain_matches_the_reference_pipeline(actor: ActorNetwork) -> None:
