@@ -3,7 +3,10 @@
 :func:`rm_anova_two_way` runs pingouin's ``rm_anova`` on complete cases only,
 after :func:`complete_cases` has listed every participant with an empty cell
 (pingouin would drop them without a word), checks that the error df equals
-N - 1, and cross-checks F against statsmodels' ``AnovaRM``.
+N - 1, and cross-checks F against an independent computation: statsmodels'
+``AnovaRM`` up to :data:`STATSMODELS_MAX_N` participants (its least-squares
+fit grows with N squared), beyond that, for two-level factors, the closed
+form F = N mean(d)^2 / var(d) of each effect's contrast score d.
 
 Output columns, in order: ``effect``, ``df1`` (the effect's), ``df2`` (the
 error's), ``F``, ``p``, ``np2`` (partial eta squared).
@@ -24,18 +27,24 @@ import pandas as pd
 from analysis.errors import AnalysisError
 
 COLUMNS = ["effect", "df1", "df2", "F", "p", "np2"]
+STATSMODELS_MAX_N = 100
 LEVELS = {False: "absent", True: "present"}
 
 
 @dataclass(frozen=True)
 class AnovaResult:
-    """An rmANOVA table, its N, the participants left out for empty cells, the cross-check."""
+    """An rmANOVA table, its N, the participants left out for empty cells, the cross-check.
+
+    ``crosscheck_max_abs_diff_f`` is the largest |F - F'| against the method
+    named by ``crosscheck``.
+    """
 
     dv: str
     table: pd.DataFrame
     n: int
     incomplete: pd.DataFrame
-    statsmodels_max_abs_diff_f: float
+    crosscheck_max_abs_diff_f: float
+    crosscheck: str = "statsmodels AnovaRM"
 
 
 def complete_cases(
@@ -107,9 +116,28 @@ def rm_anova_two_way(
             f"{dv}: error df {table['df2'].tolist()} do not match N = {n} complete participants; "
             "the ANOVA dropped participants it should not have"
         )
-    return AnovaResult(
-        dv, table, n, incomplete, _statsmodels_check(data, dv, subject, within, table)
-    )
+    two_level = all(data[w].nunique() == 2 for w in within)
+    if n > STATSMODELS_MAX_N and two_level:
+        difference, method = _contrast_check(data, dv, subject, within, table), "contrast t^2"
+    else:
+        difference = _statsmodels_check(data, dv, subject, within, table)
+        method = "statsmodels AnovaRM"
+    return AnovaResult(dv, table, n, incomplete, difference, method)
+
+
+def _contrast_check(
+    data: pd.DataFrame, dv: str, subject: str, within: tuple[str, str], table: pd.DataFrame
+) -> float:
+    """Largest |F(pingouin) - F(closed form)| for a 2 x 2 design (each effect a contrast)."""
+    wide = data.pivot_table(index=subject, columns=list(within), values=dv).to_numpy(float)
+    a = np.array([-1.0, -1.0, 1.0, 1.0])  # columns sorted: (a0,b0), (a0,b1), (a1,b0), (a1,b1)
+    b = np.array([-1.0, 1.0, -1.0, 1.0])
+    n = len(wide)
+    closed = []
+    for contrast in (a, b, a * b):
+        d = wide @ contrast
+        closed.append(n * d.mean() ** 2 / d.var(ddof=1))
+    return float(np.max(np.abs(np.array(closed) - table["F"].to_numpy())))
 
 
 def _statsmodels_check(

@@ -10,13 +10,14 @@ study loads in seconds.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
 import pyarrow as pa
+import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 from analysis.errors import DataError
@@ -32,6 +33,20 @@ from study.recording.schema import (
 
 FRAME_TABLES = ("trials", "questionnaire", "demographics", "freeform")
 """Tables loaded as pandas frames; ``steps`` stays an Arrow table (it is large)."""
+
+STEP_COLUMNS = (
+    "participant",
+    "phase",
+    "trial_index",
+    "attempt",
+    "step",
+    "x",
+    "y",
+    "yaw",
+    "g",
+    "g_star",
+)
+"""The steps columns the analysis reads (every file's schema is still checked in full)."""
 
 
 @dataclass(frozen=True)
@@ -78,7 +93,8 @@ def load_study(
     )
     names = [*FRAME_TABLES, "steps"] if with_steps else list(FRAME_TABLES)
     tables = {
-        name: _read_table(name, participants) for name in _progress(names, progress, "tables")
+        name: _read_table(name, participants, STEP_COLUMNS if name == "steps" else None)
+        for name in _progress(names, progress, "tables")
     }
     for name, table in tables.items():
         _check_participants(name, table, {d.name for d in participants})
@@ -120,7 +136,8 @@ def _session_row(folder: Path, study: str) -> dict[str, object]:
     }
 
 
-def _read_table(name: str, participants: list[Path]) -> pa.Table:
+def _read_table(name: str, participants: list[Path], columns: Sequence[str] | None) -> pa.Table:
+    """All files of table ``name``: schemas checked file by file, values read in bulk by Arrow."""
     files = [path for d in participants for path in part_files(d, name)]
     target = schema(name)
     with ThreadPoolExecutor(max_workers=4) as pool:
@@ -129,23 +146,26 @@ def _read_table(name: str, participants: list[Path]) -> pa.Table:
         problems = table_problems(name, file_schema.empty_table())
         if problems:
             raise DataError(f"{path}: " + "; ".join(problems))
+    wanted = list(columns or target.names)
     if not files:
-        return target.empty_table()
-    with ThreadPoolExecutor(max_workers=4) as pool:
-        parts = list(pool.map(lambda p: pq.read_table(p, columns=target.names), files))
-    table = pa.concat_tables([t.cast(target) for t in parts]).replace_schema_metadata(
-        target.metadata
-    )
-    problems = table_problems(name, table)
+        return target.empty_table().select(wanted)
+    dataset = ds.dataset([str(f) for f in files], schema=target, format="parquet")
+    table = dataset.to_table(columns=wanted).replace_schema_metadata(target.metadata)
+    problems = table_problems(name, table, columns=wanted)
     if problems:
-        raise DataError(_locate(name, files, parts) or f"{name}: " + "; ".join(problems))
+        raise DataError(_locate(name, files, wanted) or f"{name}: " + "; ".join(problems))
     return table
 
 
-def _locate(name: str, files: list[Path], parts: list[pa.Table]) -> str:
+def _locate(name: str, files: list[Path], columns: list[str]) -> str:
     """The first file whose values break the format, with its problems (slow path, errors only)."""
-    for path, part in zip(files, parts, strict=True):
-        problems = table_problems(name, part.cast(schema(name)))
+    target = schema(name)
+    for path in files:
+        part = pq.read_table(path, columns=columns)
+        part = part.cast(pa.schema([target.field(c) for c in columns]))
+        problems = table_problems(
+            name, part.replace_schema_metadata(target.metadata), columns=columns
+        )
         if problems:
             return f"{path}: " + "; ".join(problems)
     return ""

@@ -279,8 +279,14 @@ def build_table(name: str, columns: Mapping[str, Sequence[Any]] | Any) -> pa.Tab
     return table
 
 
-def table_problems(name: str, table: pa.Table) -> list[str]:
-    """Every way ``table`` differs from the format of table ``name``, as readable strings."""
+def table_problems(
+    name: str, table: pa.Table, *, columns: Sequence[str] | None = None
+) -> list[str]:
+    """Every way ``table`` differs from the format of table ``name``, as readable strings.
+
+    ``columns`` restricts the column checks to those columns (a reader that
+    loaded only some of them); the metadata is always checked.
+    """
     _check_name(name)
     problems: list[str] = []
     metadata = table.schema.metadata or {}
@@ -295,6 +301,8 @@ def table_problems(name: str, table: pa.Table) -> list[str]:
     if recorded_name is not None and recorded_name != name.encode():
         problems.append(f"file holds table {recorded_name.decode()!r}, expected {name!r}")
     for column in TABLES[name]:
+        if columns is not None and column.name not in columns:
+            continue
         if column.name not in table.column_names:
             problems.append(f"column {column.name!r} is missing (expected {column.type})")
             continue

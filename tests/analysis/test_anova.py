@@ -8,6 +8,7 @@ import pingouin as pg
 import pytest
 from statsmodels.stats.anova import AnovaRM
 
+from analysis import anova
 from analysis.anova import complete_cases, rm_anova_two_way
 from analysis.errors import AnalysisError
 
@@ -109,7 +110,17 @@ def test_agrees_with_statsmodels_anova_rm(seed: int) -> None:
     np.testing.assert_allclose(result.table["F"], reference["F Value"], rtol=1e-10)
     np.testing.assert_allclose(result.table["p"], reference["Pr > F"], rtol=1e-8)
     np.testing.assert_array_equal(result.table["df2"], reference["Den DF"])
-    assert result.statsmodels_max_abs_diff_f < 1e-9
+    assert result.crosscheck == "statsmodels AnovaRM"
+    assert result.crosscheck_max_abs_diff_f < 1e-9
+
+
+def test_large_studies_are_cross_checked_by_the_closed_form(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(anova, "STATSMODELS_MAX_N", 5)
+    result = rm_anova_two_way(_random_cells(12, 8), dv="tau")
+    assert result.crosscheck == "contrast t^2"
+    assert result.crosscheck_max_abs_diff_f < 1e-9
 
 
 @pytest.mark.parametrize("seed", [0, 3])
