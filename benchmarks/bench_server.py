@@ -24,8 +24,10 @@ import asyncio
 import json
 import multiprocessing
 import platform
+import queue
 import statistics
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -81,15 +83,27 @@ def make_sessions(count: int) -> list[Any]:
     return sessions
 
 
-async def start_server(count: int) -> Any:
-    """A real StudyServer with ``count`` participants and no recording."""
+async def start_server(count: int, *, server_times_ms: list[float] | None = None) -> Any:
+    """A real StudyServer with ``count`` participants and no recording.
+
+    With ``server_times_ms``, each state's time inside the server (frame
+    received -> step reply written) is appended to it.
+    """
     from study.server.app import ServerConfig, SessionRuntime, StudyServer
     from study.server.hub import SessionHub
+
+    class TimedRuntime(SessionRuntime):
+        async def receive(self, message: Any, received_at: float) -> Any:
+            result = await super().receive(message, received_at)
+            first = result.messages[0]["type"] if result.messages else None
+            if server_times_ms is not None and first == "step":
+                server_times_ms.append((time.perf_counter() - received_at) * 1e3)
+            return result
 
     hub = SessionHub("bench")
     runtimes = []
     for session in make_sessions(count):
-        runtime = SessionRuntime(session, recorder=None, hub=hub)
+        runtime = TimedRuntime(session, recorder=None, hub=hub)
         hub.add_session(runtime)
         runtimes.append(runtime)
     server = StudyServer(runtimes, hub, ServerConfig(token=TOKEN, port=0, timeout_s=60.0))
@@ -97,11 +111,25 @@ async def start_server(count: int) -> Any:
     return server
 
 
-def _serve_in_process(sessions: int, port_queue: Any) -> None:
+def _serve_in_process(count: int, requests: Any, results: Any) -> None:
+    """The server process: its port first, then on each ``"times"`` request the server-side
+    times since the last one; ``"stop"`` ends it."""
+
     async def main() -> None:
-        server = await start_server(sessions)
-        port_queue.put(server.port)
-        await asyncio.Event().wait()
+        times: list[float] = []
+        server = await start_server(count, server_times_ms=times)
+        results.put(server.port)
+        while True:
+            try:
+                request = requests.get_nowait()
+            except queue.Empty:
+                await asyncio.sleep(0.1)
+                continue
+            if request == "stop":
+                break
+            results.put(list(times))
+            times.clear()
+        await server.stop()
 
     asyncio.run(main())
 
@@ -212,7 +240,15 @@ def percentile(values: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(values), q))
 
 
-async def measure(url: str, *, states: int, seconds: float, headsets: int) -> dict[str, Any]:
+async def measure(
+    url: str,
+    *,
+    states: int,
+    seconds: float,
+    headsets: int,
+    server_times: Callable[[], list[float]],
+) -> dict[str, Any]:
+    """Both runs; ``server_times()`` returns the server-side times since its last call (ms)."""
     async with aiohttp.ClientSession() as client:
         single = BenchHeadset(1)
         await single.connect(client, url)
@@ -220,6 +256,7 @@ async def measure(url: str, *, states: int, seconds: float, headsets: int) -> di
             await single.round_trip()
         one = [await single.round_trip() for _ in range(states)]
         await single.ws.close()  # type: ignore[union-attr]
+        single_server = server_times()
 
         crowd = [BenchHeadset(p) for p in range(2, headsets + 2)]
         for h in crowd:
@@ -240,15 +277,20 @@ async def measure(url: str, *, states: int, seconds: float, headsets: int) -> di
                 latencies.append(await h.round_trip())
 
         await asyncio.gather(*(stream(h, i * 0.1 / headsets) for i, h in enumerate(crowd)))
+        crowd_server = server_times()
     ms = 1e3
     return {
         "single_median_ms": statistics.median(one) * ms,
         "single_p99_ms": percentile(one, 99) * ms,
         "single_states": len(one),
+        "single_server_median_ms": statistics.median(single_server),
+        "single_server_p99_ms": percentile(single_server, 99),
         "crowd_headsets": headsets,
         "crowd_median_ms": statistics.median(latencies) * ms,
         "crowd_p99_ms": percentile(latencies, 99) * ms,
         "crowd_max_ms": max(latencies) * ms,
+        "crowd_server_median_ms": statistics.median(crowd_server),
+        "crowd_server_p99_ms": percentile(crowd_server, 99),
         "crowd_states": len(latencies),
         "crowd_late_sends": late,
     }
@@ -265,18 +307,35 @@ def main() -> None:
     parser.add_argument("--headsets", type=int, default=24)
     args = parser.parse_args()
     context = multiprocessing.get_context("spawn")
-    ports = context.Queue()
-    server = context.Process(target=_serve_in_process, args=(args.headsets + 1, ports), daemon=True)
+    requests, results = context.Queue(), context.Queue()
+    server = context.Process(
+        target=_serve_in_process, args=(args.headsets + 1, requests, results), daemon=True
+    )
     server.start()
+
+    def server_times() -> list[float]:
+        requests.put("times")
+        times: list[float] = results.get(timeout=60)
+        return times
+
     try:
-        port = ports.get(timeout=120)
+        port = results.get(timeout=120)
         url = f"ws://127.0.0.1:{port}/ws/headset"
         result = asyncio.run(
-            measure(url, states=args.states, seconds=args.seconds, headsets=args.headsets)
+            measure(
+                url,
+                states=args.states,
+                seconds=args.seconds,
+                headsets=args.headsets,
+                server_times=server_times,
+            )
         )
+        requests.put("stop")
+        server.join(timeout=30)
     finally:
-        server.terminate()
-        server.join()
+        if server.is_alive():
+            server.terminate()
+            server.join()
     print(f"python {platform.python_version()}, {multiprocessing.cpu_count()} cores")
     for key, value in result.items():
         print(f"{key}: {value:.3f}" if isinstance(value, float) else f"{key}: {value}")
