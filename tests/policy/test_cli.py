@@ -20,7 +20,9 @@ def policy_folder(tmp_path: Path) -> Path:
     torch.manual_seed(0)
     actor = ActorNetwork(17, 2, (256, 128, 64))
     folder = tmp_path / "policy"
-    metadata = {"architecture": ARCHITECTURE, "config": load_training_config().as_dict()}
+    config = load_training_config().as_dict()
+    config["max_episode_steps"] = 40  # a random actor mostly times out: keep episodes short
+    metadata = {"architecture": ARCHITECTURE, "config": config}
     save_policy(folder, actor.mu.state_dict(), metadata)
     return folder
 
@@ -34,7 +36,7 @@ def test_evaluate_writes_counts_and_intervals(policy_folder: Path, tmp_path: Pat
     summary = json.loads(out.read_text())
     assert summary["episodes"] == 3
     assert sum(summary[o]["count"] for o in ("success", "collision", "timeout")) == 3
-    assert summary["worlds"]["obstacles"] == 5
+    assert summary["worlds"]["obstacles"] == 5 and summary["worlds"]["max_episode_steps"] == 40
     assert summary["worlds"]["seed_start"] == load_training_config().evaluation.test_seed_start
     for outcome in ("success", "collision", "timeout"):
         assert 0.0 <= summary[outcome]["ci_low"] <= summary[outcome]["rate"]

@@ -24,26 +24,22 @@ from study.policy.training import (
 from tests.policy.conftest import tiny_config
 
 
-def test_one_seed_gives_identical_actors(tiny: TrainingConfig) -> None:
+def test_one_seed_gives_identical_actors_and_another_seed_does_not(
+    tiny: TrainingConfig,
+) -> None:
     # SB3's own determinism check: train twice with one seed, compare parameters
     first = train(tiny, progress=False)
     second = train(tiny, progress=False)
+    other = train(dataclasses.replace(tiny, seed=tiny.seed + 10), progress=False)
     assert first.timesteps == second.timesteps == tiny.total_timesteps
     for key, value in first.final_state.items():
         torch.testing.assert_close(value, second.final_state[key], rtol=0, atol=0)
-
-
-def test_another_seed_gives_another_actor(tiny: TrainingConfig) -> None:
-    first = train(tiny, progress=False)
-    other = train(dataclasses.replace(tiny, seed=tiny.seed + 10), progress=False)
-    assert any(
-        not torch.equal(value, other.final_state[key]) for key, value in first.final_state.items()
-    )
+    assert any(not torch.equal(v, other.final_state[k]) for k, v in first.final_state.items())
 
 
 @pytest.mark.slow
 def test_smoke_run_ships_a_loadable_policy(tmp_path: Path) -> None:
-    config = tiny_config(3000, learning_starts=500)
+    config = tiny_config(2000, learning_starts=500)
     out = tmp_path / "policy"
     metadata = train_and_ship(config, out, label="smoke", progress=False)
     assert sorted(p.name for p in out.iterdir()) == [
@@ -58,7 +54,7 @@ def test_smoke_run_ships_a_loadable_policy(tmp_path: Path) -> None:
     loaded = load_policy(out)
     assert loaded.content_hash == metadata["content_hash"]
     stored = json.loads((out / "policy.json").read_text())
-    assert stored["total_timesteps"] == 3000 and stored["seed"] == config.seed
+    assert stored["total_timesteps"] == 2000 and stored["seed"] == config.seed
     assert stored["config"]["td3"]["net_arch"] == [256, 128, 64]
     assert set(stored["versions"]) >= {"stable_baselines3", "torch"}
     assert stored["evaluation"]["held_out"]["episodes"] == 4
