@@ -62,6 +62,8 @@ class AppendLog:
     def __init__(self, path: Path) -> None:
         self.path = path
         created = not path.exists()
+        if not created:
+            _drop_torn_tail(path)
         self._handle = open(path, "ab")  # noqa: SIM115 - held open for the session
         if created:
             fsync_dir(path.parent)
@@ -80,6 +82,16 @@ class AppendLog:
 
     def close(self) -> None:
         self._handle.close()
+
+
+def _drop_torn_tail(path: Path) -> None:
+    """Cut a last line left unfinished by a crash, so the next append starts a fresh line."""
+    with open(path, "rb+") as handle:
+        data = handle.read()
+        if data and not data.endswith(b"\n"):
+            handle.truncate(data.rfind(b"\n") + 1)
+            handle.flush()
+            os.fsync(handle.fileno())
 
 
 def read_json_lines(path: Path) -> Iterator[dict[str, Any]]:

@@ -252,3 +252,18 @@ def shutil_rmtree(path: Path) -> None:
     import shutil
 
     shutil.rmtree(path, ignore_errors=True)
+
+
+def test_a_torn_last_log_line_is_cut_before_the_log_grows(tmp_path: Path) -> None:
+    recorder = open_new(tmp_path)
+    recorder.log_event("headset", "state", {"step": 1})
+    recorder.close()
+    log = tmp_path / "demo" / "P001" / "events.jsonl"
+    with open(log, "ab") as handle:
+        handle.write(b'{"seq": 99, "t": 1.0, "sou')  # the process died mid-line
+    resumed = SessionRecorder.open(tmp_path, "demo", "P001", resume=True)
+    resumed.log_event("headset", "state", {"step": 2})
+    resumed.finish()
+    lines = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [line["seq"] for line in lines] == list(range(len(lines)))
+    assert read_table(tmp_path / "demo" / "P001", "events").num_rows == len(lines)
