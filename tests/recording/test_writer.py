@@ -209,18 +209,24 @@ def test_out_of_scale_questionnaire_answers_are_refused(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_a_killed_writer_leaves_every_finished_trial_readable(tmp_path: Path) -> None:
-    """SIGKILL a recording subprocess at random moments; what it finished is on disk."""
+    """SIGKILL a recording subprocess at random moments and mid-write; what it finished stays."""
     script = Path(__file__).with_name("crash_writer.py")
     rng = np.random.default_rng(5)
     folder = tmp_path / "crash" / "P001"
-    for delay in rng.uniform(0.0, 0.4, size=3):
+    # Three kills at random moments, one the moment a part file is being written.
+    for delay in [*rng.uniform(0.0, 0.4, size=3), None]:
         shutil_rmtree(tmp_path / "crash")
         process = subprocess.Popen(
             [sys.executable, str(script), str(tmp_path)], stdout=subprocess.PIPE, text=True
         )
         assert process.stdout is not None
         first = int(process.stdout.readline())  # recording is under way
-        time.sleep(float(delay))
+        if delay is None:
+            deadline = time.monotonic() + 3.0
+            while not list(folder.glob("*/.*.tmp")) and time.monotonic() < deadline:
+                pass
+        else:
+            time.sleep(float(delay))
         process.send_signal(signal.SIGKILL)
         reported = [first, *(int(line) for line in process.communicate()[0].split())]
         trials = read_table(folder, "trials").to_pylist()
