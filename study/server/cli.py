@@ -60,18 +60,21 @@ def add_parser(subparsers: Any) -> None:
     parser.add_argument(
         "--exit-when-done", action="store_true", help="stop once the session has ended"
     )
+    parser.add_argument(
+        "--ledger", type=Path, default=None, help="order ledger file (data/ledger/STUDY.jsonl)"
+    )
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from study.design import Ledger, default_ledger_path
-    from study.design.ledger import check_assign
+    from study.design.ledger import Status, check_assign
     from study.server.launch import parse_participant, start_study_server
 
     logging.basicConfig(
         level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
     )
-    ledger = Ledger(default_ledger_path(args.study))
+    ledger = Ledger(args.ledger or default_ledger_path(args.study))
     if args.participant is None:
         if args.resume:
             raise_usage("--resume needs --participant: say whose session to continue")
@@ -79,6 +82,11 @@ def run(args: argparse.Namespace) -> int:
     else:
         participant = parse_participant(args.participant)
     if not args.resume:
+        if ledger.state().status(participant) is Status.IN_PROGRESS:
+            raise_usage(
+                f"participant {participant} is in progress in the order ledger {ledger.path}; "
+                "pass --resume to continue the recorded session, or choose another participant"
+            )
         check_assign(ledger.state(), participant, force=False, reason=None)
 
     def finished(number: int, status: str, reason: str | None) -> None:

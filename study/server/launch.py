@@ -10,6 +10,7 @@ with its bound ``port``, ``url`` and pairing ``token``.
 from __future__ import annotations
 
 import hashlib
+import logging
 import re
 import secrets
 from collections.abc import Callable, Sequence
@@ -41,6 +42,8 @@ from study.server.session import (
 )
 
 DEFAULT_DATA_DIR = Path("data/raw")
+
+log = logging.getLogger("study.server")
 
 
 class ServeError(StudyError):
@@ -92,6 +95,19 @@ def load_inputs(
     scenarios_file = Path(scenarios_path or DEFAULT_SCENARIOS_PATH)
     scenario_set = load_scenarios(scenarios_file)
     policy = load_policy(policy_dir or DEFAULT_POLICY_DIR)
+    for what, made_with, used in (
+        ("policy", scenario_set.policy_hash, policy.content_hash),
+        ("protocol", scenario_set.protocol_hash, protocol.content_hash),
+    ):
+        if made_with != used:
+            log.warning(
+                "%s was generated with another %s (%s) than this server uses (%s): "
+                "its expected ground truth may differ from the live one",
+                scenarios_file,
+                what,
+                made_with,
+                used,
+            )
     return StudyInputs(
         study=study,
         protocol=protocol,

@@ -1,0 +1,85 @@
+"""``xvr serve`` as a process: prints where to connect, refuses to overwrite, resumes."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import re
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import aiohttp
+import pytest
+import torch
+
+from study.policy.network import ActorNetwork, save_policy
+
+pytestmark = [pytest.mark.network, pytest.mark.slow]
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def serve(tmp_path: Path, *extra: str) -> subprocess.Popen[str]:
+    command = [
+        sys.executable, "-m", "study.cli", "serve", "--study", "clitest", "--participant", "4",
+        "--port", "0", "--data-dir", str(tmp_path / "raw"), "--policy", str(tmp_path / "policy"),
+        "--ledger", str(tmp_path / "ledger.jsonl"), "--token", "cli-token", *extra,
+    ]  # fmt: skip
+    return subprocess.Popen(
+        command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+
+
+def headset_url(process: subprocess.Popen[str]) -> str:
+    assert process.stdout is not None
+    for line in process.stdout:
+        match = re.search(r"headset URL: (ws://\S+)", line)
+        if match:
+            return match.group(1)
+    raise AssertionError(
+        f"no URL printed; stderr: {process.stderr.read() if process.stderr else ''}"
+    )
+
+
+async def hello_and_first_command(url: str) -> tuple[dict[str, object], dict[str, object]]:
+    async with aiohttp.ClientSession() as client, client.ws_connect(url) as ws:
+        await ws.send_str(
+            json.dumps(
+                {"type": "hello", "protocol_version": "1.0.0", "app_version": "t",
+                 "device_id": "cli", "token": "cli-token"}
+            )
+        )  # fmt: skip
+        welcome = json.loads((await ws.receive(timeout=30)).data)
+        await ws.send_str('{"type": "ready"}')
+        return welcome, json.loads((await ws.receive(timeout=30)).data)
+
+
+def stop(process: subprocess.Popen[str]) -> int:
+    process.send_signal(signal.SIGTERM)
+    return process.wait(timeout=60)
+
+
+def test_serve_refuses_to_overwrite_and_resumes(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    architecture = {"state_size": 17, "action_size": 2, "net_arch": [256, 128, 64]}
+    actor = ActorNetwork(17, 2, (256, 128, 64))
+    save_policy(tmp_path / "policy", actor.mu.state_dict(), {"architecture": architecture})
+
+    first = serve(tmp_path)
+    welcome, command = asyncio.run(hello_and_first_command(headset_url(first)))
+    assert welcome["participant"] == "P004" and command["type"] == "demographics_form"
+    assert stop(first) == 0
+    assert (tmp_path / "raw" / "clitest" / "P004" / "session.json").is_file()
+    ledger = [json.loads(line) for line in (tmp_path / "ledger.jsonl").read_text().splitlines()]
+    assert [(e["action"], e["participant"]) for e in ledger] == [("assign", 4)]
+
+    again = serve(tmp_path)
+    _, stderr = again.communicate(timeout=120)
+    assert again.returncode == 2 and "--resume" in stderr
+
+    resumed = serve(tmp_path, "--resume")
+    welcome, command = asyncio.run(hello_and_first_command(headset_url(resumed)))
+    assert welcome["resumed"] is False and command["type"] == "demographics_form"
+    assert stop(resumed) == 0
