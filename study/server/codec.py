@@ -289,6 +289,10 @@ def _checkers() -> dict[str, _Checker]:
     return checkers
 
 
+_NUMBER_TYPES = frozenset({int, float})
+_ID_TYPES = frozenset({str, type(None)})
+
+
 def _item_checker(name: str, items: Mapping[str, Any]) -> Callable[[list[Any]], str | None]:
     """A vectorised check of an array's items for the few item schemas bulk arrays use."""
     kind = items.get("type")
@@ -297,7 +301,7 @@ def _item_checker(name: str, items: Mapping[str, Any]) -> Callable[[list[Any]], 
         minimum = items.get("minimum", -math.inf)
 
         def numbers(values: list[Any]) -> str | None:
-            if not all(type(v) is float or type(v) is int for v in values):
+            if not set(map(type, values)) <= _NUMBER_TYPES:
                 return f"{name} must hold numbers only"
             if values and min(values) < minimum:
                 return f"{name} must be >= {minimum}, got {min(values)}"
@@ -307,7 +311,7 @@ def _item_checker(name: str, items: Mapping[str, Any]) -> Callable[[list[Any]], 
     assert kind == ["string", "null"], f"bulk item type not supported: {kind}"
 
     def strings(values: list[Any]) -> str | None:
-        if not all(v is None or type(v) is str for v in values):
+        if not set(map(type, values)) <= _ID_TYPES:
             return f"{name} must hold strings or null only"
         return None
 
