@@ -349,7 +349,9 @@ class SessionRecorder:
         resend after a reconnect is logged once. The line is fsynced when
         ``durable`` is true; by default (None) lines are group-committed: fsynced
         when :data:`EVENT_SYNC_INTERVAL_S` has passed since the last fsync, and
-        always with the next trial, questionnaire or form record. So states
+        always with the next trial, questionnaire or form record. The log
+        becomes parquet parts of the events table at each questionnaire and
+        form, and at the end (:meth:`flush_events`). So states
         streamed at 10 Hz by 24 headsets do not cost an fsync each, and a crash
         loses at most that interval of events, all of the trial in progress.
         """
@@ -473,8 +475,9 @@ class SessionRecorder:
         if steps_table is not None:
             _write_part(self.folder / "steps" / key.part_name, steps_table)
         _write_part(self.folder / "trials" / key.part_name, trial_table)
-        self.log_event("recorder", "trial_recorded", {**_key_dict(row), "status": row["status"]})
-        self.flush_events()
+        self.log_event(
+            "recorder", "trial_recorded", {**_key_dict(row), "status": row["status"]}, durable=True
+        )
         return True
 
     def _trial_on_disk(self, key: TrialKey) -> bool:
