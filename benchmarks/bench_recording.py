@@ -27,7 +27,7 @@ def recorder(tmp_path: Path) -> SessionRecorder:
     return SessionRecorder.open(tmp_path, "bench", "P001", info=example_info())
 
 
-def test_record_one_trial_with_30_steps(benchmark: pytest.FixtureRequest, recorder) -> None:  # type: ignore[no-untyped-def]
+def test_record_one_trial_with_30_steps(benchmark, recorder) -> None:  # type: ignore[no-untyped-def]
     """begin, 30 steps, end: steps part + trial part + events part, each fsynced."""
     index = itertools.count(1)
     benchmark(lambda: record_full_trial(recorder, next(index)))
