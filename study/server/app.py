@@ -36,7 +36,7 @@ from study.server.codec import (
 )
 from study.server.hub import SessionHub
 from study.server.records import EndTrial, FinishSession, Recorder, apply_records
-from study.server.session import ControlAction, Session, Transition, describe
+from study.server.session import ControlAction, Session, SessionState, Transition, describe
 
 log = logging.getLogger("study.server")
 
@@ -122,8 +122,9 @@ class SessionRuntime:
 
     async def receive(self, message: Any, received_at: float) -> Transition:
         async with self.lock:
+            before = self.session.state
             result = self.session.receive(message, self.clock())
-            await self._commit(result)
+            await self._commit_or_roll_back(result, before)
             if result.messages and result.messages[0]["type"] == "step":
                 self.step_ms = (time.perf_counter() - received_at) * 1e3
             return result
@@ -139,11 +140,28 @@ class SessionRuntime:
                 f"use one of {[a.value for a in ControlAction]}",
             }
         async with self.lock:
+            before = self.session.state
             result = self.session.control(parsed, self.clock(), reason=reason, note=note)
-            await self._commit(result)
+            try:
+                await self._commit_or_roll_back(result, before)
+            except Exception as exc:
+                log.exception("%s: control %s failed", self.participant, action)
+                return {"ok": False, "code": "internal_error", "reason": f"not applied: {exc}"}
         if result.refusal is not None:
             return {"ok": False, "code": result.refusal.code, "reason": result.refusal.reason}
         return {"ok": True, "code": None, "reason": None}
+
+    async def _commit_or_roll_back(self, result: Transition, before: SessionState) -> None:
+        """Commit, or if the records cannot be written put the session back where it was.
+
+        The event then counts as not received (its seq too): the headset may send it again,
+        and records already written are not written twice (the recorder's keys).
+        """
+        try:
+            await self._commit(result)
+        except Exception:
+            self.session.state = before
+            raise
 
     async def _commit(self, result: Transition, *, send: bool = True) -> None:
         """Records first (durable), then console notices, then the headset's messages."""

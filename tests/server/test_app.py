@@ -364,3 +364,50 @@ def test_a_silent_headset_times_out_and_can_come_back() -> None:
         await server.stop()
 
     run(scenario())
+
+
+class FlakyRecorder:
+    """Records nothing; its first end_trial fails like a full disk."""
+
+    def __init__(self) -> None:
+        self.ended: list[dict[str, Any]] = []
+        self.failures = 1
+
+    def __getattr__(self, name: str) -> Any:
+        return lambda *args, **kwargs: None
+
+    def end_trial(self, outcome: dict[str, Any]) -> bool:
+        if self.failures:
+            self.failures -= 1
+            raise OSError(28, "No space left on device")
+        self.ended.append(outcome)
+        return True
+
+
+def test_a_failed_write_changes_nothing_and_the_event_can_be_sent_again() -> None:
+    async def scenario() -> None:
+        hub = SessionHub("test")
+        recorder = FlakyRecorder()
+        runtime = SessionRuntime(Session(context(trials_per_block=1)), recorder=recorder, hub=hub)  # type: ignore[arg-type]
+        hub.add_session(runtime)
+        server = StudyServer([runtime], hub, ServerConfig(token=TOKEN, port=0))
+        await server.start()
+        headset = ScriptedHeadset()
+        async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
+            await ws.send_str(hello())
+            await receive(ws)
+            await ws.send_str(json.dumps({"type": "ready"}))
+            halt = (await drive(ws, headset, stop=lambda m: m["type"] == "halt"))[-1]
+            (ranking,) = headset.respond(halt)
+            await ws.send_str(ranking)
+            error = await receive(ws)
+            assert (
+                error["code"] == "internal_error" and error["ack"] == json.loads(ranking)["seq"] - 1
+            )
+            assert runtime.session.state.phase is Phase.RANKING and recorder.ended == []
+            await ws.send_str(ranking)
+            assert (await receive(ws))["type"] == "trial"
+            assert [o["status"] for o in recorder.ended] == ["completed"]
+        await server.stop()
+
+    run(scenario())
