@@ -109,8 +109,9 @@ def survey_figure(
 def step_vectors(steps: pa.Table, column: str) -> np.ndarray:
     """A fixed-length ``list<>`` column of the steps table as one ``(n_steps, k)`` array."""
     values = steps.column(column).combine_chunks()
-    flat = values.flatten().to_numpy(zero_copy_only=False)
-    return flat.reshape(len(values), -1) if len(values) else flat.reshape(0, 0)
+    if not len(values):
+        return np.zeros((0, 0), np.float32)
+    return values.flatten().to_numpy().reshape(len(values), -1)
 
 
 def _initials(text: str) -> str:

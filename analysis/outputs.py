@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -33,6 +34,8 @@ from study.xai.sampling import in_robot_frame
 
 ScenarioLookup = Callable[[str], Scene | None]
 EXAMPLE_SCENES = 4
+REPORT_MAX_ROWS = 120
+"""Longer per-participant lists stay in their CSV files; the report points to them."""
 
 
 @dataclass(frozen=True)
@@ -137,22 +140,23 @@ def write_outputs(
 def results_sentences(results: Results) -> dict[str, list[str]]:
     """The results paragraphs (ranking, questionnaire, sample), APA style, from the numbers."""
     ranking = results.ranking_anova
-    by_xai = results.ranking_by_xai.set_index("level")
+    by_xai = {level: (m, sd) for level, m, sd in _rows(results.ranking_by_xai, "level", "M", "SD")}
     text = [
         f"N = {ranking.n} of {results.n_loaded} recorded participants entered the ranking "
         f"analysis. A two-way repeated-measures ANOVA (XAI × Lidar) on each participant's mean "
         f"Kendall's τ per condition {_effects_clause(ranking)}."
     ]
-    if {True, False} <= set(by_xai.index):
+    if {True, False} <= set(by_xai):
         text.append(
-            "Participants ranked with XAI at "
-            f"{apa_m_sd(by_xai.at[True, 'M'], by_xai.at[True, 'SD'])} "
-            f"and without XAI at {apa_m_sd(by_xai.at[False, 'M'], by_xai.at[False, 'SD'])}."
+            f"Participants ranked with XAI at {apa_m_sd(*by_xai[True])} "
+            f"and without XAI at {apa_m_sd(*by_xai[False])}."
         )
     by_condition = results.ranking_by_condition
     text.append(
         "Per condition: "
-        + "; ".join(f"{r.condition} {apa_m_sd(r.M, r.SD)}" for r in by_condition.itertuples())
+        + "; ".join(
+            f"{c} {apa_m_sd(m, sd)}" for c, m, sd in _rows(by_condition, "condition", "M", "SD")
+        )
         + "."
     )
     questionnaire = []
@@ -166,7 +170,9 @@ def results_sentences(results: Results) -> dict[str, list[str]]:
         rows = rows[rows["measure"] == measure.label]
         questionnaire.append(
             f"{measure.label} (N = {anova.n}): the rmANOVA {_effects_clause(anova)}. "
-            + "; ".join(f"{r.condition} {apa_m_sd(r.M, r.SD, 1)}" for r in rows.itertuples())
+            + "; ".join(
+                f"{c} {apa_m_sd(m, sd, 1)}" for c, m, sd in _rows(rows, "condition", "M", "SD")
+            )
             + "."
         )
     return {"Ranking": text, "Questionnaire": questionnaire, "Sample": [_sample_sentence(results)]}
@@ -174,13 +180,10 @@ def results_sentences(results: Results) -> dict[str, list[str]]:
 
 def _effects_clause(anova: AnovaResult) -> str:
     parts = []
-    for row in anova.table.itertuples():
-        kind = "interaction" if "×" in row.effect else "main effect"
-        significant = "a significant" if row.p < tables.ALPHA else "no significant"
-        parts.append(
-            f"{significant} {kind} of {row.effect}, "
-            f"{apa_f(row.df1, row.df2, row.F, row.p, row.np2)}"
-        )
+    for effect, df1, df2, f, p, np2 in _rows(anova.table, "effect", "df1", "df2", "F", "p", "np2"):
+        kind = "interaction" if "×" in effect else "main effect"
+        significant = "a significant" if p < tables.ALPHA else "no significant"
+        parts.append(f"{significant} {kind} of {effect}, {apa_f(int(df1), int(df2), f, p, np2)}")
     listed = "; ".join(parts[:-1]) + "; and " + parts[-1] if len(parts) > 1 else parts[0]
     return f"showed {listed}"
 
@@ -193,7 +196,7 @@ def _sample_sentence(results: Results) -> str:
     if len(gender):
         parts[0] += (
             " (gender: "
-            + ", ".join(f"{r.statistic} {int(r.value)}" for r in gender.itertuples())
+            + ", ".join(f"{s} {int(v)}" for s, v in _rows(gender, "statistic", "value"))
             + ")"
         )
     for field in d.loc[d["statistic"] == "M", "field"].unique():
@@ -201,6 +204,12 @@ def _sample_sentence(results: Results) -> str:
         label = d.loc[d["field"] == field, "label"].iloc[0]
         parts.append(f"{label}: M = {rows['M']:.1f} (SD = {rows['SD']:.1f})")
     return "; ".join(parts) + "."
+
+
+def _rows(frame: pd.DataFrame, *columns: str) -> list[list[Any]]:
+    """The values of ``columns``, row by row, as plain Python objects."""
+    rows: list[list[Any]] = frame[list(columns)].to_numpy().tolist()
+    return rows
 
 
 def _write_table(stem: Path, table: pd.DataFrame) -> list[Path]:
@@ -305,8 +314,8 @@ def _exclusion_summary(results: Results) -> str:
         return "Nothing was excluded."
     summary = e.groupby(["stage", "reason"])["count"].agg(["sum", "size"]).reset_index()
     return "\n".join(
-        f"- {r.stage}: {r.reason}: {int(r.sum)} ({int(r.size)} participant(s))"
-        for r in summary.itertuples()
+        f"- {stage}: {reason}: {int(total)} ({int(n)} participant(s))"
+        for stage, reason, total, n in _rows(summary, "stage", "reason", "sum", "size")
     )
 
 
@@ -351,17 +360,14 @@ def _report_sections(
     q_desc = results.questionnaire_by_condition.assign(
         row=lambda f: f["measure"] + " / " + f["condition"].astype(str)
     )
-    exclusions = [["stage", "participant", "reason", "count"]] + [
-        [r.stage, r.participant, r.reason, str(r.count)] for r in results.exclusions.itertuples()
+    columns = ["stage", "participant", "reason", "count"]
+    exclusions: list[list[str]] = [columns] + [
+        [str(v) for v in row] for row in _rows(results.exclusions, *columns)
     ]
     d = results.demographics
     demo_rows = [["field", "statistic", "value"]] + [
-        [
-            r.field,
-            r.statistic,
-            f"{r.value:.2f}" if r.statistic in ("M", "SD") else f"{int(r.value)}",
-        ]
-        for r in d.itertuples()
+        [str(field), str(stat), f"{value:.2f}" if stat in ("M", "SD") else f"{int(value)}"]
+        for field, stat, value in _rows(d, "field", "statistic", "value")
     ]
     sections = [
         Section(
@@ -406,8 +412,19 @@ def _report_sections(
         ),
         Section(
             "Exclusions and notes",
-            (_exclusion_summary(results).replace("\n", "; "), *results.notes, *skipped),
-            (("Every exclusion.", exclusions, []),) if len(exclusions) > 1 else (),
+            (
+                _exclusion_summary(results).replace("\n", "; "),
+                *(
+                    [f"{len(exclusions) - 1} exclusion rows: see exclusions.csv."]
+                    if len(exclusions) > REPORT_MAX_ROWS
+                    else []
+                ),
+                *results.notes,
+                *skipped,
+            ),
+            (("Every exclusion.", exclusions, []),)
+            if 1 < len(exclusions) <= REPORT_MAX_ROWS
+            else (),
         ),
     ]
     return sections

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 import pyarrow as pa
+import pyarrow.compute as pc
 
 from analysis.anova import AnovaResult, rm_anova_two_way
 from analysis.demographics import demographics_summary, freeform_answers
@@ -174,9 +175,8 @@ def _analysed_trials(
             Exclusion("trial", str(participant), "training trial (by rule)", int(count))
         )
     study = trials[trials["phase"] == "study"]
-    for (participant, status), count in (
-        study[study["status"] != "completed"].groupby(["participant", "status"]).size().items()
-    ):
+    not_done = study[study["status"] != "completed"].groupby(["participant", "status"]).size()
+    for participant, status, count in not_done.reset_index().to_numpy().tolist():
         exclusions.append(
             Exclusion("trial", str(participant), f"attempt {status} (by rule)", int(count))
         )
@@ -227,8 +227,8 @@ def _recompute_tau(done: pd.DataFrame) -> np.ndarray:
             f"participant {row['participant']} trial {row['trial_index']}: ranking and importance "
             "must list every object of the trial, and every trial the same number of objects"
         )
-    ids = np.stack(done["object_ids"].to_numpy())
-    ranks = ranks_from_rankings(np.stack(done["ranking"].to_numpy()), ids)
+    ids = np.stack(list(done["object_ids"]))
+    ranks = ranks_from_rankings(np.stack(list(done["ranking"])), ids)
     bad = np.isnan(ranks).any(axis=1)
     if bad.any():
         row = done[bad].iloc[0]
@@ -236,7 +236,7 @@ def _recompute_tau(done: pd.DataFrame) -> np.ndarray:
             f"participant {row['participant']} trial {row['trial_index']}: ranking "
             f"{list(row['ranking'])} is not a permutation of the objects {list(row['object_ids'])}"
         )
-    return ranking_tau(ranks, np.stack(done["importance"].to_numpy()).astype(float))
+    return ranking_tau(ranks, np.stack(list(done["importance"])).astype(float))
 
 
 def _anova(
@@ -244,18 +244,19 @@ def _anova(
 ) -> AnovaResult:
     result = rm_anova_two_way(cells, dv=dv)
     if len(result.incomplete) and policy.incomplete_participants == "error":
-        row = result.incomplete.iloc[0]
+        first = result.incomplete.iloc[0]
         raise PolicyError(
-            f"{what}: participant {row['participant']} has no {dv} in condition(s) "
-            f"{row['missing_cells']}; set incomplete_participants: exclude to leave them out"
+            f"{what}: participant {first['participant']} has no {dv} in condition(s) "
+            f"{first['missing_cells']}; set incomplete_participants: exclude to leave them out"
         )
-    for row in result.incomplete.itertuples():
+    incomplete = result.incomplete[["participant", "missing_cells", "n_missing"]]
+    for participant, cells_missing, n_missing in incomplete.to_numpy().tolist():
         exclusions.append(
             Exclusion(
                 f"{what} ANOVA",
-                str(row.participant),
-                f"no {dv} in xai/lidar cell(s) {row.missing_cells}",
-                int(row.n_missing),
+                str(participant),
+                f"no {dv} in xai/lidar cell(s) {cells_missing}",
+                int(n_missing),
             )
         )
     complete = cells[~cells["participant"].isin(result.incomplete["participant"])]
@@ -360,10 +361,15 @@ def _analysed_steps(steps: pa.Table | None, trials: pd.DataFrame) -> pa.Table | 
     """The recorded steps of the analysed attempts only."""
     if steps is None:
         return None
-    keys = trials[ATTEMPT_KEYS].assign(_keep=True)
-    step_keys = steps.select(ATTEMPT_KEYS).to_pandas()
-    keep = step_keys.merge(keys, on=ATTEMPT_KEYS, how="left")["_keep"].fillna(False)
-    return steps.filter(pa.array(keep.to_numpy(bool)))
+    analysed = _attempt_key([pa.array(trials[k]) for k in ATTEMPT_KEYS])
+    keep = pc.is_in(_attempt_key([steps.column(k) for k in ATTEMPT_KEYS]), value_set=analysed)
+    return steps.filter(keep)
+
+
+def _attempt_key(columns: list[pa.Array | pa.ChunkedArray]) -> pa.Array | pa.ChunkedArray:
+    """One string per row identifying the attempt (vectorised in Arrow, no Python per row)."""
+    as_text = [pc.cast(c, pa.string()) for c in columns]
+    return pc.binary_join_element_wise(*as_text, "\x1f")
 
 
 __all__ = ["Measure", "Results", "analyse", "describe", "describe_by_factor"]

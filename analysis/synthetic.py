@@ -192,7 +192,8 @@ def _trials_and_steps(
         "response_time_s": pa.array(response, mask=~completed),
         "revisions": rng.poisson(0.3, n),
     }
-    starts = np.array([names.starts.get(s, (0.0, 0.0, 0.0)) for s in trial_keys["scenario_id"]])
+    scenario_ids = np.asarray(scenario, dtype=object)[rows].tolist()
+    starts = np.array([names.starts.get(s, (0.0, 0.0, 0.0)) for s in scenario_ids])
     return trials, _steps(rng, trial_keys, importance, t0, starts.reshape(-1, 3))
 
 
