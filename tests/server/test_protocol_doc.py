@@ -1,0 +1,50 @@
+"""protocols/headset-protocol.md and the JSON Schemas cannot drift: every example validates."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import jsonschema
+import pytest
+
+from study.server.codec import SCHEMAS_DIR, load_schemas
+
+DOC = SCHEMAS_DIR.parent / "headset-protocol.md"
+
+
+def examples() -> list[dict[str, object]]:
+    """Every JSON object in the document's json code blocks (several may follow each other)."""
+    decoder = json.JSONDecoder()
+    found = []
+    for block in re.findall(r"```json\n(.*?)```", DOC.read_text(encoding="utf-8"), re.S):
+        position = 0
+        while block[position:].strip():
+            position += len(block[position:]) - len(block[position:].lstrip())
+            message, position = decoder.raw_decode(block, position)
+            found.append(message)
+    return found
+
+
+def _with_placeholders_expanded(message: dict[str, object]) -> dict[str, object]:
+    """The document abbreviates long arrays with a "... n numbers ..." string: fill them in."""
+    full = dict(message)
+    if full.get("type") == "state":
+        full["distances"] = [6.0] * 360
+        full["hit_ids"] = [None] * 360
+    if full.get("type") == "step":
+        full["g_star"] = [0.0] * 15
+    return full
+
+
+def test_the_document_has_an_example_of_every_message() -> None:
+    schemas = load_schemas()
+    shown = {str(m["type"]) for m in examples()}
+    assert shown == set(schemas["headset"]) | set(schemas["server"])
+
+
+@pytest.mark.parametrize("message", examples(), ids=lambda m: str(m["type"]))
+def test_every_example_matches_its_schema(message: dict[str, object]) -> None:
+    schemas = load_schemas()
+    schema = schemas["headset"].get(str(message["type"])) or schemas["server"][str(message["type"])]
+    jsonschema.validate(_with_placeholders_expanded(message), schema)
