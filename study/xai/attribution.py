@@ -212,7 +212,7 @@ def object_importance(
     hit_index = np.asarray(hit_index)
     _check_mapping_inputs(scores, distances, hit_index, n_objects, mode)
     sectors = scores.shape[-1]
-    dtype = np.result_type(scores.dtype, np.float32)
+    dtype = scores.dtype if scores.dtype.kind == "f" else np.dtype(np.float64)
     # NO_HIT (-1) indexes an extra last slot per state, which is then dropped.
     if mode == "argmin" and scores.ndim == 1:  # the live path: one state
         importance = np.zeros(n_objects + 1, dtype=dtype)

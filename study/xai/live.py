@@ -22,7 +22,9 @@ and captum.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -44,9 +46,11 @@ BATCH_CHUNK = 1024
 """States per matrix product in a batch: keeps activations in cache (a speed detail only)."""
 
 
-@dataclass(frozen=True)
-class StepExplanation:
+class StepExplanation(NamedTuple):
     """Everything the live path derives from one state.
+
+    A NamedTuple rather than a frozen dataclass: one is built per headset and
+    policy step, and a NamedTuple is built in a third of the time.
 
     Attributes
     ----------
@@ -153,17 +157,20 @@ class Explainer:
         s = np.asarray(state, dtype=np.float32)
         if s.shape != (self.state_size,):
             raise AttributionError(f"state must have shape ({self.state_size},), got {s.shape}")
-        action, dz_ds = self._action_and_gradient(s)
+        z, dz_ds = self._activation_and_gradient(s)
         g_star, degenerate = postprocess(dz_ds[: self.sectors])
         limits = self.settings.action
+        action = np.tanh(z)
         a_v, a_omega = action.tolist()
+        # tanh' from z in float64: near saturation 1 - a_v^2 in float32 loses digits.
+        sech_squared = 1.0 - math.tanh(float(z[LINEAR_VELOCITY])) ** 2
         return StepExplanation(
             action=action,
             velocity=(
                 affine_from_unit(a_v, limits.v_min, limits.v_max),
                 affine_from_unit(a_omega, limits.omega_min, limits.omega_max),
             ),
-            g=dz_ds * np.float32(self._dv_da * (1.0 - a_v * a_v)),
+            g=dz_ds * np.float32(self._dv_da * sech_squared),
             g_star=g_star,
             degenerate=bool(degenerate),
             importance=object_importance(g_star, distances, hit_index, n_objects, mode=mode),
@@ -183,11 +190,13 @@ class Explainer:
         if s.ndim != 2 or s.shape[1] != self.state_size:
             raise AttributionError(f"states must have shape (N, {self.state_size}), got {s.shape}")
         with threadpool_limits(limits=1, user_api="blas"):
-            action, dz_ds = self._batched_action_and_gradient(s)
+            z, dz_ds = self._batched_activation_and_gradient(s)
             g_star, degenerate = postprocess(dz_ds[:, : self.sectors])
             importance = object_importance(g_star, distances, hit_index, n_objects, mode=mode)
         limits = self.settings.action
-        a_v = action[:, LINEAR_VELOCITY : LINEAR_VELOCITY + 1]
+        action = np.tanh(z)
+        z_v = z[:, LINEAR_VELOCITY : LINEAR_VELOCITY + 1].astype(np.float64)
+        sech_squared = 1.0 - np.tanh(z_v) ** 2
         velocity = np.stack(
             [
                 affine_from_unit(action[:, 0], limits.v_min, limits.v_max),
@@ -198,7 +207,7 @@ class Explainer:
         return BatchExplanation(
             action=action,
             velocity=velocity,
-            g=dz_ds * (np.float32(self._dv_da) * (1.0 - a_v * a_v)),
+            g=(dz_ds * (self._dv_da * sech_squared)).astype(np.float32),
             g_star=g_star,
             degenerate=np.asarray(degenerate),
             importance=importance,
@@ -216,20 +225,20 @@ class Explainer:
         """``d z_v / d s`` for one state (17,) or a batch (N, 17) (float32)."""
         s = np.asarray(states, dtype=np.float32)
         if s.ndim == 1:
-            return self._action_and_gradient(s)[1]
+            return self._activation_and_gradient(s)[1]
         with threadpool_limits(limits=1, user_api="blas"):
-            return self._batched_action_and_gradient(s)[1]
+            return self._batched_activation_and_gradient(s)[1]
 
-    def _batched_action_and_gradient(self, s: F32) -> tuple[F32, F32]:
-        """:meth:`_action_and_gradient` in chunks of :data:`BATCH_CHUNK` states."""
-        action = np.empty((len(s), self._weights[-1].shape[0]), dtype=np.float32)
+    def _batched_activation_and_gradient(self, s: F32) -> tuple[F32, F32]:
+        """:meth:`_activation_and_gradient` in chunks of :data:`BATCH_CHUNK` states."""
+        z = np.empty((len(s), self._weights[-1].shape[0]), dtype=np.float32)
         gradient = np.empty_like(s)
         for start in range(0, len(s), BATCH_CHUNK):
             rows = slice(start, start + BATCH_CHUNK)
-            action[rows], gradient[rows] = self._action_and_gradient(s[rows])
-        return action, gradient
+            z[rows], gradient[rows] = self._activation_and_gradient(s[rows])
+        return z, gradient
 
-    def _action_and_gradient(self, s: F32) -> tuple[F32, F32]:
+    def _activation_and_gradient(self, s: F32) -> tuple[F32, F32]:
         """Forward pass keeping the ReLU masks, then the chain rule back to the input."""
         masks = []
         h = s
@@ -239,12 +248,12 @@ class Explainer:
             mask = h > 0
             h *= mask
             masks.append(mask)
-        action = np.tanh(h @ self._weights_t[-1] + self._biases[-1])
+        z = h @ self._weights_t[-1] + self._biases[-1]
         grad = self._output_row * masks[-1]
         for w, mask in zip(self._backward, masks[-2::-1], strict=True):
             grad = grad @ w
             grad *= mask
-        return action, grad @ self._weights[0]
+        return z, grad @ self._weights[0]
 
 
 def _linear_layers(actor: nn.Module) -> list[tuple[F32, F32]]:

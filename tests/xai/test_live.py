@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 import torch
@@ -47,6 +49,16 @@ def test_batches_larger_than_a_chunk_are_explained_whole() -> None:
     )
 
 
+def float64_velocity_gradient(actor: ActorNetwork, state: np.ndarray) -> np.ndarray:
+    """d v / d s by autograd on a float64 copy of the actor."""
+    double = copy.deepcopy(actor).double()
+    limits = default_settings().action
+    x = torch.from_numpy(state.astype(np.float64)).requires_grad_(True)
+    v = limits.v_min + (double(x[None])[0, 0] + 1) / 2 * (limits.v_max - limits.v_min)
+    (gradient,) = torch.autograd.grad(v, x)
+    return gradient.numpy()
+
+
 def test_explain_matches_the_reference_pipeline(actor: ActorNetwork) -> None:
     explainer = Explainer(actor)
     limits = default_settings().action
@@ -60,8 +72,10 @@ def test_explain_matches_the_reference_pipeline(actor: ActorNetwork) -> None:
             action = actor(torch.from_numpy(state[None]))[0].numpy()
         np.testing.assert_allclose(step.action, action, rtol=1e-5, atol=1e-6)
         assert step.velocity == pytest.approx(to_velocity(action, limits), abs=1e-6)
-        g = vanilla_gradient(actor, state, output="velocity")
-        np.testing.assert_allclose(step.g, g, rtol=1e-4, atol=1e-8)
+        # Raw g against float64 autograd: near tanh saturation float32's 1 - a^2 loses digits,
+        # which the live path avoids by taking tanh' from z in float64.
+        g = float64_velocity_gradient(actor, state)
+        np.testing.assert_allclose(step.g, g, rtol=1e-4, atol=1e-5 * np.abs(g).max())
         g_star, degenerate = postprocess(vanilla_gradient(actor, state)[:15])
         np.testing.assert_allclose(step.g_star, g_star, atol=1e-5)
         assert step.degenerate == degenerate
