@@ -121,11 +121,19 @@ def simulated_power(
     rows = []
     for n in ns:
         samples = rng.multivariate_normal(effects.means, effects.covariance, (simulations, n))
-        for name, f in contrast_f(samples).items():
-            power = float(np.mean(stats.f.sf(f, 1, n - 1) < alpha))
-            se = float(np.sqrt(power * (1 - power) / simulations))
-            rows.append({"effect": name, "n": n, "power": power, "se": se})
+        rows += significant_share(samples, alpha)
     return pd.DataFrame(rows)
+
+
+def significant_share(samples: NDArray[np.float64], alpha: float) -> list[dict[str, float]]:
+    """Rows effect, n, power, se: the share of data sets (S, N, 4) with p < alpha per effect."""
+    simulations, n = samples.shape[0], samples.shape[1]
+    rows = []
+    for name, f in contrast_f(samples).items():
+        power = float(np.mean(stats.f.sf(f, 1, n - 1) < alpha))
+        se = float(np.sqrt(power * (1 - power) / simulations))
+        rows.append({"effect": name, "n": n, "power": power, "se": se})
+    return rows
 
 
 def smallest_n(table: pd.DataFrame, target: float) -> dict[str, int | None]:

@@ -144,10 +144,9 @@ def _sim_model_power(args: argparse.Namespace, ns: list[int]) -> pd.DataFrame:
     """Monte-Carlo power with study.sim's simulated participants (slow: whole studies)."""
     import numpy as np
     import pandas as pd
-    from scipy import stats
     from tqdm import tqdm
 
-    from analysis.power import CELLS, contrast_f
+    from analysis.power import CELLS, significant_share
     from study.sim.calibrate import default_material, simulate_numbers
     from study.sim.participant import load_model
 
@@ -160,10 +159,7 @@ def _sim_model_power(args: argparse.Namespace, ns: list[int]) -> pd.DataFrame:
             cells = simulate_numbers(model, material, participants=n, seed=args.seed * 100_003 + s)
             wide = cells.pivot_table(index="participant", columns=["xai", "lidar"], values=column)
             samples.append(wide.reindex(columns=pd.MultiIndex.from_tuples(CELLS)).to_numpy(float))
-        for name, f in contrast_f(np.stack(samples)).items():
-            power = float(np.mean(stats.f.sf(f, 1, n - 1) < args.alpha))
-            se = float(np.sqrt(power * (1 - power) / args.simulations))
-            rows.append({"effect": name, "n": n, "power": power, "se": se})
+        rows += significant_share(np.stack(samples), args.alpha)
     return pd.DataFrame(rows)
 
 

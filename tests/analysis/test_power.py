@@ -137,3 +137,32 @@ def test_power_from_a_recorded_study(synthetic_study: Path, tmp_path: Path) -> N
         == 0
     )
     assert "SIPA of immersive-xai (N = 8)" in (out / "power.md").read_text(encoding="utf-8")
+
+
+@pytest.mark.slow
+def test_power_with_the_simulated_participant_model(tmp_path: Path) -> None:
+    out = tmp_path / "sim"
+    args = [
+        "power",
+        "--means",
+        "0.4",
+        "0.6",
+        "0.4",
+        "0.6",
+        "--sd",
+        "0.1",
+        "--model",
+        "sim",
+        "--simulations",
+        "2",
+        "--n",
+        "3",
+        "3",
+        "1",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
+    assert main(args) == 0
+    table = pd.read_csv(out / "power.csv")
+    assert table["power_mc"].between(0, 1).all() and len(table) == 3
