@@ -13,6 +13,7 @@ from typing import Any
 from study.protocol import DEFAULT_PROTOCOL_PATH
 
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
+ANY_HOST = ("0.0.0.0", "::", "")
 
 
 def add_parser(subparsers: Any) -> None:
@@ -115,10 +116,11 @@ def run(args: argparse.Namespace) -> int:
         runtime = server.runtimes[0]
         print(f"xvr serve: study {args.study}, participant {runtime.participant}", flush=True)
         print(f"  block order: {', '.join(runtime.session.ctx.plan.block_order)}", flush=True)
-        print(f"  headset URL: ws://{args.host}:{server.port}/ws/headset", flush=True)
+        host = "<this computer's lab-network address>" if args.host in ANY_HOST else args.host
+        print(f"  headset URL: ws://{host}:{server.port}/ws/headset", flush=True)
         print(f"  pairing token: {server.token}", flush=True)
         if args.host not in LOOPBACK:
-            print("  (the headset must be on the same network and present this token)")
+            print("  (the headset must be on the same network and present this token)", flush=True)
         stop = asyncio.Event()
         loop = asyncio.get_running_loop()
         loop.add_signal_handler(signal.SIGTERM, stop.set)
