@@ -477,7 +477,9 @@ def build_app(
         console = None
     add_routes = getattr(console, "add_console_routes", None)
     if add_routes is not None:
-        add_routes(app, hub)
+        # Beyond loopback the console, like the headset, needs the pairing token.
+        loopback = config.host in ("127.0.0.1", "localhost", "::1")
+        add_routes(app, hub, token=None if loopback else config.token)
     return app
 
 
