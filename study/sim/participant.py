@@ -12,6 +12,7 @@ consistently unless it is a careless responder straight-lining a form.
 
 Individual differences are random effects drawn once per participant
 (:func:`draw_traits`): a signal-to-noise gain, an uptake of the XAI outlines,
+the participant's own weights of the scene cues,
 an intercept and per-condition offsets of the questionnaire, and whether it is
 careless now and then. Every draw comes from a generator seeded by
 ``(study seed, participant, what is drawn)``, so answers do not depend on the
@@ -76,6 +77,7 @@ class RankingModel:
     decision_sd: float
     skill_sd: float
     xai_uptake_sd: float
+    heuristic_sd: float
     revision_rate: float
     response_time_s: Normal
 
@@ -281,6 +283,7 @@ class Traits:
     intercept: float
     condition_offsets: ByVisualisation
     careless: bool
+    heuristics: Heuristics
 
 
 def draw_traits(model: ParticipantModel, rng: np.random.Generator) -> Traits:
@@ -297,6 +300,12 @@ def draw_traits(model: ParticipantModel, rng: np.random.Generator) -> Traits:
             )
         ),
         careless=bool(rng.random() < q.careless_fraction),
+        heuristics=Heuristics(
+            *(
+                getattr(r.heuristics, name) + float(rng.normal(0.0, r.heuristic_sd))
+                for name in ("robot_proximity", "in_front", "path_proximity")
+            )
+        ),
     )
 
 
@@ -314,8 +323,7 @@ def rank_objects(
 ) -> RankingAnswer:
     """Rank the objects most important first from the cues the view offers."""
     cues = scene_cues(view)
-    heuristics = model.heuristics
-    signal = sum(getattr(heuristics, name) * zscore(values) for name, values in cues.items())
+    signal = sum(getattr(traits.heuristics, name) * zscore(v) for name, v in cues.items())
     if view.outline_widths is not None:
         perceived = view.outline_widths + rng.normal(0.0, model.xai_perception_sd, len(signal))
         signal = signal + traits.xai_uptake * model.xai_weight * zscore(np.maximum(perceived, 0))

@@ -10,11 +10,12 @@ ranking:
     in_front: 0.6           # in front of the halted robot (cosine of the bearing)
     path_proximity: 0.6     # nearer to the path the robot drove
   xai_weight: 1.6           # weight of the perceived outline widths (XAI shown)
-  xai_perception_sd: 0.22   # noise on a perceived width, in importance units (0-1)
+  xai_perception_sd: 0.487   # noise on a perceived width, in importance units (0-1)
   lidar_weight: 0.35        # weight of "the rays hit it" (lidar shown)
-  decision_sd: 1.1          # per-object noise of the final judgement (z units)
-  skill_sd: 0.5             # participant random effect: log-sd of the signal-to-noise gain
-  xai_uptake_sd: 0.35       # participant random effect: log-sd of the XAI weight
+  decision_sd: 0.246          # per-object noise of the final judgement (z units)
+  skill_sd: 0.8             # participant random effect: log-sd of the signal-to-noise gain
+  xai_uptake_sd: 0.6        # participant random effect: log-sd of the XAI weight
+  heuristic_sd: 0.5         # participant random effect: sd of each own heuristic weight
   revision_rate: 0.25       # chance per trial of one reset-and-redo of the ranking
   response_time_s: {mean: 7.0, sd: 2.5, min: 2.0}
 
@@ -22,7 +23,7 @@ questionnaire:
   # Latent agreement (1-7) by what the condition shows (none, xai only, lidar only, both),
   # per construct of the protocol's items; a construct not listed uses `other`.
   constructs:
-    - {names: [perception, understanding, prediction], none: 4.8, xai: 5.8, lidar: 5.8, both: 5.9}
+    - {names: [perception, understanding, prediction], none: 4.8, xai: 5.8, lidar: 5.6, both: 5.9}
     - {names: [trust], none: 4.9, xai: 5.0, lidar: 5.0, both: 5.1}
     - {names: [plausibility], none: 4.4, xai: 4.7, lidar: 5.7, both: 5.8}
   other: {none: 4.5, xai: 4.5, lidar: 4.5, both: 4.5}
