@@ -411,3 +411,25 @@ def test_a_failed_write_changes_nothing_and_the_event_can_be_sent_again() -> Non
         await server.stop()
 
     run(scenario())
+
+
+def test_two_sessions_on_one_server_are_chosen_by_participant() -> None:
+    async def scenario() -> None:
+        first = context(trials_per_block=1, session_id="test/P001/a", participant=1)
+        second = context(trials_per_block=1, session_id="test/P002/a", participant=2)
+        server = await serve([first, second])
+        assert (await server.hub.control("pause"))["code"] == "participant_required"
+        assert (await server.hub.control("pause", participant="P009"))["code"] == (
+            "unknown_participant"
+        )
+        async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
+            await ws.send_str(hello(participant="P002"))
+            assert (await receive(ws))["participant"] == "P002"
+            result = await server.hub.control("pause", reason="check", participant="P002")
+            assert result["ok"] is True
+            assert (await receive(ws))["type"] == "paused"
+        phases = {s["participant"]: s["phase"] for s in server.hub.snapshot()["sessions"]}
+        assert phases == {"P001": "demographics", "P002": "paused"}
+        await server.stop()
+
+    run(scenario())

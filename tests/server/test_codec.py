@@ -202,3 +202,24 @@ def test_schemas_are_draft_2020_12_and_one_per_message() -> None:
             assert schema["properties"]["type"] == {"const": name}, (direction, name)
     # The codec refuses to start if a schema lacks a decoder, so this is the whole set.
     assert copy.deepcopy(sorted(schemas["headset"])) == sorted(EXAMPLES)
+
+
+@pytest.mark.parametrize(
+    ("version", "token", "code"),
+    [
+        ("1.0.0", "secret", None),
+        ("1.0.7", "secret", None),
+        ("1.1.0", "secret", "version_mismatch"),
+        ("2.0.0", "secret", "version_mismatch"),
+        ("0.9.0", "secret", "version_mismatch"),
+        ("1.0.0", "Secret", "bad_token"),
+        ("1.0.0", "", "bad_token"),
+    ],
+)
+def test_the_handshake_rule_without_a_socket(version: str, token: str, code: str | None) -> None:
+    from study.server.app import check_hello
+
+    refusal = check_hello(Hello(version, "app", "dev", token), token="secret")
+    assert (refusal[0].value if refusal else None) == code
+    if refusal and code == "version_mismatch":
+        assert version in refusal[1] and "1.0.0" in refusal[1]
