@@ -1,0 +1,55 @@
+"""The session plan laid out from the design engineer's counterbalancing and scenario file."""
+
+from __future__ import annotations
+
+import pytest
+
+from study.design import DEFAULT_SCENARIOS_PATH, ScenarioSet, load_scenarios, participant_plan
+from study.protocol import load_protocol
+from study.server.plan import (
+    FormItem,
+    PlannedQuestionnaire,
+    PlannedTrial,
+    build_plan,
+    participant_label,
+    trial_id,
+)
+
+
+@pytest.fixture(scope="module")
+def scenario_set() -> ScenarioSet:
+    if not DEFAULT_SCENARIOS_PATH.is_file():
+        pytest.skip("no shipped scenario file")
+    return load_scenarios(DEFAULT_SCENARIOS_PATH)
+
+
+def test_a_participant_walks_the_procedure_of_spec_8(scenario_set: ScenarioSet) -> None:
+    protocol = load_protocol()
+    design = participant_plan(7, scenario_set, scenario_set.seed)
+    by_id = {s.id: s for s in (*scenario_set.training, *scenario_set.study)}
+    plan = build_plan(protocol, design, by_id, study="demo")
+    kinds = [
+        item.form if isinstance(item, FormItem) else type(item).__name__ for item in plan.items
+    ]
+    block = ["PlannedTrial"] * 12 + ["PlannedQuestionnaire"]
+    assert kinds == ["demographics", "instructions", *["PlannedTrial"] * 2, *block * 4, "freeform"]
+    assert plan.participant == "P007" and plan.study == "demo"
+    assert plan.block_order == tuple(b.condition for b in design.blocks)
+    trials = plan.trials
+    assert [t.scenario.id for t in trials] == list(design.trial_ids)
+    assert len({t.trial_id for t in trials}) == 50
+    assert [t.trial_index for t in trials if t.phase == "study"] == list(range(1, 49))
+    training = [t for t in trials if t.phase == "training"]
+    assert all(t.condition.xai and t.condition.lidar and t.block == 0 for t in training)
+    questionnaires = [i for i in plan.items if isinstance(i, PlannedQuestionnaire)]
+    assert [q.condition.name for q in questionnaires] == list(plan.block_order)
+    for t in trials:
+        if isinstance(t, PlannedTrial) and t.phase == "study":
+            assert t.condition.name == plan.block_order[t.block - 1]
+            assert t.object_ids == ("o1", "o2", "o3", "o4", "o5")
+
+
+def test_ids_and_labels() -> None:
+    assert trial_id("training", 0, 2, 2) == "T2"
+    assert trial_id("study", 3, 7, 31) == "B3-T07"
+    assert participant_label(7) == "P007" and participant_label(124) == "P124"
