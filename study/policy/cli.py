@@ -10,7 +10,11 @@ episode), ``validation_log.csv`` and ``evaluation.json`` (the held-out test).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import signal
+import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -73,16 +77,18 @@ def run_train(args: argparse.Namespace) -> int:
         raise PolicyError(
             f"{out} already holds a policy; pass --force to replace it or choose another --out"
         )
-    from study.policy.training import train_and_ship
+    from study.policy.training import StopRequest, train_and_ship
 
     label = args.label or (
         "full run"
         if args.timesteps is None
         else f"short run of {args.timesteps} steps, provisional: not the final policy"
     )
-    summary = train_and_ship(
-        config, out, label=label, test_episodes=args.test_episodes, progress=True
-    )
+    stop = StopRequest()
+    with _stop_on_signal(stop):
+        summary = train_and_ship(
+            config, out, label=label, test_episodes=args.test_episodes, progress=True, stop=stop
+        )
     for test in summary["evaluation"].values():
         print(_format_summary(test))
     print(
@@ -90,6 +96,28 @@ def run_train(args: argparse.Namespace) -> int:
         f"({summary['steps_per_s']:.0f} steps/s) -> {out}"
     )
     return 0
+
+
+@contextlib.contextmanager
+def _stop_on_signal(stop: Any) -> Iterator[None]:
+    """The first Ctrl-C (or SIGTERM) ends training cleanly: the best actor so far is
+    tested and shipped, labelled as stopped early. A second Ctrl-C aborts."""
+
+    def request(signum: int, frame: Any) -> None:
+        print(
+            "\nxvr policy train: stopping after this step; the best actor so far is tested "
+            "and shipped (Ctrl-C again to abort)",
+            file=sys.stderr,
+        )
+        stop.requested = True
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+    previous = {sig: signal.signal(sig, request) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def run_evaluate(args: argparse.Namespace) -> int:

@@ -67,7 +67,7 @@ class CurriculumStage:
     min_obstacles: int | None = None
     max_obstacles: int | None = None
 
-    def overrides(self) -> dict[str, float | int]:
+    def overrides(self) -> dict[str, Any]:
         """The WorldDistribution fields this stage sets."""
         values = {
             "min_goal_distance": self.min_goal_distance,

@@ -14,6 +14,7 @@ import csv
 import dataclasses
 import json
 import platform
+import shutil
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -44,8 +45,10 @@ from study.policy.network import ACTOR_FILE, METADATA_FILE, ActorNetwork, save_p
 TRAINING_LOG_FILE = "training_log.csv"
 VALIDATION_LOG_FILE = "validation_log.csv"
 EVALUATION_FILE = "evaluation.json"
+CHECKPOINT_DIR = "checkpoint"
 TRAINING_LOG_COLUMNS = (
     "episode",
+    "wall_s",
     "timesteps",
     "env",
     "return",
@@ -117,6 +120,7 @@ class EpisodeLog(BaseCallback):
         self.config = config
         self.episodes = 0
         self.recent: deque[tuple[bool, bool]] = deque(maxlen=window)
+        self.began = time.perf_counter()
         if self.writer is not None:
             self.writer.writerow(TRAINING_LOG_COLUMNS)
 
@@ -134,6 +138,7 @@ class EpisodeLog(BaseCallback):
                 self.writer.writerow(
                     (
                         self.episodes,
+                        f"{time.perf_counter() - self.began:.1f}",
                         self.num_timesteps,
                         env_index,
                         f"{info['episode']['r']:.6f}",
@@ -187,9 +192,12 @@ class PeriodicValidation(BaseCallback):
     Best = highest success rate, then lowest collision rate, then the later one.
     """
 
-    def __init__(self, config: TrainingConfig, stream: IO[str] | None) -> None:
+    def __init__(
+        self, config: TrainingConfig, stream: IO[str] | None, checkpoint: Path | None = None
+    ) -> None:
         super().__init__()
         self.config = config
+        self.checkpoint = checkpoint
         self.writer = csv.writer(stream) if stream is not None else None
         self.stream = stream
         self.history: list[Validation] = []
@@ -228,6 +236,16 @@ class PeriodicValidation(BaseCallback):
         )
         if is_best:
             self.best, self.best_state = validation, actor_state(model)
+            if self.checkpoint is not None:
+                save_policy(
+                    self.checkpoint,
+                    self.best_state,
+                    {
+                        "label": f"checkpoint: best validated actor at {self.num_timesteps} steps",
+                        "architecture": architecture_of(model),
+                        "validation": result.summary(),
+                    },
+                )
         if self.writer is not None and self.stream is not None:
             self.writer.writerow(
                 (
@@ -241,6 +259,24 @@ class PeriodicValidation(BaseCallback):
             )
             self.stream.flush()
         self.seconds += time.perf_counter() - began
+
+
+class StopRequest:
+    """A flag the CLI's signal handler sets to end training early but cleanly."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+
+class StopOnRequest(BaseCallback):
+    """Ends ``learn`` at the next step once the :class:`StopRequest` is set (SB3: return False)."""
+
+    def __init__(self, stop: StopRequest) -> None:
+        super().__init__()
+        self.stop = stop
+
+    def _on_step(self) -> bool:
+        return not self.stop.requested
 
 
 class ProgressBar(BaseCallback):
@@ -294,14 +330,22 @@ def train(
     log_stream: IO[str] | None = None,
     validation_stream: IO[str] | None = None,
     progress: bool = True,
+    stop: StopRequest | None = None,
+    checkpoint: Path | None = None,
 ) -> TrainingRun:
-    """Train TD3 for ``config.total_timesteps`` environment steps and validate periodically."""
+    """Train TD3 for ``config.total_timesteps`` environment steps and validate periodically.
+
+    ``stop`` ends training early (then validated once more and returned as
+    usual); ``checkpoint`` is a folder where each new best actor is saved.
+    """
     torch.set_num_threads(config.torch_threads)
     env = make_training_env(config)
     model = build_model(config, env)
     episode_log = EpisodeLog(log_stream, config)
-    validation = PeriodicValidation(config, validation_stream)
+    validation = PeriodicValidation(config, validation_stream, checkpoint)
     callbacks: list[BaseCallback] = [Curriculum(config), episode_log, validation]
+    if stop is not None:
+        callbacks.insert(0, StopOnRequest(stop))
     if progress:
         callbacks.append(ProgressBar(config.total_timesteps, episode_log, validation))
     began = time.perf_counter()
@@ -320,6 +364,15 @@ def train(
         learn_seconds=seconds,
         validation_seconds=validation.seconds,
     )
+
+
+def architecture_of(model: TD3) -> dict[str, Any]:
+    """The ``architecture`` entry of ``policy.json`` for a TD3 model's actor."""
+    return {
+        "state_size": model.observation_space.shape[0],  # type: ignore[index]
+        "action_size": model.action_space.shape[0],  # type: ignore[index]
+        "net_arch": list(model.actor.net_arch),
+    }
 
 
 def versions() -> dict[str, str]:
@@ -344,6 +397,7 @@ def run_metadata(run: TrainingRun, *, label: str, architecture: dict[str, Any]) 
         "config_hash": run.config.content_hash,
         "seed": run.config.seed,
         "total_timesteps": run.timesteps,
+        "stopped_early": run.timesteps < run.config.total_timesteps,
         "selected": {
             "rule": "best validation success rate, then lowest collision rate",
             "timesteps": run.best.timesteps,
@@ -383,6 +437,7 @@ def train_and_ship(
     label: str,
     test_episodes: int | None = None,
     progress: bool = True,
+    stop: StopRequest | None = None,
 ) -> dict[str, Any]:
     """Train, test the selected actor on the held-out worlds and write the policy folder.
 
@@ -396,10 +451,18 @@ def train_and_ship(
         (staging / TRAINING_LOG_FILE).open("w", newline="") as log,
         (staging / VALIDATION_LOG_FILE).open("w", newline="") as validation,
     ):
-        run = train(config, log_stream=log, validation_stream=validation, progress=progress)
-    state_size = run.model.observation_space.shape[0]  # type: ignore[index]
-    action_size = run.model.action_space.shape[0]  # type: ignore[index]
-    actor = ActorNetwork(state_size, action_size, config.td3.net_arch)
+        run = train(
+            config,
+            log_stream=log,
+            validation_stream=validation,
+            progress=progress,
+            stop=stop,
+            checkpoint=staging / CHECKPOINT_DIR,
+        )
+    architecture = architecture_of(run.model)
+    actor = ActorNetwork(
+        architecture["state_size"], architecture["action_size"], config.td3.net_arch
+    )
     actor.mu.load_state_dict(run.best_state)
     actor.eval()
     tests = {
@@ -408,11 +471,8 @@ def train_and_ship(
             actor, config, episodes=test_episodes, facing_goal=True, progress=progress
         ),
     }
-    architecture = {
-        "state_size": state_size,
-        "action_size": action_size,
-        "net_arch": list(config.td3.net_arch),
-    }
+    if run.timesteps < config.total_timesteps:
+        label = f"{label}; stopped early at {run.timesteps} of {config.total_timesteps} steps"
     metadata = run_metadata(run, label=label, architecture=architecture)
     metadata["evaluation"] = {
         name: {k: v for k, v in test.items() if k != "outcomes"} for name, test in tests.items()
@@ -430,5 +490,5 @@ def train_and_ship(
         METADATA_FILE,
     ):
         (staging / name).replace(out / name)
-    staging.rmdir()
+    shutil.rmtree(staging)
     return {**metadata, "content_hash": digest}

@@ -16,6 +16,7 @@ from study.policy.network import load_policy
 from study.policy.training import (
     TRAINING_LOG_COLUMNS,
     Curriculum,
+    StopRequest,
     build_model,
     make_training_env,
     train,
@@ -89,3 +90,17 @@ def test_curriculum_reaches_the_wrapped_env(tiny: TrainingConfig) -> None:
     near = dataclasses.replace(config.worlds, min_goal_distance=1.0, max_goal_distance=1.2)
     assert env.get_attr("distribution") == [near] * config.n_envs
     env.close()
+
+
+def test_stop_request_ships_the_best_actor_labelled_as_stopped(
+    tmp_path: Path, tiny: TrainingConfig
+) -> None:
+    stop = StopRequest()
+    stop.requested = True  # as if Ctrl-C came before the first step
+    out = tmp_path / "policy"
+    metadata = train_and_ship(tiny, out, label="full run", progress=False, stop=stop)
+    assert metadata["stopped_early"] is True
+    assert metadata["total_timesteps"] < tiny.total_timesteps
+    assert metadata["label"].startswith("full run; stopped early at")
+    assert load_policy(out).content_hash == metadata["content_hash"]
+    assert not (tmp_path / "policy.partial").exists()
