@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-from collections.abc import Awaitable, Callable, Mapping
+from collections.abc import Awaitable, Mapping
 from typing import Any
 from typing import Protocol as TypingProtocol
 
@@ -48,7 +48,6 @@ class SessionHub:
         self._sessions: dict[str, ControlledSession] = {}
         self._queues: list[asyncio.Queue[dict[str, Any]]] = []
         self.server_info: dict[str, Any] = {}
-        self.on_publish: Callable[[Mapping[str, Any]], None] | None = None
 
     def add_session(self, session: ControlledSession) -> None:
         self._sessions[session.participant] = session
@@ -73,8 +72,6 @@ class SessionHub:
                 with contextlib.suppress(asyncio.QueueEmpty):
                     queue.get_nowait()
             queue.put_nowait(dict(event))
-        if self.on_publish is not None:
-            self.on_publish(event)
 
     async def control(
         self,
