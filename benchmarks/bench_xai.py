@@ -18,6 +18,7 @@ the gradient alone, so the comparison favours captum.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import statistics
 import time
@@ -104,6 +105,9 @@ def main() -> None:
     parser.add_argument("--policy", type=Path, default=DEFAULT_POLICY_DIR)
     parser.add_argument("--repeats", type=int, default=20_000, help="single-state calls timed")
     parser.add_argument("--batch-repeats", type=int, default=30, help="10k-state batches timed")
+    parser.add_argument(
+        "--rounds", type=int, default=5, help="interleaved rounds (fair under load)"
+    )
     args = parser.parse_args()
     actor, actor_name = load_actor(args.policy)
     inputs = make_inputs()
@@ -112,64 +116,40 @@ def main() -> None:
     state, distances, hits = inputs.states[0], inputs.distances[0], inputs.hit_index[0]
     one = torch.from_numpy(inputs.states[:1].copy())
     batch = torch.from_numpy(inputs.states.copy())
-    rows = []
-    for threads in (1, torch.get_num_threads()):
-        torch.set_num_threads(threads)
-        rows.append(
-            (
-                f"captum Saliency, 1 state (torch threads {threads})",
-                summary(timings(lambda: captum(one.clone()), args.repeats), 1),
-            )
-        )
-    torch.set_num_threads(1)
-    ours = summary(timings(lambda: explainer.explain(state, distances, hits, 5), args.repeats), 1)
-    rows.append(("Explainer.explain, 1 state end to end", ours))
-    torch.set_num_threads(2)
-    rows.append(
-        (
-            "captum Saliency, 10k states (gradient only)",
-            summary(timings(lambda: captum(batch.clone()), args.batch_repeats), BATCH),
-        )
-    )
-    rows.append(
-        (
-            "Explainer.pre_tanh_gradient, 10k states",
-            summary(
-                timings(lambda: explainer.pre_tanh_gradient(inputs.states), args.batch_repeats),
-                BATCH,
-            ),
-        )
-    )
-    rows.append(
-        (
-            "Explainer.explain_batch, 10k states end to end",
-            summary(
-                timings(
-                    lambda: explainer.explain_batch(
-                        inputs.states, inputs.distances, inputs.hit_index, 5
-                    ),
-                    args.batch_repeats,
-                ),
-                BATCH,
-            ),
-        )
-    )
-    best_captum_single = min(rows[0][1][0], rows[1][1][0])
+    single, many = args.repeats // args.rounds, max(args.batch_repeats // args.rounds, 1)
+    cases: list[tuple[str, int, int, int, Callable[[], object]]] = [
+        # name, states per call, calls per round, torch threads, call
+        ("captum Saliency, 1 state (torch threads 1)", 1, single, 1, lambda: captum(one.clone())),
+        ("captum Saliency, 1 state (torch threads 2)", 1, single, 2, lambda: captum(one.clone())),
+        ("Explainer.pre_tanh_gradient, 1 state", 1, single, 1,
+         lambda: explainer.pre_tanh_gradient(state)),
+        ("Explainer.explain, 1 state end to end", 1, single, 1,
+         lambda: explainer.explain(state, distances, hits, 5)),
+        ("captum Saliency, 10k states (gradient only)", BATCH, many, 2,
+         lambda: captum(batch.clone())),
+        ("Explainer.pre_tanh_gradient, 10k states", BATCH, many, 2,
+         lambda: explainer.pre_tanh_gradient(inputs.states)),
+        ("Explainer.explain_batch, 10k states end to end", BATCH, many, 2,
+         lambda: explainer.explain_batch(inputs.states, inputs.distances, inputs.hit_index, 5)),
+    ]  # fmt: skip
+    samples: dict[str, list[float]] = {name: [] for name, *_ in cases}
+    for _ in range(args.rounds):
+        for name, _, calls, threads, call in cases:
+            torch.set_num_threads(threads)
+            samples[name] += timings(call, calls)
+    results = {name: summary(samples[name], states) for name, states, *_ in cases}
     print(
-        f"actor: {actor_name}; machine: {platform.machine()}, {_cores()} cores; "
-        f"torch {torch.__version__}, numpy {np.__version__}"
+        f"actor: {actor_name}; machine: {platform.machine()}, {os.cpu_count()} cores, load "
+        f"{os.getloadavg()[0]:.1f}; torch {torch.__version__}, numpy {np.__version__}"
     )
     print("| path | median | p99 | states/s |")
     print("| --- | --- | --- | --- |")
-    for name, (median, p99, rate) in rows:
+    for name, (median, p99, rate) in results.items():
         print(f"| {name} | {median:.4f} ms | {p99:.4f} ms | {rate:,.0f} |")
-    print(f"single-state speed-up over captum's best: {best_captum_single / ours[0]:.1f}x")
-
-
-def _cores() -> int:
-    import os
-
-    return os.cpu_count() or 0
+    captum_best = min(results[name][0] for name, *_ in cases[:2])
+    for name in ("Explainer.explain, 1 state end to end", "Explainer.pre_tanh_gradient, 1 state"):
+        print(f"speed-up of {name} over captum's best single call: "
+              f"{captum_best / results[name][0]:.1f}x")  # fmt: skip
 
 
 @pytest.fixture(scope="module")
