@@ -83,6 +83,7 @@ def add_console_routes(app: web.Application, hub: ConsoleHub, *, token: str | No
     app.router.add_get(CONSOLE_SOCKET_PATH, handler.handle)
     app.router.add_static("/console/", STATIC_DIR, append_version=False)
     app.on_startup.append(broadcaster.start)
+    app.on_shutdown.append(broadcaster.close_consoles)
     app.on_cleanup.append(broadcaster.stop)
 
 
@@ -96,6 +97,7 @@ class _Console:
     """One connected console: who it follows and what is waiting to be sent to it."""
 
     participant: str | None
+    socket: web.WebSocketResponse
     queue: asyncio.Queue[dict[str, Any]] = field(
         default_factory=lambda: asyncio.Queue(CONSOLE_QUEUE_SIZE)
     )
@@ -147,11 +149,18 @@ class _Broadcaster:
             else:
                 console.queue.put_nowait(prepared)
 
-    def attach(self, requested: str | None) -> tuple[_Console, dict[str, Any]]:
+    async def close_consoles(self, app: web.Application) -> None:
+        """Close every console socket, so the server's shutdown does not wait for browsers."""
+        for console in list(self.consoles):
+            await console.socket.close(code=1001, message=b"server shutting down")
+
+    def attach(
+        self, requested: str | None, socket: web.WebSocketResponse
+    ) -> tuple[_Console, dict[str, Any]]:
         """A new console and its first frame, taken together so no event falls between."""
         hub_snapshot = self.hub.snapshot()
         participant = self.view.choose(requested, hub_snapshot)
-        console = _Console(participant)
+        console = _Console(participant, socket)
         self.consoles.append(console)
         return console, self.view.snapshot(participant, hub_snapshot)
 
@@ -190,7 +199,7 @@ class _ConsoleSocket:
             log.warning("console %d: refused: %s", console_id, refusal)
             await ws.close(code=UNAUTHORIZED_CLOSE_CODE, message=refusal.encode()[:120])
             return ws
-        console, snapshot = self.broadcaster.attach(request.query.get("participant") or None)
+        console, snapshot = self.broadcaster.attach(request.query.get("participant") or None, ws)
         log.info(
             "console %d: connected from %s, following %s",
             console_id,

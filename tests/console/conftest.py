@@ -8,6 +8,7 @@ to install.
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import shutil
 import threading
 from collections.abc import Callable, Coroutine, Iterator
@@ -36,52 +37,68 @@ ARTIFACTS = Path(__file__).resolve().parents[1] / "artifacts"
 T = TypeVar("T")
 
 
-@dataclass
-class ThreadedServer:
-    """An aiohttp app serving on 127.0.0.1 from its own event loop in a thread."""
+class LoopThread:
+    """An asyncio event loop in a daemon thread: the server side of a browser test.
 
-    loop: asyncio.AbstractEventLoop
-    url: str
+    Playwright's sync API owns the main thread's loop, so the servers run here.
+    """
 
-    def call(self, coroutine: Coroutine[Any, Any, T], timeout: float = 10.0) -> T:
-        """Run ``coroutine`` on the server's loop and wait for its result."""
+    def __init__(self) -> None:
+        self.loop = asyncio.new_event_loop()
+        self.thread = threading.Thread(target=self.loop.run_forever, name="console-test-loop")
+        self.thread.daemon = True
+        self.thread.start()
+
+    def call(self, coroutine: Coroutine[Any, Any, T], timeout: float = 30.0) -> T:
+        """Run ``coroutine`` on the loop and wait for its result."""
         return asyncio.run_coroutine_threadsafe(coroutine, self.loop).result(timeout)
 
-    def call_soon(self, function: Callable[[], Any]) -> None:
-        self.loop.call_soon_threadsafe(function)
+    def submit(self, coroutine: Coroutine[Any, Any, T]) -> concurrent.futures.Future[T]:
+        """Start ``coroutine`` on the loop without waiting."""
+        return asyncio.run_coroutine_threadsafe(coroutine, self.loop)
+
+    def close(self) -> None:
+        """Cancel what still runs (a headset, a scripted session), then stop the loop."""
+
+        async def cancel_the_rest() -> None:
+            tasks = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+            for task in tasks:
+                task.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+
+        self.call(cancel_the_rest())
+        self.loop.call_soon_threadsafe(self.loop.stop)
+        self.thread.join(5)
+        self.loop.close()
+
+
+@dataclass
+class ThreadedServer:
+    """An aiohttp app serving on 127.0.0.1 from a :class:`LoopThread`."""
+
+    loop_thread: LoopThread
+    url: str
+
+    def call(self, coroutine: Coroutine[Any, Any, T], timeout: float = 30.0) -> T:
+        return self.loop_thread.call(coroutine, timeout)
 
 
 def serve_in_thread(make_app: Callable[[], web.Application]) -> Iterator[ThreadedServer]:
-    """Serve ``make_app()`` (built on the server thread's loop) until the generator closes."""
-    loop = asyncio.new_event_loop()
-    ready = threading.Event()
-    holder: dict[str, Any] = {}
+    """Serve ``make_app()`` (built on the loop thread) until the generator closes."""
+    loop_thread = LoopThread()
 
-    async def start() -> None:
+    async def start() -> web.AppRunner:
         runner = web.AppRunner(make_app())
         await runner.setup()
-        site = web.TCPSite(runner, "127.0.0.1", 0)
-        await site.start()
-        holder["runner"] = runner
-        holder["port"] = runner.addresses[0][1]
+        await web.TCPSite(runner, "127.0.0.1", 0).start()
+        return runner
 
-    def run() -> None:
-        asyncio.set_event_loop(loop)
-        loop.run_until_complete(start())
-        ready.set()
-        loop.run_forever()
-
-    thread = threading.Thread(target=run, name="console-test-server", daemon=True)
-    thread.start()
-    assert ready.wait(10), "the console test server did not start"
-    server = ThreadedServer(loop, f"http://127.0.0.1:{holder['port']}")
+    runner = loop_thread.call(start())
     try:
-        yield server
+        yield ThreadedServer(loop_thread, f"http://127.0.0.1:{runner.addresses[0][1]}")
     finally:
-        server.call(holder["runner"].cleanup())
-        loop.call_soon_threadsafe(loop.stop)
-        thread.join(5)
-        loop.close()
+        loop_thread.call(runner.cleanup())
+        loop_thread.close()
 
 
 @dataclass
@@ -164,3 +181,60 @@ def artifacts_dir() -> Path:
     """Where browser tests leave screenshots (git-ignored)."""
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     return ARTIFACTS
+
+
+@dataclass
+class LiveStudy:
+    """``xvr serve``'s server in-process (the console included) with a virtual headset to start."""
+
+    loop_thread: LoopThread
+    server: Any
+    inputs: Any
+    data_dir: Path
+
+    @property
+    def page_url(self) -> str:
+        return f"http://127.0.0.1:{self.server.port}/"
+
+    @property
+    def runtime(self) -> Any:
+        return self.server.runtimes[0]
+
+    def start_headset(self, speed: float) -> concurrent.futures.Future[Any]:
+        """The virtual headset with a simulated participant, ``speed`` times real time."""
+        from study.sim.headset import HeadsetCore, HeadsetOptions, run_headset
+        from study.sim.participant import SimulatedParticipant, load_model
+
+        person = SimulatedParticipant.create(load_model(), seed=0, participant=1)
+        core = HeadsetCore(person, protocol=self.inputs.protocol, settings=self.inputs.settings)
+        options = HeadsetOptions(
+            url=self.server.url, token=self.server.token, participant_id="P001", speed=speed
+        )
+        return self.loop_thread.submit(run_headset(core, options))
+
+    def session_snapshot(self) -> dict[str, Any]:
+        """The server's own view of the session (read on its loop)."""
+
+        async def read() -> dict[str, Any]:
+            return dict(self.runtime.snapshot())
+
+        return self.loop_thread.call(read())
+
+
+@pytest.fixture
+def live_study(tmp_path: Path) -> Iterator[LiveStudy]:
+    """One participant's real session (2 trials per block, synthetic scenarios, random policy)."""
+    from study.server.launch import start_study_server
+    from study.sim.synthetic import reduced_protocol, synthetic_inputs
+
+    inputs = synthetic_inputs(reduced_protocol(tmp_path, trials_per_block=2), study="consoletest")
+    data_dir = tmp_path / "raw"
+    loop_thread = LoopThread()
+    server = loop_thread.call(
+        start_study_server("consoletest", [1], data_dir=data_dir, inputs=inputs, port=0)
+    )
+    try:
+        yield LiveStudy(loop_thread, server, inputs, data_dir)
+    finally:
+        loop_thread.call(server.stop())
+        loop_thread.close()

@@ -65,6 +65,15 @@
       case "snapshot": return applySnapshot(ev);
       case "session": state.session = { ...(state.session || {}), ...ev }; break;
       case "headset": state.headset = { ...state.headset, ...ev }; break;
+      case "connection":
+        state.headset = { ...state.headset, connected: Boolean(ev.connected), device_id: ev.device_id ?? state.headset.device_id };
+        pushLog(logEntry(ev));
+        break;
+      case "heartbeat":
+        state.headset = { ...state.headset, connected: true, last_heartbeat: ev.received_at ?? Date.now() / 1000 };
+        if (ev.latency_ms != null) state.headset.latency_ms = ev.latency_ms;
+        renderHeadset();
+        return;
       case "phase": applyPhase(ev); break;
       case "paused": state.paused = Boolean(ev.paused); break;
       case "trial": applyTrial(ev); break;
@@ -77,13 +86,7 @@
       case "ranking": applyRanking(ev); break;
       case "questionnaire": state.questionnaire.push(...questionnaireAnswers(ev)); break;
       case "form": state.forms[ev.form] = ev.answers || state.forms[ev.form] || {}; break;
-      case "log": pushLog(ev); break;
-      case "rejected":
-        pushLog({ ...ev, level: "warning", source: "headset", message: `refused ${ev.code ?? ""}: ${ev.reason ?? ""}` });
-        break;
-      case "control":
-        pushLog({ ...ev, level: ev.ok === false ? "warning" : "control", source: "console", message: describeControl(ev) });
-        break;
+      case "log": case "rejected": case "control": pushLog(logEntry(ev)); break;
       case "summary": state.summary = ev; break;
       case "control_result": showControlResult(ev); return;
       default: return;
@@ -112,7 +115,7 @@
     state.questionnaire = (snap.questionnaire || []).flatMap(questionnaireAnswers);
     state.forms = { ...(snap.forms || {}) };
     state.log = [];
-    for (const entry of snap.log || []) pushLog(entry);
+    for (const entry of snap.log || []) pushLog(logEntry(entry));
     state.summary = snap.summary || null;
     render("snapshot");
   }
@@ -203,6 +206,21 @@
   function pushLog(entry) {
     state.log.push(entry);
     if (state.log.length > MAX_LOG) state.log.splice(0, state.log.length - MAX_LOG);
+  }
+
+  // A log line for any logged event kind, as the server sent it or as a snapshot replays it.
+  function logEntry(ev) {
+    switch (ev.kind) {
+      case "control":
+        return { ...ev, level: ev.ok === false ? "warning" : "control", source: "console", message: describeControl(ev) };
+      case "rejected":
+        return { ...ev, level: "warning", source: "headset", message: `refused ${ev.code ?? ""}: ${ev.reason ?? ""}` };
+      case "connection":
+        return { ...ev, level: ev.connected ? "info" : "warning", source: "headset",
+          message: ev.connected ? `headset ${ev.device_id ?? ""} connected${ev.resumed ? " (resumed)" : ""}` : "headset disconnected" };
+      default:
+        return { ...ev, source: ev.source ?? "server" };
+    }
   }
 
   function describeControl(ev) {

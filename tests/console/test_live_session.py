@@ -1,0 +1,156 @@
+"""The console against the real study server with a virtual headset, in headless Chromium.
+
+The server is ``xvr serve``'s (``study.server.launch.start_study_server``), so
+the console is mounted exactly as in a lab session; the virtual headset
+(``study.sim``) plays the Quest app over the real protocol, faster than real
+time. What the page shows is checked against the recorded data.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from study.recording.reader import read_table
+from tests.console.conftest import LiveStudy
+
+pytestmark = [pytest.mark.network, pytest.mark.slow]
+
+REASON = "participant looked away during the drive"
+
+
+def wait_for(predicate: Any, timeout: float = 20.0, what: str = "condition") -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, f"{what} not reached within {timeout} s"
+        time.sleep(0.02)
+
+
+def pause_in_a_trial(page: Any, live_study: LiveStudy) -> dict[str, Any]:
+    """Pause (as the experimenter would) until the pause holds a trial; its server snapshot."""
+    for _ in range(10):
+        page.wait_for_function(
+            "document.querySelector('#phase-detail').textContent.startsWith('trial')"
+        )
+        page.click("#btn-pause")
+        page.wait_for_selector("#paused-banner:not([hidden])")
+        held = live_study.session_snapshot()
+        if held.get("attempt") is not None:
+            return held
+        page.click("#btn-resume")  # the session had moved on to a questionnaire
+        page.wait_for_selector("#paused-banner", state="hidden")
+    raise AssertionError("could not pause during a trial")
+
+
+def phase_text(page: Any) -> str:
+    return f"{page.inner_text('#phase-title')} | {page.inner_text('#phase-detail')}"
+
+
+def test_a_live_session_seen_and_steered_from_the_console(
+    live_study: LiveStudy, page: Any, browser_context: Any, artifacts_dir: Path
+) -> None:
+    page.goto(live_study.page_url)
+    page.wait_for_function("document.querySelector('#phase-title').textContent === 'Demographics'")
+    assert page.inner_text("#participant-id") == "participant P001"
+    assert page.locator("#order-table tbody tr").count() == 5  # training + 4 blocks
+    assert "headset not connected" in page.inner_text("#headset-status")
+    second = browser_context.new_page()  # a second console, closed mid-session
+    second.goto(live_study.page_url)
+
+    headset = live_study.start_headset(speed=80.0)
+    seen: list[str] = []
+
+    def watch(until: str) -> None:
+        def reached() -> bool:
+            text = phase_text(page)
+            if not seen or seen[-1] != text:
+                seen.append(text)
+            return until in text
+
+        wait_for(reached, what=repr(until))
+
+    watch("Block 1 of 4")
+    assert "headset connected" in page.inner_text("#headset-status")
+    block_1 = live_study.session_snapshot()["condition"]
+
+    # Pause holds the session: the headset's next trial does not start until resume.
+    page.click("#btn-pause")
+    page.wait_for_selector("#paused-banner:not([hidden])")
+    held = live_study.session_snapshot()
+    assert held["phase"] == "paused"
+    time.sleep(1.0)
+    still = live_study.session_snapshot()
+    assert (still["phase"], still["trial_id"], still["completed_trials"]) == (
+        "paused", held["trial_id"], held["completed_trials"]
+    )  # fmt: skip
+    second.close()
+    page.click("#btn-resume")
+    page.wait_for_selector("#paused-banner", state="hidden")
+    wait_for(lambda: live_study.session_snapshot()["completed_trials"] > held["completed_trials"])
+
+    # Repeat needs a reason, records it and presents the same trial again as attempt 2.
+    watch("Block 2 of 4")
+    repeated = pause_in_a_trial(page, live_study)  # so the repeat lands on a trial
+    assert repeated["attempt"] == 1
+    page.click("#btn-repeat")
+    assert "reason is required" in page.inner_text("#control-feedback")
+    page.fill("#reason-input", REASON)
+    page.click("#btn-repeat")
+    page.wait_for_selector("#control-feedback.ok")
+    page.wait_for_function(
+        "document.querySelector('#scenario-label').textContent.includes('attempt 2')"
+    )
+    again = live_study.session_snapshot()
+    assert (again["trial_id"], again["attempt"]) == (repeated["trial_id"], 2)
+    assert REASON in page.inner_text("#event-log")
+    page.wait_for_function("window.consoleState.path.length > 10")
+    page.screenshot(path=str(artifacts_dir / "console_live_session.png"), full_page=True)
+    page.locator("#scene-canvas").screenshot(path=str(artifacts_dir / "console_live_canvas.png"))
+
+    watch("Session complete")
+    assert headset.result(timeout=30).finished == "done"
+    # The counter advanced through every phase in order.
+    order = [
+        "Demographics", "Training | trial 1 of 2", "Training | trial 2 of 2",
+        f"Block 1 of 4 · {block_1} | trial 1 of 2", "Block 4 of 4", "Freeform", "Session complete",
+    ]  # fmt: skip
+    positions = [next(i for i, s in enumerate(seen) if s.startswith(o)) for o in order]
+    assert positions == sorted(positions), seen
+    assert page.is_visible("#summary-card")
+
+    live_study.loop_thread.call(live_study.server.stop())  # flush and close the recorder
+    folder = live_study.data_dir / "consoletest" / "P001"
+    trials = read_table(folder, "trials").to_pylist()
+    block, trial_in_block = (int(part[1:]) for part in repeated["trial_id"].split("-"))  # B2-T01
+    attempts = [t for t in trials if (t["block"], t["trial_in_block"]) == (block, trial_in_block)]
+    assert sorted((t["attempt"], t["status"]) for t in attempts) == [
+        (1, "repeated"), (2, "completed"),
+    ]  # fmt: skip
+    controls = [
+        json.loads(e["payload"]) for e in read_table(folder, "events").to_pylist()
+        if e["kind"] == "control"
+    ]  # fmt: skip
+    assert {"action": "repeat", "reason": REASON} in [
+        {"action": c["action"], "reason": c["reason"]} for c in controls
+    ]
+    assert [c["action"] for c in controls][:2] == ["pause", "resume"]
+    assert [c["trial_id"] for c in controls if c["action"] == "repeat"] == [repeated["trial_id"]]
+
+    # Mean tau per condition on the page = numpy's mean of the recorded, scored study trials.
+    summary = page.inner_text("#summary-facts")
+    assert "8 of 8" in summary
+    for condition in {t["condition"] for t in trials if t["phase"] == "study"}:
+        taus = [
+            t["tau"] for t in trials
+            if t["phase"] == "study" and t["condition"] == condition and t["status"] == "completed"
+            and t["tau"] is not None and not math.isnan(t["tau"])
+        ]  # fmt: skip
+        row = page.locator(f"#tau-table tr[data-condition='{condition}']")
+        expected = f"{np.mean(taus):.3f}" if taus else "–"
+        assert row.locator("td.mean").inner_text() == expected, condition
