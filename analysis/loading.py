@@ -32,7 +32,8 @@ from study.recording.schema import (
 )
 
 FRAME_TABLES = ("trials", "questionnaire", "demographics", "freeform")
-"""Tables loaded as pandas frames; ``steps`` stays an Arrow table (it is large)."""
+"""Tables loaded as pandas frames; ``steps`` stays an Arrow table (it is large); ``events``
+files are schema-checked only (the analysis does not use the log)."""
 
 STEP_COLUMNS = (
     "participant",
@@ -98,6 +99,7 @@ def load_study(
     }
     for name, table in tables.items():
         _check_participants(name, table, {d.name for d in participants})
+    _checked_files("events", participants)  # not analysed, but a malformed log is reported
     frames = {name: tables[name].to_pandas() for name in FRAME_TABLES}
     return StudyData(
         folder=folder,
@@ -138,14 +140,8 @@ def _session_row(folder: Path, study: str) -> dict[str, object]:
 
 def _read_table(name: str, participants: list[Path], columns: Sequence[str] | None) -> pa.Table:
     """All files of table ``name``: schemas checked file by file, values read in bulk by Arrow."""
-    files = [path for d in participants for path in part_files(d, name)]
+    files = _checked_files(name, participants)
     target = schema(name)
-    with ThreadPoolExecutor(max_workers=4) as pool:
-        schemas = list(pool.map(pq.read_schema, files))
-    for path, file_schema in zip(files, schemas, strict=True):
-        problems = table_problems(name, file_schema.empty_table())
-        if problems:
-            raise DataError(f"{path}: " + "; ".join(problems))
     wanted = list(columns or target.names)
     if not files:
         return target.empty_table().select(wanted)
@@ -155,6 +151,27 @@ def _read_table(name: str, participants: list[Path], columns: Sequence[str] | No
     if problems:
         raise DataError(_locate(name, files, wanted) or f"{name}: " + "; ".join(problems))
     return table
+
+
+def _checked_files(name: str, participants: list[Path]) -> list[Path]:
+    """The files of table ``name``, each file's schema checked (names, types, version)."""
+    files = [path for d in participants for path in part_files(d, name)]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        schemas = list(pool.map(pq.read_schema, files))
+    checked: dict[tuple[object, ...], list[str]] = {}
+    for path, file_schema in zip(files, schemas, strict=True):
+        key = _schema_key(file_schema)
+        if key not in checked:
+            checked[key] = table_problems(name, file_schema.empty_table())
+        if checked[key]:
+            raise DataError(f"{path}: " + "; ".join(checked[key]))
+    return files
+
+
+def _schema_key(file_schema: pa.Schema) -> tuple[object, ...]:
+    """What the schema check depends on: names, types, nullability, metadata (files repeat it)."""
+    metadata = tuple(sorted((file_schema.metadata or {}).items()))
+    return (tuple(str(f) for f in file_schema), metadata)
 
 
 def _locate(name: str, files: list[Path], columns: list[str]) -> str:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
@@ -123,3 +124,26 @@ def test_a_ranking_that_is_not_a_permutation_names_the_trial(study_copy: Path) -
     _rewrite_trials(study_copy, "P005", duplicate_first)
     with pytest.raises(DataError, match=r"participant P005 trial .* not a permutation"):
         analyse(load_study(study_copy), PROTOCOL, ExclusionPolicy())
+
+
+def test_a_malformed_event_log_is_reported(study_copy: Path) -> None:
+    path = study_copy / "P006" / "events.parquet"
+    pq.write_table(pq.read_table(path).drop_columns(["payload"]), path)
+    with pytest.raises(DataError, match=r"P006/events\.parquet: column 'payload' is missing"):
+        load_study(study_copy)
+
+
+def test_table_part_folders_read_like_single_files(study_copy: Path) -> None:
+    single = load_study(study_copy).trials
+    path = _trials_path(study_copy, "P001")
+    table = pq.read_table(path)
+    (study_copy / "P001" / "trials").mkdir()
+    pq.write_table(table.slice(0, 20), study_copy / "P001" / "trials" / "part-1.parquet")
+    pq.write_table(table.slice(20), study_copy / "P001" / "trials" / "part-2.parquet")
+    path.unlink()
+    parts = load_study(study_copy).trials
+    key = ["participant", "phase", "trial_index", "attempt"]
+    ordered = [
+        f.sort_values(key)[["tau", "ranking"]].reset_index(drop=True) for f in (parts, single)
+    ]
+    pd.testing.assert_frame_equal(ordered[0], ordered[1])
