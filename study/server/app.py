@@ -11,6 +11,7 @@ sent) and keeps one live connection per session.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import importlib
 import itertools
 import logging
@@ -158,13 +159,18 @@ class SessionRuntime:
         and records already written are not written twice (the recorder's keys).
         """
         try:
-            await self._commit(result)
+            await self._write(result)
         except Exception:
             self.session.state = before
             raise
+        await self._announce(result)
 
     async def _commit(self, result: Transition, *, send: bool = True) -> None:
         """Records first (durable), then console notices, then the headset's messages."""
+        await self._write(result)
+        await self._announce(result, send=send)
+
+    async def _write(self, result: Transition) -> None:
         if result.records:
             if self.recorder is not None and self.finished is None:
                 protocol = self.session.ctx.protocol
@@ -174,12 +180,24 @@ class SessionRuntime:
                     self._finished(record.status)
                 elif isinstance(record, EndTrial) and record.outcome["status"] == "completed":
                     self.completed_trials += 1
+
+    async def _announce(self, result: Transition, *, send: bool = True) -> None:
+        """Notices and messages; a link that breaks now loses nothing (``ready`` resyncs)."""
         t = self.clock()
         for notice in result.notices:
             self.hub.publish({**notice, "participant": self.participant, "t": t})
-        if send and self.connection is not None and not self.connection.closed:
+        connection = self.connection
+        if not send or connection is None or connection.closed:
+            return
+        try:
             for message in result.messages:
-                await self.connection.send_str(encode(message))
+                await connection.send_str(encode(message))
+        except (ConnectionError, RuntimeError) as exc:
+            log.info(
+                "%s: link lost while sending (%s); the headset resyncs on reconnect",
+                self.participant,
+                exc,
+            )
 
     def _finished(self, status: str) -> None:
         if self.finished is None:
@@ -326,24 +344,22 @@ class HeadsetEndpoint:
             return None
         runtime = picked
         resumed = hello.session_id == runtime.session_id
-        old = runtime.connection
+        old, old_id = runtime.connection, runtime.connection_id
         runtime.connection, runtime.connection_id, runtime.device_id = (
             ws,
             connection_id,
             hello.device_id,
         )
         if old is not None and not old.closed:
-            clog.info("replaces connection %s of %s", runtime.connection_id, runtime.participant)
-            await old.send_str(
-                encode(
-                    {
-                        "type": "refused",
-                        "code": "replaced",
-                        "reason": "a newer connection took over this session",
-                    }
-                )
-            )
-            await old.close(code=RefusalCode.REPLACED.close_code, message=b"replaced")
+            clog.info("replaces connection %s of %s", old_id, runtime.participant)
+            replaced = {
+                "type": "refused",
+                "code": "replaced",
+                "reason": "a newer connection took over this session",
+            }
+            with contextlib.suppress(ConnectionError, RuntimeError):
+                await old.send_str(encode(replaced))
+                await old.close(code=RefusalCode.REPLACED.close_code, message=b"replaced")
         ctx = runtime.session.ctx
         protocol = ctx.protocol
         await ws.send_str(
