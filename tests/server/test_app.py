@@ -14,6 +14,7 @@ import pytest
 from study.recording.reader import read_table
 from study.recording.writer import SessionRecorder, example_info
 from study.server.app import ServerConfig, SessionRuntime, StudyServer
+from study.server.codec import Codec
 from study.server.hub import SessionHub
 from study.server.launch import resume_progress
 from study.server.session import Phase, Session, SessionContext
@@ -431,5 +432,26 @@ def test_two_sessions_on_one_server_are_chosen_by_participant() -> None:
         phases = {s["participant"]: s["phase"] for s in server.hub.snapshot()["sessions"]}
         assert phases == {"P001": "demographics", "P002": "paused"}
         await server.stop()
+
+    run(scenario())
+
+
+def test_a_link_that_breaks_while_sending_keeps_what_was_applied() -> None:
+    class BrokenLink:
+        closed = False
+
+        async def send_str(self, text: str) -> None:
+            raise ConnectionResetError("Cannot write to closing transport")
+
+    async def scenario() -> None:
+        hub = SessionHub("test")
+        runtime = SessionRuntime(Session(context(trials_per_block=1)), recorder=None, hub=hub)
+        await runtime.begin()
+        runtime.connection = BrokenLink()  # type: ignore[assignment]
+        headset = ScriptedHeadset()
+        (frame,) = headset.respond({"type": "demographics_form"})
+        await runtime.receive(Codec(rays=360, range_m=6.0).decode(frame), 0.0)
+        assert runtime.session.state.phase is Phase.INSTRUCTIONS
+        assert runtime.session.state.last_seq == 1
 
     run(scenario())
