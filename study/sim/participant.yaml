@@ -10,9 +10,9 @@ ranking:
     in_front: 0.6           # in front of the halted robot (cosine of the bearing)
     path_proximity: 0.6     # nearer to the path the robot drove
   xai_weight: 1.6           # weight of the perceived outline widths (XAI shown)
-  xai_perception_sd: 0.487   # noise on a perceived width, in importance units (0-1)
-  lidar_weight: 0.35        # weight of "the rays hit it" (lidar shown)
-  decision_sd: 0.246          # per-object noise of the final judgement (z units)
+  xai_perception_sd: 0.503   # noise on a perceived width, in importance units (0-1)
+  lidar_weight: 0.15        # weight of "the rays hit it" (lidar shown)
+  decision_sd: 0.125          # per-object noise of the final judgement (z units)
   skill_sd: 0.8             # participant random effect: log-sd of the signal-to-noise gain
   xai_uptake_sd: 0.6        # participant random effect: log-sd of the XAI weight
   heuristic_sd: 0.5         # participant random effect: sd of each own heuristic weight
