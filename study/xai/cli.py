@@ -1,7 +1,8 @@
 """``xvr xai``: the attribution figures of the paper from the shipped policy.
 
 ``xvr xai figures`` drives the policy through seeded study-like random worlds
-(:mod:`study.xai.sampling`), explains every step and writes, in ``--out``:
+or the study's scenarios (:mod:`study.xai.sampling`), explains every step
+and writes, in ``--out``:
 
 - ``attribution_distribution.{png,pdf}``: paper Fig. 5 (a: raw lidar and
   goal g, log counts; b: g*);
@@ -36,6 +37,18 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         action="store_true",
         help="use a seeded untrained actor (to try the pipeline before a policy is shipped)",
     )
+    figures.add_argument(
+        "--scenarios",
+        action="store_true",
+        help="drive the study's 48 scenarios instead of random worlds",
+    )
+    figures.add_argument(
+        "--scenario-file",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="scenario file for --scenarios (default data/design/scenarios.json)",
+    )
     figures.add_argument("--episodes", type=int, default=500, help="random drives (default 500)")
     figures.add_argument(
         "--steps", type=int, default=None, help="steps per drive (default: the protocol's drive)"
@@ -58,7 +71,7 @@ def run_figures(args: argparse.Namespace) -> int:
         example_scene_figure,
     )
     from study.xai.live import Explainer
-    from study.xai.sampling import rollout_attributions, study_like_scene
+    from study.xai.sampling import in_robot_frame, rollout_attributions, study_like_scene
 
     for name in ("episodes", "examples"):
         if getattr(args, name) < 1:
@@ -73,22 +86,27 @@ def run_figures(args: argparse.Namespace) -> int:
         actor, policy_name = loaded.actor, loaded.content_hash
     explainer = Explainer(actor)
     steps = args.steps or load_protocol().timing.drive_steps
+    if args.scenarios:
+        from study.design import DEFAULT_SCENARIOS_PATH, load_scenarios
+
+        path = args.scenario_file or DEFAULT_SCENARIOS_PATH
+        scenes = [in_robot_frame(s.scene) for s in load_scenarios(path).study]
+        source = f"study scenarios {path}"
+    else:
+        scenes = [study_like_scene(args.seed, episode) for episode in range(args.episodes)]
+        source = f"random study-like worlds, seed {args.seed}"
     sample = rollout_attributions(
         explainer,
-        episodes=args.episodes,
+        scenes,
         steps=steps,
-        seed=args.seed,
-        progress=lambda episodes: tqdm(episodes, desc="drives", unit="drive"),
+        progress=lambda scenes: tqdm(scenes, desc="drives", unit="drive"),
     )
     args.out.mkdir(parents=True, exist_ok=True)
     distribution = attribution_distribution_figure(sample.g_lidar, sample.g_goal, sample.g_star)
     panels = []
-    for episode in range(args.examples):
-        scene = study_like_scene(args.seed, episode)
-        start = scene.start
-        step = sample.episode == episode
-        first = int(np.flatnonzero(step)[0])
-        panels.append(ExamplePanel(scene, start, sample.g_star[first]))
+    for episode, scene in enumerate(scenes[: args.examples]):
+        first = int(np.flatnonzero(sample.episode == episode)[0])
+        panels.append(ExamplePanel(scene, scene.start, sample.g_star[first], title=scene.id))
     examples = example_scene_figure(panels)
     written = []
     for figure, stem in ((distribution, "attribution_distribution"), (examples, "example_scenes")):
@@ -102,8 +120,8 @@ def run_figures(args: argparse.Namespace) -> int:
     )
     summary = {
         "policy": policy_name,
-        "seed": args.seed,
-        "episodes": args.episodes,
+        "worlds": source,
+        "drives": len(scenes),
         "steps_per_drive": steps,
         "states": len(sample),
         "degenerate_states": int(sample.degenerate.sum()),
@@ -113,7 +131,7 @@ def run_figures(args: argparse.Namespace) -> int:
     }
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(
-        f"{len(sample)} states from {args.episodes} drives "
+        f"{len(sample)} states from {len(scenes)} drives "
         f"({summary['degenerate_states']} degenerate) -> {args.out}/"
     )
     for path in written:

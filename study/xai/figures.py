@@ -113,7 +113,8 @@ def example_scene_figure(
             label_obstacles=label_obstacles,
             add_colorbar=False,
         )
-        ax.set_title(panel.title or f"{chr(ord('a') + index)})", loc="left", fontsize=9)
+        letter = f"{chr(ord('a') + index)})"
+        ax.set_title(f"{letter} {panel.title}".strip(), loc="left", fontsize=9)
     aspect = _share_one_metre_view(axes[: len(panels)])
     fig.set_size_inches(3.2 * columns + 0.6, 3.2 * aspect * rows + 0.4)
     for ax in axes[len(panels) :]:

@@ -1,16 +1,17 @@
 """Attributions over many states: the policy driving in seeded random worlds.
 
-The distribution figure (paper Fig. 5) needs ``g``, ``g*`` over many states.
-Until recorded study data exists it is drawn from drives that look like the
-study's trials: five obstacles, the robot starting at rest facing the goal,
-one drive of the protocol's length (3 s at 10 Hz = 30 steps), ended early by
-a collision or the goal.
+The distribution figure (paper Fig. 5) needs ``g``, ``g*`` over many states:
+the paper's is over every state shown in the study. Before recorded data
+exists they come from drives through the study's scenarios, or through
+random worlds that look like them (:func:`study_like_scene`: five obstacles,
+the robot at rest facing the goal), one drive of the protocol's length each
+(3 s at 10 Hz = 30 steps), ended early by a collision or the goal.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -20,6 +21,7 @@ from study.nav.geometry import Obstacle, Pose, Scene
 from study.nav.settings import NavSettings
 from study.nav.world import World
 from study.nav.worlds import WorldDistribution, random_scene
+from study.xai.errors import AttributionError
 from study.xai.live import Explainer
 
 STUDY_LIKE_WORLDS = WorldDistribution(facing_goal_fraction=1.0)
@@ -125,22 +127,25 @@ def drive(
 
 def rollout_attributions(
     explainer: Explainer,
+    scenes: Sequence[Scene],
     *,
-    episodes: int,
     steps: int,
-    seed: int = 0,
-    n_obstacles: int = 5,
-    progress: Callable[[Iterable[int]], Iterable[int]] = iter,
+    progress: Callable[[Iterable[Scene]], Iterable[Scene]] = iter,
 ) -> AttributionSample:
-    """Attributions of ``episodes`` seeded study-like drives of up to ``steps`` steps each.
+    """Attributions of one drive of up to ``steps`` steps through each scene.
 
-    ``progress`` wraps the episode loop (e.g. ``tqdm``).
+    Row ``episode`` is the scene's position in ``scenes``; every scene needs
+    the same number of obstacles (the importance columns). ``progress`` wraps
+    the loop over scenes (e.g. ``tqdm``).
     """
-    settings = explainer.settings
+    counts = {len(scene.obstacles) for scene in scenes}
+    if len(counts) != 1:
+        raise AttributionError(
+            f"every scene needs the same number of obstacles to stack importance, got {counts}"
+        )
     samples = []
-    for episode in progress(range(episodes)):
-        scene = study_like_scene(seed, episode, n_obstacles=n_obstacles)
-        _, sample = drive(explainer, scene, steps, settings)
+    for episode, scene in enumerate(progress(scenes)):
+        _, sample = drive(explainer, scene, steps, explainer.settings)
         samples.append(replace(sample, episode=np.full(len(sample), episode, dtype=np.int64)))
     return AttributionSample(
         **{

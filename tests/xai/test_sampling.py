@@ -5,9 +5,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from study.nav import World, random_scene
-from study.xai import Explainer
+from study.xai import AttributionError, Explainer
 from study.xai.sampling import drive, in_robot_frame, rollout_attributions, study_like_scene
 from tests.xai.conftest import random_actor
 
@@ -45,8 +46,15 @@ def test_drive_explains_each_state_and_stops_at_the_limit() -> None:
 
 def test_rollout_concatenates_seeded_drives() -> None:
     explainer = Explainer(random_actor())
-    sample = rollout_attributions(explainer, episodes=3, steps=5, seed=1)
-    again = rollout_attributions(explainer, episodes=3, steps=5, seed=1)
+    scenes = [study_like_scene(1, episode) for episode in range(3)]
+    sample = rollout_attributions(explainer, scenes, steps=5)
+    again = rollout_attributions(explainer, scenes, steps=5)
     np.testing.assert_array_equal(sample.g, again.g)
     assert set(sample.episode.tolist()) == {0, 1, 2}
     assert sample.g_lidar.shape == (len(sample), 15) and sample.g_goal.shape == (len(sample), 2)
+
+
+def test_rollout_needs_one_obstacle_count() -> None:
+    scenes = [study_like_scene(0, 0), study_like_scene(0, 1, n_obstacles=4)]
+    with pytest.raises(AttributionError, match="same number of obstacles"):
+        rollout_attributions(Explainer(random_actor()), scenes, steps=2)
