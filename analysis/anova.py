@@ -35,6 +35,7 @@ LEVELS = {False: "absent", True: "present"}
 class AnovaResult:
     """An rmANOVA table, its N, the participants left out for empty cells, the cross-check.
 
+    ``participants`` are the N complete participants analysed;
     ``crosscheck_max_abs_diff_f`` is the largest |F - F'| against the method
     named by ``crosscheck``.
     """
@@ -45,6 +46,7 @@ class AnovaResult:
     incomplete: pd.DataFrame
     crosscheck_max_abs_diff_f: float
     crosscheck: str = "statsmodels AnovaRM"
+    participants: tuple[str, ...] = ()
 
 
 def complete_cases(
@@ -122,7 +124,8 @@ def rm_anova_two_way(
     else:
         difference = _statsmodels_check(data, dv, subject, within, table)
         method = "statsmodels AnovaRM"
-    return AnovaResult(dv, table, n, incomplete, difference, method)
+    analysed = tuple(sorted(str(p) for p in complete[subject].unique()))
+    return AnovaResult(dv, table, n, incomplete, difference, method, analysed)
 
 
 def _contrast_check(

@@ -126,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
     )
     bar.update(len(STAGES) - bar.n)
     bar.close()
-    _summary(results, out, [*protocol_note, *written.skipped])
+    _summary(results, out, [*protocol_note, *written.skipped], skipped_report=args.no_report)
     return 0
 
 
@@ -151,7 +151,7 @@ def _scenario_lookup(path: Path | None) -> ScenarioLookup | None:
     return lookup
 
 
-def _summary(results: Results, out: Path, notes: list[str]) -> None:
+def _summary(results: Results, out: Path, notes: list[str], *, skipped_report: bool) -> None:
     ranking = results.ranking_anova
     print(
         f"{results.study}: {results.n_loaded} participants loaded; "
@@ -167,4 +167,5 @@ def _summary(results: Results, out: Path, notes: list[str]) -> None:
         print("excluded: " + "; ".join(f"{reason}: {int(n)}" for reason, n in counts.items()))
     for note in [*results.notes, *notes]:
         print(f"note: {note}", file=sys.stderr)
-    print(f"results -> {out / 'results.md'}; report -> {out / 'report.pdf'}")
+    report = "" if skipped_report else f"; report -> {out / 'report.pdf'}"
+    print(f"results -> {out / 'results.md'}{report}")

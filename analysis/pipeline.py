@@ -102,7 +102,7 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
     )
     cells = cell_means(trials)
     ranking = _anova(cells, "tau", "ranking", policy, exclusions)
-    analysed = sorted(ranking.table.attrs.get("participants", []))
+    analysed = list(ranking.participants)
     ranking_cells = cells[cells["participant"].isin(analysed)]
 
     q = protocol.questionnaire
@@ -116,7 +116,7 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
     )
     sipa_items = q.scales[0].items if q.scales else q.item_ids
     conditions = tuple(c.name for c in protocol.conditions)
-    q_participants = sorted(set().union(*(a.table.attrs["participants"] for a in anovas)))
+    q_participants = sorted(set().union(*(a.participants for a in anovas)))
     return Results(
         study=data.folder.name,
         n_loaded=len(data.participants),
@@ -259,15 +259,11 @@ def _anova(
                 int(n_missing),
             )
         )
-    complete = cells[~cells["participant"].isin(result.incomplete["participant"])]
-    result.table.attrs["participants"] = sorted(
-        complete.dropna(subset=[dv])["participant"].unique()
-    )
     return result
 
 
 def _complete(cells: pd.DataFrame, anova: AnovaResult) -> pd.DataFrame:
-    return cells[cells["participant"].isin(anova.table.attrs["participants"])]
+    return cells[cells["participant"].isin(anova.participants)]
 
 
 def _scored_questionnaire(

@@ -139,6 +139,7 @@ def test_participant_with_an_empty_cell_is_reported_not_silently_dropped() -> No
     assert result.incomplete["participant"].tolist() == ["P003", "P005"]
     assert result.incomplete["missing_cells"].tolist() == ["True/False", "True/True"]
     assert result.n == 6
+    assert len(result.participants) == 6 and not {"P003", "P005"} & set(result.participants)
     assert result.table["df2"].tolist() == [5, 5, 5]
     # pingouin on the same frame keeps no record of whom it dropped:
     silent = pg.rm_anova(
