@@ -90,7 +90,7 @@ FLOAT_LIST, FLOAT32_LIST, STRING_LIST = (
 WALL_TIME = pa.timestamp("us", tz="UTC")
 
 IDENTITY: Final = (
-    Column("study", STRING, "study name (protocol `name`)"),
+    Column("study", STRING, "study name, as given to `xvr serve --study` (the folder name)"),
     Column("participant", STRING, "participant id, e.g. P001"),
 )
 
