@@ -234,7 +234,7 @@ def object_importance(
 def _map_onto(
     importance: NDArray[np.floating],
     scores: NDArray[np.floating],
-    distances: NDArray[np.floating],
+    distances: NDArray[np.float64],
     hit_index: NDArray[np.integer],
     mode: MappingMode,
 ) -> None:

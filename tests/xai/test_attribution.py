@@ -21,7 +21,7 @@ from study.xai import (
     postprocess,
     vanilla_gradient,
 )
-from study.xai.attribution import MAPPING_CHUNK
+from study.xai.attribution import MAPPING_CHUNK, MAPPING_MODES
 from tests.xai.conftest import random_actor, random_states
 
 LIMITS = default_settings().action
@@ -273,16 +273,16 @@ def test_importance_in_random_worlds_matches_the_spec_written_as_loops(mode: str
 
 def test_batches_larger_than_a_mapping_chunk_equal_the_per_state_mapping() -> None:
     rng = np.random.default_rng(7)
-    scans = [World(random_scene(np.random.default_rng(s), n_obstacles=5)) for s in range(10)]
-    scans = [world.scan(world.scene.start) for world in scans]
+    worlds = [World(random_scene(np.random.default_rng(s), n_obstacles=5)) for s in range(10)]
+    scans = [world.scan(world.scene.start) for world in worlds]
     picks = rng.integers(0, 10, MAPPING_CHUNK * 2 + 5)
     distances = np.stack([scans[i].distances for i in picks])
     hits = np.stack([scans[i].hit_index for i in picks])
     g_star = rng.uniform(0, 1, (len(picks), SECTORS)).astype(np.float32)
-    for mode in ("argmin", "sector"):
-        batch = object_importance(g_star, distances, hits, 5, mode=mode)  # type: ignore[arg-type]
+    for mode in MAPPING_MODES:
+        batch = object_importance(g_star, distances, hits, 5, mode=mode)
         rows = [
-            object_importance(g, d, h, 5, mode=mode)  # type: ignore[arg-type]
+            object_importance(g, d, h, 5, mode=mode)
             for g, d, h in zip(g_star, distances, hits, strict=True)
         ]
         np.testing.assert_array_equal(batch, np.stack(rows))
