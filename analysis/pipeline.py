@@ -97,6 +97,8 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
     ]
     kept = [p for p in data.participants if p not in manual]
 
+    _check_conditions("trials", data.trials, protocol)
+    _check_conditions("questionnaire", data.questionnaire, protocol)
     trials = _analysed_trials(
         data.trials[data.trials["participant"].isin(kept)], policy, exclusions, notes
     )
@@ -266,10 +268,38 @@ def _complete(cells: pd.DataFrame, anova: AnovaResult) -> pd.DataFrame:
     return cells[cells["participant"].isin(anova.participants)]
 
 
+def _check_conditions(table: str, frame: pd.DataFrame, protocol: Protocol) -> None:
+    """Every row's condition must be the protocol's, with the protocol's xai/lidar flags."""
+    flags = {c.name: (c.xai, c.lidar) for c in protocol.conditions}
+    expected = frame["condition"].map(lambda name: flags.get(name, (None, None)))
+    unknown = ~frame["condition"].isin(list(flags))
+    if unknown.any():
+        row = frame[unknown].iloc[0]
+        raise DataError(
+            f"{table}: participant {row['participant']} has condition {row['condition']!r}; "
+            f"the protocol's conditions are {list(flags)}"
+        )
+    wrong = (frame["xai"] != expected.str[0]) | (frame["lidar"] != expected.str[1])
+    if wrong.any():
+        row = frame[wrong].iloc[0]
+        raise DataError(
+            f"{table}: participant {row['participant']} condition {row['condition']} is recorded "
+            f"with xai={row['xai']}, lidar={row['lidar']}; the protocol says "
+            f"xai={flags[row['condition']][0]}, lidar={flags[row['condition']][1]}"
+        )
+
+
 def _scored_questionnaire(
     answers: pd.DataFrame, questionnaire: Questionnaire, kept: list[str], notes: list[str]
 ) -> pd.DataFrame:
     answers = answers[answers["participant"].isin(kept)]
+    twice = answers.duplicated(["participant", "block", "item"], keep=False)
+    if twice.any():
+        row = answers[twice].iloc[0]
+        raise DataError(
+            f"questionnaire: participant {row['participant']} answered {row['item']} of block "
+            f"{row['block']} more than once; keep one answer per item and block"
+        )
     unknown = sorted(set(answers["item"]) - set(questionnaire.item_ids))
     if unknown:
         raise DataError(

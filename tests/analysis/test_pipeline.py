@@ -147,3 +147,21 @@ def test_table_part_folders_read_like_single_files(study_copy: Path) -> None:
         f.sort_values(key)[["tau", "ranking"]].reset_index(drop=True) for f in (parts, single)
     ]
     pd.testing.assert_frame_equal(ordered[0], ordered[1])
+
+
+def test_condition_flags_that_contradict_the_protocol_are_an_error(study_copy: Path) -> None:
+    def flip_xai(table: pa.Table) -> pa.Table:
+        i = table.column_names.index("xai")
+        return table.set_column(i, "xai", pc.invert(table["xai"]))
+
+    _rewrite_trials(study_copy, "P007", flip_xai)
+    with pytest.raises(DataError, match=r"participant P007 condition .* is recorded with xai="):
+        analyse(load_study(study_copy), PROTOCOL, ExclusionPolicy())
+
+
+def test_an_item_answered_twice_in_a_block_is_an_error(study_copy: Path) -> None:
+    path = study_copy / "P008" / "questionnaire.parquet"
+    table = pq.read_table(path)
+    pq.write_table(pa.concat_tables([table, table.slice(0, 1)]), path)
+    with pytest.raises(DataError, match="P008 answered Q1 of block 1 more than once"):
+        analyse(load_study(study_copy), PROTOCOL, ExclusionPolicy())
