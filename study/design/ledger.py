@@ -240,7 +240,8 @@ class Ledger:
     def _damaged(self, number: int, problem: str) -> LedgerError:
         return LedgerError(
             f"{self.path}: line {number} is damaged ({problem}); the file is an append-only "
-            "audit trail: repair that line by hand from a backup, never delete the file"
+            "audit trail: fix or remove that line by hand (a crash can leave a torn last "
+            "line), never delete the file"
         )
 
     @staticmethod
