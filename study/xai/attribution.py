@@ -220,8 +220,8 @@ def object_importance(
         return importance[:n_objects]
     rows = int(np.prod(scores.shape[:-1]))
     flat_scores = scores.reshape(rows, sectors)
-    flat_distances = distances.reshape(rows, -1)
-    flat_hits = hit_index.reshape(rows, -1)
+    flat_distances = distances.reshape(rows, distances.shape[-1])
+    flat_hits = hit_index.reshape(rows, hit_index.shape[-1])
     importance = np.zeros((rows, n_objects + 1), dtype=dtype)
     for start in range(0, rows, MAPPING_CHUNK):
         chunk = slice(start, start + MAPPING_CHUNK)
@@ -244,8 +244,9 @@ def _map_onto(
         hits = np.take_along_axis(hit_index, pooled_ray_index(distances, sectors), axis=-1)
         values = scores
     else:
-        hits = hit_index[:, sector_ray_index(distances.shape[-1], sectors)].reshape(len(scores), -1)
-        values = np.repeat(scores, hits.shape[1] // sectors, axis=1)
+        index = sector_ray_index(distances.shape[-1], sectors)
+        hits = hit_index[:, index].reshape(len(scores), index.size)
+        values = np.repeat(scores, index.shape[1], axis=1)
     np.maximum.at(importance, (np.arange(len(hits))[:, None], hits), values)
 
 

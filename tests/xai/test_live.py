@@ -139,3 +139,12 @@ def test_explainer_rejects_actors_and_states_it_cannot_explain() -> None:
         explainer.explain(np.zeros(15), distances, hits, 5)
     with pytest.raises(AttributionError, match=r"shape \(N, 17\)"):
         explainer.explain_batch(np.zeros(17), distances, hits, 5)
+
+
+def test_an_empty_batch_gives_empty_results() -> None:
+    explainer = Explainer(random_actor())
+    for mode in ("argmin", "sector"):
+        batch = explainer.explain_batch(
+            np.zeros((0, 17)), np.zeros((0, 360)), np.zeros((0, 360), dtype=int), 5, mode=mode
+        )  # type: ignore[arg-type]
+        assert len(batch) == 0 and batch.importance.shape == (0, 5) and batch.g.shape == (0, 17)
