@@ -276,7 +276,10 @@ class HeadsetEndpoint:
         return free[0]
 
     async def handle(self, request: web.Request) -> web.WebSocketResponse:
-        ws = web.WebSocketResponse(max_msg_size=TRANSPORT_LIMIT_BYTES, autoping=True)
+        # No permessage-deflate: states are small, the LAN is fast, and deflate costs CPU per frame.
+        ws = web.WebSocketResponse(
+            max_msg_size=TRANSPORT_LIMIT_BYTES, autoping=True, compress=False
+        )
         await ws.prepare(request)
         connection_id = f"c{next(self._ids)}"
         clog = ConnectionLog(log, {"connection_id": connection_id})

@@ -455,3 +455,18 @@ def test_a_link_that_breaks_while_sending_keeps_what_was_applied() -> None:
         assert runtime.session.state.last_seq == 1
 
     run(scenario())
+
+
+def test_the_server_declines_compression() -> None:
+    async def scenario() -> None:
+        server = await serve([context(trials_per_block=1)])
+        async with (
+            aiohttp.ClientSession() as client,
+            client.ws_connect(server.url, compress=15) as ws,
+        ):
+            assert ws.compress == 0
+            await ws.send_str(hello())
+            assert (await receive(ws))["type"] == "welcome"
+        await server.stop()
+
+    run(scenario())
