@@ -128,6 +128,7 @@ def run_figures(args: argparse.Namespace) -> int:
         "lidar_g": _describe(sample.g_lidar),
         "goal_g": _describe(sample.g_goal),
         "g_star": _describe(sample.g_star),
+        "g_star_mean_by_sector": [round(float(m), 4) for m in sample.g_star.mean(axis=0)],
     }
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(
