@@ -26,6 +26,7 @@ from analysis import figures, tables
 from analysis.anova import AnovaResult
 from analysis.apa import apa_f, apa_m_sd, no_leading_zero
 from analysis.pipeline import Results
+from analysis.published import comparison
 from analysis.report import Section, build_report
 from study.nav.geometry import Pose, Scene
 from study.protocol import Protocol
@@ -77,6 +78,7 @@ def write_outputs(
         "attention_checks": results.attention,
         "demographics": results.demographics,
         "freeform": results.freeform,
+        "comparison_with_paper": comparison(results),
         "reliability": pd.DataFrame(
             [
                 {
@@ -302,10 +304,19 @@ def _results_markdown(
         "## Exclusions",
         "",
         _exclusion_summary(results) + "\n",
+        "## Comparison with the paper's published values (for orientation only)",
+        "",
+        _comparison_markdown(comparison(results)),
     ]
     if results.notes or skipped:
         lines += ["## Notes", "", *[f"- {n}" for n in (*results.notes, *skipped)], ""]
     return "\n".join(lines)
+
+
+def _comparison_markdown(frame: pd.DataFrame) -> str:
+    lines = ["| quantity | published | this study |", "| --- | --- | --- |"]
+    lines += [f"| {q} | {p:.2f} | {s:.2f} |" for q, p, s in _rows(frame, *frame.columns)]
+    return "\n".join(lines) + "\n"
 
 
 def _exclusion_summary(results: Results) -> str:
@@ -363,6 +374,10 @@ def _report_sections(
     columns = ["stage", "participant", "reason", "count"]
     exclusions: list[list[str]] = [columns] + [
         [str(v) for v in row] for row in _rows(results.exclusions, *columns)
+    ]
+    published_rows = [["quantity", "published", "this study"]] + [
+        [str(q), f"{p:.2f}", f"{s:.2f}"]
+        for q, p, s in _rows(comparison(results), "quantity", "published", "this study")
     ]
     d = results.demographics
     demo_rows = [["field", "statistic", "value"]] + [
@@ -425,6 +440,11 @@ def _report_sections(
             (("Every exclusion.", exclusions, []),)
             if 1 < len(exclusions) <= REPORT_MAX_ROWS
             else (),
+        ),
+        Section(
+            "Comparison with the paper",
+            ("The paper's published values (de Heuvel et al.), for orientation only.",),
+            (("Published and this study's values.", published_rows, []),),
         ),
     ]
     return sections

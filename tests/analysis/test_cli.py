@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 from pypdf import PdfReader
@@ -31,6 +32,11 @@ def test_analyze_writes_tables_figures_results_and_report(
     assert "Table I" in text and "XAI × Lidar" in text and "Kendall's τ" in text
     assert "raw attribution" in text  # the merged vector figure's own text is searchable
     assert "S0" in text  # example-scene titles name the recorded scenario ids
+    comparison = pd.read_csv(out / "comparison_with_paper.csv").set_index("quantity")
+    assert comparison.loc["tau: F of XAI", "published"] == 15.20
+    table1 = pd.read_csv(out / "table1_ranking_anova.csv").set_index("predictor")
+    assert comparison.loc["tau: F of XAI", "this study"] == table1.loc["XAI", "F"]
+    assert "published" in text
     printed = capsys.readouterr().out
     assert "N = 8 in the ranking ANOVA (error df 7)" in printed
 
