@@ -8,7 +8,8 @@ Layout of ``OUT/`` (docs/analysis.md)::
     table2_questionnaire_anova.{csv,tex,md}
     descriptives_*.csv|md, survey_items.csv, reliability.csv
     ranking_cells.csv, questionnaire_cells.csv, trial_scores.csv
-    exclusions.csv, attention_checks.csv, demographics.{csv,md}, freeform.csv
+    exclusions.csv, attention_checks.csv, demographics.csv, freeform.csv,
+    comparison_with_paper.csv
     figures/{ranking,survey,attribution_distribution,example_scenes}.{pdf,png}
 """
 
