@@ -25,7 +25,8 @@ from study.console.messages import console_event
 MAX_LOG_ENTRIES = 1000
 """Log lines kept per participant for late consoles (older ones are in the recorded event log)."""
 
-LOGGED_KINDS = frozenset({"log", "control", "rejected", "connection"})
+LOGGED_KINDS = frozenset({"log", "control", "connection"})
+"""Kinds kept in the log; the server logs each ``rejected`` event as a ``log`` line too."""
 
 
 @dataclass
@@ -123,12 +124,11 @@ class ConsoleView:
     def apply(self, event: Mapping[str, Any], received_at: float) -> dict[str, Any]:
         """Fold ``event`` into its participant's history; return it as sent to the page.
 
-        ``received_at`` (Unix seconds) stamps heartbeats: the hub's ``t`` is the
-        session clock, which a browser cannot compare with its own.
+        ``received_at`` (Unix seconds) stamps every event: the hub's ``t`` is the
+        session clock, which a browser cannot show as a time of day.
         """
         prepared = console_event(event)
-        if prepared.get("kind") == "heartbeat":
-            prepared["received_at"] = received_at
+        prepared["received_at"] = received_at
         participant = prepared.get("participant")
         self.histories.setdefault(participant, ParticipantHistory()).apply(prepared)
         return prepared

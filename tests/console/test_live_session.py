@@ -86,8 +86,8 @@ def test_a_live_session_seen_and_steered_from_the_console(
     assert held["phase"] == "paused"
     time.sleep(1.0)
     still = live_study.session_snapshot()
-    assert (still["phase"], still["trial_id"], still["completed_trials"]) == (
-        "paused", held["trial_id"], held["completed_trials"]
+    assert (still["phase"], still.get("trial_id"), still["completed_trials"]) == (
+        "paused", held.get("trial_id"), held["completed_trials"]
     )  # fmt: skip
     second.close()
     page.click("#btn-resume")
@@ -140,7 +140,8 @@ def test_a_live_session_seen_and_steered_from_the_console(
         {"action": c["action"], "reason": c["reason"]} for c in controls
     ]
     assert [c["action"] for c in controls][:2] == ["pause", "resume"]
-    assert [c["trial_id"] for c in controls if c["action"] == "repeat"] == [repeated["trial_id"]]
+    repeats = [c.get("trial_id") for c in controls if c["action"] == "repeat"]
+    assert repeats == [repeated["trial_id"]], controls
 
     # Mean tau per condition on the page = numpy's mean of the recorded, scored study trials.
     summary = page.inner_text("#summary-facts")

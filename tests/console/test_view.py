@@ -79,6 +79,7 @@ def test_heartbeats_are_stamped_with_the_wall_clock() -> None:
     assert prepared["received_at"] == 1_800_000_000.5
     headset = view.snapshot("P001", {})["headset"]
     assert headset == {"connected": True, "last_heartbeat": 1_800_000_000.5}
+    assert view.apply(event("log"), 7.0)["received_at"] == 7.0
 
 
 def test_the_servers_session_fills_what_the_history_lacks() -> None:

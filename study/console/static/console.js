@@ -86,7 +86,7 @@
       case "ranking": applyRanking(ev); break;
       case "questionnaire": state.questionnaire.push(...questionnaireAnswers(ev)); break;
       case "form": state.forms[ev.form] = ev.answers || state.forms[ev.form] || {}; break;
-      case "log": case "rejected": case "control": pushLog(logEntry(ev)); break;
+      case "log": case "control": pushLog(logEntry(ev)); break;
       case "summary": state.summary = ev; break;
       case "control_result": showControlResult(ev); return;
       default: return;
@@ -213,8 +213,6 @@
     switch (ev.kind) {
       case "control":
         return { ...ev, level: ev.ok === false ? "warning" : "control", source: "console", message: describeControl(ev) };
-      case "rejected":
-        return { ...ev, level: "warning", source: "headset", message: `refused ${ev.code ?? ""}: ${ev.reason ?? ""}` };
       case "connection":
         return { ...ev, level: ev.connected ? "info" : "warning", source: "headset",
           message: ev.connected ? `headset ${ev.device_id ?? ""} connected${ev.resumed ? " (resumed)" : ""}` : "headset disconnected" };
@@ -537,7 +535,7 @@
     const list = $("event-log");
     const entries = state.log.slice(-200).reverse();
     list.replaceChildren(...entries.map((e) => el("li", { class: e.level || "info" },
-      el("span", { class: "t" }, clock(e.t)), el("span", { class: "src" }, e.source || e.level || ""),
+      el("span", { class: "t" }, clock(e.received_at ?? e.t)), el("span", { class: "src" }, e.source || e.level || ""),
       el("span", { class: "msg" }, e.message || ""))));
     $("log-count").textContent = `${state.log.length} entries`;
   }
