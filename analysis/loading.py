@@ -46,6 +46,7 @@ STEP_COLUMNS = (
     "yaw",
     "g",
     "g_star",
+    "importance",
 )
 """The steps columns the analysis reads (every file's schema is still checked in full)."""
 

@@ -119,6 +119,9 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
     sipa_items = q.scales[0].items if q.scales else q.item_ids
     conditions = tuple(c.name for c in protocol.conditions)
     q_participants = sorted(set().union(*(a.participants for a in anovas)))
+    steps = _analysed_steps(data.steps, trials)
+    if steps is not None:
+        notes += _ground_truth_notes(trials, steps)
     return Results(
         study=data.folder.name,
         n_loaded=len(data.participants),
@@ -146,7 +149,7 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
         ),
         freeform=freeform_answers(data.freeform, kept),
         notes=tuple(notes),
-        steps=_analysed_steps(data.steps, trials),
+        steps=steps,
         conditions=conditions,
     )
 
@@ -390,6 +393,36 @@ def _analysed_steps(steps: pa.Table | None, trials: pd.DataFrame) -> pa.Table | 
     analysed = _attempt_key([pa.array(trials[k]) for k in ATTEMPT_KEYS])
     keep = pc.is_in(_attempt_key([steps.column(k) for k in ATTEMPT_KEYS]), value_set=analysed)
     return steps.filter(keep)
+
+
+def _ground_truth_notes(trials: pd.DataFrame, steps: pa.Table) -> list[str]:
+    """Compare each trial's recorded ground truth with the importance of its last recorded step."""
+    if trials.empty or not steps.num_rows or "importance" not in steps.column_names:
+        return []
+    step_keys = _attempt_key([steps.column(k) for k in ATTEMPT_KEYS]).to_numpy(zero_copy_only=False)
+    frame = pd.DataFrame({"key": step_keys, "step": steps.column("step").to_numpy()})
+    last = frame.groupby("key", sort=False)["step"].idxmax()
+    halt = steps.column("importance").take(pa.array(last.to_numpy())).combine_chunks()
+    recorded = np.stack(list(trials["importance"])).astype(float)
+    flat = halt.flatten().to_numpy().astype(float)
+    if flat.size != len(halt) * recorded.shape[1]:
+        return ["the steps' importance lists do not match the trials' object counts"]
+    at_halt = flat.reshape(len(halt), recorded.shape[1])
+    trial_keys = _attempt_key([pa.array(trials[k]) for k in ATTEMPT_KEYS]).to_numpy(
+        zero_copy_only=False
+    )
+    position = pd.Index(last.index).get_indexer(trial_keys)
+    found = position >= 0
+    same = np.isclose(recorded[found], at_halt[position[found]], atol=1e-6).all(axis=1)
+    notes = []
+    if (~same).any():
+        notes.append(
+            f"{int((~same).sum())} trial(s) have a recorded ground truth that differs from the "
+            "importance of their last recorded step (SPEC 6); tau uses the recorded one"
+        )
+    if (~found).any():
+        notes.append(f"{int((~found).sum())} analysed trial(s) have no recorded steps")
+    return notes
 
 
 def _attempt_key(columns: list[pa.Array | pa.ChunkedArray]) -> pa.Array | pa.ChunkedArray:

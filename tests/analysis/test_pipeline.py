@@ -165,3 +165,17 @@ def test_an_item_answered_twice_in_a_block_is_an_error(study_copy: Path) -> None
     pq.write_table(pa.concat_tables([table, table.slice(0, 1)]), path)
     with pytest.raises(DataError, match="P008 answered Q1 of block 1 more than once"):
         analyse(load_study(study_copy), PROTOCOL, ExclusionPolicy())
+
+
+def test_ground_truth_that_differs_from_the_last_step_is_noted(study_copy: Path) -> None:
+    def shuffle_truth(table: pa.Table) -> pa.Table:
+        values = table["importance"].to_pylist()
+        values[10] = list(reversed(values[10]))
+        i = table.column_names.index("importance")
+        return table.set_column(i, "importance", pa.array(values, pa.list_(pa.float64())))
+
+    clean = analyse(load_study(study_copy), PROTOCOL, ExclusionPolicy())
+    assert not any("last recorded step" in n for n in clean.notes)
+    _rewrite_trials(study_copy, "P002", shuffle_truth)
+    results = analyse(load_study(study_copy), PROTOCOL, ExclusionPolicy())
+    assert any(n.startswith("1 trial(s) have a recorded ground truth") for n in results.notes)
