@@ -56,7 +56,7 @@ def test_pause_keeps_what_was_paused() -> None:
     view.apply(event("phase", phase="paused", trial_id="B1-T02", block=1), 0.0)
     assert view.snapshot("P001", {})["phase"] == {
         "kind": "phase", "participant": "P001", "t": 1.0, "phase": "driving",
-        "trial_id": "B1-T02", "block": 1, "paused": True,
+        "trial_id": "B1-T02", "block": 1, "paused": True, "received_at": 0.0,
     }  # fmt: skip
     view.apply(event("phase", phase="driving", trial_id="B1-T02", block=1), 0.0)
     assert "paused" not in view.snapshot("P001", {})["phase"]
