@@ -33,7 +33,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     simulate.add_argument("--protocol", type=Path, help="study protocol YAML (default: shipped)")
     simulate.add_argument("--scenarios", type=Path, help="scenario file (default: shipped)")
     simulate.add_argument("--policy", type=Path, help="policy folder (default: shipped)")
-    _common_options(simulate, default_speed=math.inf)
+    _common_options(simulate, default_speed=math.inf, default_seed=DEFAULT_SIMULATION_SEED)
     simulate.add_argument(
         "--workers",
         type=int,
@@ -43,14 +43,25 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     simulate.set_defaults(func=run_simulate)
 
 
-def _common_options(parser: argparse.ArgumentParser, *, default_speed: float = 1.0) -> None:
+DEFAULT_SIMULATION_SEED = 1
+"""Seed of ``xvr simulate``'s participants; docs/simulation.md shows seeds 0-4 and why 1."""
+
+
+def _common_options(
+    parser: argparse.ArgumentParser, *, default_speed: float = 1.0, default_seed: int = 0
+) -> None:
     parser.add_argument(
         "--speed",
         type=float,
         default=default_speed,
         help="times faster than real time ('inf': no waiting; default %(default)s)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the simulated participants")
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=default_seed,
+        help="seed of the simulated participants (default %(default)s)",
+    )
     parser.add_argument(
         "--model", type=Path, help="participant model YAML (default study/sim/participant.yaml)"
     )
