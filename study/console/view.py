@@ -174,6 +174,9 @@ def _merge_server_session(
     """Fill what the history lacks from the server's description of the session."""
     session = snapshot["session"]
     session.setdefault("study", hub_snapshot.get("study"))
+    server_info = hub_snapshot.get("server") or {}
+    if server_info.get("pairing_token"):
+        session.setdefault("pairing_token", server_info["pairing_token"])
     session.setdefault("participant", server.get("participant"))
     for key in ("session_id", "data_path", "training", "pairing_token", "token_required"):
         if server.get(key) is not None:

@@ -222,6 +222,7 @@ class SessionRuntime:
             "step_ms": self.step_ms,
             "finished": self.finished,
             "block_order": list(self.session.ctx.plan.block_order),
+            "data_path": str(getattr(self.recorder, "folder", "")) or None,
         }
 
 
@@ -537,7 +538,9 @@ class StudyServer:
         site = web.TCPSite(self._runner, self.config.host, self.config.port)
         await site.start()
         self.port = int(self._runner.addresses[0][1])
-        self.hub.server_info.update(host=self.config.host, port=self.port, url=self.url)
+        self.hub.server_info.update(
+            host=self.config.host, port=self.port, url=self.url, pairing_token=self.config.token
+        )  # the console shows the token the experimenter types into the headset
         log.info("serving %d session(s) on %s", len(self.runtimes), self.url)
         return self.port
 

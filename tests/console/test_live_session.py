@@ -60,6 +60,8 @@ def test_a_live_session_seen_and_steered_from_the_console(
     assert page.inner_text("#participant-id") == "participant P001"
     assert page.locator("#order-table tbody tr").count() == 5  # training + 4 blocks
     assert "headset not connected" in page.inner_text("#headset-status")
+    assert page.inner_text("#fact-token") == live_study.server.token
+    assert page.inner_text("#fact-data").endswith("consoletest/P001")
     second = browser_context.new_page()  # a second console, closed mid-session
     second.goto(live_study.page_url)
 

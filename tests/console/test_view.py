@@ -18,11 +18,12 @@ def step(trial_id: str, attempt: int, x: float) -> dict[str, Any]:
 
 SERVER_SNAPSHOT = {
     "study": "demo",
-    "server": {"host": "127.0.0.1", "port": 8765},
+    "server": {"host": "127.0.0.1", "port": 8765, "pairing_token": "tok"},
     "sessions": [
         {"participant": "P001", "phase": "paused", "paused_from": "driving", "trial_id": "B1-T02",
          "attempt": 1, "block": 1, "condition": "XAI", "connected": True, "device_id": "quest-a",
-         "block_order": ["XAI", "None", "Lidar", "XAI+Lidar"], "step_ms": 1.5},
+         "block_order": ["XAI", "None", "Lidar", "XAI+Lidar"], "step_ms": 1.5,
+         "data_path": "data/raw/demo/P001"},
         {"participant": "P002", "phase": "demographics", "connected": False, "block_order": []},
     ],
 }  # fmt: skip
@@ -92,4 +93,6 @@ def test_the_servers_session_fills_what_the_history_lacks() -> None:
     assert snapshot["session"]["order"][3] == {"block": 4, "condition": "XAI+Lidar"}
     assert snapshot["headset"] == {"connected": True, "device_id": "quest-a", "step_ms": 1.5}
     assert snapshot["phase"]["phase"] == "driving" and snapshot["phase"]["paused"] is True
-    assert snapshot["server"] == {"host": "127.0.0.1", "port": 8765}
+    assert snapshot["server"]["port"] == 8765
+    assert snapshot["session"]["pairing_token"] == "tok"
+    assert snapshot["session"]["data_path"] == "data/raw/demo/P001"
