@@ -9,6 +9,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from study.errors import StudyError
 
 
@@ -17,7 +19,11 @@ class RecordingError(StudyError):
 
 
 class ParticipantExistsError(RecordingError):
-    """Refusing to write over a participant's existing recordings."""
+    """Refusing to write over a participant's existing recordings (in ``folder``)."""
+
+    def __init__(self, folder: Path, message: str) -> None:
+        self.folder = folder
+        super().__init__(message)
 
 
 class NothingToResumeError(RecordingError):

@@ -238,7 +238,7 @@ class SessionRecorder:
         if resume:
             return cls._resume(folder, info)
         if folder.exists() and any(folder.iterdir()):
-            raise ParticipantExistsError(_exists_message(folder))
+            raise ParticipantExistsError(folder, _exists_message(folder))
         if info is None:
             raise RecordingError(f"a new session needs its description: {list(INFO_KEYS)}")
         missing = [k for k in INFO_KEYS if k not in info]

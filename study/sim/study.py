@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from study.recording.errors import ParticipantExistsError
 from study.recording.reader import read_table
 from study.recording.schema import read_session
 from study.server.plan import PlannedQuestionnaire, SessionPlan, participant_label
@@ -183,15 +184,21 @@ async def simulate_async(
     numbers = list(range(1, settings.participants + 1))
     started = time.perf_counter()
     protocol_path = settings.protocol or DEFAULT_PROTOCOL_PATH
-    server = await start_study_server(
-        settings.study,
-        numbers,
-        data_dir=settings.out.parent,
-        protocol_path=protocol_path,
-        scenarios_path=settings.scenarios,
-        policy_dir=settings.policy,
-        inputs=inputs,
-    )
+    try:
+        server = await start_study_server(
+            settings.study,
+            numbers,
+            data_dir=settings.out.parent,
+            protocol_path=protocol_path,
+            scenarios_path=settings.scenarios,
+            policy_dir=settings.policy,
+            inputs=inputs,
+        )
+    except ParticipantExistsError as exc:
+        raise SimulationError(
+            f"{exc.folder} already holds data; a simulated study starts "
+            f"fresh and never overwrites: pass another --out or move {settings.out} away"
+        ) from exc
     try:
         plans = {r.participant: r.session.ctx.plan for r in server.runtimes}
         source = inputs.protocol.source if inputs is not None else str(protocol_path)

@@ -54,3 +54,16 @@ def test_out_must_be_the_study_folder(tmp_path: Path) -> None:
     settings = SimulationSettings(study="demo", participants=1, out=tmp_path / "elsewhere")
     with pytest.raises(SimulationError, match="data/raw/demo"):
         settings.check()
+
+
+def test_a_simulation_never_overwrites_a_recorded_study(
+    tmp_path: Path, small_study: StudyInputs
+) -> None:
+    from study.sim.errors import SimulationError
+
+    (tmp_path / "simtest" / "P001").mkdir(parents=True)
+    (tmp_path / "simtest" / "P001" / "session.json").write_text("{}")
+    settings = SimulationSettings(study="simtest", participants=1, out=tmp_path / "simtest")
+    with pytest.raises(SimulationError, match="never overwrites"):
+        asyncio.run(simulate_async(settings, inputs=small_study))
+    assert (tmp_path / "simtest" / "P001" / "session.json").read_text() == "{}"
