@@ -395,9 +395,12 @@
     const key = currentStepKey();
     const index = steps.findIndex(([k]) => k === key);
     const list = $("phase-steps");
-    list.replaceChildren(...steps.map(([k, label], i) => el("li", {
-      class: i === index ? "current" : i < index ? "done" : "", "data-step": k,
-    }, label)));
+    const consent = consentConfirmed();
+    list.replaceChildren(...steps.map(([k, label], i) => {
+      let cls = i === index ? "current" : i < index ? "done" : "";
+      if (k === "consent" && i < index && !consent) cls = "missing"; // passed without a confirmation
+      return el("li", { class: cls, "data-step": k, title: cls === "missing" ? "consent was not confirmed in the console" : "" }, label);
+    }));
     const p = state.phase;
     const condition = p.condition && typeof p.condition === "object" ? p.condition.name : p.condition;
     let title = "Waiting for the session";
@@ -525,10 +528,12 @@
       el("td", {}, `${item}${reverse.has(item) ? " (r)" : ""}`),
       ...blocks.map((b) => el("td", { "data-item": item, "data-block": `${b.block}` }, value(item, b.block))))));
     const forms = $("forms");
-    forms.replaceChildren(...Object.entries(state.forms).flatMap(([form, values]) => [
-      el("div", { class: "muted" }, form),
-      ...Object.entries(values).map(([k, v]) => el("div", { class: "form-answer" }, el("b", {}, k), `${v}`)),
-    ]));
+    forms.replaceChildren(...Object.entries(state.forms).flatMap(([form, values]) => {
+      const answers = Object.entries(values || {});
+      if (!answers.length) return [el("div", { class: "form-answer" }, el("b", {}, form), "received and recorded")];
+      return [el("div", { class: "muted" }, form),
+        ...answers.map(([k, v]) => el("div", { class: "form-answer" }, el("b", {}, k), `${v}`))];
+    }));
   }
 
   function renderLog() {
