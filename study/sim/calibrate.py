@@ -30,7 +30,7 @@ from scipy.stats import kendalltau, rankdata
 
 from study.nav.geometry import Pose, Scene
 from study.nav.world import World
-from study.protocol import Protocol, load_protocol
+from study.protocol import Condition, Protocol, load_protocol
 from study.sim.participant import (
     DEFAULT_MODEL_PATH,
     ParticipantModel,
@@ -127,14 +127,16 @@ def material_from_rollouts(
     return material
 
 
-def default_material(seed: int = 0) -> list[TrialMaterial]:
-    """The scenario file's material if it exists, else 48 policy rollouts."""
-    from study.design import DEFAULT_SCENARIOS_PATH
+def default_material(seed: int = 0) -> tuple[list[TrialMaterial], Schedule | None]:
+    """The scenario file's material with the design's schedule if it exists, else 48 rollouts."""
+    from study.design import DEFAULT_SCENARIOS_PATH, load_scenarios
     from study.policy.network import DEFAULT_POLICY_DIR
 
     if DEFAULT_SCENARIOS_PATH.is_file():
-        return material_from_scenarios(DEFAULT_SCENARIOS_PATH)
-    return material_from_rollouts(48, seed=seed, policy_dir=DEFAULT_POLICY_DIR)
+        material = material_from_scenarios(DEFAULT_SCENARIOS_PATH)
+        scenarios = load_scenarios(DEFAULT_SCENARIOS_PATH)
+        return material, design_schedule(material, scenarios, load_protocol())
+    return material_from_rollouts(48, seed=seed, policy_dir=DEFAULT_POLICY_DIR), None
 
 
 def trial_tau(
@@ -149,6 +151,55 @@ def trial_tau(
     return float(kendalltau(participant_ranks, truth_ranks).statistic)
 
 
+@dataclass(frozen=True)
+class Block:
+    """One block of a simulated participant: its position, condition and trials in order."""
+
+    position: int
+    condition: Condition
+    trials: tuple[TrialMaterial, ...]
+
+
+Schedule = Callable[[int], Sequence[Block]]
+"""Participant number -> that participant's blocks in session order."""
+
+
+def latin_square_schedule(material: Sequence[TrialMaterial], protocol: Protocol) -> Schedule:
+    """Material split in file order, one set per condition; ``p`` meets set ``(c + p) mod n``."""
+    conditions = protocol.conditions
+    per_set = len(material) // len(conditions)
+    sets = [tuple(material[k * per_set : (k + 1) * per_set]) for k in range(len(conditions))]
+
+    def blocks(p: int) -> list[Block]:
+        return [
+            Block(c + 1, condition, sets[(c + p) % len(conditions)])
+            for c, condition in enumerate(conditions)
+        ]
+
+    return blocks
+
+
+def design_schedule(
+    material: Sequence[TrialMaterial], scenarios: Any, protocol: Protocol
+) -> Schedule:
+    """The study design's own plan (block order, Latin-square sets, shuffled trials), as served."""
+    from study.design import participant_plan
+
+    by_id = {m.scenario_id: m for m in material}
+    names = tuple(c.name for c in protocol.conditions)
+
+    def blocks(p: int) -> list[Block]:
+        plan = participant_plan(p, scenarios, scenarios.seed, conditions=names)
+        return [
+            Block(
+                b.position, protocol.condition(b.condition), tuple(by_id[i] for i in b.scenario_ids)
+            )
+            for b in plan.blocks
+        ]
+
+    return blocks
+
+
 def simulate_numbers(
     model: ParticipantModel,
     material: Sequence[TrialMaterial],
@@ -156,29 +207,33 @@ def simulate_numbers(
     participants: int = 24,
     seed: int = 0,
     protocol: Protocol | None = None,
+    schedule: Schedule | None = None,
 ) -> pd.DataFrame:
     """Per participant x condition: mean tau, SIPA, Q7 and Q8, as the analysis computes them.
 
-    Material is split into one set per condition; participant ``p`` meets set
-    ``(c + p) mod n`` in condition ``c`` (a Latin square).
+    ``schedule`` gives each participant's blocks (default: a Latin square over
+    ``material``); trials are numbered through the session as the server
+    numbers them, so with :func:`design_schedule` the answers are exactly the
+    ones the virtual headsets give in ``xvr simulate`` with the same seed.
     """
     protocol = protocol or load_protocol()
-    conditions = protocol.conditions
-    per_set = len(material) // len(conditions)
-    sets = [material[k * per_set : (k + 1) * per_set] for k in range(len(conditions))]
+    schedule = schedule or latin_square_schedule(material, protocol)
     questionnaire = protocol.questionnaire
     sipa_items = next(s.items for s in questionnaire.scales if s.name == "SIPA")
     rows = []
     for p in range(1, participants + 1):
         person = SimulatedParticipant.create(model, seed=seed, participant=p)
-        for c, condition in enumerate(conditions):
+        trial_index = 0
+        for block in schedule(p):
+            condition = block.condition
             taus = []
-            for index, trial in enumerate(sets[(c + p) % len(conditions)], start=1):
+            for trial in block.trials:
+                trial_index += 1
                 view = trial.view(xai=condition.xai, lidar=condition.lidar)
-                answer = person.rank(view, phase="study", trial_index=c * 100 + index, attempt=1)
+                answer = person.rank(view, phase="study", trial_index=trial_index, attempt=1)
                 taus.append(trial_tau(answer.ranking, view.object_ids, trial.importance))
             answers = person.questionnaire(
-                questionnaire, block=c + 1, xai=condition.xai, lidar=condition.lidar
+                questionnaire, block=block.position, xai=condition.xai, lidar=condition.lidar
             )
             scored = {
                 item: questionnaire.scale.reverse(a) if item in questionnaire.reverse_coded else a
@@ -232,6 +287,7 @@ def calibrate(
     *,
     participants: int = 24,
     seeds: Sequence[int] = (0, 1, 2),
+    schedule: Schedule | None = None,
 ) -> ParticipantModel:
     """Fit decision_sd to tau without XAI, then xai_perception_sd to tau with XAI.
 
@@ -243,7 +299,9 @@ def calibrate(
 
     def mean_of(m: ParticipantModel, key: str) -> float:
         runs = [
-            summarise(simulate_numbers(m, material, participants=participants, seed=s))[key]
+            summarise(
+                simulate_numbers(m, material, participants=participants, seed=s, schedule=schedule)
+            )[key]
             for s in seeds
         ]
         return float(np.mean(runs))
@@ -281,15 +339,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--model", type=Path, default=DEFAULT_MODEL_PATH)
     parser.add_argument("--write", action="store_true", help="store the fit in the model file")
     args = parser.parse_args(argv)
-    material = default_material()
+    material, schedule = default_material()
     model = load_model(args.model)
-    print("before:", _format(summarise(simulate_numbers(model, material))))
-    fitted = calibrate(model, material)
+    print("before:", _format(summarise(simulate_numbers(model, material, schedule=schedule))))
+    fitted = calibrate(model, material, schedule=schedule)
     print(
         f"fitted: decision_sd={fitted.ranking.decision_sd} "
         f"xai_perception_sd={fitted.ranking.xai_perception_sd}"
     )
-    after = summarise(simulate_numbers(fitted, material))
+    after = summarise(simulate_numbers(fitted, material, schedule=schedule))
     print("after: ", _format(after))
     for key, target in TARGETS.items():
         if abs(after[key] - target) > 0.03:
