@@ -19,6 +19,7 @@ row equals ``F df1 / (F df1 + df2)``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,17 +51,23 @@ class AnovaResult:
 
 
 def complete_cases(
-    cells: pd.DataFrame, *, dv: str, subject: str, within: tuple[str, str]
+    cells: pd.DataFrame,
+    *,
+    dv: str,
+    subject: str,
+    within: tuple[str, str],
+    expected: Sequence[object] = (),
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Split cell means into complete participants and a report of the incomplete ones.
 
     Returns the rows of participants with a non-missing ``dv`` in every
     combination of the ``within`` levels present in the data, and a frame
-    ``participant, missing_cells, n_missing`` for the others.
+    ``participant, missing_cells, n_missing`` for the others, including every
+    ``expected`` participant who has no row at all.
     """
     present = cells.dropna(subset=[dv])
     levels = [sorted(cells[w].dropna().unique()) for w in within]
-    participants = sorted(cells[subject].unique())
+    participants = sorted(set(cells[subject].unique()) | set(expected), key=str)
     full = pd.MultiIndex.from_product([participants, *levels], names=[subject, *within])
     have = pd.Index(present.set_index([subject, *within]).index.unique())
     missing = full.difference(have).set_names([subject, *within])
@@ -84,11 +91,18 @@ def rm_anova_two_way(
     subject: str = "participant",
     within: tuple[str, str] = ("xai", "lidar"),
     labels: tuple[str, str] = ("XAI", "Lidar"),
+    expected: Sequence[object] = (),
 ) -> AnovaResult:
-    """Two-way rmANOVA of ``dv`` over ``within`` on one value per participant x cell."""
+    """Two-way rmANOVA of ``dv`` over ``within`` on one value per participant x cell.
+
+    ``expected`` lists every participant who should be in the analysis; one
+    without any row is reported among the incomplete ones, not lost.
+    """
     import pingouin as pg
 
-    complete, incomplete = complete_cases(cells, dv=dv, subject=subject, within=within)
+    complete, incomplete = complete_cases(
+        cells, dv=dv, subject=subject, within=within, expected=expected
+    )
     n = complete[subject].nunique()
     if n < 2:
         raise AnalysisError(

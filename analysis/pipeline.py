@@ -103,7 +103,7 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
         data.trials[data.trials["participant"].isin(kept)], policy, exclusions, notes
     )
     cells = cell_means(trials)
-    ranking = _anova(cells, "tau", "ranking", policy, exclusions)
+    ranking = _anova(cells, "tau", "ranking", policy, exclusions, kept)
     analysed = list(ranking.participants)
     ranking_cells = cells[cells["participant"].isin(analysed)]
 
@@ -114,7 +114,8 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
     measures = questionnaire_measures(protocol)
     q_cells = _questionnaire_cells(scored, protocol, measures)
     anovas = tuple(
-        _anova(q_cells, m.column, f"questionnaire {m.label}", policy, exclusions) for m in measures
+        _anova(q_cells, m.column, f"questionnaire {m.label}", policy, exclusions, kept)
+        for m in measures
     )
     sipa_items = q.scales[0].items if q.scales else q.item_ids
     conditions = tuple(c.name for c in protocol.conditions)
@@ -245,9 +246,14 @@ def _recompute_tau(done: pd.DataFrame) -> np.ndarray:
 
 
 def _anova(
-    cells: pd.DataFrame, dv: str, what: str, policy: ExclusionPolicy, exclusions: list[Exclusion]
+    cells: pd.DataFrame,
+    dv: str,
+    what: str,
+    policy: ExclusionPolicy,
+    exclusions: list[Exclusion],
+    expected: list[str],
 ) -> AnovaResult:
-    result = rm_anova_two_way(cells, dv=dv)
+    result = rm_anova_two_way(cells, dv=dv, expected=expected)
     if len(result.incomplete) and policy.incomplete_participants == "error":
         first = result.incomplete.iloc[0]
         raise PolicyError(

@@ -151,12 +151,15 @@ def _sim_model_power(args: argparse.Namespace, ns: list[int]) -> pd.DataFrame:
     from study.sim.participant import load_model
 
     column = {"tau": "tau", "SIPA": "sipa", "Q7": "q7", "Q8": "q8"}[args.dv]
-    model, material = load_model(), default_material(seed=args.seed)
+    model = load_model()
+    material, schedule = default_material(seed=args.seed)
     rows = []
     for n in tqdm(ns, desc="simulated studies", disable=args.quiet, leave=False):
         samples = []
         for s in range(args.simulations):
-            cells = simulate_numbers(model, material, participants=n, seed=args.seed * 100_003 + s)
+            cells = simulate_numbers(
+                model, material, participants=n, seed=args.seed * 100_003 + s, schedule=schedule
+            )
             wide = cells.pivot_table(index="participant", columns=["xai", "lidar"], values=column)
             samples.append(wide.reindex(columns=pd.MultiIndex.from_tuples(CELLS)).to_numpy(float))
         rows += significant_share(np.stack(samples), args.alpha)

@@ -164,3 +164,12 @@ def test_fewer_than_two_complete_participants_is_an_error() -> None:
     cells.loc[(cells["participant"] == "P002") & cells["xai"], "tau"] = np.nan
     with pytest.raises(AnalysisError, match="at least 2"):
         rm_anova_two_way(cells, dv="tau")
+
+
+def test_an_expected_participant_without_any_row_is_reported() -> None:
+    cells = _random_cells(6, 9)
+    cells = cells[cells["participant"] != "P004"]
+    result = rm_anova_two_way(cells, dv="tau", expected=[f"P{p:03d}" for p in range(1, 7)])
+    assert result.incomplete["participant"].tolist() == ["P004"]
+    assert result.incomplete["n_missing"].tolist() == [4]
+    assert result.n == 5

@@ -179,3 +179,28 @@ def test_ground_truth_that_differs_from_the_last_step_is_noted(study_copy: Path)
     _rewrite_trials(study_copy, "P002", shuffle_truth)
     results = analyse(load_study(study_copy), PROTOCOL, ExclusionPolicy())
     assert any(n.startswith("1 trial(s) have a recorded ground truth") for n in results.notes)
+
+
+def test_attention_check_policy_reports_or_drops_failing_blocks(tmp_path: Path) -> None:
+    from analysis.exclusions import AttentionCheck
+    from analysis.synthetic import SyntheticEffects, write_synthetic_study
+
+    effects = SyntheticEffects(
+        inattentive_block_rate=0.5, sipa=dict.fromkeys(("None", "XAI", "Lidar", "XAI+Lidar"), 6.5)
+    )
+    study = write_synthetic_study(tmp_path, 6, seed=2, effects=effects, with_steps=False)
+    data = load_study(study)
+    kept = analyse(data, PROTOCOL, ExclusionPolicy())
+    failing = set(kept.attention["participant"])
+    assert failing, "the inattentive blocks should fail the check"
+    assert all(a.n == 6 for a in kept.questionnaire_anovas)
+    reasons = kept.exclusions[kept.exclusions["stage"] == "questionnaire"]
+    assert set(reasons["participant"]) == failing
+    assert reasons["reason"].str.endswith(": kept").all()
+
+    dropped = analyse(
+        data, PROTOCOL, ExclusionPolicy(attention_check=AttentionCheck(action="exclude_block"))
+    )
+    sipa = dropped.questionnaire_anovas[0]
+    assert sipa.n == 6 - len(failing)
+    assert set(sipa.incomplete["participant"]) == failing
