@@ -270,6 +270,14 @@ def summarise(cells: pd.DataFrame) -> dict[str, float]:
     return summary
 
 
+def tau_anova(cells: pd.DataFrame) -> dict[str, float]:
+    """F of XAI, Lidar and their interaction in the rmANOVA of the cell mean tau (pingouin)."""
+    import pingouin as pg
+
+    table = pg.rm_anova(data=cells, dv="tau", within=["xai", "lidar"], subject="participant")
+    return {str(row.Source): float(row.F) for row in table.itertuples()}
+
+
 def _bisect(function: Callable[[float], float], target: float, low: float, high: float) -> float:
     """The x in [low, high] where a decreasing ``function`` meets ``target`` (10 halvings)."""
     for _ in range(10):
@@ -356,6 +364,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "the scene cues predict this policy's importance too weakly (or too well); "
                 "revisit the heuristic weights in the model file"
             )
+    for seed in range(5):
+        cells = simulate_numbers(fitted, material, seed=seed, schedule=schedule)
+        print(f"seed {seed}: tau rmANOVA F(1, {len(cells) // 4 - 1}) {_format(tau_anova(cells))}")
     if args.write:
         write_ranking_values(
             args.model,

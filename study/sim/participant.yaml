@@ -10,7 +10,7 @@ ranking:
     in_front: 0.6           # in front of the halted robot (cosine of the bearing)
     path_proximity: 0.6     # nearer to the path the robot drove
   xai_weight: 1.6           # weight of the perceived outline widths (XAI shown)
-  xai_perception_sd: 0.503   # noise on a perceived width, in importance units (0-1)
+  xai_perception_sd: 0.542   # noise on a perceived width, in importance units (0-1)
   lidar_weight: 0.15        # weight of "the rays hit it" (lidar shown)
   decision_sd: 0.125          # per-object noise of the final judgement (z units)
   skill_sd: 0.8             # participant random effect: log-sd of the signal-to-noise gain
