@@ -65,6 +65,13 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         help="trials whose ground truth is constant: drop (default) or stop",
     )
     parser.add_argument(
+        "--min-trials-per-cell",
+        type=int,
+        default=None,
+        metavar="K",
+        help="a condition mean of fewer scored trials counts as missing (default 1)",
+    )
+    parser.add_argument(
         "--scenarios",
         type=Path,
         default=None,
@@ -92,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
         attention_action=args.attention_check,
         incomplete=args.incomplete,
         constant_ground_truth=args.constant_ground_truth,
+        min_trials_per_cell=args.min_trials_per_cell,
     )
     folder = study_folder(args.data_dir)
     out = args.out or Path("reports") / folder.name

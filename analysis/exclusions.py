@@ -11,6 +11,8 @@ docs/analysis.md):
 - ``incomplete_participants``: a participant without a score in every
   condition cannot enter a repeated-measures ANOVA; ``exclude`` removes them
   from that analysis (listed), ``error`` stops;
+- ``min_trials_per_cell``: a participant x condition mean of fewer scored
+  trials counts as missing (default 1: any scored trial makes a cell);
 - ``attention_check``: a questionnaire block fails when, in at least
   ``min_failed_pairs`` of the item pairs (each reverse-coded item with the
   other item of its subscale), the two scored answers differ by at least
@@ -59,6 +61,7 @@ class ExclusionPolicy:
     exclude_participants: tuple[ManualExclusion, ...] = ()
     constant_ground_truth: Literal["drop", "error"] = "drop"
     incomplete_participants: Literal["exclude", "error"] = "exclude"
+    min_trials_per_cell: int = 1
     attention_check: AttentionCheck = field(default_factory=AttentionCheck)
 
 
@@ -77,6 +80,7 @@ def with_overrides(
     attention_action: str | None = None,
     incomplete: str | None = None,
     constant_ground_truth: str | None = None,
+    min_trials_per_cell: int | None = None,
 ) -> ExclusionPolicy:
     """``policy`` with CLI flags applied on top (flags win)."""
     manual = policy.exclude_participants + tuple(
@@ -91,6 +95,7 @@ def with_overrides(
         attention_check=attention,
         incomplete_participants=incomplete or policy.incomplete_participants,  # type: ignore[arg-type]
         constant_ground_truth=constant_ground_truth or policy.constant_ground_truth,  # type: ignore[arg-type]
+        min_trials_per_cell=min_trials_per_cell or policy.min_trials_per_cell,
     )
 
 

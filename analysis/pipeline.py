@@ -103,6 +103,19 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
         data.trials[data.trials["participant"].isin(kept)], policy, exclusions, notes
     )
     cells = cell_means(trials)
+    if policy.min_trials_per_cell < 1:
+        raise PolicyError("min_trials_per_cell must be at least 1")
+    thin = cells["n_trials"] < policy.min_trials_per_cell
+    for participant, count in cells[thin].groupby("participant").size().items():
+        exclusions.append(
+            Exclusion(
+                "ranking",
+                str(participant),
+                f"cell(s) with fewer than {policy.min_trials_per_cell} scored trials",
+                int(count),
+            )
+        )
+    cells = cells.assign(tau=cells["tau"].where(~thin))
     ranking = _anova(cells, "tau", "ranking", policy, exclusions, kept)
     analysed = list(ranking.participants)
     ranking_cells = cells[cells["participant"].isin(analysed)]

@@ -204,3 +204,15 @@ def test_attention_check_policy_reports_or_drops_failing_blocks(tmp_path: Path) 
     sipa = dropped.questionnaire_anovas[0]
     assert sipa.n == 6 - len(failing)
     assert set(sipa.incomplete["participant"]) == failing
+
+
+def test_cells_with_too_few_scored_trials_count_as_missing(synthetic_study: Path) -> None:
+    data = load_study(synthetic_study)
+    results = analyse(data, PROTOCOL, ExclusionPolicy(min_trials_per_cell=12))
+    cells = analyse(data, PROTOCOL, ExclusionPolicy()).ranking_cells
+    thin = set(cells.loc[cells["n_trials"] < 12, "participant"])
+    assert thin, "some cells of the synthetic study lose trials (repeats, constant truth)"
+    assert results.ranking_anova.n == N_PARTICIPANTS - len(thin)
+    reasons = results.exclusions[results.exclusions["stage"] == "ranking"]
+    assert set(reasons["participant"]) == thin
+    assert set(results.ranking_anova.incomplete["participant"]) == thin
