@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -131,3 +132,25 @@ def test_a_simulated_study_shows_the_papers_pattern() -> None:
     sipa = {c.name: summary[f"sipa_{c.name}"] for c in PROTOCOL.conditions}
     assert min(sipa, key=sipa.__getitem__) == "None"
     assert summary["q8_lidar"] > summary["q8_no_lidar"]
+
+
+def test_fitted_values_are_written_into_the_model_file_keeping_its_comments(
+    tmp_path: Path,
+) -> None:
+    from study.sim.calibrate import write_ranking_values
+    from study.sim.participant import DEFAULT_MODEL_PATH
+
+    path = tmp_path / "participant.yaml"
+    path.write_text(DEFAULT_MODEL_PATH.read_text())
+    write_ranking_values(path, {"decision_sd": 0.3, "xai_perception_sd": 0.25})
+    model = load_model(path)
+    assert (model.ranking.decision_sd, model.ranking.xai_perception_sd) == (0.3, 0.25)
+    assert "# per-object noise" in path.read_text()
+    with pytest.raises(KeyError):
+        write_ranking_values(path, {"no_such_key": 1.0})
+
+
+def test_bisection_finds_where_a_decreasing_function_meets_its_target() -> None:
+    from study.sim.calibrate import _bisect
+
+    assert _bisect(lambda x: 1.0 - x, 0.25, 0.0, 1.0) == pytest.approx(0.75, abs=1e-3)
