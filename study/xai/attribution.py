@@ -155,7 +155,9 @@ def postprocess(g_lidar: ArrayLike) -> tuple[NDArray[np.floating], bool | NDArra
         low, high = magnitude.min(), magnitude.max()
         span = high - low
         if 0 < span < np.inf:  # False for NaN
-            return (magnitude - low) / span, False
+            magnitude -= low  # in place: np.abs made a new array
+            magnitude /= span
+            return magnitude, False
         return np.zeros_like(magnitude), True
     low = magnitude.min(axis=-1, keepdims=True)
     span = magnitude.max(axis=-1, keepdims=True) - low

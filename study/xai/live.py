@@ -239,21 +239,25 @@ class Explainer:
         return z, gradient
 
     def _activation_and_gradient(self, s: F32) -> tuple[F32, F32]:
-        """Forward pass keeping the ReLU masks, then the chain rule back to the input."""
+        """Forward pass keeping the ReLU masks, then the chain rule back to the input.
+
+        ``np.dot`` rather than ``@``: for one state it skips the matmul ufunc's
+        dispatch, about 2 us of the 18 us path.
+        """
         masks = []
         h = s
         for w_t, b in self._hidden:
-            h = h @ w_t
+            h = np.dot(h, w_t)
             h += b
             mask = h > 0
             h *= mask
             masks.append(mask)
-        z = h @ self._weights_t[-1] + self._biases[-1]
+        z = np.dot(h, self._weights_t[-1]) + self._biases[-1]
         grad = self._output_row * masks[-1]
         for w, mask in zip(self._backward, masks[-2::-1], strict=True):
-            grad = grad @ w
+            grad = np.dot(grad, w)
             grad *= mask
-        return z, grad @ self._weights[0]
+        return z, np.dot(grad, self._weights[0])
 
 
 def _linear_layers(actor: nn.Module) -> list[tuple[F32, F32]]:
