@@ -64,6 +64,17 @@ class ExclusionPolicy:
     min_trials_per_cell: int = 1
     attention_check: AttentionCheck = field(default_factory=AttentionCheck)
 
+    def __post_init__(self) -> None:
+        if self.min_trials_per_cell < 1:
+            raise PolicyError(
+                f"min_trials_per_cell must be 1 or more, got {self.min_trials_per_cell}"
+            )
+        check = self.attention_check
+        if check.max_pair_difference < 1 or check.min_failed_pairs < 1:
+            raise PolicyError(
+                "attention_check: max_pair_difference and min_failed_pairs must be >= 1"
+            )
+
 
 def load_policy(path: str | Path) -> ExclusionPolicy:
     """Read an exclusion policy from YAML; mistakes name the file and key."""
@@ -71,6 +82,8 @@ def load_policy(path: str | Path) -> ExclusionPolicy:
         return build(ExclusionPolicy, read_yaml_mapping(Path(path)), file=str(path))
     except ProtocolError as exc:
         raise PolicyError(str(exc)) from exc
+    except PolicyError as exc:
+        raise PolicyError(f"{path}: {exc}") from exc
 
 
 def with_overrides(

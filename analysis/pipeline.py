@@ -102,20 +102,7 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
     trials = _analysed_trials(
         data.trials[data.trials["participant"].isin(kept)], policy, exclusions, notes
     )
-    cells = cell_means(trials)
-    if policy.min_trials_per_cell < 1:
-        raise PolicyError("min_trials_per_cell must be at least 1")
-    thin = cells["n_trials"] < policy.min_trials_per_cell
-    for participant, count in cells[thin].groupby("participant").size().items():
-        exclusions.append(
-            Exclusion(
-                "ranking",
-                str(participant),
-                f"cell(s) with fewer than {policy.min_trials_per_cell} scored trials",
-                int(count),
-            )
-        )
-    cells = cells.assign(tau=cells["tau"].where(~thin))
+    cells = _thin_cells_as_missing(cell_means(trials), policy.min_trials_per_cell, exclusions)
     ranking = _anova(cells, "tau", "ranking", policy, exclusions, kept)
     analysed = list(ranking.participants)
     ranking_cells = cells[cells["participant"].isin(analysed)]
@@ -231,6 +218,17 @@ def _analysed_trials(
             )
         )
     return done.reset_index(drop=True)
+
+
+def _thin_cells_as_missing(
+    cells: pd.DataFrame, min_trials: int, exclusions: list[Exclusion]
+) -> pd.DataFrame:
+    """Cells with fewer than ``min_trials`` scored trials get a missing tau (counted)."""
+    thin = cells["n_trials"] < min_trials
+    for participant, count in cells[thin].groupby("participant").size().items():
+        reason = f"cell(s) with fewer than {min_trials} scored trials"
+        exclusions.append(Exclusion("ranking", str(participant), reason, int(count)))
+    return cells.assign(tau=cells["tau"].where(~thin))
 
 
 def _recompute_tau(done: pd.DataFrame) -> np.ndarray:

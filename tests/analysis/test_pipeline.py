@@ -216,3 +216,10 @@ def test_cells_with_too_few_scored_trials_count_as_missing(synthetic_study: Path
     reasons = results.exclusions[results.exclusions["stage"] == "ranking"]
     assert set(reasons["participant"]) == thin
     assert set(results.ranking_anova.incomplete["participant"]) == thin
+
+
+def test_impossible_policy_values_are_refused(tmp_path: Path) -> None:
+    policy_file = tmp_path / "policy.yaml"
+    policy_file.write_text("min_trials_per_cell: 0\n", encoding="utf-8")
+    with pytest.raises(PolicyError, match=r"policy\.yaml: min_trials_per_cell must be 1 or more"):
+        load_policy(policy_file)
