@@ -8,9 +8,12 @@ Modules, in pipeline order:
 - :mod:`analysis.questionnaire`: reverse coding, SIPA, Cronbach's alpha, attention checks.
 - :mod:`analysis.anova`: two-way repeated-measures ANOVA with partial eta squared.
 - :mod:`analysis.demographics`: the sample description and the freeform answers.
+- :mod:`analysis.pipeline`: the statistics above as one pure function, ``analyse``.
 - :mod:`analysis.tables`, :mod:`analysis.apa`, :mod:`analysis.figures`,
-  :mod:`analysis.report`: CSV/LaTeX/Markdown tables, APA sentences, figures, report.pdf.
-- :mod:`analysis.pipeline`: everything above for ``xvr analyze``.
+  :mod:`analysis.report`, :mod:`analysis.outputs`: CSV/LaTeX/Markdown tables, APA
+  sentences, figures, report.pdf, and writing them all to ``OUT/``.
+- :mod:`analysis.published`: the paper's published values, for comparison only.
+- :mod:`analysis.cli`, :mod:`analysis.power_cli`: ``xvr analyze`` and ``xvr power``.
 - :mod:`analysis.power`: analytic and Monte-Carlo power of the 2x2 within design.
 - :mod:`analysis.synthetic`: a synthetic study with a known effect, for tests and benchmarks.
 """
