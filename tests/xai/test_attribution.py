@@ -135,6 +135,13 @@ def test_postprocess_follows_eq_2() -> None:
     assert g_star.max() == 1.0 and g_star.min() == 0.0
 
 
+def test_postprocess_leaves_its_input_alone() -> None:
+    for g in (np.array([0.5, -2.0, 1.0], np.float32), np.array([[0.5, -2.0], [1.0, 3.0]])):
+        before = g.copy()
+        postprocess(g)
+        np.testing.assert_array_equal(g, before)
+
+
 def test_postprocess_degenerate_gives_zeros_and_a_flag_never_nan() -> None:
     for g in (np.full(15, 0.3), np.zeros(15), np.array([0.5, -0.5, 0.5])):
         g_star, degenerate = postprocess(g)
