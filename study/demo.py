@@ -5,8 +5,8 @@
    policy and scenario set;
 2. ``xvr analyze``: the paper's tables, figures, results and report from it.
 
-Everything goes to ``reports/demo/`` (``raw/`` the recorded data, the rest the
-analysis). The folder is the demo's own: a rerun replaces the previous demo's
+Everything goes to ``reports/demo/`` (``raw/demo/`` the recorded data, the rest
+the analysis). The folder is the demo's own: a rerun replaces the previous demo's
 output, and refuses to touch a folder it did not make.
 """
 
@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     from study.cli import main
 
     prepare_output(args.out)
-    raw = args.out / "raw"
+    raw = args.out / "raw" / "demo"  # xvr simulate names the study folder after the study
     steps = [
         ["simulate", "--study", "demo", "--participants", str(args.participants),
          "--seed", str(args.seed), "--out", str(raw)],
