@@ -44,7 +44,8 @@ STATIC_DIR = Path(__file__).resolve().parent / "static"
 CONSOLE_SOCKET_PATH = "/ws/console"
 CONSOLE_QUEUE_SIZE = 5000
 """Events waiting for one console; a console further behind is sent a fresh snapshot."""
-RESYNC = "resync"
+RESYNC = ""
+"""Queued instead of a backlog: the console's sender sends a fresh snapshot."""
 log = logging.getLogger("study.console")
 _console_ids = itertools.count(1)
 
@@ -98,9 +99,7 @@ class _Console:
 
     participant: str | None
     socket: web.WebSocketResponse
-    queue: asyncio.Queue[dict[str, Any]] = field(
-        default_factory=lambda: asyncio.Queue(CONSOLE_QUEUE_SIZE)
-    )
+    queue: asyncio.Queue[str] = field(default_factory=lambda: asyncio.Queue(CONSOLE_QUEUE_SIZE))
 
 
 class _Broadcaster:
@@ -137,6 +136,7 @@ class _Broadcaster:
     def publish(self, event: dict[str, Any]) -> None:
         prepared = self.view.apply(event, time.time())
         participant = prepared.get("participant")
+        text: str | None = None  # encoded once, for every console that follows this participant
         for console in self.consoles:
             if console.participant is None:
                 console.participant = participant  # opened before any session was known
@@ -145,9 +145,10 @@ class _Broadcaster:
             if console.queue.full():
                 # A console this far behind gets a fresh snapshot instead of a gap.
                 _drain(console.queue)
-                console.queue.put_nowait({"kind": RESYNC})
+                console.queue.put_nowait(RESYNC)
             else:
-                console.queue.put_nowait(prepared)
+                text = text if text is not None else encode(prepared)
+                console.queue.put_nowait(text)
 
     async def close_consoles(self, app: web.Application) -> None:
         """Close every console socket, so the server's shutdown does not wait for browsers."""
@@ -172,7 +173,7 @@ class _Broadcaster:
         return self.view.snapshot(console.participant, self.hub.snapshot())
 
 
-def _drain(queue: asyncio.Queue[dict[str, Any]]) -> None:
+def _drain(queue: asyncio.Queue[str]) -> None:
     while not queue.empty():
         queue.get_nowait()
 
@@ -261,15 +262,23 @@ class _ConsoleSocket:
         self, ws: web.WebSocketResponse, console: _Console, console_id: int
     ) -> None:
         while not ws.closed:
-            event = await console.queue.get()
-            if event.get("kind") == RESYNC:
-                event = self.broadcaster.snapshot(console)
+            text = await console.queue.get()
+            if text == RESYNC:
+                text = encode(self.broadcaster.snapshot(console))
             try:
-                await _send(ws, event)
+                await ws.send_str(text)
             except ConnectionError:
                 log.info("console %d: gone while sending", console_id)
                 return
 
 
+def encode(frame: dict[str, Any]) -> str:
+    """One JSON text frame; non-finite numbers (a NaN tau) become null."""
+    try:
+        return json.dumps(frame, allow_nan=False, separators=(",", ":"))
+    except (ValueError, TypeError):  # NaN, or NumPy values from a hub that kept them
+        return json.dumps(json_safe(frame), allow_nan=False, separators=(",", ":"))
+
+
 async def _send(ws: web.WebSocketResponse, frame: dict[str, Any]) -> None:
-    await ws.send_str(json.dumps(json_safe(frame), allow_nan=False, separators=(",", ":")))
+    await ws.send_str(encode(frame))
