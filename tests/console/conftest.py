@@ -221,8 +221,7 @@ class LiveStudy:
         return self.loop_thread.call(read())
 
 
-@pytest.fixture
-def live_study(tmp_path: Path) -> Iterator[LiveStudy]:
+def start_live_study(tmp_path: Path, host: str) -> Iterator[LiveStudy]:
     """One participant's real session (2 trials per block, synthetic scenarios, random policy)."""
     from study.server.launch import start_study_server
     from study.sim.synthetic import reduced_protocol, synthetic_inputs
@@ -231,10 +230,23 @@ def live_study(tmp_path: Path) -> Iterator[LiveStudy]:
     data_dir = tmp_path / "raw"
     loop_thread = LoopThread()
     server = loop_thread.call(
-        start_study_server("consoletest", [1], data_dir=data_dir, inputs=inputs, port=0)
+        start_study_server("consoletest", [1], data_dir=data_dir, inputs=inputs, host=host, port=0)
     )
     try:
         yield LiveStudy(loop_thread, server, inputs, data_dir)
     finally:
         loop_thread.call(server.stop())
         loop_thread.close()
+
+
+@pytest.fixture
+def live_study(tmp_path: Path) -> Iterator[LiveStudy]:
+    """The real server on loopback, as ``xvr serve`` runs by default."""
+    yield from start_live_study(tmp_path, "127.0.0.1")
+
+
+@pytest.fixture
+def lab_network_study(tmp_path: Path) -> Iterator[LiveStudy]:
+    """The real server bound to every interface (``--host 0.0.0.0``); tests still connect
+    over 127.0.0.1, which the server then treats like any lab-network address."""
+    yield from start_live_study(tmp_path, "0.0.0.0")

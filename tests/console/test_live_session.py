@@ -23,6 +23,7 @@ from tests.console.conftest import LiveStudy
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
 REASON = "participant looked away during the drive"
+SKIP_REASON = "scenario did not load on the headset"
 
 
 def wait_for(predicate: Any, timeout: float = 20.0, what: str = "condition") -> None:
@@ -32,18 +33,19 @@ def wait_for(predicate: Any, timeout: float = 20.0, what: str = "condition") -> 
         time.sleep(0.02)
 
 
-def pause_in_a_trial(page: Any, live_study: LiveStudy) -> dict[str, Any]:
-    """Pause (as the experimenter would) until the pause holds a trial; its server snapshot."""
+def pause_in_a_trial(page: Any, live_study: LiveStudy, avoid: str = "") -> dict[str, Any]:
+    """Pause (as the experimenter would) until the pause holds a trial other than ``avoid``."""
     for _ in range(10):
-        page.wait_for_function(
-            "document.querySelector('#phase-detail').textContent.startsWith('trial')"
+        wait_for(
+            lambda: live_study.session_snapshot().get("trial_id") not in (None, avoid),
+            what="a trial to pause in",
         )
         page.click("#btn-pause")
         page.wait_for_selector("#paused-banner:not([hidden])")
         held = live_study.session_snapshot()
-        if held.get("attempt") is not None:
+        if held.get("attempt") is not None and held.get("trial_id") != avoid:
             return held
-        page.click("#btn-resume")  # the session had moved on to a questionnaire
+        page.click("#btn-resume")  # a questionnaire, or the trial to avoid
         page.wait_for_selector("#paused-banner", state="hidden")
     raise AssertionError("could not pause during a trial")
 
@@ -111,6 +113,13 @@ def test_a_live_session_seen_and_steered_from_the_console(
     again = live_study.session_snapshot()
     assert (again["trial_id"], again["attempt"]) == (repeated["trial_id"], 2)
     assert REASON in page.inner_text("#event-log")
+    # Skip (with a reason) ends a trial without a ranking; the session goes on.
+    skipped = pause_in_a_trial(page, live_study, avoid=repeated["trial_id"])
+    page.fill("#reason-input", SKIP_REASON)
+    page.click("#btn-skip")
+    page.wait_for_function(
+        "document.querySelector('#control-feedback').textContent === 'skip applied'"
+    )
     page.wait_for_function("window.consoleState.path.length > 10")
     page.screenshot(path=str(artifacts_dir / "console_live_session.png"), full_page=True)
     page.locator("#scene-canvas").screenshot(path=str(artifacts_dir / "console_live_canvas.png"))
@@ -134,20 +143,25 @@ def test_a_live_session_seen_and_steered_from_the_console(
     assert sorted((t["attempt"], t["status"]) for t in attempts) == [
         (1, "repeated"), (2, "completed"),
     ]  # fmt: skip
+    skipped_key = tuple(int(part[1:]) for part in skipped["trial_id"].split("-"))
+    assert [
+        (t["attempt"], t["status"]) for t in trials
+        if (t["block"], t["trial_in_block"]) == skipped_key
+    ] == [(skipped["attempt"], "skipped")]  # fmt: skip
     controls = [
         json.loads(e["payload"]) for e in read_table(folder, "events").to_pylist()
         if e["kind"] == "control"
     ]  # fmt: skip
-    assert {"action": "repeat", "reason": REASON} in [
-        {"action": c["action"], "reason": c["reason"]} for c in controls
-    ]
+    reasons = [{"action": c["action"], "reason": c["reason"]} for c in controls]
+    assert {"action": "repeat", "reason": REASON} in reasons
+    assert {"action": "skip", "reason": SKIP_REASON} in reasons
     assert [c["action"] for c in controls][:2] == ["pause", "resume"]
     repeats = [c.get("trial_id") for c in controls if c["action"] == "repeat"]
     assert repeats == [repeated["trial_id"]], controls
 
     # Mean tau per condition on the page = numpy's mean of the recorded, scored study trials.
     summary = page.inner_text("#summary-facts")
-    assert "8 of 8" in summary
+    assert "7 of 8" in summary  # the skipped trial has no ranking
     for condition in {t["condition"] for t in trials if t["phase"] == "study"}:
         taus = [
             t["tau"] for t in trials
@@ -157,3 +171,53 @@ def test_a_live_session_seen_and_steered_from_the_console(
         row = page.locator(f"#tau-table tr[data-condition='{condition}']")
         expected = f"{np.mean(taus):.3f}" if taus else "–"
         assert row.locator("td.mean").inner_text() == expected, condition
+
+
+def test_on_the_lab_network_the_console_needs_the_token(
+    lab_network_study: LiveStudy, page: Any
+) -> None:
+    from aiohttp import ClientSession, WSMsgType
+
+    from study.recording.schema import read_session
+
+    study = lab_network_study
+    page.goto(study.page_url)
+    page.wait_for_selector("#login:not([hidden])")
+    assert page.inner_text("#participant-id") == "participant –"
+    assert page.inner_text("#fact-token") == "–"
+
+    async def try_without_token() -> tuple[Any, Any]:
+        async with ClientSession() as http:
+            ws = await http.ws_connect(study.page_url.replace("http", "ws") + "ws/console")
+            await ws.send_json({"kind": "control", "action": "abort", "reason": "not mine"})
+            message = await ws.receive(timeout=5)
+            return message.type, message.data
+
+    kind, code = study.loop_thread.call(try_without_token())
+    assert (kind, code) == (WSMsgType.CLOSE, 4401)
+    assert study.session_snapshot()["phase"] == "demographics"
+
+    page.fill("#login-token", study.server.token)
+    page.click("#login-form button")
+    page.wait_for_function(
+        "document.querySelector('#participant-id').textContent === 'participant P001'"
+    )
+    page.fill("#reason-input", "participant withdrew consent")
+    page.click("#btn-abort")
+    page.click("#btn-abort")
+    page.wait_for_function(
+        "document.querySelector('#phase-title').textContent === 'Session aborted'"
+    )
+    assert page.is_visible("#summary-card")
+    assert study.session_snapshot()["finished"] == "aborted"
+    study.loop_thread.call(study.server.stop())
+    folder = study.data_dir / "consoletest" / "P001"
+    assert read_session(folder)["status"] == "aborted"
+    controls = [
+        json.loads(e["payload"])
+        for e in read_table(folder, "events").to_pylist()
+        if e["kind"] == "control"
+    ]
+    assert [(c["action"], c["reason"]) for c in controls] == [
+        ("abort", "participant withdrew consent")
+    ]
