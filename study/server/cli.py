@@ -119,6 +119,9 @@ def run(args: argparse.Namespace) -> int:
         host = "<this computer's lab-network address>" if args.host in ANY_HOST else args.host
         print(f"  headset URL: ws://{host}:{server.port}/ws/headset", flush=True)
         print(f"  pairing token: {server.token}", flush=True)
+        local = "127.0.0.1" if args.host in (*ANY_HOST, *LOOPBACK) else args.host
+        guard = "" if args.host in LOOPBACK else f"?token={server.token}"
+        print(f"  experimenter console: http://{local}:{server.port}/{guard}", flush=True)
         if args.host not in LOOPBACK:
             print("  (the headset must be on the same network and present this token)", flush=True)
         stop = asyncio.Event()
