@@ -127,6 +127,7 @@ def run_generate(args: argparse.Namespace) -> int:
         if value is not None
     }
     settings = replace(GenerationSettings(), **overrides)
+    settings.check(protocol)  # before the progress bar, so a refusal prints one clean line
     study_count = args.study_count or protocol.study_trials
     started = time.perf_counter()
     with tqdm(total=study_count + protocol.design.training_trials, desc="scenarios") as bar:
