@@ -45,13 +45,17 @@ class ParticipantHistory:
     log: deque[dict[str, Any]] = field(default_factory=lambda: deque(maxlen=MAX_LOG_ENTRIES))
     summary: dict[str, Any] | None = None
     started_t: float | None = None
+    last_t: float | None = None
+    block_times: dict[int, dict[str, Any]] = field(default_factory=dict)
+    """Per study block: session-clock time of its first and last phase event, its condition."""
 
     def apply(self, event: Mapping[str, Any]) -> None:
         """Fold one prepared event in (see :meth:`ConsoleView.apply`)."""
         kind = event.get("kind")
         t = event.get("t")
-        if self.started_t is None and isinstance(t, int | float):
-            self.started_t = float(t)
+        if isinstance(t, int | float):
+            self.started_t = float(t) if self.started_t is None else self.started_t
+            self.last_t = float(t)
         if kind == "session":
             self.session.update(event)
         elif kind in ("headset", "connection"):
@@ -61,6 +65,12 @@ class ParticipantHistory:
             if "latency_ms" in event:
                 self.headset["latency_ms"] = event["latency_ms"]
         elif kind == "phase":
+            block = event.get("block")
+            if isinstance(block, int) and block > 0 and isinstance(t, int | float):
+                times = self.block_times.setdefault(
+                    block, {"start": t, "end": t, "condition": event.get("condition")}
+                )
+                times["end"] = t
             if event.get("phase") == "paused":
                 # Keep what was paused; the page shows it under a PAUSED banner.
                 before = self.phase or {}
@@ -106,6 +116,8 @@ class ParticipantHistory:
             "log": list(self.log),
             "summary": self.summary,
             "started_t": self.started_t,
+            "last_t": self.last_t,
+            "block_times": [{"block": b, **times} for b, times in sorted(self.block_times.items())],
         }
 
 

@@ -134,6 +134,7 @@ def test_a_live_session_seen_and_steered_from_the_console(
     positions = [next(i for i, s in enumerate(seen) if s.startswith(o)) for o in order]
     assert positions == sorted(positions), seen
     assert page.is_visible("#summary-card")
+    page.screenshot(path=str(artifacts_dir / "console_summary.png"), full_page=True)
 
     live_study.loop_thread.call(live_study.server.stop())  # flush and close the recorder
     folder = live_study.data_dir / "consoletest" / "P001"

@@ -96,3 +96,16 @@ def test_the_servers_session_fills_what_the_history_lacks() -> None:
     assert snapshot["server"]["port"] == 8765
     assert snapshot["session"]["pairing_token"] == "tok"
     assert snapshot["session"]["data_path"] == "data/raw/demo/P001"
+
+
+def test_block_times_span_each_blocks_phase_events() -> None:
+    view = ConsoleView()
+    for t, phase, block in [(5.0, "driving", 0), (10.0, "trial_ready", 1), (20.0, "ranking", 1),
+                            (35.0, "questionnaire", 1), (40.0, "trial_ready", 2)]:  # fmt: skip
+        view.apply({**event("phase", phase=phase, block=block, condition="XAI"), "t": t}, 0.0)
+    snapshot = view.snapshot("P001", {})
+    assert snapshot["block_times"] == [
+        {"block": 1, "start": 10.0, "end": 35.0, "condition": "XAI"},
+        {"block": 2, "start": 40.0, "end": 40.0, "condition": "XAI"},
+    ]
+    assert (snapshot["started_t"], snapshot["last_t"]) == (5.0, 40.0)

@@ -25,6 +25,7 @@
     trialConditions: new Map(),
     blockTimes: new Map(),
     firstT: null,
+    lastT: null,
     endT: null,
     lastRanking: null,
     questionnaire: [],
@@ -61,6 +62,7 @@
 
   // ---------- state ----------
   function applyEvent(ev) {
+    if (typeof ev.t === "number" && ev.kind !== "snapshot") state.lastT = ev.t;
     switch (ev.kind) {
       case "snapshot": return applySnapshot(ev);
       case "session": state.session = { ...(state.session || {}), ...ev }; break;
@@ -98,8 +100,9 @@
     state.session = snap.session || null;
     state.headset = snap.headset || { connected: false };
     state.trialConditions = new Map();
-    state.blockTimes = new Map();
-    state.firstT = snap.started_t ?? ((snap.log || []).length ? snap.log[0].t ?? null : null);
+    state.blockTimes = new Map((snap.block_times || []).map((b) => [b.block, { start: b.start, end: b.end, condition: b.condition }]));
+    state.firstT = snap.started_t ?? null;
+    state.lastT = snap.last_t ?? null;
     state.endT = null;
     state.phase = { phase: "setup" };
     state.paused = false;
@@ -147,7 +150,7 @@
 
   // Phase events, in the console's terms: "training" or "trial" (with step_name), or a form phase.
   function applyPhase(ev) {
-    const t = ev.t ?? Date.now() / 1000;
+    const t = ev.t ?? state.lastT ?? 0;
     state.firstT = state.firstT ?? t;
     if (ev.block != null && ev.block > 0) {
       const times = state.blockTimes.get(ev.block) || { start: t, end: t, condition: conditionName(ev.condition) };
@@ -257,13 +260,13 @@
     const order = (state.session && state.session.order) || [];
     const study = [...state.rankings.values()].filter(isStudyRanking);
     const ended = state.log.filter((e) => e.kind === "control" && e.ok !== false && ["repeat", "skip", "abort"].includes(e.action) && e.trial_id);
-    const end = state.endT ?? Date.now() / 1000;
+    const end = state.endT ?? state.lastT;
     return {
       status: state.phase.phase,
       trials_done: study.length,
       trials_total: order.reduce((n, b) => n + ((b.scenarios && b.scenarios.length) || 0), 0) || null,
       aborted_attempts: ended.length,
-      duration_s: state.firstT != null ? end - state.firstT : null,
+      duration_s: state.firstT != null && end != null ? end - state.firstT : null,
       block_durations: [...state.blockTimes.entries()].sort((a, b) => a[0] - b[0])
         .map(([block, times]) => ({ block, condition: times.condition, duration_s: times.end - times.start })),
       data_path: state.session && state.session.data_path,
