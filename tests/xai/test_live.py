@@ -26,16 +26,17 @@ from tests.xai.conftest import random_actor, random_states
 
 def test_analytic_gradient_equals_torch_autograd(actor: ActorNetwork) -> None:
     # Reference: torch autograd (vanilla_gradient, itself checked against captum and
-    # finite differences) on the same float32 weights.
+    # finite differences) on the same float32 weights. Summation order differs, so small
+    # entries of a gradient carry float32 rounding of its largest ones: atol scales with it.
     explainer = Explainer(actor)
     states = random_states(500, seed=5)
-    np.testing.assert_allclose(
-        explainer.pre_tanh_gradient(states), vanilla_gradient(actor, states), rtol=1e-5, atol=1e-7
-    )
-    for state in states[:20]:
-        np.testing.assert_allclose(
-            explainer.pre_tanh_gradient(state), vanilla_gradient(actor, state), rtol=1e-5, atol=1e-7
-        )
+    expected = vanilla_gradient(actor, states)
+    scale = np.abs(expected).max(axis=1, keepdims=True)
+    difference = np.abs(explainer.pre_tanh_gradient(states) - expected)
+    assert np.all(difference <= 1e-5 * np.abs(expected) + 1e-6 * scale)
+    for state, row_expected, row_scale in zip(states[:20], expected, scale, strict=False):
+        difference = np.abs(explainer.pre_tanh_gradient(state) - row_expected)
+        assert np.all(difference <= 1e-5 * np.abs(row_expected) + 1e-6 * row_scale)
 
 
 def test_batches_larger_than_a_chunk_are_explained_whole() -> None:
