@@ -207,3 +207,21 @@ def test_consent_is_confirmed_once_and_recorded_as_a_note(
         assert late.is_hidden("#btn-consent")
     finally:
         late.close()
+
+
+def test_a_console_can_switch_between_the_servers_sessions(
+    console_server: ConsoleServer, page: Any
+) -> None:
+    hub = console_server.hub
+    for participant in ("P001", "P002"):
+        hub.publish({"kind": "session", "study": "sim", "participant": participant})
+    page.goto(console_server.page_url() + "?participant=P002")
+    page.wait_for_function(
+        "document.querySelector('#participant-id').textContent === 'participant P002'"
+    )
+    assert page.is_visible("#participant-select")
+    page.select_option("#participant-select", "P001")
+    page.wait_for_function(
+        "document.querySelector('#participant-id').textContent === 'participant P001'"
+    )
+    assert "participant=P001" in page.url

@@ -191,3 +191,45 @@ def test_a_failing_hub_costs_the_console_nothing_but_that_control() -> None:
         await ws.close()
 
     run(scenario)
+
+
+class TwoSessionHub(FakeHub):
+    """A hub serving two participants whose control names the participant, like the server's."""
+
+    def snapshot(self) -> dict[str, Any]:
+        return {"study": "demo", "server": {}, "sessions": [
+            {"participant": "P001", "phase": "demographics", "block_order": ["XAI"]},
+            {"participant": "P002", "phase": "instructions", "block_order": ["None"]},
+        ]}  # fmt: skip
+
+    async def control(  # type: ignore[override]
+        self, action: str, reason: str | None = None, note: str | None = None,
+        participant: str | None = None,
+    ) -> dict[str, Any]:  # fmt: skip
+        self.controls.append((action, reason, participant))
+        return {"ok": True, "code": None, "reason": None}
+
+
+def test_a_console_follows_one_participant_and_steers_only_that_session() -> None:
+    async def main() -> None:
+        hub = TwoSessionHub()
+        app = web.Application()
+        add_console_routes(app, hub)
+        async with TestClient(TestServer(app, host="127.0.0.1", port=0)) as client:
+            ws = await client.ws_connect(f"{CONSOLE_SOCKET_PATH}?participant=P002")
+            snapshot = await receive(ws)
+            assert snapshot["participant"] == "P002"
+            assert snapshot["participants"] == ["P001", "P002"]
+            assert snapshot["phase"]["phase"] == "instructions"
+            hub.publish({"kind": "log", "message": "for P001", "participant": "P001"})
+            hub.publish({"kind": "log", "message": "for P002", "participant": "P002"})
+            assert (await receive(ws))["message"] == "for P002"
+            await ws.send_json({"kind": "control", "action": "pause", "request_id": 1})
+            assert (await receive(ws))["ok"] is True
+            assert hub.controls == [("pause", None, "P002")]
+            default = await client.ws_connect(CONSOLE_SOCKET_PATH)
+            assert (await receive(default))["participant"] == "P001"  # the server's first
+            await ws.close()
+            await default.close()
+
+    asyncio.run(main())

@@ -96,7 +96,21 @@
     render(ev.kind);
   }
 
+  // A server with several sessions (xvr simulate): choose which one this console follows.
+  function renderParticipantChoice(snap) {
+    const select = $("participant-select");
+    const participants = snap.participants || [];
+    select.hidden = participants.length < 2;
+    if (select.hidden) return;
+    select.replaceChildren(...participants.map((p) => {
+      const option = el("option", { value: p }, p);
+      if (p === snap.participant) option.selected = true;
+      return option;
+    }));
+  }
+
   function applySnapshot(snap) {
+    renderParticipantChoice(snap);
     state.session = snap.session || null;
     state.headset = snap.headset || { connected: false };
     state.trialConditions = new Map();
@@ -633,6 +647,11 @@
       send("abort", { reason });
     });
     $("reason-input").addEventListener("input", (e) => e.target.classList.remove("invalid"));
+    $("participant-select").addEventListener("change", (e) => {
+      const url = new URL(location.href);
+      url.searchParams.set("participant", e.target.value);
+      location.assign(url);
+    });
     const addNote = () => {
       const note = $("note-input").value.trim();
       if (!note) {
@@ -667,8 +686,11 @@
   // ---------- connection ----------
   function connect() {
     const scheme = location.protocol === "https:" ? "wss" : "ws";
-    const query = token ? `?token=${encodeURIComponent(token)}` : "";
-    socket = new WebSocket(`${scheme}://${location.host}/ws/console${query}`);
+    const query = new URLSearchParams();
+    if (token) query.set("token", token);
+    if (params.get("participant")) query.set("participant", params.get("participant"));
+    const search = query.toString() ? `?${query}` : "";
+    socket = new WebSocket(`${scheme}://${location.host}/ws/console${search}`);
     socket.addEventListener("open", () => { reconnectDelay = 500; });
     socket.addEventListener("message", (message) => {
       if (!state.connected) { state.connected = true; }
