@@ -121,6 +121,19 @@ class ParticipantHistory:
         }
 
 
+def _with_trial_identity(ranking: dict[str, Any], trial: Mapping[str, Any] | None) -> None:
+    """Give a ranking its trial's condition and block (the server's ranking names only the id),
+    so a console opened later still counts it for the right condition."""
+    if trial is None or ranking.get("trial_id") != trial.get("trial_id"):
+        return
+    condition = trial.get("condition")
+    name = condition.get("name") if isinstance(condition, Mapping) else condition
+    ranking.setdefault("condition", name)
+    for key in ("block", "trial_in_block", "phase"):
+        if key in trial:
+            ranking.setdefault(key, trial[key])
+
+
 def _attempt_key(event: Mapping[str, Any] | None) -> tuple[Any, Any]:
     if event is None:
         return (None, None)
@@ -142,7 +155,10 @@ class ConsoleView:
         prepared = console_event(event)
         prepared["received_at"] = received_at
         participant = prepared.get("participant")
-        self.histories.setdefault(participant, ParticipantHistory()).apply(prepared)
+        history = self.histories.setdefault(participant, ParticipantHistory())
+        if prepared.get("kind") == "ranking":
+            _with_trial_identity(prepared, history.trial)
+        history.apply(prepared)
         return prepared
 
     def participants(self, hub_snapshot: Mapping[str, Any]) -> list[str]:

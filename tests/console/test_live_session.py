@@ -135,6 +135,14 @@ def test_a_live_session_seen_and_steered_from_the_console(
     assert positions == sorted(positions), seen
     assert page.is_visible("#summary-card")
     page.screenshot(path=str(artifacts_dir / "console_summary.png"), full_page=True)
+    late = browser_context.new_page()  # a console opened after the session sees the same
+    late.goto(live_study.page_url)
+    late.wait_for_function(
+        "document.querySelector('#phase-title').textContent === 'Session complete'"
+    )
+    for part in ("#tau-table", "#summary-facts", "#questionnaire-table", "#order-table"):
+        assert late.inner_text(part) == page.inner_text(part), part
+    late.close()
 
     live_study.loop_thread.call(live_study.server.stop())  # flush and close the recorder
     folder = live_study.data_dir / "consoletest" / "P001"

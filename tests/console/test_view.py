@@ -109,3 +109,14 @@ def test_block_times_span_each_blocks_phase_events() -> None:
         {"block": 2, "start": 40.0, "end": 40.0, "condition": "XAI"},
     ]
     assert (snapshot["started_t"], snapshot["last_t"]) == (5.0, 40.0)
+
+
+def test_a_ranking_gets_its_trials_condition_for_late_consoles() -> None:
+    view = ConsoleView()
+    view.apply(event("trial", trial_id="B2-T03", attempt=1, block=2, trial_in_block=3,
+                     phase="study", condition="Lidar"), 0.0)  # fmt: skip
+    sent = view.apply(event("ranking", trial_id="B2-T03", attempt=1, tau=0.2), 0.0)
+    assert (sent["condition"], sent["block"], sent["trial_in_block"]) == ("Lidar", 2, 3)
+    other = view.apply(event("ranking", trial_id="B2-T04", attempt=1, tau=0.1), 0.0)
+    assert "condition" not in other
+    assert view.snapshot("P001", {})["rankings"][0]["condition"] == "Lidar"
