@@ -7,14 +7,14 @@ ranking:
   # Scene cues every participant sees, z-scored over a trial's objects and weighted.
   heuristics:
     robot_proximity: 1.0    # nearer to the robot where it halted = more important
-    in_front: 0.6           # in front of the halted robot (cosine of the bearing)
-    path_proximity: 0.6     # nearer to the path the robot drove
+    in_front: 1.0           # in front of the halted robot (cosine of the bearing)
+    path_proximity: 0.3     # nearer to the path the robot drove
   xai_weight: 1.6           # weight of the perceived outline widths (XAI shown)
-  xai_perception_sd: 0.542   # noise on a perceived width, in importance units (0-1)
+  xai_perception_sd: 0.522   # noise on a perceived width, in importance units (0-1)
   lidar_weight: 0.15        # weight of "the rays hit it" (lidar shown)
-  decision_sd: 0.125          # per-object noise of the final judgement (z units)
+  decision_sd: 0.222          # per-object noise of the final judgement (z units)
   skill_sd: 0.8             # participant random effect: log-sd of the signal-to-noise gain
-  xai_uptake_sd: 0.6        # participant random effect: log-sd of the XAI weight
+  xai_uptake_sd: 1.0        # participant random effect: log-sd of the XAI weight
   heuristic_sd: 0.5         # participant random effect: sd of each own heuristic weight
   revision_rate: 0.25       # chance per trial of one reset-and-redo of the ranking
   response_time_s: {mean: 7.0, sd: 2.5, min: 2.0}
