@@ -39,7 +39,7 @@ from study.nav.geometry import Pose
 from study.protocol import PROTOCOLS_DIR
 from study.server.fastschema import Check, compile_schema
 
-PROTOCOL_VERSION: Final = "1.0.0"
+PROTOCOL_VERSION: Final = "1.1.0"
 """The protocol this server speaks (semver); see the handshake's version rule."""
 
 SCHEMAS_DIR: Final = PROTOCOLS_DIR / "schemas"
@@ -121,6 +121,7 @@ class Ready:
 @dataclass(frozen=True)
 class Heartbeat:
     t: float
+    rtt_ms: float | None = None  # the headset's last measured heartbeat round trip
 
 
 @dataclass(frozen=True)
@@ -217,7 +218,9 @@ _BUILDERS: Final[Mapping[str, Callable[[dict[str, Any]], ClientMessage]]] = {
         m.get("participant"),
     ),
     "ready": lambda m: Ready(),
-    "heartbeat": lambda m: Heartbeat(float(m["t"])),
+    "heartbeat": lambda m: Heartbeat(
+        float(m["t"]), None if m.get("rtt_ms") is None else float(m["rtt_ms"])
+    ),
     "demographics": lambda m: DemographicsAnswers(int(m["seq"]), m["answers"]),
     "instructions_done": lambda m: InstructionsDone(int(m["seq"])),
     "a_press": lambda m: APress(int(m["seq"]), m["trial_id"], int(m["attempt"])),

@@ -320,7 +320,10 @@ def transition(ctx: SessionContext, state: SessionState, event: SessionEvent) ->
         return _finish(state, _Effects(phase_messages(ctx, state)))
     if isinstance(message, Heartbeat):
         ack = {"type": "heartbeat_ack", "t": message.t, "server_t": t}
-        return _finish(state, _Effects((ack,), notices=({"kind": "heartbeat"},)))
+        notice: dict[str, Any] = {"kind": "heartbeat"}
+        if message.rtt_ms is not None:
+            notice["latency_ms"] = message.rtt_ms
+        return _finish(state, _Effects((ack,), notices=(notice,)))
     if isinstance(message, Hello):
         return _reject(
             state,

@@ -12,9 +12,11 @@ import pytest
 
 from study.server.codec import (
     MAX_FRAME_BYTES,
+    PROTOCOL_VERSION,
     APress,
     Codec,
     ErrorCode,
+    Heartbeat,
     Hello,
     ProtocolViolation,
     StateReport,
@@ -209,7 +211,8 @@ def test_schemas_are_draft_2020_12_and_one_per_message() -> None:
     [
         ("1.0.0", "secret", None),
         ("1.0.7", "secret", None),
-        ("1.1.0", "secret", "version_mismatch"),
+        ("1.1.0", "secret", None),
+        ("1.2.0", "secret", "version_mismatch"),
         ("2.0.0", "secret", "version_mismatch"),
         ("0.9.0", "secret", "version_mismatch"),
         ("1.0.0", "Secret", "bad_token"),
@@ -222,4 +225,12 @@ def test_the_handshake_rule_without_a_socket(version: str, token: str, code: str
     refusal = check_hello(Hello(version, "app", "dev", token), token="secret")
     assert (refusal[0].value if refusal else None) == code
     if refusal and code == "version_mismatch":
-        assert version in refusal[1] and "1.0.0" in refusal[1]
+        assert version in refusal[1] and PROTOCOL_VERSION in refusal[1]
+
+
+def test_heartbeat_may_carry_the_headsets_round_trip(codec: Codec) -> None:
+    plain = codec.decode('{"type": "heartbeat", "t": 3.5}')
+    timed = codec.decode('{"type": "heartbeat", "t": 3.5, "rtt_ms": 4.25}')
+    assert plain == Heartbeat(3.5) and timed == Heartbeat(3.5, 4.25)
+    negative = codec.decode('{"type": "heartbeat", "t": 3.5, "rtt_ms": -1}')
+    assert isinstance(negative, ProtocolViolation)

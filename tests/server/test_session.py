@@ -382,3 +382,15 @@ def test_a_second_a_press_in_the_same_attempt_changes_nothing(
     assert session.state.trial.next_step == 0
     stale = headset.event({"type": "a_press", "trial_id": "T1", "attempt": 9})
     assert session.receive(codec.decode(stale), 1.3).messages[0]["code"] == "wrong_trial"
+
+
+def test_heartbeats_are_acknowledged_and_show_the_round_trip_to_the_console(
+    ctx: SessionContext, codec: Codec
+) -> None:
+    session, _ = fresh(ctx)
+    plain = session.receive(codec.decode('{"type": "heartbeat", "t": 2.0}'), 1.0)
+    timed = session.receive(codec.decode('{"type": "heartbeat", "t": 3.0, "rtt_ms": 4.5}'), 2.0)
+    assert plain.messages[0] == {"type": "heartbeat_ack", "ack": 0, "t": 2.0, "server_t": 1.0}
+    assert plain.notices == ({"kind": "heartbeat"},)
+    assert timed.notices == ({"kind": "heartbeat", "latency_ms": 4.5},)
+    assert session.state.phase is Phase.DEMOGRAPHICS
