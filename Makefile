@@ -28,8 +28,9 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check study analysis tests benchmarks
 	$(VENV)/bin/mypy
 
+# Benchmark files are bench_*.py so that make test never collects them.
 bench: $(STAMP)
-	$(PYTHON) -m pytest -q benchmarks --benchmark-enable --benchmark-only
+	$(PYTHON) -m pytest -q benchmarks -o python_files='bench_*.py' --benchmark-enable --benchmark-only
 
 clean:
 	rm -rf $(VENV) reports/demo .pytest_cache .mypy_cache .ruff_cache
