@@ -43,8 +43,8 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     simulate.set_defaults(func=run_simulate)
 
 
-DEFAULT_SIMULATION_SEED = 1
-"""Seed of ``xvr simulate``'s participants; docs/simulation.md shows seeds 0-4 and why 1."""
+DEFAULT_SIMULATION_SEED = 2
+"""Seed of ``xvr simulate``'s participants; docs/simulation.md shows seeds 0-4 and why 2."""
 
 
 def _common_options(

@@ -13,7 +13,8 @@ consistently unless it is a careless responder straight-lining a form.
 Individual differences are random effects drawn once per participant
 (:func:`draw_traits`): a signal-to-noise gain, an uptake of the XAI outlines,
 the participant's own weights of the scene cues,
-an intercept and per-condition offsets of the questionnaire, and whether it is
+an intercept and per-condition offsets (per construct group) of the
+questionnaire, and whether it is
 careless now and then. Every draw comes from a generator seeded by
 ``(study seed, participant, what is drawn)``, so answers do not depend on the
 order of events or on reconnects. Parameters are data: ``participant.yaml``.
@@ -114,11 +115,17 @@ class QuestionnaireModel:
     careless_fraction: float
     careless_rate: float
 
-    def level(self, construct: str, visualisation: Visualisation) -> float:
-        for levels in self.constructs:
+    def group(self, construct: str) -> int:
+        """Index of the construct's group in ``constructs`` (``len(constructs)``: ``other``)."""
+        for index, levels in enumerate(self.constructs):
             if construct in levels.names:
-                return levels.of(visualisation)
-        return self.other.of(visualisation)
+                return index
+        return len(self.constructs)
+
+    def level(self, construct: str, visualisation: Visualisation) -> float:
+        index = self.group(construct)
+        levels = self.constructs[index] if index < len(self.constructs) else self.other
+        return levels.of(visualisation)
 
 
 @dataclass(frozen=True)
@@ -281,7 +288,7 @@ class Traits:
     skill: float
     xai_uptake: float
     intercept: float
-    condition_offsets: ByVisualisation
+    condition_offsets: tuple[ByVisualisation, ...]
     careless: bool
     heuristics: Heuristics
 
@@ -289,23 +296,32 @@ class Traits:
 def draw_traits(model: ParticipantModel, rng: np.random.Generator) -> Traits:
     """Draw one participant's random effects."""
     r, q = model.ranking, model.questionnaire
-    return Traits(
-        skill=float(np.exp(rng.normal(0.0, r.skill_sd))),
-        xai_uptake=float(np.exp(rng.normal(0.0, r.xai_uptake_sd))),
-        intercept=float(rng.normal(0.0, q.participant_sd)),
-        condition_offsets=ByVisualisation(
+    skill = float(np.exp(rng.normal(0.0, r.skill_sd)))
+    xai_uptake = float(np.exp(rng.normal(0.0, r.xai_uptake_sd)))
+    heuristics = Heuristics(
+        *(
+            getattr(r.heuristics, name) + float(rng.normal(0.0, r.heuristic_sd))
+            for name in ("robot_proximity", "in_front", "path_proximity")
+        )
+    )
+    # One set of condition offsets per construct group: liking a block's visualisation
+    # need not move trust or plausibility with the SIPA items.
+    offsets = tuple(
+        ByVisualisation(
             *(
                 float(rng.normal(0.0, q.condition_sd.of(v)))
                 for v in ("none", "xai", "lidar", "both")
             )
-        ),
+        )
+        for _ in range(len(q.constructs) + 1)
+    )
+    return Traits(
+        skill=skill,
+        xai_uptake=xai_uptake,
+        intercept=float(rng.normal(0.0, q.participant_sd)),
+        condition_offsets=offsets,
         careless=bool(rng.random() < q.careless_fraction),
-        heuristics=Heuristics(
-            *(
-                getattr(r.heuristics, name) + float(rng.normal(0.0, r.heuristic_sd))
-                for name in ("robot_proximity", "in_front", "path_proximity")
-            )
-        ),
+        heuristics=heuristics,
     )
 
 
@@ -346,17 +362,20 @@ def answer_questionnaire(
 ) -> dict[str, int]:
     """Raw answers (before reverse coding) to every item of the questionnaire."""
     scale = questionnaire.scale
-    base = traits.intercept + traits.condition_offsets.of(visualisation)
     items: tuple[QuestionItem, ...] = questionnaire.items
+
+    def latent(construct: str) -> float:
+        offset = traits.condition_offsets[model.group(construct)].of(visualisation)
+        return model.level(construct, visualisation) + traits.intercept + offset
+
     if traits.careless and rng.random() < model.careless_rate:
         # Straight-lining: one answer for every item, reverse-coded ones included.
-        level = np.mean([model.level(i.construct, visualisation) for i in items]) + base
+        level = np.mean([latent(i.construct) for i in items])
         value = int(np.clip(round(level), scale.min, scale.max))
         return {item.id: value for item in items}
     answers = {}
     for item in items:
-        agreement = model.level(item.construct, visualisation) + base
-        agreement += float(rng.normal(0.0, model.item_sd))
+        agreement = latent(item.construct) + float(rng.normal(0.0, model.item_sd))
         value = int(np.clip(round(agreement), scale.min, scale.max))
         answers[item.id] = scale.reverse(value) if item.id in questionnaire.reverse_coded else value
     return answers
