@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from study.nav.geometry import Pose
 from study.recording.reader import read_table
 from study.server.launch import StudyInputs
 from study.sim.study import SimulationSettings, dataset_problems, simulate_async
@@ -67,3 +68,47 @@ def test_a_simulation_never_overwrites_a_recorded_study(
     with pytest.raises(SimulationError, match="never overwrites"):
         asyncio.run(simulate_async(settings, inputs=small_study))
     assert (tmp_path / "simtest" / "P001" / "session.json").read_text() == "{}"
+
+
+def test_the_headsets_participant_ranked_exactly_what_the_recording_shows(
+    tmp_path: Path, small_study: StudyInputs
+) -> None:
+    """Rebuild each trial's view from the recorded drive: the model ranks it as recorded.
+
+    So the virtual headset shows its participant exactly the scene, path,
+    outlines and ray hits of the recorded trial, and the in-process calibration
+    (which builds views the same way) stands for the networked simulation.
+    """
+    from study.nav.kinematics import unicycle_step
+    from study.nav.world import World
+    from study.sim.participant import SimulatedParticipant, TrialView, load_model
+
+    settings = SimulationSettings(study="simtest", participants=1, out=tmp_path / "simtest", seed=5)
+    assert asyncio.run(simulate_async(settings, inputs=small_study, workers=0)).complete
+    folder = tmp_path / "simtest" / "P001"
+    steps = read_table(folder, "steps").to_pylist()
+    person = SimulatedParticipant.create(load_model(), seed=5, participant=1)
+    dt = 1.0 / small_study.protocol.timing.policy_hz
+    trials = read_table(folder, "trials").to_pylist()
+    for trial in trials:
+        scene = small_study.scenario_set.by_id(trial["scenario_id"]).scene
+        drive = sorted(
+            (
+                s
+                for s in steps
+                if (s["phase"], s["trial_index"]) == (trial["phase"], trial["trial_index"])
+            ),
+            key=lambda s: s["step"],
+        )
+        path = [Pose(s["x"], s["y"], s["yaw"]) for s in drive]
+        path.append(unicycle_step(path[-1], drive[-1]["v"], drive[-1]["omega"], dt))
+        view = TrialView.of(
+            scene,
+            path,
+            outline_widths=trial["importance"] if trial["xai"] else None,
+            hit_index=World(scene).scan(path[-2]).hit_index if trial["lidar"] else None,
+        )
+        answer = person.rank(
+            view, phase=trial["phase"], trial_index=trial["trial_index"], attempt=trial["attempt"]
+        )
+        assert list(answer.ranking) == trial["ranking"]
