@@ -41,7 +41,7 @@ from study.protocol import DemographicField, FreeformQuestion, Protocol, load_pr
 from study.sim.errors import HeadsetRefusedError
 from study.sim.participant import SimulatedParticipant, TrialView
 
-PROTOCOL_VERSION = "1.0.0"
+PROTOCOL_VERSION = "1.1.0"
 APP_VERSION = "xvr-sim-0.1.0"
 
 RECONNECTABLE_REFUSALS = frozenset({"replaced", "timeout"})
@@ -144,6 +144,13 @@ class HeadsetCore:
             "session_id": self.session_id,
             "participant": participant_id,
         }
+
+    def heartbeat(self, now: float) -> dict[str, Any]:
+        """A heartbeat at headset time ``now``, reporting the last measured round trip."""
+        message: dict[str, Any] = {"type": "heartbeat", "t": now}
+        if self.stats.latencies_s:
+            message["rtt_ms"] = round(self.stats.latencies_s[-1] * 1000.0, 3)
+        return message
 
     def _acknowledge(self, ack: int) -> None:
         if ack > self.acked:
@@ -452,7 +459,7 @@ async def _play(
     async def heartbeat() -> None:
         while True:
             async with send_lock:
-                await ws.send_str(json.dumps({"type": "heartbeat", "t": time.monotonic()}))
+                await ws.send_str(json.dumps(core.heartbeat(time.monotonic())))
             await asyncio.sleep(options.heartbeat_s)
 
     await ws.send_str(json.dumps(core.hello(options.token, options.participant_id)))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -81,6 +82,8 @@ def test_a_live_session_seen_and_steered_from_the_console(
 
     watch("Block 1 of 4")
     assert "headset connected" in page.inner_text("#headset-status")
+    # the headset reports its heartbeat round trip, which the top bar shows in ms
+    wait_for(lambda: re.fullmatch(r"RTT [0-9.]+ ms", page.inner_text("#latency")), what="RTT")
     block_1 = live_study.session_snapshot()["condition"]
 
     # Pause holds the session: the headset's next trial does not start until resume.

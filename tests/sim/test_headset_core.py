@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from typing import Any
 
 import jsonschema
@@ -188,3 +189,14 @@ def test_a_final_refusal_raises_and_a_replacement_does_not() -> None:
     assert core.handle({"type": "refused", "code": "replaced", "reason": "newer connection"}) == []
     with pytest.raises(HeadsetRefusedError, match="bad_token"):
         core.handle({"type": "refused", "code": "bad_token", "reason": "wrong token"})
+
+
+def test_heartbeats_report_the_last_measured_round_trip() -> None:
+    core = make_core()
+    first = core.heartbeat(10.0)
+    assert first == {"type": "heartbeat", "t": 10.0}
+    core.handle({"type": "heartbeat_ack", "ack": 0, "t": time.monotonic() - 0.004, "server_t": 1.0})
+    second = core.heartbeat(11.0)
+    assert 4.0 <= second["rtt_ms"] < 1000.0
+    check_schema(first)
+    check_schema(second)
