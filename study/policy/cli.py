@@ -20,7 +20,7 @@ from typing import Any
 
 from study.errors import PolicyError
 from study.policy.config import DEFAULT_CONFIG_PATH
-from study.policy.network import ACTOR_FILE, DEFAULT_POLICY_DIR, METADATA_FILE
+from study.policy.files import ACTOR_FILE, DEFAULT_POLICY_DIR, METADATA_FILE
 
 
 def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

@@ -23,10 +23,18 @@ import torch
 from torch import nn
 
 from study.errors import PolicyError
+from study.policy.files import ACTOR_FILE, DEFAULT_POLICY_DIR, METADATA_FILE
 
-DEFAULT_POLICY_DIR = Path(__file__).resolve().parents[2] / "data" / "policy"
-ACTOR_FILE = "actor.pt"
-METADATA_FILE = "policy.json"
+__all__ = [
+    "ACTOR_FILE",
+    "DEFAULT_POLICY_DIR",
+    "METADATA_FILE",
+    "ActorNetwork",
+    "LoadedPolicy",
+    "load_policy",
+    "save_policy",
+    "state_dict_hash",
+]
 
 
 class ActorNetwork(nn.Module):

@@ -362,3 +362,21 @@ def test_ground_truth_rejects_bad_input() -> None:
         ground_truth([0.1, 0.2], ["o1", "o1"])
     with pytest.raises(AttributionError, match="finite"):
         ground_truth([0.1, np.nan], ["o1", "o2"])
+
+
+def test_package_names_load_lazily_and_cli_imports_stay_light():
+    import subprocess
+    import sys
+
+    import study.xai
+
+    assert set(study.xai.__all__) == set(study.xai._SOURCES)
+    assert study.xai.Explainer.__name__ == "Explainer"
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        _ = study.xai.nothing  # type: ignore[attr-defined]
+    # building the xvr parser must not import torch (every command paid ~3 s for it)
+    probe = "import sys, study.cli; study.cli.build_parser(); print('torch' in sys.modules)"
+    result = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, check=True
+    )
+    assert result.stdout.strip() == "False"
