@@ -652,6 +652,39 @@ def _culprit(name: str, columns: Mapping[str, list[Any]], error: Exception) -> s
     return str(error)
 
 
+ABORTED_DIR = "aborted"
+"""Where a study keeps the folders of aborted sessions whose number was given out again."""
+
+
+def set_aside_aborted(folder: Path) -> Path | None:
+    """Move an aborted session's folder to ``<study>/aborted/<id>-<n>``, losing nothing.
+
+    The order ledger frees an aborted participant's number (its block order)
+    for the next person; their session needs the folder name, so the aborted
+    recording moves aside, whole, by one atomic rename. Returns the new place,
+    or None when ``folder`` does not exist. A folder whose session is not
+    ``aborted`` is left alone (the recorder then refuses to overwrite it).
+    """
+    if not folder.exists():
+        return None
+    try:
+        status = read_session(folder)["status"]
+    except SchemaError:
+        return None
+    if status != "aborted":
+        return None
+    retired = folder.parent / ABORTED_DIR
+    make_dirs_durable(retired)
+    attempt = 1
+    while (retired / f"{folder.name}-{attempt}").exists():
+        attempt += 1
+    target = retired / f"{folder.name}-{attempt}"
+    folder.rename(target)
+    fsync_dir(folder.parent)
+    fsync_dir(retired)
+    return target
+
+
 def _exists_message(folder: Path) -> str:
     status = "unknown status"
     with contextlib.suppress(SchemaError):

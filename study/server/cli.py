@@ -70,7 +70,9 @@ def add_parser(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from study.design import Ledger, default_ledger_path
     from study.design.ledger import Status, check_assign
+    from study.recording.writer import set_aside_aborted
     from study.server.launch import parse_participant, start_study_server
+    from study.server.plan import participant_label
 
     logging.basicConfig(
         level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
@@ -89,6 +91,9 @@ def run(args: argparse.Namespace) -> int:
                 "pass --resume to continue the recorded session, or choose another participant"
             )
         check_assign(ledger.state(), participant, force=False, reason=None)
+        retired = set_aside_aborted(args.data_dir / args.study / participant_label(participant))
+        if retired is not None:
+            print(f"xvr serve: the aborted session of this number moved to {retired}", flush=True)
 
     def finished(number: int, status: str, reason: str | None) -> None:
         if status == "completed":

@@ -273,3 +273,28 @@ def test_a_torn_last_log_line_is_cut_before_the_log_grows(tmp_path: Path) -> Non
     lines = [json.loads(line) for line in log.read_text().splitlines()]
     assert [line["seq"] for line in lines] == list(range(len(lines)))
     assert read_table(tmp_path / "demo" / "P001", "events").num_rows == len(lines)
+
+
+def test_an_aborted_session_moves_aside_whole_so_its_number_can_be_given_out_again(
+    tmp_path: Path,
+) -> None:
+    from study.recording.writer import set_aside_aborted
+
+    folder = tmp_path / "demo" / "P003"
+    assert set_aside_aborted(folder) is None  # nothing recorded yet
+    for attempt in (1, 2):
+        recorder = open_new(tmp_path, "P003")
+        record_full_trial(recorder, 1)
+        recorder.finish(status="aborted")
+        before = sorted(p.relative_to(folder) for p in folder.rglob("*"))
+        moved = set_aside_aborted(folder)
+        assert moved == tmp_path / "demo" / "aborted" / f"P003-{attempt}"
+        assert not folder.exists()
+        assert sorted(p.relative_to(moved) for p in moved.rglob("*")) == before
+        assert read_session(moved)["status"] == "aborted"
+    # a completed session is never moved: the recorder then refuses to overwrite it
+    done = open_new(tmp_path, "P003")
+    done.finish()
+    assert set_aside_aborted(folder) is None and folder.is_dir()
+    with pytest.raises(ParticipantExistsError):
+        open_new(tmp_path, "P003")
