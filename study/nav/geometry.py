@@ -181,7 +181,6 @@ class ObstacleArrays:
     box_rotation: FloatArray = field(
         repr=False
     )  # (2 nb, 2): world -> box-frame x rows, then y rows
-    box_rotation_t: FloatArray = field(repr=False)  # (2, 2 nb): its transpose, contiguous
     box_offset: FloatArray = field(repr=False)  # (2 nb,): box centres in their own frames
     box_half_flat: FloatArray = field(
         repr=False
@@ -213,7 +212,6 @@ class ObstacleArrays:
             circle_center=np.array([(o.x, o.y) for _, o in circles], dtype=float).reshape(-1, 2),
             circle_radius=np.array([o.length / 2 for _, o in circles], dtype=float),
             box_rotation=rotation,
-            box_rotation_t=np.ascontiguousarray(rotation.T),
             box_offset=np.einsum("ij,ij->i", rotation, np.concatenate([box_center, box_center])),
             box_half_flat=np.concatenate([half[:, 0], half[:, 1]]),
             column_index=np.array([i for i, _ in boxes + circles], dtype=np.int64),
@@ -242,27 +240,28 @@ def cast_rays(
     an obstacle reads 0 on every ray.
 
     Boxes use the slab method in each box's frame, circles the ray-circle
-    quadratic; both run as a few whole-array operations with the obstacles
-    along the short axis (this is the env's hot path: see benchmarks/README.md).
+    quadratic; both run as a few whole-array operations on (obstacle, ray)
+    arrays, rays along the contiguous axis so numpy's inner loops run over all
+    rays at once (this is the env's hot path: see benchmarks/README.md).
     """
     n_rays = directions.shape[0]
     if arrays.count == 0:
         return np.full(n_rays, max_range), np.full(n_rays, NO_HIT, dtype=np.int64), math.inf
     ch, sh = math.cos(pose.yaw), math.sin(pose.yaw)
-    world = directions @ np.array([[ch, sh], [-sh, ch]])  # rays in the world frame
-    columns = []
+    world = np.array([[ch, -sh], [sh, ch]]) @ directions.T  # rays in the world frame, (2, R)
+    rows = []
     nearest_surface = math.inf
     if len(arrays.box_index):
         sensor = _sensor_in_box_frames(arrays, pose.x, pose.y)
-        columns.append(_box_hits(arrays, sensor, world))
+        rows.append(_box_hits(arrays, sensor, world))
         nearest_surface = _box_clearance(arrays, sensor)
     if len(arrays.circle_index):
         offset = np.array([pose.x, pose.y]) - arrays.circle_center  # (nc, 2)
-        columns.append(_circle_hits(arrays, offset, world))
+        rows.append(_circle_hits(arrays, offset, world))
         nearest_surface = min(nearest_surface, _circle_clearance(arrays, offset))
-    hit_distance = columns[0] if len(columns) == 1 else np.concatenate(columns, axis=1)
-    nearest = np.argmin(hit_distance, axis=1)
-    distance = hit_distance.ravel()[np.arange(0, hit_distance.size, arrays.count) + nearest]
+    hit_distance = rows[0] if len(rows) == 1 else np.concatenate(rows)  # (obstacles, R)
+    nearest = np.argmin(hit_distance, axis=0)
+    distance = hit_distance.min(axis=0)
     in_range = distance < max_range
     return (
         np.where(in_range, distance, max_range),
@@ -289,16 +288,16 @@ def _sensor_in_box_frames(arrays: ObstacleArrays, x: float, y: float) -> FloatAr
 
 
 def _box_hits(arrays: ObstacleArrays, sensor: FloatArray, world: FloatArray) -> FloatArray:
-    """Per-ray entry distance into each box (inf on a miss), shape (R, nb)."""
-    # x and y slab columns side by side, (R, 2 nb): |x| <= hx and |y| <= hy
-    local = world @ arrays.box_rotation_t
-    bounds = np.stack([-arrays.box_half_flat - sensor, arrays.box_half_flat - sensor])
+    """Per-ray entry distance into each box (inf on a miss), shape (nb, R)."""
+    # x slab rows of every box, then y slab rows, (2 nb, R): |x| <= hx and |y| <= hy
+    local = arrays.box_rotation @ world
     with np.errstate(divide="ignore", invalid="ignore"):
-        crossings = bounds[:, None, :] / local  # (2, R, 2 nb): where each ray meets each slab side
-    entry, leave = np.fmin(crossings[0], crossings[1]), np.fmax(crossings[0], crossings[1])
+        low = (-arrays.box_half_flat - sensor)[:, None] / local
+        high = (arrays.box_half_flat - sensor)[:, None] / local
+    entry, leave = np.fmin(low, high), np.fmax(low, high)
     nb = len(arrays.box_index)
-    t_near = np.maximum(np.fmax(entry[:, :nb], entry[:, nb:]), 0.0)
-    t_far = np.fmin(leave[:, :nb], leave[:, nb:])
+    t_near = np.maximum(np.fmax(entry[:nb], entry[nb:]), 0.0)
+    t_far = np.fmin(leave[:nb], leave[nb:])
     # a hit needs t_near <= t_far and t_far >= 0; with t_near clamped at 0 one test covers both
     return np.where(t_near <= t_far, t_near, np.inf)
 
@@ -313,14 +312,14 @@ def _box_clearance(arrays: ObstacleArrays, sensor: FloatArray) -> float:
 
 
 def _circle_hits(arrays: ObstacleArrays, offset: FloatArray, world: FloatArray) -> FloatArray:
-    """Per-ray entry distance into each circle (inf on a miss, 0 from inside), shape (R, nc)."""
-    b = world @ offset.T  # projection of the centre offset on each ray, (R, nc)
+    """Per-ray entry distance into each circle (inf on a miss, 0 from inside), shape (nc, R)."""
+    b = offset @ world  # projection of the centre offset on each ray, (nc, R)
     c = (offset * offset).sum(axis=1) - arrays.circle_radius**2
     with np.errstate(invalid="ignore"):
-        t = -(b + np.sqrt(b * b - c))  # nan where the ray's line misses the circle
+        t = -(b + np.sqrt(b * b - c[:, None]))  # nan where the ray's line misses the circle
     t = np.where(t >= 0, t, np.inf)
     if np.any(c <= 0):  # sensor inside a circle: every ray starts inside it
-        t[:, c <= 0] = 0.0
+        t[c <= 0] = 0.0
     return t
 
 
