@@ -13,7 +13,7 @@ td3:
   learning_rate: 0.001
   buffer_size: 500000        # holds the whole run
   batch_size: 256
-  gamma: 0.99
+  gamma: 0.995               # far goals must outweigh standing still (0.99: 87% success, see docs)
   n_steps: 3                 # 3-step returns (SB3 NStepReplayBuffer): faster credit for sparse +-20
   tau: 0.005
   train_freq: 1              # every vectorised step (= n_envs environment steps) ...
