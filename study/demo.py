@@ -29,7 +29,9 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
     parser.add_argument("--participants", type=int, default=24, help="simulated participants")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the simulated participants")
+    parser.add_argument(
+        "--seed", type=int, default=None, help="seed of the simulated participants (xvr simulate's)"
+    )
     parser.set_defaults(func=run)
 
 
@@ -51,9 +53,10 @@ def run(args: argparse.Namespace) -> int:
 
     prepare_output(args.out)
     raw = args.out / "raw" / "demo"  # xvr simulate names the study folder after the study
+    seed = [] if args.seed is None else ["--seed", str(args.seed)]
     steps = [
         ["simulate", "--study", "demo", "--participants", str(args.participants),
-         "--seed", str(args.seed), "--out", str(raw)],
+         *seed, "--out", str(raw)],
         ["analyze", str(raw), "--out", str(args.out)],
     ]  # fmt: skip
     for step in steps:
