@@ -33,13 +33,13 @@ from typing import Protocol as TypingProtocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats
 
 from study.nav.geometry import NO_HIT, Pose
 from study.nav.kinematics import unicycle_step
 from study.nav.sensing import make_state
 from study.nav.settings import NavSettings
 from study.protocol import Protocol
+from study.scoring import ranking_tau, ranks_of
 from study.server.codec import (
     APress,
     ClientMessage,
@@ -833,19 +833,6 @@ def _on_state(
     return new_state, _Effects(replies, records, notices)
 
 
-def ranking_tau(ranks: ArrayLike, importance: ArrayLike) -> float:
-    """Kendall's tau-b of a participant's ranks (1 = most important) against importance.
-
-    The sign is chosen so that full agreement is +1; a constant importance
-    (no ground-truth order) gives NaN.
-    """
-    importance = np.asarray(importance, dtype=float)
-    if np.ptp(importance) == 0:
-        return math.nan
-    result = stats.kendalltau(-np.asarray(ranks, dtype=float), importance, variant="b")
-    return float(result.statistic)
-
-
 def _on_ranking(
     ctx: SessionContext, state: SessionState, message: RankingAnswer, t: float
 ) -> HandlerResult:
@@ -869,7 +856,7 @@ def _on_ranking(
             f"the ranking repeats {repeated} and misses {missing}; rank each of {list(ids)} once",
         )
     assert progress.importance is not None
-    ranks = [message.ranking.index(o) + 1 for o in ids]
+    ranks = ranks_of(message.ranking, ids)
     tau = ranking_tau(ranks, progress.importance)
     assert progress.t_drive_end is not None
     t_hold_end = progress.t_drive_end + ctx.protocol.timing.hold_s

@@ -26,11 +26,11 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy.stats import kendalltau, rankdata
 
 from study.nav.geometry import Pose, Scene
 from study.nav.world import World
 from study.protocol import Condition, Protocol, load_protocol
+from study.scoring import ranking_tau, ranks_of
 from study.sim.participant import (
     DEFAULT_MODEL_PATH,
     ParticipantModel,
@@ -143,12 +143,7 @@ def trial_tau(
     ranking: Sequence[str], object_ids: Sequence[str], importance: Sequence[float]
 ) -> float:
     """Kendall's tau-b of a ranking against the importance (agreement = +1; NaN if constant)."""
-    position = {obj: rank for rank, obj in enumerate(ranking, start=1)}
-    participant_ranks = [position[obj] for obj in object_ids]
-    truth_ranks = rankdata(-np.asarray(importance, dtype=float))
-    if np.all(truth_ranks == truth_ranks[0]):
-        return float("nan")
-    return float(kendalltau(participant_ranks, truth_ranks).statistic)
+    return ranking_tau(ranks_of(ranking, object_ids), importance)
 
 
 @dataclass(frozen=True)
