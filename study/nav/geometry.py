@@ -171,21 +171,13 @@ class ObstacleArrays:
     """
 
     box_index: IntArray
-    box_center: FloatArray  # (nb, 2)
-    box_cos: FloatArray  # (nb,)
-    box_sin: FloatArray
-    box_half: FloatArray  # (nb, 2)
+    box_rotation: FloatArray  # (2 nb, 2): world -> box-frame x rows, then y rows
+    box_offset: FloatArray  # (2 nb,): box centres in their own frames, x rows then y rows
+    box_half_flat: FloatArray  # (2 nb,): half length for x rows, half width for y rows
     circle_index: IntArray
     circle_center: FloatArray  # (nc, 2)
     circle_radius: FloatArray  # (nc,)
-    box_rotation: FloatArray = field(
-        repr=False
-    )  # (2 nb, 2): world -> box-frame x rows, then y rows
-    box_offset: FloatArray = field(repr=False)  # (2 nb,): box centres in their own frames
-    box_half_flat: FloatArray = field(
-        repr=False
-    )  # (2 nb,): half length for x rows, half width for y
-    column_index: IntArray = field(repr=False)  # obstacle index of each cast column (boxes first)
+    column_index: IntArray = field(repr=False)  # obstacle index of each cast row (boxes first)
 
     @property
     def count(self) -> int:
@@ -204,16 +196,12 @@ class ObstacleArrays:
         half = np.array([(o.length / 2, o.width / 2) for _, o in boxes], dtype=float).reshape(-1, 2)
         return cls(
             box_index=np.array([i for i, _ in boxes], dtype=np.int64),
-            box_center=box_center,
-            box_cos=box_cos,
-            box_sin=box_sin,
-            box_half=half,
-            circle_index=np.array([i for i, _ in circles], dtype=np.int64),
-            circle_center=np.array([(o.x, o.y) for _, o in circles], dtype=float).reshape(-1, 2),
-            circle_radius=np.array([o.length / 2 for _, o in circles], dtype=float),
             box_rotation=rotation,
             box_offset=np.einsum("ij,ij->i", rotation, np.concatenate([box_center, box_center])),
             box_half_flat=np.concatenate([half[:, 0], half[:, 1]]),
+            circle_index=np.array([i for i, _ in circles], dtype=np.int64),
+            circle_center=np.array([(o.x, o.y) for _, o in circles], dtype=float).reshape(-1, 2),
+            circle_radius=np.array([o.length / 2 for _, o in circles], dtype=float),
             column_index=np.array([i for i, _ in boxes + circles], dtype=np.int64),
         )
 
