@@ -2,11 +2,15 @@
 
 Usage: ``python crash_writer.py ROOT`` records study trials 1, 2, ... with 30
 steps each, logging an event per step, printing each finished trial index.
+Trials are paced (``PACE_S`` apart) so that even on a fast machine the kill
+lands mid-session, and the session is never finished: after the last trial
+the writer waits to be killed, as a crashed runner would.
 """
 
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -14,6 +18,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from helpers import record_full_trial
 
 from study.recording.writer import SessionRecorder, example_info
+
+PACE_S = 0.02
 
 
 def main(root: str) -> None:
@@ -23,7 +29,8 @@ def main(root: str) -> None:
             recorder.log_event("headset", "state", {"step": step}, key=f"h:{trial_index}:{step}")
         record_full_trial(recorder, trial_index)
         print(trial_index, flush=True)
-    recorder.finish()
+        time.sleep(PACE_S)
+    time.sleep(3600)  # killed by the test before this ends
 
 
 if __name__ == "__main__":

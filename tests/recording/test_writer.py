@@ -237,6 +237,7 @@ def test_a_killed_writer_leaves_every_finished_trial_readable(tmp_path: Path) ->
         for index in indices:
             assert steps.count(index) == 30  # a recorded trial has all its steps
         assert set(steps) - set(indices) <= {len(indices) + 1}  # or the attempt in progress
+        assert len(indices) < 48, "the kill should land mid-session; raise PACE_S"
         resumed = SessionRecorder.open(tmp_path, "crash", "P001", resume=True)
         assert resumed.resume_point is not None
         next_index = len(indices) + 1
