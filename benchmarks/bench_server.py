@@ -78,7 +78,9 @@ def make_sessions(count: int) -> list[Any]:
     for p in range(1, count + 1):
         design = ParticipantPlan(p, 0, 0, ("bench", "bench"), blocks)
         plan = build_plan(protocol, design, {"bench": scenario}, study="bench")
-        ctx = SessionContext(protocol, plan, explainer, settings, f"bench/P{p:03d}")
+        ctx = SessionContext(
+            protocol, plan, explainer, settings, f"bench/P{p:03d}", require_consent=False
+        )
         sessions.append(Session(ctx))
     return sessions
 

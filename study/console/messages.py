@@ -38,9 +38,6 @@ CONTROL_ACTIONS: tuple[str, ...] = ("pause", "resume", "repeat", "skip", "abort"
 REASON_REQUIRED: frozenset[str] = frozenset({"repeat", "skip", "abort"})
 """Actions refused without a reason: the reason goes into the participant's event log."""
 
-CONSENT_NOTE = "consent confirmed by the experimenter"
-"""The event-log note a ``consent`` control becomes (console.js reads the same text)."""
-
 MAX_TEXT_CHARS = 2000
 """Longest reason or note accepted; a longer one is refused rather than cut."""
 
@@ -105,13 +102,7 @@ def _optional_text(message: Mapping[str, Any], key: str) -> str | None:
 
 
 def hub_call(request: ControlRequest) -> tuple[str, str | None, str | None]:
-    """The ``hub.control(action, reason, note)`` arguments for a request.
-
-    The session's state machine has no consent step, so confirming consent is a
-    timestamped note in the participant's event log.
-    """
-    if request.action == "consent":
-        return "note", None, CONSENT_NOTE
+    """The ``hub.control(action, reason, note)`` arguments for a request."""
     return request.action, request.reason, request.note
 
 

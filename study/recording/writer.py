@@ -120,6 +120,8 @@ class ResumePoint:
     questionnaire_blocks: frozenset[int]
     demographics_done: bool
     freeform_done: bool
+    consent_confirmed: bool
+    """Whether the event log holds the experimenter's consent confirmation."""
 
     @property
     def last_trial(self) -> dict[str, Any] | None:
@@ -302,6 +304,12 @@ class SessionRecorder:
             questionnaire_blocks=frozenset(int(b) for b in questionnaire),
             demographics_done=(folder / "demographics.parquet").is_file(),
             freeform_done=(folder / "freeform.parquet").is_file(),
+            consent_confirmed=any(
+                record["source"] == "console"
+                and record["kind"] == "control"
+                and record["payload"].get("action") == "consent"
+                for record in read_json_lines(folder / EVENTS_LOG)
+            ),
         )
         recorder.log_event(
             "recorder",

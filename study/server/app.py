@@ -213,6 +213,8 @@ class SessionRuntime:
             "session_id": self.session_id,
             **describe(self.session.ctx, state),
             "paused_from": state.paused_from.value if state.paused_from else None,
+            "consent": state.consent_confirmed,
+            "consent_required": self.session.ctx.require_consent,
             "items": len(self.session.ctx.plan.items),
             "last_seq": state.last_seq,
             "connected": self.connection is not None and not self.connection.closed,

@@ -73,6 +73,7 @@ def run(args: argparse.Namespace) -> int:
     from study.recording.writer import set_aside_aborted
     from study.server.launch import parse_participant, start_study_server
     from study.server.plan import participant_label
+    from study.server.session import Phase
 
     logging.basicConfig(
         level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
@@ -129,6 +130,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"  experimenter console: http://{local}:{server.port}/{guard}", flush=True)
         if args.host not in LOOPBACK:
             print("  (the headset must be on the same network and present this token)", flush=True)
+        if runtime.session.state.phase is Phase.CONSENT:
+            print("  the session waits until you confirm consent in the console", flush=True)
         stop = asyncio.Event()
         loop = asyncio.get_running_loop()
         loop.add_signal_handler(signal.SIGTERM, stop.set)

@@ -33,7 +33,9 @@ from study.server.plan import (
     participant_label,
 )
 from study.server.session import (
+    ControlAction,
     ExplainerLike,
+    Phase,
     Session,
     SessionContext,
     SessionState,
@@ -151,7 +153,9 @@ def resume_progress(ctx: SessionContext, resume_point: Any) -> SessionState:
     def attempts(trial: PlannedTrial) -> int:
         return int(resume_point.next_attempt(trial.phase, trial.trial_index))
 
-    return resumed_state(ctx, done, attempts)
+    return resumed_state(
+        ctx, done, attempts, consent_confirmed=bool(resume_point.consent_confirmed)
+    )
 
 
 def open_runtime(
@@ -255,3 +259,16 @@ async def start_study_server(
     server = StudyServer(runtimes, hub, config)
     await server.start()
     return server
+
+
+async def confirm_consent(server: StudyServer, note: str) -> None:
+    """Confirm consent for every session still waiting for it, as a scripted experimenter.
+
+    For simulated studies and tests; a real session's consent is confirmed in
+    the console. ``note`` is recorded with the confirmation (say who scripted it).
+    """
+    for runtime in server.runtimes:
+        if runtime.session.state.phase is Phase.CONSENT:
+            answer = await runtime.control(ControlAction.CONSENT, None, note)
+            if not answer["ok"]:
+                raise ServeError(f"{runtime.participant}: consent not applied: {answer['reason']}")

@@ -70,12 +70,16 @@ from study.server.records import (
 GOAL_TOLERANCE_M = 0.01
 """How far a state's reported goal may be from the scenario's."""
 
+CONSENT_PENDING = "waiting for the experimenter to confirm consent"
+"""The ``paused`` reason a session is held with until consent is confirmed (SPEC 8 step 1)."""
+
 Message = dict[str, Any]
 
 
 class Phase(StrEnum):
     """The session's phases; ``error`` messages name them in ``state``."""
 
+    CONSENT = "consent"
     DEMOGRAPHICS = "demographics"
     INSTRUCTIONS = "instructions"
     TRIAL_READY = "trial_ready"
@@ -91,6 +95,7 @@ class Phase(StrEnum):
 TRIAL_PHASES = frozenset({Phase.TRIAL_READY, Phase.DRIVING, Phase.RANKING})
 
 EXPECTED: Mapping[Phase, str] = {
+    Phase.CONSENT: "no events until the experimenter confirms consent",
     Phase.DEMOGRAPHICS: "a demographics event",
     Phase.INSTRUCTIONS: "instructions_done",
     Phase.TRIAL_READY: "a_press",
@@ -113,6 +118,7 @@ class ControlAction(StrEnum):
     SKIP = "skip"
     ABORT = "abort"
     NOTE = "note"
+    CONSENT = "consent"
 
 
 NEEDS_REASON = frozenset({ControlAction.REPEAT, ControlAction.SKIP, ControlAction.ABORT})
@@ -150,6 +156,8 @@ class SessionContext:
     explainer: ExplainerLike
     settings: NavSettings
     session_id: str
+    require_consent: bool = True
+    """Hold the session before its first item until the experimenter confirms consent."""
 
     @property
     def drive_steps(self) -> int:
@@ -185,6 +193,7 @@ class SessionState:
     abort_reason: str | None = None
     next_attempts: Mapping[str, int] = field(default_factory=dict)
     """Attempt number each trial gets when next presented (absent: 1)."""
+    consent_confirmed: bool = False
 
 
 @dataclass(frozen=True)
@@ -253,21 +262,49 @@ def initial_state() -> SessionState:
 
 
 def resumed_state(
-    ctx: SessionContext, done: Callable[[object], bool], attempts: Callable[[PlannedTrial], int]
+    ctx: SessionContext,
+    done: Callable[[object], bool],
+    attempts: Callable[[PlannedTrial], int],
+    *,
+    consent_confirmed: bool,
 ) -> SessionState:
     """The state before :func:`start` for a resumed participant.
 
     ``done(item)`` says whether a plan item is recorded as finished;
     ``attempts(trial)`` gives the attempt number a trial gets when presented
-    next. The session continues at the first item not done.
+    next; ``consent_confirmed`` whether the recording holds the confirmation.
+    The session continues at the first item not done.
     """
     item = next((i for i, it in enumerate(ctx.plan.items) if not done(it)), len(ctx.plan.items))
     next_attempts = {t.trial_id: attempts(t) for t in ctx.plan.trials}
-    return SessionState(phase=Phase.DEMOGRAPHICS, item=item - 1, next_attempts=next_attempts)
+    return SessionState(
+        phase=Phase.DEMOGRAPHICS,
+        item=item - 1,
+        next_attempts=next_attempts,
+        consent_confirmed=consent_confirmed,
+    )
 
 
 def start(ctx: SessionContext, state: SessionState, t: float) -> Transition:
-    """Enter the item after ``state.item`` (the first one for a new session)."""
+    """Enter the item after ``state.item`` (the first one for a new session).
+
+    Without a confirmed consent (and ``ctx.require_consent``) nothing is entered
+    yet: the session waits in phase ``consent`` (the headset is shown ``paused``
+    with :data:`CONSENT_PENDING`) until the ``consent`` control.
+    """
+    if ctx.require_consent and not state.consent_confirmed and state.item + 1 < len(
+        ctx.plan.items
+    ):
+        waiting = replace(state, phase=Phase.CONSENT)
+        where = describe(ctx, waiting)
+        return _finish(
+            waiting,
+            _Effects(
+                phase_messages(ctx, waiting),
+                (EventRecord("server", "phase", where, t=t),),
+                (outline(ctx), {"kind": "phase", **where}),
+            ),
+        )
     new_state, effects = _enter(ctx, state, state.item + 1, t)
     return _finish(new_state, _Effects(notices=(outline(ctx),)) + effects)
 
@@ -513,6 +550,8 @@ def phase_messages(ctx: SessionContext, state: SessionState) -> tuple[Message, .
     phase = state.phase
     if phase is Phase.PAUSED:
         return ({"type": "paused", "reason": state.pause_reason},)
+    if phase is Phase.CONSENT:
+        return ({"type": "paused", "reason": CONSENT_PENDING},)
     if phase is Phase.DONE:
         return ({"type": "done"},)
     if phase is Phase.ABORTED:
@@ -1016,6 +1055,13 @@ def _control(ctx: SessionContext, state: SessionState, control: Control) -> Tran
             "wrong_state",
             f"cannot resume in phase '{state.phase.value}': the session is not paused",
         )
+    if action is ControlAction.PAUSE and state.phase is Phase.CONSENT:
+        return refuse(
+            "wrong_state",
+            "cannot pause in phase 'consent': the session waits for consent and has not begun",
+        )
+    if action is ControlAction.CONSENT and state.consent_confirmed:
+        return refuse("wrong_state", "consent is already confirmed for this session")
     if action is ControlAction.PAUSE and state.phase is Phase.PAUSED:
         return refuse(
             "wrong_state", "cannot pause in phase 'paused': the session is already paused"
@@ -1039,6 +1085,12 @@ def _control(ctx: SessionContext, state: SessionState, control: Control) -> Tran
     t = control.t
     if action is ControlAction.NOTE:
         return _finish(state, log)
+    if action is ControlAction.CONSENT:
+        confirmed = replace(state, consent_confirmed=True)
+        if state.phase is not Phase.CONSENT:
+            return _finish(confirmed, log)
+        new_state, effects = _enter(ctx, confirmed, state.item + 1, t)
+        return _finish(new_state, log + effects)
     if action is ControlAction.PAUSE:
         new_state = replace(
             state, phase=Phase.PAUSED, paused_from=state.phase, pause_reason=control.reason

@@ -25,6 +25,8 @@ from study.sim.errors import SimulationError
 from study.sim.headset import HeadsetCore, HeadsetOptions, HeadsetStats, run_headset
 from study.sim.participant import DEFAULT_MODEL_PATH, SimulatedParticipant, load_model
 
+SCRIPTED_CONSENT_NOTE = "simulated participant: consent confirmed by xvr simulate"
+
 
 @dataclass(frozen=True)
 class SimulationSettings:
@@ -178,7 +180,7 @@ async def simulate_async(
     or on this loop too with ``workers=0``.
     """
     from study.protocol import DEFAULT_PROTOCOL_PATH
-    from study.server.launch import start_study_server
+    from study.server.launch import confirm_consent, start_study_server
 
     settings.check()
     numbers = list(range(1, settings.participants + 1))
@@ -200,6 +202,7 @@ async def simulate_async(
             f"fresh and never overwrites: pass another --out or move {settings.out} away"
         ) from exc
     try:
+        await confirm_consent(server, SCRIPTED_CONSENT_NOTE)
         plans = {r.participant: r.session.ctx.plan for r in server.runtimes}
         source = inputs.protocol.source if inputs is not None else str(protocol_path)
         specs = [

@@ -14,7 +14,6 @@ from typing import Any
 import numpy as np
 import pytest
 
-from study.console.messages import CONSENT_NOTE
 from tests.console.conftest import ConsoleServer
 from tests.console.fake_hub import ScriptedSession
 
@@ -187,7 +186,7 @@ def test_a_guarded_console_shows_nothing_until_the_token_is_given(
     assert f"token={console.token}" in page.url
 
 
-def test_consent_is_confirmed_once_and_recorded_as_a_note(
+def test_consent_is_confirmed_once_and_late_consoles_know_it(
     console_server: ConsoleServer, page: Any, browser_context: Any
 ) -> None:
     console_server.hub.publish({"kind": "session", "study": "demo"})
@@ -197,7 +196,7 @@ def test_consent_is_confirmed_once_and_recorded_as_a_note(
     page.click("#btn-consent")
     page.wait_for_selector("#btn-consent", state="hidden")
     assert page.inner_text("#consent-state") == "consent confirmed"
-    assert console_server.hub.controls == [("note", None, CONSENT_NOTE)]
+    assert console_server.hub.controls == [("consent", None, None)]
     late = browser_context.new_page()
     try:
         late.goto(console_server.page_url())

@@ -59,7 +59,15 @@ def test_a_live_session_seen_and_steered_from_the_console(
     live_study: LiveStudy, page: Any, browser_context: Any, artifacts_dir: Path
 ) -> None:
     page.goto(live_study.page_url)
+    # The session waits for consent: nothing is shown to the participant before it.
+    page.wait_for_function(
+        "document.querySelector('#phase-title').textContent === 'Before the session'"
+    )
+    assert live_study.session_snapshot()["phase"] == "consent"
+    page.click("#btn-consent")
     page.wait_for_function("document.querySelector('#phase-title').textContent === 'Demographics'")
+    assert page.inner_text("#consent-state") == "consent confirmed"
+    assert page.is_hidden("#btn-consent")
     assert page.inner_text("#participant-id") == "participant P001"
     assert page.locator("#order-table tbody tr").count() == 5  # training + 4 blocks
     assert "headset not connected" in page.inner_text("#headset-status")
@@ -167,7 +175,7 @@ def test_a_live_session_seen_and_steered_from_the_console(
     reasons = [{"action": c["action"], "reason": c["reason"]} for c in controls]
     assert {"action": "repeat", "reason": REASON} in reasons
     assert {"action": "skip", "reason": SKIP_REASON} in reasons
-    assert [c["action"] for c in controls][:2] == ["pause", "resume"]
+    assert [c["action"] for c in controls][:3] == ["consent", "pause", "resume"]
     repeats = [c.get("trial_id") for c in controls if c["action"] == "repeat"]
     assert repeats == [repeated["trial_id"]], controls
 
@@ -207,14 +215,14 @@ def test_on_the_lab_network_the_console_needs_the_token(
 
     kind, code = study.loop_thread.call(try_without_token())
     assert (kind, code) == (WSMsgType.CLOSE, 4401)
-    assert study.session_snapshot()["phase"] == "demographics"
+    assert study.session_snapshot()["phase"] == "consent"
 
     page.fill("#login-token", study.server.token)
     page.click("#login-form button")
     page.wait_for_function(
         "document.querySelector('#participant-id').textContent === 'participant P001'"
     )
-    page.fill("#reason-input", "participant withdrew consent")
+    page.fill("#reason-input", "participant declined consent")
     page.click("#btn-abort")
     page.click("#btn-abort")
     page.wait_for_function(
@@ -231,5 +239,5 @@ def test_on_the_lab_network_the_console_needs_the_token(
         if e["kind"] == "control"
     ]
     assert [(c["action"], c["reason"]) for c in controls] == [
-        ("abort", "participant withdrew consent")
+        ("abort", "participant declined consent")
     ]

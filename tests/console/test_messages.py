@@ -10,7 +10,6 @@ import pytest
 
 from study.console.errors import ControlRequestError
 from study.console.messages import (
-    CONSENT_NOTE,
     MAX_TEXT_CHARS,
     ControlRequest,
     console_event,
@@ -128,6 +127,6 @@ def test_is_loopback(address: str | None, loopback: bool) -> None:
     assert is_loopback(address) is loopback
 
 
-def test_consent_becomes_a_timestamped_note_for_the_hub() -> None:
-    assert hub_call(parse_control(frame(action="consent"))) == ("note", None, CONSENT_NOTE)
+def test_consent_goes_to_the_hub_as_its_own_action() -> None:
+    assert hub_call(parse_control(frame(action="consent"))) == ("consent", None, None)
     assert hub_call(parse_control(frame(action="skip", reason="r"))) == ("skip", "r", None)

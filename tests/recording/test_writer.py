@@ -141,6 +141,19 @@ def test_resume_marks_the_interrupted_attempt_aborted_and_continues_after_it(
     assert len(session["resumed_at"]) == 1
 
 
+def test_a_resume_knows_whether_consent_was_confirmed(tmp_path: Path) -> None:
+    for participant, confirmed in (("P001", True), ("P002", False)):
+        recorder = open_new(tmp_path, participant)
+        recorder.log_event("console", "control", {"action": "note", "note": "consent?"})
+        if confirmed:
+            recorder.log_event("console", "control", {"action": "consent", "note": None})
+        recorder.close()
+        resumed = SessionRecorder.open(tmp_path, "demo", participant, resume=True)
+        assert resumed.resume_point is not None
+        assert resumed.resume_point.consent_confirmed is confirmed
+        resumed.close()
+
+
 def test_the_session_clock_continues_across_a_resume(tmp_path: Path) -> None:
     recorder = open_new(tmp_path)
     time.sleep(0.05)

@@ -68,11 +68,18 @@ def seeded_explainer(seed: int = 0) -> Explainer:
 
 
 def context(
-    trials_per_block: int = 2, session_id: str = "test/P001/run1", participant: int = 1
+    trials_per_block: int = 2,
+    session_id: str = "test/P001/run1",
+    participant: int = 1,
+    *,
+    require_consent: bool = False,
 ) -> SessionContext:
+    """A small session; without consent gating unless asked (test_session tests the gate)."""
     protocol = load_protocol()
     plan, _ = small_plan(protocol, trials_per_block, participant)
-    return SessionContext(protocol, plan, seeded_explainer(), default_settings(), session_id)
+    return SessionContext(
+        protocol, plan, seeded_explainer(), default_settings(), session_id, require_consent
+    )
 
 
 DEMOGRAPHICS = {

@@ -15,6 +15,7 @@ import pytest
 import torch
 
 from study.policy.network import ActorNetwork, save_policy
+from study.server.session import CONSENT_PENDING
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
@@ -69,7 +70,8 @@ def test_serve_refuses_to_overwrite_and_resumes(tmp_path: Path) -> None:
 
     first = serve(tmp_path)
     welcome, command = asyncio.run(hello_and_first_command(headset_url(first)))
-    assert welcome["participant"] == "P004" and command["type"] == "demographics_form"
+    assert welcome["participant"] == "P004"
+    assert command == {"type": "paused", "ack": 0, "reason": CONSENT_PENDING}  # until the console
     assert stop(first) == 0
     assert (tmp_path / "raw" / "clitest" / "P004" / "session.json").is_file()
     ledger = [json.loads(line) for line in (tmp_path / "ledger.jsonl").read_text().splitlines()]
@@ -81,5 +83,5 @@ def test_serve_refuses_to_overwrite_and_resumes(tmp_path: Path) -> None:
 
     resumed = serve(tmp_path, "--resume")
     welcome, command = asyncio.run(hello_and_first_command(headset_url(resumed)))
-    assert welcome["resumed"] is False and command["type"] == "demographics_form"
+    assert welcome["resumed"] is False and command["reason"] == CONSENT_PENDING
     assert stop(resumed) == 0

@@ -22,6 +22,7 @@ from study.server.records import (
     QuestionnaireRecord,
 )
 from study.server.session import (
+    CONSENT_PENDING,
     ControlAction,
     Phase,
     Session,
@@ -29,7 +30,7 @@ from study.server.session import (
     ranking_tau,
     resumed_state,
 )
-from tests.server.helpers import ScriptedHeadset, play
+from tests.server.helpers import DEMOGRAPHICS, ScriptedHeadset, context, play
 
 
 def fresh(ctx: SessionContext) -> tuple[Session, ScriptedHeadset]:
@@ -353,13 +354,67 @@ def test_control_in_the_wrong_state_names_it(ctx: SessionContext) -> None:
     assert note.refusal is None and note.records[0].kind == "control"
 
 
+def test_a_session_waits_for_consent_before_its_first_item(codec: Codec) -> None:
+    ctx = context(trials_per_block=2, require_consent=True)
+    session = Session(ctx)
+    started = session.start(0.0)
+    assert session.state.phase is Phase.CONSENT
+    assert started.messages == ({"type": "paused", "reason": CONSENT_PENDING, "ack": 0},)
+    assert [r.payload["phase"] for r in started.records if isinstance(r, EventRecord)] == [
+        "consent"
+    ]
+    # Nothing is shown or accepted before consent: the form is refused, naming the phase.
+    form = ScriptedHeadset().event({"type": "demographics", "answers": DEMOGRAPHICS})
+    early = session.receive(codec.decode(form), 0.5)
+    assert early.messages[0]["code"] == "wrong_state" and early.messages[0]["state"] == "consent"
+    assert not any(isinstance(r, DemographicsRecord) for r in early.records)
+    for action in ("pause", "resume"):
+        refused = session.control(action, 0.6)
+        assert refused.refusal is not None and refused.refusal.code == "wrong_state"
+    confirmed = session.control("consent", 1.0, note="signed form 0042")
+    assert confirmed.refusal is None and session.state.consent_confirmed
+    control = next(r for r in confirmed.records if isinstance(r, EventRecord))
+    assert (control.kind, control.payload["action"], control.payload["note"]) == (
+        "control", "consent", "signed form 0042"
+    )  # fmt: skip
+    assert [m["type"] for m in confirmed.messages] == ["demographics_form"]
+    assert session.state.phase is Phase.DEMOGRAPHICS
+    again = session.control("consent", 1.1)
+    assert again.refusal is not None and "already confirmed" in again.refusal.reason
+
+
+def test_declined_consent_aborts_the_session_before_anything_is_recorded() -> None:
+    session = Session(context(require_consent=True))
+    session.start(0.0)
+    aborted = session.control("abort", 1.0, reason="participant declined consent")
+    assert FinishSession("aborted") in aborted.records
+    assert not any(isinstance(r, BeginTrial | EndTrial) for r in aborted.records)
+    assert session.state.phase is Phase.ABORTED
+
+
+def test_a_resumed_session_waits_for_consent_only_if_none_was_recorded() -> None:
+    ctx = context(require_consent=True)
+    first = ctx.plan.items[0]
+    for recorded, phase in ((True, Phase.INSTRUCTIONS), (False, Phase.CONSENT)):
+        state = resumed_state(
+            ctx, lambda item: item is first, lambda t: 1, consent_confirmed=recorded
+        )
+        session = Session(ctx, state)
+        session.start(2.0)
+        assert session.state.phase is phase
+    assert session.control("consent", 3.0).messages[0]["type"] == "instructions"
+
+
 def test_resume_starts_at_the_first_unfinished_item_with_the_next_attempt(
     ctx: SessionContext,
 ) -> None:
     trials = ctx.plan.trials
     finished = {id(trials[0]), id(trials[1]), id(ctx.plan.items[0]), id(ctx.plan.items[1])}
     state = resumed_state(
-        ctx, lambda item: id(item) in finished, lambda t: 2 if t is trials[2] else 1
+        ctx,
+        lambda item: id(item) in finished,
+        lambda t: 2 if t is trials[2] else 1,
+        consent_confirmed=False,  # the context does not require it
     )
     session = Session(ctx, state)
     result = session.start(5.0)

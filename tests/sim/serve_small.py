@@ -10,7 +10,7 @@ import asyncio
 import sys
 from pathlib import Path
 
-from study.server.launch import start_study_server
+from study.server.launch import confirm_consent, start_study_server
 from study.sim.synthetic import synthetic_inputs
 
 
@@ -19,6 +19,7 @@ async def serve(root: Path, protocol: Path, port: int, token: str, resume: bool)
     server = await start_study_server(
         inputs.study, [1], data_dir=root, resume=resume, port=port, token=token, inputs=inputs
     )
+    await confirm_consent(server, "scripted by the server-kill test")
     print("ready", flush=True)
     try:
         await server.wait_done()

@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 
 from study.cli import main
-from study.server.launch import StudyInputs, plan_for, start_study_server
+from study.server.launch import StudyInputs, confirm_consent, plan_for, start_study_server
 from study.sim.study import dataset_problems
 
 pytestmark = pytest.mark.network
@@ -26,6 +26,8 @@ def served(tmp_path: Path, small_study: StudyInputs) -> Iterator[Any]:
         small_study.study, [1], data_dir=tmp_path, inputs=small_study, port=0
     )
     server = asyncio.run_coroutine_threadsafe(start, loop).result(timeout=30)
+    consent = confirm_consent(server, "scripted by the test")
+    asyncio.run_coroutine_threadsafe(consent, loop).result(timeout=30)
     try:
         yield server
     finally:

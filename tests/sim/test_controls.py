@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 
 from study.recording.reader import read_table
-from study.server.launch import StudyInputs, start_study_server
+from study.server.launch import StudyInputs, confirm_consent, start_study_server
 from study.sim.headset import HeadsetStats
 from study.sim.study import FleetSpec, dataset_problems, run_fleet
 
@@ -35,6 +35,7 @@ def test_pause_resume_repeat_and_skip_keep_the_dataset_whole(
         server = await start_study_server(
             small_study.study, [1], data_dir=tmp_path, inputs=small_study
         )
+        await confirm_consent(server, "scripted by the test")
         spec = FleetSpec(
             url=server.url,
             token=server.token,
@@ -60,8 +61,9 @@ def test_pause_resume_repeat_and_skip_keep_the_dataset_whole(
 
     stats, plan = asyncio.run(run())
     assert stats.finished == "done"
-    # Events already on their way when the pause arrived are refused, nothing else.
-    assert {e["code"] for e in stats.errors} <= {"wrong_state"}
+    # Events already on their way when a control landed are refused, nothing else: after a
+    # pause in the wrong phase, after a repeat as a stale attempt (protocol section 8).
+    assert {e["code"] for e in stats.errors} <= {"wrong_state", "wrong_trial"}
     assert dataset_problems(folder, plan) == []
     statuses = [t["status"] for t in read_table(folder, "trials").to_pylist()]
     assert statuses.count("repeated") == 1 and statuses.count("skipped") == 1

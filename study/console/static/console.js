@@ -6,7 +6,6 @@
 
 (() => {
   const UNAUTHORIZED = 4401;
-  const CONSENT_NOTE = "consent confirmed by the experimenter"; // study.console.messages.CONSENT_NOTE
   const MAX_LOG = 500;
   const TRIAL_PHASES = new Set(["training", "trial"]);
   const FINAL_PHASES = new Set(["done", "aborted"]);
@@ -266,7 +265,7 @@
 
   function consentConfirmed() {
     if (state.session && state.session.consent === true) return true;
-    return state.log.some((e) => e.kind === "control" && e.ok !== false && e.note === CONSENT_NOTE);
+    return state.log.some((e) => e.kind === "control" && e.ok !== false && e.action === "consent");
   }
 
   // What the summary shows when the server sends none: counted from the events this console saw.
