@@ -10,13 +10,16 @@ Import cost: this module imports SB3 and torch; the CLI imports it lazily.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
+import fcntl
 import json
 import platform
 import shutil
 import time
 from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -32,6 +35,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
+from study.errors import PolicyError
 from study.nav.env import NavEnv
 from study.policy.config import TrainingConfig
 from study.policy.evaluation import (
@@ -443,9 +447,42 @@ def train_and_ship(
 
     Files are written to ``<out>.partial`` first and moved into ``out`` only
     when everything succeeded, so an interrupted run never leaves a policy
-    folder whose logs and actor disagree. Returns the ``policy.json`` content.
+    folder whose logs and actor disagree. A second run for the same ``out``
+    is refused while the first holds the staging folder's lock. Returns the
+    ``policy.json`` content.
     """
     staging = out.with_name(out.name + ".partial")
+    with _exclusive_staging(staging):
+        return _train_into(config, out, staging, label, test_episodes, progress, stop)
+
+
+@contextlib.contextmanager
+def _exclusive_staging(staging: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``staging`` (created if needed) for one training run."""
+    staging.mkdir(parents=True, exist_ok=True)
+    lock = (staging / ".lock").open("w")  # removed with the folder when the run ships
+    try:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise PolicyError(
+                f"another `xvr policy train` is writing to {staging}; "
+                "wait for it to finish or choose another --out"
+            ) from None
+        yield
+    finally:
+        lock.close()
+
+
+def _train_into(
+    config: TrainingConfig,
+    out: Path,
+    staging: Path,
+    label: str,
+    test_episodes: int | None,
+    progress: bool,
+    stop: StopRequest | None,
+) -> dict[str, Any]:
     staging.mkdir(parents=True, exist_ok=True)
     with (
         (staging / TRAINING_LOG_FILE).open("w", newline="") as log,

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 
+from study.errors import PolicyError
 from study.policy.config import CurriculumStage, TrainingConfig
 from study.policy.network import load_policy
 from study.policy.training import (
@@ -104,3 +105,35 @@ def test_stop_request_ships_the_best_actor_labelled_as_stopped(
     assert metadata["label"].startswith("full run; stopped early at")
     assert load_policy(out).content_hash == metadata["content_hash"]
     assert not (tmp_path / "policy.partial").exists()
+
+
+def test_a_second_run_into_the_same_folder_is_refused_while_the_first_runs(
+    tmp_path: Path, tiny: TrainingConfig
+) -> None:
+    """Two runs sharing ``<out>.partial`` would move each other's logs; the lock refuses."""
+    import subprocess
+    import sys
+
+    staging = tmp_path / "policy.partial"
+    staging.mkdir()
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import fcntl, sys, time; f = open(sys.argv[1], 'w'); "
+            "fcntl.flock(f, fcntl.LOCK_EX); print('locked', flush=True); time.sleep(60)",
+            str(staging / ".lock"),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "locked"
+        with pytest.raises(PolicyError, match="another `xvr policy train` is writing"):
+            train_and_ship(tiny, tmp_path / "policy", label="smoke", progress=False)
+        assert not (tmp_path / "policy").exists()
+    finally:
+        holder.kill()
+        holder.wait()
+    metadata = train_and_ship(tiny, tmp_path / "policy", label="smoke", progress=False)
+    assert load_policy(tmp_path / "policy").content_hash == metadata["content_hash"]
