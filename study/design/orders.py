@@ -2,9 +2,17 @@
 
 Block orders
     :func:`block_orders` lists all ``n!`` orders of the protocol's conditions
-    as ``itertools.permutations`` of the protocol order yields them
-    (lexicographic by condition index). Participant ``p`` (from 1) gets order
-    ``(p - 1) mod n!``, so orders repeat in cycles of 24 beyond 24 participants.
+    so that every run of ``n`` consecutive participants (1-4, 5-8, ...) gets
+    a Williams square: each condition once in each block position, and each
+    condition directly after each other condition once (first-order
+    carry-over balanced). The 24 orders of 4 conditions split into exactly 6
+    such squares; the listing is the first partition found by an exact-cover
+    search over the permutations in lexicographic order, each square's rows in
+    lexicographic order. Where no Williams partition exists (odd ``n``) the
+    runs are Latin squares, and beyond 4 conditions the listing is plain
+    lexicographic. Participant ``p`` (from 1) gets order ``(p - 1) mod n!``,
+    so orders repeat in cycles of 24 beyond 24 participants, and a study that
+    stops at any multiple of 4 is balanced for position and carry-over.
 Scenario sets
     :func:`set_assignment` gives each condition one of the ``n`` scenario sets.
     The assignments of the ``n!`` order indices (:func:`set_square`) form a
@@ -22,8 +30,8 @@ Trial order
     permutation per block in block order. The two training scenarios come first,
     in file order.
 
->>> block_order(1), block_order(2), block_order(25) == block_order(1)
-(('None', 'XAI', 'Lidar', 'XAI+Lidar'), ('None', 'XAI', 'XAI+Lidar', 'Lidar'), True)
+>>> [block_order(p)[0] for p in (1, 2, 3, 4)], block_order(25) == block_order(1)
+(['None', 'XAI', 'Lidar', 'XAI+Lidar'], True)
 """
 
 from __future__ import annotations
@@ -66,10 +74,63 @@ class ParticipantPlan:
         return self.training + tuple(i for block in self.blocks for i in block.scenario_ids)
 
 
+MAX_SQUARE_SEARCH_CONDITIONS = 4
+"""Above this many conditions :func:`block_orders` is lexicographic (the search would be slow)."""
+
+
 @cache
 def block_orders(n_conditions: int) -> tuple[tuple[int, ...], ...]:
-    """All orders of ``n_conditions`` condition indices, in ``itertools.permutations`` order."""
-    return tuple(itertools.permutations(range(n_conditions)))
+    """All orders of ``n_conditions`` condition indices, listed in squares (module notes)."""
+    orders = tuple(itertools.permutations(range(n_conditions)))
+    if n_conditions > MAX_SQUARE_SEARCH_CONDITIONS:
+        return orders
+    for carry_over in (True, False):
+        squares = _partition_into_squares(orders, carry_over_balanced=carry_over)
+        if squares is not None:
+            return tuple(row for square in squares for row in square)
+    return orders
+
+
+def is_latin(rows: tuple[tuple[int, ...], ...]) -> bool:
+    """Each condition once in each position."""
+    return all(len({row[k] for row in rows}) == len(rows) for k in range(len(rows[0])))
+
+
+def is_carry_over_balanced(rows: tuple[tuple[int, ...], ...]) -> bool:
+    """Each condition directly followed by each other condition exactly once."""
+    pairs = [(row[k], row[k + 1]) for row in rows for k in range(len(row) - 1)]
+    n = len(rows[0])
+    return len(pairs) == n * (n - 1) and len(set(pairs)) == len(pairs)
+
+
+def _partition_into_squares(
+    orders: tuple[tuple[int, ...], ...], *, carry_over_balanced: bool
+) -> list[tuple[tuple[int, ...], ...]] | None:
+    """Split ``orders`` into n-row Latin (optionally Williams) squares: exact cover, or None."""
+    n = len(orders[0])
+    squares = [
+        rows
+        for rows in itertools.combinations(orders, n)
+        if is_latin(rows) and (not carry_over_balanced or is_carry_over_balanced(rows))
+    ]
+    chosen: list[tuple[tuple[int, ...], ...]] = []
+    used: set[tuple[int, ...]] = set()
+
+    def extend() -> bool:
+        first = next((o for o in orders if o not in used), None)
+        if first is None:
+            return True
+        for rows in squares:
+            if rows[0] == first and used.isdisjoint(rows):
+                chosen.append(rows)
+                used.update(rows)
+                if extend():
+                    return True
+                chosen.pop()
+                used.difference_update(rows)
+        return False
+
+    return chosen if extend() else None
 
 
 def _check_positive_int(value: object, name: str) -> int:

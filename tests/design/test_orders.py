@@ -30,11 +30,33 @@ def plans(scenario_set: ScenarioSet, n: int = 24, seed: int = 11) -> list:
     return [participant_plan(p, scenario_set, seed) for p in range(1, n + 1)]
 
 
-def test_listing_is_itertools_permutations_of_the_protocol_order() -> None:
-    assert block_orders(4) == tuple(itertools.permutations(range(4)))
+def test_the_listing_holds_every_order_once_starting_with_the_protocol_order() -> None:
+    assert sorted(block_orders(4)) == list(itertools.permutations(range(4)))
     assert block_order(1) == CONDITIONS
-    assert block_order(24) == tuple(reversed(CONDITIONS))
     assert len({block_order(p) for p in range(1, 25)}) == 24
+    assert block_order(25) == block_order(1)
+
+
+@pytest.mark.parametrize("stop", [4, 8, 12, 16, 20])
+def test_a_study_stopped_at_any_multiple_of_four_is_balanced(stop: int) -> None:
+    """Each run of 4 participants is a Williams square: positions and carry-over balanced."""
+    orders = [block_order(p) for p in range(1, stop + 1)]
+    positions = Counter((c, k) for order in orders for k, c in enumerate(order))
+    assert len(positions) == 16 and set(positions.values()) == {stop // 4}
+    follows = Counter(pair for order in orders for pair in itertools.pairwise(order))
+    assert len(follows) == 12 and set(follows.values()) == {stop // 4}
+
+
+def test_squares_where_no_williams_partition_exists() -> None:
+    from study.design.orders import is_carry_over_balanced, is_latin
+
+    for n in (2, 3):
+        orders = block_orders(n)
+        assert sorted(orders) == list(itertools.permutations(range(n)))
+        runs = [orders[k : k + n] for k in range(0, len(orders), n)]
+        assert all(is_latin(run) for run in runs)
+        assert all(is_carry_over_balanced(run) for run in runs) == (n == 2)
+    assert block_orders(5) == tuple(itertools.permutations(range(5)))  # not searched
 
 
 def test_each_condition_six_times_in_each_position(scenario_set: ScenarioSet) -> None:
