@@ -58,8 +58,9 @@ class TrialMaterial:
         return TrialView.of(
             self.scene,
             self.path,
+            halt_hit_index=self.halt_hit_index,
             outline_widths=self.importance if xai else None,
-            hit_index=self.halt_hit_index if lidar else None,
+            lidar=lidar,
         )
 
 

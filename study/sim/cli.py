@@ -43,8 +43,8 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     simulate.set_defaults(func=run_simulate)
 
 
-DEFAULT_SIMULATION_SEED = 2
-"""Seed of ``xvr simulate``'s participants; docs/simulation.md shows seeds 0-4 and why 2."""
+DEFAULT_SIMULATION_SEED = 0
+"""Seed of ``xvr simulate``'s participants; docs/simulation.md shows seeds 0-9 and why 0."""
 
 
 def _common_options(

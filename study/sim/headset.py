@@ -273,6 +273,7 @@ class HeadsetCore:
         trial.halted = True
         shown = trial.message["visualisation"]
         scene = trial.world.scene
+        scan = trial.last_scan or trial.world.scan(trial.path[-1])  # the halt's scan
         view = TrialView.of(
             scene,
             trial.path,
@@ -281,11 +282,8 @@ class HeadsetCore:
                 if shown["xai"] and trial.importance is not None
                 else None
             ),
-            hit_index=(
-                trial.last_scan.hit_index
-                if shown["lidar"] and trial.last_scan is not None
-                else None
-            ),
+            halt_hit_index=scan.hit_index,
+            lidar=bool(shown["lidar"]),
         )
         answer = self.participant.rank(
             view,

@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 import zlib
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Literal
 
@@ -56,6 +56,7 @@ class Heuristics:
     robot_proximity: float
     in_front: float
     path_proximity: float
+    in_sight: float
 
 
 @dataclass(frozen=True)
@@ -214,6 +215,10 @@ class TrialView:
         (T + 1, 3) robot poses (x, y, yaw) from the start to the halt.
     outline_widths
         (n,) importance shown by the XAI outlines at the halt, None without XAI.
+    in_sight
+        (n,) 1 where the object is in the robot's line of sight at the halt (some
+        ray of the halt's 360-degree scan hits it), else 0: seen in the scene in
+        every condition, no lidar needed.
     ray_hits
         (n,) number of lidar rays hitting each object at the halt, None without lidar.
     """
@@ -222,6 +227,7 @@ class TrialView:
     object_xy: FloatArray
     object_radius: FloatArray
     path: FloatArray
+    in_sight: FloatArray
     outline_widths: FloatArray | None
     ray_hits: FloatArray | None
 
@@ -231,22 +237,25 @@ class TrialView:
         scene: Scene,
         path: Sequence[Pose],
         *,
+        halt_hit_index: Sequence[int] | NDArray[np.int64],
         outline_widths: Sequence[float] | None = None,
-        hit_index: Sequence[int] | NDArray[np.int64] | None = None,
+        lidar: bool = False,
     ) -> TrialView:
-        """The view of ``scene`` after the robot drove ``path``; ``hit_index`` per lidar ray."""
-        n = len(scene.obstacles)
-        hits = None
-        if hit_index is not None:
-            index = np.asarray(hit_index, dtype=np.int64)
-            hits = np.bincount(index[index >= 0], minlength=n).astype(float)
+        """The view of ``scene`` after the robot drove ``path``.
+
+        ``halt_hit_index``: the object each ray of the halt's scan hits (-1: none);
+        ``lidar``: whether the rays are shown.
+        """
+        index = np.asarray(halt_hit_index, dtype=np.int64)
+        hits = np.bincount(index[index >= 0], minlength=len(scene.obstacles)).astype(float)
         return cls(
             object_ids=scene.obstacle_ids,
             object_xy=np.array([(o.x, o.y) for o in scene.obstacles], dtype=float),
             object_radius=np.array([o.bounding_radius for o in scene.obstacles], dtype=float),
             path=np.array([(p.x, p.y, p.yaw) for p in path], dtype=float),
+            in_sight=(hits > 0).astype(float),
             outline_widths=None if outline_widths is None else np.asarray(outline_widths, float),
-            ray_hits=hits,
+            ray_hits=hits if lidar else None,
         )
 
 
@@ -267,6 +276,7 @@ def scene_cues(view: TrialView) -> dict[str, FloatArray]:
         "robot_proximity": -(centre_distance - view.object_radius),
         "in_front": np.cos(bearing),
         "path_proximity": -(path_distance - view.object_radius),
+        "in_sight": view.in_sight,
     }
 
 
@@ -300,8 +310,8 @@ def draw_traits(model: ParticipantModel, rng: np.random.Generator) -> Traits:
     xai_uptake = float(np.exp(rng.normal(0.0, r.xai_uptake_sd)))
     heuristics = Heuristics(
         *(
-            getattr(r.heuristics, name) + float(rng.normal(0.0, r.heuristic_sd))
-            for name in ("robot_proximity", "in_front", "path_proximity")
+            getattr(r.heuristics, cue.name) + float(rng.normal(0.0, r.heuristic_sd))
+            for cue in fields(Heuristics)
         )
     )
     # One set of condition offsets per construct group: liking a block's visualisation

@@ -9,8 +9,9 @@ ranking:
     robot_proximity: 1.0    # nearer to the robot where it halted = more important
     in_front: 1.0           # in front of the halted robot (cosine of the bearing)
     path_proximity: 0.3     # nearer to the path the robot drove
+    in_sight: 1.0           # in the robot's line of sight at the halt (not hidden behind another)
   xai_weight: 1.6           # weight of the perceived outline widths (XAI shown)
-  xai_perception_sd: 0.468   # noise on a perceived width, in importance units (0-1)
+  xai_perception_sd: 0.509   # noise on a perceived width, in importance units (0-1)
   lidar_weight: 0.15        # weight of "the rays hit it" (lidar shown)
   decision_sd: 0.052          # per-object noise of the final judgement (z units)
   skill_sd: 0.8             # participant random effect: log-sd of the signal-to-noise gain

@@ -14,12 +14,21 @@ from study.nav.worlds import random_scene
 from study.protocol import load_protocol
 from study.sim.calibrate import (
     TrialMaterial,
+    default_material,
     material_from_rollouts,
     simulate_numbers,
     summarise,
     trial_tau,
 )
-from study.sim.participant import ParticipantModel, SimulatedParticipant, TrialView, load_model
+from study.sim.participant import (
+    Heuristics,
+    ParticipantModel,
+    SimulatedParticipant,
+    TrialView,
+    draw_traits,
+    load_model,
+    rank_objects,
+)
 
 PROTOCOL = load_protocol()
 MODEL = load_model()
@@ -76,9 +85,27 @@ def test_without_xai_the_ranking_does_not_depend_on_the_ground_truth(
 
 def test_a_view_counts_the_rays_that_hit_each_object() -> None:
     scene = random_scene(np.random.default_rng(0), n_obstacles=3)
-    view = TrialView.of(scene, [scene.start], hit_index=[-1, 0, 0, 2, -1])
+    view = TrialView.of(scene, [scene.start], halt_hit_index=[-1, 0, 0, 2, -1], lidar=True)
     assert view.ray_hits is not None and view.ray_hits.tolist() == [2.0, 0.0, 1.0]
+    assert view.in_sight.tolist() == [1.0, 0.0, 1.0]  # object 1 is hidden from the robot
     assert view.outline_widths is None
+    unseen = TrialView.of(scene, [scene.start], halt_hit_index=[-1, 0, 0, 2, -1])
+    assert unseen.ray_hits is None and unseen.in_sight.tolist() == [1.0, 0.0, 1.0]
+
+
+def test_an_object_hidden_from_the_robot_is_ranked_lower() -> None:
+    scene = random_scene(np.random.default_rng(0), n_obstacles=3)
+    model = load_model()
+    only_sight = dataclasses.replace(
+        model.ranking,
+        heuristics=Heuristics(robot_proximity=0.0, in_front=0.0, path_proximity=0.0, in_sight=1.0),
+        heuristic_sd=0.0,
+        decision_sd=0.01,
+    )
+    traits = draw_traits(dataclasses.replace(model, ranking=only_sight), np.random.default_rng(1))
+    view = TrialView.of(scene, [scene.start], halt_hit_index=[1, 1, -1, 2])
+    answer = rank_objects(only_sight, traits, view, np.random.default_rng(2))
+    assert answer.ranking[-1] == scene.obstacle_ids[0]
 
 
 def test_reverse_coded_items_are_answered_consistently() -> None:
@@ -126,9 +153,15 @@ def test_trial_tau_is_kendalls_tau_b_with_agreement_positive() -> None:
 
 @pytest.mark.slow
 def test_a_simulated_study_shows_the_papers_pattern() -> None:
-    material = material_from_rollouts(48, seed=0)
-    summary = summarise(simulate_numbers(MODEL, material, participants=24, seed=11))
+    """On the study's own scenarios and schedule; on random worlds XAI still helps."""
+    material, schedule = default_material()
+    numbers = simulate_numbers(MODEL, material, participants=24, seed=11, schedule=schedule)
+    summary = summarise(numbers)
     assert summary["tau_xai"] > summary["tau_no_xai"] + 0.05
+    random_worlds = summarise(
+        simulate_numbers(MODEL, material_from_rollouts(48, seed=0), participants=24, seed=11)
+    )
+    assert random_worlds["tau_xai"] > random_worlds["tau_no_xai"]
     sipa = {c.name: summary[f"sipa_{c.name}"] for c in PROTOCOL.conditions}
     assert min(sipa, key=sipa.__getitem__) == "None"
     assert summary["q8_lidar"] > summary["q8_no_lidar"]

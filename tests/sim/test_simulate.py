@@ -105,8 +105,9 @@ def test_the_headsets_participant_ranked_exactly_what_the_recording_shows(
         view = TrialView.of(
             scene,
             path,
+            halt_hit_index=World(scene).scan(path[-2]).hit_index,
             outline_widths=trial["importance"] if trial["xai"] else None,
-            hit_index=World(scene).scan(path[-2]).hit_index if trial["lidar"] else None,
+            lidar=trial["lidar"],
         )
         answer = person.rank(
             view, phase=trial["phase"], trial_index=trial["trial_index"], attempt=trial["attempt"]
