@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import shutil
+import subprocess
+from pathlib import Path
+
 import pandas as pd
+import pytest
 
 from analysis.anova import AnovaResult
 from analysis.apa import apa_f, format_p, no_leading_zero
@@ -55,3 +60,24 @@ def test_apa_formatting() -> None:
     assert format_p(0.0304) == "= .030"
     assert no_leading_zero(0.5, 2) == ".50"
     assert no_leading_zero(1.5, 2) == "1.50"
+
+
+@pytest.mark.skipif(shutil.which("pdflatex") is None, reason="needs TeX (pdflatex) installed")
+def test_the_latex_tables_compile_in_a_document(tmp_path: Path) -> None:
+    """Where TeX is installed: both tables typeset with booktabs and multirow, no error."""
+    one = to_latex(table_one(_result([0.0007, 0.657, 0.346])))
+    two = to_latex(table_two([_result([0.03, 0.046, 0.015])] * 2, ["Q1-6: SIPA", "Q7: Trust"]))
+    (tmp_path / "doc.tex").write_text(
+        "\\documentclass{article}\\usepackage{booktabs}\\usepackage{multirow}"
+        f"\\begin{{document}}{one}\n{two}\n\\end{{document}}\n",
+        encoding="utf-8",
+    )
+    build = subprocess.run(
+        ["pdflatex", "-interaction=nonstopmode", "-halt-on-error", "doc.tex"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert build.returncode == 0, build.stdout[-2000:]
+    assert (tmp_path / "doc.pdf").stat().st_size > 1000
