@@ -64,6 +64,8 @@ def test_a_live_session_seen_and_steered_from_the_console(
         "document.querySelector('#phase-title').textContent === 'Before the session'"
     )
     assert live_study.session_snapshot()["phase"] == "consent"
+    page.screenshot(path=str(artifacts_dir / "console_consent.png"), full_page=True)
+    assert page.is_disabled("#btn-pause")  # the session has not begun
     page.click("#btn-consent")
     page.wait_for_function("document.querySelector('#phase-title').textContent === 'Demographics'")
     assert page.inner_text("#consent-state") == "consent confirmed"

@@ -479,7 +479,7 @@
     const final = FINAL_PHASES.has(p);
     $("btn-pause").hidden = state.paused;
     $("btn-resume").hidden = !state.paused;
-    $("btn-pause").disabled = !live || final;
+    $("btn-pause").disabled = !live || final || p === "consent"; // nothing runs before consent
     $("btn-resume").disabled = !live || final;
     $("btn-repeat").disabled = !live || !TRIAL_PHASES.has(p);
     $("btn-skip").disabled = !live || !TRIAL_PHASES.has(p);
