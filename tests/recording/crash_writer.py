@@ -2,7 +2,7 @@
 
 Usage: ``python crash_writer.py ROOT`` records study trials 1, 2, ... with 30
 steps each, logging an event per step, printing each finished trial index.
-Trials are paced (``PACE_S`` apart) so that even on a fast machine the kill
+Trials are paced (``PACE_S`` apart) so that even on a fast machine every kill
 lands mid-session, and the session is never finished: after the last trial
 the writer waits to be killed, as a crashed runner would.
 """
@@ -19,7 +19,7 @@ from helpers import record_full_trial
 
 from study.recording.writer import SessionRecorder, example_info
 
-PACE_S = 0.02
+PACE_S = 0.08  # 48 trials take > 3.8 s, longer than the test waits for a mid-write moment
 
 
 def main(root: str) -> None:
