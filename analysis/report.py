@@ -85,18 +85,17 @@ def build_report(path: Path, title: str, sections: list[Section]) -> Path:
     story: list[Flowable] = [Paragraph(_escape(title), styles["Title"])]
     slots: list[_Slot] = []
     for section in sections:
-        story.append(Paragraph(_escape(section.heading), styles["Heading2"]))
-        story += [Paragraph(_escape(p), body) for p in section.paragraphs]
+        lead_in: list[Flowable] = [Paragraph(_escape(section.heading), styles["Heading2"])]
+        lead_in += [Paragraph(_escape(p), body) for p in section.paragraphs]
+        blocks: list[list[Flowable]] = []
         for table_caption, rows, bold in section.tables:
-            story.append(
-                KeepTogether(
-                    [
-                        Paragraph(_escape(table_caption), caption),
-                        Spacer(1, 3),
-                        _booktabs(rows, bold),
-                        Spacer(1, 8),
-                    ]
-                )
+            blocks.append(
+                [
+                    Paragraph(_escape(table_caption), caption),
+                    Spacer(1, 3),
+                    _booktabs(rows, bold),
+                    Spacer(1, 8),
+                ]
             )
         for figure_caption, pdf in section.figures:
             box = PdfReader(pdf).pages[0].mediabox
@@ -104,16 +103,18 @@ def build_report(path: Path, title: str, sections: list[Section]) -> Path:
             slot = _Slot(pdf)
             slots.append(slot)
             height = width * float(box.height) / float(box.width)
-            story.append(
-                KeepTogether(
-                    [
-                        _FigureSlot(slot, width, height),
-                        Spacer(1, 3),
-                        Paragraph(_escape(figure_caption), caption),
-                        Spacer(1, 8),
-                    ]
-                )
+            blocks.append(
+                [
+                    _FigureSlot(slot, width, height),
+                    Spacer(1, 3),
+                    Paragraph(_escape(figure_caption), caption),
+                    Spacer(1, 8),
+                ]
             )
+        # A heading and its text never end a page without the section's first table or figure.
+        first, rest = (blocks[0], blocks[1:]) if blocks else ([], [])
+        story.append(KeepTogether(lead_in + first))
+        story += [KeepTogether(block) for block in rest]
     buffer = io.BytesIO()
     document = SimpleDocTemplate(
         buffer,

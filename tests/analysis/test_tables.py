@@ -81,3 +81,19 @@ def test_the_latex_tables_compile_in_a_document(tmp_path: Path) -> None:
     )
     assert build.returncode == 0, build.stdout[-2000:]
     assert (tmp_path / "doc.pdf").stat().st_size > 1000
+
+
+def test_a_report_heading_never_ends_a_page_without_its_first_table(tmp_path: Path) -> None:
+    from pypdf import PdfReader
+
+    from analysis.report import Section, build_report
+
+    rows = [["quantity", "value"], *([f"row {i}", f"{i}.00"] for i in range(25))]
+    late = Section("Late section", ("Its lead-in text.",), (("Late caption", rows, [False] * 25),))
+    # 6 filler paragraphs leave room on page 1 for the heading and its text, not the table.
+    for count in (6, 16):
+        filler = Section("Filler", tuple(f"Paragraph {i}. " + "words " * 60 for i in range(count)))
+        pdf = build_report(tmp_path / f"report{count}.pdf", "Layout", [filler, late])
+        pages = [page.extract_text() for page in PdfReader(pdf).pages]
+        heading_page = next(i for i, text in enumerate(pages) if "Late section" in text)
+        assert "Late caption" in pages[heading_page] and "row 0" in pages[heading_page], count
