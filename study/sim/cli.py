@@ -10,6 +10,7 @@ dataset in ``data/raw/<study>/``. See docs/simulation.md.
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 from pathlib import Path
 
@@ -105,6 +106,8 @@ def run_headset_sim(args: argparse.Namespace) -> int:
         drop_rate=args.drop_rate,
         drop_seed=args.seed,
     )
+    logging.basicConfig(format="headset-sim: %(message)s")
+    logging.getLogger("study.sim.headset").setLevel(logging.INFO)  # e.g. waiting for consent
     stats = asyncio.run(run_headset(core, options))
     print(
         f"headset-sim: session {stats.finished}; {stats.trials_ranked} rankings, "

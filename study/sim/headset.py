@@ -321,6 +321,7 @@ class HeadsetCore:
         return [Send({"type": "freeform", "answers": answers}, PARTICIPANT_DELAYS_S["freeform"])]
 
     def _on_paused(self, message: Mapping[str, Any]) -> list[Send]:
+        log.info("virtual headset: paused by the server: %s", message.get("reason") or "no reason")
         return []
 
     def _on_done(self, message: Mapping[str, Any]) -> list[Send]:

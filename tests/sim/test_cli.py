@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import asyncio
+import logging
 import threading
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -17,8 +19,27 @@ from study.sim.study import dataset_problems
 pytestmark = pytest.mark.network
 
 
+@dataclass
+class Served:
+    """The server (waiting for consent) and the event loop it runs on."""
+
+    server: Any
+    loop: asyncio.AbstractEventLoop
+
+    @property
+    def url(self) -> str:
+        return str(self.server.url)
+
+    def confirm_consent_after(self, delay_s: float) -> None:
+        async def later() -> None:
+            await asyncio.sleep(delay_s)
+            await confirm_consent(self.server, "scripted by the test")
+
+        asyncio.run_coroutine_threadsafe(later(), self.loop)
+
+
 @pytest.fixture
-def served(tmp_path: Path, small_study: StudyInputs) -> Iterator[Any]:
+def served(tmp_path: Path, small_study: StudyInputs) -> Iterator[Served]:
     loop = asyncio.new_event_loop()
     thread = threading.Thread(target=loop.run_forever, daemon=True)
     thread.start()
@@ -26,10 +47,8 @@ def served(tmp_path: Path, small_study: StudyInputs) -> Iterator[Any]:
         small_study.study, [1], data_dir=tmp_path, inputs=small_study, port=0
     )
     server = asyncio.run_coroutine_threadsafe(start, loop).result(timeout=30)
-    consent = confirm_consent(server, "scripted by the test")
-    asyncio.run_coroutine_threadsafe(consent, loop).result(timeout=30)
     try:
-        yield server
+        yield Served(server, loop)
     finally:
         asyncio.run_coroutine_threadsafe(server.stop(), loop).result(timeout=30)
         for runtime in server.runtimes:
@@ -39,18 +58,26 @@ def served(tmp_path: Path, small_study: StudyInputs) -> Iterator[Any]:
         thread.join(timeout=10)
 
 
-def test_headset_sim_plays_a_whole_session(
-    served: Any, tmp_path: Path, small_study: StudyInputs, capsys: pytest.CaptureFixture[str]
+def test_headset_sim_waits_for_consent_then_plays_a_whole_session(
+    served: Served,
+    tmp_path: Path,
+    small_study: StudyInputs,
+    capsys: pytest.CaptureFixture[str],
+    caplog: pytest.LogCaptureFixture,
 ) -> None:
-    args = ["headset-sim", "--url", served.url, "--token", served.token, "--participant", "P001"]
-    assert main([*args, "--speed", "inf", "--seed", "4"]) == 0
+    token = served.server.token
+    args = ["headset-sim", "--url", served.url, "--token", token, "--participant", "P001"]
+    served.confirm_consent_after(0.5)  # the experimenter, a moment after the headset connects
+    with caplog.at_level(logging.INFO, logger="study.sim.headset"):
+        assert main([*args, "--speed", "inf", "--seed", "4"]) == 0
+    assert "paused by the server: waiting for the experimenter to confirm consent" in caplog.text
     assert "session done" in capsys.readouterr().out
     folder = tmp_path / small_study.study / "P001"
     assert dataset_problems(folder, plan_for(small_study, 1)) == []
 
 
 def test_headset_sim_with_a_wrong_token_says_so(
-    served: Any, capsys: pytest.CaptureFixture[str]
+    served: Served, capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert main(["headset-sim", "--url", served.url, "--token", "wrong"]) == 2
     assert "bad_token" in capsys.readouterr().err
