@@ -8,7 +8,7 @@ The console (``study.console``) calls exactly three things:
   ``rejected``, ``control``, ``connection``, ``log``), ``participant``, ``t``
   (session clock, s) and the fields listed in ``docs/server.md``.
 - ``await hub.control(action, reason=None, note=None, participant=None)`` with
-  ``action`` one of pause, resume, repeat, skip, abort, note -> a dict
+  ``action`` one of consent, pause, resume, repeat, skip, abort, note -> a dict
   ``{"ok": bool, "code": str | None, "reason": str | None}``.
 - ``hub.snapshot()`` -> the current state of every session, for a console
   that has just connected.
