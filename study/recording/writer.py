@@ -206,6 +206,7 @@ class SessionRecorder:
         records = list(read_json_lines(folder / EVENTS_LOG))
         self._next_seq = max((int(r["seq"]) for r in records), default=-1) + 1
         self._event_keys = {r["key"] for r in records if r.get("key") is not None}
+        self._consent_in_log_at_open = any(_is_consent(r) for r in records)
         self._flushed_seq = _flushed_event_seq(folder)
         self._pending_events = [r for r in records if int(r["seq"]) > self._flushed_seq]
         self._log = AppendLog(folder / EVENTS_LOG)
@@ -304,12 +305,7 @@ class SessionRecorder:
             questionnaire_blocks=frozenset(int(b) for b in questionnaire),
             demographics_done=(folder / "demographics.parquet").is_file(),
             freeform_done=(folder / "freeform.parquet").is_file(),
-            consent_confirmed=any(
-                record["source"] == "console"
-                and record["kind"] == "control"
-                and record["payload"].get("action") == "consent"
-                for record in read_json_lines(folder / EVENTS_LOG)
-            ),
+            consent_confirmed=recorder._consent_in_log_at_open,
         )
         recorder.log_event(
             "recorder",
@@ -714,6 +710,17 @@ def _write_part(path: Path, table: pa.Table) -> None:
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink)
     write_atomic(path, sink.getvalue().to_pybytes())
+
+
+def _is_consent(record: Mapping[str, Any]) -> bool:
+    """Whether an event-log record is the experimenter's consent confirmation."""
+    payload = record.get("payload")
+    return (
+        record.get("source") == "console"
+        and record.get("kind") == "control"
+        and isinstance(payload, Mapping)
+        and payload.get("action") == "consent"
+    )
 
 
 def _flushed_event_seq(folder: Path) -> int:
