@@ -96,6 +96,7 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
         for p, r in manual.items()
     ]
     kept = [p for p in data.participants if p not in manual]
+    notes += _unfinished_session_notes(data.sessions)
 
     _check_conditions("trials", data.trials, protocol)
     _check_conditions("questionnaire", data.questionnaire, protocol)
@@ -254,6 +255,16 @@ def _recompute_tau(done: pd.DataFrame) -> np.ndarray:
             f"{list(row['ranking'])} is not a permutation of the objects {list(row['object_ids'])}"
         )
     return ranking_tau(ranks, np.stack(list(done["importance"])).astype(float))
+
+
+def _unfinished_session_notes(sessions: pd.DataFrame) -> list[str]:
+    """One note per session that did not complete (aborted, or still in progress)."""
+    unfinished = sessions[sessions["status"] != "completed"]
+    return [
+        f"{participant}: session {status.replace('_', ' ')}; what it recorded is analysed, "
+        "and the conditions it lacks are listed under exclusions"
+        for participant, status in unfinished[["participant", "status"]].to_numpy().tolist()
+    ]
 
 
 def _anova(

@@ -223,3 +223,18 @@ def test_impossible_policy_values_are_refused(tmp_path: Path) -> None:
     policy_file.write_text("min_trials_per_cell: 0\n", encoding="utf-8")
     with pytest.raises(PolicyError, match=r"policy\.yaml: min_trials_per_cell must be 1 or more"):
         load_policy(policy_file)
+
+
+def test_a_session_that_did_not_complete_is_named_in_the_notes(study_copy: Path) -> None:
+    import json
+
+    session_file = study_copy / "P002" / "session.json"
+    session = json.loads(session_file.read_text())
+    session["status"] = "aborted"  # e.g. the participant stopped after the first block
+    session_file.write_text(json.dumps(session))
+    results = analyse(load_study(study_copy), PROTOCOL, ExclusionPolicy())
+    assert [n for n in results.notes if "session" in n and "P002" in n] == [
+        "P002: session aborted; what it recorded is analysed, "
+        "and the conditions it lacks are listed under exclusions"
+    ]
+    assert not any("P001: session" in n for n in results.notes)
