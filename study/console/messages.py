@@ -101,11 +101,6 @@ def _optional_text(message: Mapping[str, Any], key: str) -> str | None:
     return value or None
 
 
-def hub_call(request: ControlRequest) -> tuple[str, str | None, str | None]:
-    """The ``hub.control(action, reason, note)`` arguments for a request."""
-    return request.action, request.reason, request.note
-
-
 def control_reply(
     request: ControlRequest | None, *, ok: bool, error: str | None = None
 ) -> dict[str, Any]:

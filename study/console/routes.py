@@ -28,7 +28,6 @@ from study.console.messages import (
     UNAUTHORIZED_CLOSE_CODE,
     ControlRequest,
     control_reply,
-    hub_call,
     is_loopback,
     json_safe,
     parse_control,
@@ -238,11 +237,10 @@ class _ConsoleSocket:
         request: ControlRequest | None = None
         try:
             request = parse_control(text)
-            action, reason, note = hub_call(request)
-            options: dict[str, Any] = {"reason": reason, "note": note}
+            options: dict[str, Any] = {"reason": request.reason, "note": request.note}
             if self._control_takes_participant and console.participant is not None:
                 options["participant"] = console.participant
-            result = await self.hub.control(action, **options)
+            result = await self.hub.control(request.action, **options)
         except StudyError as exc:
             log.info("console %d: control refused: %s", console_id, exc)
             return control_reply(request, ok=False, error=str(exc))

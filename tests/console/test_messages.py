@@ -13,7 +13,6 @@ from study.console.messages import (
     MAX_TEXT_CHARS,
     ControlRequest,
     console_event,
-    hub_call,
     is_loopback,
     json_safe,
     parse_control,
@@ -128,5 +127,7 @@ def test_is_loopback(address: str | None, loopback: bool) -> None:
 
 
 def test_consent_goes_to_the_hub_as_its_own_action() -> None:
-    assert hub_call(parse_control(frame(action="consent"))) == ("consent", None, None)
-    assert hub_call(parse_control(frame(action="skip", reason="r"))) == ("skip", "r", None)
+    consent = parse_control(frame(action="consent"))
+    assert (consent.action, consent.reason, consent.note) == ("consent", None, None)
+    skip = parse_control(frame(action="skip", reason="r"))
+    assert (skip.action, skip.reason, skip.note) == ("skip", "r", None)
