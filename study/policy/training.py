@@ -483,7 +483,6 @@ def _train_into(
     progress: bool,
     stop: StopRequest | None,
 ) -> dict[str, Any]:
-    staging.mkdir(parents=True, exist_ok=True)
     with (
         (staging / TRAINING_LOG_FILE).open("w", newline="") as log,
         (staging / VALIDATION_LOG_FILE).open("w", newline="") as validation,
