@@ -207,6 +207,7 @@ class SessionRecorder:
         self._next_seq = max((int(r["seq"]) for r in records), default=-1) + 1
         self._event_keys = {r["key"] for r in records if r.get("key") is not None}
         self._consent_in_log_at_open = any(_is_consent(r) for r in records)
+        self._begun_in_log_at_open = _last_unrecorded_begin(records)
         self._flushed_seq = _flushed_event_seq(folder)
         self._pending_events = [r for r in records if int(r["seq"]) > self._flushed_seq]
         self._log = AppendLog(folder / EVENTS_LOG)
@@ -319,12 +320,7 @@ class SessionRecorder:
 
     def _abort_interrupted_trial(self) -> dict[str, Any] | None:
         """Record the attempt begun but never ended (a crash) as aborted; return its row."""
-        begun = None
-        for record in read_json_lines(self.folder / EVENTS_LOG):
-            if record["source"] == "recorder" and record["kind"] == "trial_begin":
-                begun = record["payload"]
-            elif record["source"] == "recorder" and record["kind"] == "trial_recorded":
-                begun = None
+        begun = self._begun_in_log_at_open
         if begun is None or self._trial_on_disk(TrialKey.of(begun)):
             return None
         row = {**begun, "status": "aborted", "revisions": 0}
@@ -710,6 +706,17 @@ def _write_part(path: Path, table: pa.Table) -> None:
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink)
     write_atomic(path, sink.getvalue().to_pybytes())
+
+
+def _last_unrecorded_begin(records: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The keys of the last ``trial_begin`` in the log that no ``trial_recorded`` follows."""
+    begun = None
+    for record in records:
+        if record["source"] == "recorder" and record["kind"] == "trial_begin":
+            begun = record["payload"]
+        elif record["source"] == "recorder" and record["kind"] == "trial_recorded":
+            begun = None
+    return begun
 
 
 def _is_consent(record: Mapping[str, Any]) -> bool:
