@@ -1,11 +1,14 @@
 """The console's wire format, sans I/O: control requests in, console events out.
 
-A console sends JSON text frames of one kind, ``control``::
+A console sends JSON text frames of two kinds, ``control`` (to the running
+session) and ``setup`` (before it: propose or start a participant's session)::
 
     {"kind": "control", "action": "repeat", "reason": "participant sneezed", "request_id": 7}
+    {"kind": "setup", "action": "start", "study": "immersive-xai", "participant": "P007"}
 
-:func:`parse_control` validates one into a :class:`ControlRequest` (or raises
-:class:`~study.errors.ControlRequestError` naming the problem). Every frame the
+:func:`parse_request` validates one into a :class:`ControlRequest` or a
+:class:`SetupRequest` (or raises :class:`~study.errors.ControlRequestError`
+naming the problem). Every frame the
 server sends is a JSON object with a ``kind``; :func:`console_event` prepares a
 hub event for the page (it adds, for a ``step``, the ray that min-pooling keeps
 in each lidar sector, so the page draws exactly the rays the policy saw without
@@ -35,6 +38,9 @@ from study.nav.sensing import pooled_ray_index
 CONTROL_ACTIONS: tuple[str, ...] = ("pause", "resume", "repeat", "skip", "abort", "note", "consent")
 """Actions a console may ask of the session hub."""
 
+SETUP_ACTIONS: tuple[str, ...] = ("propose", "start")
+"""What a console may ask before a session: what starting would do, and to start it."""
+
 REASON_REQUIRED: frozenset[str] = frozenset({"repeat", "skip", "abort"})
 """Actions refused without a reason: the reason goes into the participant's event log."""
 
@@ -55,38 +61,91 @@ class ControlRequest:
     request_id: int | str | None = None
 
 
-def parse_control(text: str) -> ControlRequest:
-    """Validate one control frame from a console.
+@dataclass(frozen=True)
+class SetupRequest:
+    """Propose or start a session (study and participant as typed; None: the defaults)."""
+
+    action: str
+    study: str | None = None
+    participant: str | None = None
+    request_id: int | str | None = None
+
+
+ONLY_KINDS = 'a console may only send {"kind": "control", ...} or {"kind": "setup", ...}'
+
+
+def parse_request(text: str) -> ControlRequest | SetupRequest:
+    """Validate one frame from a console: a ``control`` or a ``setup`` request.
 
     Raises
     ------
     ControlRequestError
-        The frame is not JSON, not a ``control`` object, names an unknown action,
-        lacks a required reason or note, or carries over-long text.
+        The frame is not JSON, of another kind, names an unknown action, lacks a
+        required reason or note, or carries over-long or mistyped fields.
     """
+    message = _decode(text)
+    if message.get("kind") == "setup":
+        return _setup_request(message)
+    return _control_request(message)
+
+
+def parse_control(text: str) -> ControlRequest:
+    """Validate one ``control`` frame (see :func:`parse_request`)."""
+    return _control_request(_decode(text))
+
+
+def _decode(text: str) -> dict[str, Any]:
     try:
         message = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ControlRequestError(f"a control frame must be JSON ({exc.msg})") from None
-    if not isinstance(message, dict) or message.get("kind") != "control":
-        raise ControlRequestError('a console may only send {"kind": "control", "action": ...}')
+        raise ControlRequestError(f"a console frame must be JSON ({exc.msg})") from None
+    if not isinstance(message, dict):
+        raise ControlRequestError(ONLY_KINDS)
+    return message
+
+
+def _control_request(message: Mapping[str, Any]) -> ControlRequest:
+    if message.get("kind") != "control":
+        raise ControlRequestError(ONLY_KINDS)
     action = message.get("action")
     if action not in CONTROL_ACTIONS:
         raise ControlRequestError(
             f"unknown action {action!r}; expected one of {list(CONTROL_ACTIONS)}"
         )
-    request_id = message.get("request_id")
-    if request_id is not None and (
-        isinstance(request_id, bool) or not isinstance(request_id, int | str)
-    ):
-        raise ControlRequestError("request_id must be an integer or a text")
     reason = _optional_text(message, "reason")
     note = _optional_text(message, "note")
     if action in REASON_REQUIRED and reason is None:
         raise ControlRequestError(f"'{action}' needs a reason; it is recorded in the event log")
     if action == "note" and note is None:
         raise ControlRequestError("'note' needs the note's text")
-    return ControlRequest(action=action, reason=reason, note=note, request_id=request_id)
+    return ControlRequest(action, reason, note, _request_id(message))
+
+
+def _setup_request(message: Mapping[str, Any]) -> SetupRequest:
+    action = message.get("action")
+    if action not in SETUP_ACTIONS:
+        raise ControlRequestError(
+            f"unknown setup action {action!r}; expected one of {list(SETUP_ACTIONS)}"
+        )
+    participant = message.get("participant")
+    if isinstance(participant, int) and not isinstance(participant, bool):
+        participant = str(participant)
+    fields = {**message, "participant": participant}
+    return SetupRequest(
+        action,
+        _optional_text(fields, "study"),
+        _optional_text(fields, "participant"),
+        _request_id(message),
+    )
+
+
+def _request_id(message: Mapping[str, Any]) -> int | str | None:
+    request_id = message.get("request_id")
+    if request_id is not None and (
+        isinstance(request_id, bool) or not isinstance(request_id, int | str)
+    ):
+        raise ControlRequestError("request_id must be an integer or a text")
+    return request_id
 
 
 def _optional_text(message: Mapping[str, Any], key: str) -> str | None:
@@ -102,16 +161,23 @@ def _optional_text(message: Mapping[str, Any], key: str) -> str | None:
 
 
 def control_reply(
-    request: ControlRequest | None, *, ok: bool, error: str | None = None
+    request: ControlRequest | SetupRequest | None,
+    *,
+    ok: bool,
+    error: str | None = None,
+    proposal: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The frame answering one control request."""
-    return {
-        "kind": "control_result",
+    """The frame answering one request (``setup_result`` with the ``proposal`` for setup)."""
+    reply: dict[str, Any] = {
+        "kind": "setup_result" if isinstance(request, SetupRequest) else "control_result",
         "request_id": request.request_id if request else None,
         "action": request.action if request else None,
         "ok": ok,
         "error": error,
     }
+    if isinstance(request, SetupRequest):
+        reply["proposal"] = dict(proposal) if proposal is not None else None
+    return reply
 
 
 def console_event(event: Mapping[str, Any]) -> dict[str, Any]:

@@ -27,10 +27,11 @@ from aiohttp import WSMsgType, web
 from study.console.messages import (
     UNAUTHORIZED_CLOSE_CODE,
     ControlRequest,
+    SetupRequest,
     control_reply,
     is_loopback,
     json_safe,
-    parse_control,
+    parse_request,
     same_origin,
     token_matches,
 )
@@ -234,27 +235,39 @@ class _ConsoleSocket:
         return "wrong or missing token"
 
     async def _apply(self, text: str, console: _Console, console_id: int) -> dict[str, Any]:
-        request: ControlRequest | None = None
+        request: ControlRequest | SetupRequest | None = None
         try:
-            request = parse_control(text)
-            options: dict[str, Any] = {"reason": request.reason, "note": request.note}
-            if self._control_takes_participant and console.participant is not None:
-                options["participant"] = console.participant
-            result = await self.hub.control(request.action, **options)
+            request = parse_request(text)
+            if isinstance(request, SetupRequest):
+                result = await self._setup(request)
+            else:
+                options: dict[str, Any] = {"reason": request.reason, "note": request.note}
+                if self._control_takes_participant and console.participant is not None:
+                    options["participant"] = console.participant
+                result = await self.hub.control(request.action, **options)
         except StudyError as exc:
-            log.info("console %d: control refused: %s", console_id, exc)
+            log.info("console %d: request refused: %s", console_id, exc)
             return control_reply(request, ok=False, error=str(exc))
         except Exception:
             # A bug in the hub must not cost the experimenter their console.
-            log.exception("console %d: control failed", console_id)
+            log.exception("console %d: request failed", console_id)
             return control_reply(
-                request, ok=False, error="the server failed on this control; see its log"
+                request, ok=False, error="the server failed on this request; see its log"
             )
+        proposal = result.get("proposal") if isinstance(result, Mapping) else None
         if isinstance(result, Mapping) and result.get("ok") is False:
-            log.info("console %d: control refused: %s", console_id, result.get("reason"))
-            return control_reply(request, ok=False, error=str(result.get("reason")))
+            log.info("console %d: %s refused: %s", console_id, request.action, result.get("reason"))
+            return control_reply(
+                request, ok=False, error=str(result.get("reason")), proposal=proposal
+            )
         log.info("console %d: %s applied", console_id, request.action)
-        return control_reply(request, ok=True)
+        return control_reply(request, ok=True, proposal=proposal)
+
+    async def _setup(self, request: SetupRequest) -> Any:
+        setup = getattr(self.hub, "setup", None)
+        if setup is None:
+            return {"ok": False, "reason": "this server cannot start sessions from the console"}
+        return await setup(request.action, study=request.study, participant=request.participant)
 
     async def _send_events(
         self, ws: web.WebSocketResponse, console: _Console, console_id: int

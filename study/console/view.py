@@ -193,6 +193,8 @@ class ConsoleView:
             participants=self.participants(hub_snapshot),
             server=hub_snapshot.get("server"),
         )
+        if hub_snapshot.get("lobby") is not None:
+            snapshot["lobby"] = hub_snapshot["lobby"]
         return snapshot
 
 

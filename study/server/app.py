@@ -24,6 +24,7 @@ from typing import Any
 from aiohttp import WSMsgType, web
 
 from study import __version__
+from study.protocol import Protocol
 from study.server.codec import (
     MAX_FRAME_BYTES,
     PROTOCOL_VERSION,
@@ -42,6 +43,10 @@ from study.server.session import ControlAction, Session, SessionState, Transitio
 log = logging.getLogger("study.server")
 
 HUB_KEY: web.AppKey[SessionHub] = web.AppKey("hub", SessionHub)
+NOT_STARTED_REASON = (
+    "no session has started yet: the experimenter starts it in the console "
+    "(Before the session); connect again in a few seconds"
+)
 SERVER_KEY: web.AppKey[Any] = web.AppKey("server", object)
 
 
@@ -253,16 +258,37 @@ def check_hello(hello: Hello, *, token: str) -> tuple[RefusalCode, str] | None:
 class HeadsetEndpoint:
     """The ``/ws/headset`` handler: handshake, then frames in and messages out."""
 
-    def __init__(self, runtimes: Sequence[SessionRuntime], config: ServerConfig, codec: Codec):
+    def __init__(
+        self,
+        runtimes: Sequence[SessionRuntime],
+        config: ServerConfig,
+        codec: Codec,
+        hub: SessionHub,
+        *,
+        sessions_from_console: bool = False,
+    ):
+        self.hub = hub
+        self.sessions_from_console = sessions_from_console
         self.runtimes = {r.participant: r for r in runtimes}
         self.by_session_id = {r.session_id: r for r in runtimes}
         self.config = config
         self.codec = codec
         self._ids = itertools.count(1)
 
+    def add(self, runtime: SessionRuntime) -> None:
+        """Serve one more session (started from the console's Before-the-session card)."""
+        self.runtimes[runtime.participant] = runtime
+        self.by_session_id[runtime.session_id] = runtime
+
     def _pick(self, hello: Hello) -> SessionRuntime | tuple[RefusalCode, str]:
-        if hello.session_id and hello.session_id in self.by_session_id:
-            return self.by_session_id[hello.session_id]
+        free = [r for r in self.runtimes.values() if r.connection is None and r.finished is None]
+        known = self.by_session_id.get(hello.session_id or "")
+        running = any(r.finished is None for r in self.runtimes.values())
+        if not self.runtimes or (self.sessions_from_console and known is None and not running):
+            return RefusalCode.NO_SESSION, NOT_STARTED_REASON
+        # A headset that kept a finished session's id goes on to the next session, if any.
+        if known is not None and (known.finished is None or not free):
+            return known
         if hello.participant:
             runtime = self.runtimes.get(hello.participant)
             if runtime is None:
@@ -271,7 +297,6 @@ class HeadsetEndpoint:
                     f"this server runs {sorted(self.runtimes)}"
                 )
             return runtime
-        free = [r for r in self.runtimes.values() if r.connection is None and r.finished is None]
         if len(self.runtimes) == 1:
             return next(iter(self.runtimes.values()))
         if not free:
@@ -302,7 +327,10 @@ class HeadsetEndpoint:
     async def _refuse(
         self, ws: web.WebSocketResponse, clog: ConnectionLog, code: RefusalCode, reason: str
     ) -> None:
-        clog.warning("refused: %s (%s)", code.value, reason)
+        expected = reason == NOT_STARTED_REASON  # a headset early for the session
+        clog.log(
+            logging.INFO if expected else logging.WARNING, "refused: %s (%s)", code.value, reason
+        )
         await ws.send_str(encode({"type": "refused", "code": code.value, "reason": reason}))
         await ws.close(code=code.close_code, message=code.value.encode())
 
@@ -346,6 +374,10 @@ class HeadsetEndpoint:
             return None
         picked = self._pick(hello)
         if isinstance(picked, tuple):
+            if picked[1] == NOT_STARTED_REASON:  # the console shows that a headset is waiting
+                self.hub.publish(
+                    {"kind": "headset_waiting", "participant": None, "device_id": hello.device_id}
+                )
             await self._refuse(ws, clog, *picked)
             return None
         runtime = picked
@@ -477,17 +509,8 @@ class HeadsetEndpoint:
                 )
 
 
-def build_app(
-    runtimes: Sequence[SessionRuntime], hub: SessionHub, config: ServerConfig
-) -> web.Application:
+def build_app(endpoint: HeadsetEndpoint, hub: SessionHub, config: ServerConfig) -> web.Application:
     """The aiohttp application: ``/ws/headset`` plus the console's routes if installed."""
-    protocol = runtimes[0].session.ctx.protocol
-    codec = Codec(
-        rays=protocol.lidar.rays,
-        range_m=protocol.lidar.range_m,
-        max_frame_bytes=config.max_frame_bytes,
-    )
-    endpoint = HeadsetEndpoint(runtimes, config, codec)
     app = web.Application()
     app[HUB_KEY] = hub
     app.router.add_get("/ws/headset", endpoint.handle)
@@ -513,14 +536,35 @@ class StudyServer:
     """
 
     def __init__(
-        self, runtimes: Sequence[SessionRuntime], hub: SessionHub, config: ServerConfig
+        self,
+        runtimes: Sequence[SessionRuntime],
+        hub: SessionHub,
+        config: ServerConfig,
+        *,
+        protocol: Protocol | None = None,
+        sessions_from_console: bool = False,
     ) -> None:
+        if protocol is None:
+            if not runtimes:
+                raise ValueError("a server started without sessions needs the study protocol")
+            protocol = runtimes[0].session.ctx.protocol
         self.runtimes = list(runtimes)
         self.hub = hub
         self.config = config
-        self.app = build_app(self.runtimes, hub, config)
+        codec = Codec(
+            rays=protocol.lidar.rays,
+            range_m=protocol.lidar.range_m,
+            max_frame_bytes=config.max_frame_bytes,
+        )
+        self.endpoint = HeadsetEndpoint(
+            self.runtimes, config, codec, hub, sessions_from_console=sessions_from_console
+        )
+        self.app = build_app(self.endpoint, hub, config)
         self._runner: web.AppRunner | None = None
         self.port: int | None = None
+        self._session_added = asyncio.Event()
+        if self.runtimes:
+            self._session_added.set()
 
     @property
     def token(self) -> str:
@@ -546,9 +590,22 @@ class StudyServer:
         log.info("serving %d session(s) on %s", len(self.runtimes), self.url)
         return self.port
 
+    async def add_session(self, runtime: SessionRuntime) -> None:
+        """Serve one more session now: enter its first item and let headsets pick it."""
+        await runtime.begin()
+        self.runtimes.append(runtime)
+        self.endpoint.add(runtime)
+        self._session_added.set()
+
+    def running(self) -> SessionRuntime | None:
+        """The session that has not finished yet, if any."""
+        return next((r for r in self.runtimes if r.finished is None), None)
+
     async def wait_done(self) -> None:
-        """Return when every session has finished (completed or aborted)."""
-        await asyncio.gather(*(r.done_event.wait() for r in self.runtimes))
+        """Return once a session exists and every session has finished (completed or aborted)."""
+        await self._session_added.wait()
+        while (runtime := self.running()) is not None:
+            await runtime.done_event.wait()
 
     async def stop(self) -> None:
         """Close every connection (1001), stop listening, close unfinished recorders.

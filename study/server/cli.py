@@ -21,16 +21,24 @@ def add_parser(subparsers: Any) -> None:
         "serve",
         help="run a participant's session: the headset connects over WebSocket",
         description=(
-            "Serve one participant's session to the Quest 3 app (protocols/headset-protocol.md). "
-            "Binds 127.0.0.1 unless --host says otherwise; every headset must present the "
-            "pairing token printed at start. Recorded data goes to DATA_DIR/STUDY/Pnnn and is "
-            "never overwritten: --resume continues a session after its last recorded trial."
+            "Serve participants' sessions to the Quest 3 app (protocols/headset-protocol.md) "
+            "and the experimenter console. Without --participant the console chooses the "
+            "study and participant (the next one of the order ledger is proposed) and starts "
+            "the session. Binds 127.0.0.1 unless --host says otherwise; every headset must "
+            "present the pairing token printed at start. Recorded data goes to "
+            "DATA_DIR/STUDY/Pnnn and is never overwritten: --resume continues a session after "
+            "its last recorded trial."
         ),
     )
-    parser.add_argument("--study", required=True, help="study name (the data and ledger folder)")
+    parser.add_argument(
+        "--study",
+        default=None,
+        help="study name, the data and ledger folder (default: the protocol's name)",
+    )
     parser.add_argument(
         "--participant",
-        help="participant, e.g. P007 or 7 (default: the next free one in the order ledger)",
+        help="participant, e.g. P007 or 7, or 'next' for the order ledger's next free one "
+        "(default: choose in the console)",
     )
     parser.add_argument(
         "--host", default="127.0.0.1", help="address to bind (0.0.0.0: lab network)"
@@ -62,76 +70,98 @@ def add_parser(subparsers: Any) -> None:
         "--exit-when-done", action="store_true", help="stop once the session has ended"
     )
     parser.add_argument(
-        "--ledger", type=Path, default=None, help="order ledger file (data/ledger/STUDY.jsonl)"
+        "--ledger",
+        type=Path,
+        default=None,
+        help="order ledger file of --study (default: data/ledger/STUDY.jsonl)",
     )
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from study.design import Ledger, default_ledger_path
-    from study.design.ledger import Status, check_assign
+    from study.protocol import load_protocol
     from study.recording.writer import set_aside_aborted
-    from study.server.launch import parse_participant, start_study_server
+    from study.server.launch import (
+        load_inputs,
+        parse_participant,
+        start_lobby_server,
+        start_study_server,
+    )
+    from study.server.lobby import (
+        admission_problem,
+        check_study_name,
+        ledger_updater,
+        recorded_status,
+    )
     from study.server.plan import participant_label
-    from study.server.session import Phase
 
     logging.basicConfig(
         level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
     )
-    ledger = Ledger(args.ledger or default_ledger_path(args.study))
-    if args.participant is None:
-        if args.resume:
-            raise_usage("--resume needs --participant: say whose session to continue")
-        participant = ledger.state().next_participant()
-    else:
-        participant = parse_participant(args.participant)
-    if not args.resume:
-        if ledger.state().status(participant) is Status.IN_PROGRESS:
-            raise_usage(
-                f"participant {participant} is in progress in the order ledger {ledger.path}; "
-                "pass --resume to continue the recorded session, or choose another participant"
-            )
-        check_assign(ledger.state(), participant, force=False, reason=None)
-        retired = set_aside_aborted(args.data_dir / args.study / participant_label(participant))
-        if retired is not None:
-            print(f"xvr serve: the aborted session of this number moved to {retired}", flush=True)
+    study = check_study_name(args.study or load_protocol(args.protocol).name)
 
-    def finished(number: int, status: str, reason: str | None) -> None:
-        if status == "completed":
-            ledger.mark_completed(number)
-        else:
-            ledger.mark_aborted(number, reason or "aborted by the experimenter")
+    def ledger_path(name: str) -> Path:
+        return Path(args.ledger) if args.ledger and name == study else default_ledger_path(name)
+
+    ledger = Ledger(ledger_path(study))
+    inputs_from = {
+        "protocol_path": args.protocol,
+        "scenarios_path": args.scenarios,
+        "policy_dir": args.policy,
+        "study_seed": args.study_seed,
+    }
+    network = {"host": args.host, "port": args.port, "token": args.token}
+    if args.participant is None and args.resume:
+        raise_usage("--resume needs --participant: say whose session to continue")
+    participant: int | None = None
+    if args.participant is not None:
+        participant = (
+            ledger.state().next_participant()
+            if args.participant.strip().lower() == "next"
+            else parse_participant(args.participant)
+        )
+        recorded = recorded_status(args.data_dir, study, participant)
+        problem = admission_problem(ledger.state(), participant, recorded, resume=args.resume)
+        if problem is not None:
+            raise_usage(problem)
+        if not args.resume:
+            folder = args.data_dir / study / participant_label(participant)
+            retired = set_aside_aborted(folder)
+            if retired is not None:
+                print(f"xvr serve: the aborted session of this number moved to {retired}")
 
     async def serve() -> int:
-        server = await start_study_server(
-            args.study,
-            [participant],
-            data_dir=args.data_dir,
-            resume=args.resume,
-            host=args.host,
-            port=args.port,
-            token=args.token,
-            protocol_path=args.protocol,
-            scenarios_path=args.scenarios,
-            policy_dir=args.policy,
-            study_seed=args.study_seed,
-            on_finish=finished,
-        )
-        if not args.resume:
-            ledger.assign(participant)
-        runtime = server.runtimes[0]
-        print(f"xvr serve: study {args.study}, participant {runtime.participant}", flush=True)
-        print(f"  block order: {', '.join(runtime.session.ctx.plan.block_order)}", flush=True)
-        host = "<this computer's lab-network address>" if args.host in ANY_HOST else args.host
-        print(f"  headset URL: ws://{host}:{server.port}/ws/headset", flush=True)
-        print(f"  pairing token: {server.token}", flush=True)
-        local = "127.0.0.1" if args.host in (*ANY_HOST, *LOOPBACK) else args.host
-        guard = "" if args.host in LOOPBACK else f"?token={server.token}"
-        print(f"  experimenter console: http://{local}:{server.port}/{guard}", flush=True)
-        if args.host not in LOOPBACK:
-            print("  (the headset must be on the same network and present this token)", flush=True)
-        if runtime.session.state.phase is Phase.CONSENT:
-            print("  the session waits until you confirm consent in the console", flush=True)
+        if participant is None:
+            inputs = load_inputs(study, **inputs_from)
+            server = await start_lobby_server(
+                inputs, data_dir=args.data_dir, ledger_path=ledger_path, **network
+            )
+            print(f"xvr serve: study {study}; no session yet", flush=True)
+            proposal = server.hub.lobby.describe()["proposal"]
+            print(
+                f"  choose the participant in the console (proposed: {proposal['participant']}, "
+                f"{proposal['source']})"
+                if "participant" in proposal
+                else f"  the console cannot propose a participant: {proposal['problem']}",
+                flush=True,
+            )
+        else:
+            server = await start_study_server(
+                study,
+                [participant],
+                data_dir=args.data_dir,
+                resume=args.resume,
+                on_finish=ledger_updater(ledger),
+                **inputs_from,
+                **network,
+            )
+            if not args.resume:
+                ledger.assign(participant)
+            runtime = server.runtimes[0]
+            print(f"xvr serve: study {study}, participant {runtime.participant}", flush=True)
+            print(f"  block order: {', '.join(runtime.session.ctx.plan.block_order)}", flush=True)
+        print_addresses(server, args.host)
         stop = asyncio.Event()
         loop = asyncio.get_running_loop()
         loop.add_signal_handler(signal.SIGTERM, stop.set)
@@ -147,6 +177,20 @@ def run(args: argparse.Namespace) -> int:
         return 0
 
     return asyncio.run(serve())
+
+
+def print_addresses(server: Any, bound_host: str) -> None:
+    """Where the headset and the console connect, and the pairing token."""
+    host = "<this computer's lab-network address>" if bound_host in ANY_HOST else bound_host
+    print(f"  headset URL: ws://{host}:{server.port}/ws/headset", flush=True)
+    print(f"  pairing token: {server.token}", flush=True)
+    local = "127.0.0.1" if bound_host in (*ANY_HOST, *LOOPBACK) else bound_host
+    guard = "" if bound_host in LOOPBACK else f"?token={server.token}"
+    print(f"  experimenter console: http://{local}:{server.port}/{guard}", flush=True)
+    if bound_host not in LOOPBACK:
+        print("  (the headset must be on the same network and present this token)", flush=True)
+    if any(r.session.state.phase.value == "consent" for r in server.runtimes):
+        print("  the session waits until you confirm consent in the console", flush=True)
 
 
 def raise_usage(message: str) -> None:

@@ -39,7 +39,7 @@ from study.nav.geometry import Pose
 from study.protocol import PROTOCOLS_DIR
 from study.server.fastschema import Check, compile_schema
 
-PROTOCOL_VERSION: Final = "1.1.0"
+PROTOCOL_VERSION: Final = "1.1.1"
 """The protocol this server speaks (semver); see the handshake's version rule."""
 
 SCHEMAS_DIR: Final = PROTOCOLS_DIR / "schemas"

@@ -11,7 +11,13 @@ The console (``study.console``) calls exactly three things:
   ``action`` one of consent, pause, resume, repeat, skip, abort, note -> a dict
   ``{"ok": bool, "code": str | None, "reason": str | None}``.
 - ``hub.snapshot()`` -> the current state of every session, for a console
-  that has just connected.
+  that has just connected (with ``lobby`` when sessions are started from the
+  console, see :mod:`study.server.lobby`).
+
+A server started without a participant also answers
+``await hub.setup(action, study=..., participant=...)``, ``action`` one of
+``propose`` (what starting would do) and ``start``, with the same reply plus
+``proposal``.
 
 A subscriber that does not keep up loses its oldest events (its queue is
 bounded), so a stuck console never slows the headsets down.
@@ -26,6 +32,8 @@ from typing import Any
 from typing import Protocol as TypingProtocol
 
 QUEUE_SIZE = 2000
+SETUP_ACTIONS = ("propose", "start")
+"""What a console may ask of the lobby before a session (``hub.setup``)."""
 
 
 class ControlledSession(TypingProtocol):
@@ -48,6 +56,7 @@ class SessionHub:
         self._sessions: dict[str, ControlledSession] = {}
         self._queues: list[asyncio.Queue[dict[str, Any]]] = []
         self.server_info: dict[str, Any] = {}
+        self.lobby: Any = None  # a study.server.lobby.SessionLobby when sessions start here
 
     def add_session(self, session: ControlledSession) -> None:
         self._sessions[session.participant] = session
@@ -99,7 +108,38 @@ class SessionHub:
             }
         return await session.control(action, reason, note)
 
+    async def setup(
+        self, action: str, study: str | None = None, participant: str | None = None
+    ) -> dict[str, Any]:
+        """Propose or start a session from the console (a server started without one)."""
+        from study.errors import StudyError
+
+        if self.lobby is None:
+            return {
+                "ok": False,
+                "code": "no_lobby",
+                "reason": "this server's participant was chosen on the command line "
+                "(xvr serve --participant); restart it without --participant to choose here",
+            }
+        if action not in SETUP_ACTIONS:
+            return {
+                "ok": False,
+                "code": "unknown_action",
+                "reason": f"unknown setup action {action!r}; use one of {list(SETUP_ACTIONS)}",
+            }
+        try:
+            if action == "start":
+                proposal = await self.lobby.start(study, participant)
+            else:
+                proposal = self.lobby.propose(study, participant)
+        except StudyError as exc:
+            return {"ok": False, "code": "refused", "reason": str(exc)}
+        return {"ok": True, "code": None, "reason": None, "proposal": proposal}
+
     def snapshot(self) -> dict[str, Any]:
-        """Every session's current state (and the server's address)."""
+        """Every session's current state (and the server's address, and the lobby's card)."""
         sessions = [s.snapshot() for s in self._sessions.values()]
-        return {"study": self.study, "server": dict(self.server_info), "sessions": sessions}
+        snapshot = {"study": self.study, "server": dict(self.server_info), "sessions": sessions}
+        if self.lobby is not None:
+            snapshot["lobby"] = self.lobby.describe()
+        return snapshot

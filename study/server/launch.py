@@ -249,14 +249,45 @@ async def start_study_server(
         open_runtime(inputs, p, hub, data_dir=data_dir, resume=resume, on_finish=on_finish)
         for p in numbers
     ]
-    config = ServerConfig(
-        token=token or new_token(),
-        host=host,
-        port=port,
-        heartbeat_s=heartbeat_s,
-        timeout_s=timeout_s,
+    config = ServerConfig(token or new_token(), host, port, heartbeat_s, timeout_s)
+    server = StudyServer(runtimes, hub, config, protocol=inputs.protocol)
+    await server.start()
+    return server
+
+
+async def start_lobby_server(
+    inputs: StudyInputs,
+    *,
+    data_dir: str | Path = DEFAULT_DATA_DIR,
+    ledger_path: Callable[[str], Path] | None = None,
+    ledger_dir: Path | None = None,
+    host: str = "127.0.0.1",
+    port: int = 0,
+    token: str | None = None,
+    heartbeat_s: float = 1.0,
+    timeout_s: float = 10.0,
+) -> StudyServer:
+    """Listen with no session: the experimenter chooses and starts one in the console.
+
+    ``inputs.study`` is the study the console proposes first (any other may be
+    typed in); see :mod:`study.server.lobby`. Headsets that connect before a
+    session starts are refused with ``no_session`` and connect again.
+    """
+    from study.server.lobby import SessionLobby
+
+    hub = SessionHub(inputs.study)
+    lobby = SessionLobby(
+        inputs,
+        hub,
+        data_dir=Path(data_dir),
+        default_study=inputs.study,
+        ledger_path=ledger_path,
+        ledger_dir=ledger_dir,
     )
-    server = StudyServer(runtimes, hub, config)
+    config = ServerConfig(token or new_token(), host, port, heartbeat_s, timeout_s)
+    server = StudyServer([], hub, config, protocol=inputs.protocol, sessions_from_console=True)
+    lobby.server = server
+    hub.lobby = lobby
     await server.start()
     return server
 

@@ -9,7 +9,7 @@ only lays it out and gives every trial its protocol id (``T1``, ``B2-T07``).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 from typing import Protocol as TypingProtocol
 
 from study.design.orders import ParticipantPlan
@@ -83,6 +83,27 @@ class SessionPlan:
     @property
     def trials(self) -> tuple[PlannedTrial, ...]:
         return tuple(item for item in self.items if isinstance(item, PlannedTrial))
+
+    def outline(self) -> dict[str, list[Any]]:
+        """The plan at a glance: ``order`` (per block its condition, scenario set and
+        scenario ids in presentation order) and the ``training`` scenario ids."""
+        blocks: dict[int, dict[str, Any]] = {}
+        training: list[str] = []
+        for trial in self.trials:
+            if trial.phase == "training":
+                training.append(trial.scenario.id)
+                continue
+            block = blocks.setdefault(
+                trial.block,
+                {
+                    "block": trial.block,
+                    "condition": trial.condition.name,
+                    "scenario_set": trial.scenario.set_index,
+                    "scenarios": [],
+                },
+            )
+            block["scenarios"].append(trial.scenario.id)
+        return {"order": list(blocks.values()), "training": training}
 
 
 def trial_id(phase: str, block: int, trial_in_block: int, trial_index: int) -> str:

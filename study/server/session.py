@@ -292,9 +292,7 @@ def start(ctx: SessionContext, state: SessionState, t: float) -> Transition:
     yet: the session waits in phase ``consent`` (the headset is shown ``paused``
     with :data:`CONSENT_PENDING`) until the ``consent`` control.
     """
-    if ctx.require_consent and not state.consent_confirmed and state.item + 1 < len(
-        ctx.plan.items
-    ):
+    if ctx.require_consent and not state.consent_confirmed and state.item + 1 < len(ctx.plan.items):
         waiting = replace(state, phase=Phase.CONSENT)
         where = describe(ctx, waiting)
         return _finish(
@@ -311,30 +309,13 @@ def start(ctx: SessionContext, state: SessionState, t: float) -> Transition:
 
 def outline(ctx: SessionContext) -> Message:
     """The participant's plan at a glance (a console notice): blocks, scenario sets, items."""
-    blocks: dict[int, Message] = {}
-    training: list[str] = []
-    for trial in ctx.plan.trials:
-        if trial.phase == "training":
-            training.append(trial.scenario.id)
-            continue
-        block = blocks.setdefault(
-            trial.block,
-            {
-                "block": trial.block,
-                "condition": trial.condition.name,
-                "scenario_set": trial.scenario.set_index,
-                "scenarios": [],
-            },
-        )
-        block["scenarios"].append(trial.scenario.id)
     questionnaire = ctx.protocol.questionnaire
     return {
         "kind": "session",
         "study": ctx.plan.study,
         "title": ctx.protocol.title,
         "session_id": ctx.session_id,
-        "order": list(blocks.values()),
-        "training": training,
+        **ctx.plan.outline(),
         "trials_per_block": ctx.protocol.design.trials_per_block,
         "questionnaire_items": list(questionnaire.item_ids),
         "reverse_coded": list(questionnaire.reverse_coded),

@@ -41,11 +41,12 @@ from study.protocol import DemographicField, FreeformQuestion, Protocol, load_pr
 from study.sim.errors import HeadsetRefusedError
 from study.sim.participant import SimulatedParticipant, TrialView
 
-PROTOCOL_VERSION = "1.1.0"
+PROTOCOL_VERSION = "1.1.1"
 APP_VERSION = "xvr-sim-0.1.0"
 
-RECONNECTABLE_REFUSALS = frozenset({"replaced", "timeout"})
-"""Refusals after which the headset connects again (the others are final)."""
+RECONNECTABLE_REFUSALS = frozenset({"replaced", "timeout", "no_session"})
+"""Refusals after which the headset connects again (the others are final); ``no_session``
+is what a server answers until the experimenter starts the session in the console."""
 
 PARTICIPANT_DELAYS_S = {
     "demographics": 40.0,
@@ -123,6 +124,8 @@ class HeadsetCore:
         self.unacked: list[dict[str, Any]] = []
         self.trial: _Trial | None = None
         self.finished: str | None = None
+        self.welcomes = 0  # connections that got past the handshake
+        self.last_refusal: str | None = None
         self.stats = HeadsetStats(participant=participant.participant)
 
     # -- events and acknowledgements -------------------------------------------------------
@@ -179,6 +182,8 @@ class HeadsetCore:
         return sends
 
     def _on_welcome(self, message: Mapping[str, Any]) -> list[Send]:
+        self.welcomes += 1
+        self.last_refusal = None
         if not message["resumed"]:
             # A new session (or a restarted server): earlier events are gone (protocol section 4).
             self.unacked, self.next_seq, self.acked = [], 1, 0
@@ -191,6 +196,9 @@ class HeadsetCore:
 
     def _on_refused(self, message: Mapping[str, Any]) -> list[Send]:
         if message.get("code") in RECONNECTABLE_REFUSALS:
+            code, reason = message.get("code"), message.get("reason")
+            self.last_refusal = str(code)
+            log.info("virtual headset: refused (%s): %s", code, reason)
             return []  # the server closes this connection; the runner reconnects
         raise HeadsetRefusedError(message.get("code", "?"), message.get("reason", ""))
 
@@ -421,9 +429,11 @@ async def run_headset(core: HeadsetCore, options: HeadsetOptions) -> HeadsetStat
         while core.finished is None:
             try:
                 async with http.ws_connect(options.url, autoping=True) as ws:
-                    failures, lost_since = 0, None
+                    lost_since, welcomes = None, core.welcomes
                     core.stats.connections += 1
                     await _play(ws, core, options, rng)
+                    if core.welcomes > welcomes:
+                        failures = 0
             except (aiohttp.ClientError, ConnectionError, TimeoutError) as exc:
                 log.info("virtual headset %s: connection lost (%s)", options.participant_id, exc)
             if core.finished is not None:
@@ -436,7 +446,9 @@ async def run_headset(core: HeadsetCore, options: HeadsetOptions) -> HeadsetStat
                 )
             delay = RECONNECT_DELAYS_S[min(failures, len(RECONNECT_DELAYS_S) - 1)]
             failures += 1
-            await asyncio.sleep(delay / pace)
+            # Waiting for the experimenter to start the session is not sped up.
+            waiting = core.last_refusal == "no_session"
+            await asyncio.sleep(delay if waiting else delay / pace)
     return core.stats
 
 

@@ -250,3 +250,23 @@ def lab_network_study(tmp_path: Path) -> Iterator[LiveStudy]:
     """The real server bound to every interface (``--host 0.0.0.0``); tests still connect
     over 127.0.0.1, which the server then treats like any lab-network address."""
     yield from start_live_study(tmp_path, "0.0.0.0")
+
+
+@pytest.fixture
+def lobby_study(tmp_path: Path) -> Iterator[LiveStudy]:
+    """``xvr serve`` without ``--participant``: no session until the console starts one."""
+    from study.server.launch import start_lobby_server
+    from study.sim.synthetic import reduced_protocol, synthetic_inputs
+
+    inputs = synthetic_inputs(reduced_protocol(tmp_path, trials_per_block=2), study="lobbytest")
+    data_dir, ledger_dir = tmp_path / "raw", tmp_path / "ledger"
+    ledger_dir.mkdir()
+    loop_thread = LoopThread()
+    server = loop_thread.call(
+        start_lobby_server(inputs, data_dir=data_dir, ledger_dir=ledger_dir, port=0)
+    )
+    try:
+        yield LiveStudy(loop_thread, server, inputs, data_dir)
+    finally:
+        loop_thread.call(server.stop())
+        loop_thread.close()

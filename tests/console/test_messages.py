@@ -12,10 +12,13 @@ from study.console.errors import ControlRequestError
 from study.console.messages import (
     MAX_TEXT_CHARS,
     ControlRequest,
+    SetupRequest,
     console_event,
+    control_reply,
     is_loopback,
     json_safe,
     parse_control,
+    parse_request,
     same_origin,
     sector_rays,
     token_matches,
@@ -61,6 +64,43 @@ def test_malformed_control_frames_are_refused_with_the_reason(text: str, problem
     with pytest.raises(ControlRequestError, match=problem) as caught:
         parse_control(text)
     assert isinstance(caught.value, StudyError)
+
+
+def test_setup_frames_propose_or_start_a_participant() -> None:
+    text = json.dumps(
+        {"kind": "setup", "action": "start", "study": " pilot ", "participant": 7, "request_id": 2}
+    )
+    assert parse_request(text) == SetupRequest("start", "pilot", "7", 2)
+    assert parse_request(json.dumps({"kind": "setup", "action": "propose"})) == SetupRequest(
+        "propose"
+    )
+    assert parse_request(frame(action="pause")) == ControlRequest("pause")
+    reply = control_reply(SetupRequest("propose", request_id=4), ok=True, proposal={"number": 7})
+    assert reply == {
+        "kind": "setup_result",
+        "request_id": 4,
+        "action": "propose",
+        "ok": True,
+        "error": None,
+        "proposal": {"number": 7},
+    }
+
+
+@pytest.mark.parametrize(
+    ("fields", "problem"),
+    [
+        ({"action": "begin"}, "unknown setup action 'begin'"),
+        ({"action": "start", "study": ["a"]}, "study must be a text"),
+        ({"action": "start", "participant": 1.5}, "participant must be a text"),
+        ({"action": "start", "participant": True}, "participant must be a text"),
+        ({"action": "start", "request_id": [1]}, "request_id"),
+    ],
+)
+def test_malformed_setup_frames_are_refused_with_the_reason(
+    fields: dict[str, object], problem: str
+) -> None:
+    with pytest.raises(ControlRequestError, match=problem):
+        parse_request(json.dumps({"kind": "setup", **fields}))
 
 
 def test_sector_rays_are_the_rays_min_pooling_keeps() -> None:

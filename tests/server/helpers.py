@@ -21,6 +21,23 @@ from study.server.plan import SessionPlan, build_plan
 from study.server.session import SessionContext
 from study.xai import Explainer
 
+TOKEN = "test-token-123"
+"""The pairing token of the test servers."""
+
+
+def hello(**changes: Any) -> str:
+    """A headset's ``hello`` frame with the test token; ``changes`` override its fields."""
+    body = {
+        "type": "hello",
+        "protocol_version": "1.0.0",
+        "app_version": "test",
+        "device_id": "pytest",
+        "token": TOKEN,
+        "session_id": None,
+    }
+    body.update(changes)
+    return json.dumps(body)
+
 
 @dataclass(frozen=True)
 class FakeScenario:

@@ -18,11 +18,9 @@ from study.server.codec import Codec
 from study.server.hub import SessionHub
 from study.server.launch import resume_progress
 from study.server.session import Phase, Session, SessionContext
-from tests.server.helpers import ScriptedHeadset, context
+from tests.server.helpers import TOKEN, ScriptedHeadset, context, hello
 
 pytestmark = pytest.mark.network
-
-TOKEN = "test-token-123"
 
 
 def run(coroutine: Awaitable[Any]) -> Any:
@@ -49,19 +47,6 @@ async def serve(
     server = StudyServer(runtimes, hub, ServerConfig(token=TOKEN, port=0, **config))
     await server.start()
     return server
-
-
-def hello(**changes: Any) -> str:
-    body = {
-        "type": "hello",
-        "protocol_version": "1.0.0",
-        "app_version": "test",
-        "device_id": "pytest",
-        "token": TOKEN,
-        "session_id": None,
-    }
-    body.update(changes)
-    return json.dumps(body)
 
 
 async def receive(ws: aiohttp.ClientWebSocketResponse) -> dict[str, Any]:

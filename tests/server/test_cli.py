@@ -22,10 +22,12 @@ pytestmark = [pytest.mark.network, pytest.mark.slow]
 REPO = Path(__file__).resolve().parents[2]
 
 
-def serve(tmp_path: Path, *extra: str) -> subprocess.Popen[str]:
+def serve(tmp_path: Path, *extra: str, participant: str | None = "4") -> subprocess.Popen[str]:
+    """``xvr serve`` of study clitest (``participant=None``: chosen in the console)."""
+    chosen = [] if participant is None else ["--participant", participant]
     command = [
-        sys.executable, "-m", "study.cli", "serve", "--study", "clitest", "--participant", "4",
-        "--port", "0", "--data-dir", str(tmp_path / "raw"), "--policy", str(tmp_path / "policy"),
+        sys.executable, "-m", "study.cli", "serve", "--study", "clitest", *chosen, "--port", "0",
+        "--data-dir", str(tmp_path / "raw"), "--policy", str(tmp_path / "policy"),
         "--ledger", str(tmp_path / "ledger.jsonl"), "--token", "cli-token", *extra,
     ]  # fmt: skip
     return subprocess.Popen(
@@ -85,3 +87,31 @@ def test_serve_refuses_to_overwrite_and_resumes(tmp_path: Path) -> None:
     welcome, command = asyncio.run(hello_and_first_command(headset_url(resumed)))
     assert welcome["resumed"] is False and command["reason"] == CONSENT_PENDING
     assert stop(resumed) == 0
+
+
+async def start_in_console(url: str) -> tuple[dict[str, object], dict[str, object]]:
+    console = url.replace("ws://", "http://").replace("/ws/headset", "/ws/console")
+    async with aiohttp.ClientSession() as client, client.ws_connect(console) as ws:
+        snapshot = json.loads((await ws.receive(timeout=30)).data)
+        await ws.send_str(json.dumps({"kind": "setup", "action": "start", "study": "clitest"}))
+        while (reply := json.loads((await ws.receive(timeout=30)).data))["kind"] != "setup_result":
+            pass
+        return snapshot, reply
+
+
+def test_serve_without_a_participant_lets_the_console_choose(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    architecture = {"state_size": 17, "action_size": 2, "net_arch": [256, 128, 64]}
+    actor = ActorNetwork(17, 2, (256, 128, 64))
+    save_policy(tmp_path / "policy", actor.mu.state_dict(), {"architecture": architecture})
+
+    process = serve(tmp_path, participant=None)
+    url = headset_url(process)
+    snapshot, reply = asyncio.run(start_in_console(url))
+    assert snapshot["lobby"]["proposal"]["participant"] == "P001"  # type: ignore[index]
+    assert reply["ok"] is True, reply
+    welcome, command = asyncio.run(hello_and_first_command(url))
+    assert welcome["participant"] == "P001" and command["reason"] == CONSENT_PENDING
+    assert stop(process) == 0
+    ledger = [json.loads(line) for line in (tmp_path / "ledger.jsonl").read_text().splitlines()]
+    assert [(e["action"], e["participant"]) for e in ledger] == [("assign", 1)]

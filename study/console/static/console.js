@@ -1,7 +1,9 @@
 // The experimenter console: folds the server's events into one state and renders it.
 // Frames in: {"kind": "snapshot" | "session" | "headset" | "phase" | "paused" | "trial" | "step" |
-// "ranking" | "questionnaire" | "form" | "log" | "control" | "summary" | "control_result", ...}
-// (docs/console.md). Frames out: {"kind": "control", "action", "reason", "note", "request_id"}.
+// "ranking" | "questionnaire" | "form" | "log" | "control" | "summary" | "control_result" |
+// "setup_result" | "lobby", ...} (docs/console.md). Frames out: {"kind": "control", "action",
+// "reason", "note", "request_id"} and, before a session, {"kind": "setup", "action": "propose" |
+// "start", "study", "participant", "request_id"}.
 "use strict";
 
 (() => {
@@ -31,12 +33,18 @@
     forms: {},
     log: [],
     summary: null,
+    lobby: null, // the Before-the-session card of a server started without --participant
+    proposal: null,
+    server: null,
+    waitingHeadset: null,
   };
   window.consoleState = state; // read-only view for debugging from the browser's devtools
 
   const $ = (id) => document.getElementById(id);
   const params = new URLSearchParams(location.search);
   let token = params.get("token");
+  let followed = params.get("participant");
+  let proposeTimer = null;
   let socket = null;
   let requestCounter = 0;
   let reconnectDelay = 500;
@@ -67,6 +75,7 @@
       case "session": state.session = { ...(state.session || {}), ...ev }; break;
       case "headset": state.headset = { ...state.headset, ...ev }; break;
       case "connection":
+        state.waitingHeadset = null; // it got a session
         state.headset = { ...state.headset, connected: Boolean(ev.connected), device_id: ev.device_id ?? state.headset.device_id };
         pushLog(logEntry(ev));
         break;
@@ -75,7 +84,13 @@
         if (ev.latency_ms != null) state.headset.latency_ms = ev.latency_ms;
         renderHeadset();
         return;
-      case "phase": applyPhase(ev); break;
+      case "phase":
+        applyPhase(ev);
+        if (state.lobby && FINAL_PHASES.has(ev.phase)) {
+          $("setup-participant").value = ""; // the card now proposes the ledger's next
+          requestProposal();
+        }
+        break;
       case "paused": state.paused = Boolean(ev.paused); break;
       case "trial": applyTrial(ev); break;
       case "step":
@@ -90,6 +105,12 @@
       case "log": case "control": pushLog(logEntry(ev)); break;
       case "summary": state.summary = ev; break;
       case "control_result": showControlResult(ev); return;
+      case "setup_result": showSetupResult(ev); return;
+      case "lobby": followSession(ev.started); return;
+      case "headset_waiting":
+        state.waitingHeadset = { device_id: ev.device_id, at: ev.received_at ?? Date.now() / 1000 };
+        renderSetup();
+        return;
       default: return;
     }
     render(ev.kind);
@@ -133,6 +154,12 @@
     state.log = [];
     for (const entry of snap.log || []) pushLog(logEntry(entry));
     state.summary = snap.summary || null;
+    state.lobby = snap.lobby || null;
+    state.server = snap.server || null;
+    if (state.lobby) {
+      state.proposal = state.lobby.proposal || null;
+      if (!$("setup-study").value) $("setup-study").value = state.lobby.study || "";
+    }
     render("snapshot");
   }
 
@@ -301,6 +328,7 @@
     renderHeader();
     renderPhase();
     renderSession();
+    renderSetup();
     renderControls();
     renderRanking();
     renderTau();
@@ -356,7 +384,8 @@
 
   function renderHeader() {
     const s = state.session;
-    $("study-name").textContent = s ? `study ${s.study}` : "study –";
+    const study = (s && s.study) || (state.lobby && $("setup-study").value.trim());
+    $("study-name").textContent = study ? `study ${study}` : "study –";
     $("participant-id").textContent = s && s.participant ? `participant ${s.participant}` : "participant –";
     const link = $("console-link");
     link.className = `status ${state.connected ? "status-ok" : "status-bad"}`;
@@ -424,7 +453,8 @@
     switch (p.phase) {
       case "setup": case "waiting": case "consent":
         title = "Before the session";
-        detail = consentConfirmed() ? "consent confirmed; waiting for the headset" : "confirm consent, then pair the headset";
+        detail = setupVisible() ? "choose the study and participant, then start the session"
+          : consentConfirmed() ? "consent confirmed; waiting for the headset" : "confirm consent, then pair the headset";
         break;
       case "demographics": title = "Demographics"; detail = "participant fills in the form"; break;
       case "instructions": title = "Instructions"; break;
@@ -459,23 +489,116 @@
     consent.className = `tag ${confirmed ? "tag-ok" : "tag-warn"}`;
     consent.textContent = confirmed ? "consent confirmed" : "consent not confirmed";
     const currentBlock = ["trial", "block", "questionnaire"].includes(state.phase.phase) ? state.phase.block : null;
-    const rows = (s.order || []).map((b) => {
+    $("order-table").tBodies[0].replaceChildren(...orderRows(s, currentBlock, state.phase.phase === "training"));
+  }
+
+  // The block order table: per block its condition, scenario set and scenario ids; training first.
+  function orderRows(plan, currentBlock, inTraining) {
+    const rows = (plan.order || []).map((b) => {
       const name = typeof b.condition === "object" ? b.condition.name : b.condition;
       const scenarios = (b.scenarios || []).join(" ");
       return el("tr", { class: b.block === currentBlock ? "current" : "" },
         el("td", {}, `${b.block}`), el("td", {}, name ?? ""), el("td", {}, `${b.scenario_set ?? "–"}`),
         el("td", { class: "mono", title: scenarios }, scenarios.length > 40 ? `${scenarios.slice(0, 40)}…` : scenarios));
     });
-    if (s.training && s.training.length) {
-      rows.unshift(el("tr", { class: state.phase.phase === "training" ? "current" : "" },
-        el("td", {}, "T"), el("td", {}, "training"), el("td", {}, "–"), el("td", { class: "mono" }, s.training.join(" "))));
+    if (plan.training && plan.training.length) {
+      rows.unshift(el("tr", { class: inTraining ? "current" : "" },
+        el("td", {}, "T"), el("td", {}, "training"), el("td", {}, "–"), el("td", { class: "mono" }, plan.training.join(" "))));
     }
-    $("order-table").tBodies[0].replaceChildren(...rows);
+    return rows;
+  }
+
+  // ---------- before the session (xvr serve without --participant) ----------
+  function hasSession() {
+    return Boolean(state.session && state.session.participant);
+  }
+
+  function setupVisible() {
+    return Boolean(state.lobby) && (!hasSession() || FINAL_PHASES.has(state.phase.phase));
+  }
+
+  function renderSetup() {
+    const card = $("setup-card");
+    card.hidden = !setupVisible();
+    if (card.hidden) return;
+    const studies = state.lobby.studies || [];
+    $("setup-studies").replaceChildren(...studies.map((name) => el("option", { value: name })));
+    const p = state.proposal;
+    const box = $("setup-proposal");
+    if (p && p.participant) {
+      const what = p.resume ? "resumes its interrupted session" : "starts a new session";
+      box.replaceChildren(
+        el("div", {}, el("span", { class: "who" }, p.participant), `${p.source} · ${what}`),
+        el("div", { class: "muted" }, `ledger: ${p.ledger_status} · recorded: ${p.recorded ?? "nothing"} · data: ${p.data_path}`),
+        ...(p.problem ? [el("div", { class: "problem" }, p.problem)] : []));
+      $("setup-order").tBodies[0].replaceChildren(...orderRows(p, null, false));
+    } else {
+      box.replaceChildren(el("div", { class: "problem" }, (p && p.problem) || "no proposal yet"));
+      $("setup-order").tBodies[0].replaceChildren();
+    }
+    const token = state.server && state.server.pairing_token;
+    const waiting = state.waitingHeadset;
+    const age = waiting ? Date.now() / 1000 - waiting.at : null;
+    $("setup-headset").replaceChildren(
+      el("div", {}, "pairing token ", el("span", { class: "mono" }, token || "–")),
+      el("div", { class: waiting && age < 10 ? "ok" : "muted" }, waiting && age < 10
+        ? `headset ${waiting.device_id} is on the network, waiting for the session`
+        : "no headset has tried to connect yet"));
+    const button = $("btn-start");
+    const study = $("setup-study").value.trim();
+    button.disabled = !state.connected || !p || !p.participant || Boolean(p.problem) || p.study !== study;
+    button.textContent = p && p.participant ? `${p.resume ? "Resume" : "Start"} ${p.participant}` : "Start session";
+  }
+
+  function setupFeedback(text, kind) {
+    const node = $("setup-feedback");
+    node.textContent = text;
+    node.className = `feedback ${kind}`;
+  }
+
+  function requestProposal() {
+    clearTimeout(proposeTimer);
+    proposeTimer = setTimeout(() => sendSetup("propose"), 250);
+  }
+
+  function sendSetup(action) {
+    if (!socket || socket.readyState !== WebSocket.OPEN) {
+      setupFeedback("not connected to the server", "error");
+      return;
+    }
+    const study = $("setup-study").value.trim();
+    const typed = $("setup-participant").value.trim();
+    // Start exactly whom the card shows: the ledger's next may have moved on since.
+    const shown = state.proposal && state.proposal.study === study ? state.proposal.participant : null;
+    const participant = typed || (action === "start" ? shown : null) || null;
+    requestCounter += 1;
+    socket.send(JSON.stringify({ kind: "setup", action, study, participant, request_id: requestCounter }));
+  }
+
+  function showSetupResult(reply) {
+    if (reply.proposal) state.proposal = reply.proposal;
+    else if (!reply.ok && reply.action === "propose") state.proposal = { problem: reply.error };
+    if (reply.action === "start") {
+      setupFeedback(reply.ok ? `${reply.proposal.participant} started` : reply.error, reply.ok ? "ok" : "error");
+    } else {
+      setupFeedback("", "");
+    }
+    renderSetup();
+  }
+
+  // A session was started (by this console or another): follow it with a fresh snapshot.
+  function followSession(participant) {
+    if (!participant) return;
+    followed = participant;
+    const url = new URL(location.href);
+    url.searchParams.set("participant", participant);
+    history.replaceState(null, "", url);
+    if (socket) socket.close(); // the close handler reconnects to the new session
   }
 
   function renderControls() {
     const p = state.phase.phase;
-    const live = state.connected && state.session != null;
+    const live = state.connected && hasSession();
     const final = FINAL_PHASES.has(p);
     $("btn-pause").hidden = state.paused;
     $("btn-resume").hidden = !state.paused;
@@ -624,6 +747,16 @@
     $("btn-pause").addEventListener("click", () => send("pause"));
     $("btn-resume").addEventListener("click", () => send("resume"));
     $("btn-consent").addEventListener("click", () => send("consent"));
+    $("setup-study").addEventListener("input", requestProposal);
+    $("setup-participant").addEventListener("input", requestProposal);
+    $("btn-next").addEventListener("click", () => {
+      $("setup-participant").value = "";
+      requestProposal();
+    });
+    $("btn-start").addEventListener("click", () => {
+      $("btn-start").disabled = true; // one click, one session
+      sendSetup("start");
+    });
     $("btn-repeat").addEventListener("click", () => {
       const reason = withReason("repeat the trial");
       if (reason) send("repeat", { reason });
@@ -687,7 +820,7 @@
     const scheme = location.protocol === "https:" ? "wss" : "ws";
     const query = new URLSearchParams();
     if (token) query.set("token", token);
-    if (params.get("participant")) query.set("participant", params.get("participant"));
+    if (followed) query.set("participant", followed);
     const search = query.toString() ? `?${query}` : "";
     socket = new WebSocket(`${scheme}://${location.host}/ws/console${search}`);
     socket.addEventListener("open", () => { reconnectDelay = 500; });

@@ -1,0 +1,276 @@
+"""Before the session: the study and participant chosen in the console, then started.
+
+``xvr serve`` without ``--participant`` listens with no session. The console's
+*Before the session* card proposes the next participant of the chosen study's
+order ledger (or takes one typed in), shows what starting would do (a new
+session or the resume of an interrupted one, the block order with conditions,
+scenario sets and scenario ids) and starts it. The rules of who may start are
+pure functions (:func:`admission_problem`, :func:`candidate`), shared with the
+command line; :class:`SessionLobby` is the I/O around them: it reads the
+ledger and the recorded folders, opens the session and hands it to the
+server. Once a session runs, nothing more can be started (a second console
+cannot swap the participant under a running headset); after it ends, the next
+participant can be started without restarting the server.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import re
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from study.design.ledger import LEDGER_DIR, Ledger, LedgerState, Status
+from study.errors import StudyError
+from study.recording.schema import SESSION_FILE, SchemaError, participant_dir, read_session
+from study.server.plan import participant_label
+
+if TYPE_CHECKING:
+    from study.server.app import StudyServer
+    from study.server.hub import SessionHub
+    from study.server.launch import StudyInputs
+
+STUDY_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
+"""A study name is a folder name: letters, digits, ``_`` and ``-``, at most 64."""
+
+FROM_LEDGER = "next in the order ledger"
+ENTERED = "entered by the experimenter"
+
+
+class LobbyError(StudyError):
+    """A session cannot be started as asked; the message says what to do instead."""
+
+
+def check_study_name(name: object) -> str:
+    """``name`` stripped, or :class:`LobbyError` if it cannot be a study folder."""
+    text = name.strip() if isinstance(name, str) else ""
+    if not STUDY_NAME.fullmatch(text):
+        raise LobbyError(
+            f"study name {name!r} cannot be a folder name; use letters, digits, _ and - "
+            "(at most 64, e.g. immersive-xai)"
+        )
+    return text
+
+
+def admission_problem(
+    ledger: LedgerState, number: int, recorded: str | None, *, resume: bool
+) -> str | None:
+    """Why participant ``number`` cannot be started (or resumed) now, or None.
+
+    ``recorded`` is the status in the participant's ``session.json``
+    (``in_progress``, ``completed``, ``aborted``) or None when nothing is
+    recorded. An aborted recording does not block a new session: it is moved
+    aside first (:func:`study.recording.writer.set_aside_aborted`).
+    """
+    label = participant_label(number)
+    status = ledger.status(number)
+    if resume:
+        if recorded is None:
+            return f"nothing of {label} is recorded to resume; start a new session instead"
+        if recorded != "in_progress":
+            return f"the recorded session of {label} is {recorded}; there is nothing to resume"
+        return None
+    if status is Status.IN_PROGRESS:
+        return (
+            f"{label} is in progress in the order ledger; resume the recorded session "
+            "(xvr serve --resume, or Resume in the console), or if it is lost free the "
+            f"number with `xvr design abort {number} --reason TEXT`"
+        )
+    if status is Status.COMPLETED:
+        return f"{label} is already completed in the order ledger; take the next participant"
+    if recorded not in (None, "aborted"):
+        return (
+            f"{label} already has a recorded session ({recorded}) that the order ledger does not "
+            "know of; choose another participant, or resume that session"
+        )
+    return None
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """What starting ``participant`` of ``study`` now would do, or why it cannot."""
+
+    study: str
+    number: int
+    participant: str
+    source: str
+    ledger_status: str
+    recorded: str | None
+    resume: bool
+    problem: str | None
+
+
+def candidate(
+    study: str, ledger: LedgerState, number: int | None, recorded_of: Callable[[int], str | None]
+) -> Candidate:
+    """The proposal for ``number`` (None: the ledger's next free participant).
+
+    An interrupted session (in progress in the ledger and in its recording)
+    is proposed for resuming; anything else starts anew.
+    """
+    source = FROM_LEDGER if number is None else ENTERED
+    chosen = ledger.next_participant() if number is None else number
+    recorded = recorded_of(chosen)
+    resume = recorded == "in_progress" and ledger.status(chosen) is Status.IN_PROGRESS
+    return Candidate(
+        study=study,
+        number=chosen,
+        participant=participant_label(chosen),
+        source=source,
+        ledger_status=ledger.status(chosen).value,
+        recorded=recorded,
+        resume=resume,
+        problem=admission_problem(ledger, chosen, recorded, resume=resume),
+    )
+
+
+def recorded_status(data_dir: Path, study: str, number: int) -> str | None:
+    """The status in a participant's ``session.json``; None when nothing is recorded."""
+    folder = participant_dir(data_dir, study, participant_label(number))
+    if not (folder / SESSION_FILE).is_file():
+        return None
+    try:
+        return str(read_session(folder)["status"])
+    except SchemaError:
+        return "unreadable"
+
+
+class SessionLobby:
+    """The console's way to choose and start a session on a server started without one.
+
+    Parameters
+    ----------
+    inputs
+        The protocol, scenario set and policy every session of this server uses.
+    hub
+        The server's session hub (it publishes a ``lobby`` event on each start).
+    data_dir
+        The recorded-data root (``data/raw``).
+    default_study
+        The study the card proposes first.
+    ledger_path
+        The order ledger of a study (default ``<ledger_dir>/<study>.jsonl``).
+    ledger_dir
+        Where the studies' ledgers are (default ``data/ledger``).
+    """
+
+    def __init__(
+        self,
+        inputs: StudyInputs,
+        hub: SessionHub,
+        *,
+        data_dir: Path,
+        default_study: str,
+        ledger_path: Callable[[str], Path] | None = None,
+        ledger_dir: Path | None = None,
+    ) -> None:
+        self.inputs = inputs
+        self.hub = hub
+        self.data_dir = Path(data_dir)
+        self.default_study = check_study_name(default_study)
+        self.ledger_dir = LEDGER_DIR if ledger_dir is None else Path(ledger_dir)
+        self.ledger_path = ledger_path or (lambda study: self.ledger_dir / f"{study}.jsonl")
+        self.server: StudyServer | None = None
+        self._starting = asyncio.Lock()
+
+    def studies(self) -> list[str]:
+        """Studies with a ledger or recorded data here, and the default one."""
+        names = {self.default_study}
+        names.update(p.stem for p in self.ledger_dir.glob("*.jsonl"))
+        if self.data_dir.is_dir():
+            names.update(d.name for d in self.data_dir.iterdir() if d.is_dir())
+        return sorted(n for n in names if STUDY_NAME.fullmatch(n))
+
+    def propose(self, study: object, participant: object = None) -> dict[str, Any]:
+        """What starting would do, with the participant's plan (raises LobbyError)."""
+        from study.server.launch import parse_participant, plan_for
+
+        name = check_study_name(study)
+        number = None
+        if participant not in (None, ""):
+            try:
+                number = parse_participant(str(participant))
+            except StudyError as exc:
+                raise LobbyError(str(exc)) from None
+        proposal = candidate(
+            name,
+            Ledger(self.ledger_path(name)).state(),
+            number,
+            lambda n: recorded_status(self.data_dir, name, n),
+        )
+        plan = plan_for(replace(self.inputs, study=name), proposal.number)
+        folder = participant_dir(self.data_dir, name, proposal.participant)
+        return {
+            **asdict(proposal),
+            **plan.outline(),
+            "data_path": str(folder),
+            "ledger_path": str(self.ledger_path(name)),
+        }
+
+    def describe(self) -> dict[str, Any]:
+        """The card's contents for a console that has just connected."""
+        running = self.server.running() if self.server is not None else None
+        try:
+            proposal: dict[str, Any] | None = self.propose(self.default_study)
+        except StudyError as exc:  # e.g. a damaged ledger: the card says so
+            proposal = {"study": self.default_study, "problem": str(exc)}
+        return {
+            "studies": self.studies(),
+            "study": self.default_study,
+            "proposal": proposal,
+            "running": running.participant if running is not None else None,
+        }
+
+    async def start(self, study: object, participant: object) -> dict[str, Any]:
+        """Open and start the session (resuming an interrupted one); returns its proposal.
+
+        Refused (:class:`LobbyError`) while another session runs, or when the
+        participant cannot be started (:func:`admission_problem`).
+        """
+        from study.recording.writer import set_aside_aborted
+        from study.server.launch import open_runtime
+
+        if self.server is None:
+            raise LobbyError("the server is not listening yet; try again in a moment")
+        async with self._starting:
+            running = self.server.running()
+            if running is not None:
+                raise LobbyError(
+                    f"the session of {running.participant} is running; "
+                    "it must end (or be aborted) before another starts"
+                )
+            proposal = self.propose(study, participant)
+            if proposal["problem"] is not None:
+                raise LobbyError(proposal["problem"])
+            name, number, resume = proposal["study"], proposal["number"], proposal["resume"]
+            ledger = Ledger(self.ledger_path(name))
+            if not resume:
+                set_aside_aborted(Path(proposal["data_path"]))
+            runtime = open_runtime(
+                replace(self.inputs, study=name),
+                number,
+                self.hub,
+                data_dir=self.data_dir,
+                resume=resume,
+                on_finish=ledger_updater(ledger),
+            )
+            if not resume:
+                ledger.assign(number)
+            await self.server.add_session(runtime)
+            self.hub.study = name
+            self.hub.publish({"kind": "lobby", "participant": None, "started": runtime.participant})
+            return proposal
+
+
+def ledger_updater(ledger: Ledger) -> Callable[[int, str, str | None], None]:
+    """The ``on_finish`` that marks a participant completed or aborted in ``ledger``."""
+
+    def finished(number: int, status: str, reason: str | None) -> None:
+        if status == "completed":
+            ledger.mark_completed(number)
+        else:
+            ledger.mark_aborted(number, reason or "aborted by the experimenter")
+
+    return finished

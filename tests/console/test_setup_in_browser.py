@@ -1,0 +1,100 @@
+"""Before the session, in headless Chromium: choose the participant, start, and start the next.
+
+The server is ``xvr serve``'s without ``--participant``
+(``study.server.launch.start_lobby_server``): it listens with no session, a
+virtual headset that connects early is told ``no_session`` and keeps trying,
+and the console's Before-the-session card proposes, previews and starts.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from study.design.ledger import Ledger, Status
+from study.server.launch import plan_for
+from tests.console.conftest import LiveStudy
+from tests.console.test_live_session import wait_for
+
+pytestmark = [pytest.mark.network, pytest.mark.slow]
+
+
+def conditions_shown(page: Any) -> list[str]:
+    rows = page.locator("#setup-order tbody tr")
+    return [rows.nth(i).locator("td").nth(1).inner_text() for i in range(rows.count())]
+
+
+def planned_conditions(inputs: Any, participant: int) -> list[str]:
+    return ["training"] + [b["condition"] for b in plan_for(inputs, participant).outline()["order"]]
+
+
+def test_the_participant_is_chosen_and_started_in_the_console(
+    lobby_study: LiveStudy, page: Any, artifacts_dir: Path
+) -> None:
+    ledger_file = lobby_study.data_dir.parent / "ledger" / "lobbytest.jsonl"
+    headset = lobby_study.start_headset(speed=80.0)  # before any session: it keeps trying
+    page.goto(lobby_study.page_url)
+    page.wait_for_selector("#setup-card:not([hidden])")
+    assert page.inner_text("#phase-title") == "Before the session"
+    assert page.input_value("#setup-study") == "lobbytest"
+    proposal = page.inner_text("#setup-proposal")
+    assert "P001" in proposal and "next in the order ledger" in proposal
+    assert conditions_shown(page) == planned_conditions(lobby_study.inputs, 1)
+    assert page.inner_text("#btn-start") == "Start P001"
+    assert lobby_study.server.token in page.inner_text("#setup-headset")
+    wait_for(
+        lambda: "is on the network, waiting" in page.inner_text("#setup-headset"),
+        what="the early headset on the card",
+    )
+
+    # Another participant, typed in: the card shows that participant's own block order.
+    page.fill("#setup-participant", "3")
+    page.wait_for_function("document.querySelector('#setup-proposal').textContent.includes('P003')")
+    assert "entered by the experimenter" in page.inner_text("#setup-proposal")
+    assert conditions_shown(page) == planned_conditions(lobby_study.inputs, 3)
+    # A study name that cannot be a folder: the reason is shown and nothing can start.
+    page.fill("#setup-study", "../elsewhere")
+    page.wait_for_function(
+        "document.querySelector('#setup-proposal').textContent.includes('folder name')"
+    )
+    assert page.is_disabled("#btn-start")
+    page.fill("#setup-study", "lobbytest")
+    page.click("#btn-next")
+    page.wait_for_function("document.querySelector('#btn-start').textContent === 'Start P001'")
+    page.screenshot(path=str(artifacts_dir / "console_before_session.png"), full_page=True)
+    assert lobby_study.server.runtimes == []  # nothing started by choosing
+
+    page.click("#btn-start")
+    page.wait_for_selector("#setup-card", state="hidden")
+    page.wait_for_function(
+        "document.querySelector('#participant-id').textContent === 'participant P001'"
+    )
+    assert "participant=P001" in page.url
+    assert Ledger(ledger_file).state().status(1) is Status.IN_PROGRESS
+    # The headset that was refused while no session ran is now in, waiting for consent.
+    wait_for(lambda: "headset connected" in page.inner_text("#headset-status"), what="headset")
+    assert lobby_study.session_snapshot()["phase"] == "consent"
+    page.click("#btn-consent")
+    page.wait_for_function(
+        "document.querySelector('#phase-title').textContent !== 'Before the session'"
+    )
+
+    # The participant stops: abort (asked twice); the card comes back and proposes the freed number.
+    page.fill("#reason-input", "participant felt unwell")
+    page.click("#btn-abort")
+    page.click("#btn-abort")
+    page.wait_for_function(
+        "document.querySelector('#phase-title').textContent === 'Session aborted'"
+    )
+    assert headset.result(timeout=20).errors == []
+    page.wait_for_selector("#setup-card:not([hidden])")
+    page.wait_for_function(
+        "document.querySelector('#setup-proposal').textContent.includes('recorded: aborted')"
+    )
+    assert "P001" in page.inner_text("#setup-proposal")
+    events = [json.loads(line) for line in ledger_file.read_text().splitlines()]
+    assert [(e["action"], e["participant"]) for e in events] == [("assign", 1), ("abort", 1)]
+    page.screenshot(path=str(artifacts_dir / "console_next_participant.png"), full_page=True)

@@ -1,0 +1,214 @@
+"""Before the session: choosing and starting a participant from the console (study.server.lobby)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from collections.abc import Awaitable
+from pathlib import Path
+from typing import Any
+
+import aiohttp
+import pytest
+
+from study.design.ledger import Ledger, LedgerEvent, Status, replay
+from study.server.launch import plan_for, start_lobby_server
+from study.server.lobby import (
+    ENTERED,
+    FROM_LEDGER,
+    LobbyError,
+    admission_problem,
+    candidate,
+    check_study_name,
+)
+from study.server.session import Phase
+from study.sim.synthetic import reduced_protocol, synthetic_inputs
+from tests.server.helpers import TOKEN, hello
+
+
+def ledger_of(*events: tuple[str, int]) -> Any:
+    return replay(LedgerEvent("t", action, p) for action, p in events)  # type: ignore[arg-type]
+
+
+def run(coroutine: Awaitable[Any]) -> Any:
+    return asyncio.run(asyncio.wait_for(coroutine, timeout=60))  # type: ignore[arg-type]
+
+
+# -- the rules, pure --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("events", "recorded", "resume", "expected"),
+    [
+        ((), None, False, None),
+        ((("assign", 3),), "in_progress", False, "--resume"),
+        ((("assign", 3), ("complete", 3)), "completed", False, "already completed"),
+        ((), "completed", False, "does not know"),
+        ((), "in_progress", False, "does not know"),
+        ((("assign", 3), ("abort", 3)), "aborted", False, None),  # moved aside, then anew
+        ((), None, True, "nothing of P003 is recorded"),
+        ((("assign", 3),), "in_progress", True, None),
+        ((("assign", 3), ("complete", 3)), "completed", True, "nothing to resume"),
+    ],
+)
+def test_admission_names_why_a_participant_cannot_start(
+    events: tuple[tuple[str, int], ...], recorded: str | None, resume: bool, expected: str | None
+) -> None:
+    problem = admission_problem(ledger_of(*events), 3, recorded, resume=resume)
+    if expected is None:
+        assert problem is None
+    else:
+        assert problem is not None and expected in problem
+
+
+def test_the_proposal_is_the_ledgers_next_and_an_interrupted_session_is_resumed() -> None:
+    ledger = ledger_of(("assign", 1), ("complete", 1), ("assign", 2))
+    recorded = {1: "completed", 2: "in_progress"}
+    proposal = candidate("s", ledger, None, recorded.get)
+    assert (proposal.number, proposal.participant, proposal.source) == (3, "P003", FROM_LEDGER)
+    assert proposal.ledger_status == Status.FREE.value and not proposal.resume
+    assert proposal.problem is None
+    interrupted = candidate("s", ledger, 2, recorded.get)
+    assert interrupted.source == ENTERED and interrupted.resume and interrupted.problem is None
+    done = candidate("s", ledger, 1, recorded.get)
+    assert not done.resume and done.problem is not None and "completed" in done.problem
+
+
+@pytest.mark.parametrize("name", ["", "  ", "../x", "a/b", "x" * 65, ".hidden", None, 7])
+def test_a_study_name_must_be_a_plain_folder_name(name: object) -> None:
+    with pytest.raises(LobbyError, match="folder name"):
+        check_study_name(name)
+
+
+def test_a_study_name_is_stripped() -> None:
+    assert check_study_name(" immersive-xai ") == "immersive-xai"
+
+
+# -- the server started without a session -------------------------------------------------------
+
+
+async def first_reply(url: str, frame: str) -> dict[str, Any]:
+    async with aiohttp.ClientSession() as client, client.ws_connect(url) as ws:
+        await ws.send_str(frame)
+        return dict(json.loads((await ws.receive(timeout=10)).data))
+
+
+@pytest.fixture
+def inputs(tmp_path: Path) -> Any:
+    return synthetic_inputs(reduced_protocol(tmp_path, trials_per_block=1), study="lobby")
+
+
+def test_the_console_chooses_starts_and_after_an_abort_starts_the_next(
+    tmp_path: Path, inputs: Any
+) -> None:
+    data_dir, ledger_dir = tmp_path / "raw", tmp_path / "ledger"
+    ledger_dir.mkdir()
+
+    async def scenario() -> None:
+        server = await start_lobby_server(
+            inputs, data_dir=data_dir, ledger_dir=ledger_dir, token=TOKEN
+        )
+        hub = server.hub
+        events = hub.subscribe()
+        snapshot = hub.snapshot()
+        assert snapshot["sessions"] == []
+        card = snapshot["lobby"]
+        assert card["study"] == "lobby" and card["running"] is None
+        assert card["proposal"]["participant"] == "P001"
+        assert card["proposal"]["source"] == FROM_LEDGER
+        assert card["proposal"]["order"] == plan_for(inputs, 1).outline()["order"]
+
+        early = await first_reply(server.url, hello())
+        assert early["type"] == "refused" and early["code"] == "no_session"
+        assert "console" in early["reason"]
+        wait = asyncio.ensure_future(server.wait_done())
+        await asyncio.sleep(0.05)
+        assert not wait.done()  # no session yet is not "every session is done"
+
+        other = await hub.setup("propose", study="pilot", participant="p5")
+        assert other["ok"] and other["proposal"]["participant"] == "P005"
+        assert other["proposal"]["source"] == ENTERED
+        assert other["proposal"]["order"] == plan_for(inputs, 5).outline()["order"]
+        bad = await hub.setup("start", study="../elsewhere", participant=None)
+        assert not bad["ok"] and "folder name" in bad["reason"]
+        assert server.runtimes == []
+
+        started = await hub.setup("start", study="lobby", participant=None)
+        assert started["ok"] and started["proposal"]["participant"] == "P001"
+        (runtime,) = server.runtimes
+        assert runtime.participant == "P001" and runtime.session.state.phase is Phase.CONSENT
+        assert Ledger(ledger_dir / "lobby.jsonl").state().status(1) is Status.IN_PROGRESS
+        assert hub.snapshot()["lobby"]["running"] == "P001"
+        kinds = []
+        while not events.empty():
+            kinds.append(events.get_nowait())
+        assert {"kind": "lobby", "participant": None, "started": "P001"} in kinds
+        waiting = {"kind": "headset_waiting", "participant": None, "device_id": "pytest"}
+        assert waiting in kinds  # the early headset, shown on the console's card
+
+        second = await hub.setup("start", study="lobby", participant="P002")
+        assert not second["ok"] and "P001 is running" in second["reason"]
+        assert len(server.runtimes) == 1
+
+        welcome = await first_reply(server.url, hello())
+        assert welcome["type"] == "welcome" and welcome["participant"] == "P001"
+
+        aborted = await hub.control("abort", reason="declined", participant="P001")
+        assert aborted["ok"] and runtime.finished == "aborted"
+        await asyncio.wait_for(wait, 5)  # xvr serve --exit-when-done stops here
+        between = await first_reply(server.url, hello())  # a fresh headset, between sessions
+        assert between["code"] == "no_session"
+        assert Ledger(ledger_dir / "lobby.jsonl").state().status(1) is Status.FREE
+        again = await hub.setup("start", study="lobby", participant=None)
+        assert again["ok"] and again["proposal"]["participant"] == "P001"  # the freed number
+        assert len(server.runtimes) == 2
+        # The first attempt's recording was moved aside whole, not overwritten.
+        assert (data_dir / "lobby" / "aborted" / "P001-1" / "session.json").is_file()
+        # A headset that kept the aborted session's id goes on to the new one.
+        resumed = await first_reply(server.url, hello(session_id=runtime.session_id))
+        assert resumed["session_id"] == server.runtimes[1].session_id
+        await server.stop()
+
+    run(scenario())
+
+
+def test_an_interrupted_session_is_resumed_from_the_console(tmp_path: Path, inputs: Any) -> None:
+    data_dir, ledger_dir = tmp_path / "raw", tmp_path / "ledger"
+    ledger_dir.mkdir()
+
+    async def scenario() -> None:
+        server = await start_lobby_server(
+            inputs, data_dir=data_dir, ledger_dir=ledger_dir, token=TOKEN
+        )
+        assert (await server.hub.setup("start", study="lobby"))["ok"]
+        await server.hub.control("consent", note="signed", participant="P001")
+        await server.stop()  # a crash: the session stays in progress
+        server = await start_lobby_server(
+            inputs, data_dir=data_dir, ledger_dir=ledger_dir, token=TOKEN
+        )
+        proposal = server.hub.snapshot()["lobby"]["proposal"]
+        assert proposal["participant"] == "P002"  # the next free one is proposed ...
+        interrupted = await server.hub.setup("propose", study="lobby", participant="1")
+        assert interrupted["proposal"]["resume"] and interrupted["proposal"]["problem"] is None
+        assert (await server.hub.setup("start", study="lobby", participant="1"))["ok"]
+        (runtime,) = server.runtimes  # ... and P001 resumed past its consent
+        assert runtime.session.state.consent_confirmed
+        assert runtime.session.state.phase is not Phase.CONSENT
+        assert Ledger(ledger_dir / "lobby.jsonl").state().in_progress == (1,)
+        await server.stop()
+
+    run(scenario())
+
+
+def test_a_server_with_a_chosen_participant_has_no_lobby(tmp_path: Path, inputs: Any) -> None:
+    from study.server.launch import start_study_server
+
+    async def scenario() -> None:
+        server = await start_study_server("lobby", [1], data_dir=None, inputs=inputs)
+        assert "lobby" not in server.hub.snapshot()
+        answer = await server.hub.setup("start", study="lobby", participant="2")
+        assert not answer["ok"] and answer["code"] == "no_lobby"
+        assert "--participant" in answer["reason"]
+        await server.stop()
+
+    run(scenario())
