@@ -155,6 +155,9 @@ class ConsoleView:
         prepared = console_event(event)
         prepared["received_at"] = received_at
         participant = prepared.get("participant")
+        if prepared.get("kind") == "lobby":
+            # A new session of a number used before (after an abort): its history starts anew.
+            self.histories.pop(prepared.get("started"), None)
         history = self.histories.setdefault(participant, ParticipantHistory())
         if prepared.get("kind") == "ranking":
             _with_trial_identity(prepared, history.trial)

@@ -258,9 +258,10 @@ class SessionLobby:
             )
             if not resume:
                 ledger.assign(number)
-            await self.server.add_session(runtime)
             self.hub.study = name
+            # Announced before the session's first events, so consoles fold it from scratch.
             self.hub.publish({"kind": "lobby", "participant": None, "started": runtime.participant})
+            await self.server.add_session(runtime)
             return proposal
 
 

@@ -120,3 +120,13 @@ def test_a_ranking_gets_its_trials_condition_for_late_consoles() -> None:
     other = view.apply(event("ranking", trial_id="B2-T04", attempt=1, tau=0.1), 0.0)
     assert "condition" not in other
     assert view.snapshot("P001", {})["rankings"][0]["condition"] == "Lidar"
+
+
+def test_a_number_started_again_after_an_abort_gets_a_fresh_history() -> None:
+    view = ConsoleView()
+    view.apply(event("ranking", trial_id="B1-T01", tau=0.4), 0.0)
+    view.apply(event("phase", phase="aborted", reason="declined"), 0.0)
+    view.apply({"kind": "lobby", "participant": None, "started": "P001"}, 0.0)
+    view.apply(event("phase", phase="consent"), 0.0)
+    again = view.snapshot("P001", {})
+    assert again["rankings"] == [] and again["phase"]["phase"] == "consent"
