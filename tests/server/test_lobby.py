@@ -212,3 +212,38 @@ def test_a_server_with_a_chosen_participant_has_no_lobby(tmp_path: Path, inputs:
         await server.stop()
 
     run(scenario())
+
+
+def test_after_a_completed_session_the_next_participant_is_started(
+    tmp_path: Path, inputs: Any
+) -> None:
+    from study.sim.headset import HeadsetCore, HeadsetOptions, run_headset
+    from study.sim.participant import SimulatedParticipant, load_model
+
+    data_dir, ledger_dir = tmp_path / "raw", tmp_path / "ledger"
+    ledger_dir.mkdir()
+
+    async def scenario() -> None:
+        server = await start_lobby_server(
+            inputs, data_dir=data_dir, ledger_dir=ledger_dir, token=TOKEN
+        )
+        person = SimulatedParticipant.create(load_model(), seed=0, participant=1)
+        core = HeadsetCore(person, protocol=inputs.protocol, settings=inputs.settings)
+        options = HeadsetOptions(url=server.url, token=TOKEN, speed=1e6)
+        headset = asyncio.ensure_future(run_headset(core, options))  # early: it waits
+        assert (await server.hub.setup("start", study="lobby"))["ok"]
+        await server.hub.control("consent", note="signed", participant="P001")
+        stats = await asyncio.wait_for(headset, 50)
+        assert core.finished == "done" and stats.errors == []
+        assert server.runtimes[0].finished == "completed"
+        ledger = Ledger(ledger_dir / "lobby.jsonl")
+        assert ledger.state().status(1) is Status.COMPLETED
+        assert server.hub.snapshot()["lobby"]["proposal"]["participant"] == "P002"
+        assert (await server.hub.setup("start", study="lobby"))["ok"]
+        # The same headset, still holding P001's session id, is given P002's session.
+        welcome = await first_reply(server.url, hello(session_id=core.session_id))
+        assert welcome["participant"] == "P002" and welcome["resumed"] is False
+        assert ledger.state().in_progress == (2,)
+        await server.stop()
+
+    run(scenario())
