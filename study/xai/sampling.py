@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,7 +23,9 @@ from study.nav.settings import NavSettings
 from study.nav.world import World
 from study.nav.worlds import WorldDistribution, random_scene
 from study.xai.errors import AttributionError
-from study.xai.live import Explainer
+
+if TYPE_CHECKING:  # torch is imported only where a policy runs, not by the analysis
+    from study.xai.live import Explainer
 
 STUDY_LIKE_WORLDS = WorldDistribution(facing_goal_fraction=1.0)
 """Random worlds whose robot starts facing the goal, as in the study's scenarios (SPEC 7)."""
