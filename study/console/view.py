@@ -211,7 +211,14 @@ def _merge_server_session(
     if server_info.get("pairing_token"):
         session.setdefault("pairing_token", server_info["pairing_token"])
     session.setdefault("participant", server.get("participant"))
-    for key in ("session_id", "data_path", "training", "pairing_token", "token_required"):
+    for key in (
+        "session_id",
+        "data_path",
+        "training",
+        "pairing_token",
+        "token_required",
+        "participant_source",
+    ):
         if server.get(key) is not None:
             session.setdefault(key, server[key])
     if "order" in server:

@@ -116,6 +116,7 @@ class SessionRuntime:
         self.completed_trials = 0
         self.step_ms: float | None = None
         self.done_event = asyncio.Event()
+        self.participant_source: str | None = None  # e.g. "next in the order ledger"
 
     @property
     def session_id(self) -> str:
@@ -230,6 +231,7 @@ class SessionRuntime:
             "finished": self.finished,
             "block_order": list(self.session.ctx.plan.block_order),
             "data_path": str(getattr(self.recorder, "folder", "")) or None,
+            "participant_source": self.participant_source,
         }
 
 

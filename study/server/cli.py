@@ -159,6 +159,11 @@ def run(args: argparse.Namespace) -> int:
             if not args.resume:
                 ledger.assign(participant)
             runtime = server.runtimes[0]
+            runtime.participant_source = (
+                "next in the order ledger (--participant next)"
+                if args.participant.strip().lower() == "next"
+                else "--participant on the command line"
+            ) + (", resumed" if args.resume else "")
             print(f"xvr serve: study {study}, participant {runtime.participant}", flush=True)
             print(f"  block order: {', '.join(runtime.session.ctx.plan.block_order)}", flush=True)
         print_addresses(server, args.host)

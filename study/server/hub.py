@@ -31,6 +31,8 @@ from collections.abc import Awaitable, Mapping
 from typing import Any
 from typing import Protocol as TypingProtocol
 
+from study.errors import StudyError
+
 QUEUE_SIZE = 2000
 SETUP_ACTIONS = ("propose", "start")
 """What a console may ask of the lobby before a session (``hub.setup``)."""
@@ -112,8 +114,6 @@ class SessionHub:
         self, action: str, study: str | None = None, participant: str | None = None
     ) -> dict[str, Any]:
         """Propose or start a session from the console (a server started without one)."""
-        from study.errors import StudyError
-
         if self.lobby is None:
             return {
                 "ok": False,

@@ -107,11 +107,13 @@ def candidate(
 ) -> Candidate:
     """The proposal for ``number`` (None: the ledger's next free participant).
 
-    An interrupted session (in progress in the ledger and in its recording)
+    Its ``source`` says whether it is the ledger's next (typed in or not) or
+    another number the experimenter entered. An interrupted session (in progress in the ledger and in its recording)
     is proposed for resuming; anything else starts anew.
     """
-    source = FROM_LEDGER if number is None else ENTERED
-    chosen = ledger.next_participant() if number is None else number
+    following = ledger.next_participant()
+    chosen = following if number is None else number
+    source = FROM_LEDGER if chosen == following else ENTERED
     recorded = recorded_of(chosen)
     resume = recorded == "in_progress" and ledger.status(chosen) is Status.IN_PROGRESS
     return Candidate(
@@ -258,6 +260,7 @@ class SessionLobby:
             )
             if not resume:
                 ledger.assign(number)
+            runtime.participant_source = proposal["source"] + (", resumed" if resume else "")
             self.hub.study = name
             # Announced before the session's first events, so consoles fold it from scratch.
             self.hub.publish({"kind": "lobby", "participant": None, "started": runtime.participant})

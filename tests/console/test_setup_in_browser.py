@@ -73,6 +73,10 @@ def test_the_participant_is_chosen_and_started_in_the_console(
         "document.querySelector('#participant-id').textContent === 'participant P001'"
     )
     assert "participant=P001" in page.url
+    page.wait_for_function(
+        "document.querySelector('#fact-participant').textContent"
+        " === 'P001 (next in the order ledger)'"
+    )
     assert Ledger(ledger_file).state().status(1) is Status.IN_PROGRESS
     # The headset that was refused while no session ran is now in, waiting for consent.
     wait_for(lambda: "headset connected" in page.inner_text("#headset-status"), what="headset")

@@ -70,6 +70,7 @@ def test_the_proposal_is_the_ledgers_next_and_an_interrupted_session_is_resumed(
     assert proposal.problem is None
     interrupted = candidate("s", ledger, 2, recorded.get)
     assert interrupted.source == ENTERED and interrupted.resume and interrupted.problem is None
+    assert candidate("s", ledger, 3, recorded.get).source == FROM_LEDGER  # typed, but the next
     done = candidate("s", ledger, 1, recorded.get)
     assert not done.resume and done.problem is not None and "completed" in done.problem
 
