@@ -108,8 +108,9 @@ def candidate(
     """The proposal for ``number`` (None: the ledger's next free participant).
 
     Its ``source`` says whether it is the ledger's next (typed in or not) or
-    another number the experimenter entered. An interrupted session (in progress in the ledger and in its recording)
-    is proposed for resuming; anything else starts anew.
+    another number the experimenter entered. An interrupted session (in
+    progress in the ledger and in its recording) is proposed for resuming;
+    anything else starts anew.
     """
     following = ledger.next_participant()
     chosen = following if number is None else number
