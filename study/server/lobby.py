@@ -181,9 +181,12 @@ class SessionLobby:
     def studies(self) -> list[str]:
         """Studies with a ledger or recorded data here, and the default one."""
         names = {self.default_study}
-        names.update(p.stem for p in self.ledger_dir.glob("*.jsonl"))
-        if self.data_dir.is_dir():
-            names.update(d.name for d in self.data_dir.iterdir() if d.is_dir())
+        try:
+            names.update(p.stem for p in self.ledger_dir.glob("*.jsonl"))
+            if self.data_dir.is_dir():
+                names.update(d.name for d in self.data_dir.iterdir() if d.is_dir())
+        except OSError:  # an unreadable folder only shortens the list offered
+            pass
         return sorted(n for n in names if STUDY_NAME.fullmatch(n))
 
     def propose(self, study: object, participant: object = None) -> dict[str, Any]:
