@@ -528,7 +528,7 @@
     if (p && p.participant) {
       const what = p.resume ? "resumes its interrupted session" : "starts a new session";
       box.replaceChildren(
-        el("div", {}, el("span", { class: "who" }, p.participant), `${p.source} · ${what}`),
+        el("div", {}, el("span", { class: "who" }, p.participant), ` ${p.source} · ${what}`),
         el("div", { class: "muted" }, `ledger: ${p.ledger_status} · recorded: ${p.recorded ?? "nothing"} · data: ${p.data_path}`),
         ...(p.problem ? [el("div", { class: "problem" }, p.problem)] : []));
       $("setup-order").tBodies[0].replaceChildren(...orderRows(p, null, false));
