@@ -327,12 +327,15 @@ class HeadsetEndpoint:
         return ws
 
     async def _refuse(
-        self, ws: web.WebSocketResponse, clog: ConnectionLog, code: RefusalCode, reason: str
+        self,
+        ws: web.WebSocketResponse,
+        clog: ConnectionLog,
+        code: RefusalCode,
+        reason: str,
+        *,
+        level: int = logging.WARNING,
     ) -> None:
-        expected = reason == NOT_STARTED_REASON  # a headset early for the session
-        clog.log(
-            logging.INFO if expected else logging.WARNING, "refused: %s (%s)", code.value, reason
-        )
+        clog.log(level, "refused: %s (%s)", code.value, reason)
         await ws.send_str(encode({"type": "refused", "code": code.value, "reason": reason}))
         await ws.close(code=code.close_code, message=code.value.encode())
 
@@ -376,11 +379,12 @@ class HeadsetEndpoint:
             return None
         picked = self._pick(hello)
         if isinstance(picked, tuple):
-            if picked[1] == NOT_STARTED_REASON:  # the console shows that a headset is waiting
+            early = picked[1] == NOT_STARTED_REASON  # expected: the console shows it waiting
+            if early:
                 self.hub.publish(
                     {"kind": "headset_waiting", "participant": None, "device_id": hello.device_id}
                 )
-            await self._refuse(ws, clog, *picked)
+            await self._refuse(ws, clog, *picked, level=logging.INFO if early else logging.WARNING)
             return None
         runtime = picked
         resumed = hello.session_id == runtime.session_id

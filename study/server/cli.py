@@ -8,9 +8,12 @@ import logging
 import signal
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from study.protocol import DEFAULT_PROTOCOL_PATH
+
+if TYPE_CHECKING:
+    from study.server.app import StudyServer
 
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 ANY_HOST = ("0.0.0.0", "::", "")
@@ -115,10 +118,11 @@ def run(args: argparse.Namespace) -> int:
     if args.participant is None and args.resume:
         raise_usage("--resume needs --participant: say whose session to continue")
     participant: int | None = None
+    from_ledger = args.participant is not None and args.participant.strip().lower() == "next"
     if args.participant is not None:
         participant = (
             ledger.state().next_participant()
-            if args.participant.strip().lower() == "next"
+            if from_ledger
             else parse_participant(args.participant)
         )
         recorded = recorded_status(args.data_dir, study, participant)
@@ -129,7 +133,9 @@ def run(args: argparse.Namespace) -> int:
             folder = args.data_dir / study / participant_label(participant)
             retired = set_aside_aborted(folder)
             if retired is not None:
-                print(f"xvr serve: the aborted session of this number moved to {retired}")
+                print(
+                    f"xvr serve: the aborted session of this number moved to {retired}", flush=True
+                )
 
     async def serve() -> int:
         if participant is None:
@@ -161,7 +167,7 @@ def run(args: argparse.Namespace) -> int:
             runtime = server.runtimes[0]
             runtime.participant_source = (
                 "next in the order ledger (--participant next)"
-                if args.participant.strip().lower() == "next"
+                if from_ledger
                 else "--participant on the command line"
             ) + (", resumed" if args.resume else "")
             print(f"xvr serve: study {study}, participant {runtime.participant}", flush=True)
@@ -184,7 +190,7 @@ def run(args: argparse.Namespace) -> int:
     return asyncio.run(serve())
 
 
-def print_addresses(server: Any, bound_host: str) -> None:
+def print_addresses(server: StudyServer, bound_host: str) -> None:
     """Where the headset and the console connect, and the pairing token."""
     host = "<this computer's lab-network address>" if bound_host in ANY_HOST else bound_host
     print(f"  headset URL: ws://{host}:{server.port}/ws/headset", flush=True)
