@@ -34,12 +34,10 @@ import numpy as np
 
 from study.console.errors import ControlRequestError
 from study.nav.sensing import pooled_ray_index
+from study.server.hub import SETUP_ACTIONS
 
 CONTROL_ACTIONS: tuple[str, ...] = ("pause", "resume", "repeat", "skip", "abort", "note", "consent")
 """Actions a console may ask of the session hub."""
-
-SETUP_ACTIONS: tuple[str, ...] = ("propose", "start")
-"""What a console may ask before a session: what starting would do, and to start it."""
 
 REASON_REQUIRED: frozenset[str] = frozenset({"repeat", "skip", "abort"})
 """Actions refused without a reason: the reason goes into the participant's event log."""

@@ -144,6 +144,7 @@ def run(args: argparse.Namespace) -> int:
                 inputs, data_dir=args.data_dir, ledger_path=ledger_path, **network
             )
             print(f"xvr serve: study {study}; no session yet", flush=True)
+            assert server.hub.lobby is not None  # start_lobby_server gives the hub its lobby
             proposal = server.hub.lobby.describe()["proposal"]
             print(
                 f"  choose the participant in the console (proposed: {proposal['participant']}, "

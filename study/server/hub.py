@@ -28,14 +28,17 @@ from __future__ import annotations
 import asyncio
 import contextlib
 from collections.abc import Awaitable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 from typing import Protocol as TypingProtocol
 
 from study.errors import StudyError
 
+if TYPE_CHECKING:
+    from study.server.lobby import SessionLobby
+
 QUEUE_SIZE = 2000
-SETUP_ACTIONS = ("propose", "start")
-"""What a console may ask of the lobby before a session (``hub.setup``)."""
+SETUP_ACTIONS: tuple[str, ...] = ("propose", "start")
+"""What a console may ask before a session (``hub.setup``): what starting would do, and start."""
 
 
 class ControlledSession(TypingProtocol):
@@ -58,7 +61,7 @@ class SessionHub:
         self._sessions: dict[str, ControlledSession] = {}
         self._queues: list[asyncio.Queue[dict[str, Any]]] = []
         self.server_info: dict[str, Any] = {}
-        self.lobby: Any = None  # a study.server.lobby.SessionLobby when sessions start here
+        self.lobby: SessionLobby | None = None  # when sessions are started from the console
 
     def add_session(self, session: ControlledSession) -> None:
         self._sessions[session.participant] = session
