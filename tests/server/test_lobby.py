@@ -99,16 +99,21 @@ def inputs(tmp_path: Path) -> Any:
     return synthetic_inputs(reduced_protocol(tmp_path, trials_per_block=1), study="lobby")
 
 
+async def lobby_server(tmp_path: Path, inputs: Any) -> Any:
+    """``xvr serve`` without a participant; data in ``tmp_path/raw``, ledgers in ``.../ledger``."""
+    (tmp_path / "ledger").mkdir(exist_ok=True)
+    return await start_lobby_server(
+        inputs, data_dir=tmp_path / "raw", ledger_dir=tmp_path / "ledger", token=TOKEN
+    )
+
+
 def test_the_console_chooses_starts_and_after_an_abort_starts_the_next(
     tmp_path: Path, inputs: Any
 ) -> None:
     data_dir, ledger_dir = tmp_path / "raw", tmp_path / "ledger"
-    ledger_dir.mkdir()
 
     async def scenario() -> None:
-        server = await start_lobby_server(
-            inputs, data_dir=data_dir, ledger_dir=ledger_dir, token=TOKEN
-        )
+        server = await lobby_server(tmp_path, inputs)
         hub = server.hub
         events = hub.subscribe()
         snapshot = hub.snapshot()
@@ -174,19 +179,14 @@ def test_the_console_chooses_starts_and_after_an_abort_starts_the_next(
 
 
 def test_an_interrupted_session_is_resumed_from_the_console(tmp_path: Path, inputs: Any) -> None:
-    data_dir, ledger_dir = tmp_path / "raw", tmp_path / "ledger"
-    ledger_dir.mkdir()
+    ledger_dir = tmp_path / "ledger"
 
     async def scenario() -> None:
-        server = await start_lobby_server(
-            inputs, data_dir=data_dir, ledger_dir=ledger_dir, token=TOKEN
-        )
+        server = await lobby_server(tmp_path, inputs)
         assert (await server.hub.setup("start", study="lobby"))["ok"]
         await server.hub.control("consent", note="signed", participant="P001")
         await server.stop()  # a crash: the session stays in progress
-        server = await start_lobby_server(
-            inputs, data_dir=data_dir, ledger_dir=ledger_dir, token=TOKEN
-        )
+        server = await lobby_server(tmp_path, inputs)
         proposal = server.hub.snapshot()["lobby"]["proposal"]
         assert proposal["participant"] == "P002"  # the next free one is proposed ...
         interrupted = await server.hub.setup("propose", study="lobby", participant="1")
@@ -221,13 +221,10 @@ def test_after_a_completed_session_the_next_participant_is_started(
     from study.sim.headset import HeadsetCore, HeadsetOptions, run_headset
     from study.sim.participant import SimulatedParticipant, load_model
 
-    data_dir, ledger_dir = tmp_path / "raw", tmp_path / "ledger"
-    ledger_dir.mkdir()
+    ledger_dir = tmp_path / "ledger"
 
     async def scenario() -> None:
-        server = await start_lobby_server(
-            inputs, data_dir=data_dir, ledger_dir=ledger_dir, token=TOKEN
-        )
+        server = await lobby_server(tmp_path, inputs)
         person = SimulatedParticipant.create(load_model(), seed=0, participant=1)
         core = HeadsetCore(person, protocol=inputs.protocol, settings=inputs.settings)
         options = HeadsetOptions(url=server.url, token=TOKEN, speed=1e6)
