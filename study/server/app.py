@@ -287,7 +287,7 @@ class HeadsetEndpoint:
         known = self.by_session_id.get(hello.session_id or "")
         running = any(r.finished is None for r in self.runtimes.values())
         if not self.runtimes or (self.sessions_from_console and known is None and not running):
-            return RefusalCode.NO_SESSION, NOT_STARTED_REASON
+            return RefusalCode.NOT_STARTED, NOT_STARTED_REASON
         # A headset that kept a finished session's id goes on to the next session, if any.
         if known is not None and (known.finished is None or not free):
             return known
@@ -379,7 +379,7 @@ class HeadsetEndpoint:
             return None
         picked = self._pick(hello)
         if isinstance(picked, tuple):
-            early = picked[1] == NOT_STARTED_REASON  # expected: the console shows it waiting
+            early = picked[0] is RefusalCode.NOT_STARTED  # expected: the console shows it waiting
             if early:
                 self.hub.publish(
                     {"kind": "headset_waiting", "participant": None, "device_id": hello.device_id}

@@ -39,7 +39,7 @@ from study.nav.geometry import Pose
 from study.protocol import PROTOCOLS_DIR
 from study.server.fastschema import Check, compile_schema
 
-PROTOCOL_VERSION: Final = "1.1.1"
+PROTOCOL_VERSION: Final = "1.2.0"
 """The protocol this server speaks (semver); see the handshake's version rule."""
 
 SCHEMAS_DIR: Final = PROTOCOLS_DIR / "schemas"
@@ -83,6 +83,7 @@ class RefusalCode(StrEnum):
     NO_SESSION = "no_session"
     REPLACED = "replaced"
     TIMEOUT = "timeout"
+    NOT_STARTED = "not_started"  # since 1.2.0: no session yet; connect again
 
     @property
     def close_code(self) -> int:

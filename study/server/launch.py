@@ -271,7 +271,7 @@ async def start_lobby_server(
 
     ``inputs.study`` is the study the console proposes first (any other may be
     typed in); see :mod:`study.server.lobby`. Headsets that connect before a
-    session starts are refused with ``no_session`` and connect again.
+    session starts are refused with ``not_started`` and connect again.
     """
     from study.server.lobby import SessionLobby
 

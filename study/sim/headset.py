@@ -41,11 +41,11 @@ from study.protocol import DemographicField, FreeformQuestion, Protocol, load_pr
 from study.sim.errors import HeadsetRefusedError
 from study.sim.participant import SimulatedParticipant, TrialView
 
-PROTOCOL_VERSION = "1.1.1"
+PROTOCOL_VERSION = "1.2.0"
 APP_VERSION = "xvr-sim-0.1.0"
 
-RECONNECTABLE_REFUSALS = frozenset({"replaced", "timeout", "no_session"})
-"""Refusals after which the headset connects again (the others are final); ``no_session``
+RECONNECTABLE_REFUSALS = frozenset({"replaced", "timeout", "not_started"})
+"""Refusals after which the headset connects again (the others are final); ``not_started``
 is what a server answers until the experimenter starts the session in the console."""
 
 PARTICIPANT_DELAYS_S = {
@@ -447,7 +447,7 @@ async def run_headset(core: HeadsetCore, options: HeadsetOptions) -> HeadsetStat
             delay = RECONNECT_DELAYS_S[min(failures, len(RECONNECT_DELAYS_S) - 1)]
             failures += 1
             # Waiting for the experimenter to start the session is not sped up.
-            waiting = core.last_refusal == "no_session"
+            waiting = core.last_refusal == "not_started"
             await asyncio.sleep(delay if waiting else delay / pace)
     return core.stats
 

@@ -2,7 +2,7 @@
 
 The server is ``xvr serve``'s without ``--participant``
 (``study.server.launch.start_lobby_server``): it listens with no session, a
-virtual headset that connects early is told ``no_session`` and keeps trying,
+virtual headset that connects early is told ``not_started`` and keeps trying,
 and the console's Before-the-session card proposes, previews and starts.
 """
 

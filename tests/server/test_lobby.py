@@ -125,7 +125,7 @@ def test_the_console_chooses_starts_and_after_an_abort_starts_the_next(
         assert card["proposal"]["order"] == plan_for(inputs, 1).outline()["order"]
 
         early = await first_reply(server.url, hello())
-        assert early["type"] == "refused" and early["code"] == "no_session"
+        assert early["type"] == "refused" and early["code"] == "not_started"
         assert "console" in early["reason"]
         wait = asyncio.ensure_future(server.wait_done())
         await asyncio.sleep(0.05)
@@ -163,7 +163,7 @@ def test_the_console_chooses_starts_and_after_an_abort_starts_the_next(
         assert aborted["ok"] and runtime.finished == "aborted"
         await asyncio.wait_for(wait, 5)  # xvr serve --exit-when-done stops here
         between = await first_reply(server.url, hello())  # a fresh headset, between sessions
-        assert between["code"] == "no_session"
+        assert between["code"] == "not_started"
         assert Ledger(ledger_dir / "lobby.jsonl").state().status(1) is Status.FREE
         again = await hub.setup("start", study="lobby", participant=None)
         assert again["ok"] and again["proposal"]["participant"] == "P001"  # the freed number
