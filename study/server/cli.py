@@ -70,7 +70,7 @@ def add_parser(subparsers: Any) -> None:
         help="trial-order seed (default: the scenario set's)",
     )
     parser.add_argument(
-        "--exit-when-done", action="store_true", help="stop once the session has ended"
+        "--exit-when-done", action="store_true", help="stop once the (first) session has ended"
     )
     parser.add_argument(
         "--ledger",
