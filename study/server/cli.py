@@ -87,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
     from study.recording.writer import set_aside_aborted
     from study.server.launch import (
         load_inputs,
+        note_start,
         parse_participant,
         start_lobby_server,
         start_study_server,
@@ -166,11 +167,12 @@ def run(args: argparse.Namespace) -> int:
             if not args.resume:
                 ledger.assign(participant)
             runtime = server.runtimes[0]
-            runtime.participant_source = (
+            source = (
                 "next in the order ledger (--participant next)"
                 if from_ledger
                 else "--participant on the command line"
-            ) + (", resumed" if args.resume else "")
+            )
+            note_start(runtime, source, by="server", resumed=args.resume)
             print(f"xvr serve: study {study}, participant {runtime.participant}", flush=True)
             print(f"  block order: {', '.join(runtime.session.ctx.plan.block_order)}", flush=True)
         print_addresses(server, args.host)

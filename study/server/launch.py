@@ -206,6 +206,25 @@ def open_runtime(
     return runtime
 
 
+def note_start(
+    runtime: SessionRuntime, participant_source: str, *, by: str, resumed: bool
+) -> None:
+    """Say where the participant came from: on the console and in the event log.
+
+    ``by`` is who started the session (``console``, or ``server`` for the
+    command line); the event is ``kind = session_start`` with
+    ``participant_source`` and ``resumed``.
+    """
+    runtime.participant_source = participant_source + (", resumed" if resumed else "")
+    if runtime.recorder is not None:
+        runtime.recorder.log_event(
+            by,
+            "session_start",
+            {"participant_source": participant_source, "resumed": resumed},
+            t=runtime.clock(),
+        )
+
+
 async def start_study_server(
     study: str,
     participants: Sequence[int | str],

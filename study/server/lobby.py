@@ -236,7 +236,7 @@ class SessionLobby:
         participant cannot be started (:func:`admission_problem`).
         """
         from study.recording.writer import set_aside_aborted
-        from study.server.launch import open_runtime
+        from study.server.launch import note_start, open_runtime
 
         if self.server is None:
             raise LobbyError("the server is not listening yet; try again in a moment")
@@ -264,7 +264,7 @@ class SessionLobby:
             )
             if not resume:
                 ledger.assign(number)
-            runtime.participant_source = proposal["source"] + (", resumed" if resume else "")
+            note_start(runtime, proposal["source"], by="console", resumed=resume)
             self.hub.study = name
             # Announced before the session's first events, so consoles fold it from scratch.
             self.hub.publish({"kind": "lobby", "participant": None, "started": runtime.participant})

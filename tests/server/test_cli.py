@@ -15,6 +15,7 @@ import pytest
 import torch
 
 from study.policy.network import ActorNetwork, save_policy
+from study.recording.reader import read_table
 from study.server.session import CONSENT_PENDING
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
@@ -87,6 +88,13 @@ def test_serve_refuses_to_overwrite_and_resumes(tmp_path: Path) -> None:
     welcome, command = asyncio.run(hello_and_first_command(headset_url(resumed)))
     assert welcome["resumed"] is False and command["reason"] == CONSENT_PENDING
     assert stop(resumed) == 0
+    events = read_table(tmp_path / "raw" / "clitest" / "P004", "events").to_pylist()
+    starts = [json.loads(e["payload"]) for e in events if e["kind"] == "session_start"]
+    source = "--participant on the command line"
+    assert starts == [
+        {"participant_source": source, "resumed": False},
+        {"participant_source": source, "resumed": True},
+    ]
 
 
 async def start_in_console(url: str) -> tuple[dict[str, object], dict[str, object]]:
@@ -115,3 +123,10 @@ def test_serve_without_a_participant_lets_the_console_choose(tmp_path: Path) -> 
     assert stop(process) == 0
     ledger = [json.loads(line) for line in (tmp_path / "ledger.jsonl").read_text().splitlines()]
     assert [(e["action"], e["participant"]) for e in ledger] == [("assign", 1)]
+    events = read_table(tmp_path / "raw" / "clitest" / "P001", "events").to_pylist()
+    (start,) = [e for e in events if e["kind"] == "session_start"]
+    assert start["source"] == "console"
+    assert json.loads(start["payload"]) == {
+        "participant_source": "next in the order ledger",
+        "resumed": False,
+    }

@@ -12,6 +12,7 @@ import aiohttp
 import pytest
 
 from study.design.ledger import Ledger, LedgerEvent, Status, replay
+from study.recording.reader import read_table
 from study.server.launch import plan_for, start_lobby_server
 from study.server.lobby import (
     ENTERED,
@@ -196,9 +197,18 @@ def test_an_interrupted_session_is_resumed_from_the_console(tmp_path: Path, inpu
         assert runtime.session.state.consent_confirmed
         assert runtime.session.state.phase is not Phase.CONSENT
         assert Ledger(ledger_dir / "lobby.jsonl").state().in_progress == (1,)
+        assert runtime.snapshot()["participant_source"] == "entered by the experimenter, resumed"
         await server.stop()
 
     run(scenario())
+    events = read_table(tmp_path / "raw" / "lobby" / "P001", "events").to_pylist()
+    starts = [
+        (e["source"], json.loads(e["payload"])) for e in events if e["kind"] == "session_start"
+    ]
+    assert starts == [
+        ("console", {"participant_source": FROM_LEDGER, "resumed": False}),
+        ("console", {"participant_source": ENTERED, "resumed": True}),
+    ]
 
 
 def test_a_server_with_a_chosen_participant_has_no_lobby(tmp_path: Path, inputs: Any) -> None:
