@@ -150,9 +150,9 @@ def _check_participant(participant: object) -> None:
         raise LedgerError(f"a participant number is a whole number from 1, got {participant!r}")
 
 
-def default_ledger_path(study: str) -> Path:
+def default_ledger_path(study: str, folder: Path = LEDGER_DIR) -> Path:
     """``data/ledger/<study>.jsonl`` (git-ignored: it holds session history, not design)."""
-    return LEDGER_DIR / f"{study}.jsonl"
+    return folder / f"{study}.jsonl"
 
 
 def _now() -> str:

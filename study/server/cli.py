@@ -195,6 +195,8 @@ def run(args: argparse.Namespace) -> int:
 
 def print_addresses(server: StudyServer, bound_host: str) -> None:
     """Where the headset and the console connect, and the pairing token."""
+    from study.server.session import Phase
+
     host = "<this computer's lab-network address>" if bound_host in ANY_HOST else bound_host
     print(f"  headset URL: ws://{host}:{server.port}/ws/headset", flush=True)
     print(f"  pairing token: {server.token}", flush=True)
@@ -203,7 +205,7 @@ def print_addresses(server: StudyServer, bound_host: str) -> None:
     print(f"  experimenter console: http://{local}:{server.port}/{guard}", flush=True)
     if bound_host not in LOOPBACK:
         print("  (the headset must be on the same network and present this token)", flush=True)
-    if any(r.session.state.phase.value == "consent" for r in server.runtimes):
+    if any(r.session.state.phase is Phase.CONSENT for r in server.runtimes):
         print("  the session waits until you confirm consent in the console", flush=True)
 
 

@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from study.design.ledger import LEDGER_DIR, Ledger, LedgerState, Status
+from study.design.ledger import LEDGER_DIR, Ledger, LedgerState, Status, default_ledger_path
 from study.errors import StudyError
 from study.recording.schema import SESSION_FILE, SchemaError, participant_dir, read_session
 from study.server.plan import participant_label
@@ -174,7 +174,9 @@ class SessionLobby:
         self.data_dir = Path(data_dir)
         self.default_study = check_study_name(default_study)
         self.ledger_dir = LEDGER_DIR if ledger_dir is None else Path(ledger_dir)
-        self.ledger_path = ledger_path or (lambda study: self.ledger_dir / f"{study}.jsonl")
+        self.ledger_path = ledger_path or (
+            lambda study: default_ledger_path(study, self.ledger_dir)
+        )
         self.server: StudyServer | None = None
         self._starting = asyncio.Lock()
 
