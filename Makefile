@@ -2,6 +2,7 @@
 VENV    := .venv
 PYTHON  := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed-stamp
+NODE_STAMP := node_modules/.installed-stamp
 SYSPY   ?= python3
 
 .PHONY: demo test lint bench clean browser
@@ -14,8 +15,15 @@ $(STAMP): pyproject.toml constraints.txt
 demo: $(STAMP)
 	$(VENV)/bin/xvr demo
 
-test: $(STAMP) browser
+test: $(STAMP) browser $(NODE_STAMP)
 	$(PYTHON) -m pytest -q
+
+# Front-end packages pinned in package-lock.json: three.js and the font are
+# vendored under study/client/static/vendor/ (a test checks them against these);
+# iwer, the emulated Quest 3 of the client's browser tests, is test-only.
+$(NODE_STAMP): package.json package-lock.json
+	npm ci --no-audit --no-fund --loglevel=error
+	touch $(NODE_STAMP)
 
 # The console's end-to-end tests drive Debian's headless Chromium through
 # Playwright (never `playwright install`: no browser downloads here).
@@ -33,4 +41,4 @@ bench: $(STAMP)
 	$(PYTHON) -m pytest -q benchmarks -o python_files='bench_*.py' --benchmark-enable --benchmark-only
 
 clean:
-	rm -rf $(VENV) reports/demo .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) node_modules reports/demo .pytest_cache .mypy_cache .ruff_cache
