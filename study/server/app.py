@@ -24,6 +24,7 @@ from typing import Any
 from aiohttp import WSMsgType, web
 
 from study import __version__
+from study.client import add_client_routes
 from study.protocol import Protocol
 from study.server.codec import (
     MAX_FRAME_BYTES,
@@ -516,7 +517,7 @@ class HeadsetEndpoint:
 
 
 def build_app(endpoint: HeadsetEndpoint, hub: SessionHub, config: ServerConfig) -> web.Application:
-    """The aiohttp application: ``/ws/headset`` plus the console's routes if installed."""
+    """The aiohttp application: ``/ws/headset``, the participant app (``/client/``), the console."""
     app = web.Application()
     app[HUB_KEY] = hub
     app.router.add_get("/ws/headset", endpoint.handle)
@@ -531,6 +532,7 @@ def build_app(endpoint: HeadsetEndpoint, hub: SessionHub, config: ServerConfig) 
         # Beyond loopback the console, like the headset, needs the pairing token.
         loopback = config.host in ("127.0.0.1", "localhost", "::1")
         add_routes(app, hub, token=None if loopback else config.token)
+    add_client_routes(app)
     return app
 
 

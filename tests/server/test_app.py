@@ -455,3 +455,24 @@ def test_the_server_declines_compression() -> None:
         await server.stop()
 
     run(scenario())
+
+
+def test_the_participant_app_is_served_beside_the_socket_and_revalidated() -> None:
+    async def scenario() -> None:
+        server = await serve([context(trials_per_block=1)])
+        base = server.url.replace("ws://", "http://").removesuffix("/ws/headset")
+        async with aiohttp.ClientSession() as client:
+            async with client.get(f"{base}/client/?token={TOKEN}") as page:
+                assert page.status == 200
+                assert page.headers["Cache-Control"] == "no-cache"
+                assert "<html" in (await page.text()).lower()
+            async with client.get(f"{base}/client?token=x", allow_redirects=False) as bare:
+                assert bare.status == 302 and bare.headers["Location"] == "/client/?token=x"
+            async with client.get(f"{base}/client/vendor/three/three.module.js") as module:
+                assert module.status == 200 and "javascript" in module.content_type
+                assert module.headers["Cache-Control"] == "no-cache"
+            async with client.get(f"{base}/client/../../server/app.py") as escape:
+                assert escape.status in (403, 404)
+        await server.stop()
+
+    run(scenario())
