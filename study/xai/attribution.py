@@ -26,6 +26,7 @@ part that is projected, ``g[..., 15:]`` the goal part, kept for Fig. 5.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal, TypeVar
 
@@ -60,6 +61,25 @@ def affine_from_unit(a: Number, low: float, high: float) -> Number:
     network acts in [-1, 1]^2 and is mapped affinely to (v, omega)).
     """
     return low + (a + 1.0) / 2.0 * (high - low)
+
+
+def sech_squared(z: Number) -> Number:
+    """``tanh'(z) = sech^2 z`` without the cancellation of ``1 - tanh^2 z``.
+
+    ``1 - tanh(z)**2`` is exactly 0 in float64 once ``|z| > 19`` (tanh rounds
+    to 1), although the true value is ``4 e^{-2|z|}`` > 0. The form
+    ``4 e^{-2|z|} / (1 + e^{-2|z|})^2`` has no subtraction, so it keeps full
+    relative precision until ``e^{-2|z|}`` itself underflows (``|z| > 372``
+    in float64). Floats use ``math``, arrays numpy (float64 recommended).
+
+    >>> sech_squared(0.0), sech_squared(20.0) > 0, 1 - math.tanh(20.0) ** 2
+    (1.0, True, 0.0)
+    """
+    if isinstance(z, float | int):
+        e = math.exp(-2.0 * abs(z))
+        return 4.0 * e / (1.0 + e) ** 2
+    e = np.exp(-2.0 * abs(z))
+    return 4.0 * e / (1.0 + e) ** 2  # type: ignore[no-any-return]
 
 
 def vanilla_gradient(

@@ -22,7 +22,6 @@ and captum.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -38,6 +37,7 @@ from study.xai.attribution import (
     affine_from_unit,
     object_importance,
     postprocess,
+    sech_squared,
 )
 from study.xai.errors import AttributionError
 
@@ -117,7 +117,8 @@ class Explainer:
 
     with :math:`D_i = \\mathrm{diag}(W_i h_{i-1} + b_i > 0)` (ReLU's derivative,
     0 at 0 like torch's) and :math:`w_{L,v}` the output layer's row of ``v``.
-    Raw ``g`` in m/s is this times :math:`(v_{max} - v_{min}) / 2 \\, (1 - \\tanh^2 z_v)`.
+    Raw ``g`` in m/s is this times :math:`(v_{max} - v_{min}) / 2 \\, \\mathrm{sech}^2 z_v`
+    (:func:`~study.xai.attribution.sech_squared`, exact where ``1 - tanh^2`` underflows).
 
     Everything runs on one thread: a batch limits BLAS to one thread while it
     runs and works in chunks of :data:`BATCH_CHUNK` states. On the study's
@@ -162,15 +163,15 @@ class Explainer:
         limits = self.settings.action
         action = np.tanh(z)
         a_v, a_omega = action.tolist()
-        # tanh' from z in float64: near saturation 1 - a_v^2 in float32 loses digits.
-        sech_squared = 1.0 - math.tanh(float(z[LINEAR_VELOCITY])) ** 2
+        # tanh' from z in float64 without cancellation: 1 - tanh^2 is exactly 0 past |z| = 19.
+        dv_dz = self._dv_da * sech_squared(float(z[LINEAR_VELOCITY]))
         return StepExplanation(
             action=action,
             velocity=(
                 affine_from_unit(a_v, limits.v_min, limits.v_max),
                 affine_from_unit(a_omega, limits.omega_min, limits.omega_max),
             ),
-            g=dz_ds * np.float32(self._dv_da * sech_squared),
+            g=np.multiply(dz_ds, dv_dz, dtype=np.float64).astype(np.float32),
             g_star=g_star,
             degenerate=bool(degenerate),
             importance=object_importance(g_star, distances, hit_index, n_objects, mode=mode),
@@ -196,7 +197,6 @@ class Explainer:
         limits = self.settings.action
         action = np.tanh(z)
         z_v = z[:, LINEAR_VELOCITY : LINEAR_VELOCITY + 1].astype(np.float64)
-        sech_squared = 1.0 - np.tanh(z_v) ** 2
         velocity = np.stack(
             [
                 affine_from_unit(action[:, 0], limits.v_min, limits.v_max),
@@ -207,7 +207,7 @@ class Explainer:
         return BatchExplanation(
             action=action,
             velocity=velocity,
-            g=(dz_ds * (self._dv_da * sech_squared)).astype(np.float32),
+            g=(dz_ds * (self._dv_da * sech_squared(z_v))).astype(np.float32),
             g_star=g_star,
             degenerate=np.asarray(degenerate),
             importance=importance,

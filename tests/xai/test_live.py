@@ -51,13 +51,18 @@ def test_batches_larger_than_a_chunk_are_explained_whole() -> None:
 
 
 def float64_velocity_gradient(actor: ActorNetwork, state: np.ndarray) -> np.ndarray:
-    """d v / d s by autograd on a float64 copy of the actor."""
+    """d v / d s on a float64 copy of the actor: autograd of z_v times dv/dz = dv/da / cosh^2 z_v.
+
+    (Autograd through tanh computes 1 - tanh^2, which is exactly 0 past |z_v| = 19 even in
+    float64; 1 / cosh^2 has no cancellation.)
+    """
     double = copy.deepcopy(actor).double()
     limits = default_settings().action
     x = torch.from_numpy(state.astype(np.float64)).requires_grad_(True)
-    v = limits.v_min + (double(x[None])[0, 0] + 1) / 2 * (limits.v_max - limits.v_min)
-    (gradient,) = torch.autograd.grad(v, x)
-    return gradient.numpy()
+    z_v = double.pre_activation(x[None])[0, 0]
+    (gradient,) = torch.autograd.grad(z_v, x)
+    dv_dz = (limits.v_max - limits.v_min) / 2 / np.cosh(z_v.item()) ** 2
+    return gradient.numpy() * dv_dz
 
 
 def test_explain_matches_the_reference_pipeline(actor: ActorNetwork) -> None:
@@ -149,3 +154,34 @@ def test_an_empty_batch_gives_empty_results() -> None:
             np.zeros((0, 17)), np.zeros((0, 360)), np.zeros((0, 360), dtype=int), 5, mode=mode
         )  # type: ignore[arg-type]
         assert len(batch) == 0 and batch.importance.shape == (0, 5) and batch.g.shape == (0, 17)
+
+
+def test_raw_gradient_stays_nonzero_where_one_minus_tanh_squared_underflows() -> None:
+    # z_v near 30: 1 - tanh(z)^2 is exactly 0 in float64, the true tanh' = 1/cosh^2 z is 3.5e-26.
+    actor = random_actor()
+    with torch.no_grad():
+        actor.mu[-2].bias[0] = 30.0
+    explainer = Explainer(actor)
+    states = random_states(6, seed=9)
+    dz_ds = vanilla_gradient(actor, states).astype(np.float64)
+    with torch.no_grad():
+        z_v = actor.pre_activation(torch.from_numpy(states))[:, 0].double().numpy()
+    assert np.all(z_v > 20) and np.all(1 - np.tanh(z_v) ** 2 == 0)
+    limits = default_settings().action
+    expected = dz_ds * ((limits.v_max - limits.v_min) / 2 / np.cosh(z_v) ** 2)[:, None]
+    batch = explainer.explain_batch(states, np.full((6, 360), 6.0), np.full((6, 360), -1), 5)
+    for i, state in enumerate(states):
+        step = explainer.explain(state, np.full(360, 6.0), np.full(360, -1), 5)
+        assert np.count_nonzero(step.g) == np.count_nonzero(dz_ds[i])
+        np.testing.assert_allclose(step.g, expected[i], rtol=1e-4)
+        np.testing.assert_allclose(batch.g[i], expected[i], rtol=1e-4)
+
+
+def test_sech_squared_equals_one_over_cosh_squared() -> None:
+    from study.xai.attribution import sech_squared
+
+    z = np.array([-400.0, -40.0, -19.5, -3.0, 0.0, 1e-9, 2.5, 19.5, 40.0, 300.0])
+    np.testing.assert_allclose(sech_squared(z), 1 / np.cosh(z) ** 2, rtol=1e-13)
+    assert [sech_squared(float(v)) for v in z] == pytest.approx(
+        list(1 / np.cosh(z) ** 2), rel=1e-13
+    )
