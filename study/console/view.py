@@ -171,11 +171,10 @@ class ConsoleView:
         return list(dict.fromkeys(p for p in (*named, *seen) if p is not None))
 
     def choose(self, requested: str | None, hub_snapshot: Mapping[str, Any]) -> str | None:
-        """The participant a console follows: the one asked for, else the first served."""
-        served = self.participants(hub_snapshot)
+        """The participant a console follows: the one asked for, else :func:`live_participant`."""
         if requested:
             return requested
-        return served[0] if served else None
+        return live_participant(hub_snapshot) or next(iter(self.participants(hub_snapshot)), None)
 
     def snapshot(self, participant: str | None, hub_snapshot: Mapping[str, Any]) -> dict[str, Any]:
         """The first frame for a console following ``participant``."""
@@ -199,6 +198,16 @@ class ConsoleView:
         if hub_snapshot.get("lobby") is not None:
             snapshot["lobby"] = hub_snapshot["lobby"]
         return snapshot
+
+
+def live_participant(hub_snapshot: Mapping[str, Any]) -> str | None:
+    """The session a console without ``?participant=`` follows: the first one still running,
+    else the one started last (a lab day runs P001, then P002, ...: the bare URL shows the
+    current one, never the day's first); None when the server runs no session."""
+    sessions = [s for s in hub_snapshot.get("sessions", ()) if s.get("participant")]
+    running = [s for s in sessions if not s.get("finished")]
+    chosen = running[0] if running else sessions[-1] if sessions else None
+    return None if chosen is None else str(chosen["participant"])
 
 
 def _merge_server_session(

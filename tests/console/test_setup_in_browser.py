@@ -72,7 +72,7 @@ def test_the_participant_is_chosen_and_started_in_the_console(
     page.wait_for_function(
         "document.querySelector('#participant-id').textContent === 'participant P001'"
     )
-    assert "participant=P001" in page.url
+    assert "participant=" not in page.url  # the bare address follows the live session
     page.wait_for_function(
         "document.querySelector('#fact-participant').textContent"
         " === 'P001 (next in the order ledger)'"
@@ -102,3 +102,46 @@ def test_the_participant_is_chosen_and_started_in_the_console(
     events = [json.loads(line) for line in ledger_file.read_text().splitlines()]
     assert [(e["action"], e["participant"]) for e in events] == [("assign", 1), ("abort", 1)]
     page.screenshot(path=str(artifacts_dir / "console_next_participant.png"), full_page=True)
+
+
+def test_the_bare_address_follows_the_live_session_of_the_day(
+    lobby_study: LiveStudy, page: Any, browser_context: Any
+) -> None:
+    server, call = lobby_study.server, lobby_study.loop_thread.call
+    page.goto(lobby_study.page_url)
+    page.wait_for_selector("#setup-card:not([hidden])")
+    page.click("#btn-start")  # P001, the day's first session
+    page.wait_for_function(
+        "document.querySelector('#participant-id').textContent === 'participant P001'"
+    )
+    # The address stays bare, so a bookmark of it (or a reload) is not pinned to P001.
+    assert "participant=" not in page.url
+    answer = call(server.hub.control("abort", reason="participant left", participant="P001"))
+    assert answer["ok"], answer
+    page.wait_for_function(
+        "document.querySelector('#phase-title').textContent === 'Session aborted'"
+    )
+    assert call(server.hub.setup("start", study="lobbytest", participant="P002"))["ok"]
+    page.wait_for_function(
+        "document.querySelector('#participant-id').textContent === 'participant P002'"
+    )
+    assert "participant=" not in page.url
+
+    fresh = browser_context.new_page()  # a new tab on the bare address
+    fresh.goto(lobby_study.page_url)
+    fresh.wait_for_function(
+        "document.querySelector('#participant-id').textContent === 'participant P002'"
+    )
+    fresh.wait_for_selector("#btn-consent:not([hidden])")  # the live session waits for it
+    fresh.close()
+    page.reload()
+    page.wait_for_function(
+        "document.querySelector('#participant-id').textContent === 'participant P002'"
+    )
+    page.wait_for_selector("#btn-consent:not([hidden])")
+    # An address that names a participant still shows that one.
+    page.goto(lobby_study.page_url + "?participant=P001")
+    page.wait_for_function(
+        "document.querySelector('#phase-title').textContent === 'Session aborted'"
+    )
+    assert page.inner_text("#participant-id") == "participant P001"

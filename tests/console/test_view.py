@@ -130,3 +130,18 @@ def test_a_number_started_again_after_an_abort_gets_a_fresh_history() -> None:
     view.apply(event("phase", phase="consent"), 0.0)
     again = view.snapshot("P001", {})
     assert again["rankings"] == [] and again["phase"]["phase"] == "consent"
+
+
+def test_a_console_without_a_participant_follows_the_live_session() -> None:
+    view = ConsoleView()
+    day = {
+        "sessions": [
+            {"participant": "P001", "finished": "completed"},
+            {"participant": "P002", "finished": None},
+        ]
+    }
+    assert view.choose(None, day) == "P002"  # not the day's first session
+    assert view.choose("P001", day) == "P001"  # an address that names one keeps it
+    day["sessions"][1]["finished"] = "aborted"
+    assert view.choose(None, day) == "P002"  # between sessions: the one started last
+    assert view.choose(None, {"sessions": []}) is None

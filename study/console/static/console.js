@@ -586,13 +586,16 @@
     renderSetup();
   }
 
-  // A session was started (by this console or another): follow it with a fresh snapshot.
+  // A session was started (by this console or another): follow it with a fresh snapshot. The
+  // address becomes the bare one, so a reload or a bookmark follows the live session, not this one.
   function followSession(participant) {
     if (!participant) return;
-    followed = participant;
+    followed = participant; // for this page's reconnects only
     const url = new URL(location.href);
-    url.searchParams.set("participant", participant);
-    history.replaceState(null, "", url);
+    if (url.searchParams.has("participant")) {
+      url.searchParams.delete("participant");
+      history.replaceState(null, "", url);
+    }
     if (socket) socket.close(); // the close handler reconnects to the new session
   }
 
