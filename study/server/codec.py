@@ -24,6 +24,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from enum import StrEnum
@@ -49,6 +50,9 @@ MAX_FRAME_BYTES: Final = 65_536
 TRANSPORT_LIMIT_BYTES: Final = 1_048_576
 """Frames above this are not read at all: the WebSocket is closed with 1009."""
 
+MAX_NESTING: Final = 16
+"""Deepest nesting of arrays and objects in a frame (messages need 2); deeper: ``too_deep``."""
+
 BULK_ARRAYS: Final[Mapping[str, tuple[str, ...]]] = {"state": ("distances", "hit_ids")}
 """Per message type, the long arrays whose items are checked vectorised."""
 
@@ -71,6 +75,8 @@ class ErrorCode(StrEnum):
     WRONG_STEP = "wrong_step"
     OUT_OF_ORDER = "out_of_order"
     ALREADY_CONNECTED = "already_connected"
+    TOO_DEEP = "too_deep"  # since 1.3.0: arrays/objects nested deeper than MAX_NESTING
+    INVALID_TEXT = "invalid_text"  # since 1.3.0: a string with a lone UTF-16 surrogate
     INTERNAL_ERROR = "internal_error"
 
 
@@ -330,32 +336,87 @@ def _reject_constant(literal: str) -> float:
     raise _NonFiniteError(literal)
 
 
+_SURROGATE_ESCAPE = re.compile(r"\\u[dD][89a-fA-F]")
+"""A ``\\uD800``-``\\uDFFF`` escape: a surrogate, lone unless it pairs with the next one."""
+
+
+def _may_hold_surrogates(frame: str) -> bool:
+    """Whether a frame's text can decode to a string with a lone surrogate (cheap pre-check)."""
+    if _SURROGATE_ESCAPE.search(frame):
+        return True
+    return not frame.isascii() and not _encodable(frame)
+
+
+def _encodable(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
 _FLOAT_MAX = float(np.finfo(np.float64).max)
 
 
-def _find_non_finite(value: Any, path: str, skip: tuple[str, ...] = ()) -> str | None:
-    """The path of the first number float64 cannot hold (``1e999`` parses to inf).
+def _find_unacceptable(
+    data: Any, skip: tuple[str, ...] = (), *, text: bool = True
+) -> tuple[ErrorCode, str] | None:
+    """The first value the server cannot take, as (code, path), or None; no recursion.
 
-    Top-level keys in ``skip`` (the bulk arrays) are left out: their numbers are
-    checked vectorised after conversion.
+    Nesting deeper than :data:`MAX_NESTING` is ``too_deep``; a number float64
+    cannot hold (``1e999`` parses to inf, ``10**400`` is an int) is
+    ``non_finite_number``; with ``text``, a string or key holding a lone
+    surrogate (not UTF-8 encodable, so it can be neither recorded nor
+    answered) is ``invalid_text``. Top-level keys in ``skip`` (the bulk
+    arrays) are left out: their items are checked vectorised after conversion.
     """
-    if type(value) is float:
-        return None if math.isfinite(value) else path
-    if type(value) is int:
-        return None if abs(value) <= _FLOAT_MAX else path
-    if isinstance(value, dict):
-        for key, item in value.items():
-            if key in skip:
-                continue
-            found = _find_non_finite(item, f"{path}.{key}" if path else key)
-            if found:
-                return found
-    elif isinstance(value, list):
-        for i, item in enumerate(value):
-            found = _find_non_finite(item, f"{path}[{i}]")
-            if found:
-                return found
+    stack: list[tuple[Any, str, int]] = [(data, "", 0)]
+    while stack:
+        value, path, depth = stack.pop()
+        kind = type(value)
+        if kind is float:
+            if not math.isfinite(value):
+                return ErrorCode.NON_FINITE_NUMBER, path
+        elif kind is int:
+            if abs(value) > _FLOAT_MAX:
+                return ErrorCode.NON_FINITE_NUMBER, path
+        elif kind is str:
+            if text and not _encodable(value):
+                return ErrorCode.INVALID_TEXT, path
+        elif kind is dict or kind is list:
+            if depth >= MAX_NESTING:
+                return ErrorCode.TOO_DEEP, path
+            if kind is dict:
+                items = [
+                    (item, f"{path}.{key}" if path else key, depth + 1)
+                    for key, item in value.items()
+                    if not (depth == 0 and key in skip)
+                ]
+                if text:
+                    bad_key = next((k for k in value if not _encodable(k)), None)
+                    if bad_key is not None:
+                        return ErrorCode.INVALID_TEXT, f"{path}.{bad_key!r}".lstrip(".")
+            else:
+                items = [(item, f"{path}[{i}]", depth + 1) for i, item in enumerate(value)]
+            stack.extend(reversed(items))
     return None
+
+
+def _explain(code: ErrorCode, path: str) -> tuple[ErrorCode, str]:
+    """A violation found by :func:`_find_unacceptable` with a reason that says what to fix."""
+    where = path or "<message>"
+    if code is ErrorCode.TOO_DEEP:
+        return code, (
+            f"'{where}' nests arrays or objects deeper than {MAX_NESTING} levels; "
+            "no protocol message nests more than 2"
+        )
+    if code is ErrorCode.INVALID_TEXT:
+        return code, (
+            f"'{where}' holds a lone UTF-16 surrogate (e.g. \\ud800 without its pair), "
+            "which is not Unicode text; send characters outside the BMP as a surrogate pair "
+            "or as UTF-8"
+        )
+    return code, f"'{where}' is not finite"
 
 
 def _schema_reason(error: jsonschema.ValidationError) -> str:
@@ -403,6 +464,12 @@ class Codec:
             return ProtocolViolation(
                 ErrorCode.NON_FINITE_NUMBER, f"{exc} is not a JSON number; send finite numbers"
             )
+        except RecursionError:
+            return ProtocolViolation(
+                ErrorCode.TOO_DEEP,
+                f"arrays or objects nested deeper than {MAX_NESTING} levels; "
+                "no protocol message nests more than 2",
+            )
         except ValueError as exc:
             return ProtocolViolation(ErrorCode.MALFORMED_JSON, f"not valid JSON ({exc})")
         if not isinstance(data, dict):
@@ -428,17 +495,29 @@ class Codec:
         def violation(code: ErrorCode, reason: str) -> ProtocolViolation:
             return ProtocolViolation(code, f"{message_type}: {reason}", seq, message_type)
 
-        non_finite = _find_non_finite(data, "", tuple(checker.bulk))
-        if non_finite:
-            return violation(ErrorCode.NON_FINITE_NUMBER, f"'{non_finite}' is not finite")
+        text = _may_hold_surrogates(frame)
+        problem = _find_unacceptable(data, tuple(checker.bulk), text=text)
+        if problem is None and text:
+            problem = next(
+                (
+                    (ErrorCode.INVALID_TEXT, f"{name}[{i}]")
+                    for name in checker.bulk
+                    if isinstance(data.get(name), list)
+                    for i, item in enumerate(data[name])
+                    if type(item) is str and not _encodable(item)
+                ),
+                None,
+            )
+        if problem is not None:
+            return violation(*_explain(*problem))
         if not checker.fast(data):
             error = next(iter(checker.validator.iter_errors(data)), None)
             if error is not None:
                 return violation(ErrorCode.SCHEMA_VIOLATION, _schema_reason(error))
         for name, check in checker.bulk.items():
-            problem = check(data[name])
-            if problem:
-                return violation(ErrorCode.SCHEMA_VIOLATION, problem)
+            wrong_item = check(data[name])
+            if wrong_item:
+                return violation(ErrorCode.SCHEMA_VIOLATION, wrong_item)
         try:
             message = _BUILDERS[message_type](data)
         except OverflowError:

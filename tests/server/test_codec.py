@@ -235,3 +235,67 @@ def test_heartbeat_may_carry_the_headsets_round_trip(codec: Codec) -> None:
     assert plain == Heartbeat(3.5) and timed == Heartbeat(3.5, 4.25)
     negative = codec.decode('{"type": "heartbeat", "t": 3.5, "rtt_ms": -1}')
     assert isinstance(negative, ProtocolViolation)
+
+
+DEEP = "[" * 20_000 + "]" * 20_000
+
+
+@pytest.mark.parametrize(
+    "frame",
+    [
+        DEEP,
+        '{"type": "freeform", "seq": 5, "answers": {"FQ1": ' + DEEP + "}}",
+        '{"type": "heartbeat", "t": 1, "rtt_ms": ' + "[" * 800 + "]" * 800 + "}",
+        '{"type": "a_press", "seq": 5, "trial_id": "T1", "attempt": '
+        + '{"a": ' * 5000
+        + "1"
+        + "}" * 5000
+        + "}",
+    ],
+)
+def test_deep_nesting_under_the_frame_limit_is_refused_as_too_deep(
+    codec: Codec, frame: str
+) -> None:
+    assert len(frame.encode()) <= MAX_FRAME_BYTES
+    result = codec.decode(frame)
+    assert isinstance(result, ProtocolViolation) and result.code is ErrorCode.TOO_DEEP
+    assert "16 levels" in result.reason
+
+
+def test_nesting_up_to_the_limit_is_judged_by_the_schema(codec: Codec) -> None:
+    nested = "[" * 12 + "]" * 12
+    result = codec.decode('{"type": "freeform", "seq": 5, "answers": {"FQ1": ' + nested + "}}")
+    assert isinstance(result, ProtocolViolation) and result.code is ErrorCode.SCHEMA_VIOLATION
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        '"\\ud800"',  # a lone high surrogate, escaped
+        '"ok \\udfff"',  # a lone low surrogate
+        '"\\ude00\\ud83d"',  # a pair in the wrong order
+        '"\ud800"',  # a raw surrogate in the frame's text (not from a socket, which is UTF-8)
+    ],
+)
+def test_a_lone_surrogate_is_refused_as_invalid_text(codec: Codec, text: str) -> None:
+    frame = '{"type": "freeform", "seq": 9, "answers": {"FQ1": ' + text + ', "FQ2": ""}}'
+    result = codec.decode(frame)
+    assert isinstance(result, ProtocolViolation) and result.code is ErrorCode.INVALID_TEXT
+    assert result.seq == 9 and "answers.FQ1" in result.reason and "surrogate" in result.reason
+    result.reason.encode("utf-8")  # the reason itself is recordable text
+
+
+def test_a_surrogate_in_a_key_or_a_hit_id_is_invalid_text(codec: Codec) -> None:
+    key = codec.decode('{"type": "freeform", "seq": 9, "answers": {"\\udc00": ""}}')
+    assert isinstance(key, ProtocolViolation) and key.code is ErrorCode.INVALID_TEXT
+    hit = json.dumps(state_body(hit_ids=["o1"] * 359 + ["\ud800"]))
+    result = codec.decode(hit)
+    assert isinstance(result, ProtocolViolation) and result.code is ErrorCode.INVALID_TEXT
+    assert "hit_ids[359]" in result.reason
+
+
+def test_a_surrogate_pair_is_text(codec: Codec) -> None:
+    frame = '{"type": "freeform", "seq": 9, "answers": {"FQ1": "\\ud83d\\ude00", "FQ2": ""}}'
+    result = codec.decode(frame)
+    assert not isinstance(result, ProtocolViolation)
+    assert result.answers["FQ1"] == "\U0001f600"  # type: ignore[union-attr]
