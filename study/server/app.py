@@ -427,6 +427,7 @@ class HeadsetEndpoint:
                     "heartbeat_s": self.config.heartbeat_s,
                     "timeout_s": self.config.timeout_s,
                     "max_frame_bytes": self.config.max_frame_bytes,
+                    "clock_speed": ctx.clock_speed,
                 }
             )
         )

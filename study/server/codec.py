@@ -40,7 +40,7 @@ from study.nav.geometry import Pose
 from study.protocol import PROTOCOLS_DIR
 from study.server.fastschema import Check, compile_schema
 
-PROTOCOL_VERSION: Final = "1.2.0"
+PROTOCOL_VERSION: Final = "1.3.0"
 """The protocol this server speaks (semver); see the handshake's version rule."""
 
 SCHEMAS_DIR: Final = PROTOCOLS_DIR / "schemas"
@@ -74,6 +74,10 @@ class ErrorCode(StrEnum):
     WRONG_TRIAL = "wrong_trial"
     WRONG_STEP = "wrong_step"
     OUT_OF_ORDER = "out_of_order"
+    SEQ_CONFLICT = "seq_conflict"  # since 1.3.0: a resent seq with other content
+    POSE_MISMATCH = "pose_mismatch"  # since 1.3.0
+    LIDAR_MISMATCH = "lidar_mismatch"  # since 1.3.0
+    TOO_EARLY = "too_early"  # since 1.3.0: a ranking before the hold is over
     ALREADY_CONNECTED = "already_connected"
     TOO_DEEP = "too_deep"  # since 1.3.0: arrays/objects nested deeper than MAX_NESTING
     INVALID_TEXT = "invalid_text"  # since 1.3.0: a string with a lone UTF-16 surrogate
@@ -90,6 +94,7 @@ class RefusalCode(StrEnum):
     REPLACED = "replaced"
     TIMEOUT = "timeout"
     NOT_STARTED = "not_started"  # since 1.2.0: no session yet; connect again
+    DEVICE_BUSY = "device_busy"  # since 1.3.0: another device has the session
 
     @property
     def close_code(self) -> int:
@@ -118,6 +123,15 @@ class Hello:
     token: str
     session_id: str | None = None
     participant: str | None = None
+    client: ClientInfo | None = None
+
+
+@dataclass(frozen=True)
+class ClientInfo:
+    """What runs the session (``hello.client``, since 1.3.0): ``mode`` and ``user_agent``."""
+
+    mode: str
+    user_agent: str
 
 
 @dataclass(frozen=True)
@@ -223,6 +237,7 @@ _BUILDERS: Final[Mapping[str, Callable[[dict[str, Any]], ClientMessage]]] = {
         m["token"],
         m.get("session_id"),
         m.get("participant"),
+        ClientInfo(m["client"]["mode"], m["client"]["user_agent"]) if "client" in m else None,
     ),
     "ready": lambda m: Ready(),
     "heartbeat": lambda m: Heartbeat(

@@ -71,6 +71,8 @@ GOAL_TOLERANCE_M = 0.01
 """How far a state's reported goal may be from the scenario's."""
 
 CONSENT_PENDING = "waiting for the experimenter to confirm consent"
+PAUSE_CODES = ("consent", "experimenter", "disk_full", "takeover")
+"""``paused.reason_code`` values (protocol 1.3.0): why the session is held."""
 """The ``paused`` reason a session is held with until consent is confirmed (SPEC 8 step 1)."""
 
 Message = dict[str, Any]
@@ -158,6 +160,9 @@ class SessionContext:
     session_id: str
     require_consent: bool = True
     """Hold the session before its first item until the experimenter confirms consent."""
+    clock_speed: float = 1.0
+    """``xvr serve --clock-speed``: the headset's robot time runs K x real time, the hold
+    lasts ``hold_s / K`` (tests and pilots; 1.0 in a study)."""
 
     @property
     def drive_steps(self) -> int:
@@ -190,6 +195,8 @@ class SessionState:
     trial: TrialProgress | None = None
     paused_from: Phase | None = None
     pause_reason: str | None = None
+    pause_code: str = "experimenter"
+    """``paused.reason_code`` while paused (:data:`PAUSE_CODES`)."""
     abort_reason: str | None = None
     next_attempts: Mapping[str, int] = field(default_factory=dict)
     """Attempt number each trial gets when next presented (absent: 1)."""
@@ -212,6 +219,8 @@ class Control:
     t: float
     reason: str | None = None
     note: str | None = None
+    reason_code: str = "experimenter"
+    """For ``pause``: the ``paused.reason_code`` the headset is sent (:data:`PAUSE_CODES`)."""
 
 
 @dataclass(frozen=True)
@@ -530,9 +539,9 @@ def phase_messages(ctx: SessionContext, state: SessionState) -> tuple[Message, .
     protocol = ctx.protocol
     phase = state.phase
     if phase is Phase.PAUSED:
-        return ({"type": "paused", "reason": state.pause_reason},)
+        return ({"type": "paused", "reason": state.pause_reason, "reason_code": state.pause_code},)
     if phase is Phase.CONSENT:
-        return ({"type": "paused", "reason": CONSENT_PENDING},)
+        return ({"type": "paused", "reason": CONSENT_PENDING, "reason_code": "consent"},)
     if phase is Phase.DONE:
         return ({"type": "done"},)
     if phase is Phase.ABORTED:
@@ -1074,7 +1083,11 @@ def _control(ctx: SessionContext, state: SessionState, control: Control) -> Tran
         return _finish(new_state, log + effects)
     if action is ControlAction.PAUSE:
         new_state = replace(
-            state, phase=Phase.PAUSED, paused_from=state.phase, pause_reason=control.reason
+            state,
+            phase=Phase.PAUSED,
+            paused_from=state.phase,
+            pause_reason=control.reason,
+            pause_code=control.reason_code,
         )
         return _finish(
             new_state,
@@ -1167,5 +1180,6 @@ class Session:
         *,
         reason: str | None = None,
         note: str | None = None,
+        reason_code: str = "experimenter",
     ) -> Transition:
-        return self.handle(Control(ControlAction(action), t, reason, note))
+        return self.handle(Control(ControlAction(action), t, reason, note, reason_code))

@@ -74,7 +74,12 @@ def test_serve_refuses_to_overwrite_and_resumes(tmp_path: Path) -> None:
     first = serve(tmp_path)
     welcome, command = asyncio.run(hello_and_first_command(headset_url(first)))
     assert welcome["participant"] == "P004"
-    assert command == {"type": "paused", "ack": 0, "reason": CONSENT_PENDING}  # until the console
+    assert command == {
+        "type": "paused",
+        "ack": 0,
+        "reason": CONSENT_PENDING,
+        "reason_code": "consent",
+    }  # until the console
     assert stop(first) == 0
     assert (tmp_path / "raw" / "clitest" / "P004" / "session.json").is_file()
     ledger = [json.loads(line) for line in (tmp_path / "ledger.jsonl").read_text().splitlines()]

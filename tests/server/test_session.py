@@ -298,6 +298,7 @@ def test_pause_refuses_events_and_resume_restores_the_phase(
     assert paused.messages[0] == {
         "type": "paused",
         "reason": "strap",
+        "reason_code": "experimenter",
         "ack": session.state.last_seq,
     }
     (state0,) = headset.respond(drive)
@@ -359,7 +360,9 @@ def test_a_session_waits_for_consent_before_its_first_item(codec: Codec) -> None
     session = Session(ctx)
     started = session.start(0.0)
     assert session.state.phase is Phase.CONSENT
-    assert started.messages == ({"type": "paused", "reason": CONSENT_PENDING, "ack": 0},)
+    assert started.messages == (
+        {"type": "paused", "reason": CONSENT_PENDING, "reason_code": "consent", "ack": 0},
+    )
     assert [r.payload["phase"] for r in started.records if isinstance(r, EventRecord)] == [
         "consent"
     ]
