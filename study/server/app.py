@@ -16,6 +16,7 @@ import importlib
 import itertools
 import logging
 import secrets
+import ssl
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -61,6 +62,8 @@ class ServerConfig:
     heartbeat_s: float = 1.0
     timeout_s: float = 10.0
     max_frame_bytes: int = MAX_FRAME_BYTES
+    ssl_context: ssl.SSLContext | None = None
+    """TLS for page and socket (``xvr serve --https``): ``https://`` and ``wss://``."""
 
 
 def new_token() -> str:
@@ -581,8 +584,18 @@ class StudyServer:
 
     @property
     def url(self) -> str:
+        """The headset socket's URL on the bound address (127.0.0.1 when bound to all)."""
         host = "127.0.0.1" if self.config.host in ("0.0.0.0", "::", "") else self.config.host
-        return f"ws://{host}:{self.port}/ws/headset"
+        return self.url_for(host)
+
+    def origin_for(self, host: str) -> str:
+        """``http://HOST:PORT`` (``https`` with TLS): the page's and console's origin."""
+        scheme = "http" if self.config.ssl_context is None else "https"
+        return f"{scheme}://{host}:{self.port}"
+
+    def url_for(self, host: str) -> str:
+        """The headset socket (``ws://`` or ``wss://``) reached through ``host``."""
+        return self.origin_for(host).replace("http", "ws", 1) + "/ws/headset"
 
     async def start(self) -> int:
         """Enter every session's first item, bind, and return the bound port (``port=0``: any)."""
@@ -590,7 +603,9 @@ class StudyServer:
             await runtime.begin()
         self._runner = web.AppRunner(self.app, access_log=None, handle_signals=False)
         await self._runner.setup()
-        site = web.TCPSite(self._runner, self.config.host, self.config.port)
+        site = web.TCPSite(
+            self._runner, self.config.host, self.config.port, ssl_context=self.config.ssl_context
+        )
         await site.start()
         self.port = int(self._runner.addresses[0][1])
         self.hub.server_info.update(

@@ -14,7 +14,9 @@ from study.protocol import DEFAULT_PROTOCOL_PATH
 
 if TYPE_CHECKING:
     from study.server.app import StudyServer
+    from study.server.certificate import ServerCertificate
 
+CLIENT_PATH = "/client/"  # where study.client's page is served
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 ANY_HOST = ("0.0.0.0", "::", "")
 
@@ -73,6 +75,26 @@ def add_parser(subparsers: Any) -> None:
         "--exit-when-done", action="store_true", help="stop once the (first) session has ended"
     )
     parser.add_argument(
+        "--https",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="serve page, console and socket over TLS (https, wss) with a self-signed "
+        "certificate kept in --cert-dir, so WebXR works in the Quest Browser "
+        "(default: on beyond loopback, off on loopback; --no-https for plain ws)",
+    )
+    parser.add_argument(
+        "--cert-dir",
+        type=Path,
+        default=None,
+        help="where --https keeps its certificate and key (default: data/certs)",
+    )
+    parser.add_argument(
+        "--adb",
+        action="store_true",
+        help="run adb reverse so a Quest 3 on USB opens http://localhost:PORT/client/ "
+        "(needs adb and USB debugging; kept up while the headset comes and goes)",
+    )
+    parser.add_argument(
         "--ledger",
         type=Path,
         default=None,
@@ -85,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
     from study.design import Ledger, default_ledger_path
     from study.protocol import load_protocol
     from study.recording.writer import set_aside_aborted
+    from study.server.adb import find_adb
     from study.server.launch import (
         load_inputs,
         note_start,
@@ -115,7 +138,19 @@ def run(args: argparse.Namespace) -> int:
         "policy_dir": args.policy,
         "study_seed": args.study_seed,
     }
-    network = {"host": args.host, "port": args.port, "token": args.token}
+    if args.adb and args.host not in (*LOOPBACK, *ANY_HOST):
+        raise_usage(
+            f"--adb reaches this computer's localhost, but --host {args.host} does not listen "
+            "there; drop --host or use --host 0.0.0.0"
+        )
+    adb = find_adb() if args.adb else None
+    certificate = serving_certificate(args)
+    network = {
+        "host": args.host,
+        "port": args.port,
+        "token": args.token,
+        "ssl_context": None if certificate is None else certificate.ssl_context(),
+    }
     if args.participant is None and args.resume:
         raise_usage("--resume needs --participant: say whose session to continue")
     participant: int | None = None
@@ -175,11 +210,17 @@ def run(args: argparse.Namespace) -> int:
             note_start(runtime, source, by="server", resumed=args.resume)
             print(f"xvr serve: study {study}, participant {runtime.participant}", flush=True)
             print(f"  block order: {', '.join(runtime.session.ctx.plan.block_order)}", flush=True)
-        print_addresses(server, args.host)
+        print_addresses(server, args.host, certificate, adb=args.adb)
         stop = asyncio.Event()
         loop = asyncio.get_running_loop()
         loop.add_signal_handler(signal.SIGTERM, stop.set)
         waiters: list[asyncio.Future[Any]] = [asyncio.ensure_future(stop.wait())]
+        if adb is not None:
+            from study.server.adb import AdbReverser
+
+            page = f"{server.origin_for('localhost')}{CLIENT_PATH}?token={server.token}"
+            reverser = AdbReverser(adb, server.port or 0, page, lambda m: say(f"adb: {m}"))
+            waiters.append(asyncio.ensure_future(reverser.run()))
         if args.exit_when_done:
             waiters.append(asyncio.ensure_future(server.wait_done()))
         try:
@@ -193,20 +234,70 @@ def run(args: argparse.Namespace) -> int:
     return asyncio.run(serve())
 
 
-def print_addresses(server: StudyServer, bound_host: str) -> None:
-    """Where the headset and the console connect, and the pairing token."""
+def serving_certificate(args: argparse.Namespace) -> ServerCertificate | None:
+    """The certificate to serve with (``--https``, by default beyond loopback), or None."""
+    use_https = args.https if args.https is not None else args.host not in LOOPBACK
+    if not use_https:
+        return None
+    from study.server.certificate import DEFAULT_CERT_DIR, ensure_certificate, local_names
+
+    return ensure_certificate(args.cert_dir or DEFAULT_CERT_DIR, local_names(args.host))
+
+
+def say(line: str) -> None:
+    print(f"  {line}", flush=True)
+
+
+def lab_address(bound_host: str) -> str:
+    """The address a headset on the lab network types (bound to all: the first one found)."""
+    if bound_host not in ANY_HOST:
+        return bound_host
+    import ipaddress
+
+    from study.server.certificate import local_names
+
+    for name in local_names(bound_host):
+        try:
+            address = ipaddress.ip_address(name)
+        except ValueError:
+            continue
+        if address.version == 4 and not address.is_loopback:
+            return name
+    return "<this computer's lab-network address>"
+
+
+def print_addresses(
+    server: StudyServer,
+    bound_host: str,
+    certificate: ServerCertificate | None = None,
+    *,
+    adb: bool = False,
+) -> None:
+    """Where the headset and the console connect, the pairing token and the certificate."""
     from study.server.session import Phase
 
-    host = "<this computer's lab-network address>" if bound_host in ANY_HOST else bound_host
-    print(f"  headset URL: ws://{host}:{server.port}/ws/headset", flush=True)
-    print(f"  pairing token: {server.token}", flush=True)
+    host = "localhost" if adb or bound_host in LOOPBACK else lab_address(bound_host)
+    origin = server.origin_for(host)
+    say(f"participant page (open on the headset): {origin}{CLIENT_PATH}?token={server.token}")
+    say(f"headset socket (native apps): {server.url_for(host)}")
+    say(f"pairing token: {server.token}")
+    if certificate is not None:
+        say(f"certificate SHA-256: {certificate.fingerprint}")
+        if certificate.created:
+            say(
+                f"  a new certificate ({certificate.cert_path}): the headset's browser warns once, "
+                "choose Advanced > Proceed; native apps pin the fingerprint above"
+                + ("" if certificate.replaced is None else f" (was {certificate.replaced})")
+            )
+    if bound_host in LOOPBACK and not adb:
+        say("  (loopback only: this computer's browser, or the headset over USB with --adb)")
     local = "127.0.0.1" if bound_host in (*ANY_HOST, *LOOPBACK) else bound_host
     guard = "" if bound_host in LOOPBACK else f"?token={server.token}"
-    print(f"  experimenter console: http://{local}:{server.port}/{guard}", flush=True)
+    say(f"experimenter console: {server.origin_for(local)}/{guard}")
     if bound_host not in LOOPBACK:
-        print("  (the headset must be on the same network and present this token)", flush=True)
+        say("(the headset must be on the same network and present this token)")
     if any(r.session.state.phase is Phase.CONSENT for r in server.runtimes):
-        print("  the session waits until you confirm consent in the console", flush=True)
+        say("the session waits until you confirm consent in the console")
 
 
 def raise_usage(message: str) -> None:

@@ -13,6 +13,7 @@ import hashlib
 import logging
 import re
 import secrets
+import ssl
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -242,12 +243,14 @@ async def start_study_server(
     on_finish: Callable[[int, str, str | None], None] | None = None,
     heartbeat_s: float = 1.0,
     timeout_s: float = 10.0,
+    ssl_context: ssl.SSLContext | None = None,
 ) -> StudyServer:
     """Open one session per participant, start listening, return the running server.
 
     ``port=0`` binds any free port (read ``server.port``); ``token=None``
     generates a pairing token (read ``server.token``). ``data_dir=None``
-    records nothing. Raises a :class:`~study.errors.StudyError` (e.g. the
+    records nothing; ``ssl_context`` (``study.server.certificate``) serves
+    HTTPS and WSS. Raises a :class:`~study.errors.StudyError` (e.g. the
     recorder's ``ParticipantExistsError``) before binding if a session
     cannot be opened.
     """
@@ -268,7 +271,9 @@ async def start_study_server(
         open_runtime(inputs, p, hub, data_dir=data_dir, resume=resume, on_finish=on_finish)
         for p in numbers
     ]
-    config = ServerConfig(token or new_token(), host, port, heartbeat_s, timeout_s)
+    config = ServerConfig(
+        token or new_token(), host, port, heartbeat_s, timeout_s, ssl_context=ssl_context
+    )
     server = StudyServer(runtimes, hub, config, protocol=inputs.protocol)
     await server.start()
     return server
@@ -285,6 +290,7 @@ async def start_lobby_server(
     token: str | None = None,
     heartbeat_s: float = 1.0,
     timeout_s: float = 10.0,
+    ssl_context: ssl.SSLContext | None = None,
 ) -> StudyServer:
     """Listen with no session: the experimenter chooses and starts one in the console.
 
@@ -303,7 +309,9 @@ async def start_lobby_server(
         ledger_path=ledger_path,
         ledger_dir=ledger_dir,
     )
-    config = ServerConfig(token or new_token(), host, port, heartbeat_s, timeout_s)
+    config = ServerConfig(
+        token or new_token(), host, port, heartbeat_s, timeout_s, ssl_context=ssl_context
+    )
     server = StudyServer([], hub, config, protocol=inputs.protocol, sessions_from_console=True)
     lobby.server = server
     hub.lobby = lobby

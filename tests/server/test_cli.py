@@ -39,7 +39,7 @@ def serve(tmp_path: Path, *extra: str, participant: str | None = "4") -> subproc
 def headset_url(process: subprocess.Popen[str]) -> str:
     assert process.stdout is not None
     for line in process.stdout:
-        match = re.search(r"headset URL: (ws://\S+)", line)
+        match = re.search(r"headset socket \(native apps\): (ws://\S+)", line)
         if match:
             return match.group(1)
     raise AssertionError(
