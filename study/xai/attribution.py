@@ -52,6 +52,7 @@ LINEAR_VELOCITY = 0
 assert NO_HIT == -1, "object_importance drops NO_HIT rays by indexing an extra last slot"
 
 Number = TypeVar("Number", float, NDArray[np.floating], torch.Tensor)
+Real = TypeVar("Real", float, NDArray[np.floating])
 
 
 def affine_from_unit(a: Number, low: float, high: float) -> Number:
@@ -63,7 +64,7 @@ def affine_from_unit(a: Number, low: float, high: float) -> Number:
     return low + (a + 1.0) / 2.0 * (high - low)
 
 
-def sech_squared(z: Number) -> Number:
+def sech_squared(z: Real) -> Real:
     """``tanh'(z) = sech^2 z`` without the cancellation of ``1 - tanh^2 z``.
 
     ``1 - tanh(z)**2`` is exactly 0 in float64 once ``|z| > 19`` (tanh rounds
@@ -78,8 +79,9 @@ def sech_squared(z: Number) -> Number:
     if isinstance(z, float | int):
         e = math.exp(-2.0 * abs(z))
         return 4.0 * e / (1.0 + e) ** 2
-    e = np.exp(-2.0 * abs(z))
-    return 4.0 * e / (1.0 + e) ** 2  # type: ignore[no-any-return]
+    e = np.exp(-2.0 * np.abs(z))
+    result: Real = 4.0 * e / (1.0 + e) ** 2
+    return result
 
 
 def vanilla_gradient(

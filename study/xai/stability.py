@@ -1,0 +1,250 @@
+"""How robust a ground truth is: its ranking under small moves of the halt and start poses.
+
+The ground truth (SPEC 6) is the object importance at one state, the last
+policy step before the halt. The actor is a ReLU network, so its input
+gradient is piecewise constant and can jump when the state moves a little.
+This module measures that per scenario:
+
+- **halt**: the halt pose moved by every point of a grid of +-1 cm forward,
+  +-1 cm sideways (robot frame) and +-1 deg of heading (the 26 non-zero points
+  of {-1, 0, 1}^3, :meth:`PerturbationGrid.halt_offsets`), explained again;
+- **start**: the drive repeated from a start pose moved by one step along
+  one axis (6 poses, :meth:`PerturbationGrid.start_offsets`), explained at its
+  own halt state;
+- **flicker**: over one drive, the share of consecutive policy steps whose
+  full ranking is the same (the XAI outlines change when it differs).
+
+Each perturbation set is summarised by :func:`compare_rankings`: the share
+that keeps the full ranking (same average ranks: ties must stay ties), the
+share that keeps the top object(s), and the mean Kendall tau-b between the
+perturbed importance and the reference ranks.
+
+>>> reference = np.array([0.9, 0.5, 0.1])
+>>> perturbed = np.array([[0.8, 0.6, 0.0], [0.4, 0.5, 0.1]])
+>>> result = compare_rankings(reference, perturbed)
+>>> result.perturbations, result.ranking_kept, result.top_kept, round(result.mean_tau, 3)
+(2, 0.5, 0.5, 0.667)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from itertools import product
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.stats import rankdata
+
+from study.nav.geometry import Pose, Scene
+from study.nav.world import World
+from study.scoring import ranking_tau
+from study.xai.errors import AttributionError
+
+if TYPE_CHECKING:  # torch is imported only where a policy runs
+    from study.xai.live import Explainer
+
+SATURATION = 0.9999
+"""A velocity action ``a_v`` above this counts as saturated (tanh flat: raw g nearly 0)."""
+
+
+@dataclass(frozen=True)
+class PerturbationGrid:
+    """The pose perturbations: ``position_m`` forward/sideways in the robot's frame, ``yaw_deg``."""
+
+    position_m: float = 0.01
+    yaw_deg: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (self.position_m >= 0 and self.yaw_deg >= 0) or self.position_m == self.yaw_deg == 0:
+            raise AttributionError(
+                f"perturbation steps must be >= 0 and not both 0, got {self.position_m} m and "
+                f"{self.yaw_deg} deg"
+            )
+
+    def halt_offsets(self) -> tuple[tuple[float, float, float], ...]:
+        """The 26 (forward m, left m, yaw rad) offsets of {-1, 0, 1}^3 without the origin."""
+        steps = (self.position_m, self.position_m, math.radians(self.yaw_deg))
+        return tuple(
+            (a * steps[0], b * steps[1], c * steps[2])
+            for a, b, c in product((-1, 0, 1), repeat=3)
+            if (a, b, c) != (0, 0, 0)
+        )
+
+    def start_offsets(self) -> tuple[tuple[float, float, float], ...]:
+        """The 6 one-axis offsets: +-forward, +-left, +-yaw."""
+        steps = (self.position_m, self.position_m, math.radians(self.yaw_deg))
+        offsets = []
+        for axis in range(3):
+            for sign in (-1, 1):
+                offset = [0.0, 0.0, 0.0]
+                offset[axis] = sign * steps[axis]
+                offsets.append((offset[0], offset[1], offset[2]))
+        return tuple(offsets)
+
+
+@dataclass(frozen=True)
+class RankingStability:
+    """How often a set of perturbed importances keeps the reference ranking.
+
+    Attributes
+    ----------
+    perturbations
+        Number of perturbed importances compared.
+    ranking_kept
+        Share with the same full ranking (equal average ranks).
+    top_kept
+        Share with the same most important object(s).
+    mean_tau, min_tau
+        Kendall's tau-b between the reference ranks and each perturbed
+        importance (a constant perturbed importance counts as 0).
+    """
+
+    perturbations: int
+    ranking_kept: float
+    top_kept: float
+    mean_tau: float
+    min_tau: float
+
+    def as_dict(self) -> dict[str, float | int]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class ScenarioStability:
+    """A scenario's ground truth under halt-pose and start-pose perturbations (see module doc)."""
+
+    halt: RankingStability
+    start: RankingStability
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"halt": self.halt.as_dict(), "start": self.start.as_dict()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ScenarioStability:
+        return cls(RankingStability(**data["halt"]), RankingStability(**data["start"]))
+
+
+def _ranks(importance: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.asarray(rankdata(-importance, method="average", axis=-1), dtype=np.float64)
+
+
+def compare_rankings(reference: ArrayLike, perturbed: ArrayLike) -> RankingStability:
+    """Compare perturbed importances (P, n) with a reference importance (n,).
+
+    Pure: see :class:`RankingStability` for what is counted. Exact equality
+    decides ranks and ties, as in :func:`study.xai.attribution.ground_truth`.
+    """
+    ref = np.asarray(reference, dtype=np.float64)
+    rows = np.asarray(perturbed, dtype=np.float64)
+    if ref.ndim != 1 or rows.ndim != 2 or rows.shape[1] != ref.shape[0] or len(rows) == 0:
+        raise AttributionError(
+            f"compare_rankings needs a reference (n,) and perturbed (P, n) with P >= 1, got "
+            f"{ref.shape} and {rows.shape}"
+        )
+    ref_ranks = _ranks(ref)
+    kept = np.all(_ranks(rows) == ref_ranks, axis=1)
+    top = ref == ref.max()
+    top_kept = np.all((rows == rows.max(axis=1, keepdims=True)) == top, axis=1)
+    taus = np.array([ranking_tau(ref_ranks, row) for row in rows])
+    taus = np.where(np.isnan(taus), 0.0, taus)
+    return RankingStability(
+        perturbations=len(rows),
+        ranking_kept=float(kept.mean()),
+        top_kept=float(top_kept.mean()),
+        mean_tau=float(taus.mean()),
+        min_tau=float(taus.min()),
+    )
+
+
+def same_ranking_share(importance: ArrayLike) -> float:
+    """Share of consecutive rows (T, n) with one full ranking (1 = no flicker); NaN if T < 2."""
+    rows = np.asarray(importance, dtype=np.float64)
+    if rows.ndim != 2:
+        raise AttributionError(f"importance over a drive must be (T, n), got {rows.shape}")
+    if len(rows) < 2:
+        return math.nan
+    ranks = _ranks(rows)
+    return float(np.all(ranks[1:] == ranks[:-1], axis=1).mean())
+
+
+def offset_pose(pose: Pose, offset: tuple[float, float, float]) -> Pose:
+    """``pose`` moved ``offset = (forward, left, yaw)`` in its own frame."""
+    forward, left, turn = offset
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    return Pose(
+        pose.x + c * forward - s * left,
+        pose.y + s * forward + c * left,
+        math.remainder(pose.yaw + turn, 2 * math.pi),
+    )
+
+
+def importance_at(explainer: Explainer, world: World, poses: Sequence[Pose]) -> NDArray[np.float32]:
+    """Object importance (P, n) at each pose (argmin mapping), by the explainer's method."""
+    scans = [world.scan(p) for p in poses]
+    states = np.stack([world.state(p, scan) for p, scan in zip(poses, scans, strict=True)])
+    return explainer.explain_batch(
+        states,
+        np.stack([s.distances for s in scans]),
+        np.stack([s.hit_index for s in scans]),
+        len(world.scene.obstacles),
+    ).importance
+
+
+def drive_path(explainer: Explainer, world: World, start: Pose, steps: int) -> list[Pose]:
+    """Poses ``p_0 .. p_steps`` of the policy's drive from ``start`` (no early stop)."""
+    path = [start]
+    for _ in range(steps):
+        path.append(world.move(path[-1], explainer.act(world.state(path[-1]))))
+    return path
+
+
+def halt_stability(
+    explainer: Explainer,
+    world: World,
+    halt_pose: Pose,
+    reference: ArrayLike,
+    grid: PerturbationGrid = PerturbationGrid(),
+) -> RankingStability:
+    """The reference importance against the halt pose moved by every grid offset."""
+    poses = [offset_pose(halt_pose, o) for o in grid.halt_offsets()]
+    return compare_rankings(reference, importance_at(explainer, world, poses))
+
+
+def start_stability(
+    explainer: Explainer,
+    world: World,
+    halt_step: int,
+    reference: ArrayLike,
+    grid: PerturbationGrid = PerturbationGrid(),
+) -> RankingStability:
+    """The reference against the halt state of drives from the start moved by each offset.
+
+    Each drive runs ``halt_step`` moves from its start (the ground-truth state
+    is the state at ``path[halt_step]``), without stopping at a collision.
+    """
+    start = world.scene.start
+    halts = [
+        drive_path(explainer, world, offset_pose(start, o), halt_step)[-1]
+        for o in grid.start_offsets()
+    ]
+    return compare_rankings(reference, importance_at(explainer, world, halts))
+
+
+def scenario_stability(
+    explainer: Explainer,
+    scene: Scene,
+    halt_pose: Pose,
+    halt_step: int,
+    reference: ArrayLike,
+    grid: PerturbationGrid = PerturbationGrid(),
+    world: World | None = None,
+) -> ScenarioStability:
+    """Halt-pose and start-pose stability of one scenario's reference importance."""
+    world = world or World(scene, explainer.settings)
+    return ScenarioStability(
+        halt=halt_stability(explainer, world, halt_pose, reference, grid),
+        start=start_stability(explainer, world, halt_step, reference, grid),
+    )
