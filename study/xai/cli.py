@@ -10,6 +10,10 @@ and writes, in ``--out``:
   coloured by g*);
 - ``attributions.npz``: the per-step arrays behind the figures;
 - ``summary.json``: policy hash, seed, counts and attribution statistics.
+
+``xvr xai stability`` drives every scenario of a scenario file and measures
+how robust its ground truth is (:mod:`study.xai.stability`), writing
+``stability.{json,csv,png,pdf}`` in ``--out``.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Any
 
 from study.errors import StudyError
 
@@ -30,13 +35,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "figures", help="attribution distribution and example scenes from policy drives"
     )
     figures.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
-    policy = figures.add_mutually_exclusive_group()
-    policy.add_argument("--policy", type=Path, default=None, help="policy folder (data/policy)")
-    policy.add_argument(
-        "--random-actor",
-        action="store_true",
-        help="use a seeded untrained actor (to try the pipeline before a policy is shipped)",
-    )
+    _add_policy_options(figures)
     figures.add_argument(
         "--scenarios",
         action="store_true",
@@ -57,13 +56,141 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     figures.add_argument("--seed", type=int, default=0, help="world seed (default 0)")
     figures.set_defaults(func=run_figures)
 
+    stability = commands.add_parser(
+        "stability",
+        help="how robust each scenario's ground truth is to 1 cm / 1 deg moves of the robot",
+    )
+    stability.add_argument(
+        "--out", type=Path, default=DEFAULT_OUT / "stability", help="output folder"
+    )
+    _add_policy_options(stability)
+    stability.add_argument(
+        "--scenario-file",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="scenario file (default data/design/scenarios.json)",
+    )
+    stability.add_argument(
+        "--position-cm", type=float, default=1.0, help="position step of the grid (default 1 cm)"
+    )
+    stability.add_argument(
+        "--yaw-deg", type=float, default=1.0, help="heading step of the grid (default 1 deg)"
+    )
+    stability.add_argument(
+        "--only", nargs="+", default=None, metavar="ID", help="only these scenario ids"
+    )
+    stability.set_defaults(func=run_stability)
+
+
+def _add_policy_options(parser: argparse.ArgumentParser) -> None:
+    policy = parser.add_mutually_exclusive_group()
+    policy.add_argument("--policy", type=Path, default=None, help="policy folder (data/policy)")
+    policy.add_argument(
+        "--random-actor",
+        action="store_true",
+        help="use a seeded untrained actor (to try the pipeline before a policy is shipped)",
+    )
+
+
+def _load_actor(args: argparse.Namespace, seed: int = 0) -> tuple[Any, str]:
+    """The actor and its name: a seeded random one, or the policy folder's (shipped by default)."""
+    import torch
+
+    from study.policy.network import DEFAULT_POLICY_DIR, ActorNetwork, load_policy
+
+    if args.random_actor:
+        torch.manual_seed(seed)
+        return ActorNetwork(17, 2, (256, 128, 64)).eval(), "random (untrained)"
+    loaded = load_policy(args.policy or DEFAULT_POLICY_DIR)
+    return loaded.actor, loaded.content_hash
+
+
+def run_stability(args: argparse.Namespace) -> int:
+    import csv
+
+    from tqdm import tqdm
+
+    from study.design import DEFAULT_SCENARIOS_PATH, load_scenarios
+    from study.xai.errors import AttributionError
+    from study.xai.figures import stability_figure
+    from study.xai.live import Explainer
+    from study.xai.stability import PerturbationGrid, drive_stability, summarise
+
+    try:
+        grid = PerturbationGrid(args.position_cm / 100, args.yaw_deg)
+    except AttributionError as exc:
+        raise StudyError(f"--position-cm/--yaw-deg: {exc}") from None
+    path = args.scenario_file or DEFAULT_SCENARIOS_PATH
+    scenarios = load_scenarios(path)
+    actor, policy_name = _load_actor(args)
+    explainer = Explainer(actor)
+    records = (*scenarios.training, *scenarios.study)
+    if args.only:
+        unknown = sorted(set(args.only) - {s.id for s in records})
+        if unknown:
+            raise StudyError(f"--only: no scenario {unknown} in {path}")
+        records = tuple(s for s in records if s.id in args.only)
+    drives = [
+        drive_stability(explainer, s.scene, s.expected.halt_step, grid)
+        for s in tqdm(records, desc="scenarios", unit="scenario")
+    ]
+    summary = summarise(drives)
+    summary["file_ranking_matches"] = sum(
+        d.ranking == s.expected.ranking for d, s in zip(drives, records, strict=True)
+    )
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows = [d.as_row() for d in drives]
+    with (args.out / "stability.csv").open("w", newline="", encoding="utf-8") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    report = {
+        "policy": policy_name,
+        "scenario_file": str(path),
+        "grid": {
+            "position_m": grid.position_m,
+            "yaw_deg": grid.yaw_deg,
+            "halt_offsets": len(grid.halt_offsets()),
+            "start_offsets": len(grid.start_offsets()),
+        },
+        "summary": summary,
+        "scenarios": rows,
+    }
+    (args.out / "stability.json").write_text(json.dumps(report, indent=2) + "\n")
+    figure = stability_figure(
+        [d.scenario_id for d in drives],
+        [d.stability.halt.ranking_kept for d in drives],
+        [d.stability.start.ranking_kept for d in drives],
+        [d.same_ranking_share for d in drives],
+        halt_top_kept=[d.stability.halt.top_kept for d in drives],
+        title=_stability_title(summary, grid),
+    )
+    for suffix in ("png", "pdf"):
+        figure.savefig(args.out / f"stability.{suffix}", dpi=200)
+    print(_stability_title(summary, grid).replace("\n", "; "))
+    print(f"  -> {args.out}/stability.{{json,csv,png,pdf}}")
+    return 0
+
+
+def _stability_title(summary: dict[str, Any], grid: Any) -> str:
+    n = summary["scenarios"]
+    return (
+        f"{n} scenarios; halt pose moved by {len(grid.halt_offsets())} grid points "
+        f"(+-{grid.position_m * 100:g} cm, +-{grid.yaw_deg:g} deg): full ranking changed in "
+        f"{summary['halt_ranking_changed']:.0%}, top object in {summary['halt_top_changed']:.0%}, "
+        f"{summary['halt_all_kept']} of {n} always kept\n"
+        f"start pose moved ({len(grid.start_offsets())} one-axis moves): ranking changed in "
+        f"{summary['start_ranking_changed']:.0%}, {summary['start_all_kept']} of {n} always kept\n"
+        f"consecutive steps same ranking {summary['same_ranking_share']:.0%}; "
+        f"saturated halts (a_v > 0.9999) {summary['saturated_halts']} of {n}"
+    )
+
 
 def run_figures(args: argparse.Namespace) -> int:
     import numpy as np
-    import torch
     from tqdm import tqdm
 
-    from study.policy.network import DEFAULT_POLICY_DIR, ActorNetwork, load_policy
     from study.protocol import load_protocol
     from study.xai.figures import (
         ExamplePanel,
@@ -78,12 +205,7 @@ def run_figures(args: argparse.Namespace) -> int:
             raise StudyError(f"--{name} must be at least 1, got {getattr(args, name)}")
     if args.steps is not None and args.steps < 1:
         raise StudyError(f"--steps must be at least 1, got {args.steps}")
-    if args.random_actor:
-        torch.manual_seed(args.seed)
-        actor, policy_name = ActorNetwork(17, 2, (256, 128, 64)).eval(), "random (untrained)"
-    else:
-        loaded = load_policy(args.policy or DEFAULT_POLICY_DIR)
-        actor, policy_name = loaded.actor, loaded.content_hash
+    actor, policy_name = _load_actor(args, args.seed)
     explainer = Explainer(actor)
     steps = args.steps or load_protocol().timing.drive_steps
     if args.scenarios:

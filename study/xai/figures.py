@@ -136,3 +136,48 @@ def _share_one_metre_view(axes: Sequence[Axes]) -> float:
         ax.set_xticks(np.arange(math.ceil(x0), math.floor(x1) + 1))
         ax.set_yticks(np.arange(math.ceil(y0), math.floor(y1) + 1))
     return (y1 - y0) / (x1 - x0)
+
+
+def stability_figure(
+    scenario_ids: Sequence[str],
+    halt_kept: ArrayLike,
+    start_kept: ArrayLike,
+    same_ranking_share: ArrayLike,
+    *,
+    halt_top_kept: ArrayLike | None = None,
+    title: str = "",
+) -> Figure:
+    """Per scenario: (a) share of halt-pose / start-pose perturbations keeping the full ranking
+    (bars; dots: the top object), (b) share of consecutive drive steps with one full ranking.
+
+    All arrays are aligned with ``scenario_ids``; shares in [0, 1].
+    """
+    ids = list(scenario_ids)
+    x = np.arange(len(ids))
+    fig = Figure(figsize=(max(7.0, 0.17 * len(ids) + 1.5), 5.0), layout="constrained")
+    ax_kept, ax_flicker = fig.subplots(2, 1, sharex=True)
+    width = 0.4
+    ax_kept.bar(x - width / 2, halt_kept, width, color=LIDAR_COLOUR, label="halt pose moved")
+    ax_kept.bar(x + width / 2, start_kept, width, color="tab:orange", label="start pose moved")
+    if halt_top_kept is not None:
+        ax_kept.plot(
+            x - width / 2, halt_top_kept, "k.", markersize=3, label="halt: top object kept"
+        )
+    ax_kept.set_ylim(0, 1.05)
+    ax_kept.set_ylabel("ranking kept")
+    ax_kept.set_title("a) share of perturbations keeping the full ranking", loc="left", fontsize=9)
+    ax_kept.legend(
+        frameon=False, fontsize=7, ncol=3, loc="lower right", bbox_to_anchor=(1.0, 1.0)
+    )
+    ax_flicker.bar(x, same_ranking_share, 0.7, color="tab:grey")
+    ax_flicker.set_ylim(0, 1.05)
+    ax_flicker.set_ylabel("same as step before")
+    ax_flicker.set_title(
+        "b) share of consecutive drive steps with one full ranking (1 = no flicker)",
+        loc="left",
+        fontsize=9,
+    )
+    ax_flicker.set_xticks(x, ids, rotation=90, fontsize=6)
+    if title:
+        fig.suptitle(title, fontsize=8)
+    return fig

@@ -248,3 +248,86 @@ def scenario_stability(
         halt=halt_stability(explainer, world, halt_pose, reference, grid),
         start=start_stability(explainer, world, halt_step, reference, grid),
     )
+
+
+@dataclass(frozen=True)
+class DriveStability:
+    """One scenario's drive under the policy: its ground truth and how robust it is.
+
+    ``ranking`` is the ground truth at the halt state of the policy's own drive
+    from the scene's start (``halt_step`` moves); ``same_ranking_share`` is over
+    the ``halt_step + 1`` states of that drive; ``a_v`` is the velocity action
+    at the halt state and ``saturated`` whether it exceeds :data:`SATURATION`.
+    """
+
+    scenario_id: str
+    ranking: tuple[str, ...]
+    importance: tuple[float, ...]
+    stability: ScenarioStability
+    same_ranking_share: float
+    a_v: float
+    saturated: bool
+
+    def as_row(self) -> dict[str, Any]:
+        """A flat table row (for CSV)."""
+        row: dict[str, Any] = {"scenario": self.scenario_id, "ranking": " ".join(self.ranking)}
+        for kind, result in (("halt", self.stability.halt), ("start", self.stability.start)):
+            row.update({f"{kind}_{k}": v for k, v in result.as_dict().items()})
+        row.update(
+            same_ranking_share=self.same_ranking_share, a_v=self.a_v, saturated=self.saturated
+        )
+        return row
+
+
+def drive_stability(
+    explainer: Explainer,
+    scene: Scene,
+    halt_step: int,
+    grid: PerturbationGrid = PerturbationGrid(),
+) -> DriveStability:
+    """Drive ``scene`` with the explainer's policy and measure its ground truth's stability."""
+    world = World(scene, explainer.settings)
+    path = drive_path(explainer, world, scene.start, halt_step)
+    importance = importance_at(explainer, world, path)
+    reference = importance[-1]
+    a_v = float(explainer.act(world.state(path[-1]))[0])
+    ids = scene.obstacle_ids
+    return DriveStability(
+        scenario_id=scene.id,
+        ranking=tuple(ids[i] for i in np.argsort(-reference.astype(np.float64), kind="stable")),
+        importance=tuple(float(v) for v in reference),
+        stability=scenario_stability(
+            explainer, scene, path[-1], halt_step, reference, grid, world=world
+        ),
+        same_ranking_share=same_ranking_share(importance),
+        a_v=a_v,
+        saturated=a_v > SATURATION,
+    )
+
+
+def summarise(drives: Sequence[DriveStability]) -> dict[str, float | int]:
+    """The figures of a set of drives: change rates, affected scenarios, flicker, saturation.
+
+    ``*_ranking_changed``/``*_top_changed`` are the shares of all perturbations
+    (every scenario has the same count) that change the full ranking / the top
+    object; ``*_affected`` counts scenarios with at least one change.
+    """
+    if not drives:
+        raise AttributionError("summarise needs at least one drive")
+    summary: dict[str, float | int] = {"scenarios": len(drives)}
+    for kind in ("halt", "start"):
+        results = [getattr(d.stability, kind) for d in drives]
+        summary.update(
+            {
+                f"{kind}_perturbations": int(sum(r.perturbations for r in results)),
+                f"{kind}_ranking_changed": float(np.mean([1 - r.ranking_kept for r in results])),
+                f"{kind}_top_changed": float(np.mean([1 - r.top_kept for r in results])),
+                f"{kind}_mean_tau": float(np.mean([r.mean_tau for r in results])),
+                f"{kind}_affected": sum(r.ranking_kept < 1 for r in results),
+                f"{kind}_all_kept": sum(r.ranking_kept == 1 for r in results),
+            }
+        )
+    shares = [d.same_ranking_share for d in drives if not math.isnan(d.same_ranking_share)]
+    summary["same_ranking_share"] = float(np.mean(shares)) if shares else math.nan
+    summary["saturated_halts"] = sum(d.saturated for d in drives)
+    return summary

@@ -45,3 +45,34 @@ def test_figures_command_drives_the_study_scenarios(tmp_path: Path) -> None:
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["drives"] == 48 and summary["worlds"].startswith("study scenarios")
+
+
+def test_stability_command_writes_table_summary_and_plot(tmp_path: Path, capsys) -> None:
+    from study.design import DEFAULT_SCENARIOS_PATH
+
+    if not DEFAULT_SCENARIOS_PATH.is_file():
+        pytest.skip(f"no scenario file at {DEFAULT_SCENARIOS_PATH} yet")
+    out = tmp_path / "stability"
+    code = main(
+        ["xai", "stability", "--random-actor", "--only", "T1", "S01", "--out", str(out)]
+    )  # fmt: skip
+    assert code == 0
+    report = json.loads((out / "stability.json").read_text())
+    assert [row["scenario"] for row in report["scenarios"]] == ["T1", "S01"]
+    assert report["grid"] == {
+        "position_m": 0.01, "yaw_deg": 1.0, "halt_offsets": 26, "start_offsets": 6
+    }  # fmt: skip
+    summary = report["summary"]
+    assert summary["scenarios"] == 2 and summary["halt_perturbations"] == 52
+    assert 0 <= summary["halt_ranking_changed"] <= 1
+    assert summary["halt_all_kept"] + summary["halt_affected"] == 2
+    assert (out / "stability.csv").read_text().count("\n") == 3
+    assert (out / "stability.png").stat().st_size > 1000
+    assert "halt pose moved by 26 grid points" in capsys.readouterr().out
+
+
+def test_stability_command_refuses_bad_grids_and_unknown_ids(capsys) -> None:
+    assert main(["xai", "stability", "--random-actor", "--position-cm", "-1"]) == 2
+    assert "--position-cm/--yaw-deg" in capsys.readouterr().err
+    assert main(["xai", "stability", "--random-actor", "--only", "S99"]) == 2
+    assert "no scenario ['S99']" in capsys.readouterr().err
