@@ -147,10 +147,15 @@ class ResumePoint:
         return max(attempts, default=0) + 1
 
 
+TRIAL_TIMES = ("t_shown", "t_start", "t_drive_end")
+"""Times of an attempt logged as they happen, so an attempt cut short keeps them."""
+
+
 @dataclass
 class _OpenTrial:
     keys: dict[str, Any]
     steps: list[dict[str, Any]] = field(default_factory=list)
+    times: dict[str, float] = field(default_factory=dict)
 
 
 def now_iso() -> str:
@@ -407,13 +412,14 @@ class SessionRecorder:
 
     # -- trials ----------------------------------------------------------------------------
 
-    def begin_trial(self, keys: Mapping[str, Any]) -> bool:
-        """Mark an attempt as in progress; False if it is already recorded (a resend).
+    def begin_trial(self, keys: Mapping[str, Any], *, t: float | None = None) -> bool:
+        """Mark an attempt as in progress (shown at ``t``, default now); False if it is
+        already recorded (a resend).
 
         ``keys``: the trial keys (phase, block, trial_in_block, trial_index,
         attempt, condition, xai, lidar, scenario_id) plus scenario_set and
-        object_ids. They are logged durably, so after a crash the attempt is
-        recorded as aborted on resume.
+        object_ids. They are logged (the line's ``t`` is ``t_shown``), so after a
+        crash the attempt is recorded as aborted on resume, with its times.
         """
         self._check_open()
         if self._open_trial is not None:
@@ -422,11 +428,25 @@ class SessionRecorder:
             )
         begin = _only(keys, _BEGIN_NAMES, "trial keys")
         key = TrialKey.of(begin)
-        self._open_trial = _OpenTrial(begin)
+        t_shown = self.now() if t is None else float(t)
+        self._open_trial = _OpenTrial(begin, times={"t_shown": t_shown})
         if self._trial_on_disk(key):
             return False
-        self.log_event("recorder", "trial_begin", begin)
+        self.log_event("recorder", "trial_begin", begin, t=t_shown)
         return True
+
+    def mark_trial_time(self, name: str, t: float) -> None:
+        """Log a time of the open attempt (``t_start``, ``t_drive_end``) as it happens.
+
+        :meth:`end_trial` fills it in where the outcome leaves it null, and an
+        attempt cut short by a crash is recorded with it on resume.
+        """
+        if self._open_trial is None:
+            raise RecordingError("no trial is open; call begin_trial first")
+        if name not in TRIAL_TIMES[1:]:
+            raise RecordValidationError(f"trial time {name!r} is not one of {TRIAL_TIMES[1:]}")
+        self._open_trial.times[name] = float(t)
+        self.log_event("recorder", "trial_time", {"name": name}, t=t)
 
     def record_step(self, step: Mapping[str, Any]) -> None:
         """Add one policy step to the open attempt; :meth:`end_trial` writes it."""
@@ -446,6 +466,9 @@ class SessionRecorder:
         trial = self._open_trial
         self._open_trial = None
         row = {**trial.keys, **outcome}
+        for name, value in trial.times.items():
+            if row.get(name) is None:
+                row[name] = value
         if row.get("response_time_s") is None and None not in (
             row.get("t_confirmed"),
             row.get("t_hold_end"),
@@ -709,12 +732,17 @@ def _write_part(path: Path, table: pa.Table) -> None:
 
 
 def _last_unrecorded_begin(records: list[dict[str, Any]]) -> dict[str, Any] | None:
-    """The keys of the last ``trial_begin`` in the log that no ``trial_recorded`` follows."""
-    begun = None
+    """The keys of the last ``trial_begin`` in the log that no ``trial_recorded`` follows,
+    with the times logged for it (``t_shown`` from the begin, then ``trial_time`` lines)."""
+    begun: dict[str, Any] | None = None
     for record in records:
-        if record["source"] == "recorder" and record["kind"] == "trial_begin":
-            begun = record["payload"]
-        elif record["source"] == "recorder" and record["kind"] == "trial_recorded":
+        if record["source"] != "recorder":
+            continue
+        if record["kind"] == "trial_begin":
+            begun = {**record["payload"], "t_shown": float(record["t"])}
+        elif record["kind"] == "trial_time" and begun is not None:
+            begun[str(record["payload"]["name"])] = float(record["t"])
+        elif record["kind"] == "trial_recorded":
             begun = None
     return begun
 

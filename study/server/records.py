@@ -22,9 +22,20 @@ Source = Literal["server", "headset", "console", "policy", "recorder"]
 
 @dataclass(frozen=True)
 class BeginTrial:
-    """An attempt was shown: its keys (logged so a crash leaves it recorded as aborted)."""
+    """An attempt was shown at ``t``: its keys (logged so a crash leaves it recorded as
+    aborted, with the time)."""
 
     keys: Mapping[str, Any]
+    t: float | None = None
+
+
+@dataclass(frozen=True)
+class TrialTime:
+    """A time of the attempt in progress (``t_start``, ``t_drive_end``), logged when it
+    happens so an attempt cut short by a crash keeps it."""
+
+    name: Literal["t_start", "t_drive_end"]
+    t: float
 
 
 @dataclass(frozen=True)
@@ -71,6 +82,7 @@ class FinishSession:
 
 Record = (
     BeginTrial
+    | TrialTime
     | EndTrial
     | QuestionnaireRecord
     | DemographicsRecord
@@ -83,7 +95,8 @@ Record = (
 class Recorder(TypingProtocol):
     """The recorder methods the server uses (``study.recording.SessionRecorder``'s)."""
 
-    def begin_trial(self, keys: Mapping[str, Any]) -> bool: ...
+    def begin_trial(self, keys: Mapping[str, Any], *, t: float | None = None) -> bool: ...
+    def mark_trial_time(self, name: str, t: float) -> None: ...
     def record_step(self, step: Mapping[str, Any]) -> None: ...
     def end_trial(self, outcome: Mapping[str, Any]) -> bool: ...
     def record_questionnaire(
@@ -120,8 +133,10 @@ class Recorder(TypingProtocol):
 def apply_record(recorder: Recorder, record: Record, protocol: Protocol) -> None:
     """Hand one record to the recorder (durable when the call returns, except plain events)."""
     match record:
-        case BeginTrial(keys):
-            recorder.begin_trial(keys)
+        case BeginTrial(keys, t):
+            recorder.begin_trial(keys, t=t)
+        case TrialTime(name, t):
+            recorder.mark_trial_time(name, t)
         case EndTrial(outcome, steps):
             for step in steps:
                 recorder.record_step(step)

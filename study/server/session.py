@@ -65,6 +65,7 @@ from study.server.records import (
     FreeformRecord,
     QuestionnaireRecord,
     Record,
+    TrialTime,
 )
 
 GOAL_TOLERANCE_M = 0.01
@@ -479,7 +480,7 @@ def _enter(
         phase = Phase.TRIAL_READY
         attempt = state.next_attempts.get(planned.trial_id, 1)
         trial = TrialProgress(attempt=attempt, t_shown=t, pose=planned.scenario.scene.start)
-        records = (BeginTrial(_trial_keys(planned, attempt)),)
+        records = (BeginTrial(_trial_keys(planned, attempt), t),)
     elif isinstance(planned, PlannedQuestionnaire):
         phase = Phase.QUESTIONNAIRE
     else:
@@ -742,7 +743,7 @@ def _on_a_press(
         "pose": _pose_dict(progress.pose),
     }
     where = describe(ctx, new_state)
-    return new_state, _Effects((drive,), (), ({"kind": "phase", **where},))
+    return new_state, _Effects((drive,), (TrialTime("t_start", t),), ({"kind": "phase", **where},))
 
 
 def _on_a_press_again(
@@ -841,6 +842,7 @@ def _on_state(
             EventRecord(
                 "server", "halt", {"trial_id": planned.trial_id, "attempt": progress.attempt}, t=t
             ),
+            TrialTime("t_drive_end", t),
         )
     next_pose = unicycle_step(message.pose, v, omega, ctx.settings.dt)
     if phase is Phase.RANKING:

@@ -312,3 +312,27 @@ def test_an_aborted_session_moves_aside_whole_so_its_number_can_be_given_out_aga
     assert set_aside_aborted(folder) is None and folder.is_dir()
     with pytest.raises(ParticipantExistsError):
         open_new(tmp_path, "P003")
+
+
+def test_an_interrupted_attempt_is_recorded_with_the_times_logged_for_it(tmp_path: Path) -> None:
+    recorder = open_new(tmp_path)
+    recorder.begin_trial(trial_keys(1), t=1.25)
+    recorder.mark_trial_time("t_start", 2.5)
+    recorder.mark_trial_time("t_drive_end", 5.5)
+    del recorder  # the process dies before end_trial
+
+    SessionRecorder.open(tmp_path, "demo", "P001", resume=True).close()
+    [row] = read_table(tmp_path / "demo" / "P001", "trials").to_pylist()
+    assert row["status"] == "aborted"
+    assert (row["t_shown"], row["t_start"], row["t_drive_end"]) == (1.25, 2.5, 5.5)
+    assert row["t_confirmed"] is None and row["response_time_s"] is None
+
+
+def test_end_trial_fills_in_the_logged_times_the_outcome_leaves_null(tmp_path: Path) -> None:
+    recorder = open_new(tmp_path)
+    recorder.begin_trial(trial_keys(1), t=1.0)
+    recorder.mark_trial_time("t_start", 2.0)
+    recorder.end_trial({"status": "skipped", "revisions": 0, "t_start": None})
+    recorder.finish()
+    [row] = read_table(tmp_path / "demo" / "P001", "trials").to_pylist()
+    assert (row["t_shown"], row["t_start"], row["t_drive_end"]) == (1.0, 2.0, None)

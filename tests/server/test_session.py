@@ -452,3 +452,25 @@ def test_heartbeats_are_acknowledged_and_show_the_round_trip_to_the_console(
     assert plain.notices == ({"kind": "heartbeat"},)
     assert timed.notices == ({"kind": "heartbeat", "latency_ms": 4.5},)
     assert session.state.phase is Phase.DEMOGRAPHICS
+
+
+def test_a_trial_cut_short_by_a_crash_is_recorded_with_its_shown_and_start_times(
+    ctx: SessionContext, codec: Codec, tmp_path: Any
+) -> None:
+    from study.recording.reader import read_table
+    from study.recording.writer import SessionRecorder, example_info
+    from study.server.records import apply_records
+
+    session, headset = fresh(ctx)
+    recorder = SessionRecorder.open(tmp_path, "test", "P001", info=example_info())
+    log = play(session, codec, headset, until=until_type("step", 3))
+    apply_records(recorder, log.records, ctx.protocol)
+    progress = session.state.trial
+    assert progress is not None and progress.t_start is not None
+    del recorder  # the server dies mid-drive
+
+    SessionRecorder.open(tmp_path, "test", "P001", resume=True).close()
+    rows = read_table(tmp_path / "test" / "P001", "trials").to_pylist()
+    [aborted] = [r for r in rows if r["status"] == "aborted"]
+    assert (aborted["t_shown"], aborted["t_start"]) == (progress.t_shown, progress.t_start)
+    assert aborted["t_drive_end"] is None
