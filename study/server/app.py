@@ -31,8 +31,10 @@ from study.server.codec import (
     MAX_FRAME_BYTES,
     PROTOCOL_VERSION,
     TRANSPORT_LIMIT_BYTES,
+    ClientMessage,
     Codec,
     ErrorCode,
+    Heartbeat,
     Hello,
     ProtocolViolation,
     RefusalCode,
@@ -40,7 +42,15 @@ from study.server.codec import (
 )
 from study.server.hub import SessionHub
 from study.server.records import EndTrial, FinishSession, Recorder, apply_records
-from study.server.session import ControlAction, Session, SessionState, Transition, describe
+from study.server.session import (
+    ControlAction,
+    Received,
+    Session,
+    SessionState,
+    Transition,
+    describe,
+    transition,
+)
 
 log = logging.getLogger("study.server")
 
@@ -50,6 +60,8 @@ NOT_STARTED_REASON = (
     "(Before the session); connect again in a few seconds"
 )
 SERVER_KEY: web.AppKey[Any] = web.AppKey("server", object)
+FRAME_QUEUE = 256
+"""Frames of one connection read but not yet processed; beyond it reading waits."""
 
 
 @dataclass(frozen=True)
@@ -113,6 +125,8 @@ class SessionRuntime:
         self.clock = clock or (lambda: time.monotonic() - origin)
         self.on_finish = on_finish
         self.lock = asyncio.Lock()
+        self.durable_state = session.state
+        """The state as of the last transition whose records are on disk (what ``ack`` may say)."""
         self.connection: web.WebSocketResponse | None = None
         self.connection_id: str | None = None
         self.device_id: str | None = None
@@ -130,6 +144,15 @@ class SessionRuntime:
         """Enter the first unfinished plan item (records the trial shown, if any)."""
         async with self.lock:
             await self._commit(self.session.start(self.clock()), send=False)
+
+    async def heartbeat(self, message: Heartbeat) -> None:
+        """Answer a heartbeat at once, without the lock: a trial being written does not delay it.
+
+        The answer is computed from :attr:`durable_state`, so its ``ack`` never covers an
+        event whose records are still being written.
+        """
+        t = self.clock()
+        await self._announce(transition(self.session.ctx, self.durable_state, Received(message, t)))
 
     async def receive(self, message: Any, received_at: float) -> Transition:
         async with self.lock:
@@ -173,11 +196,13 @@ class SessionRuntime:
         except Exception:
             self.session.state = before
             raise
+        self.durable_state = result.state
         await self._announce(result)
 
     async def _commit(self, result: Transition, *, send: bool = True) -> None:
         """Records first (durable), then console notices, then the headset's messages."""
         await self._write(result)
+        self.durable_state = result.state
         await self._announce(result, send=send)
 
     async def _write(self, result: Transition) -> None:
@@ -462,27 +487,60 @@ class HeadsetEndpoint:
     async def _serve(
         self, ws: web.WebSocketResponse, runtime: SessionRuntime, clog: ConnectionLog
     ) -> None:
-        while True:
-            try:
-                frame = await ws.receive(timeout=self.config.timeout_s)
-            except TimeoutError:
-                await self._refuse(
-                    ws, clog, RefusalCode.TIMEOUT, f"no frame for {self.config.timeout_s} s"
-                )
-                return
-            received_at = time.perf_counter()
-            if frame.type is WSMsgType.TEXT:
-                message = self.codec.decode(frame.data)
-            elif frame.type is WSMsgType.BINARY:
-                message = ProtocolViolation(
-                    ErrorCode.MALFORMED_JSON, "binary frame; send JSON as a text frame"
-                )
-            else:
-                if frame.type is WSMsgType.ERROR:
-                    clog.warning("transport error: %s", ws.exception())
-                return
+        """Read frames; answer heartbeats at once and queue the rest for one worker, in order.
+
+        The worker awaits each event's records (written in a thread) before the next
+        event, so reading never waits for a disk: a heartbeat arriving while a trial is
+        written is answered within milliseconds (``benchmarks/bench_heartbeat.py``).
+        """
+        queue: asyncio.Queue[tuple[ClientMessage | ProtocolViolation, float] | None] = (
+            asyncio.Queue(maxsize=FRAME_QUEUE)
+        )
+        worker = asyncio.create_task(self._process(queue, ws, runtime, clog))
+        try:
+            while not worker.done():
+                try:
+                    frame = await ws.receive(timeout=self.config.timeout_s)
+                except TimeoutError:
+                    await self._refuse(
+                        ws, clog, RefusalCode.TIMEOUT, f"no frame for {self.config.timeout_s} s"
+                    )
+                    return
+                received_at = time.perf_counter()
+                if frame.type is WSMsgType.TEXT:
+                    message = self.codec.decode(frame.data)
+                elif frame.type is WSMsgType.BINARY:
+                    message = ProtocolViolation(
+                        ErrorCode.MALFORMED_JSON, "binary frame; send JSON as a text frame"
+                    )
+                else:
+                    if frame.type is WSMsgType.ERROR:
+                        clog.warning("transport error: %s", ws.exception())
+                    return
+                if runtime.connection is not ws:
+                    return
+                if isinstance(message, Heartbeat):
+                    await runtime.heartbeat(message)
+                else:
+                    await queue.put((message, received_at))
+        finally:
+            # Frames already read are still processed, as if read one at a time; a write in
+            # progress is never cancelled (its thread would go on without the lock).
+            if not worker.done():
+                await queue.put(None)
+            await asyncio.shield(worker)
+
+    async def _process(
+        self,
+        queue: asyncio.Queue[tuple[ClientMessage | ProtocolViolation, float] | None],
+        ws: web.WebSocketResponse,
+        runtime: SessionRuntime,
+        clog: ConnectionLog,
+    ) -> None:
+        while (item := await queue.get()) is not None:
+            message, received_at = item
             if runtime.connection is not ws:
-                return
+                continue  # a newer connection took over: its headset resends what counts
             try:
                 result = await runtime.receive(message, received_at)
             except Exception:
@@ -490,19 +548,20 @@ class HeadsetEndpoint:
                     "internal error on a %s frame",
                     getattr(message, "message_type", type(message).__name__),
                 )
-                await ws.send_str(
-                    encode(
-                        {
-                            "type": "error",
-                            "ack": runtime.session.state.last_seq,
-                            "code": ErrorCode.INTERNAL_ERROR.value,
-                            "reason": "the server failed on this frame; "
-                            "it is logged and the session goes on",
-                            "state": runtime.session.state.phase.value,
-                            "reply_to": getattr(message, "seq", None),
-                        }
+                with contextlib.suppress(ConnectionError, RuntimeError):
+                    await ws.send_str(
+                        encode(
+                            {
+                                "type": "error",
+                                "ack": runtime.session.state.last_seq,
+                                "code": ErrorCode.INTERNAL_ERROR.value,
+                                "reason": "the server failed on this frame; "
+                                "it is logged and the session goes on",
+                                "state": runtime.session.state.phase.value,
+                                "reply_to": getattr(message, "seq", None),
+                            }
+                        )
                     )
-                )
                 continue
             if result.violation is not None:
                 clog.warning(

@@ -476,3 +476,54 @@ def test_the_participant_app_is_served_beside_the_socket_and_revalidated() -> No
         await server.stop()
 
     run(scenario())
+
+
+class SlowRecorder:
+    """Records nothing; end_trial blocks until the test releases it, like a loaded disk."""
+
+    def __init__(self) -> None:
+        import threading
+
+        self.writing = threading.Event()
+        self.release = threading.Event()
+
+    def __getattr__(self, name: str) -> Any:
+        return lambda *args, **kwargs: None
+
+    def end_trial(self, outcome: dict[str, Any]) -> bool:
+        self.writing.set()
+        assert self.release.wait(timeout=30), "the test never released the write"
+        return True
+
+
+def test_heartbeats_are_answered_while_a_trial_is_written() -> None:
+    async def scenario() -> None:
+        hub = SessionHub("test")
+        recorder = SlowRecorder()
+        runtime = SessionRuntime(Session(context(trials_per_block=1)), recorder=recorder, hub=hub)  # type: ignore[arg-type]
+        hub.add_session(runtime)
+        server = StudyServer([runtime], hub, ServerConfig(token=TOKEN, port=0))
+        await server.start()
+        headset = ScriptedHeadset()
+        async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
+            await ws.send_str(hello())
+            await receive(ws)
+            await ws.send_str(json.dumps({"type": "ready"}))
+            halt = (await drive(ws, headset, stop=lambda m: m["type"] == "halt"))[-1]
+            (ranking,) = headset.respond(halt)
+            await ws.send_str(ranking)
+            assert await asyncio.to_thread(recorder.writing.wait, 10)
+            try:
+                for beat in (1.0, 2.0):
+                    await ws.send_str(json.dumps({"type": "heartbeat", "t": beat}))
+                    ack = await receive(ws)
+                    # Answered during the write, and its ack does not cover the ranking yet.
+                    assert ack["type"] == "heartbeat_ack" and ack["t"] == beat
+                    assert ack["ack"] == json.loads(ranking)["seq"] - 1
+            finally:
+                recorder.release.set()
+            trial = await receive(ws)
+            assert trial["type"] == "trial" and trial["ack"] == json.loads(ranking)["seq"]
+        await server.stop()
+
+    run(scenario())
