@@ -67,6 +67,8 @@ class SetupRequest:
     study: str | None = None
     participant: str | None = None
     request_id: int | str | None = None
+    reason: str | None = None
+    """Why an interrupted session is aborted (``action: abort``)."""
 
 
 ONLY_KINDS = 'a console may only send {"kind": "control", ...} or {"kind": "setup", ...}'
@@ -134,6 +136,7 @@ def _setup_request(message: Mapping[str, Any]) -> SetupRequest:
         _optional_text(fields, "study"),
         _optional_text(fields, "participant"),
         _request_id(message),
+        _optional_text(fields, "reason"),
     )
 
 

@@ -267,7 +267,10 @@ class _ConsoleSocket:
         setup = getattr(self.hub, "setup", None)
         if setup is None:
             return {"ok": False, "reason": "this server cannot start sessions from the console"}
-        return await setup(request.action, study=request.study, participant=request.participant)
+        options = {"study": request.study, "participant": request.participant}
+        if request.action == "abort":
+            options["reason"] = request.reason
+        return await setup(request.action, **options)
 
     async def _send_events(
         self, ws: web.WebSocketResponse, console: _Console, console_id: int

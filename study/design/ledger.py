@@ -26,6 +26,7 @@ import enum
 import fcntl
 import json
 import os
+import re
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
@@ -36,6 +37,9 @@ from typing import IO, Literal
 from study.design.errors import LedgerError
 
 LEDGER_DIR = Path(__file__).resolve().parents[2] / "data" / "ledger"
+
+STUDY_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
+"""A study name is a folder name: letters, digits, ``_`` and ``-``, at most 64."""
 
 Action = Literal["assign", "complete", "abort"]
 ACTIONS: tuple[Action, ...] = ("assign", "complete", "abort")
@@ -128,7 +132,8 @@ def check_assign(state: LedgerState, participant: int, *, force: bool, reason: s
     if status is not Status.FREE and not force:
         raise LedgerError(
             f"participant {participant} is already {status.value}; pick another number, or "
-            "force it with a reason if this is intended (e.g. re-running lost data)"
+            f"if this is intended (e.g. re-running lost data) force it with a reason: "
+            f"--force --reason TEXT"
         )
 
 
@@ -148,6 +153,54 @@ def check_finish(state: LedgerState, participant: int, action: Action, reason: s
 def _check_participant(participant: object) -> None:
     if isinstance(participant, bool) or not isinstance(participant, int) or participant < 1:
         raise LedgerError(f"a participant number is a whole number from 1, got {participant!r}")
+
+
+def study_name_problem(name: object) -> str | None:
+    """Why ``name`` (stripped) cannot be a study (a data and ledger folder name), or None.
+
+    Every command that takes ``--study`` (``xvr serve``, ``xvr design``, the
+    console, ``xvr simulate``) checks it with this one rule.
+    """
+    text = name.strip() if isinstance(name, str) else ""
+    if STUDY_NAME.fullmatch(text):
+        return None
+    return (
+        f"study name {name!r} cannot be a folder name; use letters, digits, _ and - "
+        "(at most 64, starting with a letter or digit, e.g. immersive-xai)"
+    )
+
+
+def parse_participant_number(text: object) -> int:
+    """``P007``, ``p7``, ``7`` (or the int 7) -> 7; :class:`LedgerError` otherwise.
+
+    The one spelling of a participant for every command and the console.
+    """
+    if isinstance(text, int) and not isinstance(text, bool):
+        text = str(text)
+    match = re.fullmatch(r"[Pp]?0*(\d+)", text.strip()) if isinstance(text, str) else None
+    if match is None or int(match.group(1)) < 1:
+        raise LedgerError(f"participant {text!r} is not like P007 or 7; use a number from 1")
+    return int(match.group(1))
+
+
+def uncovered_orders(state: LedgerState, order_count: int) -> list[tuple[int, tuple[int, ...]]]:
+    """Block orders (0-based index) not yet run by a completed session, with the numbers in
+    progress that hold them, among the orders of every cycle the completed sessions reach.
+
+    Participant ``p`` runs order ``(p - 1) mod order_count``. With 24 orders and
+    numbers 1-23 and 25 completed, order 23 (participant 24's) is uncovered:
+    24 completed sessions then cover only 23 orders.
+    """
+    if order_count < 1:
+        return []
+    highest = max((*state.completed, *state.in_progress), default=0)
+    covered = {(p - 1) % order_count for p in state.completed}
+    reach = min(order_count, highest)
+    return [
+        (order, tuple(p for p in state.in_progress if (p - 1) % order_count == order))
+        for order in range(reach)
+        if order not in covered
+    ]
 
 
 def default_ledger_path(study: str, folder: Path = LEDGER_DIR) -> Path:

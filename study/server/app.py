@@ -636,6 +636,8 @@ class StudyServer:
         self._session_added = asyncio.Event()
         if self.runtimes:
             self._session_added.set()
+        self.on_stop: list[Callable[[], None]] = []
+        """Called once the server has stopped (e.g. to free the study's lock)."""
 
     @property
     def token(self) -> str:
@@ -704,3 +706,5 @@ class StudyServer:
         if self._runner is not None:
             await self._runner.cleanup()
             self._runner = None
+        while self.on_stop:
+            self.on_stop.pop()()

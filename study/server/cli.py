@@ -109,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
     from study.recording.writer import set_aside_aborted
     from study.server.adb import find_adb
     from study.server.launch import (
+        check_port,
         load_inputs,
         note_start,
         parse_participant,
@@ -121,6 +122,7 @@ def run(args: argparse.Namespace) -> int:
         ledger_updater,
         recorded_status,
     )
+    from study.server.ownership import StudyLock
     from study.server.plan import participant_label
 
     logging.basicConfig(
@@ -153,6 +155,9 @@ def run(args: argparse.Namespace) -> int:
     }
     if args.participant is None and args.resume:
         raise_usage("--resume needs --participant: say whose session to continue")
+    # Before anything is read or loaded: the port, and the study's owner (one process at a time).
+    check_port(args.host, args.port, args.data_dir)
+    lock = StudyLock.acquire(args.data_dir, study, host=args.host, port=args.port)
     participant: int | None = None
     from_ledger = args.participant is not None and args.participant.strip().lower() == "next"
     if args.participant is not None:
@@ -173,11 +178,22 @@ def run(args: argparse.Namespace) -> int:
                     f"xvr serve: the aborted session of this number moved to {retired}", flush=True
                 )
 
+    print(
+        f"xvr serve: study {study}; loading the protocol ({args.protocol}), the scenario set "
+        f"({args.scenarios or 'data/design/scenarios.json'}) and the policy "
+        f"({args.policy or 'data/policy'}, with torch); this takes a few seconds",
+        flush=True,
+    )
+
     async def serve() -> int:
         if participant is None:
             inputs = load_inputs(study, **inputs_from)
             server = await start_lobby_server(
-                inputs, data_dir=args.data_dir, ledger_path=ledger_path, **network
+                inputs,
+                data_dir=args.data_dir,
+                ledger_path=ledger_path,
+                study_lock=lock,
+                **network,
             )
             print(f"xvr serve: study {study}; no session yet", flush=True)
             assert server.hub.lobby is not None  # start_lobby_server gives the hub its lobby
@@ -196,6 +212,7 @@ def run(args: argparse.Namespace) -> int:
                 data_dir=args.data_dir,
                 resume=args.resume,
                 on_finish=ledger_updater(ledger),
+                study_lock=lock,
                 **inputs_from,
                 **network,
             )
@@ -301,7 +318,7 @@ def print_addresses(
 
 
 def raise_usage(message: str) -> None:
-    from study.server.launch import ServeError
+    from study.server.errors import ServeError
 
     raise ServeError(message)
 

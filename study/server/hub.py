@@ -37,8 +37,9 @@ if TYPE_CHECKING:
     from study.server.lobby import SessionLobby
 
 QUEUE_SIZE = 2000
-SETUP_ACTIONS: tuple[str, ...] = ("propose", "start")
-"""What a console may ask before a session (``hub.setup``): what starting would do, and start."""
+SETUP_ACTIONS: tuple[str, ...] = ("propose", "start", "abort")
+"""What a console may ask before a session (``hub.setup``): what starting would do, start,
+and abort an interrupted session (with a reason) so its number is free again."""
 
 
 class ControlledSession(TypingProtocol):
@@ -114,7 +115,11 @@ class SessionHub:
         return await session.control(action, reason, note)
 
     async def setup(
-        self, action: str, study: str | None = None, participant: str | None = None
+        self,
+        action: str,
+        study: str | None = None,
+        participant: str | None = None,
+        reason: str | None = None,
     ) -> dict[str, Any]:
         """Propose or start a session from the console (a server started without one)."""
         if self.lobby is None:
@@ -133,6 +138,8 @@ class SessionHub:
         try:
             if action == "start":
                 proposal = await self.lobby.start(study, participant)
+            elif action == "abort":
+                proposal = await self.lobby.abort_interrupted(study, participant, reason)
             else:
                 proposal = self.lobby.propose(study, participant)
         except StudyError as exc:

@@ -9,9 +9,9 @@ with its bound ``port``, ``url`` and pairing ``token``.
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import logging
-import re
 import secrets
 import ssl
 from collections.abc import Callable, Sequence
@@ -24,7 +24,9 @@ from study.nav.settings import NavSettings
 from study.protocol import DEFAULT_PROTOCOL_PATH, Protocol, load_protocol
 from study.server.app import ServerConfig, SessionRuntime, StudyServer, new_token
 from study.server.codec import PROTOCOL_VERSION
+from study.server.errors import InputsMismatchError, PortInUseError, ServeError
 from study.server.hub import SessionHub
+from study.server.ownership import StudyLock, port_in_use_message, port_is_free
 from study.server.plan import (
     FormItem,
     PlannedQuestionnaire,
@@ -49,16 +51,14 @@ DEFAULT_DATA_DIR = Path("data/raw")
 log = logging.getLogger("study.server")
 
 
-class ServeError(StudyError):
-    """The server cannot start as asked; the message says what to change."""
-
-
 def parse_participant(text: str | int) -> int:
-    """``P007``, ``p7`` or ``7`` -> 7."""
-    match = re.fullmatch(r"[Pp]?0*(\d+)", str(text).strip())
-    if match is None or int(match.group(1)) < 1:
-        raise ServeError(f"participant {text!r} is not like P007 or 7; use a number from 1")
-    return int(match.group(1))
+    """``P007``, ``p7`` or ``7`` -> 7 (:func:`study.design.ledger.parse_participant_number`)."""
+    from study.design.ledger import parse_participant_number
+
+    try:
+        return parse_participant_number(text)
+    except StudyError as exc:
+        raise ServeError(str(exc)) from None
 
 
 def file_hash(path: Path) -> str:
@@ -98,19 +98,24 @@ def load_inputs(
     scenarios_file = Path(scenarios_path or DEFAULT_SCENARIOS_PATH)
     scenario_set = load_scenarios(scenarios_file)
     policy = load_policy(policy_dir or DEFAULT_POLICY_DIR)
-    for what, made_with, used in (
-        ("policy", scenario_set.policy_hash, policy.content_hash),
-        ("protocol", scenario_set.protocol_hash, protocol.content_hash),
-    ):
-        if made_with != used:
-            log.warning(
-                "%s was generated with another %s (%s) than this server uses (%s): "
-                "its expected ground truth may differ from the live one",
-                scenarios_file,
-                what,
-                made_with,
-                used,
-            )
+    problems = scenario_mismatches(protocol, scenario_set)
+    if problems:
+        raise InputsMismatchError(
+            f"{scenarios_file} was not made for the protocol {protocol.source}: "
+            + "; ".join(problems)
+            + ". Sessions would run under a protocol hash that does not describe them: "
+            "regenerate the scenario set for this protocol (xvr design generate --seed "
+            f"{scenario_set.seed} --protocol {protocol.source} --out FOLDER, then "
+            "--scenarios FOLDER/scenarios.json), or serve with the protocol the file was made with"
+        )
+    if scenario_set.policy_hash != policy.content_hash:
+        log.warning(
+            "%s was generated with another policy (%s) than this server uses (%s): "
+            "its expected ground truth may differ from the live one",
+            scenarios_file,
+            scenario_set.policy_hash,
+            policy.content_hash,
+        )
     return StudyInputs(
         study=study,
         protocol=protocol,
@@ -121,6 +126,46 @@ def load_inputs(
         policy_hash=policy.content_hash,
         study_seed=scenario_set.seed if study_seed is None else study_seed,
     )
+
+
+def scenario_mismatches(protocol: Protocol, scenario_set: Any) -> list[str]:
+    """How a scenario set disagrees with the protocol it is served with (empty: it fits).
+
+    The counts the file was built for (study scenarios, sets and their size,
+    training scenarios, objects per scenario) are compared first,
+    then the protocol content hash the file records.
+    """
+    design = protocol.design
+    sets = scenario_set.sets
+    scenarios = (*scenario_set.training, *scenario_set.study)
+    counts = [
+        ("study scenarios", protocol.study_trials, len(scenario_set.study)),
+        ("scenario sets (one per condition)", protocol.blocks, len(sets)),
+        ("training scenarios", design.training_trials, len(scenario_set.training)),
+    ]
+    problems = [
+        f"the protocol asks for {wanted} {what}, the file has {found}"
+        for what, wanted, found in counts
+        if wanted != found
+    ]
+    sizes = sorted({len(ids) for ids in sets})
+    if sizes and sizes != [design.trials_per_block]:
+        problems.append(
+            f"the protocol's trials_per_block is {design.trials_per_block}, the file's sets "
+            f"hold {', '.join(map(str, sizes))} scenarios"
+        )
+    objects = sorted({len(s.scene.obstacles) for s in scenarios})
+    if objects and objects != [design.objects_per_scenario]:
+        problems.append(
+            f"the protocol's objects_per_scenario is {design.objects_per_scenario}, the file's "
+            f"scenarios have {', '.join(map(str, objects))}"
+        )
+    if scenario_set.protocol_hash != protocol.content_hash:
+        problems.append(
+            f"the file records protocol hash {scenario_set.protocol_hash}, this protocol's is "
+            f"{protocol.content_hash}"
+        )
+    return problems
 
 
 def plan_for(inputs: StudyInputs, participant: int) -> SessionPlan:
@@ -244,6 +289,7 @@ async def start_study_server(
     heartbeat_s: float = 1.0,
     timeout_s: float = 10.0,
     ssl_context: ssl.SSLContext | None = None,
+    study_lock: StudyLock | None = None,
 ) -> StudyServer:
     """Open one session per participant, start listening, return the running server.
 
@@ -252,7 +298,11 @@ async def start_study_server(
     records nothing; ``ssl_context`` (``study.server.certificate``) serves
     HTTPS and WSS. Raises a :class:`~study.errors.StudyError` (e.g. the
     recorder's ``ParticipantExistsError``) before binding if a session
-    cannot be opened.
+    cannot be opened, :class:`~study.server.errors.StudyBusyError` if another
+    process owns the study (:mod:`study.server.ownership`; ``study_lock``: one
+    the caller took already, handed to the server), and
+    :class:`~study.server.errors.PortInUseError` if the port is taken. The
+    study's lock is held until ``server.stop()``.
     """
     if not participants:
         raise ServeError("no participant to serve; pass at least one")
@@ -267,16 +317,48 @@ async def start_study_server(
     numbers = [parse_participant(p) for p in participants]
     if len(set(numbers)) != len(numbers):
         raise ServeError(f"participants {numbers} repeat a number; each needs its own session")
-    runtimes = [
-        open_runtime(inputs, p, hub, data_dir=data_dir, resume=resume, on_finish=on_finish)
-        for p in numbers
-    ]
-    config = ServerConfig(
-        token or new_token(), host, port, heartbeat_s, timeout_s, ssl_context=ssl_context
+    check_port(host, port, data_dir)
+    lock = study_lock or (
+        None if data_dir is None else StudyLock.acquire(data_dir, study, host=host, port=port)
     )
-    server = StudyServer(runtimes, hub, config, protocol=inputs.protocol)
-    await server.start()
+    try:
+        runtimes = [
+            open_runtime(inputs, p, hub, data_dir=data_dir, resume=resume, on_finish=on_finish)
+            for p in numbers
+        ]
+        config = ServerConfig(
+            token or new_token(), host, port, heartbeat_s, timeout_s, ssl_context=ssl_context
+        )
+        server = StudyServer(runtimes, hub, config, protocol=inputs.protocol)
+        await listen(server, data_dir, lock)
+    except BaseException:
+        if lock is not None:
+            lock.release()
+        raise
     return server
+
+
+def check_port(host: str, port: int, data_dir: str | Path | None) -> None:
+    """Raise :class:`PortInUseError` (who holds it, and ``--port 0``) unless the port is free."""
+    if not port_is_free(host, port):
+        raise PortInUseError(port_in_use_message(host, port, data_dir))
+
+
+async def listen(server: StudyServer, data_dir: str | Path | None, lock: StudyLock | None) -> None:
+    """Bind and start ``server``; the study ``lock`` records its port and is freed at stop."""
+    try:
+        await server.start()
+    except OSError as exc:
+        if exc.errno != errno.EADDRINUSE:
+            raise
+        await server.stop()
+        raise PortInUseError(
+            port_in_use_message(server.config.host, server.config.port, data_dir)
+        ) from None
+    if lock is not None:
+        assert server.port is not None
+        lock.update(port=server.port)
+        server.on_stop.append(lock.release)
 
 
 async def start_lobby_server(
@@ -291,31 +373,42 @@ async def start_lobby_server(
     heartbeat_s: float = 1.0,
     timeout_s: float = 10.0,
     ssl_context: ssl.SSLContext | None = None,
+    study_lock: StudyLock | None = None,
 ) -> StudyServer:
     """Listen with no session: the experimenter chooses and starts one in the console.
 
     ``inputs.study`` is the study the console proposes first (any other may be
     typed in); see :mod:`study.server.lobby`. Headsets that connect before a
-    session starts are refused with ``not_started`` and connect again.
+    session starts are refused with ``not_started`` and connect again. The
+    server owns ``inputs.study`` (its lock, :mod:`study.server.ownership`) from
+    now on, and every other study it starts a session of, until it stops.
     """
     from study.server.lobby import SessionLobby
 
-    hub = SessionHub(inputs.study)
-    lobby = SessionLobby(
-        inputs,
-        hub,
-        data_dir=Path(data_dir),
-        default_study=inputs.study,
-        ledger_path=ledger_path,
-        ledger_dir=ledger_dir,
-    )
-    config = ServerConfig(
-        token or new_token(), host, port, heartbeat_s, timeout_s, ssl_context=ssl_context
-    )
-    server = StudyServer([], hub, config, protocol=inputs.protocol, sessions_from_console=True)
-    lobby.server = server
-    hub.lobby = lobby
-    await server.start()
+    check_port(host, port, data_dir)
+    lock = study_lock or StudyLock.acquire(data_dir, inputs.study, host=host, port=port)
+    try:
+        hub = SessionHub(inputs.study)
+        lobby = SessionLobby(
+            inputs,
+            hub,
+            data_dir=Path(data_dir),
+            default_study=inputs.study,
+            ledger_path=ledger_path,
+            ledger_dir=ledger_dir,
+        )
+        config = ServerConfig(
+            token or new_token(), host, port, heartbeat_s, timeout_s, ssl_context=ssl_context
+        )
+        server = StudyServer([], hub, config, protocol=inputs.protocol, sessions_from_console=True)
+        lobby.server = server
+        lobby.locks[inputs.study] = lock
+        hub.lobby = lobby
+        await listen(server, data_dir, lock)
+    except BaseException:
+        lock.release()
+        raise
+    server.on_stop.append(lobby.release_locks)
     return server
 
 

@@ -16,15 +16,25 @@ participant can be started without restarting the server.
 from __future__ import annotations
 
 import asyncio
-import re
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from study.design.ledger import LEDGER_DIR, Ledger, LedgerState, Status, default_ledger_path
+from study.design.ledger import (
+    LEDGER_DIR,
+    STUDY_NAME,
+    Ledger,
+    LedgerState,
+    Status,
+    default_ledger_path,
+    study_name_problem,
+)
 from study.errors import StudyError
+from study.recording.reader import read_table
 from study.recording.schema import SESSION_FILE, SchemaError, participant_dir, read_session
+from study.recording.writer import FINAL_TRIAL_STATUSES
+from study.server.ownership import StudyLock, busy_message, live_holder
 from study.server.plan import participant_label
 
 if TYPE_CHECKING:
@@ -32,12 +42,9 @@ if TYPE_CHECKING:
     from study.server.hub import SessionHub
     from study.server.launch import StudyInputs
 
-STUDY_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
-"""A study name is a folder name: letters, digits, ``_`` and ``-``, at most 64."""
-
 FROM_LEDGER = "next in the order ledger"
 ENTERED = "entered by the experimenter"
-
+INTERRUPTED = "interrupted: in progress in the order ledger and its recording"
 
 class LobbyError(StudyError):
     """A session cannot be started as asked; the message says what to do instead."""
@@ -45,13 +52,11 @@ class LobbyError(StudyError):
 
 def check_study_name(name: object) -> str:
     """``name`` stripped, or :class:`LobbyError` if it cannot be a study folder."""
-    text = name.strip() if isinstance(name, str) else ""
-    if not STUDY_NAME.fullmatch(text):
-        raise LobbyError(
-            f"study name {name!r} cannot be a folder name; use letters, digits, _ and - "
-            "(at most 64, e.g. immersive-xai)"
-        )
-    return text
+    problem = study_name_problem(name)
+    if problem is not None:
+        raise LobbyError(problem)
+    assert isinstance(name, str)
+    return name.strip()
 
 
 def admission_problem(
@@ -88,6 +93,25 @@ def admission_problem(
     return None
 
 
+def interrupted_numbers(
+    ledger: LedgerState, recorded_of: Callable[[int], str | None]
+) -> tuple[int, ...]:
+    """Numbers in progress in the ledger whose recording is in progress too: resumable."""
+    return tuple(p for p in ledger.in_progress if recorded_of(p) == "in_progress")
+
+
+@dataclass(frozen=True)
+class Progress:
+    """How far an interrupted session got, from its recording."""
+
+    number: int
+    participant: str
+    trials_done: int
+    trials_total: int
+    recorded: str | None
+    problem: str | None
+
+
 @dataclass(frozen=True)
 class Candidate:
     """What starting ``participant`` of ``study`` now would do, or why it cannot."""
@@ -105,16 +129,21 @@ class Candidate:
 def candidate(
     study: str, ledger: LedgerState, number: int | None, recorded_of: Callable[[int], str | None]
 ) -> Candidate:
-    """The proposal for ``number`` (None: the ledger's next free participant).
+    """The proposal for ``number`` (None: an interrupted session, else the ledger's next free).
 
-    Its ``source`` says whether it is the ledger's next (typed in or not) or
-    another number the experimenter entered. An interrupted session (in
-    progress in the ledger and in its recording) is proposed for resuming;
+    Its ``source`` says whether it is an interrupted session (proposed before
+    anyone new, so no number is left in progress), the ledger's next (typed in
+    or not) or another number the experimenter entered. An interrupted session
+    (in progress in the ledger and in its recording) is proposed for resuming;
     anything else starts anew.
     """
     following = ledger.next_participant()
-    chosen = following if number is None else number
-    source = FROM_LEDGER if chosen == following else ENTERED
+    waiting = interrupted_numbers(ledger, recorded_of)
+    if number is None and waiting:
+        chosen, source = waiting[0], INTERRUPTED
+    else:
+        chosen = following if number is None else number
+        source = FROM_LEDGER if chosen == following else ENTERED
     recorded = recorded_of(chosen)
     resume = recorded == "in_progress" and ledger.status(chosen) is Status.IN_PROGRESS
     return Candidate(
@@ -178,7 +207,105 @@ class SessionLobby:
             lambda study: default_ledger_path(study, self.ledger_dir)
         )
         self.server: StudyServer | None = None
+        self.locks: dict[str, StudyLock] = {}
+        """The studies this server owns (:mod:`study.server.ownership`), held until it stops."""
         self._starting = asyncio.Lock()
+
+    def own(self, study: str) -> StudyLock:
+        """This server's lock of ``study``, taken now if not yet held (StudyBusyError if taken)."""
+        lock = self.locks.get(study)
+        if lock is None or not lock.held:
+            config = self.server.config if self.server is not None else None
+            lock = StudyLock.acquire(
+                self.data_dir,
+                study,
+                host=config.host if config else "",
+                port=self.server.port if self.server else None,
+            )
+            self.locks[study] = lock
+        return lock
+
+    def release_locks(self) -> None:
+        """Free every study this server owns (at stop)."""
+        for lock in self.locks.values():
+            lock.release()
+        self.locks.clear()
+
+    def owner_problem(self, study: str) -> str | None:
+        """Why this server cannot record ``study`` (another live process owns it), or None."""
+        if study in self.locks and self.locks[study].held:
+            return None
+        holder = live_holder(self.data_dir, study)
+        return None if holder is None else busy_message(holder)
+
+    def progress(self, study: str, number: int) -> Progress:
+        """How far the recorded session of ``number`` got: trials done of the plan's total."""
+        from study.server.launch import plan_for
+
+        outline = plan_for(replace(self.inputs, study=study), number).outline()
+        total = len(outline["training"]) + sum(len(b["scenarios"]) for b in outline["order"])
+        label = participant_label(number)
+        folder = participant_dir(self.data_dir, study, label)
+        problem = None
+        try:
+            rows = read_table(folder, "trials").to_pylist()
+        except (OSError, StudyError, ValueError) as exc:  # a damaged part file: say so
+            rows, problem = [], f"its trials cannot be read ({exc})"
+        done = {(r["phase"], r["trial_index"]) for r in rows if r["status"] in FINAL_TRIAL_STATUSES}
+        return Progress(
+            number, label, len(done), total, recorded_status(self.data_dir, study, number), problem
+        )
+
+    def interrupted(self, study: str) -> list[dict[str, Any]]:
+        """Every interrupted session of ``study`` (resumable), with how far it got."""
+        ledger = Ledger(self.ledger_path(study)).state()
+        numbers = interrupted_numbers(ledger, lambda n: recorded_status(self.data_dir, study, n))
+        return [asdict(self.progress(study, n)) for n in numbers]
+
+    async def abort_interrupted(
+        self, study: object, participant: object, reason: object
+    ) -> dict[str, Any]:
+        """Give up an interrupted session: recorded as aborted, its number freed in the ledger.
+
+        For a session that cannot be resumed (the participant has left). The
+        recording is kept whole (a new session of the number moves it aside).
+        Returns the card's new proposal.
+        """
+        from study.recording.writer import SessionRecorder
+        from study.server.launch import parse_participant
+
+        if self.server is None:
+            raise LobbyError("the server is not listening yet; try again in a moment")
+        name = check_study_name(study)
+        text = reason.strip() if isinstance(reason, str) else ""
+        if not text:
+            raise LobbyError("aborting an interrupted session needs a reason (the reason field)")
+        try:
+            number = parse_participant(str(participant))
+        except StudyError as exc:
+            raise LobbyError(str(exc)) from None
+        async with self._starting:
+            running = self.server.running()
+            if running is not None:
+                raise LobbyError(f"the session of {running.participant} is running; end it first")
+            ledger = Ledger(self.ledger_path(name))
+            label = participant_label(number)
+            if number not in interrupted_numbers(
+                ledger.state(), lambda n: recorded_status(self.data_dir, name, n)
+            ):
+                raise LobbyError(f"{label} of {name} is not an interrupted session")
+            self.own(name)
+
+            def give_up() -> None:
+                recorder = SessionRecorder.open(self.data_dir, name, label, resume=True)
+                recorder.log_event(
+                    "console", "control", {"action": "abort", "reason": text, "interrupted": True}
+                )
+                recorder.finish("aborted")
+                ledger.mark_aborted(number, text)
+
+            await asyncio.to_thread(give_up)
+        return self.propose(name)
 
     def studies(self) -> list[str]:
         """Studies with a ledger or recorded data here, and the default one."""
@@ -208,6 +335,9 @@ class SessionLobby:
             number,
             lambda n: recorded_status(self.data_dir, name, n),
         )
+        owner = self.owner_problem(name)
+        if owner is not None:
+            proposal = replace(proposal, problem=owner)
         plan = plan_for(replace(self.inputs, study=name), proposal.number)
         folder = participant_dir(self.data_dir, name, proposal.participant)
         return {
@@ -215,6 +345,7 @@ class SessionLobby:
             **plan.outline(),
             "data_path": str(folder),
             "ledger_path": str(self.ledger_path(name)),
+            "interrupted": self.interrupted(name),
         }
 
     def describe(self) -> dict[str, Any]:
@@ -253,6 +384,7 @@ class SessionLobby:
             if proposal["problem"] is not None:
                 raise LobbyError(proposal["problem"])
             name, number, resume = proposal["study"], proposal["number"], proposal["resume"]
+            self.own(name)
             ledger = Ledger(self.ledger_path(name))
             if not resume:
                 set_aside_aborted(Path(proposal["data_path"]))

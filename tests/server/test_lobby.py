@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 from collections.abc import Awaitable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +19,7 @@ from study.server.launch import plan_for, start_lobby_server
 from study.server.lobby import (
     ENTERED,
     FROM_LEDGER,
+    INTERRUPTED,
     LobbyError,
     admission_problem,
     candidate,
@@ -65,7 +68,12 @@ def test_admission_names_why_a_participant_cannot_start(
 def test_the_proposal_is_the_ledgers_next_and_an_interrupted_session_is_resumed() -> None:
     ledger = ledger_of(("assign", 1), ("complete", 1), ("assign", 2))
     recorded = {1: "completed", 2: "in_progress"}
-    proposal = candidate("s", ledger, None, recorded.get)
+    # After a crash the interrupted P002 comes first, not the next new participant (issue 10.11).
+    first = candidate("s", ledger, None, recorded.get)
+    assert (first.number, first.source, first.resume) == (2, INTERRUPTED, True)
+    assert first.problem is None
+    # Once nothing is interrupted (P002 lost: no recording), the ledger's next is proposed.
+    proposal = candidate("s", ledger, None, {1: "completed"}.get)
     assert (proposal.number, proposal.participant, proposal.source) == (3, "P003", FROM_LEDGER)
     assert proposal.ledger_status == Status.FREE.value and not proposal.resume
     assert proposal.problem is None
@@ -189,15 +197,18 @@ def test_an_interrupted_session_is_resumed_from_the_console(tmp_path: Path, inpu
         await server.stop()  # a crash: the session stays in progress
         server = await lobby_server(tmp_path, inputs)
         proposal = server.hub.snapshot()["lobby"]["proposal"]
-        assert proposal["participant"] == "P002"  # the next free one is proposed ...
-        interrupted = await server.hub.setup("propose", study="lobby", participant="1")
-        assert interrupted["proposal"]["resume"] and interrupted["proposal"]["problem"] is None
-        assert (await server.hub.setup("start", study="lobby", participant="1"))["ok"]
-        (runtime,) = server.runtimes  # ... and P001 resumed past its consent
+        # The interrupted P001 is proposed first, with how far it got (issue 10.11) ...
+        assert (proposal["participant"], proposal["resume"]) == ("P001", True)
+        assert proposal["source"] == INTERRUPTED and proposal["problem"] is None
+        total = inputs.protocol.design.training_trials + len(inputs.protocol.conditions)
+        assert [(i["participant"], i["trials_done"], i["trials_total"])
+                for i in proposal["interrupted"]] == [("P001", 0, total)]  # fmt: skip
+        assert (await server.hub.setup("start", study="lobby"))["ok"]
+        (runtime,) = server.runtimes  # ... and resumed past its consent
         assert runtime.session.state.consent_confirmed
         assert runtime.session.state.phase is not Phase.CONSENT
         assert Ledger(ledger_dir / "lobby.jsonl").state().in_progress == (1,)
-        assert runtime.snapshot()["participant_source"] == "entered by the experimenter, resumed"
+        assert runtime.snapshot()["participant_source"] == INTERRUPTED + ", resumed"
         await server.stop()
 
     run(scenario())
@@ -207,8 +218,68 @@ def test_an_interrupted_session_is_resumed_from_the_console(tmp_path: Path, inpu
     ]
     assert starts == [
         ("console", {"participant_source": FROM_LEDGER, "resumed": False}),
-        ("console", {"participant_source": ENTERED, "resumed": True}),
+        ("console", {"participant_source": INTERRUPTED, "resumed": True}),
     ]
+
+
+def test_an_interrupted_session_given_up_frees_its_number(tmp_path: Path, inputs: Any) -> None:
+    ledger_file = tmp_path / "ledger" / "lobby.jsonl"
+
+    async def scenario() -> None:
+        server = await lobby_server(tmp_path, inputs)
+        assert (await server.hub.setup("start", study="lobby"))["ok"]
+        await server.stop()  # a crash before consent
+        server = await lobby_server(tmp_path, inputs)
+        no_reason = await server.hub.setup("abort", study="lobby", participant="P001")
+        assert not no_reason["ok"] and "reason" in no_reason["reason"]
+        assert Ledger(ledger_file).state().in_progress == (1,)  # nothing changed
+        free = await server.hub.setup("abort", study="lobby", participant="P002", reason="x")
+        assert not free["ok"] and "not an interrupted session" in free["reason"]
+        answer = await server.hub.setup(
+            "abort", study="lobby", participant="P001", reason="participant left"
+        )
+        assert answer["ok"], answer
+        assert answer["proposal"]["interrupted"] == []
+        assert (answer["proposal"]["participant"], answer["proposal"]["resume"]) == ("P001", False)
+        assert Ledger(ledger_file).state().status(1) is Status.FREE
+        assert (await server.hub.setup("start", study="lobby"))["ok"]  # the number, anew
+        await server.stop()
+
+    run(scenario())
+    aborted = tmp_path / "raw" / "lobby" / "aborted" / "P001-1"
+    assert json.loads((aborted / "session.json").read_text())["status"] == "aborted"
+    controls = [
+        json.loads(e["payload"]) for e in read_table(aborted, "events").to_pylist()
+        if e["kind"] == "control"
+    ]  # fmt: skip
+    assert controls == [{"action": "abort", "reason": "participant left", "interrupted": True}]
+
+
+def test_a_second_server_of_the_study_is_refused_until_the_first_stops(
+    tmp_path: Path, inputs: Any
+) -> None:
+    from study.server.errors import StudyBusyError
+
+    async def scenario() -> None:
+        first = await lobby_server(tmp_path, inputs)
+        with pytest.raises(StudyBusyError, match=rf"pid {os.getpid()} .*:{first.port}"):
+            await lobby_server(tmp_path, inputs)
+        # Another study typed into the first server's console is refused while a second owns it.
+        other = await start_lobby_server(
+            replace(inputs, study="other"),
+            data_dir=tmp_path / "raw", ledger_dir=tmp_path / "ledger", token=TOKEN,
+        )  # fmt: skip
+        proposal = (await first.hub.setup("propose", study="other"))["proposal"]
+        assert "already served by another xvr serve" in proposal["problem"]
+        refused = await first.hub.setup("start", study="other")
+        assert not refused["ok"] and f":{other.port}" in refused["reason"]
+        await other.stop()
+        assert (await first.hub.setup("start", study="other"))["ok"]
+        await first.stop()
+        second = await lobby_server(tmp_path, inputs)  # freed at stop
+        await second.stop()
+
+    run(scenario())
 
 
 def test_a_server_with_a_chosen_participant_has_no_lobby(tmp_path: Path, inputs: Any) -> None:
