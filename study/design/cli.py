@@ -17,6 +17,7 @@ DEFAULT_DESIGN_DIR = DEFAULT_SCENARIOS_PATH.parent
 DEFAULT_SHEET = Path("reports/design/scenarios.pdf")
 SCENARIOS_FILE = "scenarios.json"
 ORDERS_FILE = "orders.csv"
+DEFAULTS_SHOWN = argparse.ArgumentDefaultsHelpFormatter
 
 
 def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -40,20 +41,28 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     generate.set_defaults(func=run_generate)
 
     show = commands.add_parser("show", help="contact-sheet PDF of every scenario")
-    show.add_argument("--scenarios", type=Path, default=DEFAULT_SCENARIOS_PATH)
+    show.add_argument(
+        "--scenarios", type=Path, default=DEFAULT_SCENARIOS_PATH, help="scenario file to draw"
+    )
     show.add_argument("--out", type=Path, default=DEFAULT_SHEET, help="PDF to write")
     show.add_argument("--png", action="store_true", help="also write one PNG per page")
     show.add_argument("--force", action="store_true", help="overwrite an existing PDF")
     show.set_defaults(func=run_show)
 
     orders = commands.add_parser("orders", help="write orders.csv for N participants")
-    orders.add_argument("--participants", type=int, default=24)
-    orders.add_argument("--scenarios", type=Path, default=DEFAULT_SCENARIOS_PATH)
+    orders.add_argument(
+        "--participants", type=int, default=24, help="how many participants' rows to write"
+    )
+    orders.add_argument(
+        "--scenarios", type=Path, default=DEFAULT_SCENARIOS_PATH, help="scenario file"
+    )
     orders.add_argument(
         "--study-seed", default=None, help="trial-shuffle seed (default: the scenario file's seed)"
     )
     orders.add_argument("--protocol", type=Path, default=None, help="study protocol YAML")
-    orders.add_argument("--out", type=Path, default=DEFAULT_DESIGN_DIR / ORDERS_FILE)
+    orders.add_argument(
+        "--out", type=Path, default=DEFAULT_DESIGN_DIR / ORDERS_FILE, help="CSV file to write"
+    )
     orders.add_argument("--force", action="store_true", help="overwrite an existing file")
     orders.set_defaults(func=run_orders)
 
@@ -63,21 +72,42 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         ("abort", "record that a participant's session was aborted (frees its number)"),
         ("ledger", "show the order ledger"),
     ):
-        sub = commands.add_parser(name, help=text)
+        sub = commands.add_parser(name, help=text, formatter_class=DEFAULTS_SHOWN)
         sub.add_argument(
-            "--study", default=None, help="study name (default: the protocol's name)"
+            "--study",
+            default=None,
+            help="study name, as xvr serve --study (letters, digits, _ and -; "
+            "default: the protocol's name)",
         )
         sub.add_argument(
-            "--ledger", type=Path, default=None, help="ledger file (data/ledger/<study>.jsonl)"
+            "--ledger",
+            type=Path,
+            default=None,
+            help="ledger file (default: data/ledger/STUDY.jsonl)",
         )
-        sub.add_argument("--protocol", type=Path, default=None, help="study protocol YAML")
+        sub.add_argument(
+            "--protocol",
+            type=Path,
+            default=None,
+            help="study protocol YAML (default: protocols/study.yaml)",
+        )
         if name == "assign":
-            sub.add_argument("--participant", type=int, default=None)
-            sub.add_argument("--force", action="store_true", help="assign even if taken")
+            sub.add_argument(
+                "--participant",
+                default=None,
+                help="this number instead of the next free one (P007 or 7)",
+            )
+            sub.add_argument(
+                "--force",
+                action="store_true",
+                help="assign --participant even if in progress or completed (needs --reason)",
+            )
         if name in ("complete", "abort"):
-            sub.add_argument("participant", type=int)
+            sub.add_argument("participant", help="participant, e.g. P007 or 7")
         if name in ("assign", "abort"):
-            sub.add_argument("--reason", default=None, help="recorded in the audit trail")
+            sub.add_argument(
+                "--reason", default=None, help="why, recorded in the audit trail (default: none)"
+            )
         sub.set_defaults(func=run_ledger, ledger_action=name)
 
 
@@ -155,14 +185,19 @@ def run_generate(args: argparse.Namespace) -> int:
 
 
 def run_show(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
     from study.design.scenario_file import load_scenarios
-    from study.design.sheet import write_sheet
+    from study.design.sheet import page_groups, write_sheet
 
     _refuse_overwrite(args.out, args.force)
     scenarios = load_scenarios(args.scenarios)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    pages = write_sheet(scenarios, args.out, png=args.png)
     count = len(scenarios.study) + len(scenarios.training)
+    with tqdm(total=len(page_groups(scenarios)), desc=f"{count} scenarios", unit="page") as bar:
+        pages = write_sheet(
+            scenarios, args.out, png=args.png, progress=lambda done, _: bar.update(done - bar.n)
+        )
     print(f"{count} scenarios on {pages} pages -> {args.out}")
     return 0
 
@@ -200,30 +235,55 @@ def run_orders(args: argparse.Namespace) -> int:
     return 0
 
 
+def ledger_study(args: argparse.Namespace, protocol_name: str) -> str:
+    """The ``--study`` of a ledger command, checked as ``xvr serve`` checks it."""
+    from study.design.ledger import study_name_problem
+
+    name = protocol_name if args.study is None else args.study
+    problem = study_name_problem(name)
+    if problem is not None:
+        raise DesignError(f"--study: {problem}")
+    return str(name).strip()
+
+
 def run_ledger(args: argparse.Namespace) -> int:
-    from study.design.ledger import Ledger, default_ledger_path
-    from study.design.orders import block_order
+    from study.design.ledger import (
+        Ledger,
+        Status,
+        default_ledger_path,
+        parse_participant_number,
+        uncovered_orders,
+    )
+    from study.design.orders import block_order, block_orders
     from study.protocol import DEFAULT_PROTOCOL_PATH, load_protocol
 
     protocol = load_protocol(args.protocol or DEFAULT_PROTOCOL_PATH)
     conditions = tuple(c.name for c in protocol.conditions)
-    ledger = Ledger(args.ledger or default_ledger_path(args.study or protocol.name))
+    ledger = Ledger(args.ledger or default_ledger_path(ledger_study(args, protocol.name)))
     action = args.ledger_action
+    given = getattr(args, "participant", None)
+    participant = 0 if given is None else parse_participant_number(given)
     if action == "assign":
-        if args.participant is None:
+        if given is None:
             if args.force:
                 raise DesignError("--force applies to --participant N only")
             participant = ledger.assign_next()
         else:
-            participant = ledger.assign(args.participant, force=args.force, reason=args.reason)
+            participant = ledger.assign(participant, force=args.force, reason=args.reason)
         order = " > ".join(block_order(participant, conditions))
         print(f"participant {participant}: block order {order} (ledger {ledger.path})")
     elif action == "complete":
-        ledger.mark_completed(args.participant)
-        print(f"participant {args.participant}: completed")
+        ledger.mark_completed(participant)
+        print(f"participant {participant}: completed")
     elif action == "abort":
-        ledger.mark_aborted(args.participant, args.reason)
-        print(f"participant {args.participant}: aborted; the number is free again")
+        ledger.mark_aborted(participant, args.reason)
+        if ledger.state().status(participant) is Status.COMPLETED:
+            print(
+                f"participant {participant}: aborted; an earlier session of it completed, so "
+                "the number stays completed and its order stays used (it is not free)"
+            )
+        else:
+            print(f"participant {participant}: aborted; the number is free again")
     else:
         state = ledger.state()
         print(f"ledger {ledger.path}: next participant {state.next_participant()}")
@@ -231,5 +291,18 @@ def run_ledger(args: argparse.Namespace) -> int:
             print(
                 f"  {p:4d}  {record.status.value:<12} assigned {record.assignments}x, "
                 f"completed {record.completions}x, aborted {record.aborts}x"
+            )
+        order_count = len(block_orders(len(conditions)))
+        for index, holders in uncovered_orders(state, order_count):
+            held = (
+                f"participant {', '.join(map(str, holders))} is still in progress: resume it "
+                "(xvr serve --resume, or Resume in the console) or free it "
+                f"(xvr design abort {holders[0]} --reason TEXT)"
+                if holders
+                else "no participant holds it; the next free number runs it"
+            )
+            print(
+                f"warning: block order {index + 1} of {order_count} is not covered by a "
+                f"completed session; {held}"
             )
     return 0

@@ -10,7 +10,7 @@ outline width; this module adds the observer (blue dot) and its field of view
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -81,36 +81,58 @@ def _include_observer(ax: Axes, scenario: Scenario) -> None:
     ax.set_yticks(np.arange(y0, y1 + 1))
 
 
-def sheet_pages(scenarios: ScenarioSet) -> list[Figure]:
-    """Figures of the contact sheet: training first, then one page per set."""
+def page_groups(scenarios: ScenarioSet) -> list[tuple[str, Sequence[Scenario]]]:
+    """What each page of the sheet holds: training first, then each set, 12 panels a page."""
     groups: list[tuple[str, Sequence[Scenario]]] = [("training", scenarios.training)]
     for number, ids in enumerate(scenarios.sets, start=1):
         groups.append((f"set {number}", [scenarios.by_id(i) for i in ids]))
-    pages = []
-    for name, members in groups:
-        for start in range(0, len(members), COLUMNS * ROWS):
-            chunk = members[start : start + COLUMNS * ROWS]
-            fig, axes = plt.subplots(ROWS, COLUMNS, figsize=PAGE_INCHES, constrained_layout=True)
-            for ax, scenario in zip(axes.flat, chunk, strict=False):
-                draw_scenario(ax, scenario, scenarios.fov_deg)
-            for ax in list(axes.flat)[len(chunk) :]:
-                ax.axis("off")
-            fig.suptitle(
-                f"{name}: start (black), drive to the halt (dotted), goal (green), observer and "
-                f"its {scenarios.fov_deg:g} deg view (blue); outline width = expected importance",
-                fontsize=9,
-            )
-            pages.append(fig)
-    return pages
+    return [
+        (name, members[start : start + COLUMNS * ROWS])
+        for name, members in groups
+        for start in range(0, len(members), COLUMNS * ROWS)
+    ]
 
 
-def write_sheet(scenarios: ScenarioSet, path: Path, *, png: bool = False) -> int:
-    """Write the contact sheet PDF (and ``<stem>-<page>.png`` if ``png``); returns its pages."""
-    pages = sheet_pages(scenarios)
+def draw_page(name: str, chunk: Sequence[Scenario], fov_deg: float) -> Figure:
+    """One page of panels."""
+    fig, axes = plt.subplots(ROWS, COLUMNS, figsize=PAGE_INCHES, constrained_layout=True)
+    for ax, scenario in zip(axes.flat, chunk, strict=False):
+        draw_scenario(ax, scenario, fov_deg)
+    for ax in list(axes.flat)[len(chunk) :]:
+        ax.axis("off")
+    fig.suptitle(
+        f"{name}: start (black), drive to the halt (dotted), goal (green), observer and "
+        f"its {fov_deg:g} deg view (blue); outline width = expected importance",
+        fontsize=9,
+    )
+    return fig
+
+
+def sheet_pages(scenarios: ScenarioSet) -> list[Figure]:
+    """Figures of the contact sheet: training first, then one page per set."""
+    return [draw_page(name, chunk, scenarios.fov_deg) for name, chunk in page_groups(scenarios)]
+
+
+def write_sheet(
+    scenarios: ScenarioSet,
+    path: Path,
+    *,
+    png: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+) -> int:
+    """Write the contact sheet PDF (and ``<stem>-<page>.png`` if ``png``); returns its pages.
+
+    Pages are drawn and written one at a time; ``progress(done, total)`` is
+    called after each.
+    """
+    groups = page_groups(scenarios)
     with PdfPages(path) as pdf:
-        for number, fig in enumerate(pages, start=1):
+        for number, (name, chunk) in enumerate(groups, start=1):
+            fig = draw_page(name, chunk, scenarios.fov_deg)
             pdf.savefig(fig)
             if png:
                 fig.savefig(path.with_name(f"{path.stem}-{number}.png"), dpi=PNG_DPI)
             plt.close(fig)
-    return len(pages)
+            if progress is not None:
+                progress(number, len(groups))
+    return len(groups)

@@ -150,12 +150,23 @@ def read_holder(path: Path, study: str) -> Holder:
         return Holder(study=study)
     if not isinstance(data, dict):
         return Holder(study=study)
-    fields = {k: data.get(k) for k in ("pid", "machine", "host", "port", "started")}
-    ints = {k: v if isinstance(v, int) and not isinstance(v, bool) else None
-            for k, v in fields.items() if k in ("pid", "port")}  # fmt: skip
-    texts = {k: v if isinstance(v, str) else None
-             for k, v in fields.items() if k not in ("pid", "port")}  # fmt: skip
-    return Holder(study=study, **ints, **texts)
+
+    def whole(key: str) -> int | None:
+        value = data.get(key)
+        return value if isinstance(value, int) and not isinstance(value, bool) else None
+
+    def text(key: str) -> str | None:
+        value = data.get(key)
+        return value if isinstance(value, str) else None
+
+    return Holder(
+        study=study,
+        pid=whole("pid"),
+        machine=text("machine"),
+        host=text("host"),
+        port=whole("port"),
+        started=text("started"),
+    )
 
 
 def live_holder(data_dir: str | Path, study: str) -> Holder | None:
