@@ -50,12 +50,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         code: int = args.func(args)
     except StudyError as exc:
+        end_progress_bars()
         print(f"xvr {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        end_progress_bars()
         print(f"xvr {args.command}: interrupted", file=sys.stderr)
         return 130
     return code
+
+
+def end_progress_bars() -> None:
+    """Close the progress bars an error interrupted, so its message starts on a fresh line.
+
+    A bar left open would have the message printed onto its unfinished line.
+    """
+    std = sys.modules.get("tqdm.std")  # only if some command drew a bar
+    if std is None:
+        return
+    bars = sorted(getattr(std.tqdm, "_instances", ()), key=lambda b: -abs(getattr(b, "pos", 0)))
+    for bar in bars:  # the inner ones first, as they would have ended
+        bar.close()
+    if bars:
+        sys.stderr.write("\r")  # the cursor back to the start of the cleared line
+        sys.stderr.flush()
 
 
 if __name__ == "__main__":

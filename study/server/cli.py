@@ -128,7 +128,9 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(
         level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
     )
-    study = check_study_name(args.study or load_protocol(args.protocol).name)
+    study = check_study_name(
+        load_protocol(args.protocol).name if args.study is None else args.study
+    )
 
     def ledger_path(name: str) -> Path:
         return Path(args.ledger) if args.ledger and name == study else default_ledger_path(name)
@@ -205,6 +207,13 @@ def run(args: argparse.Namespace) -> int:
                 else f"  the console cannot propose a participant: {proposal['problem']}",
                 flush=True,
             )
+            for waiting in proposal.get("interrupted", []):
+                print(
+                    f"  interrupted: {waiting['participant']} ({waiting['trials_done']} of "
+                    f"{waiting['trials_total']} trials recorded): Resume or Abort it in the "
+                    "console",
+                    flush=True,
+                )
         else:
             server = await start_study_server(
                 study,

@@ -69,3 +69,15 @@ def test_output_inside_the_recorded_data_is_refused(
     )
     assert "inside the recorded data" in capsys.readouterr().err
     assert not (synthetic_study / "out").exists()
+
+
+def test_an_error_starts_on_a_fresh_line_not_on_the_progress_bar(
+    study_copy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = study_copy / "P002" / "questionnaire.parquet"
+    pq.write_table(pq.read_table(path).drop_columns(["answer"]), path)
+    assert main(["analyze", str(study_copy), "--out", str(tmp_path / "o")]) == 2  # with the bar
+    err = capsys.readouterr().err
+    before, _, _ = err.partition("xvr analyze: error: ")
+    assert "analyze" in before  # the bar was drawn ...
+    assert before.endswith(("\n", "\r")), repr(before[-80:])  # ... and ended before the error

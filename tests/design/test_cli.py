@@ -112,11 +112,15 @@ def test_orders_with_a_bad_study_seed(
 
 
 @pytest.mark.slow
-def test_show_writes_a_contact_sheet(design: Path, tmp_path: Path) -> None:
+def test_show_writes_a_contact_sheet(
+    design: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "sheet.pdf"
     assert main(["design", "show", "--scenarios", str(design / "scenarios.json"),
                  "--out", str(out), "--png"]) == 0
     assert out.read_bytes().startswith(b"%PDF")
+    progress = capsys.readouterr().err  # page by page, not a silent wait (issue 10.18)
+    assert "10 scenarios" in progress and "5/5" in progress and "page" in progress
     assert sorted(p.name for p in tmp_path.glob("sheet-*.png")) == [
         f"sheet-{i}.png" for i in range(1, 6)
     ]

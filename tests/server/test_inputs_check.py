@@ -1,4 +1,4 @@
-"""A scenario file made for another protocol is refused at start, saying what to do (issue 10.15)."""
+"""A scenario file made for another protocol is refused at start, saying what to do (10.15)."""
 
 from __future__ import annotations
 
