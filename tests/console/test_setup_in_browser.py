@@ -145,3 +145,59 @@ def test_the_bare_address_follows_the_live_session_of_the_day(
         "document.querySelector('#phase-title').textContent === 'Session aborted'"
     )
     assert page.inner_text("#participant-id") == "participant P001"
+
+
+def test_after_a_crash_the_card_lists_the_interrupted_session_first_with_resume_and_abort(
+    lobby_study: LiveStudy, page: Any
+) -> None:
+    from study.server.launch import start_lobby_server
+
+    call = lobby_study.loop_thread.call
+    ledger_dir = lobby_study.data_dir.parent / "ledger"
+    first = lobby_study.server
+    assert call(first.hub.setup("start", study="lobbytest"))["ok"]
+    call(first.hub.control("consent", note="signed", participant="P001"))
+    lobby_study.start_headset(speed=80.0)
+
+    async def completed_trials() -> int:
+        return int(first.runtimes[0].snapshot()["completed_trials"])
+
+    wait_for(lambda: call(completed_trials()) >= 1, what="a first recorded trial")
+    call(first.stop())  # the crash: P001 stays in progress in the ledger and its recording
+    restarted = call(
+        start_lobby_server(
+            lobby_study.inputs, data_dir=lobby_study.data_dir, ledger_dir=ledger_dir, port=0
+        )
+    )
+    try:
+        done = call(completed_trials())
+        outline = plan_for(lobby_study.inputs, 1).outline()
+        total = len(outline["training"]) + sum(len(b["scenarios"]) for b in outline["order"])
+        page.goto(f"http://127.0.0.1:{restarted.port}/")
+        page.wait_for_selector("#setup-interrupted:not([hidden])")
+        rows = page.locator("#setup-interrupted-list li")
+        assert rows.count() == 1
+        assert rows.nth(0).inner_text().startswith("P001")
+        assert f"{done} of {total} trials recorded" in rows.nth(0).inner_text()
+        assert page.inner_text("#btn-start") == "Resume P001"  # not the next new participant
+        assert "interrupted" in page.inner_text("#setup-proposal")
+        assert rows.nth(0).locator("button[data-action=resume]").inner_text() == "Resume P001"
+
+        # Abort needs a reason; without one nothing changes.
+        rows.nth(0).locator("button[data-action=abort]").click()
+        page.wait_for_function(
+            "document.querySelector('#setup-feedback').textContent.includes('reason field')"
+        )
+        assert Ledger(ledger_dir / "lobbytest.jsonl").state().status(1) is Status.IN_PROGRESS
+        page.fill("#setup-abort-reason", "participant had to leave")
+        rows.nth(0).locator("button[data-action=abort]").click()
+        page.wait_for_selector("#setup-interrupted", state="hidden")
+        page.wait_for_function(
+            "document.querySelector('#setup-proposal').textContent.includes('recorded: aborted')"
+        )
+        assert page.inner_text("#btn-start") == "Start P001"  # the freed number, anew
+        assert Ledger(ledger_dir / "lobbytest.jsonl").state().status(1) is Status.FREE
+        recorded = lobby_study.data_dir / "lobbytest" / "P001" / "session.json"
+        assert json.loads(recorded.read_text())["status"] == "aborted"
+    finally:
+        call(restarted.stop())

@@ -536,6 +536,7 @@
       box.replaceChildren(el("div", { class: "problem" }, (p && p.problem) || "no proposal yet"));
       $("setup-order").tBodies[0].replaceChildren();
     }
+    renderInterrupted((p && p.interrupted) || []);
     const token = state.server && state.server.pairing_token;
     const waiting = state.waitingHeadset;
     const age = waiting ? Date.now() / 1000 - waiting.at : null;
@@ -548,6 +549,41 @@
     const study = $("setup-study").value.trim();
     button.disabled = !state.connected || !p || !p.participant || Boolean(p.problem) || p.study !== study;
     button.textContent = p && p.participant ? `${p.resume ? "Resume" : "Start"} ${p.participant}` : "Start session";
+  }
+
+  // Interrupted sessions (in progress in the ledger and in their recording) first, with how far
+  // they got, so no number is left in progress and its block order uncovered.
+  function renderInterrupted(list) {
+    $("setup-interrupted").hidden = list.length === 0;
+    $("setup-interrupted-list").replaceChildren(...list.map((w) => el("li", { "data-participant": w.participant },
+      el("span", { class: "who" }, w.participant),
+      el("span", { class: "progress" }, `${w.trials_done} of ${w.trials_total} trials recorded${w.problem ? ` (${w.problem})` : ""}`),
+      el("button", { class: "btn", type: "button", "data-action": "resume" }, `Resume ${w.participant}`),
+      el("button", { class: "btn btn-danger", type: "button", "data-action": "abort" }, `Abort ${w.participant}`))));
+  }
+
+  function onInterruptedClick(event) {
+    const button = event.target.closest("button[data-action]");
+    if (!button) return;
+    const participant = button.closest("li").dataset.participant;
+    if (button.dataset.action === "resume") {
+      $("setup-participant").value = participant;
+      sendSetup("start");
+      return;
+    }
+    const reason = $("setup-abort-reason").value.trim();
+    if (!reason) {
+      setupFeedback(`type why ${participant} is aborted in the reason field first`, "error");
+      $("setup-abort-reason").focus();
+      return;
+    }
+    if (!socket || socket.readyState !== WebSocket.OPEN) {
+      setupFeedback("not connected to the server", "error");
+      return;
+    }
+    requestCounter += 1;
+    socket.send(JSON.stringify({ kind: "setup", action: "abort", study: $("setup-study").value.trim(),
+      participant, reason, request_id: requestCounter }));
   }
 
   function setupFeedback(text, kind) {
@@ -580,6 +616,10 @@
     else if (!reply.ok && reply.action === "propose") state.proposal = { problem: reply.error };
     if (reply.action === "start") {
       setupFeedback(reply.ok ? `${reply.proposal.participant} started` : reply.error, reply.ok ? "ok" : "error");
+    } else if (reply.action === "abort") {
+      if (reply.ok) $("setup-abort-reason").value = "";
+      setupFeedback(reply.ok ? "the interrupted session is recorded as aborted; its recording is kept"
+        : reply.error, reply.ok ? "ok" : "error");
     } else {
       setupFeedback("", "");
     }
@@ -752,6 +792,7 @@
     $("btn-consent").addEventListener("click", () => send("consent"));
     $("setup-study").addEventListener("input", requestProposal);
     $("setup-participant").addEventListener("input", requestProposal);
+    $("setup-interrupted-list").addEventListener("click", onInterruptedClick);
     $("btn-next").addEventListener("click", () => {
       $("setup-participant").value = "";
       requestProposal();
