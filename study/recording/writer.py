@@ -35,6 +35,7 @@ import platform
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cache
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -244,6 +245,7 @@ class SessionRecorder:
             folder = participant_dir(root, study, participant)
         except SchemaError as exc:
             raise RecordingError(str(exc)) from exc
+        warm_up()
         if resume:
             return cls._resume(folder, info)
         if folder.exists() and any(folder.iterdir()):
@@ -723,6 +725,19 @@ def _exists_message(folder: Path) -> str:
 def _write_session(folder: Path, session: Mapping[str, Any]) -> None:
     text = json.dumps(session, indent=2, ensure_ascii=False) + "\n"
     write_atomic(folder / SESSION_FILE, text.encode("utf-8"))
+
+
+@cache
+def warm_up() -> None:
+    """Pay the first parquet write's one-time cost now, before the session runs.
+
+    pyarrow imports pandas on its first ``write_table``: seconds on a loaded
+    machine, holding the interpreter lock, so a server that paid it at the
+    first form of a session answered no heartbeat for that long
+    (``benchmarks/bench_heartbeat.py``). :meth:`SessionRecorder.open` calls this.
+    """
+    table = build_table("demographics", {c.name: [] for c in TABLES["demographics"]})
+    pq.write_table(table, pa.BufferOutputStream())
 
 
 def _write_part(path: Path, table: pa.Table) -> None:

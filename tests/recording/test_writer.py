@@ -336,3 +336,29 @@ def test_end_trial_fills_in_the_logged_times_the_outcome_leaves_null(tmp_path: P
     recorder.finish()
     [row] = read_table(tmp_path / "demo" / "P001", "trials").to_pylist()
     assert (row["t_shown"], row["t_start"], row["t_drive_end"]) == (1.0, 2.0, None)
+
+
+def test_a_session_imports_nothing_after_the_recorder_opens(tmp_path: Path) -> None:
+    """An import mid-session holds the interpreter lock (pyarrow loads pandas on its first
+    parquet write: seconds under load), so the server's event loop, heartbeats included,
+    would stall; the recorder pays it when it opens."""
+    script = f"""
+import sys
+import numpy.random  # the test's own trial rows use it
+from study.protocol import load_protocol
+from study.recording.writer import SessionRecorder, example_info
+sys.path.insert(0, {str(Path(__file__).resolve().parents[2])!r})
+from tests.recording.helpers import record_full_trial
+protocol = load_protocol()
+recorder = SessionRecorder.open({str(tmp_path)!r}, "demo", "P001", info=example_info())
+before = set(sys.modules)
+recorder.record_demographics({{f.id: (30 if f.type == "integer" else (f.choices or ["x"])[0])
+                               for f in protocol.demographics}}, protocol.demographics)
+record_full_trial(recorder, 1)
+recorder.finish()
+print(sorted(set(sys.modules) - before))
+"""
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, check=True, timeout=120
+    )
+    assert done.stdout.strip() == "[]", done.stdout
