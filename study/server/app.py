@@ -563,7 +563,8 @@ class HeadsetEndpoint:
                         )
                     )
                 continue
-            if result.violation is not None:
+            if result.violation is not None and result.records:
+                # Past the session's per-code limit a rejection is only counted (no record).
                 clog.warning(
                     "rejected %s: %s", result.violation.code.value, result.violation.reason
                 )

@@ -202,6 +202,11 @@ class SessionState:
     next_attempts: Mapping[str, int] = field(default_factory=dict)
     """Attempt number each trial gets when next presented (absent: 1)."""
     consent_confirmed: bool = False
+    rejected: Mapping[str, int] = field(default_factory=dict)
+    """Rejected frames of this server run per error code (logged one by one up to
+    :data:`REJECTIONS_LOGGED_PER_CODE`)."""
+    rejected_reported: Mapping[str, int] = field(default_factory=dict)
+    """``rejected`` as of the last ``rejected_counts`` event."""
 
 
 @dataclass(frozen=True)
@@ -407,7 +412,17 @@ def _message_type(message: ClientMessage) -> str:
     return _TYPE_NAMES[type(message)]
 
 
+REJECTIONS_LOGGED_PER_CODE = 20
+"""Rejected frames of one error code logged one by one; further ones are only counted."""
+
+
 def _reject(state: SessionState, violation: ProtocolViolation, t: float) -> Transition:
+    """The ``error`` answer; the event log gets the first rejections of each code one by one,
+    then only counts (a ``rejected_counts`` event at the next plan item and at the end), so a
+    flood of bad frames cannot flood the participant's event table."""
+    code = violation.code.value
+    count = state.rejected.get(code, 0) + 1
+    state = replace(state, rejected={**state.rejected, code: count})
     error = {
         "type": "error",
         "ack": state.last_seq,
@@ -423,13 +438,44 @@ def _reject(state: SessionState, violation: ProtocolViolation, t: float) -> Tran
         "seq": violation.seq,
         "message_type": violation.message_type,
     }
+    if count > REJECTIONS_LOGGED_PER_CODE:
+        return Transition(state, (error,), violation=violation)
+    notices: tuple[Message, ...] = ({"kind": "rejected", **payload},)
+    if count == REJECTIONS_LOGGED_PER_CODE:
+        notices += (
+            {
+                "kind": "log",
+                "level": "warning",
+                "message": f"{count} frames rejected with {code}: further ones are counted, "
+                "not logged one by one (rejected_counts in the event log)",
+            },
+        )
     return Transition(
         state,
         (error,),
         (EventRecord("server", "rejected", payload, t=t),),
-        ({"kind": "rejected", **payload},),
+        notices,
         violation=violation,
     )
+
+
+def _report_rejections(state: SessionState, t: float) -> tuple[SessionState, tuple[Record, ...]]:
+    """A ``rejected_counts`` event when rejections went unlogged since the last one."""
+    unlogged = any(n > REJECTIONS_LOGGED_PER_CODE for n in state.rejected.values())
+    if not unlogged or state.rejected == state.rejected_reported:
+        return state, ()
+    since = {
+        code: n - state.rejected_reported.get(code, 0)
+        for code, n in sorted(state.rejected.items())
+        if n != state.rejected_reported.get(code, 0)
+    }
+    payload = {
+        "totals": dict(sorted(state.rejected.items())),
+        "since_last_report": since,
+        "logged_per_code": REJECTIONS_LOGGED_PER_CODE,
+    }
+    record = EventRecord("server", "rejected_counts", payload, t=t)
+    return replace(state, rejected_reported=dict(state.rejected)), (record,)
 
 
 def _duplicate(state: SessionState, message: ClientMessage) -> Transition:
@@ -463,7 +509,16 @@ def _wrong_state(
 def _enter(
     ctx: SessionContext, state: SessionState, item: int, t: float
 ) -> tuple[SessionState, _Effects]:
-    """Move to plan item ``item`` (``len(items)``: the session is done)."""
+    """Move to plan item ``item`` (``len(items)``: the session is done), first recording
+    the counts of rejected frames not logged one by one."""
+    state, counts = _report_rejections(state, t)
+    new_state, effects = _enter_item(ctx, state, item, t)
+    return new_state, _Effects(records=counts) + effects
+
+
+def _enter_item(
+    ctx: SessionContext, state: SessionState, item: int, t: float
+) -> tuple[SessionState, _Effects]:
     items = ctx.plan.items
     if item >= len(items):
         new_state = replace(state, phase=Phase.DONE, item=len(items), trial=None, paused_from=None)
@@ -1118,6 +1173,8 @@ def _control(ctx: SessionContext, state: SessionState, control: Control) -> Tran
         }[action],
     )
     if action is ControlAction.ABORT:
+        state, counts = _report_rejections(state, t)
+        ended = _Effects(records=counts) + ended
         new_state = replace(
             state, phase=Phase.ABORTED, trial=None, paused_from=None, abort_reason=control.reason
         )

@@ -474,3 +474,40 @@ def test_a_trial_cut_short_by_a_crash_is_recorded_with_its_shown_and_start_times
     [aborted] = [r for r in rows if r["status"] == "aborted"]
     assert (aborted["t_shown"], aborted["t_start"]) == (progress.t_shown, progress.t_start)
     assert aborted["t_drive_end"] is None
+
+
+def test_a_flood_of_rejected_frames_is_counted_not_logged_row_by_row(
+    ctx: SessionContext, codec: Codec
+) -> None:
+    from study.server.session import REJECTIONS_LOGGED_PER_CODE
+
+    session, headset = fresh(ctx)
+    log = play(session, codec, headset, until=until_type("trial"))
+    records = []
+    for i in range(5_000):
+        records += session.receive(codec.decode("{not json"), 1.0).records
+        ahead = json.dumps({"type": "instructions_done", "seq": 10_000 + i})
+        result = session.receive(codec.decode(ahead), 1.0)
+        assert result.messages[0]["code"] == "out_of_order"  # every frame is still answered
+        records += result.records
+    rejected = [r for r in records if isinstance(r, EventRecord) and r.kind == "rejected"]
+    by_code = {
+        code: sum(r.payload["code"] == code for r in rejected)
+        for code in ("malformed_json", "out_of_order")
+    }
+    assert by_code == {
+        "malformed_json": REJECTIONS_LOGGED_PER_CODE,
+        "out_of_order": REJECTIONS_LOGGED_PER_CODE,
+    }
+
+    rest = play(session, codec, headset, until=until_type("trial", 2))
+    [counts] = [
+        r for r in rest.records if isinstance(r, EventRecord) and r.kind == "rejected_counts"
+    ]
+    assert counts.payload["totals"] == {"malformed_json": 5_000, "out_of_order": 5_000}
+    assert counts.payload["since_last_report"] == counts.payload["totals"]
+    later = play(session, codec, headset)
+    assert not [
+        r for r in later.records if isinstance(r, EventRecord) and r.kind == "rejected_counts"
+    ]
+    assert later.messages[-1]["type"] == "done" and log.messages
