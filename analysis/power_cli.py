@@ -60,7 +60,9 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         metavar=("MIN", "MAX", "STEP"),
         help="range of N (default 4 60 2)",
     )
-    parser.add_argument("--alpha", type=float, default=0.05)
+    parser.add_argument(
+        "--alpha", type=float, default=0.05, help="significance level (default: 0.05)"
+    )
     parser.add_argument("--target", type=float, default=0.8, help="power to reach (default .8)")
     parser.add_argument(
         "--simulations",
@@ -74,7 +76,9 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         default="normal",
         help="Monte-Carlo participants: multivariate normal or study.sim's model",
     )
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--seed", type=int, default=0, help="Monte-Carlo random seed (default: 0)"
+    )
     parser.add_argument("--out", type=Path, default=Path("reports/power"), help="output folder")
     parser.add_argument("--quiet", action="store_true", help="no progress display")
     parser.set_defaults(func=run)

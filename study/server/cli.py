@@ -104,6 +104,13 @@ def add_parser(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # The first line comes before the imports and the loading: seconds on a busy machine.
+    print(
+        f"xvr serve: starting; loading the server, the protocol ({args.protocol}), the scenario "
+        f"set ({args.scenarios or 'data/design/scenarios.json'}) and the policy "
+        f"({args.policy or 'data/policy'}, with torch)",
+        flush=True,
+    )
     from study.design import Ledger, default_ledger_path
     from study.protocol import load_protocol
     from study.recording.writer import set_aside_aborted
@@ -180,12 +187,6 @@ def run(args: argparse.Namespace) -> int:
                     f"xvr serve: the aborted session of this number moved to {retired}", flush=True
                 )
 
-    print(
-        f"xvr serve: study {study}; loading the protocol ({args.protocol}), the scenario set "
-        f"({args.scenarios or 'data/design/scenarios.json'}) and the policy "
-        f"({args.policy or 'data/policy'}, with torch); this takes a few seconds",
-        flush=True,
-    )
 
     async def serve() -> int:
         if participant is None:

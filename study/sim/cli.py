@@ -118,8 +118,13 @@ def run_headset_sim(args: argparse.Namespace) -> int:
 
 
 def run_simulate(args: argparse.Namespace) -> int:
+    from study.design.ledger import study_name_problem
+    from study.sim.errors import SimulationError
     from study.sim.study import SimulationSettings, simulate_study
 
+    problem = study_name_problem(args.study)  # the rule xvr serve and xvr design apply
+    if problem is not None:
+        raise SimulationError(f"--study: {problem}")
     settings = SimulationSettings(
         study=args.study,
         participants=args.participants,
