@@ -35,6 +35,19 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     generate.add_argument("--fov", type=float, default=None, help="observer field of view, deg")
     generate.add_argument("--max-attempts", type=int, default=None, help="candidate budget")
     generate.add_argument(
+        "--min-stability",
+        type=float,
+        default=None,
+        help="share of the 26 halt-pose moves (+-1 cm, +-1 deg) that must keep the ranking "
+        "(default 1.0; 0 turns the gate off)",
+    )
+    generate.add_argument(
+        "--min-start-stability",
+        type=float,
+        default=None,
+        help="share of the 6 start-pose moves that must keep the ranking (default 0: report only)",
+    )
+    generate.add_argument(
         "--study-count", type=int, default=None, help="fewer study scenarios (a preview)"
     )
     generate.add_argument("--force", action="store_true", help="overwrite an existing file")
@@ -153,6 +166,8 @@ def run_generate(args: argparse.Namespace) -> int:
             ("min_importance_gap", args.min_gap),
             ("fov_deg", args.fov),
             ("max_attempts", args.max_attempts),
+            ("min_halt_stability", args.min_stability),
+            ("min_start_stability", args.min_start_stability),
         )
         if value is not None
     }

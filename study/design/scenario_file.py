@@ -22,6 +22,7 @@ from typing import Any, Literal
 from study.design.errors import ScenarioFileError
 from study.errors import SceneError
 from study.nav.geometry import Pose, Scene
+from study.xai.stability import ScenarioStability
 
 SCHEMA_NAME = "xvr.scenarios"
 SCHEMA_VERSION = 1
@@ -105,6 +106,8 @@ class Scenario:
     observer: Pose
     expected: Expected
     difficulty: Difficulty
+    stability: ScenarioStability | None = None
+    """The ground truth under halt-pose and start-pose perturbations (files before it: None)."""
 
     @property
     def expected_importance(self) -> tuple[float, ...]:
@@ -174,6 +177,7 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
             "path": [[p.x, p.y, p.yaw] for p in expected.path],
         },
         "difficulty": asdict(scenario.difficulty),
+        **({"stability": scenario.stability.as_dict()} if scenario.stability else {}),
     }
 
 
@@ -298,5 +302,5 @@ def _scenario_from_dict(item: dict[str, Any]) -> Scenario:
             min_gap=float(expected["min_gap"]),
         ),
         difficulty=Difficulty(**item["difficulty"]),
+        stability=ScenarioStability.from_dict(item["stability"]) if "stability" in item else None,
     )
-

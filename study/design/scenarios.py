@@ -15,6 +15,10 @@ passes every check (the first failing check is counted as the reason):
    importance (:class:`study.xai.Explainer`) is not constant, at most one
    object scores 0, and neighbouring importances of the ranking differ by at
    least ``min_importance_gap``.
+   ``unstable halt`` / ``unstable start``: at least ``min_halt_stability`` of
+   the 26 halt-pose moves (+-1 cm, +-1 deg) and ``min_start_stability`` of
+   the 6 re-drives from a moved start keep the full ranking
+   (:func:`stability_gate`, :mod:`study.xai.stability`).
 5. ``observer``: a standing position for the participant is found (see
    :func:`place_observer`).
 6. ``duplicate``: the layout differs from every scenario already kept.
@@ -45,7 +49,8 @@ from study.nav.settings import NavSettings
 from study.nav.world import World
 from study.nav.worlds import WorldDistribution, random_scene
 from study.protocol import Protocol
-from study.xai import Explainer, ground_truth
+from study.xai import AttributionError, Explainer, ground_truth
+from study.xai.stability import PerturbationGrid, ScenarioStability, halt_stability, start_stability
 
 OBSERVER_SAMPLES = 24
 """Observer positions tried per candidate scenario before it is rejected."""
@@ -77,6 +82,10 @@ class GenerationSettings:
     observer_clearance: float = 0.6
     observer_path_clearance: float = 1.0
     min_visible_deg: float = 1.5
+    stability_position_m: float = 0.01
+    stability_yaw_deg: float = 1.0
+    min_halt_stability: float = 1.0
+    min_start_stability: float = 0.0
     max_attempts: int = 20_000
 
     def check(self, protocol: Protocol) -> None:
@@ -102,6 +111,13 @@ class GenerationSettings:
             problems.append("observer distances must be positive with min <= max")
         if self.max_attempts < 1:
             problems.append("max_attempts must be at least 1")
+        for name in ("min_halt_stability", "min_start_stability"):
+            if not 0 <= getattr(self, name) <= 1:
+                problems.append(f"{name} is a share of perturbations: use a value in [0, 1]")
+        try:
+            self.perturbation_grid()
+        except AttributionError as exc:
+            problems.append(str(exc))
         if problems:
             raise GenerationError("impossible generation settings: " + "; ".join(problems))
 
@@ -122,6 +138,10 @@ class GenerationSettings:
             goal_margin=robot_radius + self.goal_margin,
             min_spread_length=self.min_goal_distance,
         )
+
+    def perturbation_grid(self) -> PerturbationGrid:
+        """The +-position, +-yaw grid the stability gate moves the halt and start poses by."""
+        return PerturbationGrid(self.stability_position_m, self.stability_yaw_deg)
 
     def as_dict(self) -> dict[str, float | int]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
@@ -200,6 +220,28 @@ def expected_outcome(
         ties=int(np.count_nonzero(gaps == 0)),
         min_gap=float(gaps.min()),
     )
+
+
+def stability_gate(
+    world: World, explainer: Explainer, expected: Expected, settings: GenerationSettings
+) -> ScenarioStability:
+    """Halt-pose and start-pose stability of the ground truth; rejects it below the thresholds.
+
+    ``unstable halt``: fewer than ``min_halt_stability`` of the 26 halt-pose
+    grid moves keep the full ranking; ``unstable start``: fewer than
+    ``min_start_stability`` of the 6 re-drives from a moved start do
+    (:mod:`study.xai.stability`). The start figure is computed only for
+    candidates that pass the halt gate.
+    """
+    grid = settings.perturbation_grid()
+    reference = expected.importance
+    halt = halt_stability(explainer, world, expected.halt_pose, reference, grid)
+    if halt.ranking_kept < settings.min_halt_stability:
+        raise Rejected("unstable halt")
+    start = start_stability(explainer, world, expected.halt_step, reference, grid)
+    if start.ranking_kept < settings.min_start_stability:
+        raise Rejected("unstable start")
+    return ScenarioStability(halt=halt, start=start)
 
 
 def _outline_points(scene: Scene, path: tuple[Pose, ...]) -> FloatArray:
@@ -336,7 +378,7 @@ def generate_scenarios(
     rng = np.random.default_rng(seed)
     catalog = catalog or default_catalog()
     distribution = settings.distribution(nav.robot.radius_m)
-    kept: list[tuple[Scene, Pose, Expected, Difficulty]] = []
+    kept: list[tuple[Scene, Pose, Expected, Difficulty, ScenarioStability]] = []
     failures: Counter[str] = Counter()
     seen: set[tuple[object, ...]] = set()
     wanted = study_total + protocol.design.training_trials
@@ -355,7 +397,7 @@ def generate_scenarios(
         if progress:
             progress(len(kept))
     study_ids = [f"S{i:02d}" for i in range(1, study_total + 1)]
-    set_numbers = balanced_sets([d for *_, d in kept[:study_total]], n_sets)
+    set_numbers = balanced_sets([item[3] for item in kept[:study_total]], n_sets)
     records = [
         _record(sid, "study", number, *item)
         for sid, number, item in zip(study_ids, set_numbers, kept, strict=False)
@@ -389,7 +431,7 @@ def _candidate(
     catalog: Catalog,
     distribution: WorldDistribution,
     seen: set[tuple[object, ...]],
-) -> tuple[Scene, Pose, Expected, Difficulty]:
+) -> tuple[Scene, Pose, Expected, Difficulty, ScenarioStability]:
     try:
         scene = random_scene(
             rng, distribution, n_obstacles=protocol.design.objects_per_scenario, catalog=catalog
@@ -406,6 +448,7 @@ def _candidate(
     if math.hypot(end.x - scene.start.x, end.y - scene.start.y) < settings.min_drive_distance:
         raise Rejected("stalled")
     expected = expected_outcome(world, explainer, result.path, settings.min_importance_gap)
+    stability = stability_gate(world, explainer, expected, settings)
     observer = place_observer(rng, scene, result.path, settings)
     if observer is None:
         raise Rejected("observer")
@@ -413,7 +456,7 @@ def _candidate(
     if key in seen:
         raise Rejected("duplicate")
     seen.add(key)
-    return scene, observer, expected, difficulty(scene, expected, result)
+    return scene, observer, expected, difficulty(scene, expected, result), stability
 
 
 def _record(
@@ -424,6 +467,7 @@ def _record(
     observer: Pose,
     expected: Expected,
     features: Difficulty,
+    stability: ScenarioStability,
 ) -> Scenario:
     named = Scene(start=scene.start, goal=scene.goal, obstacles=scene.obstacles, id=scenario_id)
     return Scenario(
@@ -434,6 +478,7 @@ def _record(
         observer=observer,
         expected=expected,
         difficulty=features,
+        stability=stability,
     )
 
 

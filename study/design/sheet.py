@@ -64,9 +64,20 @@ def draw_scenario(ax: Axes, scenario: Scenario, fov_deg: float) -> None:
     kind = "training" if scenario.set_index is None else f"set {scenario.set_index}"
     ax.set_title(
         f"{scenario.id} ({kind}): {' > '.join(expected.ranking)}\n"
-        f"min gap {expected.min_gap:.2f}, ties {expected.ties}",
+        f"min gap {expected.min_gap:.2f}, ties {expected.ties}{_stability_text(scenario)}",
         fontsize=7,
     )
+
+
+def _stability_text(scenario: Scenario) -> str:
+    """``; kept: halt 26/26, start 4/6`` (perturbations keeping the full ranking), or nothing."""
+    if scenario.stability is None:
+        return ""
+    parts = []
+    for name, result in (("halt", scenario.stability.halt), ("start", scenario.stability.start)):
+        kept = round(result.ranking_kept * result.perturbations)
+        parts.append(f"{name} {kept}/{result.perturbations}")
+    return "; ranking kept: " + ", ".join(parts)
 
 
 def _include_observer(ax: Axes, scenario: Scenario) -> None:
@@ -102,7 +113,8 @@ def draw_page(name: str, chunk: Sequence[Scenario], fov_deg: float) -> Figure:
         ax.axis("off")
     fig.suptitle(
         f"{name}: start (black), drive to the halt (dotted), goal (green), observer and "
-        f"its {fov_deg:g} deg view (blue); outline width = expected importance",
+        f"its {fov_deg:g} deg view (blue); outline width = expected importance; "
+        "ranking kept: perturbations of the halt / start pose keeping the full ranking",
         fontsize=9,
     )
     return fig

@@ -95,3 +95,40 @@ def test_duplicate_ids(written: Path) -> None:
     edit(written, lambda d: d["scenarios"][3].update(id=d["scenarios"][2]["id"]))
     with pytest.raises(ScenarioFileError, match="duplicate scenario ids"):
         load_scenarios(written)
+
+
+def test_stability_round_trips_is_validated_and_shown_on_the_sheet(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from study.design.scenario_file import ScenarioSet
+    from study.design.sheet import draw_scenario
+    from study.xai.stability import RankingStability, ScenarioStability
+
+    original = synthetic_set(per_set=2)
+    stability = ScenarioStability(
+        halt=RankingStability(26, 1.0, 1.0, 1.0, 1.0),
+        start=RankingStability(6, 4 / 6, 5 / 6, 0.8, 0.4),
+    )
+    stable = ScenarioSet(
+        study=tuple(replace(s, stability=stability) for s in original.study),
+        training=original.training,
+        seed=0,
+        policy_hash=original.policy_hash,
+        protocol_hash=original.protocol_hash,
+        fov_deg=90.0,
+    )
+    path = tmp_path / "scenarios.json"
+    write_scenarios(stable, path)
+    loaded = load_scenarios(path)
+    assert loaded == stable and loaded.study[0].stability == stability
+    assert loaded.training[0].stability is None
+    assert "stability" not in json.loads(path.read_text())["scenarios"][0]  # training: none
+    edit(path, lambda d: d["scenarios"][2]["stability"]["halt"].update(ranking_kept=1.5))
+    with pytest.raises(ScenarioFileError, match="stability/halt/ranking_kept"):
+        load_scenarios(path)
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    draw_scenario(ax, stable.study[0], 90.0)
+    assert "ranking kept: halt 26/26, start 4/6" in ax.get_title()
+    plt.close(fig)

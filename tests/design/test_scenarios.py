@@ -6,12 +6,14 @@ this fast; the shipped set is checked the same way in test_shipped.py.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
 import torch
+from scipy.stats import rankdata
 
 from study.design.errors import GenerationError
 from study.design.scenario_file import ScenarioSet
@@ -150,6 +152,66 @@ def test_rankings_are_not_degenerate_and_gaps_reported(generated: ScenarioSet) -
         assert sorted(s.expected.ranks) == [1.0, 2.0, 3.0, 4.0, 5.0]
 
 
+def torch_ranks_at(world: World, actor: ActorNetwork, pose: Pose) -> tuple[float, ...]:
+    """Average ranks of the importance at ``pose``, by torch autograd (not the generator's path)."""
+    scan = world.scan(pose)
+    g_star, _ = postprocess(vanilla_gradient(actor, world.state(pose, scan))[:15])
+    importance = object_importance(g_star, scan.distances, scan.hit_index, 5)
+    return tuple(rankdata(-importance.astype(np.float64), method="average"))
+
+
+def moved(pose: Pose, forward: float, left: float, turn: float) -> Pose:
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    return Pose(pose.x + c * forward - s * left, pose.y + s * forward + c * left, pose.yaw + turn)
+
+
+def test_every_kept_ground_truth_survives_every_move_of_the_halt_grid(
+    generated: ScenarioSet, actor: ActorNetwork
+) -> None:
+    step, turn = SETTINGS.stability_position_m, math.radians(SETTINGS.stability_yaw_deg)
+    grid = [
+        (a, b, c) for a, b, c in itertools.product((-1, 0, 1), repeat=3) if (a, b, c) != (0, 0, 0)
+    ]
+    assert SETTINGS.min_halt_stability == 1.0 and len(grid) == 26
+    for s in all_scenarios(generated):
+        world = World(s.scene)
+        for a, b, c in grid:
+            pose = moved(s.expected.halt_pose, a * step, b * step, c * turn)
+            assert torch_ranks_at(world, actor, pose) == s.expected.ranks, (s.id, a, b, c)
+        assert s.stability is not None
+        assert s.stability.halt.perturbations == 26 and s.stability.halt.ranking_kept == 1.0
+        assert s.stability.halt.mean_tau == pytest.approx(1.0)
+        assert s.stability.start.perturbations == 6
+    assert generated.settings["rejections"]["unstable halt"] > 0
+
+
+def test_the_start_figure_is_the_share_of_redrives_keeping_the_ranking(
+    generated: ScenarioSet, actor: ActorNetwork
+) -> None:
+    step, turn = SETTINGS.stability_position_m, math.radians(SETTINGS.stability_yaw_deg)
+    moves = [(sign * step, 0, 0) for sign in (-1, 1)] + [(0, sign * step, 0) for sign in (-1, 1)]
+    moves += [(0, 0, sign * turn) for sign in (-1, 1)]
+    for s in all_scenarios(generated)[:4]:
+        world = World(s.scene)
+        kept = 0
+        for offset in moves:
+            pose = moved(s.scene.start, *offset)
+            for _ in range(s.expected.halt_step):
+                with torch.no_grad():
+                    action = actor(torch.as_tensor(world.state(pose))).numpy()
+                pose = world.move(pose, action)
+            kept += torch_ranks_at(world, actor, pose) == s.expected.ranks
+        assert s.stability is not None
+        assert s.stability.start.ranking_kept == pytest.approx(kept / 6), s.id
+
+
+def test_the_gate_off_keeps_unstable_ground_truths_and_records_them() -> None:
+    ungated = small_set(min_halt_stability=0.0)
+    assert "unstable halt" not in ungated.settings["rejections"]
+    kept = [s.stability.halt.ranking_kept for s in all_scenarios(ungated) if s.stability]
+    assert len(kept) == 10 and min(kept) < 1.0
+
+
 def test_observer_stands_clear_and_sees_every_object(generated: ScenarioSet) -> None:
     half = math.radians(SETTINGS.fov_deg / 2)
     for s in all_scenarios(generated):
@@ -206,6 +268,9 @@ def test_gives_up_after_bounded_attempts_naming_the_failed_checks() -> None:
         ({"min_goal_distance": 1.5}, "could reach the goal"),
         ({"fov_deg": 8.0}, "fov_deg"),
         ({"max_attempts": 0}, "max_attempts"),
+        ({"min_halt_stability": 1.5}, "min_halt_stability is a share"),
+        ({"min_start_stability": -0.1}, "min_start_stability is a share"),
+        ({"stability_position_m": -0.01}, "perturbation steps must be >= 0"),
     ],
 )
 def test_impossible_settings_are_refused_up_front(override: dict, message: str) -> None:

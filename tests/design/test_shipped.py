@@ -7,17 +7,21 @@ scenarios were generated: regenerate with the commands in docs/design.md.
 from __future__ import annotations
 
 import csv
+import itertools
+import math
 from collections import Counter
 
 import numpy as np
 import pytest
 import torch
+from scipy.stats import rankdata
 
 from study.design import DEFAULT_SCENARIOS_PATH, ScenarioSet, load_scenarios, participant_plan
+from study.nav.geometry import Pose
 from study.nav.world import World
 from study.policy.network import DEFAULT_POLICY_DIR, LoadedPolicy, load_policy
 from study.protocol import load_protocol
-from study.xai import Explainer
+from study.xai import Explainer, object_importance, postprocess, vanilla_gradient
 
 ORDERS_PATH = DEFAULT_SCENARIOS_PATH.parent / "orders.csv"
 PROTOCOL = load_protocol()
@@ -71,6 +75,41 @@ def test_drives_replay_without_collision_and_ground_truth_matches(
         np.testing.assert_allclose(s.expected_importance, explained.importance, atol=1e-6)
         assert s.expected.ties == 0
         assert np.count_nonzero(np.array(s.expected_importance) == 0) <= 1
+
+
+def test_every_ground_truth_keeps_its_ranking_under_every_move_of_the_halt_grid(
+    shipped: ScenarioSet, policy: LoadedPolicy
+) -> None:
+    """Issue 11's goal, rechecked by torch autograd: 26 moves of +-1 cm, +-1 deg per halt pose."""
+    step, turn = 0.01, math.radians(1.0)
+    grid = [o for o in itertools.product((-1, 0, 1), repeat=3) if o != (0, 0, 0)]
+    assert shipped.settings["min_halt_stability"] == 1.0
+    assert shipped.settings["stability_position_m"] == step
+    for s in (*shipped.training, *shipped.study):
+        world = World(s.scene)
+        halt = s.expected.halt_pose
+        c, si = math.cos(halt.yaw), math.sin(halt.yaw)
+        poses = [
+            Pose(
+                halt.x + (c * a - si * b) * step,
+                halt.y + (si * a + c * b) * step,
+                halt.yaw + t * turn,
+            )
+            for a, b, t in grid
+        ]
+        scans = [world.scan(p) for p in poses]
+        states = np.stack([world.state(p, scan) for p, scan in zip(poses, scans, strict=True)])
+        g_star, _ = postprocess(vanilla_gradient(policy.actor, states)[:, :15])
+        importance = object_importance(
+            g_star,
+            np.stack([scan.distances for scan in scans]),
+            np.stack([scan.hit_index for scan in scans]),
+            5,
+        )
+        ranks = rankdata(-importance.astype(np.float64), method="average", axis=1)
+        assert (ranks == np.array(s.expected.ranks)).all(), s.id
+        assert s.stability is not None and s.stability.halt.ranking_kept == 1.0, s.id
+        assert s.stability.start.perturbations == 6
 
 
 def test_sets_are_balanced_for_difficulty(shipped: ScenarioSet) -> None:
