@@ -100,15 +100,36 @@ def interrupted_numbers(
     return tuple(p for p in ledger.in_progress if recorded_of(p) == "in_progress")
 
 
+def stuck_problem(number: int, recorded: str | None) -> str | None:
+    """For a number in progress in the ledger: why it cannot simply be resumed, or None."""
+    if recorded == "in_progress":
+        return None
+    if recorded is None:
+        return "nothing is recorded (it never opened); abort it to free the number"
+    if recorded == "aborted":
+        return "its recording is aborted; abort it to free the number in the ledger too"
+    if recorded == "completed":
+        return (
+            "its recording is completed but the ledger missed it; record that with "
+            f"`xvr design complete {number}`"
+        )
+    return f"its recording is {recorded}; check the folder by hand"
+
+
 @dataclass(frozen=True)
 class Progress:
-    """How far an interrupted session got, from its recording."""
+    """How far a number in progress in the ledger got, from its recording.
+
+    ``resumable``: the recording is in progress too (an interrupted session);
+    otherwise ``problem`` says what is wrong and what to do.
+    """
 
     number: int
     participant: str
     trials_done: int
     trials_total: int
     recorded: str | None
+    resumable: bool
     problem: str | None
 
 
@@ -252,15 +273,19 @@ class SessionLobby:
         except (OSError, StudyError, ValueError) as exc:  # a damaged part file: say so
             rows, problem = [], f"its trials cannot be read ({exc})"
         done = {(r["phase"], r["trial_index"]) for r in rows if r["status"] in FINAL_TRIAL_STATUSES}
+        recorded = recorded_status(self.data_dir, study, number)
+        if problem is None:
+            problem = stuck_problem(number, recorded)
         return Progress(
-            number, label, len(done), total, recorded_status(self.data_dir, study, number), problem
+            number, label, len(done), total, recorded, recorded == "in_progress", problem
         )
 
     def interrupted(self, study: str) -> list[dict[str, Any]]:
-        """Every interrupted session of ``study`` (resumable), with how far it got."""
+        """Every number of ``study`` in progress in the ledger (interrupted ones first), with
+        how far it got: none may stay in progress, or its block order goes unrun."""
         ledger = Ledger(self.ledger_path(study)).state()
-        numbers = interrupted_numbers(ledger, lambda n: recorded_status(self.data_dir, study, n))
-        return [asdict(self.progress(study, n)) for n in numbers]
+        found = [self.progress(study, n) for n in ledger.in_progress]
+        return [asdict(p) for p in sorted(found, key=lambda p: (not p.resumable, p.number))]
 
     async def abort_interrupted(
         self, study: object, participant: object, reason: object
@@ -290,18 +315,22 @@ class SessionLobby:
                 raise LobbyError(f"the session of {running.participant} is running; end it first")
             ledger = Ledger(self.ledger_path(name))
             label = participant_label(number)
-            if number not in interrupted_numbers(
-                ledger.state(), lambda n: recorded_status(self.data_dir, name, n)
-            ):
-                raise LobbyError(f"{label} of {name} is not an interrupted session")
+            if ledger.state().status(number) is not Status.IN_PROGRESS:
+                raise LobbyError(f"{label} of {name} is not in progress: nothing to abort")
+            recorded = recorded_status(self.data_dir, name, number)
+            if recorded not in (None, "in_progress", "aborted"):
+                raise LobbyError(stuck_problem(number, recorded) or f"{label} is {recorded}")
             self.own(name)
 
             def give_up() -> None:
-                recorder = SessionRecorder.open(self.data_dir, name, label, resume=True)
-                recorder.log_event(
-                    "console", "control", {"action": "abort", "reason": text, "interrupted": True}
-                )
-                recorder.finish("aborted")
+                if recorded == "in_progress":
+                    recorder = SessionRecorder.open(self.data_dir, name, label, resume=True)
+                    recorder.log_event(
+                        "console",
+                        "control",
+                        {"action": "abort", "reason": text, "interrupted": True},
+                    )
+                    recorder.finish("aborted")
                 ledger.mark_aborted(number, text)
 
             await asyncio.to_thread(give_up)

@@ -24,11 +24,16 @@ import fcntl
 import json
 import os
 import socket
+import time
 from dataclasses import asdict, dataclass, replace
 from datetime import UTC, datetime
 from pathlib import Path
 
 from study.server.errors import StudyBusyError
+
+PROBE_RETRIES = 3
+PROBE_WAIT_S = 0.05
+"""A lock found taken is tried again this often: :func:`live_holder`'s shared probe is brief."""
 
 LOCK_FILE = ".xvr-serve.lock"
 """The lock file's name inside a study's data folder (a dot file: no participant folder)."""
@@ -97,13 +102,18 @@ class StudyLock:
         path = lock_path(data_dir, study)
         path.parent.mkdir(parents=True, exist_ok=True)
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)  # not inherited by exec'd children
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as exc:
-            os.close(fd)
-            if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN):
-                raise
-            raise StudyBusyError(busy_message(read_holder(path, study))) from None
+        for attempt in range(PROBE_RETRIES + 1):
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except OSError as exc:
+                if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN):
+                    os.close(fd)
+                    raise
+                if attempt == PROBE_RETRIES:
+                    os.close(fd)
+                    raise StudyBusyError(busy_message(read_holder(path, study))) from None
+                time.sleep(PROBE_WAIT_S)  # a live_holder probe is brief
         holder = Holder(
             study=study,
             pid=os.getpid(),

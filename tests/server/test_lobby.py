@@ -234,7 +234,17 @@ def test_an_interrupted_session_given_up_frees_its_number(tmp_path: Path, inputs
         assert not no_reason["ok"] and "reason" in no_reason["reason"]
         assert Ledger(ledger_file).state().in_progress == (1,)  # nothing changed
         free = await server.hub.setup("abort", study="lobby", participant="P002", reason="x")
-        assert not free["ok"] and "not an interrupted session" in free["reason"]
+        assert not free["ok"] and "not in progress" in free["reason"]
+        # A number in progress with nothing recorded is listed too (after the interrupted one),
+        # cannot be resumed, and can be freed.
+        Ledger(ledger_file).assign(3)
+        listed = (await server.hub.setup("propose", study="lobby"))["proposal"]["interrupted"]
+        assert [(i["participant"], i["resumable"]) for i in listed] == [
+            ("P001", True), ("P003", False)
+        ]
+        assert "nothing is recorded" in listed[1]["problem"]
+        assert (await server.hub.setup("abort", study="lobby", participant=3, reason="no"))["ok"]
+        assert Ledger(ledger_file).state().status(3) is Status.FREE
         answer = await server.hub.setup(
             "abort", study="lobby", participant="P001", reason="participant left"
         )

@@ -551,15 +551,15 @@
     button.textContent = p && p.participant ? `${p.resume ? "Resume" : "Start"} ${p.participant}` : "Start session";
   }
 
-  // Interrupted sessions (in progress in the ledger and in their recording) first, with how far
-  // they got, so no number is left in progress and its block order uncovered.
+  // Numbers in progress in the ledger (interrupted sessions first), with how far they got, so no
+  // number is left in progress and its block order unrun.
   function renderInterrupted(list) {
     $("setup-interrupted").hidden = list.length === 0;
     $("setup-interrupted-list").replaceChildren(...list.map((w) => el("li", { "data-participant": w.participant },
       el("span", { class: "who" }, w.participant),
       el("span", { class: "progress" }, `${w.trials_done} of ${w.trials_total} trials recorded${w.problem ? ` (${w.problem})` : ""}`),
-      el("button", { class: "btn", type: "button", "data-action": "resume" }, `Resume ${w.participant}`),
-      el("button", { class: "btn btn-danger", type: "button", "data-action": "abort" }, `Abort ${w.participant}`))));
+      ...(w.resumable ? [el("button", { class: "btn", type: "button", "data-action": "resume" }, `Resume ${w.participant}`)] : []),
+      ...(w.recorded === "completed" ? [] : [el("button", { class: "btn btn-danger", type: "button", "data-action": "abort" }, `Abort ${w.participant}`)]))));
   }
 
   function onInterruptedClick(event) {
