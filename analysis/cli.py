@@ -161,11 +161,15 @@ def _scenario_lookup(path: Path | None) -> ScenarioLookup | None:
 
 def _summary(results: Results, out: Path, notes: list[str], *, skipped_report: bool) -> None:
     ranking = results.ranking_anova
+    ranking_text = (
+        f"N = {ranking.n} in the ranking ANOVA (error df {ranking.table['df2'].iloc[0]})"
+        if ranking.ran
+        else f"ranking ANOVA not run ({ranking.n} complete participant(s), needs 2)"
+    )
     print(
-        f"{results.study}: {results.n_loaded} participants loaded; "
-        f"N = {ranking.n} in the ranking ANOVA (error df {ranking.table['df2'].iloc[0]}), "
+        f"{results.study}: {results.n_loaded} participants loaded; {ranking_text}, "
         + ", ".join(
-            f"{m.column} N = {a.n}"
+            f"{m.column} N = {a.n}" + ("" if a.ran else " (not run)")
             for m, a in zip(results.measures, results.questionnaire_anovas, strict=True)
         )
     )

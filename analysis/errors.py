@@ -5,9 +5,13 @@
   folders, malformed tables, inconsistent values); the message names the file,
   column or participant.
 - :class:`PolicyError`: an exclusion-policy file or option is malformed.
+- :class:`TooFewParticipantsError`: an rmANOVA has fewer than 2 complete
+  participants (a pilot); carries ``n`` and the ``incomplete`` report.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 from study.errors import StudyError
 
@@ -22,3 +26,12 @@ class DataError(AnalysisError):
 
 class PolicyError(AnalysisError):
     """An exclusion policy is malformed or asks for something impossible."""
+
+
+class TooFewParticipantsError(AnalysisError):
+    """Fewer than 2 participants with every condition; the message says who lacks what."""
+
+    def __init__(self, message: str, *, n: int, incomplete: Any) -> None:
+        super().__init__(message)
+        self.n = n
+        self.incomplete = incomplete

@@ -32,8 +32,9 @@ from study.recording.schema import (
 )
 
 FRAME_TABLES = ("trials", "questionnaire", "demographics", "freeform")
-"""Tables loaded as pandas frames; ``steps`` stays an Arrow table (it is large); ``events``
-files are schema-checked only (the analysis does not use the log)."""
+"""Tables loaded as pandas frames; ``steps`` stays an Arrow table (it is large); of the
+``events`` only ``participant``, ``seq``, ``kind`` and the trial key of ``trial_begin``
+events are read (for :func:`analysis.checks.event_log_problems`)."""
 
 STEP_COLUMNS = (
     "participant",
@@ -41,6 +42,7 @@ STEP_COLUMNS = (
     "trial_index",
     "attempt",
     "step",
+    "t",
     "x",
     "y",
     "yaw",
@@ -62,6 +64,9 @@ class StudyData:
     demographics: pd.DataFrame
     freeform: pd.DataFrame
     steps: pa.Table | None
+    events: pd.DataFrame | None = None
+    """``participant``, ``seq``, ``kind``, ``trial`` (phase/trial_index/attempt of a
+    ``trial_begin``), in recorded order; None when not loaded."""
 
     @property
     def participants(self) -> tuple[str, ...]:
@@ -100,14 +105,34 @@ def load_study(
     }
     for name, table in tables.items():
         _check_participants(name, table, {d.name for d in participants})
-    _checked_files("events", participants)  # not analysed, but a malformed log is reported
     frames = {name: tables[name].to_pandas() for name in FRAME_TABLES}
     return StudyData(
         folder=folder,
         sessions=sessions,
         steps=tables.get("steps"),
+        events=_read_events(participants),
         **frames,
     )
+
+
+def _read_events(participants: list[Path]) -> pd.DataFrame:
+    """Seqs and kinds of the event log, and the trial key of each ``trial_begin``."""
+    from analysis.checks import trial_begin_key
+
+    files = _checked_files("events", participants)
+    columns = ["participant", "seq", "kind"]
+    if not files:
+        return pd.DataFrame({c: pd.Series(dtype=object) for c in [*columns, "trial"]})
+    dataset = ds.dataset([str(f) for f in files], schema=schema("events"), format="parquet")
+    frame = dataset.to_table(columns=columns).to_pandas()
+    begins = dataset.to_table(columns=["payload"], filter=ds.field("kind") == "trial_begin").column(
+        "payload"
+    )
+    frame["trial"] = ""
+    frame.loc[frame["kind"] == "trial_begin", "trial"] = [
+        trial_begin_key(p) for p in begins.to_pylist()
+    ]
+    return frame
 
 
 def _participant_dirs(folder: Path) -> list[Path]:

@@ -8,7 +8,7 @@ descriptives, reliability, demographics and freeform answers into
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
@@ -16,9 +16,17 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from analysis.anova import AnovaResult, rm_anova_two_way
+from analysis.apa import ALPHA
+from analysis.checks import event_log_problems, timestamp_violations, violation_notes
 from analysis.demographics import demographics_summary, freeform_answers
-from analysis.errors import DataError, PolicyError
-from analysis.exclusions import Exclusion, ExclusionPolicy, attention_failures, exclusion_frame
+from analysis.errors import DataError, PolicyError, TooFewParticipantsError
+from analysis.exclusions import (
+    AttentionCheck,
+    Exclusion,
+    ExclusionPolicy,
+    attention_failures,
+    exclusion_frame,
+)
 from analysis.loading import StudyData
 from analysis.questionnaire import (
     cronbach_alpha,
@@ -28,9 +36,21 @@ from analysis.questionnaire import (
     score_answers,
 )
 from analysis.ranking import cell_means, ranking_tau, ranks_from_rankings
+from analysis.robustness import (
+    MIXED_MODEL_MAX_TRIALS,
+    MixedModelResult,
+    mean_ci,
+    mixed_model,
+    mixed_model_frame,
+    simple_effects,
+    wide_cells,
+    wilcoxon_contrasts,
+)
 from study.protocol import Protocol, Questionnaire
 
 TAU_TOLERANCE = 1e-9
+LEVELS = ((False, True), (False, True))
+"""The design's levels of XAI and Lidar: a participant needs all four cells."""
 ATTEMPT_KEYS = ["participant", "phase", "trial_index", "attempt"]
 
 
@@ -66,6 +86,17 @@ class Results:
     notes: tuple[str, ...]
     steps: pa.Table | None
     conditions: tuple[str, ...]
+    timestamps: pd.DataFrame = field(default_factory=pd.DataFrame)
+    alpha_by_condition: pd.DataFrame = field(default_factory=pd.DataFrame)
+    simple_effects: dict[str, pd.DataFrame] = field(default_factory=dict)
+    """Measure label (``tau`` for the ranking) -> simple effects, where the interaction is
+    significant."""
+    sensitivity: pd.DataFrame = field(default_factory=pd.DataFrame)
+    """Every questionnaire ANOVA with and without the attention-check exclusions."""
+    sensitivity_actions: tuple[str, str] = ("report", "exclude_block")
+    wilcoxon: pd.DataFrame = field(default_factory=pd.DataFrame)
+    mixed: MixedModelResult | None = None
+    attention_rule: AttentionCheck = field(default_factory=AttentionCheck)
 
 
 def questionnaire_measures(protocol: Protocol) -> tuple[Measure, ...]:
@@ -96,6 +127,7 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
         for p, r in manual.items()
     ]
     kept = [p for p in data.participants if p not in manual]
+    _refuse_mixed_runs(data, kept)
     notes += _unfinished_session_notes(data.sessions)
 
     _check_conditions("trials", data.trials, protocol)
@@ -103,27 +135,37 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
     trials = _analysed_trials(
         data.trials[data.trials["participant"].isin(kept)], policy, exclusions, notes
     )
+    timestamps = timestamp_violations(
+        data.trials[data.trials["participant"].isin(kept)], _kept_steps(data.steps, kept)
+    )
+    notes += violation_notes(timestamps)
     cells = _thin_cells_as_missing(cell_means(trials), policy.min_trials_per_cell, exclusions)
-    ranking = _anova(cells, "tau", "ranking", policy, exclusions, kept)
-    analysed = list(ranking.participants)
+    ranking = _anova(cells, "tau", "ranking", policy, exclusions, kept, notes)
+    analysed = list(ranking.participants) if ranking.ran else kept
     ranking_cells = cells[cells["participant"].isin(analysed)]
 
     q = protocol.questionnaire
-    scored = _scored_questionnaire(data.questionnaire, q, kept, notes)
-    attention = attention_failures(scored, q, policy.attention_check)
-    scored = _apply_attention(scored, attention, policy, exclusions)
+    scored_all = _scored_questionnaire(data.questionnaire, q, kept, notes)
+    attention = attention_failures(scored_all, q, policy.attention_check)
+    scored = _apply_attention(scored_all, attention, policy, exclusions)
     measures = questionnaire_measures(protocol)
     q_cells = _questionnaire_cells(scored, protocol, measures)
     anovas = tuple(
-        _anova(q_cells, m.column, f"questionnaire {m.label}", policy, exclusions, kept)
+        _anova(q_cells, m.column, f"questionnaire {m.label}", policy, exclusions, kept, notes)
         for m in measures
     )
     sipa_items = q.scales[0].items if q.scales else q.item_ids
     conditions = tuple(c.name for c in protocol.conditions)
-    q_participants = sorted(set().union(*(a.participants for a in anovas)))
+    q_participants = sorted(set().union(*(a.participants for a in anovas))) or kept
     steps = _analysed_steps(data.steps, trials)
     if steps is not None:
         notes += _ground_truth_notes(trials, steps)
+    q_analysed = q_cells[q_cells["participant"].isin(q_participants)]
+    sensitivity, actions = _attention_sensitivity(
+        scored_all, attention, protocol, measures, anovas, policy, kept
+    )
+    mixed, mixed_notes = _mixed_model(trials, list(ranking.participants))
+    notes += mixed_notes
     return Results(
         study=data.folder.name,
         n_loaded=len(data.participants),
@@ -138,13 +180,16 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
         questionnaire_anovas=anovas,
         questionnaire_by_condition=pd.concat(
             [
-                describe(_complete(q_cells, a), m.column, conditions).assign(measure=m.label)
+                describe(_complete(q_cells, a, kept), m.column, conditions).assign(measure=m.label)
                 for m, a in zip(measures, anovas, strict=True)
             ],
             ignore_index=True,
         ),
         items_by_condition=_items_by_condition(scored, q_participants, conditions),
         alpha=cronbach_alpha(scored[scored["participant"].isin(q_participants)], sipa_items),
+        alpha_by_condition=_alpha_by_condition(
+            scored[scored["participant"].isin(q_participants)], sipa_items, conditions
+        ),
         attention=attention,
         demographics=demographics_summary(
             data.demographics, protocol.demographics, sorted(set(analysed) | set(q_participants))
@@ -153,15 +198,32 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
         notes=tuple(notes),
         steps=steps,
         conditions=conditions,
+        timestamps=timestamps,
+        simple_effects=_simple_effects(
+            [("tau", ranking_cells, ranking)]
+            + [
+                (m.label, _complete(q_cells, a, kept), a)
+                for m, a in zip(measures, anovas, strict=True)
+            ]
+        ),
+        sensitivity=sensitivity,
+        sensitivity_actions=actions,
+        wilcoxon=_wilcoxon(q_analysed, q, measures, anovas),
+        mixed=mixed,
+        attention_rule=policy.attention_check,
     )
 
 
 def describe(cells: pd.DataFrame, value: str, conditions: tuple[str, ...]) -> pd.DataFrame:
-    """M, SD, SE and n of ``value`` across participants, per condition (protocol order)."""
+    """M, SD, SE, n and the t-based 95% CI of M across participants, per condition."""
     grouped = cells.groupby("condition", observed=True)[value]
     table = grouped.agg(M="mean", SD="std", n="count").reindex(list(conditions)).reset_index()
     table["SE"] = table["SD"] / np.sqrt(table["n"])
-    return table[["condition", "M", "SD", "SE", "n"]]
+    bounds = [mean_ci(cells.loc[cells["condition"] == c, value]) for c in conditions]
+    table["ci95_low"] = [b[0] for b in bounds]
+    table["ci95_high"] = [b[1] for b in bounds]
+    table["n"] = table["n"].fillna(0).astype(int)
+    return table[["condition", "M", "SD", "SE", "n", "ci95_low", "ci95_high"]]
 
 
 def describe_by_factor(cells: pd.DataFrame, value: str, factor: str) -> pd.DataFrame:
@@ -274,8 +336,15 @@ def _anova(
     policy: ExclusionPolicy,
     exclusions: list[Exclusion],
     expected: list[str],
+    notes: list[str],
 ) -> AnovaResult:
-    result = rm_anova_two_way(cells, dv=dv, expected=expected)
+    try:
+        result = rm_anova_two_way(cells, dv=dv, expected=expected, levels=LEVELS)
+    except TooFewParticipantsError as exc:
+        result = AnovaResult.not_run(
+            dv, ("XAI", "Lidar"), exc.n, exc.incomplete, str(exc), tuple(cells["participant"])
+        )
+        notes.append(f"{what} ANOVA not run: {exc}; everything else is computed")
     if len(result.incomplete) and policy.incomplete_participants == "error":
         first = result.incomplete.iloc[0]
         raise PolicyError(
@@ -295,8 +364,133 @@ def _anova(
     return result
 
 
-def _complete(cells: pd.DataFrame, anova: AnovaResult) -> pd.DataFrame:
-    return cells[cells["participant"].isin(anova.participants)]
+def _complete(cells: pd.DataFrame, anova: AnovaResult, kept: list[str]) -> pd.DataFrame:
+    """The cells of the ANOVA's participants; of every kept one when it could not run."""
+    return cells[cells["participant"].isin(anova.participants if anova.ran else kept)]
+
+
+def _refuse_mixed_runs(data: StudyData, kept: list[str]) -> None:
+    """A kept participant whose event log shows two runs at once stops the analysis."""
+    if data.events is None:
+        return
+    problems = event_log_problems(data.events[data.events["participant"].isin(kept)])
+    if problems:
+        first = next(iter(problems))
+        raise DataError(
+            f"{data.folder / first}: the event log holds more than one run at a time "
+            f"({problems[first]}): two processes recorded this participant at once, and "
+            "what they wrote may be mixed or lost. Check the folder, then leave it out with "
+            f"--exclude {first}"
+            + (f" (also affected: {', '.join(list(problems)[1:])})" if len(problems) > 1 else "")
+        )
+
+
+def _kept_steps(steps: pa.Table | None, kept: list[str]) -> pa.Table | None:
+    if steps is None:
+        return None
+    return steps.filter(pc.is_in(steps.column("participant"), value_set=pa.array(kept)))
+
+
+def _alpha_by_condition(
+    scored: pd.DataFrame, items: tuple[str, ...], conditions: tuple[str, ...]
+) -> pd.DataFrame:
+    """Cronbach's alpha of ``items`` within each condition (one block per participant)."""
+    rows = []
+    for condition in conditions:
+        block = scored[scored["condition"] == condition]
+        n = block["participant"].nunique()
+        alpha, (low, high) = (
+            cronbach_alpha(block, items) if n >= 3 else (float("nan"), (float("nan"),) * 2)
+        )
+        rows.append(
+            {"condition": condition, "alpha": alpha, "ci95_low": low, "ci95_high": high, "n": n}
+        )
+    return pd.DataFrame(rows)
+
+
+def _simple_effects(
+    analyses: list[tuple[str, pd.DataFrame, AnovaResult]],
+) -> dict[str, pd.DataFrame]:
+    """Simple effects of every analysis whose XAI x Lidar interaction is significant."""
+    found = {}
+    for label, cells, anova in analyses:
+        interaction = anova.table["p"].iloc[2] if anova.ran else float("nan")
+        if interaction < ALPHA:
+            found[label] = simple_effects(wide_cells(cells, anova.dv))
+    return found
+
+
+def _wilcoxon(
+    q_cells: pd.DataFrame,
+    questionnaire: Questionnaire,
+    measures: tuple[Measure, ...],
+    anovas: tuple[AnovaResult, ...],
+) -> pd.DataFrame:
+    """Wilcoxon signed-rank tests per contrast for the single Likert items (Q7, Q8)."""
+    scales = {s.name for s in questionnaire.scales}
+    frames = [
+        wilcoxon_contrasts(wide_cells(q_cells, m.column, a.participants), m.label)
+        for m, a in zip(measures, anovas, strict=True)
+        if m.column not in scales and a.ran
+    ]
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+
+
+def _attention_sensitivity(
+    scored: pd.DataFrame,
+    attention: pd.DataFrame,
+    protocol: Protocol,
+    measures: tuple[Measure, ...],
+    anovas: tuple[AnovaResult, ...],
+    policy: ExclusionPolicy,
+    kept: list[str],
+) -> tuple[pd.DataFrame, tuple[str, str]]:
+    """Each questionnaire ANOVA as analysed beside the same ANOVA under the other action.
+
+    Under the default ``report`` the other is ``exclude_block`` (failing blocks dropped);
+    under either exclusion the other is ``report`` (every block kept).
+    """
+    action = policy.attention_check.action
+    other = "exclude_block" if action == "report" else "report"
+    other_policy = replace(policy, attention_check=replace(policy.attention_check, action=other))
+    other_cells = _questionnaire_cells(
+        _apply_attention(scored, attention, other_policy, []), protocol, measures
+    )
+    rows = []
+    for measure, analysed in zip(measures, anovas, strict=True):
+        alternative = _anova(
+            other_cells, measure.column, f"sensitivity {measure.label}", other_policy, [], kept, []
+        )
+        for i, effect in enumerate(analysed.table["effect"]):
+            a, b = analysed.table.iloc[i], alternative.table.iloc[i]
+            rows.append(
+                {
+                    "measure": measure.label,
+                    "predictor": effect,
+                    f"N_{action}": analysed.n,
+                    f"F_{action}": a["F"],
+                    f"p_{action}": a["p"],
+                    f"N_{other}": alternative.n,
+                    f"F_{other}": b["F"],
+                    f"p_{other}": b["p"],
+                }
+            )
+    return pd.DataFrame(rows), (action, other)
+
+
+def _mixed_model(
+    trials: pd.DataFrame, participants: list[str]
+) -> tuple[MixedModelResult | None, list[str]]:
+    frame = mixed_model_frame(trials, participants)
+    if len(frame) > MIXED_MODEL_MAX_TRIALS:
+        return None, [
+            f"mixed model skipped: {len(frame)} trials, more than {MIXED_MODEL_MAX_TRIALS} "
+            "(statsmodels fits crossed random effects with a dense trials x trials covariance)"
+        ]
+    if frame["participant"].nunique() < 2 or frame["scenario"].nunique() < 2:
+        return None, ["mixed model not fitted: it needs at least 2 participants and 2 scenarios"]
+    result = mixed_model(frame)
+    return result, [f"mixed model: statsmodels warned: {w}" for w in result.warnings]
 
 
 def _check_conditions(table: str, frame: pd.DataFrame, protocol: Protocol) -> None:

@@ -9,6 +9,7 @@ searchable text. No TeX installation is needed.
 from __future__ import annotations
 
 import io
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -86,7 +87,7 @@ def build_report(path: Path, title: str, sections: list[Section]) -> Path:
     slots: list[_Slot] = []
     for section in sections:
         lead_in: list[Flowable] = [Paragraph(_escape(section.heading), styles["Heading2"])]
-        lead_in += [Paragraph(_escape(p), body) for p in section.paragraphs]
+        lead_in += [Paragraph(markup(p), body) for p in section.paragraphs]
         blocks: list[list[Flowable]] = []
         for table_caption, rows, bold in section.tables:
             blocks.append(
@@ -175,6 +176,11 @@ def _register_fonts() -> None:
     for name, file in faces.items():
         pdfmetrics.registerFont(TTFont(name, str(folder / file)))
     pdfmetrics.registerFontFamily(FONT, normal=FONT, bold=f"{FONT}-Bold", italic=f"{FONT}-Oblique")
+
+
+def markup(text: str) -> str:
+    """Escaped paragraph text with Markdown italics (``*F*``) as reportlab's ``<i>``."""
+    return re.sub(r"\*([^*\s][^*]*?)\*", r"<i>\1</i>", _escape(text))
 
 
 def _escape(text: str) -> str:

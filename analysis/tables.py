@@ -3,8 +3,13 @@
 Rows exactly as the paper's: Table I one row per effect (XAI, Lidar,
 XAI x Lidar) of the ranking rmANOVA; Table II three rows per measure (SIPA,
 Q7, Q8). Significant rows (p < alpha) are bold, as in the paper. The column
-heads are corrected: ``df_n`` is the effect's (numerator) df, ``df_d`` the
-error's (the paper's heads swap them).
+heads read *df* (the effect's) and *df* error (the error's; the paper's heads
+swap the two); in the CSV files ``df`` and ``df_error``.
+
+:func:`extended` adds, beside the paper's columns, the Holm-adjusted p over
+the table's family (Table I: its 3 effects; Table II: its 9) and the 90% CI of
+partial eta squared: ``table*_extended.{csv,tex,md}``. An ANOVA that could not
+run (a pilot) prints its statistics as en dashes.
 
 The LaTeX files hold only the ``tabular`` so they can be ``\\input`` inside a
 paper's own ``table`` environment; they need ``\\usepackage{booktabs}`` and,
@@ -15,44 +20,95 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
 import pandas as pd
 
 from analysis.anova import AnovaResult
-from analysis.apa import format_p
+from analysis.apa import ALPHA, ci_text, p_text
+from analysis.robustness import holm
 
-ALPHA = 0.05
-
-
-def table_one(ranking: AnovaResult) -> pd.DataFrame:
-    """Table I: predictor, df_n, df_d, F, p, np2 of the ranking rmANOVA."""
-    return ranking.table.rename(columns={"effect": "predictor", "df1": "df_n", "df2": "df_d"})
+MISSING = "–"
+"""Printed for a statistic of an ANOVA that could not run."""
 
 
-def table_two(anovas: Sequence[AnovaResult], labels: Sequence[str]) -> pd.DataFrame:
-    """Table II: measure, predictor, df_n, df_d, F, p, np2 for each questionnaire rmANOVA."""
-    frames = [table_one(a).assign(measure=label) for a, label in zip(anovas, labels, strict=True)]
+PAPER_COLUMNS = ["predictor", "df", "df_error", "F", "p", "np2"]
+EXTENDED_COLUMNS = [*PAPER_COLUMNS, "p_holm", "np2_ci90_low", "np2_ci90_high"]
+
+
+def table_one(ranking: AnovaResult, *, extra: bool = False) -> pd.DataFrame:
+    """Table I: predictor, df, df_error, F, p, np2 of the ranking rmANOVA (``extra``: CI too)."""
+    table = ranking.table.rename(columns={"effect": "predictor", "df1": "df", "df2": "df_error"})
+    return table[EXTENDED_COLUMNS[:-3] + (EXTENDED_COLUMNS[-2:] if extra else [])]
+
+
+def table_two(
+    anovas: Sequence[AnovaResult], labels: Sequence[str], *, extra: bool = False
+) -> pd.DataFrame:
+    """Table II: measure, predictor, df, df_error, F, p, np2 for each questionnaire rmANOVA."""
+    frames = [
+        table_one(a, extra=extra).assign(measure=label)
+        for a, label in zip(anovas, labels, strict=True)
+    ]
     table = pd.concat(frames, ignore_index=True)
-    return table[["measure", "predictor", "df_n", "df_d", "F", "p", "np2"]]
+    return table[["measure", *[c for c in table.columns if c != "measure"]]]
+
+
+def extended(table: pd.DataFrame) -> pd.DataFrame:
+    """``table`` (with its CI columns) plus ``p_holm``: Holm over the whole table's family."""
+    adjusted = table.assign(p_holm=holm(table["p"]))
+    first = ["measure"] if "measure" in table else []
+    return adjusted[first + EXTENDED_COLUMNS]
+
+
+def _number(value: float, text: str) -> str:
+    return MISSING if not np.isfinite(value) else text
 
 
 def display_cells(row: pd.Series) -> list[str]:
-    """The printed cells of one row: predictor, df_n, df_d, F (2 dp), p (APA), np2 (2 dp)."""
-    p = format_p(float(row["p"])).removeprefix("= ")
-    return [
+    """The printed cells of one row: predictor, df, df error, F (2 dp), p (APA), np2 (2 dp).
+
+    An extended row (:func:`extended`) also gets Holm's p and the 90% CI of np2.
+    """
+    f, np2 = float(row["F"]), float(row["np2"])
+    cells = [
         str(row["predictor"]),
-        str(row["df_n"]),
-        str(row["df_d"]),
-        f"{row['F']:.2f}",
-        p,
-        f"{row['np2']:.2f}",
+        _number(float(row["df"]), f"{row['df']:.0f}"),
+        _number(float(row["df_error"]), f"{row['df_error']:.0f}"),
+        _number(f, f"{f:.2f}"),
+        _number(float(row["p"]), p_text(float(row["p"]))),
+        _number(np2, f"{np2:.2f}"),
     ]
+    if "p_holm" in row:
+        low, high = float(row["np2_ci90_low"]), float(row["np2_ci90_high"])
+        cells += [
+            _number(float(row["p_holm"]), p_text(float(row["p_holm"]))),
+            _number(low, ci_text(low, high, bounded=False)),
+        ]
+    return cells
+
+
+def column_heads(table: pd.DataFrame) -> list[str]:
+    """The column heads of a printed table (Markdown and the report)."""
+    first = ["Item/Scale"] if "measure" in table else []
+    extra = ["p (Holm)", "ηp² 90% CI"] if "p_holm" in table else []
+    return [*first, "Predictor", "df", "df error", "F", "p", "ηp²", *extra]
 
 
 def to_latex(table: pd.DataFrame) -> str:
     """A booktabs ``tabular`` formatted like the paper's tables (bold significant rows)."""
     grouped = "measure" in table
-    head = [r"\textit{\textbf{Predictor}}", "$df_n$", "$df_d$", "$F$", "$p$", r"$\eta^2_p$"]
+    head = [
+        r"\textit{\textbf{Predictor}}",
+        r"$\mathit{df}$",
+        r"$\mathit{df}_{\mathrm{error}}$",
+        "$F$",
+        "$p$",
+        r"$\eta^2_p$",
+    ]
     spec = "rccccc"
+    if "p_holm" in table:
+        head += [r"$p_{\mathrm{Holm}}$", r"$\eta^2_p$ 90\% CI"]
+        spec += "cc"
     if grouped:
         head.insert(0, r"\textit{\textbf{Item/Scale}}")
         spec = "l" + spec
@@ -65,7 +121,7 @@ def to_latex(table: pd.DataFrame) -> str:
     ]
     for i, (_, row) in enumerate(table.iterrows()):
         cells = [_latex_escape(c) for c in display_cells(row)]
-        cells[4] = cells[4].replace("<", "$<$")
+        cells = [c.replace("<", "$<$") for c in cells]
         if row["p"] < ALPHA:
             cells = [rf"\textbf{{{c}}}" for c in cells]
         if grouped:
@@ -83,8 +139,9 @@ def to_latex(table: pd.DataFrame) -> str:
 def to_markdown(table: pd.DataFrame) -> str:
     """A Markdown pipe table with bold significant rows."""
     grouped = "measure" in table
-    head = (["Item/Scale"] if grouped else []) + ["Predictor", "df_n", "df_d", "F", "p", "ηp²"]
-    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    heads = [f"*{h}*" if h in ("df", "F", "p") else h for h in column_heads(table)]
+    heads = [h.replace("df error", "*df* error").replace("p (Holm)", "*p* (Holm)") for h in heads]
+    lines = ["| " + " | ".join(heads) + " |", "|" + " --- |" * len(heads)]
     for _, row in table.iterrows():
         cells = display_cells(row)
         if row["p"] < ALPHA:
@@ -94,13 +151,20 @@ def to_markdown(table: pd.DataFrame) -> str:
 
 
 def descriptives_markdown(table: pd.DataFrame, label: str, decimals: int = 2) -> str:
-    """A Markdown table of M, SD (and n) per row label."""
-    lines = [f"| {label} | M | SD | n |", "| --- | --- | --- | --- |"]
+    """A Markdown table of M, SD, n (and the 95% CI of M where the table has it) per row."""
+    ci = "ci95_low" in table
+    lines = [
+        f"| {label} | *M* | *SD* | *n* |" + (" 95% CI |" if ci else ""),
+        "| --- | --- | --- | --- |" + (" --- |" if ci else ""),
+    ]
     key = table.columns[0]
     for _, row in table.iterrows():
-        lines.append(
+        line = (
             f"| {row[key]} | {row['M']:.{decimals}f} | {row['SD']:.{decimals}f} | {int(row['n'])} |"
         )
+        if ci:
+            line += f" {ci_text(row['ci95_low'], row['ci95_high'], decimals, bounded=False)} |"
+        lines.append(line)
     return "\n".join(lines) + "\n"
 
 
