@@ -17,6 +17,13 @@ import math
 
 ALPHA = 0.05
 """The significance level of every test the analysis reports."""
+MISSING = "–"
+"""Printed for a statistic that could not be computed (an SD of one participant)."""
+
+
+def number(value: float, decimals: int = 2) -> str:
+    """``value`` with ``decimals``, or an en dash where it is NaN."""
+    return MISSING if math.isnan(value) else f"{value:.{decimals}f}"
 
 
 def no_leading_zero(value: float, decimals: int) -> str:
@@ -69,6 +76,8 @@ def apa_f(
 
 def ci_text(low: float, high: float, decimals: int = 2, bounded: bool = True) -> str:
     """``[.15, .58]`` (no leading zero for statistics bounded by 1) or ``[0.15, 0.58]``."""
+    if math.isnan(low) or math.isnan(high):
+        return f"[{MISSING}]"
     if bounded:
         return f"[{no_leading_zero(low, decimals)}, {no_leading_zero(high, decimals)}]"
     return f"[{low:.{decimals}f}, {high:.{decimals}f}]"
@@ -76,4 +85,4 @@ def ci_text(low: float, high: float, decimals: int = 2, bounded: bool = True) ->
 
 def apa_m_sd(m: float, sd: float, decimals: int = 2) -> str:
     """``*M* = 0.52, *SD* = 0.11``."""
-    return f"*M* = {m:.{decimals}f}, *SD* = {sd:.{decimals}f}"
+    return f"*M* = {number(m, decimals)}, *SD* = {number(sd, decimals)}"

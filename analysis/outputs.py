@@ -28,7 +28,15 @@ import pandas as pd
 
 from analysis import figures, tables
 from analysis.anova import AnovaResult
-from analysis.apa import ALPHA, apa_f, apa_m_sd, ci_text, format_p, no_leading_zero
+from analysis.apa import (
+    ALPHA,
+    apa_f,
+    apa_m_sd,
+    ci_text,
+    format_p,
+    no_leading_zero,
+    number,
+)
 from analysis.pipeline import Results
 from analysis.published import comparison
 from analysis.report import Section, build_report
@@ -393,7 +401,7 @@ def _sample_sentence(results: Results) -> str:
     for field in d.loc[d["statistic"] == "M", "field"].unique():
         rows = d[d["field"] == field].set_index("statistic")["value"]
         label = d.loc[d["field"] == field, "label"].iloc[0]
-        parts.append(f"{label}: *M* = {rows['M']:.1f} (*SD* = {rows['SD']:.1f})")
+        parts.append(f"{label}: *M* = {number(rows['M'], 1)} (*SD* = {number(rows['SD'], 1)})")
     return "; ".join(parts) + "."
 
 
@@ -678,7 +686,7 @@ def _frame_markdown(frame: pd.DataFrame) -> str:
 
 def _comparison_markdown(frame: pd.DataFrame) -> str:
     lines = ["| quantity | published | this study |", "| --- | --- | --- |"]
-    lines += [f"| {q} | {p:.2f} | {s:.2f} |" for q, p, s in _rows(frame, *frame.columns)]
+    lines += [f"| {q} | {p:.2f} | {number(s)} |" for q, p, s in _rows(frame, *frame.columns)]
     return "\n".join(lines) + "\n"
 
 
@@ -717,9 +725,9 @@ def _report_sections(
         return [[first, "M", "SD", "SE", "n", "95% CI"]] + [
             [
                 str(r[first]),
-                f"{r.M:.2f}",
-                f"{r.SD:.2f}",
-                f"{r.SE:.2f}",
+                number(r.M),
+                number(r.SD),
+                number(r.SE),
                 str(int(r.n)),
                 ci_text(r.ci95_low, r.ci95_high, bounded=False),
             ]
@@ -756,12 +764,12 @@ def _report_sections(
         [str(v) for v in row] for row in _rows(results.exclusions, *columns)
     ]
     published_rows = [["quantity", "published", "this study"]] + [
-        [str(q), f"{p:.2f}", f"{s:.2f}"]
+        [str(q), f"{p:.2f}", number(s)]
         for q, p, s in _rows(comparison(results), "quantity", "published", "this study")
     ]
     d = results.demographics
     demo_rows = [["field", "statistic", "value"]] + [
-        [str(field), str(stat), f"{value:.2f}" if stat in ("M", "SD") else f"{int(value)}"]
+        [str(field), str(stat), number(value) if stat in ("M", "SD") else f"{int(value)}"]
         for field, stat, value in _rows(d, "field", "statistic", "value")
     ]
     sections = [

@@ -49,6 +49,9 @@ from analysis.robustness import (
 from study.protocol import Protocol, Questionnaire
 
 TAU_TOLERANCE = 1e-9
+BOUNDARY_WARNINGS = ("on the boundary", "Hessian matrix")
+"""statsmodels' warnings when a variance component is estimated at 0; the results sentence
+says so, so they are not repeated as notes."""
 LEVELS = ((False, True), (False, True))
 """The design's levels of XAI and Lidar: a participant needs all four cells."""
 ATTEMPT_KEYS = ["participant", "phase", "trial_index", "attempt"]
@@ -164,8 +167,11 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
     sensitivity, actions = _attention_sensitivity(
         scored_all, attention, protocol, measures, anovas, policy, kept
     )
-    mixed, mixed_notes = _mixed_model(trials, list(ranking.participants))
-    notes += mixed_notes
+    if ranking.ran:
+        mixed, mixed_notes = _mixed_model(trials, list(ranking.participants))
+        notes += mixed_notes
+    else:
+        mixed = None
     return Results(
         study=data.folder.name,
         n_loaded=len(data.participants),
@@ -489,8 +495,15 @@ def _mixed_model(
         ]
     if frame["participant"].nunique() < 2 or frame["scenario"].nunique() < 2:
         return None, ["mixed model not fitted: it needs at least 2 participants and 2 scenarios"]
-    result = mixed_model(frame)
-    return result, [f"mixed model: statsmodels warned: {w}" for w in result.warnings]
+    try:
+        result = mixed_model(frame)
+    except np.linalg.LinAlgError as exc:
+        return None, [f"mixed model not fitted: {exc} (a design without every condition?)"]
+    return result, [
+        f"mixed model: statsmodels warned: {w}"
+        for w in result.warnings
+        if not any(expected in w for expected in BOUNDARY_WARNINGS)
+    ]
 
 
 def _check_conditions(table: str, frame: pd.DataFrame, protocol: Protocol) -> None:

@@ -11,7 +11,13 @@ values, F follows a noncentral F(1, N - 1) with noncentrality
 
 which is what Superpower's exact method computes (it builds a data set with
 exactly these means and covariance and takes lambda = F df1). Power is
-``P(F > F_crit(1 - alpha; 1, N - 1) | lambda)``.
+``P(F > F_crit(1 - alpha; 1, N - 1) | lambda)``, computed as the two-sided
+noncentral t probability ``P(|T| > t_crit | delta = sqrt(lambda))`` (F(1, df)
+is T squared): scipy's ``ncf.sf`` returns -0.95 at exactly ``lambda = 0``
+(issue 11), the noncentral t form is right there (power = alpha).
+
+:func:`required_n` finds the smallest N exactly (power rises with N for a
+nonzero effect); :func:`smallest_n` only looks along a grid of N.
 
 The Monte-Carlo check draws participants from N(mu, Sigma) and counts
 significant rmANOVA F's computed the same contrast way (equal to
@@ -92,10 +98,41 @@ def analytic_power(effects: EffectSizes, ns: Sequence[int], alpha: float = 0.05)
             if n < 2:
                 raise AnalysisError(f"N = {n}: an rmANOVA needs at least 2 participants")
             noncentrality = n * dz**2
-            critical = stats.f.ppf(1 - alpha, 1, n - 1)
-            power = float(stats.ncf.sf(critical, 1, n - 1, noncentrality))
+            power = contrast_power(dz, n, alpha)
             rows.append({"effect": name, "n": n, "dz": dz, "lambda": noncentrality, "power": power})
     return pd.DataFrame(rows)
+
+
+def contrast_power(dz: float, n: int, alpha: float = 0.05) -> float:
+    """Power of the 1-df rmANOVA F (= paired t squared) for effect dz with N participants."""
+    df = n - 1
+    critical = stats.t.ppf(1 - alpha / 2, df)
+    delta = np.sqrt(n) * abs(dz)
+    return float(stats.nct.sf(critical, df, delta) + stats.nct.cdf(-critical, df, delta))
+
+
+def required_n(dz: float, target: float, alpha: float = 0.05, max_n: int = 1_000_000) -> int | None:
+    """The smallest N (>= 2) whose power reaches ``target``; None if dz = 0 or beyond ``max_n``.
+
+    Power increases with N for dz != 0, so a doubling search brackets N and a
+    bisection finds it exactly.
+    """
+    if dz == 0 or not np.isfinite(dz) or target <= alpha:
+        return 2 if target <= alpha else None
+    if contrast_power(dz, 2, alpha) >= target:
+        return 2
+    low, high = 2, 4
+    while contrast_power(dz, high, alpha) < target:
+        if high >= max_n:
+            return None
+        low, high = high, min(2 * high, max_n)
+    while high - low > 1:
+        middle = (low + high) // 2
+        if contrast_power(dz, middle, alpha) >= target:
+            high = middle
+        else:
+            low = middle
+    return high
 
 
 def contrast_f(samples: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
@@ -137,7 +174,10 @@ def significant_share(samples: NDArray[np.float64], alpha: float) -> list[dict[s
 
 
 def smallest_n(table: pd.DataFrame, target: float) -> dict[str, int | None]:
-    """Per effect, the smallest N in ``table`` whose power reaches ``target`` (None if none)."""
+    """Per effect, the smallest N *on the grid* of ``table`` reaching ``target`` (None if none).
+
+    For the exact smallest N use :func:`required_n`.
+    """
     result: dict[str, int | None] = {}
     for name, rows in table.groupby("effect", sort=False):
         reached = rows[rows["power"] >= target]

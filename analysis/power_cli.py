@@ -86,7 +86,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
 
 def run(args: argparse.Namespace) -> int:
     from analysis.figures import save_figure
-    from analysis.power import analytic_power, simulated_power, smallest_n
+    from analysis.power import analytic_power, required_n, simulated_power, smallest_n
 
     effects = _effect_sizes(args)
     low, high, step = args.n
@@ -107,16 +107,30 @@ def run(args: argparse.Namespace) -> int:
         )
     args.out.mkdir(parents=True, exist_ok=True)
     table.to_csv(args.out / "power.csv", index=False)
-    needed = smallest_n(analytic, args.target)
-    (args.out / "power.md").write_text(_markdown(table, effects, needed, args), encoding="utf-8")
+    on_grid = smallest_n(analytic, args.target)
+    needed = {name: required_n(dz, args.target, args.alpha) for name, dz in effects.dz().items()}
+    (args.out / "power.md").write_text(
+        _markdown(table, effects, needed, on_grid, args), encoding="utf-8"
+    )
     save_figure(_curve(table, args.target), args.out / "power_curve")
     print(f"effect sizes: {effects.source}")
     for name, dz in effects.dz().items():
-        n = needed[name]
-        reach = f"reached at N = {n}" if n else f"not reached by N = {high}"
-        print(f"{name}: dz = {dz:.2f}; power {args.target:.2f} {reach}")
+        print(f"{name}: dz = {dz:.2f}; {_reach_text(needed[name], on_grid[name], dz, args)}")
     print(f"table -> {args.out / 'power.csv'}; curve -> {args.out / 'power_curve.pdf'}")
     return 0
+
+
+def _reach_text(exact: int | None, grid: int | None, dz: float, args: argparse.Namespace) -> str:
+    """``power 0.80 reached at N = 13 (exact search; on the grid 10-60 step 10: N = 20)``."""
+    low, high, step = args.n
+    if exact is None:
+        why = "no effect, power stays at alpha" if dz == 0 else "beyond N = 1,000,000"
+        return f"power {args.target:.2f} is never reached ({why})"
+    grid_text = f"N = {grid}" if grid else f"not reached by N = {high}"
+    return (
+        f"power {args.target:.2f} reached at N = {exact} (exact search; on the grid "
+        f"{low}-{high} step {step}: {grid_text})"
+    )
 
 
 def _effect_sizes(args: argparse.Namespace) -> EffectSizes:
@@ -174,6 +188,7 @@ def _markdown(
     table: pd.DataFrame,
     effects: EffectSizes,
     needed: dict[str, int | None],
+    on_grid: dict[str, int | None],
     args: argparse.Namespace,
 ) -> str:
     lines = [
@@ -181,11 +196,19 @@ def _markdown(
         "",
         f"Effect sizes: {effects.source}. alpha = {args.alpha}.",
         "",
-        "| effect | dz | N for power " + f"{args.target:.2f} |",
-        "| --- | --- | --- |",
+        "| effect | dz | smallest N for power " + f"{args.target:.2f} (exact) | on the grid |",
+        "| --- | --- | --- | --- |",
     ]
+    low, high, _ = args.n
     for name, dz in effects.dz().items():
-        lines.append(f"| {name} | {dz:.3f} | {needed[name] or 'not reached'} |")
+        exact = needed[name] or ("never: no effect" if dz == 0 else "beyond N = 1,000,000")
+        grid = on_grid[name] or f"not reached by N = {high}"
+        lines.append(f"| {name} | {dz:.3f} | {exact} | {grid} |")
+    lines += [
+        "",
+        f"The exact N is found by search over every N; the grid is N = {low} to {high} "
+        f"in steps of {args.n[2]}, so its N is the first grid point at or above the exact one.",
+    ]
     has_mc = "power_mc" in table
     lines += [
         "",

@@ -24,12 +24,8 @@ import numpy as np
 import pandas as pd
 
 from analysis.anova import AnovaResult
-from analysis.apa import ALPHA, ci_text, p_text
+from analysis.apa import ALPHA, MISSING, ci_text, number, p_text
 from analysis.robustness import holm
-
-MISSING = "–"
-"""Printed for a statistic of an ANOVA that could not run."""
-
 
 PAPER_COLUMNS = ["predictor", "df", "df_error", "F", "p", "np2"]
 EXTENDED_COLUMNS = [*PAPER_COLUMNS, "p_holm", "np2_ci90_low", "np2_ci90_high"]
@@ -160,7 +156,8 @@ def descriptives_markdown(table: pd.DataFrame, label: str, decimals: int = 2) ->
     key = table.columns[0]
     for _, row in table.iterrows():
         line = (
-            f"| {row[key]} | {row['M']:.{decimals}f} | {row['SD']:.{decimals}f} | {int(row['n'])} |"
+            f"| {row[key]} | {number(row['M'], decimals)} | {number(row['SD'], decimals)} "
+            f"| {int(row['n'])} |"
         )
         if ci:
             line += f" {ci_text(row['ci95_low'], row['ci95_high'], decimals, bounded=False)} |"

@@ -27,7 +27,7 @@ def test_analyze_writes_tables_figures_results_and_report(
     latex = (out / "table1_ranking_anova.tex").read_text(encoding="utf-8")
     assert r"\toprule" in latex and r"\textbf{XAI}" in latex
     results = (out / "results.md").read_text(encoding="utf-8")
-    assert "a significant main effect of XAI, F(1, 7) = " in results
+    assert "a significant main effect of XAI, *F*(1, 7) = " in results
     text = "".join(page.extract_text() for page in PdfReader(out / "report.pdf").pages)
     assert "Table I" in text and "XAI × Lidar" in text and "Kendall's τ" in text
     assert "raw attribution" in text  # the merged vector figure's own text is searchable

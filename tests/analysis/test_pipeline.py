@@ -238,3 +238,83 @@ def test_a_session_that_did_not_complete_is_named_in_the_notes(study_copy: Path)
         "and the conditions it lacks are listed under exclusions"
     ]
     assert not any("P001: session" in n for n in results.notes)
+
+
+def _pilot(tmp_path: Path, n: int, conditions: tuple[str, ...]) -> Path:
+    """A pilot of ``n`` participants who ran only ``conditions`` (a half-finished session)."""
+    from analysis.synthetic import write_synthetic_study
+
+    study = write_synthetic_study(tmp_path / "raw", n, seed=3)
+    for folder in sorted(study.iterdir()):
+        for name in ("trials", "questionnaire", "steps"):
+            path = folder / f"{name}.parquet"
+            table = pq.read_table(path)
+            keep = pc.is_in(table["condition"], value_set=pa.array(list(conditions)))
+            if name == "trials":
+                keep = pc.or_(keep, pc.equal(table["phase"], "training"))
+            pq.write_table(table.filter(keep), path)
+    return study
+
+
+def test_a_pilot_with_two_of_four_conditions_gets_everything_but_the_anova(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from study.cli import main
+
+    study = _pilot(tmp_path, 1, ("None", "XAI"))
+    out = tmp_path / "out"
+    assert main(["analyze", str(study), "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr()
+    assert "ranking ANOVA not run (0 participant(s) with every condition" not in printed.out
+    assert "ranking ANOVA not run (0 complete participant(s), needs 2)" in printed.out
+    assert "P001 lacks False/True, True/True" in printed.err
+    assert "the rmANOVA needs at least 2 complete participants" in printed.err
+    scores = pd.read_csv(out / "trial_scores.csv", keep_default_na=False, na_values=[""])
+    assert set(scores["condition"]) == {"None", "XAI"} and len(scores) > 0
+    described = pd.read_csv(out / "descriptives_ranking.csv", keep_default_na=False, na_values=[""])
+    assert described.set_index("condition")["n"].to_dict() == {
+        "None": 1,
+        "XAI": 1,
+        "Lidar": 0,
+        "XAI+Lidar": 0,
+    }
+    assert described["M"].notna().sum() == 2
+    for figure in ("ranking", "survey"):
+        assert (out / "figures" / f"{figure}.png").stat().st_size > 0
+    results = (out / "results.md").read_text(encoding="utf-8")
+    assert "The ranking rmANOVA was not run: tau: 0 participant(s) with every condition" in results
+    assert "nan" not in results
+    assert (out / "report.pdf").stat().st_size > 0
+
+
+def test_participants_whose_data_lack_a_level_are_not_taken_for_complete(tmp_path: Path) -> None:
+    """Before: with every participant missing the Lidar blocks, the data had one Lidar level
+    only and 3 participants counted as having every condition."""
+    study = _pilot(tmp_path, 3, ("None", "XAI"))
+    results = analyse(load_study(study), PROTOCOL, ExclusionPolicy())
+    assert not results.ranking_anova.ran
+    assert results.ranking_anova.n == 0
+    assert sorted(results.ranking_anova.incomplete["participant"]) == ["P001", "P002", "P003"]
+    assert results.ranking_by_condition.set_index("condition").at["XAI", "n"] == 3
+
+
+def test_alpha_uses_every_block_of_the_analysed_participants_and_per_condition(
+    synthetic_study: Path,
+) -> None:
+    import pingouin as pg
+
+    from analysis.questionnaire import score_answers
+
+    data = load_study(synthetic_study)
+    results = analyse(data, PROTOCOL, ExclusionPolicy())
+    scored = score_answers(data.questionnaire, PROTOCOL.questionnaire)
+    sipa = scored[scored["item"].isin(["Q1", "Q2", "Q3", "Q4", "Q5", "Q6"])]
+    wide = sipa.pivot_table(index=["participant", "block"], columns="item", values="score")
+    assert results.alpha[0] == pytest.approx(pg.cronbach_alpha(wide)[0], abs=1e-12)
+    by_condition = results.alpha_by_condition.set_index("condition")
+    for condition, rows in sipa.groupby("condition"):
+        block = rows.pivot_table(index="participant", columns="item", values="score")
+        assert by_condition.at[condition, "alpha"] == pytest.approx(
+            pg.cronbach_alpha(block)[0], abs=1e-12
+        )
+        assert by_condition.at[condition, "n"] == N_PARTICIPANTS

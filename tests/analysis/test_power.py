@@ -16,6 +16,7 @@ from analysis.power import (
     EffectSizes,
     analytic_power,
     contrast_f,
+    required_n,
     simulated_power,
     smallest_n,
 )
@@ -166,3 +167,33 @@ def test_power_with_the_simulated_participant_model(tmp_path: Path) -> None:
     assert main(args) == 0
     table = pd.read_csv(out / "power.csv")
     assert table["power_mc"].between(0, 1).all() and len(table) == 3
+
+
+def test_power_of_a_null_effect_is_alpha_not_negative() -> None:
+    """scipy's ncf.sf(nc=0) is -0.95 in the pinned version; the power must be alpha."""
+    null = EffectSizes.from_summary([0.42, 0.42, 0.42, 0.42], sd=0.12, r=0.5)
+    table = analytic_power(null, [4, 10, 24])
+    np.testing.assert_allclose(table["power"], 0.05, atol=1e-12)
+    reference = TTestPower().power(effect_size=0.0, nobs=24, alpha=0.05)
+    assert table["power"].iloc[-1] == pytest.approx(reference, abs=1e-12)
+    assert required_n(0.0, 0.8) is None
+
+
+@pytest.mark.parametrize("dz", [1.237, 0.5, -0.295, 0.177])
+def test_required_n_is_the_exact_smallest_n(dz: float) -> None:
+    n = required_n(dz, 0.8)
+    assert n is not None
+    solver = TTestPower()
+    assert solver.power(effect_size=abs(dz), nobs=n, alpha=0.05) >= 0.8
+    assert solver.power(effect_size=abs(dz), nobs=n - 1, alpha=0.05) < 0.8
+
+
+def test_power_command_says_the_exact_n_beside_the_grid(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["power", "--means", "0.42", "0.50", "0.41", "0.54", "--sd", "0.12"]
+    args += ["--n", "10", "60", "10", "--simulations", "0", "--out", str(tmp_path), "--quiet"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "XAI: dz = 1.24; power 0.80 reached at N = 8 (exact search; on the grid" in out
+    assert "10-60 step 10: N = 10)" in out

@@ -6,12 +6,14 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
+from statsmodels.stats.multitest import multipletests
 
 from analysis.anova import AnovaResult
 from analysis.apa import apa_f, format_p, no_leading_zero
-from analysis.tables import table_one, table_two, to_latex, to_markdown
+from analysis.tables import extended, table_one, table_two, to_latex, to_markdown
 
 
 def _result(p: list[float]) -> AnovaResult:
@@ -54,9 +56,7 @@ def test_table_two_groups_rows_by_measure_with_multirow() -> None:
 
 
 def test_apa_formatting() -> None:
-    assert (
-        apa_f(1, 23, 15.2, 0.0004, 0.40) == "F(1, 23) = 15.20, p < .001, partial eta squared = .40"
-    )
+    assert apa_f(1, 23, 15.2, 0.0004, 0.40) == "*F*(1, 23) = 15.20, *p* < .001, ηp² = .40"
     assert format_p(0.0304) == "= .030"
     assert no_leading_zero(0.5, 2) == ".50"
     assert no_leading_zero(1.5, 2) == "1.50"
@@ -97,3 +97,45 @@ def test_a_report_heading_never_ends_a_page_without_its_first_table(tmp_path: Pa
         pages = [page.extract_text() for page in PdfReader(pdf).pages]
         heading_page = next(i for i, text in enumerate(pages) if "Late section" in text)
         assert "Late caption" in pages[heading_page] and "row 0" in pages[heading_page], count
+
+
+def test_a_p_just_below_alpha_is_never_printed_as_050() -> None:
+    assert format_p(0.0499) == "= .0499"
+    assert format_p(0.04996) == "= .04996"
+    assert format_p(0.0501) == "= .050"  # not significant, and .050 says so
+    assert format_p(0.0496) == "= .0496"
+    table = table_one(_result([0.0499, 0.657, 0.346]))
+    assert "| **XAI** | **1** | **23** | **15.20** | **.0499** |" in to_markdown(table)
+
+
+def test_table_heads_read_df_not_df_n() -> None:
+    table = table_one(_result([0.0007, 0.657, 0.346]))
+    assert list(table.columns) == ["predictor", "df", "df_error", "F", "p", "np2"]
+    assert to_markdown(table).splitlines()[0] == (
+        "| Predictor | *df* | *df* error | *F* | *p* | ηp² |"
+    )
+    latex = to_latex(table)
+    assert r"$\mathit{df}$ & $\mathit{df}_{\mathrm{error}}$ & $F$ & $p$" in latex
+    assert "df_n" not in latex + to_markdown(table)
+
+
+def test_extended_tables_add_holm_over_the_family_and_the_np2_ci() -> None:
+    results = [_result([0.03, 0.046, 0.015]), _result([0.2, 0.012, 0.4])]
+    for r in results:
+        r.table["np2_ci90_low"] = [0.1, 0.0, 0.02]
+        r.table["np2_ci90_high"] = [0.5, 0.2, 0.3]
+    table = extended(table_two(results, ["Q1-6: SIPA", "Q7: Trust"], extra=True))
+    raw = [0.03, 0.046, 0.015, 0.2, 0.012, 0.4]
+    np.testing.assert_allclose(table["p_holm"], multipletests(raw, method="holm")[1])
+    markdown = to_markdown(table)
+    assert "*p* (Holm) | ηp² 90% CI |" in markdown.splitlines()[0]
+    assert "| Q1-6: SIPA | **XAI** | **1** | **23** | **15.20** | **.030** | **0.40** |" in markdown
+    assert "**[0.10, 0.50]**" in markdown
+    assert r"$p_{\mathrm{Holm}}$" in to_latex(table)
+
+
+def test_an_anova_that_could_not_run_prints_dashes() -> None:
+    missing = AnovaResult.not_run("tau", ("XAI", "Lidar"), 1, pd.DataFrame(), "1 participant")
+    markdown = to_markdown(table_one(missing))
+    assert "| XAI | – | – | – | – | – |" in markdown
+    assert "nan" not in markdown + to_latex(table_one(missing))
