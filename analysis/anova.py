@@ -246,10 +246,11 @@ def _refuse_duplicated_cells(
     twice = cells[cells.duplicated(keys, keep=False)]
     if twice.empty:
         return
-    groups = list(twice.groupby(keys, sort=True).groups.items())
+    groups = [(key, list(rows.index)) for key, rows in twice.groupby(keys, sort=True)]
     shown = [
-        f"{who} {within[0]}={a} {within[1]}={b} (rows {', '.join(str(i) for i in rows)})"
-        for (who, a, b), rows in groups[:5]
+        f"{key[0]} {within[0]}={key[1]} {within[1]}={key[2]} "
+        f"(rows {', '.join(str(i) for i in rows)})"
+        for key, rows in groups[:5]
     ]
     more = f" and {len(groups) - 5} more" if len(groups) > 5 else ""
     raise DataError(

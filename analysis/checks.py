@@ -71,11 +71,8 @@ def timestamp_violations(trials: pd.DataFrame, steps: pa.Table | None) -> pd.Dat
     times = trials[present].astype(float)
     # each time against the latest earlier time that was recorded (nulls skipped)
     previous = times.ffill(axis=1).shift(axis=1)
-    recorded_as = pd.DataFrame(
-        np.where(times.notna(), np.array(present, dtype=object)[None, :], None),
-        index=times.index,
-        columns=present,
-    )
+    recorded_as = pd.DataFrame([present] * len(times), index=times.index, columns=present)
+    recorded_as = recorded_as.where(times.notna())
     previous_name = recorded_as.ffill(axis=1).shift(axis=1)
     for column in present[1:]:
         bad = times[column].notna() & previous[column].notna() & (times[column] < previous[column])

@@ -748,7 +748,7 @@ def _report_sections(
     t2_rows, t2_bold = anova_rows(t2)
     t1x_rows, t1x_bold = anova_rows(extended[0])
     t2x_rows, t2x_bold = anova_rows(extended[1])
-    robustness_tables = tuple(
+    robustness_tables: tuple[tuple[str, list[list[str]], list[bool]], ...] = tuple(
         (
             title + ".",
             [list(frame.columns), *[[str(v) for v in r] for r in _rows(frame, *frame.columns)]],

@@ -9,6 +9,7 @@ descriptives, reliability, demographics and freeform answers into
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Literal
 
 import numpy as np
 import pandas as pd
@@ -457,7 +458,7 @@ def _attention_sensitivity(
     under either exclusion the other is ``report`` (every block kept).
     """
     action = policy.attention_check.action
-    other = "exclude_block" if action == "report" else "report"
+    other: Literal["report", "exclude_block"] = "exclude_block" if action == "report" else "report"
     other_policy = replace(policy, attention_check=replace(policy.attention_check, action=other))
     other_cells = _questionnaire_cells(
         _apply_attention(scored, attention, other_policy, []), protocol, measures

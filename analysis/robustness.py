@@ -206,7 +206,8 @@ class MixedModelResult:
     warnings: tuple[str, ...] = ()
 
     def variance_of(self, component: str) -> float:
-        return float(self.variance.set_index("component").at[component, "variance"])
+        found = self.variance.loc[self.variance["component"] == component, "variance"]
+        return float(found.iloc[0])
 
 
 def mixed_model_frame(trials: pd.DataFrame, participants: Sequence[str]) -> pd.DataFrame:
