@@ -65,7 +65,15 @@ questionnaire:
     - {id: Q6, construct: prediction, text: "The robot's behaviour was unpredictable to me."}
     - {id: Q7, construct: trust, text: "The visualisation lets me judge when I should trust and not trust the robot."}
     - {id: Q8, construct: plausibility, text: "The visualised information was plausible to me."}
-  reverse_coded: [Q2, Q4, Q6]   # score = 8 - x; also the attention checks
+  reverse_coded: [Q2, Q4, Q6]   # score = 8 - x; also the attention checks:
+  # Attention check (xvr analyze, docs/analysis.md): each reverse-coded item is paired with
+  # the other item(s) of its subscale (Q1/Q2, Q3/Q4, Q5/Q6). After reverse coding an attentive
+  # participant scores both alike; a pair fails when the two scores differ by 4 or more
+  # (max_pair_difference, e.g. raw 7 and 7), a block fails when 2 or more pairs fail
+  # (min_failed_pairs). Default action: report the failing blocks and keep them (the paper
+  # excludes no one); every ANOVA is also reported with those blocks excluded (sensitivity).
+  # The thresholds and the action are set in the exclusion policy (--policy); they are a
+  # comment here because a new key would change this protocol's content hash.
   scales:
     - {name: SIPA, items: [Q1, Q2, Q3, Q4, Q5, Q6]}
   subscales:
