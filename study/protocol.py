@@ -108,6 +108,30 @@ class RewardSettings:
     proximity_m: float
 
 
+AttributionMethod = Literal["vanilla_gradient", "smoothgrad", "integrated_gradients"]
+
+
+@dataclass(frozen=True)
+class AttributionSettings:
+    """Which attribution the XAI outlines and the ground truth use (SPEC 5; docs/xai.md).
+
+    ``vanilla_gradient`` is the paper's. ``smoothgrad`` averages the gradient
+    over ``samples`` states with Gaussian noise of SD ``noise_sd`` (state
+    units) on every entry, the draws fixed by ``seed``. ``integrated_gradients``
+    integrates the gradient from ``baseline`` (``free_space``: every lidar
+    reading at full range, the goal as in the state; ``zeros``: the zero
+    state) with ``steps`` Gauss-Legendre points. All on the pre-tanh ``z_v``,
+    then Eq. 2 and the mapping. The section is optional; its defaults are these.
+    """
+
+    method: AttributionMethod = "vanilla_gradient"
+    noise_sd: float = 0.05
+    samples: int = 16
+    seed: int = 0
+    baseline: Literal["free_space", "zeros"] = "free_space"
+    steps: int = 16
+
+
 @dataclass(frozen=True)
 class ScaleLabel:
     """The text shown at one point of the Likert scale."""
@@ -199,6 +223,7 @@ class Protocol:
     questionnaire: Questionnaire
     demographics: tuple[DemographicField, ...]
     freeform: tuple[FreeformQuestion, ...]
+    attribution: AttributionSettings = field(default_factory=AttributionSettings)
     source: str = field(default="", compare=False)
     content_hash: str = field(default="", compare=False)
 
@@ -270,6 +295,16 @@ def _validate(p: Protocol, file: str) -> None:
         fail("action.v_max", "expected v_max > v_min")
     if p.action.omega_min >= p.action.omega_max:
         fail("action.omega_max", "expected omega_max > omega_min")
+    if p.attribution.noise_sd <= 0:
+        fail("attribution.noise_sd", f"expected a positive SD, got {p.attribution.noise_sd}")
+    for key in ("samples", "steps"):
+        if getattr(p.attribution, key) < 1:
+            fail(
+                f"attribution.{key}",
+                f"expected a positive integer, got {getattr(p.attribution, key)}",
+            )
+    if p.attribution.seed < 0:
+        fail("attribution.seed", f"expected a seed >= 0, got {p.attribution.seed}")
     _validate_questionnaire(p.questionnaire, fail)
     _validate_demographics(p.demographics, fail)
     _unique([q.id for q in p.freeform], "freeform", "id", fail)

@@ -374,7 +374,7 @@ def generate_scenarios(
             f"{study_total} study scenarios cannot be split into {n_sets} equal sets"
         )
     nav = NavSettings.from_protocol(protocol)
-    explainer = Explainer(actor, nav)
+    explainer = Explainer(actor, nav, protocol.attribution)
     rng = np.random.default_rng(seed)
     catalog = catalog or default_catalog()
     distribution = settings.distribution(nav.robot.radius_m)

@@ -122,7 +122,7 @@ def load_inputs(
         settings=settings,
         scenario_set=scenario_set,
         scenario_hash=file_hash(scenarios_file),
-        explainer=Explainer(policy.actor, settings),
+        explainer=Explainer(policy.actor, settings, protocol.attribution),
         policy_hash=policy.content_hash,
         study_seed=scenario_set.seed if study_seed is None else study_seed,
     )

@@ -104,7 +104,7 @@ def material_from_rollouts(
     else:
         torch.manual_seed(seed)
         actor = ActorNetwork(settings.state_size, 2, (256, 128, 64))
-    explainer = Explainer(actor, settings)
+    explainer = Explainer(actor, settings, protocol.attribution)
     rng = np.random.default_rng(seed)
     material = []
     for i in range(count):

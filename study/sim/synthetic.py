@@ -84,7 +84,7 @@ def synthetic_inputs(
         settings=settings,
         scenario_set=scenario_set,
         scenario_hash=HASH,
-        explainer=Explainer(actor, settings),
+        explainer=Explainer(actor, settings, protocol.attribution),
         policy_hash=HASH,
         study_seed=seed,
     )

@@ -27,6 +27,7 @@ part that is projected, ``g[..., 15:]`` the goal part, kept for Fig. 5.
 from __future__ import annotations
 
 import math
+import typing
 from dataclasses import dataclass
 from typing import Literal, TypeVar
 
@@ -39,6 +40,7 @@ from study.nav.geometry import NO_HIT
 from study.nav.sensing import pooled_ray_index, sector_ray_index
 from study.nav.settings import NavSettings, default_settings
 from study.policy.network import ActorNetwork
+from study.protocol import AttributionMethod, AttributionSettings
 from study.xai.errors import AttributionError
 
 Output = Literal["pre_tanh", "tanh", "velocity"]
@@ -391,3 +393,79 @@ def ground_truth(importance: ArrayLike, object_ids: tuple[str, ...] | list[str])
         tied_groups=tuple(groups),
         constant=len(ids) > 0 and bool(np.all(values == values[0])),
     )
+
+
+# --- attribution methods beyond Vanilla Gradient (issue 11; docs/xai.md) ----------------------
+
+METHODS: tuple[AttributionMethod, ...] = typing.get_args(AttributionMethod)
+
+
+def smoothgrad_noise(settings: AttributionSettings, state_size: int) -> NDArray[np.float32]:
+    """The SmoothGrad noise draws ``(samples, state_size)``: N(0, noise_sd^2), fixed by ``seed``.
+
+    Every state gets the same draws, so an explanation is a function of the
+    state alone (the server, the generator and a replay agree).
+    """
+    rng = np.random.default_rng(settings.seed)
+    return rng.normal(0.0, settings.noise_sd, (settings.samples, state_size)).astype(np.float32)
+
+
+def integration_points(steps: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Gauss-Legendre ``(alphas, weights)`` on [0, 1] (captum's default ``gausslegendre``)."""
+    nodes, weights = np.polynomial.legendre.leggauss(steps)
+    return 0.5 * (nodes + 1.0), 0.5 * weights
+
+
+def ig_baseline(
+    states: NDArray[np.float32], baseline: Literal["free_space", "zeros"], lidar_size: int
+) -> NDArray[np.float32]:
+    """The Integrated-Gradients baseline of each state (same shape).
+
+    ``free_space``: every lidar reading at full range (1.0: nothing seen), the
+    goal entries as in the state (so they get no attribution); ``zeros``: the
+    zero state.
+    """
+    if baseline == "zeros":
+        return np.zeros_like(states)
+    if baseline != "free_space":
+        raise AttributionError(f"baseline must be 'free_space' or 'zeros', got {baseline!r}")
+    result = np.array(states, dtype=np.float32, copy=True)
+    result[..., :lidar_size] = 1.0
+    return result
+
+
+def method_attribution(
+    actor: ActorNetwork,
+    states: ArrayLike,
+    settings: AttributionSettings | None = None,
+    *,
+    lidar_size: int = 15,
+) -> NDArray[np.float32]:
+    """The reference (torch autograd) attribution of ``z_v`` by the settings' method, (N, 17).
+
+    ``vanilla_gradient``: :func:`vanilla_gradient`. ``smoothgrad``: the mean
+    of the gradient at ``s + eps_i`` over :func:`smoothgrad_noise`.
+    ``integrated_gradients``: ``(s - b) * sum_k w_k grad(b + alpha_k (s - b))``
+    with :func:`integration_points` and :func:`ig_baseline`. The live path
+    (:class:`study.xai.live.Explainer`) computes the same without torch.
+    """
+    settings = settings or AttributionSettings()
+    array = np.asarray(states, dtype=np.float32)
+    single = array.ndim == 1
+    batch = array.reshape(-1, actor.state_size)
+    if settings.method == "vanilla_gradient":
+        result = vanilla_gradient(actor, batch)
+    elif settings.method == "smoothgrad":
+        noise = smoothgrad_noise(settings, actor.state_size)
+        noisy = (batch[:, None, :] + noise[None]).reshape(-1, actor.state_size)
+        result = vanilla_gradient(actor, noisy).reshape(len(batch), len(noise), -1).mean(axis=1)
+    elif settings.method == "integrated_gradients":
+        alphas, weights = integration_points(settings.steps)
+        base = ig_baseline(batch, settings.baseline, lidar_size)
+        path = base[:, None, :] + alphas[None, :, None].astype(np.float32) * (batch - base)[:, None]
+        grads = vanilla_gradient(actor, path.reshape(-1, actor.state_size).astype(np.float32))
+        grads = grads.reshape(len(batch), len(alphas), -1).astype(np.float64)
+        result = ((grads * weights[None, :, None]).sum(axis=1) * (batch - base)).astype(np.float32)
+    else:
+        raise AttributionError(f"method must be one of {list(METHODS)}, got {settings.method!r}")
+    return result[0] if single else result

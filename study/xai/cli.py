@@ -19,6 +19,7 @@ how robust its ground truth is (:mod:`study.xai.stability`), writing
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -78,6 +79,15 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "--yaw-deg", type=float, default=1.0, help="heading step of the grid (default 1 deg)"
     )
     stability.add_argument(
+        "--method",
+        choices=("vanilla_gradient", "smoothgrad", "integrated_gradients"),
+        default=None,
+        help="attribution method (default: the protocol's, vanilla_gradient)",
+    )
+    stability.add_argument("--noise-sd", type=float, default=None, help="smoothgrad noise SD")
+    stability.add_argument("--samples", type=int, default=None, help="smoothgrad samples")
+    stability.add_argument("--steps", type=int, default=None, help="integrated-gradients steps")
+    stability.add_argument(
         "--only", nargs="+", default=None, metavar="ID", help="only these scenario ids"
     )
     stability.set_defaults(func=run_stability)
@@ -124,7 +134,8 @@ def run_stability(args: argparse.Namespace) -> int:
     path = args.scenario_file or DEFAULT_SCENARIOS_PATH
     scenarios = load_scenarios(path)
     actor, policy_name = _load_actor(args)
-    explainer = Explainer(actor)
+    attribution = _attribution_settings(args)
+    explainer = Explainer(actor, attribution=attribution)
     records = (*scenarios.training, *scenarios.study)
     if args.only:
         unknown = sorted(set(args.only) - {s.id for s in records})
@@ -136,6 +147,7 @@ def run_stability(args: argparse.Namespace) -> int:
         for s in tqdm(records, desc="scenarios", unit="scenario")
     ]
     summary = summarise(drives)
+    summary["method"] = attribution.method
     summary["file_ranking_matches"] = sum(
         d.ranking == s.expected.ranking for d, s in zip(drives, records, strict=True)
     )
@@ -147,6 +159,7 @@ def run_stability(args: argparse.Namespace) -> int:
         writer.writerows(rows)
     report = {
         "policy": policy_name,
+        "attribution": dataclasses.asdict(attribution),
         "scenario_file": str(path),
         "grid": {
             "position_m": grid.position_m,
@@ -173,10 +186,27 @@ def run_stability(args: argparse.Namespace) -> int:
     return 0
 
 
+def _attribution_settings(args: argparse.Namespace) -> Any:
+    """The protocol's attribution settings with the command line's overrides, validated."""
+    from study.protocol import load_protocol
+
+    settings = load_protocol().attribution
+    overrides = {
+        key: getattr(args, key)
+        for key in ("method", "noise_sd", "samples", "steps")
+        if getattr(args, key) is not None
+    }
+    settings = dataclasses.replace(settings, **overrides)
+    if settings.noise_sd <= 0 or settings.samples < 1 or settings.steps < 1:
+        raise StudyError("--noise-sd must be > 0, --samples and --steps at least 1")
+    return settings
+
+
 def _stability_title(summary: dict[str, Any], grid: Any) -> str:
     n = summary["scenarios"]
     return (
-        f"{n} scenarios; halt pose moved by {len(grid.halt_offsets())} grid points "
+        f"{summary.get('method', 'vanilla_gradient')}: {n} scenarios; halt pose moved by "
+        f"{len(grid.halt_offsets())} grid points "
         f"(+-{grid.position_m * 100:g} cm, +-{grid.yaw_deg:g} deg): full ranking changed in "
         f"{summary['halt_ranking_changed']:.0%}, top object in {summary['halt_top_changed']:.0%}, "
         f"{summary['halt_all_kept']} of {n} always kept\n"

@@ -31,13 +31,18 @@ from threadpoolctl import threadpool_limits
 from torch import nn
 
 from study.nav.settings import NavSettings, default_settings
+from study.protocol import AttributionSettings
 from study.xai.attribution import (
     LINEAR_VELOCITY,
+    METHODS,
     MappingMode,
     affine_from_unit,
+    ig_baseline,
+    integration_points,
     object_importance,
     postprocess,
     sech_squared,
+    smoothgrad_noise,
 )
 from study.xai.errors import AttributionError
 
@@ -126,8 +131,19 @@ class Explainer:
     gain, and the server runs one explainer call per headset step anyway.
     """
 
-    def __init__(self, actor: nn.Module, settings: NavSettings | None = None) -> None:
+    def __init__(
+        self,
+        actor: nn.Module,
+        settings: NavSettings | None = None,
+        attribution: AttributionSettings | None = None,
+    ) -> None:
         self.settings = settings or default_settings()
+        self.attribution = attribution or AttributionSettings()
+        if self.attribution.method not in METHODS:
+            raise AttributionError(
+                f"attribution method must be one of {list(METHODS)}, got "
+                f"{self.attribution.method!r}"
+            )
         layers = _linear_layers(actor)
         self._weights = [w for w, _ in layers]
         self._weights_t = [np.ascontiguousarray(w.T) for w, _ in layers]
@@ -144,6 +160,14 @@ class Explainer:
             )
         limits = self.settings.action
         self._dv_da = (limits.v_max - limits.v_min) / 2.0
+        method = self.attribution
+        self._noise = smoothgrad_noise(method, self.state_size)
+        alphas, weights = integration_points(method.steps)
+        self._alphas = alphas.astype(np.float32)[:, None]
+        self._ig_weights = weights
+        self._samples = {"vanilla_gradient": 1, "smoothgrad": method.samples}.get(
+            method.method, method.steps
+        )
 
     def explain(
         self,
@@ -159,7 +183,8 @@ class Explainer:
         if s.shape != (self.state_size,):
             raise AttributionError(f"state must have shape ({self.state_size},), got {s.shape}")
         z, dz_ds = self._activation_and_gradient(s)
-        g_star, degenerate = postprocess(dz_ds[: self.sectors])
+        attribution = dz_ds if self._samples == 1 else self._method_attribution(s[None])[0]
+        g_star, degenerate = postprocess(attribution[: self.sectors])
         limits = self.settings.action
         action = np.tanh(z)
         a_v, a_omega = action.tolist()
@@ -192,7 +217,8 @@ class Explainer:
             raise AttributionError(f"states must have shape (N, {self.state_size}), got {s.shape}")
         with threadpool_limits(limits=1, user_api="blas"):
             z, dz_ds = self._batched_activation_and_gradient(s)
-            g_star, degenerate = postprocess(dz_ds[:, : self.sectors])
+            attribution = dz_ds if self._samples == 1 else self._method_attribution(s)
+            g_star, degenerate = postprocess(attribution[:, : self.sectors])
             importance = object_importance(g_star, distances, hit_index, n_objects, mode=mode)
         limits = self.settings.action
         action = np.tanh(z)
@@ -228,6 +254,40 @@ class Explainer:
             return self._activation_and_gradient(s)[1]
         with threadpool_limits(limits=1, user_api="blas"):
             return self._batched_activation_and_gradient(s)[1]
+
+    def attribute(self, states: ArrayLike) -> F32:
+        """The method's attribution of ``z_v`` for one state (17,) or a batch (N, 17) (float32)."""
+        s = np.asarray(states, dtype=np.float32)
+        batch = s.reshape(-1, self.state_size)
+        with threadpool_limits(limits=1, user_api="blas"):
+            if self._samples == 1:
+                result = self._batched_activation_and_gradient(batch)[1]
+            else:
+                result = self._method_attribution(batch)
+        return result[0] if s.ndim == 1 else result
+
+    def _method_attribution(self, s: F32) -> F32:
+        """SmoothGrad or Integrated Gradients of ``z_v`` for (N, 17) states, in state chunks."""
+        result = np.empty_like(s)
+        per_chunk = max(1, BATCH_CHUNK // self._samples)
+        method = self.attribution.method
+        for start in range(0, len(s), per_chunk):
+            rows = s[start : start + per_chunk]
+            n, k = len(rows), self._samples
+            if method == "smoothgrad":
+                points = (rows[:, None, :] + self._noise[None]).reshape(n * k, -1)
+                grads = self._activation_and_gradient(points)[1].reshape(n, k, -1)
+                result[start : start + n] = grads.mean(axis=1)
+            else:
+                base = ig_baseline(rows, self.attribution.baseline, self.sectors)
+                delta = rows - base
+                points = (base[:, None, :] + self._alphas[None] * delta[:, None, :]).reshape(
+                    n * k, -1
+                )
+                grads = self._activation_and_gradient(points)[1].reshape(n, k, -1)
+                summed = np.einsum("nkd,k->nd", grads, self._ig_weights)
+                result[start : start + n] = summed * delta
+        return result
 
     def _batched_activation_and_gradient(self, s: F32) -> tuple[F32, F32]:
         """:meth:`_activation_and_gradient` in chunks of :data:`BATCH_CHUNK` states."""
