@@ -1,0 +1,402 @@
+// The 3-D scene: floor, furniture per catalog class, robot, goal, the robot -> goal line,
+// the lidar rays and the XAI outlines. Coordinates: world (x, y) -> three (x, 0, -y),
+// height -> three y; a world yaw is a rotation of the same angle about three's +y.
+import * as THREE from 'three';
+import { labelTexture } from './text.js';
+
+export const ROBOT_RADIUS = 0.25;
+export const LIDAR_HEIGHT = 0.42;
+const OUTLINE_MIN_M = 0.015;
+const OUTLINE_MAX_M = 0.16;
+const CIRCLE_SEGMENTS = 48;
+
+/** World 2-D point -> three.js position (y up, world y along three -z). */
+export function toThree(x, y, height = 0, out = new THREE.Vector3()) {
+  return out.set(x, height, -y);
+}
+
+function material(color, options = {}) {
+  return new THREE.MeshStandardMaterial({ color, roughness: 0.75, metalness: 0.05, ...options });
+}
+
+const WOOD = material(0xb98a5a);
+const DARK_WOOD = material(0x7a5334);
+const CARDBOARD = material(0xc8a26b);
+const METAL = material(0x8d99a6, { metalness: 0.4, roughness: 0.45 });
+const FABRIC = material(0x4f6d8f);
+const CUSHION = material(0x5f7fa3);
+const POT = material(0xa45a3c);
+const LEAF = material(0x3f8f4a);
+const BIN = material(0x5b6773, { metalness: 0.3 });
+const CABINET = material(0xd9d4c7);
+const HANDLE = material(0x333a44, { metalness: 0.6 });
+
+function box(w, h, d, mat, x = 0, y = 0, z = 0) {
+  const mesh = new THREE.Mesh(new THREE.BoxGeometry(w, h, d), mat);
+  mesh.position.set(x, y, z);
+  mesh.castShadow = true;
+  return mesh;
+}
+
+function cylinder(rTop, rBottom, h, mat, y = 0, segments = 32) {
+  const mesh = new THREE.Mesh(new THREE.CylinderGeometry(rTop, rBottom, h, segments), mat);
+  mesh.position.y = y;
+  mesh.castShadow = true;
+  return mesh;
+}
+
+/**
+ * Furniture for one obstacle, in its own frame: x along `length`, z along `width` (the
+ * world's own y, mapped to three -z), y up to `height`; sized to the footprint exactly.
+ */
+export function furniture(o) {
+  const L = o.length;
+  const W = o.width;
+  const H = o.height;
+  const g = new THREE.Group();
+  switch (o.class) {
+    case 'chair': {
+      const seat = Math.min(0.47, H * 0.5);
+      const leg = 0.04;
+      for (const sx of [-1, 1]) for (const sz of [-1, 1]) g.add(box(leg, seat, leg, METAL, sx * (L / 2 - leg), seat / 2, sz * (W / 2 - leg)));
+      g.add(box(L, 0.06, W, WOOD, 0, seat, 0));
+      g.add(box(0.06, H - seat, W, WOOD, -L / 2 + 0.03, seat + (H - seat) / 2, 0));
+      break;
+    }
+    case 'table': {
+      const leg = 0.06;
+      for (const sx of [-1, 1]) for (const sz of [-1, 1]) g.add(box(leg, H - 0.04, leg, DARK_WOOD, sx * (L / 2 - 0.08), (H - 0.04) / 2, sz * (W / 2 - 0.08)));
+      g.add(box(L, 0.04, W, WOOD, 0, H - 0.02, 0));
+      break;
+    }
+    case 'shelf': {
+      const side = 0.04;
+      g.add(box(side, H, W, DARK_WOOD, -L / 2 + side / 2, H / 2, 0));
+      g.add(box(side, H, W, DARK_WOOD, L / 2 - side / 2, H / 2, 0));
+      g.add(box(L, H, 0.02, DARK_WOOD, 0, H / 2, W / 2 - 0.01));
+      const boards = 5;
+      for (let i = 0; i < boards; i += 1) g.add(box(L - 2 * side, 0.03, W, WOOD, 0, 0.015 + (i * (H - 0.03)) / (boards - 1), 0));
+      // a few books so it reads as a shelf
+      const colors = [0x9b2c2c, 0x2c5282, 0x276749, 0xb7791f];
+      for (let i = 0; i < boards - 1; i += 1) {
+        const y0 = 0.03 + (i * (H - 0.03)) / (boards - 1);
+        const bookH = Math.min(0.26, (H / (boards - 1)) * 0.7);
+        for (let j = 0; j < 3; j += 1) g.add(box(0.08, bookH, W * 0.7, material(colors[(i + j) % 4]), -L / 2 + 0.15 + j * 0.11 + i * 0.05, y0 + bookH / 2, -W * 0.05));
+      }
+      break;
+    }
+    case 'cabinet': {
+      g.add(box(L, H, W, CABINET, 0, H / 2, 0));
+      g.add(box(0.01, H * 0.94, W * 0.96, material(0xc9c3b4), L / 2 + 0.001, H / 2, 0));
+      g.add(box(0.02, 0.18, 0.03, HANDLE, L / 2 + 0.012, H * 0.6, W * 0.12));
+      g.add(box(0.02, 0.18, 0.03, HANDLE, L / 2 + 0.012, H * 0.6, -W * 0.12));
+      break;
+    }
+    case 'sofa': {
+      const seatH = H * 0.5;
+      g.add(box(L, seatH, W, FABRIC, 0, seatH / 2, 0));
+      g.add(box(L, H - seatH, W * 0.25, FABRIC, 0, seatH + (H - seatH) / 2, W / 2 - W * 0.125));
+      g.add(box(L * 0.1, H * 0.72 - seatH, W, FABRIC, -L / 2 + L * 0.05, seatH + (H * 0.72 - seatH) / 2, 0));
+      g.add(box(L * 0.1, H * 0.72 - seatH, W, FABRIC, L / 2 - L * 0.05, seatH + (H * 0.72 - seatH) / 2, 0));
+      g.add(box(L * 0.78, 0.08, W * 0.7, CUSHION, 0, seatH + 0.04, -W * 0.1));
+      break;
+    }
+    case 'plant': {
+      const r = L / 2;
+      const potH = Math.min(0.4, H * 0.35);
+      g.add(cylinder(r * 0.7, r * 0.5, potH, POT, potH / 2));
+      const foliage = new THREE.Mesh(new THREE.IcosahedronGeometry(1, 1), LEAF);
+      foliage.scale.set(r, (H - potH) / 2, r);
+      foliage.position.y = potH + (H - potH) / 2;
+      foliage.castShadow = true;
+      g.add(foliage);
+      break;
+    }
+    case 'bin': {
+      const r = L / 2;
+      g.add(cylinder(r, r * 0.85, H, BIN, H / 2));
+      g.add(cylinder(r * 1.02, r * 1.02, 0.03, HANDLE, H - 0.015));
+      break;
+    }
+    case 'box':
+    default: {
+      if (o.shape === 'circle') {
+        g.add(cylinder(L / 2, L / 2, H, CARDBOARD, H / 2));
+      } else {
+        g.add(box(L, H, W, CARDBOARD, 0, H / 2, 0));
+        g.add(box(L * 1.001, 0.05, 0.08, material(0xd8c08a), 0, H - 0.02, 0));
+      }
+    }
+  }
+  return g;
+}
+
+/** A flat band around a footprint, its width set in place (no allocation) by setWidth. */
+class OutlineBand {
+  constructor(o, mat) {
+    this.o = o;
+    const count = o.shape === 'circle' ? CIRCLE_SEGMENTS : 4;
+    this.count = count;
+    this.positions = new Float32Array(count * 2 * 3);
+    const index = [];
+    for (let i = 0; i < count; i += 1) {
+      const a = 2 * i;
+      const b = 2 * ((i + 1) % count);
+      index.push(a, a + 1, b, b, a + 1, b + 1);
+    }
+    const geometry = new THREE.BufferGeometry();
+    geometry.setAttribute('position', new THREE.BufferAttribute(this.positions, 3));
+    geometry.setIndex(index);
+    this.mesh = new THREE.Mesh(geometry, mat);
+    this.mesh.renderOrder = 2;
+    this.width = -1;
+    this.setWidth(0);
+  }
+
+  setWidth(width) {
+    if (width === this.width) return;
+    this.width = width;
+    const { o, positions, count } = this;
+    const margin = 0.02;
+    for (let i = 0; i < count; i += 1) {
+      let ix;
+      let iz;
+      let ox;
+      let oz;
+      if (o.shape === 'circle') {
+        const a = (i / count) * 2 * Math.PI;
+        const r = o.length / 2 + margin;
+        const c = Math.cos(a);
+        const s = Math.sin(a);
+        ix = r * c;
+        iz = r * s;
+        ox = (r + width) * c;
+        oz = (r + width) * s;
+      } else {
+        const sx = i === 0 || i === 3 ? 1 : -1;
+        const sz = i < 2 ? 1 : -1;
+        ix = sx * (o.length / 2 + margin);
+        iz = sz * (o.width / 2 + margin);
+        ox = sx * (o.length / 2 + margin + width);
+        oz = sz * (o.width / 2 + margin + width);
+      }
+      positions[6 * i] = ix;
+      positions[6 * i + 1] = 0;
+      positions[6 * i + 2] = iz;
+      positions[6 * i + 3] = ox;
+      positions[6 * i + 4] = 0;
+      positions[6 * i + 5] = oz;
+    }
+    this.mesh.geometry.attributes.position.needsUpdate = true;
+    this.mesh.visible = width > 0;
+  }
+}
+
+/** Everything of one trial's scenario, under `root` (the world frame). */
+export class TrialScene {
+  constructor(root, scenario, rays = 360, rangeM = 6.0) {
+    this.group = new THREE.Group();
+    root.add(this.group);
+    this.rays = rays;
+    this.range = rangeM;
+    this.objects = new Map();
+    this.outlines = new Map();
+    this.labels = new Map();
+    const outlineMaterial = new THREE.MeshBasicMaterial({ color: 0xf59e0b, side: THREE.DoubleSide, depthWrite: false, polygonOffset: true, polygonOffsetFactor: -2 });
+    for (const o of scenario.obstacles) {
+      const holder = new THREE.Group();
+      toThree(o.x, o.y, 0, holder.position);
+      holder.rotation.y = o.yaw;
+      const model = furniture(o);
+      model.traverse((child) => {
+        child.userData = { kind: 'object', id: o.id };
+      });
+      holder.add(model);
+      const band = new OutlineBand(o, outlineMaterial);
+      band.mesh.position.y = 0.012;
+      holder.add(band.mesh);
+      this.group.add(holder);
+      this.objects.set(o.id, { holder, model, obstacle: o });
+      this.outlines.set(o.id, band);
+    }
+    // goal: a green torus lying on the floor, with a soft pillar of light above it
+    this.goal = new THREE.Group();
+    const torus = new THREE.Mesh(new THREE.TorusGeometry(0.3, 0.05, 16, 48), material(0x22c55e, { emissive: 0x0f5f2a, emissiveIntensity: 0.6 }));
+    torus.rotation.x = Math.PI / 2;
+    torus.position.y = 0.06;
+    this.goal.add(torus);
+    toThree(scenario.goal.x, scenario.goal.y, 0, this.goal.position);
+    this.group.add(this.goal);
+    this.robot = makeRobot();
+    this.group.add(this.robot);
+    // robot -> goal line (2 vertices, updated in place)
+    this.goalLinePositions = new Float32Array(6);
+    const goalLine = new THREE.BufferGeometry();
+    goalLine.setAttribute('position', new THREE.BufferAttribute(this.goalLinePositions, 3));
+    this.goalLine = new THREE.Line(goalLine, new THREE.LineBasicMaterial({ color: 0x22c55e }));
+    this.goalLinePositions[3] = scenario.goal.x;
+    this.goalLinePositions[4] = 0.05;
+    this.goalLinePositions[5] = -scenario.goal.y;
+    this.group.add(this.goalLine);
+    // lidar: one LineSegments, 2 vertices per ray, positions and colours in place
+    this.rayPositions = new Float32Array(rays * 6);
+    this.rayColors = new Float32Array(rays * 6);
+    const rayGeometry = new THREE.BufferGeometry();
+    rayGeometry.setAttribute('position', new THREE.BufferAttribute(this.rayPositions, 3).setUsage(THREE.DynamicDrawUsage));
+    rayGeometry.setAttribute('color', new THREE.BufferAttribute(this.rayColors, 3).setUsage(THREE.DynamicDrawUsage));
+    this.rayLines = new THREE.LineSegments(rayGeometry, new THREE.LineBasicMaterial({ vertexColors: true, transparent: true, opacity: 0.75 }));
+    this.rayLines.frustumCulled = false;
+    this.rayLines.visible = false;
+    this.group.add(this.rayLines);
+    this.rayStep = (2 * Math.PI) / rays;
+    // stop sign above the robot
+    this.stop = new THREE.Sprite(new THREE.SpriteMaterial({ map: labelTexture('STOP', { bg: '#dc2626', fg: '#ffffff', shape: 'octagon' }), depthTest: false }));
+    this.stop.scale.set(0.45, 0.45, 1);
+    this.stop.visible = false;
+    this.stop.renderOrder = 5;
+    this.group.add(this.stop);
+  }
+
+  /** Robot, goal line and stop sign at a world pose (no allocation). */
+  setRobotPose(pose) {
+    toThree(pose.x, pose.y, 0, this.robot.position);
+    this.robot.rotation.y = pose.yaw;
+    this.goalLinePositions[0] = pose.x;
+    this.goalLinePositions[1] = 0.05;
+    this.goalLinePositions[2] = -pose.y;
+    this.goalLine.geometry.attributes.position.needsUpdate = true;
+    toThree(pose.x, pose.y, 1.25, this.stop.position);
+  }
+
+  /** Rewrite the ray segments from a cast at `pose`: green free, red on a hit. */
+  updateRays(pose, distances, hits) {
+    const p = this.rayPositions;
+    const c = this.rayColors;
+    const x0 = pose.x;
+    const z0 = -pose.y;
+    for (let i = 0; i < this.rays; i += 1) {
+      const a = pose.yaw + i * this.rayStep;
+      const d = distances[i];
+      const j = 6 * i;
+      p[j] = x0;
+      p[j + 1] = LIDAR_HEIGHT;
+      p[j + 2] = z0;
+      p[j + 3] = x0 + d * Math.cos(a);
+      p[j + 4] = LIDAR_HEIGHT;
+      p[j + 5] = z0 - d * Math.sin(a);
+      const hit = hits[i] >= 0;
+      const r = hit ? 0.94 : 0.13;
+      const g = hit ? 0.2 : 0.77;
+      const b = hit ? 0.2 : 0.37;
+      c[j] = r;
+      c[j + 1] = g;
+      c[j + 2] = b;
+      c[j + 3] = r;
+      c[j + 4] = g;
+      c[j + 5] = b;
+    }
+    this.rayLines.geometry.attributes.position.needsUpdate = true;
+    this.rayLines.geometry.attributes.color.needsUpdate = true;
+  }
+
+  /** Outline width per object from the server's importance in [0, 1] (0 or absent hides it). */
+  setImportance(importance) {
+    for (const [id, band] of this.outlines) {
+      const value = importance ? importance[id] ?? 0 : 0;
+      band.setWidth(value > 0 ? OUTLINE_MIN_M + (OUTLINE_MAX_M - OUTLINE_MIN_M) * Math.min(1, value) : 0);
+    }
+  }
+
+  /** Rank labels above the ranked objects (1 = most important). */
+  setRanking(ranking, textures) {
+    for (const [id, sprite] of this.labels) {
+      sprite.visible = false;
+      this.labels.delete(id);
+      this.group.remove(sprite);
+    }
+    ranking.forEach((id, i) => {
+      const entry = this.objects.get(id);
+      if (!entry) return;
+      const sprite = new THREE.Sprite(new THREE.SpriteMaterial({ map: textures[i], depthTest: false }));
+      sprite.scale.set(0.32, 0.32, 1);
+      sprite.renderOrder = 6;
+      toThree(entry.obstacle.x, entry.obstacle.y, entry.obstacle.height + 0.3, sprite.position);
+      this.group.add(sprite);
+      this.labels.set(id, sprite);
+    });
+  }
+
+  /**
+   * Where a pointer at `origin` (three world) should aim to hit object `id`: the first of
+   * a few points on it (centre, top, inset corners) that no other object hides, else its
+   * centre. In three world coordinates.
+   */
+  objectAim(id, origin = null, raycaster = null) {
+    const entry = this.objects.get(id);
+    if (!entry) return null;
+    const o = entry.obstacle;
+    const h = o.height;
+    const l = o.shape === 'circle' ? o.length * 0.25 : o.length * 0.3;
+    const w = o.shape === 'circle' ? o.length * 0.25 : o.width * 0.3;
+    const local = [[0, 0.6 * h, 0], [0, 0.9 * h, 0], [0, 0.3 * h, 0], [l, 0.8 * h, w], [-l, 0.8 * h, w], [l, 0.8 * h, -w], [-l, 0.8 * h, -w], [l, 0.4 * h, 0], [-l, 0.4 * h, 0], [0, 0.4 * h, w], [0, 0.4 * h, -w]];
+    const points = local.map(([x, y, z]) => entry.holder.localToWorld(new THREE.Vector3(x, y, z)));
+    if (origin && raycaster) {
+      const pickables = this.pickables();
+      for (const p of points) {
+        const direction = p.clone().sub(origin).normalize();
+        raycaster.set(origin, direction);
+        const hit = raycaster.intersectObjects(pickables, false)[0];
+        if (hit && hit.object.userData.id === id) return hit.point.clone();
+      }
+    }
+    return points[0];
+  }
+
+  pickables() {
+    const list = [];
+    for (const { model } of this.objects.values()) model.traverse((child) => child.isMesh && list.push(child));
+    return list;
+  }
+
+  dispose() {
+    this.group.parent?.remove(this.group);
+    this.group.traverse((child) => {
+      if (child.geometry) child.geometry.dispose();
+    });
+  }
+}
+
+function makeRobot() {
+  const robot = new THREE.Group();
+  const body = cylinder(ROBOT_RADIUS, ROBOT_RADIUS, 0.3, material(0xe5e7eb, { roughness: 0.4 }), 0.18, 40);
+  robot.add(body);
+  const bumper = cylinder(ROBOT_RADIUS * 1.02, ROBOT_RADIUS * 1.02, 0.05, material(0x374151), 0.06, 40);
+  robot.add(bumper);
+  // heading marker: a blue wedge on top pointing along the robot's +x (its heading)
+  const marker = new THREE.Mesh(new THREE.ConeGeometry(0.07, 0.2, 16), material(0x2563eb, { emissive: 0x1d4ed8, emissiveIntensity: 0.5 }));
+  marker.rotation.z = -Math.PI / 2;
+  marker.position.set(ROBOT_RADIUS * 0.55, 0.35, 0);
+  robot.add(marker);
+  const puck = cylinder(0.07, 0.07, 0.06, material(0x111827, { roughness: 0.3 }), LIDAR_HEIGHT - 0.03, 24);
+  robot.add(puck);
+  const mast = cylinder(0.02, 0.02, 0.06, material(0x111827), 0.36, 8);
+  robot.add(mast);
+  return robot;
+}
+
+/** The room: a floor with a grid and soft light, in the world frame. */
+export function buildRoom(scene, root) {
+  scene.background = new THREE.Color(0xdfe6ee);
+  scene.fog = new THREE.Fog(0xdfe6ee, 14, 30);
+  const hemi = new THREE.HemisphereLight(0xffffff, 0x9aa5b1, 1.6);
+  scene.add(hemi);
+  const sun = new THREE.DirectionalLight(0xffffff, 1.4);
+  sun.position.set(3, 8, 4);
+  scene.add(sun);
+  const floor = new THREE.Mesh(new THREE.CircleGeometry(30, 64), new THREE.MeshStandardMaterial({ color: 0xeef1f4, roughness: 0.95 }));
+  floor.rotation.x = -Math.PI / 2;
+  root.add(floor);
+  const grid = new THREE.GridHelper(40, 40, 0x9aa5b1, 0xc3cbd4);
+  grid.position.y = 0.002;
+  root.add(grid);
+}
