@@ -43,12 +43,19 @@ def save_figure(fig: Figure, stem: Path) -> list[Path]:
 
 
 def ranking_figure(by_condition: pd.DataFrame) -> Figure:
-    """Bars of mean tau per condition with SD error bars (the paper's ranking figure)."""
+    """Bars of mean tau per condition with SD error bars (the paper's ranking figure).
+
+    A condition without data (a pilot) keeps its place on the axis, marked "no data".
+    """
     fig, ax = plt.subplots(figsize=(4.2, 3.0), constrained_layout=True)
     names = by_condition["condition"].tolist()
+    x = np.arange(len(names))
+    ax.set_xticks(x, names)
+    for position in x[by_condition["M"].isna().to_numpy()]:
+        ax.text(position, 0.05, "no data", ha="center", va="bottom", fontsize=8, color="0.3")
     ax.bar(
-        names,
-        by_condition["M"],
+        x,
+        by_condition["M"].fillna(0.0),
         yerr=by_condition["SD"],
         capsize=4,
         color=[CONDITION_COLOURS.get(n, "grey") for n in names],
@@ -58,7 +65,8 @@ def ranking_figure(by_condition: pd.DataFrame) -> Figure:
     ax.set_ylabel("Kendall's τ (M, SD)")
     ax.set_xlabel("condition")
     ax.axhline(0.0, color="black", lw=0.6)
-    ax.set_ylim(min(-0.1, float((by_condition["M"] - by_condition["SD"]).min()) - 0.05), 1.0)
+    lowest = (by_condition["M"] - by_condition["SD"].fillna(0.0)).min()
+    ax.set_ylim(min(-0.1, float(lowest) - 0.05 if np.isfinite(lowest) else -0.1), 1.0)
     ax.set_title("Object ranking performance")
     return fig
 

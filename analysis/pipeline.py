@@ -144,7 +144,8 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
     )
     notes += violation_notes(timestamps)
     cells = _thin_cells_as_missing(cell_means(trials), policy.min_trials_per_cell, exclusions)
-    ranking = _anova(cells, "tau", "ranking", policy, exclusions, kept, notes)
+    names = {f"{c.xai}/{c.lidar}": c.name for c in protocol.conditions}
+    ranking = _anova(cells, "tau", "ranking", policy, exclusions, kept, notes, names)
     analysed = list(ranking.participants) if ranking.ran else kept
     ranking_cells = cells[cells["participant"].isin(analysed)]
 
@@ -155,7 +156,9 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
     measures = questionnaire_measures(protocol)
     q_cells = _questionnaire_cells(scored, protocol, measures)
     anovas = tuple(
-        _anova(q_cells, m.column, f"questionnaire {m.label}", policy, exclusions, kept, notes)
+        _anova(
+            q_cells, m.column, f"questionnaire {m.label}", policy, exclusions, kept, notes, names
+        )
         for m in measures
     )
     sipa_items = q.scales[0].items if q.scales else q.item_ids
@@ -344,14 +347,27 @@ def _anova(
     exclusions: list[Exclusion],
     expected: list[str],
     notes: list[str],
+    names: dict[str, str],
 ) -> AnovaResult:
+    """The rmANOVA of ``dv``; a stand-in that did not run (noted) below 2 complete participants.
+
+    ``names`` maps a cell (``False/True``: xai/lidar) to its condition name (``Lidar``).
+    """
     try:
         result = rm_anova_two_way(cells, dv=dv, expected=expected, levels=LEVELS)
     except TooFewParticipantsError as exc:
-        result = AnovaResult.not_run(
-            dv, ("XAI", "Lidar"), exc.n, exc.incomplete, str(exc), tuple(cells["participant"])
+        lacking = "; ".join(
+            f"{p} lacks {_named(m, names)}"
+            for p, m in exc.incomplete[["participant", "missing_cells"]].to_numpy().tolist()
         )
-        notes.append(f"{what} ANOVA not run: {exc}; everything else is computed")
+        reason = (
+            f"{exc.n} participant(s) with every condition ({lacking}); the rmANOVA needs at "
+            "least 2 complete participants"
+        )
+        result = AnovaResult.not_run(
+            dv, ("XAI", "Lidar"), exc.n, exc.incomplete, reason, tuple(cells["participant"])
+        )
+        notes.append(f"{what} ANOVA not run: {reason}; everything else is computed")
     if len(result.incomplete) and policy.incomplete_participants == "error":
         first = result.incomplete.iloc[0]
         raise PolicyError(
@@ -364,11 +380,16 @@ def _anova(
             Exclusion(
                 f"{what} ANOVA",
                 str(participant),
-                f"no {dv} in xai/lidar cell(s) {cells_missing}",
+                f"no {dv} in xai/lidar cell(s) {cells_missing} ({_named(cells_missing, names)})",
                 int(n_missing),
             )
         )
     return result
+
+
+def _named(cells: str, names: dict[str, str]) -> str:
+    """``False/True, True/True`` -> ``Lidar, XAI+Lidar`` (the protocol's condition names)."""
+    return ", ".join(names.get(c.strip(), c.strip()) for c in cells.split(","))
 
 
 def _complete(cells: pd.DataFrame, anova: AnovaResult, kept: list[str]) -> pd.DataFrame:
@@ -465,8 +486,17 @@ def _attention_sensitivity(
     )
     rows = []
     for measure, analysed in zip(measures, anovas, strict=True):
+        if not analysed.ran:
+            continue
         alternative = _anova(
-            other_cells, measure.column, f"sensitivity {measure.label}", other_policy, [], kept, []
+            other_cells,
+            measure.column,
+            f"sensitivity {measure.label}",
+            other_policy,
+            [],
+            kept,
+            [],
+            {f"{c.xai}/{c.lidar}": c.name for c in protocol.conditions},
         )
         for i, effect in enumerate(analysed.table["effect"]):
             a, b = analysed.table.iloc[i], alternative.table.iloc[i]

@@ -76,9 +76,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         default="normal",
         help="Monte-Carlo participants: multivariate normal or study.sim's model",
     )
-    parser.add_argument(
-        "--seed", type=int, default=0, help="Monte-Carlo random seed (default: 0)"
-    )
+    parser.add_argument("--seed", type=int, default=0, help="Monte-Carlo random seed (default: 0)")
     parser.add_argument("--out", type=Path, default=Path("reports/power"), help="output folder")
     parser.add_argument("--quiet", action="store_true", help="no progress display")
     parser.set_defaults(func=run)

@@ -179,8 +179,13 @@ def _register_fonts() -> None:
 
 
 def markup(text: str) -> str:
-    """Escaped paragraph text with Markdown italics (``*F*``) as reportlab's ``<i>``."""
-    return re.sub(r"\*([^*\s][^*]*?)\*", r"<i>\1</i>", _escape(text))
+    """Escaped paragraph text with Markdown italics (``*F*``) as reportlab's ``<i>``.
+
+    A subscript written right after an italic symbol (``*p*Holm``, ``*d*z``,
+    ``*M*diff``, ``*r*rb``) is set as a subscript.
+    """
+    italic = re.sub(r"\*([^*\s][^*]*?)\*", r"<i>\1</i>", _escape(text))
+    return re.sub(r"</i>(Holm|diff|rb|z)\b", r"</i><sub>\1</sub>", italic)
 
 
 def _escape(text: str) -> str:

@@ -267,7 +267,7 @@ def test_a_pilot_with_two_of_four_conditions_gets_everything_but_the_anova(
     printed = capsys.readouterr()
     assert "ranking ANOVA not run (0 participant(s) with every condition" not in printed.out
     assert "ranking ANOVA not run (0 complete participant(s), needs 2)" in printed.out
-    assert "P001 lacks False/True, True/True" in printed.err
+    assert "P001 lacks Lidar, XAI+Lidar" in printed.err
     assert "the rmANOVA needs at least 2 complete participants" in printed.err
     scores = pd.read_csv(out / "trial_scores.csv", keep_default_na=False, na_values=[""])
     assert set(scores["condition"]) == {"None", "XAI"} and len(scores) > 0
@@ -282,7 +282,7 @@ def test_a_pilot_with_two_of_four_conditions_gets_everything_but_the_anova(
     for figure in ("ranking", "survey"):
         assert (out / "figures" / f"{figure}.png").stat().st_size > 0
     results = (out / "results.md").read_text(encoding="utf-8")
-    assert "The ranking rmANOVA was not run: tau: 0 participant(s) with every condition" in results
+    assert "The ranking rmANOVA was not run: 0 participant(s) with every condition" in results
     assert "nan" not in results
     assert (out / "report.pdf").stat().st_size > 0
 
