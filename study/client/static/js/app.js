@@ -86,9 +86,9 @@ scene.add(hud);
 const big = new Panel(1.6, 1.0, 700);
 big.group.position.set(0, 1.45, -1.6);
 hud.add(big.group);
-const bar = new Panel(1.1, 0.3, 700);
-bar.group.position.set(0, 0.95, -1.05);
-bar.group.rotation.x = -0.45;
+const bar = new Panel(1.1, 0.42, 700);
+bar.group.position.set(0, 0.82, -1.0);
+bar.group.rotation.x = -0.6;
 hud.add(bar.group);
 big.group.visible = false;
 bar.group.visible = false;
@@ -422,7 +422,7 @@ function refreshPanels() {
       kicker: label,
       title: notice || 'Press A to start the robot',
       titleSize: 40,
-      buttons: notice ? [] : [{ id: 'start', label: 'Start (A)', x: bar.canvas.width - 40 - 260, y: 60, w: 260, h: 96, style: 'primary' }],
+      buttons: notice ? [] : [{ id: 'start', label: 'Start (A)', x: bar.canvas.width - 40 - 260, y: bar.canvas.height - 40 - 88, w: 260, h: 88, style: 'primary' }],
     };
   } else if (phase === 'ranking' && trial) {
     const n = trial.ranking.length;
@@ -430,15 +430,15 @@ function refreshPanels() {
     const buttons = [];
     const BW = bar.canvas.width;
     if (!trial.rankingSent) {
-      if (n > 0) buttons.push({ id: 'reset', label: 'Reset (B)', x: BW - 40 - 230 - 20 - 260, y: 80, w: 230, h: 96 });
-      if (n === total) buttons.push({ id: 'confirm', label: 'Confirm', x: BW - 40 - 260, y: 80, w: 260, h: 96, style: 'primary' });
+      const BY = bar.canvas.height - 40 - 88;
+      if (n > 0) buttons.push({ id: 'reset', label: 'Reset (B)', x: BW - 40 - 230 - 20 - 260, y: BY, w: 230, h: 88 });
+      if (n === total) buttons.push({ id: 'confirm', label: 'Confirm (Enter)', x: BW - 40 - 260, y: BY, w: 260, h: 88, size: 32, style: 'primary' });
     }
     barSpec = {
       kicker: 'Ranking',
       title: trial.rankingSent ? notice || 'Ranking sent.' : n === total ? 'All ranked. Confirm or reset.' : `Point at the object ranked ${n + 1} of ${total}`,
       titleSize: 36,
-      body: trial.rankingSent ? '' : notice,
-      bodySize: 24,
+      footer: trial.rankingSent ? '' : notice,
       buttons,
     };
   } else if (phase === 'questionnaire' && questionnaire) {

@@ -49,8 +49,8 @@ const COLORS = {
   card: '#ffffff',
   ink: '#e8edf3',
   muted: '#b8c3d1',
-  button: '#2d3b4c',
-  buttonHover: '#3b4f66',
+  button: '#3b4f66',
+  buttonHover: '#52698a',
   accent: '#2563eb',
   accentHover: '#3b82f6',
   ok: '#15803d',
@@ -77,7 +77,7 @@ export class Panel {
     this.texture.anisotropy = 4;
     this.mesh = new THREE.Mesh(
       new THREE.PlaneGeometry(widthM, heightM),
-      new THREE.MeshBasicMaterial({ map: this.texture, transparent: true, toneMapped: false }),
+      new THREE.MeshBasicMaterial({ map: this.texture, transparent: true, toneMapped: false, depthTest: false }),
     );
     this.mesh.renderOrder = 10;
     this.group = new THREE.Group();

@@ -396,7 +396,7 @@ export function buildRoom(scene, root) {
   const floor = new THREE.Mesh(new THREE.CircleGeometry(30, 64), new THREE.MeshStandardMaterial({ color: 0xeef1f4, roughness: 0.95 }));
   floor.rotation.x = -Math.PI / 2;
   root.add(floor);
-  const grid = new THREE.GridHelper(40, 40, 0x9aa5b1, 0xc3cbd4);
-  grid.position.y = 0.002;
+  const grid = new THREE.GridHelper(40, 40, 0x7d8a99, 0xa9b4c0);
+  grid.position.y = 0.004;
   root.add(grid);
 }
