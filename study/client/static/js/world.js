@@ -396,7 +396,11 @@ export function buildRoom(scene, root) {
   const floor = new THREE.Mesh(new THREE.CircleGeometry(30, 64), new THREE.MeshStandardMaterial({ color: 0xeef1f4, roughness: 0.95 }));
   floor.rotation.x = -Math.PI / 2;
   root.add(floor);
-  const grid = new THREE.GridHelper(40, 40, 0x7d8a99, 0xa9b4c0);
+  const grid = new THREE.GridHelper(40, 40, 0x5b6675, 0x7d8896);
+  grid.material.transparent = true;
+  grid.material.opacity = 0.55;
+  grid.material.depthWrite = false;
+  grid.renderOrder = 1;
   grid.position.y = 0.004;
   root.add(grid);
 }
