@@ -148,7 +148,7 @@ def test_the_bare_address_follows_the_live_session_of_the_day(
 
 
 def test_after_a_crash_the_card_lists_the_interrupted_session_first_with_resume_and_abort(
-    lobby_study: LiveStudy, page: Any
+    lobby_study: LiveStudy, page: Any, artifacts_dir: Path
 ) -> None:
     from study.server.launch import start_lobby_server
 
@@ -182,6 +182,7 @@ def test_after_a_crash_the_card_lists_the_interrupted_session_first_with_resume_
         assert page.inner_text("#btn-start") == "Resume P001"  # not the next new participant
         assert "interrupted" in page.inner_text("#setup-proposal")
         assert rows.nth(0).locator("button[data-action=resume]").inner_text() == "Resume P001"
+        page.screenshot(path=str(artifacts_dir / "console_interrupted.png"), full_page=True)
 
         # Abort needs a reason; without one nothing changes.
         rows.nth(0).locator("button[data-action=abort]").click()
