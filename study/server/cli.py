@@ -10,13 +10,13 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from study.client import CLIENT_PATH
 from study.protocol import DEFAULT_PROTOCOL_PATH
 
 if TYPE_CHECKING:
     from study.server.app import StudyServer
     from study.server.certificate import ServerCertificate
 
-CLIENT_PATH = "/client/"  # where study.client's page is served
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 ANY_HOST = ("0.0.0.0", "::", "")
 

@@ -1,0 +1,87 @@
+"""Fixtures of the participant client's browser tests: the real server and Chromium with iwer.
+
+Chromium is Debian's, driven by Playwright (``tests/console/conftest.py`` has the
+launch flags); iwer 2.5.0 comes from ``node_modules`` (``make test`` runs ``npm ci``)
+and is injected into each emulated-Quest page, never served.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.client.harness import IWER_JS, ClientStudy, Quest, iwer_init_script
+from tests.console.conftest import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, LoopThread
+
+VIEWPORT = {"width": 640, "height": 400}
+
+
+@pytest.fixture(scope="module")
+def client_browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
+    """Headless Debian Chromium (a fresh profile), module-scoped like the console's."""
+    if not CHROMIUM.exists() or shutil.which(str(CHROMIUM)) is None:
+        pytest.skip("browser tests need Debian's chromium: apt-get install -y chromium")
+    if not IWER_JS.exists():
+        pytest.skip(f"the emulated Quest needs {IWER_JS}: run `make test` (npm ci)")
+    sync_api = pytest.importorskip("playwright.sync_api")
+    with sync_api.sync_playwright() as playwright:
+        context = playwright.chromium.launch_persistent_context(
+            str(tmp_path_factory.mktemp("client-chromium")),
+            executable_path=str(CHROMIUM),
+            args=[*CHROMIUM_ARGS, "--enable-unsafe-swiftshader"],
+            headless=True,
+            viewport=VIEWPORT,
+            ignore_https_errors=True,
+        )
+        yield context
+        context.close()
+
+
+@pytest.fixture
+def artifacts() -> Path:
+    folder = ARTIFACTS / "client"
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+@pytest.fixture
+def open_quest(client_browser: Any, artifacts: Path) -> Iterator[Callable[..., Quest]]:
+    """Open the client page in a new tab: an emulated Quest 3 (``xr=True``) or a desktop."""
+    pages: list[Any] = []
+
+    def open_page(url: str, *, xr: bool = True) -> Quest:
+        page = client_browser.new_page()
+        page.set_default_timeout(120_000)
+        if xr:
+            page.add_init_script(iwer_init_script())
+        pages.append(page)
+        page.goto(url)
+        return Quest(page, xr=xr, screenshots=artifacts)
+
+    yield open_page
+    for page in pages:
+        page.close()
+
+
+def make_study(tmp_path: Path, trials_per_block: int, clock_speed: float) -> ClientStudy:
+    """A server for one participant with a short synthetic study (or the shipped one at 12)."""
+    from study.sim.synthetic import reduced_protocol, synthetic_inputs
+
+    inputs = synthetic_inputs(reduced_protocol(tmp_path, trials_per_block), study="clienttest")
+    return ClientStudy(LoopThread(), inputs, tmp_path / "raw", "clienttest", clock_speed)
+
+
+@pytest.fixture
+def short_study(tmp_path: Path) -> Iterator[ClientStudy]:
+    """Training and one trial per block, the robot at 10x (a short protocol), started."""
+    study = make_study(tmp_path, trials_per_block=1, clock_speed=10.0)
+    study.start()
+    try:
+        yield study
+    finally:
+        study.stop()
+        study.loop_thread.close()
