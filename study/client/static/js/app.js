@@ -528,7 +528,13 @@ function pageStatus(phase) {
 
 // -- server messages --------------------------------------------------------------------
 
+const OUTSIDE_TRIALS = new Set(['demographics_form', 'instructions', 'questionnaire_form', 'freeform_form', 'done', 'aborted']);
+
 function onMessage(message) {
+  if (OUTSIDE_TRIALS.has(message.type)) {
+    hooks.trial = null; // the contract: a trial only while one is shown
+    hooks.rankingSoFar = [];
+  }
   switch (message.type) {
     case 'welcome':
       welcome = message;

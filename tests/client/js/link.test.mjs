@@ -1,0 +1,164 @@
+// node --test tests/client/js/: the socket logic (study/client/static/js/link.js) against a
+// fake WebSocket and a manual clock: handshake, resend, ready, refusals, silence.
+import { test } from 'node:test';
+import assert from 'node:assert/strict';
+import { Link, PROTOCOL_VERSION, FALLBACK_PROTOCOL_VERSION } from '../../../study/client/static/js/link.js';
+import { Outbox } from '../../../study/client/static/js/outbox.js';
+
+function harness(outbox = new Outbox()) {
+  const sockets = [];
+  const timers = [];
+  let now = 0;
+  class FakeSocket {
+    constructor(url) {
+      this.url = url;
+      this.readyState = 0;
+      this.sent = [];
+      sockets.push(this);
+    }
+    open() {
+      this.readyState = 1;
+      this.onopen();
+    }
+    send(text) {
+      this.sent.push(JSON.parse(text));
+    }
+    serve(message) {
+      this.onmessage({ data: JSON.stringify(message) });
+    }
+    close() {
+      this.readyState = 3;
+      this.onclose();
+    }
+  }
+  const statuses = [];
+  const messages = [];
+  const link = new Link({
+    url: 'ws://x/ws/headset',
+    token: 'T',
+    deviceId: 'web-1',
+    mode: 'desktop',
+    userAgent: 'node',
+    outbox,
+    WebSocket: FakeSocket,
+    now: () => now,
+    setTimeout: (f, ms) => timers.push({ f, at: now + ms }) - 1,
+    clearTimeout: (h) => {
+      if (timers[h]) timers[h].f = null;
+    },
+    setInterval: () => 0,
+    clearInterval: () => {},
+    onMessage: (m) => messages.push(m),
+    onStatus: (s) => statuses.push(s.status),
+  });
+  const advance = (ms) => {
+    now += ms;
+    for (const t of timers) {
+      if (t.f && t.at <= now) {
+        const f = t.f;
+        t.f = null;
+        f();
+      }
+    }
+  };
+  return { link, sockets, statuses, messages, advance, outbox };
+}
+
+const WELCOME = { type: 'welcome', ack: 0, session_id: 's1', resumed: false, heartbeat_s: 1.0 };
+
+test('hello carries token, device, mode and the last session; welcome is followed by ready', () => {
+  const h = harness();
+  h.link.start();
+  h.sockets[0].open();
+  const hello = h.sockets[0].sent[0];
+  assert.equal(hello.type, 'hello');
+  assert.equal(hello.protocol_version, PROTOCOL_VERSION);
+  assert.equal(hello.token, 'T');
+  assert.equal(hello.session_id, null);
+  assert.deepEqual(hello.client, { mode: 'desktop', user_agent: 'node' });
+  h.sockets[0].serve(WELCOME);
+  assert.deepEqual(h.sockets[0].sent[1], { type: 'ready' });
+  assert.equal(h.link.status, 'connected');
+});
+
+test('after a drop the app says hello with the session and resends what is unacknowledged', () => {
+  const h = harness();
+  h.link.start();
+  h.sockets[0].open();
+  h.sockets[0].serve(WELCOME);
+  h.link.sendEvent({ type: 'demographics', answers: {} });
+  h.link.sendEvent({ type: 'instructions_done' });
+  h.sockets[0].serve({ type: 'ack', ack: 1 });
+  h.sockets[0].close();
+  assert.equal(h.link.status, 'reconnecting');
+  h.advance(500); // first back-off step
+  assert.equal(h.sockets.length, 2);
+  h.sockets[1].open();
+  assert.equal(h.sockets[1].sent[0].session_id, 's1');
+  h.sockets[1].serve({ ...WELCOME, ack: 1, resumed: true });
+  assert.deepEqual(h.sockets[1].sent.slice(1).map((f) => [f.type, f.seq]), [['instructions_done', 2], ['ready', undefined]]);
+  assert.equal(h.link.sendEvent({ type: 'a_press', trial_id: 'T1', attempt: 1 }).seq, 3);
+});
+
+test('not_started is retried every 2 s; bad_token is final', () => {
+  const h = harness();
+  h.link.start();
+  h.sockets[0].open();
+  h.sockets[0].serve({ type: 'refused', code: 'not_started', reason: 'no session yet' });
+  h.sockets[0].close();
+  assert.equal(h.link.status, 'waiting');
+  h.advance(1999);
+  assert.equal(h.sockets.length, 1);
+  h.advance(1);
+  assert.equal(h.sockets.length, 2);
+  h.sockets[1].open();
+  h.sockets[1].serve({ type: 'refused', code: 'bad_token', reason: 'wrong' });
+  h.sockets[1].close();
+  assert.equal(h.link.status, 'refused');
+  h.advance(60000);
+  assert.equal(h.sockets.length, 2);
+});
+
+test('a 1.2 server that refuses the client field is greeted once more as 1.2', () => {
+  const h = harness();
+  h.link.start();
+  h.sockets[0].open();
+  h.sockets[0].serve({ type: 'refused', code: 'hello_required', reason: "Additional properties are not allowed ('client' was unexpected)" });
+  h.sockets[0].close();
+  h.advance(0);
+  h.sockets[1].open();
+  assert.equal(h.sockets[1].sent[0].protocol_version, FALLBACK_PROTOCOL_VERSION);
+  assert.equal(h.sockets[1].sent[0].client, undefined);
+});
+
+test('three seconds without a server frame count as a lost connection', () => {
+  const h = harness();
+  h.link.start();
+  h.sockets[0].open();
+  h.sockets[0].serve(WELCOME);
+  h.advance(2900);
+  h.link.beat();
+  assert.equal(h.sockets[0].readyState, 1);
+  h.advance(200);
+  h.link.beat();
+  assert.equal(h.link.status, 'reconnecting');
+  h.advance(500);
+  assert.equal(h.sockets.length, 2);
+});
+
+test('heartbeats report the round trip of the previous one', () => {
+  const h = harness();
+  h.link.start();
+  h.sockets[0].open();
+  h.sockets[0].serve(WELCOME);
+  h.advance(1000);
+  h.link.beat();
+  const beat = h.sockets[0].sent.at(-1);
+  assert.equal(beat.type, 'heartbeat');
+  assert.equal(beat.rtt_ms, undefined);
+  h.advance(42);
+  h.sockets[0].serve({ type: 'heartbeat_ack', ack: 0, t: beat.t, server_t: 1 });
+  h.advance(1000);
+  h.link.beat();
+  assert.equal(h.sockets[0].sent.at(-1).rtt_ms, 42);
+});
