@@ -17,6 +17,7 @@ demo: $(STAMP)
 
 test: $(STAMP) browser $(NODE_STAMP)
 	$(PYTHON) -m pytest -q
+	node --test tests/client/js/
 
 # Front-end packages pinned in package-lock.json: three.js and the font are
 # vendored under study/client/static/vendor/ (a test checks them against these);
