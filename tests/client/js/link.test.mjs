@@ -136,9 +136,11 @@ test('three seconds without a server frame count as a lost connection', () => {
   h.link.start();
   h.sockets[0].open();
   h.sockets[0].serve(WELCOME);
-  h.advance(2900);
-  h.link.beat();
-  assert.equal(h.sockets[0].readyState, 1);
+  for (let i = 0; i < 5; i += 1) {
+    h.advance(580);
+    h.link.beat();
+  }
+  assert.equal(h.sockets[0].readyState, 1); // 2.9 s
   h.advance(200);
   h.link.beat();
   assert.equal(h.link.status, 'reconnecting');
@@ -161,4 +163,19 @@ test('heartbeats report the round trip of the previous one', () => {
   h.advance(1000);
   h.link.beat();
   assert.equal(h.sockets[0].sent.at(-1).rtt_ms, 42);
+});
+
+test('a stall of the page itself is not taken for a silent server', () => {
+  const h = harness();
+  h.link.start();
+  h.sockets[0].open();
+  h.sockets[0].serve(WELCOME);
+  h.link.beat();
+  h.advance(10000); // the page's thread was blocked for 10 s: no timer ran
+  h.link.beat();
+  assert.equal(h.link.status, 'connected');
+  h.sockets[0].serve({ type: 'ack', ack: 0 }); // what waited in the socket arrives
+  h.advance(500);
+  h.link.beat();
+  assert.equal(h.link.status, 'connected');
 });

@@ -165,6 +165,12 @@ export class Link {
 
   beat() {
     const now = this.o.now();
+    // A page whose own thread stalled (a long frame, a screenshot, a busy CPU) has not
+    // been listening: frames may wait in the socket. Count silence from its return.
+    if (this.lastBeatCall !== undefined && now - this.lastBeatCall > (SERVER_SILENCE_S * 1000) / 2) {
+      this.lastFrameAt = Math.max(this.lastFrameAt, now - (SERVER_SILENCE_S * 1000) / 2);
+    }
+    this.lastBeatCall = now;
     if (this.ws && now - this.lastFrameAt > SERVER_SILENCE_S * 1000) {
       // 3 s without a frame from the server: the connection is lost (protocol section 3).
       const ws = this.ws;
