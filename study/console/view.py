@@ -21,12 +21,88 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from study.console.messages import console_event
+from study.server.plan import trial_id
 
-MAX_LOG_ENTRIES = 1000
-"""Log lines kept per participant for late consoles (older ones are in the recorded event log)."""
+MAX_LOG_ENTRIES = 20_000
+"""Log entries kept per participant for late consoles: a guard against a flood only. A whole
+session logs about 150 (every control, error, connection, ranking and phase milestone), and the
+server counts a flood of rejected frames instead of logging each one."""
 
-LOGGED_KINDS = frozenset({"log", "control", "connection"})
-"""Kinds kept in the log; the server logs each ``rejected`` event as a ``log`` line too."""
+LOGGED_KINDS = frozenset({"log", "control", "connection", "rejected", "ranking"})
+"""Kinds kept in the log (and the phase milestones of :data:`MILESTONE_PHASES`)."""
+
+MILESTONE_PHASES = frozenset(
+    {"consent", "demographics", "instructions", "questionnaire", "freeform", "done", "aborted"}
+)
+"""Phases logged when entered; trials are logged by their start of block and their ranking."""
+
+
+@dataclass
+class SessionPace:
+    """How far the session is and how fast it goes: what the trial counter and expected end use.
+
+    Times are the session clock (the events' ``t``). Only what this server run saw is
+    timed: after a resume the mean starts again from the first trial shown since.
+    """
+
+    began_t: float | None = None
+    """When demographics began (the participant's session, after consent)."""
+    current: str | None = None
+    """The trial shown last."""
+    first_shown_t: float | None = None
+    ended: dict[str, float] = field(default_factory=dict)
+    """Trial id -> when its last attempt ended (ranked or skipped)."""
+
+    def estimate(
+        self, positions: Mapping[str, int], total: int | None, now_t: float | None
+    ) -> dict[str, Any]:
+        """Trial x of N, trials done, mean time per trial and the expected end (session clock).
+
+        The mean is the time from the first trial shown to the last trial ended over the
+        trials ended in between (questionnaires and pauses included); the expected end is
+        the last trial's end plus that mean for each trial not yet done.
+        """
+        position = positions.get(self.current) if self.current is not None else None
+        if position is None:
+            done = 0
+        elif self.current in self.ended:
+            done = position
+        else:
+            done = position - 1
+        last_end = max(self.ended.values(), default=None)
+        mean = None
+        if self.ended and self.first_shown_t is not None and last_end is not None:
+            mean = (last_end - self.first_shown_t) / len(self.ended)
+        expected_end = None
+        if mean is not None and total is not None and last_end is not None:
+            expected_end = last_end + max(total - done, 0) * mean
+        return {
+            "trial": position,
+            "trial_id": self.current,
+            "trials_total": total,
+            "trials_done": done,
+            "mean_trial_s": mean,
+            "elapsed_s": self._elapsed(now_t),
+            "expected_end_t": expected_end,
+        }
+
+    def _elapsed(self, now_t: float | None) -> float | None:
+        """Since demographics began; for a session resumed later, its whole session clock."""
+        if now_t is None or (self.began_t is None and self.current is None):
+            return None
+        return now_t - (self.began_t if self.began_t is not None else 0.0)
+
+
+def trial_positions(session: Mapping[str, Any]) -> dict[str, int]:
+    """Every trial id's place in the session (1-based, training first), from the plan outline."""
+    training = session.get("training") or []
+    positions = {trial_id("training", 0, i, i): i for i in range(1, len(training) + 1)}
+    place = len(training)
+    for block in session.get("order") or []:
+        for in_block in range(1, len(block.get("scenarios") or ()) + 1):
+            place += 1
+            positions[trial_id("study", int(block["block"]), in_block, place)] = place
+    return positions
 
 
 @dataclass
@@ -48,16 +124,24 @@ class ParticipantHistory:
     last_t: float | None = None
     block_times: dict[int, dict[str, Any]] = field(default_factory=dict)
     """Per study block: session-clock time of its first and last phase event, its condition."""
+    last_received_at: float | None = None
+    pace: SessionPace = field(default_factory=SessionPace)
+    _positions: dict[str, int] = field(default_factory=dict)
+    _milestone: tuple[Any, ...] | None = None
 
-    def apply(self, event: Mapping[str, Any]) -> None:
-        """Fold one prepared event in (see :meth:`ConsoleView.apply`)."""
+    def apply(self, event: Mapping[str, Any]) -> bool:
+        """Fold one prepared event in (see :meth:`ConsoleView.apply`); True if it was logged."""
         kind = event.get("kind")
         t = event.get("t")
         if isinstance(t, int | float):
             self.started_t = float(t) if self.started_t is None else self.started_t
             self.last_t = float(t)
+            if isinstance(event.get("received_at"), int | float):
+                self.last_received_at = float(event["received_at"])
+        self._time(event)
         if kind == "session":
             self.session.update(event)
+            self._positions = trial_positions(self.session)
         elif kind in ("headset", "connection"):
             self.headset.update({k: v for k, v in event.items() if k != "kind"})
         elif kind == "heartbeat":
@@ -87,7 +171,7 @@ class ParticipantHistory:
                 _attempt_key(self.trial),
                 (None, None),
             ):
-                return  # a late step of an attempt already replaced
+                return False  # a late step of an attempt already replaced
             self.step = dict(event)
             if isinstance(event.get("pose"), Mapping):
                 self.path.append(dict(event["pose"]))
@@ -99,8 +183,61 @@ class ParticipantHistory:
             self.forms[str(event.get("form"))] = event.get("answers")
         elif kind == "summary":
             self.summary = dict(event)
-        if kind in LOGGED_KINDS:
+        if kind in LOGGED_KINDS or self._is_milestone(event):
             self.log.append(dict(event))
+            return True
+        return False
+
+    def _time(self, event: Mapping[str, Any]) -> None:
+        """Fold what the trial counter and the expected end need (:class:`SessionPace`)."""
+        t, kind, pace = event.get("t"), event.get("kind"), self.pace
+        if not isinstance(t, int | float):
+            return
+        trial = event.get("trial_id")
+        if kind == "phase" and event.get("phase") == "demographics" and pace.began_t is None:
+            pace.began_t = float(t)
+        elif kind == "phase" and isinstance(trial, str) and event.get("phase") != "paused":
+            if trial != pace.current:
+                pace.current = trial
+                pace.first_shown_t = float(t) if pace.first_shown_t is None else pace.first_shown_t
+        elif isinstance(trial, str) and (
+            kind == "ranking"
+            or (kind == "control" and event.get("ok") and event.get("action") == "skip")
+        ):
+            pace.ended[trial] = float(t)
+
+    def _is_milestone(self, event: Mapping[str, Any]) -> bool:
+        """A phase worth a log line: a form, a questionnaire, the first trial of a block."""
+        if event.get("kind") != "phase":
+            return False
+        phase, trial = event.get("phase"), event.get("trial_id")
+        if phase in MILESTONE_PHASES:
+            key: tuple[Any, ...] = (phase, event.get("block"))
+        elif isinstance(trial, str) and phase != "paused":
+            key = ("block", event.get("block"))  # training is block 0
+        else:
+            return False
+        if key == self._milestone:
+            return False  # the same block or phase again (its next trial, a resume)
+        self._milestone = key
+        return True
+
+    def progress(self) -> dict[str, Any]:
+        """:meth:`SessionPace.estimate` now, with the session's times as Unix seconds."""
+        order = self.session.get("order") or []
+        total = len(self.session.get("training") or []) + sum(
+            len(b.get("scenarios") or ()) for b in order
+        )
+        estimate = self.pace.estimate(self._positions, total or None, self.last_t)
+        offset = (
+            self.last_received_at - self.last_t
+            if self.last_received_at is not None and self.last_t is not None
+            else None
+        )
+        end = estimate.pop("expected_end_t")
+        estimate["expected_end_at"] = None if end is None or offset is None else end + offset
+        estimate["at"] = self.last_received_at
+        return estimate
 
     def snapshot(self) -> dict[str, Any]:
         return {
@@ -118,7 +255,12 @@ class ParticipantHistory:
             "started_t": self.started_t,
             "last_t": self.last_t,
             "block_times": [{"block": b, **times} for b, times in sorted(self.block_times.items())],
+            "progress": self.progress(),
         }
+
+
+PROGRESS_KINDS = frozenset({"session", "phase", "ranking", "control"})
+"""Events that carry the participant's :meth:`ParticipantHistory.progress` to the page."""
 
 
 def _with_trial_identity(ranking: dict[str, Any], trial: Mapping[str, Any] | None) -> None:
@@ -161,7 +303,10 @@ class ConsoleView:
         history = self.histories.setdefault(participant, ParticipantHistory())
         if prepared.get("kind") == "ranking":
             _with_trial_identity(prepared, history.trial)
-        history.apply(prepared)
+        if history.apply(prepared):
+            prepared["logged"] = True  # the page logs exactly what a late console's snapshot has
+        if prepared.get("kind") in PROGRESS_KINDS:
+            prepared["progress"] = history.progress()
         return prepared
 
     def participants(self, hub_snapshot: Mapping[str, Any]) -> list[str]:

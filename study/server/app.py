@@ -472,16 +472,18 @@ class HeadsetEndpoint:
     def _publish_connection(
         self, runtime: SessionRuntime, *, connected: bool, resumed: bool = False
     ) -> None:
+        """Every link and every drop, in the participant's event log and on the consoles."""
+        t = runtime.clock()
+        link = {
+            "connected": connected,
+            "resumed": resumed,
+            "connection_id": runtime.connection_id,
+            "device_id": runtime.device_id,
+        }
+        if runtime.recorder is not None and runtime.finished is None:
+            runtime.recorder.log_event("server", "connection", link, t=t)
         runtime.hub.publish(
-            {
-                "kind": "connection",
-                "participant": runtime.participant,
-                "t": runtime.clock(),
-                "connected": connected,
-                "resumed": resumed,
-                "connection_id": runtime.connection_id,
-                "device_id": runtime.device_id,
-            }
+            {"kind": "connection", "participant": runtime.participant, "t": t, **link}
         )
 
     async def _serve(
@@ -544,9 +546,17 @@ class HeadsetEndpoint:
             try:
                 result = await runtime.receive(message, received_at)
             except Exception:
-                clog.exception(
-                    "internal error on a %s frame",
-                    getattr(message, "message_type", type(message).__name__),
+                frame_type = getattr(message, "message_type", type(message).__name__)
+                clog.exception("internal error on a %s frame", frame_type)
+                runtime.hub.publish(
+                    {
+                        "kind": "log",
+                        "participant": runtime.participant,
+                        "t": runtime.clock(),
+                        "level": "error",
+                        "message": f"internal error on a {frame_type} frame "
+                        f"[{runtime.connection_id}]; see the server's log",
+                    }
                 )
                 with contextlib.suppress(ConnectionError, RuntimeError):
                     await ws.send_str(
@@ -565,18 +575,9 @@ class HeadsetEndpoint:
                 continue
             if result.violation is not None and result.records:
                 # Past the session's per-code limit a rejection is only counted (no record).
+                # The consoles show the session's own `rejected` event, the one recorded.
                 clog.warning(
                     "rejected %s: %s", result.violation.code.value, result.violation.reason
-                )
-                runtime.hub.publish(
-                    {
-                        "kind": "log",
-                        "participant": runtime.participant,
-                        "t": runtime.clock(),
-                        "level": "warning",
-                        "message": f"[{runtime.connection_id}] "
-                        f"{result.violation.code.value}: {result.violation.reason}",
-                    }
                 )
 
 

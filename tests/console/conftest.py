@@ -200,15 +200,21 @@ class LiveStudy:
     def runtime(self) -> Any:
         return self.server.runtimes[0]
 
-    def start_headset(self, speed: float) -> concurrent.futures.Future[Any]:
-        """The virtual headset with a simulated participant, ``speed`` times real time."""
+    def start_headset(self, speed: float, drop_rate: float = 0.0) -> concurrent.futures.Future[Any]:
+        """The virtual headset with a simulated participant, ``speed`` times real time;
+        ``drop_rate``: the chance it drops its link after a message (then it reconnects)."""
         from study.sim.headset import HeadsetCore, HeadsetOptions, run_headset
         from study.sim.participant import SimulatedParticipant, load_model
 
         person = SimulatedParticipant.create(load_model(), seed=0, participant=1)
         core = HeadsetCore(person, protocol=self.inputs.protocol, settings=self.inputs.settings)
         options = HeadsetOptions(
-            url=self.server.url, token=self.server.token, participant_id="P001", speed=speed
+            url=self.server.url,
+            token=self.server.token,
+            participant_id="P001",
+            speed=speed,
+            drop_rate=drop_rate,
+            drop_seed=3,
         )
         return self.loop_thread.submit(run_headset(core, options))
 

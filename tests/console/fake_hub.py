@@ -300,6 +300,7 @@ class ScriptedSession:
         pose = scene.start
         importance = np.zeros(len(scene.obstacles))
         for step in range(self.steps):
+            await self._resumed.wait()  # a pause holds the drive, as the server holds a trial
             scan = world.scan(pose)
             pooled = world.state(pose, scan)[:15]
             g_star = (pooled.max() - pooled) / max(float(np.ptp(pooled)), 1e-9)

@@ -36,21 +36,33 @@ def wait_until(predicate: Any, timeout: float = 10.0) -> None:
         time.sleep(0.02)
 
 
+RECORD_PHASES = """() => {
+  window.__phases = [];
+  const title = document.querySelector('#phase-title');
+  const detail = document.querySelector('#phase-detail');
+  const note = () => {
+    const text = `${title.textContent} | ${detail.textContent}`;
+    if (window.__phases[window.__phases.length - 1] !== text) window.__phases.push(text);
+  };
+  new MutationObserver(note).observe(document.querySelector('.phase-now'),
+    { subtree: true, childList: true, characterData: true });
+  note();
+}"""
+"""Collects, in the page, each phase title and detail the moment it is drawn."""
+
+
 def test_phase_and_trial_counter_advance_to_the_summary(
     console_server: ConsoleServer, page: Any
 ) -> None:
     page.goto(console_server.page_url())
     page.wait_for_selector("#console-link.status-ok")
+    page.evaluate(RECORD_PHASES)  # every title the page shows, however busy the machine is
     session = start_session(console_server, blocks=2, trials=3, step_s=0.03)
-    seen: list[str] = []
-    deadline = time.monotonic() + 15
-    while "Session complete" not in seen and time.monotonic() < deadline:
-        text = f"{page.inner_text('#phase-title')} | {page.inner_text('#phase-detail')}"
-        if not seen or seen[-1] != text:
-            seen.append(text)
-        if page.inner_text("#phase-title") == "Session complete":
-            seen.append("Session complete")
-        time.sleep(0.01)
+    page.wait_for_function(
+        "document.querySelector('#phase-title').textContent === 'Session complete'",
+        timeout=30_000,
+    )
+    seen: list[str] = page.evaluate("window.__phases")
     study_views = [s for s in seen if s.startswith("Block")]
     assert "Block 1 of 2 · XAI | trial 1 of 3" in study_views
     assert "Block 1 of 2 · XAI | trial 3 of 3" in study_views
@@ -74,7 +86,7 @@ def test_phase_and_trial_counter_advance_to_the_summary(
 
 def test_pause_holds_the_next_trial_until_resume(console_server: ConsoleServer, page: Any) -> None:
     page.goto(console_server.page_url())
-    session = start_session(console_server, blocks=1, trials=3, steps=10, step_s=0.03)
+    session = start_session(console_server, blocks=1, trials=3, steps=100, step_s=0.03)
     page.wait_for_function(
         "document.querySelector('#phase-detail').textContent.startsWith('trial 1 of 3')"
     )
@@ -97,23 +109,28 @@ def test_repeat_needs_a_reason_records_it_and_represents_the_trial(
 ) -> None:
     page.goto(console_server.page_url())
     session = start_session(
-        console_server, blocks=1, trials=2, training_trials=0, steps=40, step_s=0.03
+        console_server, blocks=1, trials=2, training_trials=0, steps=120, step_s=0.03
     )
     page.wait_for_function(
         "document.querySelector('#phase-title').textContent.startsWith('Block 1')"
     )
     page.wait_for_function("window.consoleState.path.length > 6")
+    page.click("#btn-pause")  # holds the trial, however slow the machine is
+    page.wait_for_selector("#paused-banner:not([hidden])")
     page.screenshot(path=str(artifacts_dir / "console_live_view.png"), full_page=True)
     page.locator("#scene-canvas").screenshot(path=str(artifacts_dir / "console_canvas.png"))
 
     page.click("#btn-repeat")
     assert "reason is required" in page.inner_text("#control-feedback")
-    assert console_server.hub.controls == []
+    assert console_server.hub.controls == [("pause", None, None)]
     reason = "participant pressed A before looking"
     page.fill("#reason-input", reason)
     page.click("#btn-repeat")
-    page.wait_for_selector("#control-feedback.ok")
-    assert console_server.hub.controls == [("repeat", reason, None)]
+    page.wait_for_function(
+        "document.querySelector('#control-feedback').textContent === 'repeat applied'"
+    )
+    assert console_server.hub.controls == [("pause", None, None), ("repeat", reason, None)]
+    page.click("#btn-resume")
     page.wait_for_function(
         "document.querySelector('#scenario-label').textContent.includes('attempt 2')"
     )

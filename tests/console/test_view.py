@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from study.console.view import MAX_LOG_ENTRIES, ConsoleView
+import pytest
+
+from study.console.view import MAX_LOG_ENTRIES, ConsoleView, trial_positions
 
 
 def event(kind: str, **fields: Any) -> dict[str, Any]:
@@ -69,7 +71,8 @@ def test_histories_are_per_participant_and_the_log_is_bounded() -> None:
         view.apply(event("log", message=f"line {i}"), 0.0)
     view.apply({**event("ranking", trial_id="B1-T01", tau=0.4), "participant": "P002"}, 0.0)
     first = view.snapshot("P001", {})
-    assert len(first["log"]) == MAX_LOG_ENTRIES and first["log"][-1]["message"] == "line 1004"
+    assert len(first["log"]) == MAX_LOG_ENTRIES
+    assert first["log"][-1]["message"] == f"line {MAX_LOG_ENTRIES + 4}"
     assert first["rankings"] == []
     assert view.snapshot("P002", {})["rankings"][0]["tau"] == 0.4
 
@@ -134,7 +137,7 @@ def test_a_number_started_again_after_an_abort_gets_a_fresh_history() -> None:
 
 def test_a_console_without_a_participant_follows_the_live_session() -> None:
     view = ConsoleView()
-    day = {
+    day: dict[str, list[dict[str, Any]]] = {
         "sessions": [
             {"participant": "P001", "finished": "completed"},
             {"participant": "P002", "finished": None},
@@ -145,3 +148,85 @@ def test_a_console_without_a_participant_follows_the_live_session() -> None:
     day["sessions"][1]["finished"] = "aborted"
     assert view.choose(None, day) == "P002"  # between sessions: the one started last
     assert view.choose(None, {"sessions": []}) is None
+
+
+OUTLINE = {
+    "training": ["T-a", "T-b"],
+    "order": [
+        {"block": 1, "condition": "XAI", "scenarios": ["S1", "S2", "S3"]},
+        {"block": 2, "condition": "None", "scenarios": ["S4", "S5", "S6"]},
+    ],
+}
+
+
+def timed(kind: str, t: float, **fields: Any) -> tuple[dict[str, Any], float]:
+    """An event at session time ``t``, received at Unix time 1000 + t."""
+    return {**event(kind, **fields), "t": t}, 1000.0 + t
+
+
+def test_trial_positions_count_training_first_then_the_blocks_in_order() -> None:
+    assert trial_positions(OUTLINE) == {
+        "T1": 1, "T2": 2, "B1-T01": 3, "B1-T02": 4, "B1-T03": 5,
+        "B2-T01": 6, "B2-T02": 7, "B2-T03": 8,
+    }  # fmt: skip
+
+
+def test_progress_counts_trials_and_projects_the_end_from_the_mean_so_far() -> None:
+    view = ConsoleView()
+    for ev, at in (
+        timed("session", 0.0, **OUTLINE),
+        timed("phase", 10.0, phase="demographics"),
+        timed("phase", 20.0, phase="trial_ready", trial_id="T1", block=0),
+        timed("ranking", 50.0, trial_id="T1", tau=0.2),
+        timed("phase", 55.0, phase="trial_ready", trial_id="T2", block=0),
+        timed("ranking", 80.0, trial_id="T2", tau=0.4),
+    ):
+        view.apply(ev, at)
+    ev, at = timed("phase", 85.0, phase="driving", trial_id="B1-T01", block=1)
+    progress = view.apply(ev, at)["progress"]
+    # Trial 3 of 8; 2 done in 60 s (first shown at 20, last ended at 80): 30 s each, 6 to go.
+    assert (progress["trial"], progress["trials_total"], progress["trials_done"]) == (3, 8, 2)
+    assert progress["mean_trial_s"] == pytest.approx(30.0)
+    assert progress["expected_end_at"] == pytest.approx(1000.0 + 80.0 + 6 * 30.0)
+    assert progress["elapsed_s"] == pytest.approx(85.0 - 10.0)  # since demographics
+    assert progress["at"] == at
+    ev, at = timed("control", 95.0, ok=True, action="skip", trial_id="B1-T01", reason="x")
+    progress = view.apply(ev, at)["progress"]
+    assert progress["trials_done"] == 3  # a skipped trial is done too
+    assert progress["mean_trial_s"] == pytest.approx((95.0 - 20.0) / 3)
+    assert progress["expected_end_at"] == pytest.approx(1000.0 + 95.0 + 5 * (75.0 / 3))
+    assert view.snapshot("P001", {})["progress"] == progress
+
+
+def test_progress_before_the_first_trial_has_no_expected_end() -> None:
+    view = ConsoleView()
+    view.apply(*timed("session", 0.0, **OUTLINE))
+    progress = view.snapshot("P001", {})["progress"]
+    assert (progress["trial"], progress["trials_done"], progress["trials_total"]) == (None, 0, 8)
+    assert progress["expected_end_at"] is None and progress["elapsed_s"] is None
+
+
+def test_the_log_keeps_controls_errors_links_rankings_and_milestones() -> None:
+    view = ConsoleView()
+    sequence = [
+        (event("phase", phase="consent"), True),
+        (event("control", ok=True, action="consent"), True),
+        (event("connection", connected=True), True),
+        (event("phase", phase="demographics"), True),
+        (event("phase", phase="trial_ready", trial_id="T1", block=0), True),  # training begins
+        (event("phase", phase="driving", trial_id="T1", block=0), False),
+        (event("rejected", code="malformed_json", reason="x", seq=None), True),
+        (event("connection", connected=False), True),
+        (event("ranking", trial_id="T1", tau=0.1), True),
+        (event("phase", phase="trial_ready", trial_id="T2", block=0), False),  # same block
+        (event("control", ok=False, action="resume", code="wrong_state"), True),
+        (event("phase", phase="trial_ready", trial_id="B1-T01", block=1), True),  # block 1
+        (event("phase", phase="paused", trial_id="B1-T01", block=1), False),
+        (event("phase", phase="trial_ready", trial_id="B1-T01", block=1), False),  # resumed
+        (event("step", trial_id="B1-T01", attempt=1), False),
+        (event("phase", phase="questionnaire", block=1), True),
+        (event("log", level="error", message="internal error"), True),
+    ]
+    logged = [bool(view.apply(ev, 0.0).get("logged")) for ev, _ in sequence]
+    assert logged == [expected for _, expected in sequence]
+    assert len(view.snapshot("P001", {})["log"]) == sum(logged)

@@ -8,7 +8,7 @@
 
 (() => {
   const UNAUTHORIZED = 4401;
-  const MAX_LOG = 500;
+  const MAX_LOG = 20000; // as the server side keeps (study.console.view.MAX_LOG_ENTRIES)
   const TRIAL_PHASES = new Set(["training", "trial"]);
   const FINAL_PHASES = new Set(["done", "aborted"]);
 
@@ -33,6 +33,7 @@
     forms: {},
     log: [],
     summary: null,
+    progress: null, // trial x of N, elapsed, expected end (study.console.view.SessionPace)
     lobby: null, // the Before-the-session card of a server started without --participant
     proposal: null,
     server: null,
@@ -49,6 +50,7 @@
   let requestCounter = 0;
   let reconnectDelay = 500;
   let drawPending = false;
+  let logShown = 0; // entries of state.log already in the page's list
 
   // ---------- formatting ----------
   const fmt = (value, digits = 2) => (value == null || !Number.isFinite(Number(value)) ? "–" : Number(value).toFixed(digits));
@@ -70,6 +72,9 @@
   // ---------- state ----------
   function applyEvent(ev) {
     if (typeof ev.t === "number" && ev.kind !== "snapshot") state.lastT = ev.t;
+    if (ev.progress && ev.kind !== "snapshot") state.progress = ev.progress;
+    // The server side marks what it logs, so this list equals a late console's snapshot.
+    if (ev.logged && ev.kind !== "snapshot") pushLog(logEntry(ev));
     switch (ev.kind) {
       case "snapshot": return applySnapshot(ev);
       case "session": state.session = { ...(state.session || {}), ...ev }; break;
@@ -77,7 +82,6 @@
       case "connection":
         state.waitingHeadset = null; // it got a session
         state.headset = { ...state.headset, connected: Boolean(ev.connected), device_id: ev.device_id ?? state.headset.device_id };
-        pushLog(logEntry(ev));
         break;
       case "heartbeat":
         state.headset = { ...state.headset, connected: true, last_heartbeat: ev.received_at ?? Date.now() / 1000 };
@@ -102,7 +106,7 @@
       case "ranking": applyRanking(ev); break;
       case "questionnaire": state.questionnaire.push(...questionnaireAnswers(ev)); break;
       case "form": state.forms[ev.form] = ev.answers || state.forms[ev.form] || {}; break;
-      case "log": case "control": pushLog(logEntry(ev)); break;
+      case "log": case "control": case "rejected": break;
       case "summary": state.summary = ev; break;
       case "control_result": showControlResult(ev); return;
       case "setup_result": showSetupResult(ev); return;
@@ -152,7 +156,10 @@
     state.questionnaire = (snap.questionnaire || []).flatMap(questionnaireAnswers);
     state.forms = { ...(snap.forms || {}) };
     state.log = [];
+    logShown = 0;
+    $("event-log").replaceChildren();
     for (const entry of snap.log || []) pushLog(logEntry(entry));
+    state.progress = snap.progress || null;
     state.summary = snap.summary || null;
     state.lobby = snap.lobby || null;
     state.server = snap.server || null;
@@ -248,19 +255,48 @@
 
   function pushLog(entry) {
     state.log.push(entry);
-    if (state.log.length > MAX_LOG) state.log.splice(0, state.log.length - MAX_LOG);
+    if (state.log.length > MAX_LOG) {
+      state.log.splice(0, state.log.length - MAX_LOG);
+      logShown = Number.POSITIVE_INFINITY; // redraw the list whole
+    }
   }
 
   // A log line for any logged event kind, as the server sent it or as a snapshot replays it.
+  // `category` (the list item's data-kind) is control, error, connection, progress or log.
   function logEntry(ev) {
     switch (ev.kind) {
       case "control":
-        return { ...ev, level: ev.ok === false ? "warning" : "control", source: "console", message: describeControl(ev) };
+        return { ...ev, category: "control", level: ev.ok === false ? "warning" : "control", source: "console", message: describeControl(ev) };
       case "connection":
-        return { ...ev, level: ev.connected ? "info" : "warning", source: "headset",
-          message: ev.connected ? `headset ${ev.device_id ?? ""} connected${ev.resumed ? " (resumed)" : ""}` : "headset disconnected" };
+        return { ...ev, category: "connection", level: ev.connected ? "info" : "warning", source: "headset",
+          message: ev.connected ? `headset ${ev.device_id ?? ""} connected${ev.resumed ? " (resumed its session)" : " (new link)"}` : "headset disconnected" };
+      case "rejected":
+        return { ...ev, category: "error", level: "error", source: "headset",
+          message: `frame refused, ${ev.code}${ev.message_type ? ` (${ev.message_type}${ev.seq != null ? ` seq ${ev.seq}` : ""})` : ""}: ${ev.reason ?? ""}` };
+      case "ranking": {
+        const where = ev.trial_id ? `${ev.trial_id}${ev.attempt > 1 ? `, attempt ${ev.attempt}` : ""}` : "trial";
+        return { ...ev, category: "progress", level: "info", source: "headset",
+          message: `${where} ranked · τ ${ev.tau == null ? "n/a" : fmt(ev.tau, 3)}` };
+      }
+      case "phase":
+        return { ...ev, category: "progress", level: "info", source: "server", message: describeMilestone(ev) };
       default:
-        return { ...ev, source: ev.source ?? "server" };
+        return { ...ev, category: ev.level === "error" ? "error" : "log", source: ev.source ?? "server" };
+    }
+  }
+
+  function describeMilestone(ev) {
+    const condition = conditionName(ev.condition);
+    switch (ev.phase) {
+      case "consent": return "session opened; waiting for consent";
+      case "demographics": return "demographics form";
+      case "instructions": return "instructions";
+      case "questionnaire": return `questionnaire of block ${ev.block}${condition ? ` (${condition})` : ""}`;
+      case "freeform": return "freeform questions";
+      case "done": return "session complete";
+      case "aborted": return "session aborted";
+      default:
+        return ev.block ? `block ${ev.block}${condition ? ` · ${condition}` : ""} begins (${ev.trial_id})` : `training begins (${ev.trial_id})`;
     }
   }
 
@@ -335,6 +371,7 @@
     renderQuestionnaire();
     renderLog();
     renderSummary();
+    renderProgress();
     scheduleDraw();
   }
 
@@ -453,8 +490,7 @@
     switch (p.phase) {
       case "setup": case "waiting": case "consent":
         title = "Before the session";
-        detail = setupVisible() ? "choose the study and participant, then start the session"
-          : consentConfirmed() ? "consent confirmed; waiting for the headset" : "confirm consent, then pair the headset";
+        detail = setupVisible() ? "choose the study and participant, then start the session" : consentStep();
         break;
       case "demographics": title = "Demographics"; detail = "participant fills in the form"; break;
       case "instructions": title = "Instructions"; break;
@@ -475,6 +511,15 @@
     $("phase-title").textContent = title;
     $("phase-detail").textContent = detail;
     $("paused-banner").hidden = !state.paused;
+  }
+
+  // What the experimenter does next before the session begins, given consent and the headset.
+  function consentStep() {
+    const paired = state.headset && state.headset.connected;
+    const device = paired && state.headset.device_id ? ` ${state.headset.device_id}` : "";
+    if (consentConfirmed()) return paired ? "consent confirmed; starting" : "consent confirmed; waiting for the headset to connect";
+    return paired ? `headset${device} connected; confirm consent to begin`
+      : "confirm consent; the headset can connect before or after";
   }
 
   function renderSession() {
@@ -718,13 +763,57 @@
     }));
   }
 
+  // Newest first; only the entries not yet shown are added (a session logs every control,
+  // error, connection, ranking and milestone, so the list is never rebuilt per event).
   function renderLog() {
     const list = $("event-log");
-    const entries = state.log.slice(-200).reverse();
-    list.replaceChildren(...entries.map((e) => el("li", { class: e.level || "info" },
+    if (logShown > state.log.length) {
+      list.replaceChildren();
+      logShown = 0;
+    }
+    const fresh = state.log.slice(logShown).map((e) => el("li", { class: e.level || "info", "data-kind": e.category || "log" },
       el("span", { class: "t" }, clock(e.received_at ?? e.t)), el("span", { class: "src" }, e.source || e.level || ""),
-      el("span", { class: "msg" }, e.message || ""))));
-    $("log-count").textContent = `${state.log.length} entries`;
+      el("span", { class: "msg" }, e.message || "")));
+    if (fresh.length) list.prepend(...fresh.reverse());
+    logShown = state.log.length;
+    const errors = state.log.filter((e) => e.category === "error").length;
+    $("log-count").textContent = `${state.log.length} entries${errors ? ` · ${errors} refused frames` : ""}`;
+  }
+
+  // Trial x of N, elapsed and expected end, from the server side's SessionPace; the clocks tick.
+  function renderProgress() {
+    const p = state.progress;
+    const final = FINAL_PHASES.has(state.phase.phase);
+    const now = Date.now() / 1000;
+    const total = p && p.trials_total;
+    let trial = "trial – of –";
+    if (p && total) {
+      const inTrial = p.trial != null && p.trials_done < p.trial && !final;
+      trial = inTrial ? `trial ${p.trial} of ${total}` : `${p.trials_done} of ${total} trials done`;
+    }
+    $("progress-trial").textContent = trial;
+    const ticking = p && p.at != null && !final && state.connected;
+    const elapsed = p && p.elapsed_s != null ? p.elapsed_s + (ticking ? Math.max(0, now - p.at) : 0) : null;
+    $("progress-elapsed").textContent = `elapsed ${stopwatch(elapsed)}`;
+    const end = $("progress-end");
+    if (final) {
+      end.textContent = `ended ${clock(state.progress && state.progress.at)}`;
+    } else if (p && p.expected_end_at != null) {
+      const left = p.expected_end_at - now;
+      end.textContent = `expected end ${clock(p.expected_end_at)} (${left <= 0 ? "any moment" : left < 90 ? `in ${Math.round(left)} s` : `in ${Math.round(left / 60)} min`})`;
+      end.title = `${p.trials_total - p.trials_done} trials to go at ${fmt(p.mean_trial_s, 0)} s per trial so far`;
+    } else {
+      end.textContent = "expected end – (after the first trial)";
+    }
+  }
+
+  function stopwatch(s) {
+    if (s == null || !Number.isFinite(s)) return "–";
+    const total = Math.floor(s);
+    const h = Math.floor(total / 3600);
+    const mm = String(Math.floor((total % 3600) / 60)).padStart(h ? 2 : 1, "0");
+    const ss = String(total % 60).padStart(2, "0");
+    return h ? `${h}:${mm}:${ss}` : `${mm}:${ss}`;
   }
 
   function renderSummary() {
@@ -890,7 +979,7 @@
   document.addEventListener("DOMContentLoaded", () => {
     bindControls();
     render("init");
-    setInterval(renderHeartbeat, 500);
+    setInterval(() => { renderHeartbeat(); renderProgress(); }, 500);
     connect();
   });
 })();
