@@ -18,7 +18,7 @@ import logging
 import secrets
 import ssl
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -125,6 +125,7 @@ class SessionRuntime:
         self.clock = clock or (lambda: time.monotonic() - origin)
         self.on_finish = on_finish
         self.lock = asyncio.Lock()
+        self._link_writes: set[asyncio.Task[None]] = set()
         self.durable_state = session.state
         """The state as of the last transition whose records are on disk (what ``ack`` may say)."""
         self.connection: web.WebSocketResponse | None = None
@@ -144,6 +145,25 @@ class SessionRuntime:
         """Enter the first unfinished plan item (records the trial shown, if any)."""
         async with self.lock:
             await self._commit(self.session.start(self.clock()), send=False)
+
+    def record_link(self, link: Mapping[str, Any], t: float) -> None:
+        """Log a headset link or drop (``kind = connection``) behind the writes before it.
+
+        Written under the session's lock like every record, but without holding up the
+        handshake (its heartbeats are answered at once); :meth:`links_written` waits for it.
+        """
+        task = asyncio.create_task(self._record_link(dict(link), t))
+        self._link_writes.add(task)
+        task.add_done_callback(self._link_writes.discard)
+
+    async def _record_link(self, link: dict[str, Any], t: float) -> None:
+        async with self.lock:
+            if self.recorder is not None and self.finished is None:
+                await asyncio.to_thread(self.recorder.log_event, "server", "connection", link, t=t)
+
+    async def links_written(self) -> None:
+        """Return once every link or drop logged so far is written."""
+        await asyncio.gather(*self._link_writes)
 
     async def heartbeat(self, message: Heartbeat) -> None:
         """Answer a heartbeat at once, without the lock: a trial being written does not delay it.
@@ -480,8 +500,7 @@ class HeadsetEndpoint:
             "connection_id": runtime.connection_id,
             "device_id": runtime.device_id,
         }
-        if runtime.recorder is not None and runtime.finished is None:
-            runtime.recorder.log_event("server", "connection", link, t=t)
+        runtime.record_link(link, t)
         runtime.hub.publish(
             {"kind": "connection", "participant": runtime.participant, "t": t, **link}
         )
@@ -702,6 +721,7 @@ class StudyServer:
         for runtime in self.runtimes:
             if runtime.connection is not None and not runtime.connection.closed:
                 await runtime.connection.close(code=1001, message=b"server shutting down")
+            await runtime.links_written()
             async with runtime.lock:
                 if runtime.recorder is not None and runtime.finished is None:
                     await asyncio.to_thread(runtime.recorder.close)

@@ -34,6 +34,20 @@ CHROMIUM_ARGS = [
     "--disable-sync",
 ]
 ARTIFACTS = Path(__file__).resolve().parents[1] / "artifacts"
+
+RECORD_PHASES = """() => {
+  window.__phases = [];
+  const title = document.querySelector('#phase-title');
+  const detail = document.querySelector('#phase-detail');
+  const note = () => {
+    const text = `${title.textContent} | ${detail.textContent}`;
+    if (window.__phases[window.__phases.length - 1] !== text) window.__phases.push(text);
+  };
+  new MutationObserver(note).observe(document.querySelector('.phase-now'),
+    { subtree: true, childList: true, characterData: true });
+  note();
+}"""
+"""Collects, in the page, each phase title and detail the moment it is drawn."""
 T = TypeVar("T")
 
 

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from tests.console.conftest import ConsoleServer
+from tests.console.conftest import RECORD_PHASES, ConsoleServer
 from tests.console.fake_hub import ScriptedSession
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
@@ -34,21 +34,6 @@ def wait_until(predicate: Any, timeout: float = 10.0) -> None:
     while not predicate():
         assert time.monotonic() < deadline, "condition not reached in time"
         time.sleep(0.02)
-
-
-RECORD_PHASES = """() => {
-  window.__phases = [];
-  const title = document.querySelector('#phase-title');
-  const detail = document.querySelector('#phase-detail');
-  const note = () => {
-    const text = `${title.textContent} | ${detail.textContent}`;
-    if (window.__phases[window.__phases.length - 1] !== text) window.__phases.push(text);
-  };
-  new MutationObserver(note).observe(document.querySelector('.phase-now'),
-    { subtree: true, childList: true, characterData: true });
-  note();
-}"""
-"""Collects, in the page, each phase title and detail the moment it is drawn."""
 
 
 def test_phase_and_trial_counter_advance_to_the_summary(

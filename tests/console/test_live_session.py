@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from study.recording.reader import read_table
-from tests.console.conftest import LiveStudy
+from tests.console.conftest import RECORD_PHASES, LiveStudy
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
@@ -78,6 +78,7 @@ def test_a_live_session_seen_and_steered_from_the_console(
     second = browser_context.new_page()  # a second console, closed mid-session
     second.goto(live_study.page_url)
 
+    page.evaluate(RECORD_PHASES)  # every title and detail, the moment the page draws it
     headset = live_study.start_headset(speed=80.0)
     seen: list[str] = []
 
@@ -144,8 +145,9 @@ def test_a_live_session_seen_and_steered_from_the_console(
         "Demographics", "Training | trial 1 of 2", "Training | trial 2 of 2",
         f"Block 1 of 4 · {block_1} | trial 1 of 2", "Block 4 of 4", "Freeform", "Session complete",
     ]  # fmt: skip
-    positions = [next(i for i, s in enumerate(seen) if s.startswith(o)) for o in order]
-    assert positions == sorted(positions), seen
+    drawn: list[str] = page.evaluate("window.__phases")
+    positions = [next(i for i, s in enumerate(drawn) if s.startswith(o)) for o in order]
+    assert positions == sorted(positions), drawn
     assert page.is_visible("#summary-card")
     page.screenshot(path=str(artifacts_dir / "console_summary.png"), full_page=True)
     late = browser_context.new_page()  # a console opened after the session sees the same
