@@ -488,15 +488,20 @@ def _attention_sensitivity(
     for measure, analysed in zip(measures, anovas, strict=True):
         if not analysed.ran:
             continue
-        alternative = _anova(
-            other_cells,
-            measure.column,
-            f"sensitivity {measure.label}",
-            other_policy,
-            [],
-            kept,
-            [],
-            {f"{c.xai}/{c.lidar}": c.name for c in protocol.conditions},
+        # without a failing block both actions keep the same answers: the same ANOVA
+        alternative = (
+            analysed
+            if attention.empty
+            else _anova(
+                other_cells,
+                measure.column,
+                f"sensitivity {measure.label}",
+                other_policy,
+                [],
+                kept,
+                [],
+                {f"{c.xai}/{c.lidar}": c.name for c in protocol.conditions},
+            )
         )
         for i, effect in enumerate(analysed.table["effect"]):
             a, b = analysed.table.iloc[i], alternative.table.iloc[i]

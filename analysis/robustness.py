@@ -39,9 +39,10 @@ MIXED_MODEL_MAX_TRIALS = 2500
 effects as one group with a dense trials x trials covariance (time and memory grow
 with its square); the note says so."""
 
-FIT_METHODS = ("powell", "nm")
-"""REML is maximised by each (derivative-free: fast, and they cope with variance components
-on the boundary at 0, where statsmodels' default bfgs stalls); the highest likelihood wins."""
+FIT_METHODS = ("nm", "powell", "lbfgs")
+"""REML is maximised by the first that converges (Nelder-Mead and Powell are derivative-free:
+fast, and they cope with a variance component on its boundary at 0, where statsmodels'
+default bfgs stalls); if none converges, the highest likelihood of them wins."""
 
 EXACT_MAX_N = 50
 """Wilcoxon p is exact up to this many pairs without ties or zeros, else the normal
@@ -246,6 +247,8 @@ def mixed_model(frame: pd.DataFrame) -> MixedModelResult:
         warnings.simplefilter("always")
         for method in FIT_METHODS:
             fits.append(model.fit(reml=True, method=[method]))
+            if fits[-1].converged:
+                break
     fit = max(fits, key=lambda f: f.llf)
     names = {"Intercept": "Intercept", "xai": "XAI", "lidar": "Lidar", "xai:lidar": "XAI × Lidar"}
     ci = fit.conf_int(alpha=1 - CI_LEVEL)

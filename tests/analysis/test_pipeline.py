@@ -205,6 +205,23 @@ def test_attention_check_policy_reports_or_drops_failing_blocks(tmp_path: Path) 
     assert sipa.n == 6 - len(failing)
     assert set(sipa.incomplete["participant"]) == failing
 
+    # the sensitivity table puts both analyses side by side, whichever the policy chose
+    assert kept.sensitivity_actions == ("report", "exclude_block")
+    assert dropped.sensitivity_actions == ("exclude_block", "report")
+    for results, other in ((kept, dropped), (dropped, kept)):
+        a, b = results.sensitivity_actions
+        table = results.sensitivity.set_index(["measure", "predictor"])
+        for measure, mine, theirs in zip(
+            results.measures, results.questionnaire_anovas, other.questionnaire_anovas, strict=True
+        ):
+            for effect, f_mine, f_theirs, n in zip(
+                mine.table["effect"], mine.table["F"], theirs.table["F"], [mine.n] * 3, strict=True
+            ):
+                row = table.loc[(measure.label, effect)]
+                assert row[f"F_{a}"] == pytest.approx(f_mine, rel=1e-12)
+                assert row[f"F_{b}"] == pytest.approx(f_theirs, rel=1e-12)
+                assert row[f"N_{a}"] == n and row[f"N_{b}"] == theirs.n
+
 
 def test_cells_with_too_few_scored_trials_count_as_missing(synthetic_study: Path) -> None:
     data = load_study(synthetic_study)
