@@ -10,7 +10,6 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from study.client import CLIENT_PATH
 from study.protocol import DEFAULT_PROTOCOL_PATH
 
 if TYPE_CHECKING:
@@ -243,6 +242,7 @@ def run(args: argparse.Namespace) -> int:
         loop.add_signal_handler(signal.SIGTERM, stop.set)
         waiters: list[asyncio.Future[Any]] = [asyncio.ensure_future(stop.wait())]
         if adb is not None:
+            from study.client import CLIENT_PATH
             from study.server.adb import AdbReverser
 
             page = f"{server.origin_for('localhost')}{CLIENT_PATH}?token={server.token}"
@@ -301,6 +301,7 @@ def print_addresses(
     adb: bool = False,
 ) -> None:
     """Where the headset and the console connect, the pairing token and the certificate."""
+    from study.client import CLIENT_PATH
     from study.server.session import Phase
 
     host = "localhost" if adb or bound_host in LOOPBACK else lab_address(bound_host)

@@ -99,10 +99,12 @@ def test_https_server_serves_page_and_wss_with_the_pinned_certificate(tmp_path: 
         try:
             assert server.url.startswith("wss://127.0.0.1:")
             async with aiohttp.ClientSession() as client:
-                async with client.get(f"{server.origin_for('127.0.0.1')}/", ssl=trust) as page:
+                page_url = f"{server.origin_for('127.0.0.1')}/client/?token={server.token}"
+                async with client.get(page_url, ssl=trust) as page:
                     status = page.status
                     peer = page.connection.transport.get_extra_info("ssl_object")  # type: ignore[union-attr]
                     served = peer.getpeercert(binary_form=True)
+                    assert "/client/js/app.js" in await page.text()  # the participant page
                 async with client.ws_connect(server.url, ssl=trust) as ws:
                     hello = {
                         "type": "hello", "protocol_version": "1.2.0", "app_version": "t",
