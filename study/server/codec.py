@@ -225,6 +225,11 @@ ClientEvent = (
 """Client messages that carry a ``seq`` and are recorded at most once."""
 
 
+def _integral(value: Any) -> Any:
+    """An integral JSON number (``30.0``) as the int it is (protocol 1.3.0); others unchanged."""
+    return int(value) if type(value) is float and value.is_integer() else value
+
+
 def _pose(d: Mapping[str, Any]) -> Pose:
     return Pose(float(d["x"]), float(d["y"]), float(d["yaw"]))
 
@@ -243,7 +248,9 @@ _BUILDERS: Final[Mapping[str, Callable[[dict[str, Any]], ClientMessage]]] = {
     "heartbeat": lambda m: Heartbeat(
         float(m["t"]), None if m.get("rtt_ms") is None else float(m["rtt_ms"])
     ),
-    "demographics": lambda m: DemographicsAnswers(int(m["seq"]), m["answers"]),
+    "demographics": lambda m: DemographicsAnswers(
+        int(m["seq"]), {k: _integral(v) for k, v in m["answers"].items()}
+    ),
     "instructions_done": lambda m: InstructionsDone(int(m["seq"])),
     "a_press": lambda m: APress(int(m["seq"]), m["trial_id"], int(m["attempt"])),
     "state": lambda m: StateReport(

@@ -18,15 +18,19 @@ does not belong to the current phase is answered with a ``wrong_state`` error
 naming the phase, logged, and not applied.
 
 Every headset event carries a ``seq``; the state holds the highest one
-processed, so a resend after a reconnect (``seq <= last_seq``) is
-acknowledged as a duplicate and never applied or recorded twice.
+processed and a fingerprint of every event processed, so a resend after a
+reconnect (``seq <= last_seq``) is acknowledged as a duplicate and never
+applied or recorded twice, and an event with another content under a seq
+already used (an app that lost its state and restarted its numbering) is
+refused with ``seq_conflict`` instead of being silently dropped.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from enum import StrEnum
 from typing import Any
 from typing import Protocol as TypingProtocol
@@ -38,10 +42,12 @@ from study.nav.geometry import NO_HIT, Pose
 from study.nav.kinematics import unicycle_step
 from study.nav.sensing import make_state
 from study.nav.settings import NavSettings
+from study.nav.world import World
 from study.protocol import Protocol
 from study.scoring import ranking_tau, ranks_of
 from study.server.codec import (
     APress,
+    ClientEvent,
     ClientMessage,
     DemographicsAnswers,
     ErrorCode,
@@ -55,6 +61,7 @@ from study.server.codec import (
     Ready,
     StateReport,
 )
+from study.server.consistency import lidar_problem, pose_problem
 from study.server.plan import FormItem, PlannedQuestionnaire, PlannedTrial, SessionPlan
 from study.server.records import (
     BeginTrial,
@@ -184,6 +191,8 @@ class TrialProgress:
     importance: tuple[float, ...] | None = None
     last_reply: tuple[int, tuple[Message, ...]] | None = None
     """The seq of the last state and the messages that answered it (resent on a duplicate)."""
+    world: World | None = None
+    """The trial's scene under the server's lidar (built at the first state)."""
 
 
 @dataclass(frozen=True)
@@ -207,6 +216,11 @@ class SessionState:
     :data:`REJECTIONS_LOGGED_PER_CODE`)."""
     rejected_reported: Mapping[str, int] = field(default_factory=dict)
     """``rejected`` as of the last ``rejected_counts`` event."""
+    fingerprints: dict[int, bytes] = field(default_factory=dict, repr=False, compare=False)
+    """Per processed seq, a digest of the event (``b""`` for a rejected frame): how a resend
+    is told from another event under the same seq. Append-only and shared by the states of a
+    session (copying it per event would cost O(n)); an entry above ``last_seq`` is one rolled
+    back and is overwritten when that seq is processed again."""
 
 
 @dataclass(frozen=True)
@@ -348,6 +362,7 @@ def transition(ctx: SessionContext, state: SessionState, event: SessionEvent) ->
     if isinstance(message, ProtocolViolation):
         if message.seq is not None and message.seq == state.last_seq + 1:
             state = replace(state, last_seq=message.seq)
+            state.fingerprints[message.seq] = b""
         return _reject(state, message, t)
     if isinstance(message, Ready):
         return _finish(state, _Effects(phase_messages(ctx, state)))
@@ -370,7 +385,21 @@ def transition(ctx: SessionContext, state: SessionState, event: SessionEvent) ->
     seq = message.seq
     name = _message_type(message)
     if seq <= state.last_seq:
-        return _duplicate(state, message)
+        recorded = state.fingerprints.get(seq)
+        if recorded is None or recorded == fingerprint(message):
+            return _duplicate(state, message)
+        return _reject(
+            state,
+            ProtocolViolation(
+                ErrorCode.SEQ_CONFLICT,
+                f"{name} has seq {seq}, but the server processed another event under seq {seq}; "
+                f"this one is not applied: the next seq is {state.last_seq + 1} (after any "
+                "welcome the next seq is welcome.ack + 1)",
+                seq,
+                name,
+            ),
+            t,
+        )
     if seq > state.last_seq + 1:
         return _reject(
             state,
@@ -378,12 +407,13 @@ def transition(ctx: SessionContext, state: SessionState, event: SessionEvent) ->
                 ErrorCode.OUT_OF_ORDER,
                 f"{name} has seq {seq} but the next expected seq is {state.last_seq + 1}; "
                 f"resend from {state.last_seq + 1}",
-                None,
+                seq,
                 name,
             ),
             t,
         )
     state = replace(state, last_seq=seq)
+    state.fingerprints[seq] = fingerprint(message)
     handler = _HANDLERS.get((state.phase, type(message)))
     if handler is None:
         return _reject(state, _wrong_state(ctx, state, name, seq), t)
@@ -401,6 +431,21 @@ def transition(ctx: SessionContext, state: SessionState, event: SessionEvent) ->
         )
         effects = _Effects(records=(log,)) + effects
     return _finish(new_state, effects)
+
+
+def fingerprint(message: ClientEvent) -> bytes:
+    """A digest of an event's content (its type and every field; answers in any key order)."""
+    digest = hashlib.blake2b(type(message).__name__.encode(), digest_size=16)
+    for f in fields(message):
+        value = getattr(message, f.name)
+        if isinstance(value, np.ndarray):
+            digest.update(value.tobytes())
+        elif isinstance(value, Mapping):
+            digest.update(repr(sorted(value.items())).encode())
+        else:
+            digest.update(repr(value).encode())
+        digest.update(b"\x1f")
+    return digest.digest()
 
 
 def _finish(state: SessionState, effects: _Effects) -> Transition:
@@ -844,6 +889,13 @@ def _on_state(
             f"(objects {list(scene.obstacle_ids)})",
         )
     hit_index = np.array(codes, dtype=np.int64)
+    off_path = pose_problem(progress.pose, message.pose)
+    if off_path:
+        return ProtocolViolation(ErrorCode.POSE_MISMATCH, f"step {message.step}: {off_path}")
+    world = progress.world or World(scene, ctx.settings)
+    misread = lidar_problem(world, message.pose, message.distances, hit_index)
+    if misread:
+        return ProtocolViolation(ErrorCode.LIDAR_MISMATCH, f"step {message.step}: {misread}")
     nav_state = make_state(message.distances, message.pose, scene.goal, ctx.settings)
     explained = ctx.explainer.explain(nav_state, message.distances, hit_index, len(scene.obstacles))
     v, omega = explained.velocity
@@ -899,7 +951,8 @@ def _on_state(
             ),
             TrialTime("t_drive_end", t),
         )
-    next_pose = unicycle_step(message.pose, v, omega, ctx.settings.dt)
+    # The server's own integration: the next expected pose (errors cannot accumulate).
+    next_pose = unicycle_step(progress.pose, v, omega, ctx.settings.dt)
     if phase is Phase.RANKING:
         replies = (reply, _halt_message(ctx, planned, progress.attempt, next_pose))
     # One replace per dataclass: dataclasses.replace is among the costliest calls of this path.
@@ -911,6 +964,7 @@ def _on_state(
         importance=tuple(row["importance"]),
         t_drive_end=t_drive_end,
         last_reply=(message.seq, replies),
+        world=world,
     )
     new_state = replace(state, phase=phase, trial=progress)
     notices: tuple[Message, ...] = (notice,)
@@ -941,11 +995,18 @@ def _on_ranking(
             ErrorCode.INVALID_RANKING,
             f"the ranking repeats {repeated} and misses {missing}; rank each of {list(ids)} once",
         )
-    assert progress.importance is not None
+    assert progress.importance is not None and progress.t_drive_end is not None
+    hold = ctx.protocol.timing.hold_s / ctx.clock_speed
+    t_hold_end = progress.t_drive_end + hold
+    if t < t_hold_end:
+        return ProtocolViolation(
+            ErrorCode.TOO_EARLY,
+            f"the ranking arrived {t - progress.t_drive_end:.3f} s after the halt, but the hold "
+            f"lasts {hold:.3f} s (hold_s / clock_speed); open the ranking only after the hold "
+            "and send it again with the next seq",
+        )
     ranks = ranks_of(message.ranking, ids)
     tau = ranking_tau(ranks, progress.importance)
-    assert progress.t_drive_end is not None
-    t_hold_end = progress.t_drive_end + ctx.protocol.timing.hold_s
     outcome = {
         "status": "completed",
         "revisions": message.revisions,

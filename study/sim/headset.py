@@ -41,12 +41,18 @@ from study.protocol import DemographicField, FreeformQuestion, Protocol, load_pr
 from study.sim.errors import HeadsetRefusedError
 from study.sim.participant import SimulatedParticipant, TrialView
 
-PROTOCOL_VERSION = "1.2.0"
+PROTOCOL_VERSION = "1.3.0"
 APP_VERSION = "xvr-sim-0.1.0"
+CLIENT = {"mode": "sim", "user_agent": f"{APP_VERSION} (study.sim.headset, Python)"}
+"""``hello.client`` of the virtual headset (recorded by the server)."""
 
-RECONNECTABLE_REFUSALS = frozenset({"replaced", "timeout", "not_started"})
+RECONNECTABLE_REFUSALS = frozenset({"replaced", "timeout", "not_started", "device_busy"})
 """Refusals after which the headset connects again (the others are final); ``not_started``
-is what a server answers until the experimenter starts the session in the console."""
+is what a server answers until the experimenter starts the session in the console,
+``device_busy`` until the experimenter allows this device to take the session over."""
+
+WAITING_REFUSALS = frozenset({"not_started", "device_busy"})
+"""Refusals that wait for the experimenter: the reconnect back-off is not sped up."""
 
 PARTICIPANT_DELAYS_S = {
     "demographics": 40.0,
@@ -62,11 +68,20 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class Send:
-    """A message to send after ``delay_s`` participant seconds; events get their seq on sending."""
+    """A message to send after ``wait_s`` real seconds and then ``delay_s`` participant seconds.
+
+    Events get their seq on sending. ``wait_s`` is protocol time the server enforces (the hold
+    after a ``halt``, ``hold_s / clock_speed``), which no participant speed-up may shorten.
+    """
 
     message: dict[str, Any]
     delay_s: float = 0.0
     event: bool = True
+    wait_s: float = 0.0
+
+    @property
+    def immediate(self) -> bool:
+        return self.delay_s == 0 and self.wait_s == 0
 
 
 @dataclass
@@ -82,6 +97,8 @@ class _Trial:
     last_scan: Scan | None = None
     next_step: int = 0
     halted: bool = False
+    ranking: dict[str, Any] | None = None
+    """The ranking the participant gave (sent again after a ``too_early``)."""
 
     @property
     def key(self) -> tuple[str, int]:
@@ -119,6 +136,7 @@ class HeadsetCore:
         self.protocol = protocol or load_protocol()
         self.settings = settings or default_settings()
         self.session_id: str | None = None
+        self.clock_speed = 1.0  # welcome.clock_speed: the hold lasts hold_s / clock_speed
         self.next_seq = 1
         self.acked = 0
         self.unacked: list[dict[str, Any]] = []
@@ -146,6 +164,7 @@ class HeadsetCore:
             "token": token,
             "session_id": self.session_id,
             "participant": participant_id,
+            "client": dict(CLIENT),
         }
 
     def heartbeat(self, now: float) -> dict[str, Any]:
@@ -184,12 +203,17 @@ class HeadsetCore:
     def _on_welcome(self, message: Mapping[str, Any]) -> list[Send]:
         self.welcomes += 1
         self.last_refusal = None
+        ack = int(message["ack"])
+        self.clock_speed = float(message.get("clock_speed", 1.0))
         if not message["resumed"]:
-            # A new session (or a restarted server): earlier events are gone (protocol section 4).
-            self.unacked, self.next_seq, self.acked = [], 1, 0
+            # Not this outbox's session (a new one, or a restarted server): the held events
+            # are gone, and numbering goes on from ack + 1 (protocol 1.3.0, section 4).
+            self.unacked, self.acked = [], ack
             self.trial = None
+        # After any welcome the next seq is ack + 1 (resent events keep theirs: ack + 1, ...).
+        self.next_seq = ack + 1 + sum(1 for e in self.unacked if e["seq"] > ack)
         self.session_id = message["session_id"]
-        self._acknowledge(int(message["ack"]))
+        self._acknowledge(ack)
         resend = [Send(dict(e), event=False) for e in self.unacked]
         self.stats.resent += len(resend)
         return [*resend, Send({"type": "ready"}, event=False)]
@@ -212,6 +236,10 @@ class HeadsetCore:
     def _on_error(self, message: Mapping[str, Any]) -> list[Send]:
         self.stats.errors.append(dict(message))
         log.warning("virtual headset: server error %s: %s", message["code"], message["reason"])
+        trial = self.trial
+        if message["code"] == "too_early" and trial is not None and trial.ranking is not None:
+            # The early ranking used up its seq: send it again, as a new event, after the hold.
+            return [Send(dict(trial.ranking), wait_s=self._hold_s(trial.message))]
         return []
 
     def _on_demographics_form(self, message: Mapping[str, Any]) -> list[Send]:
@@ -307,7 +335,9 @@ class HeadsetCore:
             "revisions": answer.revisions,
             "response_time_s": round(answer.response_time_s, 3),
         }
-        return [Send(ranking, float(message["hold_s"]) + answer.response_time_s)]
+        trial.ranking = ranking
+        # The hold (real time, enforced by the server), then the participant's answer.
+        return [Send(ranking, answer.response_time_s, wait_s=self._hold_s(message))]
 
     def _on_questionnaire_form(self, message: Mapping[str, Any]) -> list[Send]:
         block = int(message["block"])
@@ -341,6 +371,10 @@ class HeadsetCore:
         return []
 
     # -- helpers ---------------------------------------------------------------------------
+
+    def _hold_s(self, message: Mapping[str, Any]) -> float:
+        """Real seconds of the hold after a ``halt``: ``hold_s / clock_speed``."""
+        return float(message["hold_s"]) / self.clock_speed
 
     def _current(self, message: Mapping[str, Any]) -> _Trial | None:
         key = (message["trial_id"], int(message["attempt"]))
@@ -447,7 +481,7 @@ async def run_headset(core: HeadsetCore, options: HeadsetOptions) -> HeadsetStat
             delay = RECONNECT_DELAYS_S[min(failures, len(RECONNECT_DELAYS_S) - 1)]
             failures += 1
             # Waiting for the experimenter to start the session is not sped up.
-            waiting = core.last_refusal == "not_started"
+            waiting = core.last_refusal in WAITING_REFUSALS
             await asyncio.sleep(delay if waiting else delay / pace)
     return core.stats
 
@@ -461,6 +495,8 @@ async def _play(
     pending: set[asyncio.Task[None]] = set()
 
     async def send(item: Send) -> None:
+        if item.wait_s > 0:
+            await asyncio.sleep(item.wait_s)
         if item.delay_s > 0 and math.isfinite(options.speed):
             await asyncio.sleep(item.delay_s / options.speed)
         message = core.emit(item.message) if item.event else item.message
@@ -490,11 +526,11 @@ async def _play(
                 # The line dies while the replies are on their way: their events exist
                 # (and must be resent after the reconnect) but the server never got them.
                 for item in sends:
-                    if item.event and item.delay_s == 0:
+                    if item.event and item.immediate:
                         core.emit(item.message)
                 sends = []
             for item in sends:
-                if item.delay_s == 0:
+                if item.immediate:
                     await send(item)
                 else:
                     task = asyncio.create_task(send(item))

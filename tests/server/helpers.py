@@ -90,12 +90,22 @@ def context(
     participant: int = 1,
     *,
     require_consent: bool = False,
+    clock_speed: float = 1.0,
 ) -> SessionContext:
-    """A small session; without consent gating unless asked (test_session tests the gate)."""
+    """A small session; without consent gating unless asked (test_session tests the gate).
+
+    ``clock_speed`` > 1 shortens the hold a real-socket test waits out (``hold_s / K``).
+    """
     protocol = load_protocol()
     plan, _ = small_plan(protocol, trials_per_block, participant)
     return SessionContext(
-        protocol, plan, seeded_explainer(), default_settings(), session_id, require_consent
+        protocol,
+        plan,
+        seeded_explainer(),
+        default_settings(),
+        session_id,
+        require_consent,
+        clock_speed,
     )
 
 
@@ -118,8 +128,9 @@ class ScriptedHeadset:
     the trial's scene, so every state is what a real headset would send.
     """
 
-    def __init__(self, settings: NavSettings | None = None) -> None:
+    def __init__(self, settings: NavSettings | None = None, *, clock_speed: float = 1.0) -> None:
         self.settings = settings or default_settings()
+        self.clock_speed = clock_speed
         self.seq = 0
         self.trial: dict[str, Any] | None = None
         self.world: World | None = None
@@ -148,6 +159,10 @@ class ScriptedHeadset:
                 "hit_ids": scan.hit_ids(scene),
             }
         )
+
+    def wait_before(self, message: dict[str, Any]) -> float:
+        """Seconds to wait before answering ``message``: the hold after a ``halt``, else 0."""
+        return float(message["hold_s"]) / self.clock_speed if message["type"] == "halt" else 0.0
 
     def respond(self, message: dict[str, Any]) -> list[str]:
         """The headset's frames in answer to one server message."""
@@ -233,6 +248,7 @@ def play(
             log.messages.append(message)
             if until is not None and until(message):
                 return log
+            t += headset.wait_before(message)  # the hold after a halt, on the session clock
             outbox.extend(headset.respond(message))
     return log
 

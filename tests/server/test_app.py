@@ -22,6 +22,9 @@ from tests.server.helpers import TOKEN, ScriptedHeadset, context, hello
 
 pytestmark = pytest.mark.network
 
+FAST = 100.0
+"""The test sessions' clock speed: the hold the headset waits out is hold_s / 100."""
+
 
 def run(coroutine: Awaitable[Any]) -> Any:
     return asyncio.run(asyncio.wait_for(coroutine, timeout=60))  # type: ignore[arg-type]
@@ -68,20 +71,23 @@ async def drive(
         seen.append(message)
         if stop(message):
             return seen
+        hold = headset.wait_before(message)
+        if hold:
+            await asyncio.sleep(hold)  # the protocol's hold (a requirement, not a timing assertion)
         for frame in headset.respond(message):
             await ws.send_str(frame)
 
 
 def test_a_session_runs_and_is_recorded_over_a_real_socket(tmp_path: Path) -> None:
     async def scenario() -> None:
-        ctx = context(trials_per_block=1)
+        ctx = context(trials_per_block=1, clock_speed=FAST)
         server = await serve([ctx], data_dir=tmp_path)
         async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
             await ws.send_str(hello())
             welcome = await receive(ws)
             assert welcome["type"] == "welcome" and welcome["participant"] == "P001"
             await ws.send_str(json.dumps({"type": "ready"}))
-            seen = await drive(ws, ScriptedHeadset())
+            seen = await drive(ws, ScriptedHeadset(clock_speed=FAST))
             assert [m for m in seen if m["type"] == "error"] == []
         await server.wait_done()
         assert server.runtimes[0].finished == "completed"
@@ -107,7 +113,7 @@ def test_a_session_runs_and_is_recorded_over_a_real_socket(tmp_path: Path) -> No
 )
 def test_a_bad_handshake_gets_only_a_refusal(first_frame: str, code: str, close_code: int) -> None:
     async def scenario() -> None:
-        server = await serve([context(trials_per_block=1)])
+        server = await serve([context(trials_per_block=1, clock_speed=FAST)])
         async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
             await ws.send_str(first_frame)
             refusal = await receive(ws)
@@ -143,7 +149,7 @@ def test_bad_frames_mid_session_are_answered_and_the_session_goes_on() -> None:
     ]
 
     async def scenario() -> None:
-        server = await serve([context(trials_per_block=1)])
+        server = await serve([context(trials_per_block=1, clock_speed=FAST)])
         async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
             await ws.send_str(hello())
             await receive(ws)
@@ -158,7 +164,7 @@ def test_bad_frames_mid_session_are_answered_and_the_session_goes_on() -> None:
             assert (await receive(ws))["code"] == "malformed_json"
             await ws.send_str(json.dumps({"type": "heartbeat", "t": 1.25}))
             assert (await receive(ws))["t"] == 1.25
-            headset = ScriptedHeadset()
+            headset = ScriptedHeadset(clock_speed=FAST)
             headset.seq = 1  # the refused a_press used seq 1
             await ws.send_str(json.dumps({"type": "ready"}))
             await drive(ws, headset, stop=lambda m: m["type"] == "instructions")
@@ -169,7 +175,7 @@ def test_bad_frames_mid_session_are_answered_and_the_session_goes_on() -> None:
 
 def test_a_frame_beyond_the_transport_limit_closes_only_that_link() -> None:
     async def scenario() -> None:
-        server = await serve([context(trials_per_block=1)])
+        server = await serve([context(trials_per_block=1, clock_speed=FAST)])
         async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
             await ws.send_str(hello())
             await receive(ws)
@@ -187,19 +193,17 @@ def test_a_frame_beyond_the_transport_limit_closes_only_that_link() -> None:
 
 def test_reconnect_mid_drive_resumes_and_records_each_step_once(tmp_path: Path) -> None:
     async def scenario() -> None:
-        ctx = context(trials_per_block=1)
+        ctx = context(trials_per_block=1, clock_speed=FAST)
         server = await serve([ctx], data_dir=tmp_path)
-        headset = ScriptedHeadset()
+        headset = ScriptedHeadset(clock_speed=FAST)
         async with aiohttp.ClientSession() as client:
             ws = await client.ws_connect(server.url)
             await ws.send_str(hello())
             welcome = await receive(ws)
             await ws.send_str(json.dumps({"type": "ready"}))
             # play into the first drive, then send a state and drop before reading its reply
-            await drive(ws, headset, stop=lambda m: m["type"] == "step" and m["step"] == 4)
-            unacked = headset.respond(
-                {"type": "step", "step": 4, "velocity": {"v": 0.0, "omega": 0.0}}
-            )
+            seen = await drive(ws, headset, stop=lambda m: m["type"] == "step" and m["step"] == 4)
+            unacked = headset.respond(seen[-1])  # state 5, sent but its reply never read
             await ws.send_str(unacked[0])
             await ws.close()
             ws = await client.ws_connect(server.url)
@@ -231,7 +235,7 @@ def test_reconnect_mid_drive_resumes_and_records_each_step_once(tmp_path: Path) 
 
 def test_a_newer_connection_takes_over_the_session() -> None:
     async def scenario() -> None:
-        server = await serve([context(trials_per_block=1)])
+        server = await serve([context(trials_per_block=1, clock_speed=FAST)])
         async with aiohttp.ClientSession() as client:
             old = await client.ws_connect(server.url)
             await old.send_str(hello())
@@ -254,14 +258,16 @@ def test_a_newer_connection_takes_over_the_session() -> None:
 
 def test_the_hub_streams_events_and_pauses_the_headset() -> None:
     async def scenario() -> None:
-        server = await serve([context(trials_per_block=1)])
+        server = await serve([context(trials_per_block=1, clock_speed=FAST)])
         queue = server.hub.subscribe()
         async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
             await ws.send_str(hello())
             await receive(ws)
             await ws.send_str(json.dumps({"type": "ready"}))
             await drive(
-                ws, ScriptedHeadset(), stop=lambda m: m["type"] == "step" and m["step"] == 2
+                ws,
+                ScriptedHeadset(clock_speed=FAST),
+                stop=lambda m: m["type"] == "step" and m["step"] == 2,
             )
             result = await server.hub.control("pause", reason="adjusting the strap")
             assert result == {"ok": True, "code": None, "reason": None}
@@ -288,7 +294,7 @@ def test_the_hub_streams_events_and_pauses_the_headset() -> None:
 
 def test_a_killed_server_resumes_after_the_last_recorded_trial(tmp_path: Path) -> None:
     async def first_run() -> str:
-        server = await serve([context(trials_per_block=1)], data_dir=tmp_path)
+        server = await serve([context(trials_per_block=1, clock_speed=FAST)], data_dir=tmp_path)
         async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
             await ws.send_str(hello())
             welcome = await receive(ws)
@@ -296,14 +302,14 @@ def test_a_killed_server_resumes_after_the_last_recorded_trial(tmp_path: Path) -
             # complete the two training trials, stop in the drive of the first study trial
             await drive(
                 ws,
-                ScriptedHeadset(),
+                ScriptedHeadset(clock_speed=FAST),
                 stop=lambda m: m["type"] == "step" and m.get("trial_id") == "B1-T01",
             )
         await server.stop()
         return str(welcome["session_id"])
 
     async def second_run(old_session: str) -> None:
-        restarted = context(trials_per_block=1, session_id="test/P001/run2")
+        restarted = context(trials_per_block=1, clock_speed=FAST, session_id="test/P001/run2")
         server = await serve([restarted], data_dir=tmp_path, resume=True)
         assert server.runtimes[0].session.state.phase is Phase.TRIAL_READY
         async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
@@ -313,7 +319,7 @@ def test_a_killed_server_resumes_after_the_last_recorded_trial(tmp_path: Path) -
             await ws.send_str(json.dumps({"type": "ready"}))
             trial = await receive(ws)
             assert (trial["trial_id"], trial["attempt"]) == ("B1-T01", 2)
-            headset = ScriptedHeadset()
+            headset = ScriptedHeadset(clock_speed=FAST)
             for frame in headset.respond(trial):
                 await ws.send_str(frame)
             await drive(ws, headset)
@@ -332,7 +338,7 @@ def test_a_killed_server_resumes_after_the_last_recorded_trial(tmp_path: Path) -
 
 def test_a_silent_headset_times_out_and_can_come_back() -> None:
     async def scenario() -> None:
-        server = await serve([context(trials_per_block=1)], timeout_s=0.3)
+        server = await serve([context(trials_per_block=1, clock_speed=FAST)], timeout_s=0.3)
         async with aiohttp.ClientSession() as client:
             async with client.ws_connect(server.url) as ws:
                 await ws.send_str(hello())
@@ -374,11 +380,13 @@ def test_a_failed_write_changes_nothing_and_the_event_can_be_sent_again() -> Non
     async def scenario() -> None:
         hub = SessionHub("test")
         recorder = FlakyRecorder()
-        runtime = SessionRuntime(Session(context(trials_per_block=1)), recorder=recorder, hub=hub)  # type: ignore[arg-type]
+        runtime = SessionRuntime(
+            Session(context(trials_per_block=1, clock_speed=FAST)), recorder=recorder, hub=hub
+        )  # type: ignore[arg-type]
         hub.add_session(runtime)
         server = StudyServer([runtime], hub, ServerConfig(token=TOKEN, port=0))
         await server.start()
-        headset = ScriptedHeadset()
+        headset = ScriptedHeadset(clock_speed=FAST)
         async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
             await ws.send_str(hello())
             await receive(ws)
@@ -401,8 +409,12 @@ def test_a_failed_write_changes_nothing_and_the_event_can_be_sent_again() -> Non
 
 def test_two_sessions_on_one_server_are_chosen_by_participant() -> None:
     async def scenario() -> None:
-        first = context(trials_per_block=1, session_id="test/P001/a", participant=1)
-        second = context(trials_per_block=1, session_id="test/P002/a", participant=2)
+        first = context(
+            trials_per_block=1, clock_speed=FAST, session_id="test/P001/a", participant=1
+        )
+        second = context(
+            trials_per_block=1, clock_speed=FAST, session_id="test/P002/a", participant=2
+        )
         server = await serve([first, second])
         assert (await server.hub.control("pause"))["code"] == "participant_required"
         assert (await server.hub.control("pause", participant="P009"))["code"] == (
@@ -430,10 +442,12 @@ def test_a_link_that_breaks_while_sending_keeps_what_was_applied() -> None:
 
     async def scenario() -> None:
         hub = SessionHub("test")
-        runtime = SessionRuntime(Session(context(trials_per_block=1)), recorder=None, hub=hub)
+        runtime = SessionRuntime(
+            Session(context(trials_per_block=1, clock_speed=FAST)), recorder=None, hub=hub
+        )
         await runtime.begin()
         runtime.connection = BrokenLink()  # type: ignore[assignment]
-        headset = ScriptedHeadset()
+        headset = ScriptedHeadset(clock_speed=FAST)
         (frame,) = headset.respond({"type": "demographics_form"})
         await runtime.receive(Codec(rays=360, range_m=6.0).decode(frame), 0.0)
         assert runtime.session.state.phase is Phase.INSTRUCTIONS
@@ -444,7 +458,7 @@ def test_a_link_that_breaks_while_sending_keeps_what_was_applied() -> None:
 
 def test_the_server_declines_compression() -> None:
     async def scenario() -> None:
-        server = await serve([context(trials_per_block=1)])
+        server = await serve([context(trials_per_block=1, clock_speed=FAST)])
         async with (
             aiohttp.ClientSession() as client,
             client.ws_connect(server.url, compress=15) as ws,
@@ -459,7 +473,7 @@ def test_the_server_declines_compression() -> None:
 
 def test_the_participant_app_is_served_beside_the_socket_and_revalidated() -> None:
     async def scenario() -> None:
-        server = await serve([context(trials_per_block=1)])
+        server = await serve([context(trials_per_block=1, clock_speed=FAST)])
         base = server.url.replace("ws://", "http://").removesuffix("/ws/headset")
         async with aiohttp.ClientSession() as client:
             async with client.get(f"{base}/client/?token={TOKEN}") as page:
