@@ -392,6 +392,7 @@ def test_a_failed_write_changes_nothing_and_the_event_can_be_sent_again() -> Non
             await receive(ws)
             await ws.send_str(json.dumps({"type": "ready"}))
             halt = (await drive(ws, headset, stop=lambda m: m["type"] == "halt"))[-1]
+            await asyncio.sleep(headset.wait_before(halt))  # the hold (protocol 1.3.0)
             (ranking,) = headset.respond(halt)
             await ws.send_str(ranking)
             error = await receive(ws)
@@ -514,16 +515,19 @@ def test_heartbeats_are_answered_while_a_trial_is_written() -> None:
     async def scenario() -> None:
         hub = SessionHub("test")
         recorder = SlowRecorder()
-        runtime = SessionRuntime(Session(context(trials_per_block=1)), recorder=recorder, hub=hub)  # type: ignore[arg-type]
+        runtime = SessionRuntime(
+            Session(context(trials_per_block=1, clock_speed=FAST)), recorder=recorder, hub=hub
+        )  # type: ignore[arg-type]
         hub.add_session(runtime)
         server = StudyServer([runtime], hub, ServerConfig(token=TOKEN, port=0))
         await server.start()
-        headset = ScriptedHeadset()
+        headset = ScriptedHeadset(clock_speed=FAST)
         async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
             await ws.send_str(hello())
             await receive(ws)
             await ws.send_str(json.dumps({"type": "ready"}))
             halt = (await drive(ws, headset, stop=lambda m: m["type"] == "halt"))[-1]
+            await asyncio.sleep(headset.wait_before(halt))  # the hold (protocol 1.3.0)
             (ranking,) = headset.respond(halt)
             await ws.send_str(ranking)
             assert await asyncio.to_thread(recorder.writing.wait, 10)
