@@ -36,7 +36,16 @@ from study.console.errors import ControlRequestError
 from study.nav.sensing import pooled_ray_index
 from study.server.hub import SETUP_ACTIONS
 
-CONTROL_ACTIONS: tuple[str, ...] = ("pause", "resume", "repeat", "skip", "abort", "note", "consent")
+CONTROL_ACTIONS: tuple[str, ...] = (
+    "pause",
+    "resume",
+    "repeat",
+    "skip",
+    "abort",
+    "note",
+    "consent",
+    "allow_takeover",  # protocol 1.3: the headset refused device_busy may take over
+)
 """Actions a console may ask of the session hub."""
 
 REASON_REQUIRED: frozenset[str] = frozenset({"repeat", "skip", "abort"})

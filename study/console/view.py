@@ -372,6 +372,7 @@ def _merge_server_session(
         "pairing_token",
         "token_required",
         "participant_source",
+        "takeover_request",
     ):
         if server.get(key) is not None:
             session.setdefault(key, server[key])

@@ -610,6 +610,19 @@ class SessionRecorder:
         self.flush_events()
         return True
 
+    def note_headset(self, headset: Mapping[str, Any]) -> None:
+        """Add a headset that ran the session to ``session.json``'s ``headsets`` (once each).
+
+        ``headset`` holds ``device_id``, ``app_version``, ``protocol_version`` and ``client``
+        (``{"mode", "user_agent"}`` of the hello, or null for an app before protocol 1.3).
+        """
+        self._check_open()
+        entry = _json_safe(dict(headset))
+        known = self.session.setdefault("headsets", [])
+        if entry not in known:
+            known.append(entry)
+            _write_session(self.folder, self.session)
+
     # -- closing ---------------------------------------------------------------------------
 
     def finish(self, status: str = "completed") -> None:

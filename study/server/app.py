@@ -60,6 +60,21 @@ NOT_STARTED_REASON = (
     "(Before the session); connect again in a few seconds"
 )
 SERVER_KEY: web.AppKey[Any] = web.AppKey("server", object)
+ALLOW_TAKEOVER = "allow_takeover"
+"""The console action that lets the device last refused ``device_busy`` take the session over."""
+TAKEOVER_APPROVAL_S = 300.0
+"""How long an approval waits for the refused device's next hello (protocol section 2)."""
+
+
+@dataclass(frozen=True)
+class TakeoverRequest:
+    """A device refused ``device_busy`` while another headset had the session."""
+
+    device_id: str
+    connected_device_id: str | None
+    t: float
+
+
 FRAME_QUEUE = 256
 """Frames of one connection read but not yet processed; beyond it reading waits."""
 
@@ -136,6 +151,9 @@ class SessionRuntime:
         self.step_ms: float | None = None
         self.done_event = asyncio.Event()
         self.participant_source: str | None = None  # e.g. "next in the order ledger"
+        self.takeover_request: TakeoverRequest | None = None
+        self.takeover_allowed: tuple[str, float] | None = None
+        """The device the experimenter allowed to take over, and until when (monotonic s)."""
 
     @property
     def session_id(self) -> str:
@@ -184,6 +202,8 @@ class SessionRuntime:
             return result
 
     async def control(self, action: str, reason: str | None, note: str | None) -> dict[str, Any]:
+        if action == ALLOW_TAKEOVER:
+            return await self.allow_takeover()
         try:
             parsed = ControlAction(action)
         except ValueError:
@@ -191,7 +211,7 @@ class SessionRuntime:
                 "ok": False,
                 "code": "unknown_action",
                 "reason": f"unknown action {action!r}; "
-                f"use one of {[a.value for a in ControlAction]}",
+                f"use one of {[a.value for a in ControlAction] + [ALLOW_TAKEOVER]}",
             }
         async with self.lock:
             before = self.session.state
@@ -204,6 +224,79 @@ class SessionRuntime:
         if result.refusal is not None:
             return {"ok": False, "code": result.refusal.code, "reason": result.refusal.reason}
         return {"ok": True, "code": None, "reason": None}
+
+    async def allow_takeover(self) -> dict[str, Any]:
+        """The experimenter allows the device last refused ``device_busy`` to take over."""
+        request = self.takeover_request
+        if request is None:
+            return {
+                "ok": False,
+                "code": "no_takeover_request",
+                "reason": "no other headset has asked for this session; nothing to allow",
+            }
+        self.takeover_allowed = (request.device_id, time.monotonic() + TAKEOVER_APPROVAL_S)
+        self.takeover_request = None
+        await self.log_takeover(
+            "takeover_allowed",
+            {"device_id": request.device_id, "connected_device_id": request.connected_device_id},
+            f"takeover by headset {request.device_id} allowed in the console: its next "
+            f"connection takes the session over from {request.connected_device_id}",
+            source="console",
+        )
+        return {"ok": True, "code": None, "reason": None}
+
+    def admits(self, device_id: str) -> bool:
+        """Whether a hello from ``device_id`` may have the session now (protocol section 2).
+
+        Yes when no headset is connected, when it is the connected device, or when the
+        experimenter allowed this device's takeover (the approval is used up).
+        """
+        connected = self.connection is not None and not self.connection.closed
+        if not connected or device_id == self.device_id:
+            return True
+        allowed = self.takeover_allowed
+        if allowed is not None and allowed[0] == device_id and time.monotonic() <= allowed[1]:
+            self.takeover_allowed = None
+            return True
+        return False
+
+    async def log_takeover(
+        self, kind: str, payload: dict[str, Any], message: str, *, source: str = "server"
+    ) -> None:
+        """A takeover, its refusal or approval: in the event log and on the console."""
+        t = self.clock()
+        self.hub.publish({"kind": "takeover", "event": kind, "participant": self.participant,
+                          "t": t, **payload})  # fmt: skip
+        self.hub.publish({"kind": "log", "participant": self.participant, "t": t,
+                          "level": "warning", "message": message})  # fmt: skip
+        await self.record_event(source, kind, payload, t)
+
+    async def record_event(self, source: str, kind: str, payload: dict[str, Any], t: float) -> None:
+        """One entry in the session's event log (under the lock, off the event loop)."""
+        if self.recorder is None or self.finished is not None:
+            return
+        async with self.lock:
+            await asyncio.to_thread(self.recorder.log_event, source, kind, payload, t=t)
+
+    async def note_hello(self, hello: Hello, connection_id: str, *, resumed: bool) -> None:
+        """Record who connected: the event log's ``hello`` and ``session.json``'s ``headsets``."""
+        client = None if hello.client is None else {
+            "mode": hello.client.mode, "user_agent": hello.client.user_agent
+        }  # fmt: skip
+        headset = {
+            "device_id": hello.device_id,
+            "app_version": hello.app_version,
+            "protocol_version": hello.protocol_version,
+            "client": client,
+        }
+        await self.record_event(
+            "headset", "hello", {**headset, "connection_id": connection_id, "resumed": resumed},
+            self.clock(),
+        )  # fmt: skip
+        note = getattr(self.recorder, "note_headset", None)
+        if note is not None and self.finished is None:
+            async with self.lock:
+                await asyncio.to_thread(note, headset)
 
     async def _commit_or_roll_back(self, result: Transition, before: SessionState) -> None:
         """Commit, or if the records cannot be written put the session back where it was.
@@ -281,6 +374,13 @@ class SessionRuntime:
             "block_order": list(self.session.ctx.plan.block_order),
             "data_path": str(getattr(self.recorder, "folder", "")) or None,
             "participant_source": self.participant_source,
+            "takeover_request": None
+            if self.takeover_request is None
+            else {
+                "device_id": self.takeover_request.device_id,
+                "connected_device_id": self.takeover_request.connected_device_id,
+                "t": self.takeover_request.t,
+            },
         }
 
 
@@ -436,6 +536,11 @@ class HeadsetEndpoint:
             await self._refuse(ws, clog, *picked, level=logging.INFO if early else logging.WARNING)
             return None
         runtime = picked
+        previous_device = runtime.device_id
+        connected = runtime.connection is not None and not runtime.connection.closed
+        if not runtime.admits(hello.device_id):
+            await self._refuse_busy(ws, clog, runtime, hello.device_id)
+            return None
         resumed = hello.session_id == runtime.session_id
         old, old_id = runtime.connection, runtime.connection_id
         runtime.connection, runtime.connection_id, runtime.device_id = (
@@ -487,7 +592,43 @@ class HeadsetEndpoint:
             "resumed" if resumed else "new link",
         )
         self._publish_connection(runtime, connected=True, resumed=resumed)
+        if previous_device is not None and previous_device != hello.device_id:
+            how = "allowed in the console" if connected else "no headset was connected"
+            await runtime.log_takeover(
+                "takeover",
+                {
+                    "device_id": hello.device_id,
+                    "previous_device_id": previous_device,
+                    "allowed_by": "console" if connected else None,
+                    "connection_id": connection_id,
+                },
+                f"headset {hello.device_id} took the session over from {previous_device} ({how})",
+            )
+        await runtime.note_hello(hello, connection_id, resumed=resumed)
         return runtime
+
+    async def _refuse_busy(
+        self,
+        ws: web.WebSocketResponse,
+        clog: ConnectionLog,
+        runtime: SessionRuntime,
+        device_id: str,
+    ) -> None:
+        """``device_busy``: another headset has the session; the console may allow it."""
+        connected_device = runtime.device_id
+        runtime.takeover_request = TakeoverRequest(device_id, connected_device, runtime.clock())
+        reason = (
+            f"headset {connected_device} is connected to the session of {runtime.participant}; "
+            "the experimenter can allow this headset to take it over in the console "
+            "(then connect again)"
+        )
+        await runtime.log_takeover(
+            "takeover_refused",
+            {"device_id": device_id, "connected_device_id": connected_device},
+            f"headset {device_id} asked to take the session over from {connected_device}: "
+            "refused (device_busy) until you press Allow",
+        )
+        await self._refuse(ws, clog, RefusalCode.DEVICE_BUSY, reason)
 
     def _publish_connection(
         self, runtime: SessionRuntime, *, connected: bool, resumed: bool = False

@@ -115,6 +115,11 @@
         state.waitingHeadset = { device_id: ev.device_id, at: ev.received_at ?? Date.now() / 1000 };
         renderSetup();
         return;
+      case "takeover":
+        // protocol 1.3: another headset asked for the session (device_busy) until Allow
+        state.takeoverRequest = ev.event === "takeover_refused" ? ev : null;
+        renderTakeover();
+        return;
       default: return;
     }
     render(ev.kind);
@@ -153,6 +158,8 @@
     state.rankings = new Map();
     state.lastRanking = null;
     for (const r of snap.rankings || []) applyRanking(r);
+    state.takeoverRequest = (snap.session && snap.session.takeover_request) || null;
+    renderTakeover();
     state.questionnaire = (snap.questionnaire || []).flatMap(questionnaireAnswers);
     state.forms = { ...(snap.forms || {}) };
     state.log = [];
@@ -850,6 +857,26 @@
     } else {
       feedback(reply.error || `${reply.action} refused`, "error");
     }
+  }
+
+  // Another headset asked for the running session: show who, with an Allow button.
+  function renderTakeover() {
+    let box = document.getElementById("takeover-request");
+    const request = state.takeoverRequest;
+    if (!request) {
+      if (box) box.hidden = true;
+      return;
+    }
+    if (!box) {
+      box = el("div", { id: "takeover-request", class: "takeover-request", role: "alert" },
+        el("span", { id: "takeover-text" }),
+        el("button", { id: "takeover-allow", type: "button" }, "Allow"));
+      box.querySelector("button").addEventListener("click", () => send("allow_takeover"));
+      document.body.prepend(box);
+    }
+    $("takeover-text").textContent = `Headset ${request.device_id} asks to take over this session ` +
+      `from ${request.connected_device_id ?? "the connected headset"}. `;
+    box.hidden = false;
   }
 
   function send(action, extra = {}) {
