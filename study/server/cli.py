@@ -99,6 +99,14 @@ def add_parser(subparsers: Any) -> None:
         default=None,
         help="order ledger file of --study (default: data/ledger/STUDY.jsonl)",
     )
+    parser.add_argument(
+        "--clock-speed",
+        type=float,
+        default=1.0,
+        metavar="K",
+        help="run the headset's robot animation and the hold at K x real time, for tests and "
+        "pilots (recorded in session.json; default: 1, a real study)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -110,11 +118,14 @@ def run(args: argparse.Namespace) -> int:
         f"({args.policy or 'data/policy'}, with torch)",
         flush=True,
     )
+    from dataclasses import replace
+
     from study.design import Ledger, default_ledger_path
     from study.protocol import load_protocol
     from study.recording.writer import set_aside_aborted
     from study.server.adb import find_adb
     from study.server.launch import (
+        check_clock_speed,
         check_port,
         load_inputs,
         note_start,
@@ -186,10 +197,17 @@ def run(args: argparse.Namespace) -> int:
                     f"xvr serve: the aborted session of this number moved to {retired}", flush=True
                 )
 
+    clock_speed = check_clock_speed(args.clock_speed)
+    if clock_speed != 1.0:
+        print(
+            f"xvr serve: clock speed {clock_speed:g}: the robot and the hold run {clock_speed:g} x "
+            "real time (a test or pilot, recorded; not for a real study)",
+            flush=True,
+        )
 
     async def serve() -> int:
         if participant is None:
-            inputs = load_inputs(study, **inputs_from)
+            inputs = replace(load_inputs(study, **inputs_from), clock_speed=clock_speed)
             server = await start_lobby_server(
                 inputs,
                 data_dir=args.data_dir,
@@ -222,6 +240,7 @@ def run(args: argparse.Namespace) -> int:
                 resume=args.resume,
                 on_finish=ledger_updater(ledger),
                 study_lock=lock,
+                clock_speed=clock_speed,
                 **inputs_from,
                 **network,
             )

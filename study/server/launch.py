@@ -15,7 +15,7 @@ import logging
 import secrets
 import ssl
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -78,6 +78,18 @@ class StudyInputs:
     explainer: ExplainerLike
     policy_hash: str
     study_seed: int
+    clock_speed: float = 1.0
+    """``xvr serve --clock-speed``: robot time and the hold at K x real time (tests, pilots)."""
+
+
+def check_clock_speed(clock_speed: float) -> float:
+    """A clock speed K > 0 (finite), or :class:`ServeError` naming what is wrong."""
+    if not (isinstance(clock_speed, int | float) and 0 < clock_speed < float("inf")):
+        raise ServeError(
+            f"--clock-speed {clock_speed!r} must be a positive number (1 for a real study; "
+            "e.g. 10 for a quick pilot: the robot and the hold run 10 x faster)"
+        )
+    return float(clock_speed)
 
 
 def load_inputs(
@@ -222,6 +234,7 @@ def open_runtime(
         inputs.explainer,
         inputs.settings,
         f"{inputs.study}/{label}/{secrets.token_hex(4)}",
+        clock_speed=inputs.clock_speed,
     )
     recorder = None
     state = initial_state()
@@ -237,9 +250,12 @@ def open_runtime(
             "seeds": {"study_seed": inputs.study_seed, "scenario_seed": inputs.scenario_set.seed},
             "participant_number": participant,
             "headset_protocol": PROTOCOL_VERSION,
+            "clock_speed": inputs.clock_speed,
         }
         recorder = SessionRecorder.open(data_dir, inputs.study, label, info=info, resume=resume)
         clock = recorder.now
+        # Every run of the session says its clock speed (session.json keeps the first run's).
+        recorder.log_event("server", "clock_speed", {"clock_speed": inputs.clock_speed})
         if resume:
             state = resume_progress(ctx, recorder.resume_point)
     session = Session(ctx, state)
@@ -252,9 +268,7 @@ def open_runtime(
     return runtime
 
 
-def note_start(
-    runtime: SessionRuntime, participant_source: str, *, by: str, resumed: bool
-) -> None:
+def note_start(runtime: SessionRuntime, participant_source: str, *, by: str, resumed: bool) -> None:
     """Say where the participant came from: on the console and in the event log.
 
     ``by`` is who started the session (``console``, or ``server`` for the
@@ -290,8 +304,11 @@ async def start_study_server(
     timeout_s: float = 10.0,
     ssl_context: ssl.SSLContext | None = None,
     study_lock: StudyLock | None = None,
+    clock_speed: float | None = None,
 ) -> StudyServer:
     """Open one session per participant, start listening, return the running server.
+
+    ``clock_speed`` (default: the inputs', 1.0) is ``xvr serve --clock-speed``.
 
     ``port=0`` binds any free port (read ``server.port``); ``token=None``
     generates a pairing token (read ``server.token``). ``data_dir=None``
@@ -313,6 +330,8 @@ async def start_study_server(
         policy_dir=policy_dir,
         study_seed=study_seed,
     )
+    if clock_speed is not None:
+        inputs = replace(inputs, clock_speed=check_clock_speed(clock_speed))
     hub = SessionHub(study)
     numbers = [parse_participant(p) for p in participants]
     if len(set(numbers)) != len(numbers):

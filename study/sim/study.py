@@ -42,6 +42,9 @@ class SimulationSettings:
     seed: int = 0
     model: Path | None = None
     drop_rate: float = 0.0
+    clock_speed: float | None = None
+    """The server's clock speed (``xvr serve --clock-speed``); None: the inputs' (1.0 for
+    the shipped files): the virtual headsets wait out the hold, ``hold_s / clock_speed``."""
 
     def check(self) -> None:
         if self.participants < 1:
@@ -195,6 +198,7 @@ async def simulate_async(
             scenarios_path=settings.scenarios,
             policy_dir=settings.policy,
             inputs=inputs,
+            clock_speed=settings.clock_speed,
         )
     except ParticipantExistsError as exc:
         raise SimulationError(

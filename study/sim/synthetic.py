@@ -53,10 +53,22 @@ def synthetic_scenario(
     )
 
 
+TEST_CLOCK_SPEED = 20.0
+"""The clock speed of synthetic inputs: the hold a test's virtual headset waits out is
+``hold_s / 20`` (50 ms), so tests stay quick while the server enforces it as in a study."""
+
+
 def synthetic_inputs(
-    protocol_path: Path = DEFAULT_PROTOCOL_PATH, *, study: str = "simtest", seed: int = 0
+    protocol_path: Path = DEFAULT_PROTOCOL_PATH,
+    *,
+    study: str = "simtest",
+    seed: int = 0,
+    clock_speed: float = TEST_CLOCK_SPEED,
 ) -> StudyInputs:
-    """Study inputs without shipped files: synthetic scenarios and a seeded random actor."""
+    """Study inputs without shipped files: synthetic scenarios and a seeded random actor.
+
+    ``clock_speed`` is the served sessions' (``xvr serve --clock-speed``).
+    """
     import torch
 
     from study.policy.network import ActorNetwork
@@ -87,4 +99,5 @@ def synthetic_inputs(
         explainer=Explainer(actor, settings, protocol.attribution),
         policy_hash=HASH,
         study_seed=seed,
+        clock_speed=clock_speed,
     )
