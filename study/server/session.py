@@ -434,7 +434,10 @@ def transition(ctx: SessionContext, state: SessionState, event: SessionEvent) ->
 
 
 def fingerprint(message: ClientEvent) -> bytes:
-    """A digest of an event's content (its type and every field; answers in any key order)."""
+    """A digest of an event's content (its type and every field; answers in any key order).
+
+    Compared only within this server process (``SessionState.fingerprints``).
+    """
     digest = hashlib.blake2b(type(message).__name__.encode(), digest_size=16)
     for f in fields(message):
         value = getattr(message, f.name)
@@ -442,6 +445,10 @@ def fingerprint(message: ClientEvent) -> bytes:
             digest.update(value.tobytes())
         elif isinstance(value, Mapping):
             digest.update(repr(sorted(value.items())).encode())
+        elif isinstance(value, tuple) and len(value) > 16:
+            # a state's 360 hit ids: Python's hash (stable within this process, where the
+            # fingerprints live) costs a tenth of their repr
+            digest.update(hash(value).to_bytes(8, "little", signed=True))
         else:
             digest.update(repr(value).encode())
         digest.update(b"\x1f")

@@ -299,3 +299,12 @@ def test_paused_carries_a_machine_readable_reason_code(codec: Codec) -> None:
     session.control("resume", 3.0)
     (full,) = session.control("pause", 4.0, reason="disk full", reason_code="disk_full").messages
     assert full["reason_code"] == "disk_full"
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("inf"), float("nan")])
+def test_a_clock_speed_must_be_a_positive_number(bad: float) -> None:
+    from study.server.launch import ServeError, check_clock_speed
+
+    with pytest.raises(ServeError, match="--clock-speed"):
+        check_clock_speed(bad)
+    assert check_clock_speed(20) == 20.0
