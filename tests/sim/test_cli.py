@@ -5,7 +5,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,9 +30,12 @@ class Served:
     def url(self) -> str:
         return str(self.server.url)
 
-    def confirm_consent_after(self, delay_s: float) -> None:
+    def confirm_consent_once(self, ready: Callable[[], bool]) -> None:
+        """Confirm consent as soon as ``ready()`` holds (checked every 10 ms, no fixed wait)."""
+
         async def later() -> None:
-            await asyncio.sleep(delay_s)
+            while not ready():
+                await asyncio.sleep(0.01)
             await confirm_consent(self.server, "scripted by the test")
 
         asyncio.run_coroutine_threadsafe(later(), self.loop)
@@ -67,7 +70,9 @@ def test_headset_sim_waits_for_consent_then_plays_a_whole_session(
 ) -> None:
     token = served.server.token
     args = ["headset-sim", "--url", served.url, "--token", token, "--participant", "P001"]
-    served.confirm_consent_after(0.5)  # the experimenter, a moment after the headset connects
+    paused = "paused by the server: waiting for the experimenter to confirm consent"
+    # the experimenter, once the headset shows the consent pause
+    served.confirm_consent_once(lambda: any(paused in r.getMessage() for r in caplog.records))
     with caplog.at_level(logging.INFO, logger="study.sim.headset"):
         assert main([*args, "--speed", "inf", "--seed", "4"]) == 0
     assert "paused by the server: waiting for the experimenter to confirm consent" in caplog.text
