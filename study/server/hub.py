@@ -5,10 +5,11 @@ The console (``study.console``) calls exactly three things:
 - ``hub.subscribe()`` -> an :class:`asyncio.Queue` of JSON-able event dicts;
   ``hub.unsubscribe(queue)`` when the console disconnects. Each event has
   ``kind`` (``phase``, ``step``, ``ranking``, ``questionnaire``, ``form``,
-  ``rejected``, ``control``, ``connection``, ``log``), ``participant``, ``t``
+  ``rejected``, ``control``, ``connection``, ``takeover``, ``log``), ``participant``, ``t``
   (session clock, s) and the fields listed in ``docs/server.md``.
 - ``await hub.control(action, reason=None, note=None, participant=None)`` with
-  ``action`` one of consent, pause, resume, repeat, skip, abort, note -> a dict
+  ``action`` one of consent, pause, resume, repeat, skip, abort, note, allow_takeover
+  (protocol 1.3: the headset refused ``device_busy`` may take the session over) -> a dict
   ``{"ok": bool, "code": str | None, "reason": str | None}``.
 - ``hub.snapshot()`` -> the current state of every session, for a console
   that has just connected (with ``lobby`` when sessions are started from the
