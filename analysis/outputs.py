@@ -113,6 +113,12 @@ def write_outputs(
         path = out / f"{stem}.csv"
         frame.to_csv(path, index=False)
         files.append(path)
+    for stem, _, printed in _robustness_tables(results):
+        printed_forms = ((".md", _frame_markdown(printed)), (".tex", tables.text_latex(printed)))
+        for suffix, text in printed_forms:
+            path = out / f"{stem}{suffix}"
+            path.write_text(text, encoding="utf-8")
+            files.append(path)
     step("figures")
     figure_paths = {
         "ranking": figures.save_figure(
@@ -541,7 +547,7 @@ def _results_markdown(
         "",
         tables.descriptives_markdown(results.ranking_by_condition, "condition"),
     ]
-    for title, frame in _robustness_tables(results):
+    for _, title, frame in _robustness_tables(results):
         lines += [f"## {title}", "", _frame_markdown(frame)]
     lines += [
         "## Exclusions",
@@ -556,13 +562,14 @@ def _results_markdown(
     return "\n".join(lines)
 
 
-def _robustness_tables(results: Results) -> list[tuple[str, pd.DataFrame]]:
-    """The added analyses as printable frames (title, frame with text cells)."""
+def _robustness_tables(results: Results) -> list[tuple[str, str, pd.DataFrame]]:
+    """The added analyses as printable frames: (file stem, title, frame with text cells)."""
     found = []
     simple = _simple_effects_frame(results)
     if len(simple):
         found.append(
             (
+                "simple_effects",
                 "Simple effects (paired t, Holm over the four per measure)",
                 pd.DataFrame(
                     {
@@ -588,6 +595,7 @@ def _robustness_tables(results: Results) -> list[tuple[str, pd.DataFrame]]:
         a, b = results.sensitivity_actions
         found.append(
             (
+                "attention_sensitivity",
                 f"Sensitivity: attention check {a} vs {b}",
                 pd.DataFrame(
                     {
@@ -612,6 +620,7 @@ def _robustness_tables(results: Results) -> list[tuple[str, pd.DataFrame]]:
         c = results.mixed.coefficients
         found.append(
             (
+                "mixed_model_coefficients",
                 "Mixed model: fixed effects (tau ~ XAI * Lidar, 0/1 coding)",
                 pd.DataFrame(
                     {
@@ -630,6 +639,7 @@ def _robustness_tables(results: Results) -> list[tuple[str, pd.DataFrame]]:
         v = _variance_frame(results)
         found.append(
             (
+                "mixed_model_variance",
                 "Mixed model: variance components",
                 pd.DataFrame(
                     {
@@ -644,6 +654,7 @@ def _robustness_tables(results: Results) -> list[tuple[str, pd.DataFrame]]:
     if len(w):
         found.append(
             (
+                "wilcoxon_single_items",
                 "Wilcoxon signed-rank tests of the single items (Holm over three per item)",
                 pd.DataFrame(
                     {
@@ -663,6 +674,7 @@ def _robustness_tables(results: Results) -> list[tuple[str, pd.DataFrame]]:
     rel = _reliability(results)
     found.append(
         (
+            "reliability",
             "Reliability: Cronbach's α of SIPA",
             pd.DataFrame(
                 {
@@ -754,7 +766,7 @@ def _report_sections(
             [list(frame.columns), *[[str(v) for v in r] for r in _rows(frame, *frame.columns)]],
             [],
         )
-        for title, frame in _robustness_tables(results)
+        for _, title, frame in _robustness_tables(results)
     )
     q_desc = results.questionnaire_by_condition.assign(
         row=lambda f: f["measure"] + " / " + f["condition"].astype(str)

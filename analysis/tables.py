@@ -165,8 +165,27 @@ def descriptives_markdown(table: pd.DataFrame, label: str, decimals: int = 2) ->
     return "\n".join(lines) + "\n"
 
 
+def text_latex(frame: pd.DataFrame) -> str:
+    """A booktabs ``tabular`` of a frame of printed cells (the robustness tables)."""
+    spec = "l" + "c" * (len(frame.columns) - 1)
+    lines = [
+        r"% needs \usepackage{booktabs}",
+        rf"\begin{{tabular}}{{{spec}}}",
+        r"\toprule",
+        " & ".join(_latex_escape(str(c)) for c in frame.columns) + r" \\",
+        r"\midrule",
+    ]
+    for row in frame.itertuples(index=False):
+        cells = [_latex_escape(str(v)).replace("<", "$<$") for v in row]
+        lines.append(" & ".join(cells) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}", ""]
+    return "\n".join(lines)
+
+
 def _latex_escape(text: str) -> str:
     text = text.replace("\\", r"\textbackslash{}")
     for char in "&%$#_{}":
         text = text.replace(char, "\\" + char)
-    return text.replace("×", r"\( \times \)")
+    for char, math in (("×", r"\times"), ("α", r"\alpha"), ("τ", r"\tau"), ("η", r"\eta")):
+        text = text.replace(char, rf"\( {math} \)")
+    return text.replace("²", r"\textsuperscript{2}")

@@ -39,6 +39,20 @@ def test_analyze_writes_tables_figures_results_and_report(
     assert "published" in text
     printed = capsys.readouterr().out
     assert "N = 8 in the ranking ANOVA (error df 7)" in printed
+    # the robustness analyses, in every form, and in the report's text
+    extended = pd.read_csv(out / "table1_ranking_anova_extended.csv").set_index("predictor")
+    assert extended.loc["XAI", "F"] == table1.loc["XAI", "F"]
+    assert {"p_holm", "np2_ci90_low", "np2_ci90_high"} <= set(extended.columns)
+    assert r"$p_{\mathrm{Holm}}$" in (out / "table1_ranking_anova_extended.tex").read_text()
+    stems = ["attention_sensitivity", "mixed_model_coefficients", "mixed_model_variance"]
+    stems += ["wilcoxon_single_items", "reliability", "simple_effects"]
+    for stem in stems:
+        assert (out / f"{stem}.csv").is_file()
+        latex = (out / f"{stem}.tex").read_text(encoding="utf-8")
+        assert r"\toprule" in latex and r"\bottomrule" in latex
+        assert (out / f"{stem}.md").read_text(encoding="utf-8").startswith("| ")
+    assert "Holm" in text and "mixed model" in text and "Wilcoxon" in text
+    assert "90% CI" in text and "95% CI" in text and "95 % CI" not in text
 
 
 def test_missing_folder_exits_2_with_one_line(
