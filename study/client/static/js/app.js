@@ -858,7 +858,7 @@ function setUpDesktop() {
   });
   window.addEventListener('keydown', (e) => {
     if (e.target instanceof HTMLInputElement || e.target instanceof HTMLTextAreaElement || e.target instanceof HTMLSelectElement) return;
-    if (e.key === ' ') {
+    if (e.key === ' ' || e.key === 'a' || e.key === 'A') {
       e.preventDefault();
       pressA();
     } else if (e.key === 'Backspace' || e.key === 'r' || e.key === 'R') {
