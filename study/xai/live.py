@@ -22,12 +22,14 @@ and captum.
 
 from __future__ import annotations
 
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
+from functools import cache
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 from torch import nn
 
 from study.nav.settings import NavSettings, default_settings
@@ -47,6 +49,20 @@ from study.xai.attribution import (
 from study.xai.errors import AttributionError
 
 F32 = NDArray[np.float32]
+
+
+@cache
+def _blas_controller() -> ThreadpoolController:
+    """Built once: inspecting the loaded libraries costs ~2 ms, a limit from it ~0.05 ms."""
+    return ThreadpoolController()
+
+
+def one_blas_thread() -> AbstractContextManager[object]:
+    """BLAS held to one thread: on the shared 2 cores, BLAS threads cost more than they gain
+    (a 16-state SmoothGrad product took 45 ms instead of 0.05 ms under load)."""
+    return _blas_controller().limit(limits=1, user_api="blas")
+
+
 BATCH_CHUNK = 1024
 """States per matrix product in a batch: keeps activations in cache (a speed detail only)."""
 
@@ -183,7 +199,11 @@ class Explainer:
         if s.shape != (self.state_size,):
             raise AttributionError(f"state must have shape ({self.state_size},), got {s.shape}")
         z, dz_ds = self._activation_and_gradient(s)
-        attribution = dz_ds if self._samples == 1 else self._method_attribution(s[None])[0]
+        if self._samples == 1:
+            attribution = dz_ds
+        else:
+            with one_blas_thread():
+                attribution = self._method_attribution(s[None])[0]
         g_star, degenerate = postprocess(attribution[: self.sectors])
         limits = self.settings.action
         action = np.tanh(z)
@@ -215,7 +235,7 @@ class Explainer:
         s = np.asarray(states, dtype=np.float32)
         if s.ndim != 2 or s.shape[1] != self.state_size:
             raise AttributionError(f"states must have shape (N, {self.state_size}), got {s.shape}")
-        with threadpool_limits(limits=1, user_api="blas"):
+        with one_blas_thread():
             z, dz_ds = self._batched_activation_and_gradient(s)
             attribution = dz_ds if self._samples == 1 else self._method_attribution(s)
             g_star, degenerate = postprocess(attribution[:, : self.sectors])
@@ -252,14 +272,14 @@ class Explainer:
         s = np.asarray(states, dtype=np.float32)
         if s.ndim == 1:
             return self._activation_and_gradient(s)[1]
-        with threadpool_limits(limits=1, user_api="blas"):
+        with one_blas_thread():
             return self._batched_activation_and_gradient(s)[1]
 
     def attribute(self, states: ArrayLike) -> F32:
         """The method's attribution of ``z_v`` for one state (17,) or a batch (N, 17) (float32)."""
         s = np.asarray(states, dtype=np.float32)
         batch = s.reshape(-1, self.state_size)
-        with threadpool_limits(limits=1, user_api="blas"):
+        with one_blas_thread():
             if self._samples == 1:
                 result = self._batched_activation_and_gradient(batch)[1]
             else:
