@@ -92,6 +92,20 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     stability.set_defaults(func=run_stability)
 
+    methods = commands.add_parser(
+        "methods",
+        help="compare vanilla_gradient, smoothgrad and integrated_gradients on a scenario file",
+    )
+    methods.add_argument("--out", type=Path, default=DEFAULT_OUT / "methods", help="output folder")
+    _add_policy_options(methods)
+    methods.add_argument(
+        "--scenario-file", type=Path, default=None, metavar="FILE", help="scenario file"
+    )
+    methods.add_argument(
+        "--only", nargs="+", default=None, metavar="ID", help="only these scenario ids"
+    )
+    methods.set_defaults(func=run_methods)
+
 
 def _add_policy_options(parser: argparse.ArgumentParser) -> None:
     policy = parser.add_mutually_exclusive_group()
@@ -121,7 +135,6 @@ def run_stability(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
-    from study.design import DEFAULT_SCENARIOS_PATH, load_scenarios
     from study.xai.errors import AttributionError
     from study.xai.figures import stability_figure
     from study.xai.live import Explainer
@@ -131,17 +144,10 @@ def run_stability(args: argparse.Namespace) -> int:
         grid = PerturbationGrid(args.position_cm / 100, args.yaw_deg)
     except AttributionError as exc:
         raise StudyError(f"--position-cm/--yaw-deg: {exc}") from None
-    path = args.scenario_file or DEFAULT_SCENARIOS_PATH
-    scenarios = load_scenarios(path)
+    path, records = _scenario_records(args)
     actor, policy_name = _load_actor(args)
     attribution = _attribution_settings(args)
     explainer = Explainer(actor, attribution=attribution)
-    records = (*scenarios.training, *scenarios.study)
-    if args.only:
-        unknown = sorted(set(args.only) - {s.id for s in records})
-        if unknown:
-            raise StudyError(f"--only: no scenario {unknown} in {path}")
-        records = tuple(s for s in records if s.id in args.only)
     drives = [
         drive_stability(explainer, s.scene, s.expected.halt_step, grid)
         for s in tqdm(records, desc="scenarios", unit="scenario")
@@ -184,6 +190,105 @@ def run_stability(args: argparse.Namespace) -> int:
     print(_stability_title(summary, grid).replace("\n", "; "))
     print(f"  -> {args.out}/stability.{{json,csv,png,pdf}}")
     return 0
+
+
+def _scenario_records(args: argparse.Namespace) -> tuple[Path, tuple[Any, ...]]:
+    from study.design import DEFAULT_SCENARIOS_PATH, load_scenarios
+
+    path = args.scenario_file or DEFAULT_SCENARIOS_PATH
+    scenarios = load_scenarios(path)
+    records = (*scenarios.training, *scenarios.study)
+    if args.only:
+        unknown = sorted(set(args.only) - {s.id for s in records})
+        if unknown:
+            raise StudyError(f"--only: no scenario {unknown} in {path}")
+        records = tuple(s for s in records if s.id in args.only)
+    return path, records
+
+
+def run_methods(args: argparse.Namespace) -> int:
+    from itertools import combinations
+
+    from tqdm import tqdm
+
+    from study.protocol import load_protocol
+    from study.xai.attribution import METHODS
+    from study.xai.figures import methods_figure
+    from study.xai.live import Explainer
+    from study.xai.stability import (
+        PerturbationGrid,
+        drive_stability,
+        ranking_agreement,
+        summarise,
+    )
+
+    path, records = _scenario_records(args)
+    actor, policy_name = _load_actor(args)
+    base = load_protocol().attribution
+    grid = PerturbationGrid()
+    summaries: dict[str, dict[str, Any]] = {}
+    rankings: dict[str, list[tuple[str, ...]]] = {}
+    settings: dict[str, dict[str, Any]] = {}
+    methods: tuple[str, ...] = METHODS
+    for method in METHODS:
+        attribution = dataclasses.replace(base, method=method)
+        explainer = Explainer(actor, attribution=attribution)
+        drives = [
+            drive_stability(explainer, s.scene, s.expected.halt_step, grid)
+            for s in tqdm(records, desc=method, unit="scenario")
+        ]
+        summaries[method] = summarise(drives)
+        rankings[method] = [d.ranking for d in drives]
+        settings[method] = dataclasses.asdict(attribution)
+    agreement = {
+        (a, b): ranking_agreement(rankings[a], rankings[b]) for a, b in combinations(methods, 2)
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    table = methods_table(summaries, agreement)
+    (args.out / "methods.md").write_text(table)
+    report = {
+        "policy": policy_name,
+        "scenario_file": str(path),
+        "settings": settings,
+        "summaries": summaries,
+        "agreement": [{"methods": list(k), **v} for k, v in agreement.items()],
+    }
+    (args.out / "methods.json").write_text(json.dumps(report, indent=2) + "\n")
+    figure = methods_figure(summaries, agreement)
+    for suffix in ("png", "pdf"):
+        figure.savefig(args.out / f"methods.{suffix}", dpi=200)
+    print(table)
+    print(f"  -> {args.out}/methods.{{md,json,png,pdf}}")
+    return 0
+
+
+def methods_table(
+    summaries: dict[str, dict[str, Any]], agreement: dict[tuple[str, str], dict[str, float]]
+) -> str:
+    """Markdown: one row per method (stability, flicker), then the pairwise agreement."""
+    lines = [
+        "| method | halt: ranking changed | halt: top changed | halt: always kept | "
+        "start: ranking changed | start: always kept | consecutive steps same ranking |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for method, s in summaries.items():
+        n = s["scenarios"]
+        lines.append(
+            f"| {method} | {s['halt_ranking_changed']:.0%} | {s['halt_top_changed']:.0%} | "
+            f"{s['halt_all_kept']} of {n} | {s['start_ranking_changed']:.0%} | "
+            f"{s['start_all_kept']} of {n} | {s['same_ranking_share']:.0%} |"
+        )
+    lines += [
+        "",
+        "| methods | same full ranking | same top object | mean tau |",
+        "| --- | --- | --- | --- |",
+    ]
+    for (a, b), result in agreement.items():
+        lines.append(
+            f"| {a} / {b} | {result['same_ranking']:.0%} | {result['same_top']:.0%} | "
+            f"{result['mean_tau']:.2f} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def _attribution_settings(args: argparse.Namespace) -> Any:

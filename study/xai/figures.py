@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -166,9 +167,7 @@ def stability_figure(
     ax_kept.set_ylim(0, 1.05)
     ax_kept.set_ylabel("ranking kept")
     ax_kept.set_title("a) share of perturbations keeping the full ranking", loc="left", fontsize=9)
-    ax_kept.legend(
-        frameon=False, fontsize=7, ncol=3, loc="lower right", bbox_to_anchor=(1.0, 1.0)
-    )
+    ax_kept.legend(frameon=False, fontsize=7, ncol=3, loc="lower right", bbox_to_anchor=(1.0, 1.0))
     ax_flicker.bar(x, same_ranking_share, 0.7, color="tab:grey")
     ax_flicker.set_ylim(0, 1.05)
     ax_flicker.set_ylabel("same as step before")
@@ -180,4 +179,49 @@ def stability_figure(
     ax_flicker.set_xticks(x, ids, rotation=90, fontsize=6)
     if title:
         fig.suptitle(title, fontsize=8)
+    return fig
+
+
+def methods_figure(
+    summaries: dict[str, dict[str, Any]], agreement: dict[tuple[str, str], dict[str, float]]
+) -> Figure:
+    """Attribution methods side by side: (a) stability and flicker shares, (b) pairwise agreement.
+
+    ``summaries`` maps a method to :func:`study.xai.stability.summarise` output;
+    ``agreement`` maps a method pair to :func:`study.xai.stability.ranking_agreement`.
+    """
+    methods = list(summaries)
+    measures = [
+        ("halt moved:\nranking kept", lambda s: 1 - s["halt_ranking_changed"]),
+        ("halt moved:\ntop kept", lambda s: 1 - s["halt_top_changed"]),
+        ("start moved:\nranking kept", lambda s: 1 - s["start_ranking_changed"]),
+        ("consecutive steps:\nsame ranking", lambda s: s["same_ranking_share"]),
+    ]
+    fig = Figure(figsize=(9.0, 3.4), layout="constrained")
+    ax_bars, ax_matrix = fig.subplots(1, 2, width_ratios=(1.6, 1))
+    width = 0.8 / len(methods)
+    x = np.arange(len(measures))
+    for i, method in enumerate(methods):
+        values = [value(summaries[method]) for _, value in measures]
+        ax_bars.bar(x + (i - (len(methods) - 1) / 2) * width, values, width, label=method)
+    ax_bars.set_xticks(x, [name for name, _ in measures], fontsize=7)
+    ax_bars.set_ylim(0, 1.05)
+    ax_bars.set_ylabel("share")
+    ax_bars.set_title("a) stability and flicker", loc="left", fontsize=9)
+    ax_bars.legend(frameon=False, fontsize=7)
+    matrix = np.eye(len(methods))
+    for (a, b), result in agreement.items():
+        i, j = methods.index(a), methods.index(b)
+        matrix[i, j] = matrix[j, i] = result["same_ranking"]
+    ax_matrix.imshow(matrix, vmin=0, vmax=1, cmap="Greens")
+    for i in range(len(methods)):
+        for j in range(len(methods)):
+            colour = "white" if matrix[i, j] > 0.6 else "black"
+            ax_matrix.text(
+                j, i, f"{matrix[i, j]:.2f}", ha="center", va="center", fontsize=8, color=colour
+            )
+    short = [m.replace("_", "\n") for m in methods]
+    ax_matrix.set_xticks(range(len(methods)), short, fontsize=7)
+    ax_matrix.set_yticks(range(len(methods)), short, fontsize=7)
+    ax_matrix.set_title("b) same full ranking at the halt", loc="left", fontsize=9)
     return fig

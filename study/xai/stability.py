@@ -331,3 +331,28 @@ def summarise(drives: Sequence[DriveStability]) -> dict[str, float | int]:
     summary["same_ranking_share"] = float(np.mean(shares)) if shares else math.nan
     summary["saturated_halts"] = sum(d.saturated for d in drives)
     return summary
+
+
+def ranking_agreement(
+    first: Sequence[Sequence[str]], second: Sequence[Sequence[str]]
+) -> dict[str, float]:
+    """How two methods' rankings of the same scenarios agree (aligned lists of id rankings).
+
+    ``same_ranking`` and ``same_top`` are shares of scenarios; ``mean_tau`` the
+    mean Kendall tau-b between the two rankings.
+    """
+    if len(first) != len(second) or not first:
+        raise AttributionError("ranking_agreement needs two aligned, non-empty lists of rankings")
+    taus, same, top = [], 0, 0
+    for a, b in zip(first, second, strict=True):
+        ids = sorted(a)
+        position_b = {obj: rank for rank, obj in enumerate(b, start=1)}
+        position_a = {obj: rank for rank, obj in enumerate(a, start=1)}
+        taus.append(ranking_tau([position_a[i] for i in ids], [-position_b[i] for i in ids]))
+        same += tuple(a) == tuple(b)
+        top += a[0] == b[0]
+    return {
+        "same_ranking": same / len(first),
+        "same_top": top / len(first),
+        "mean_tau": float(np.mean(taus)),
+    }

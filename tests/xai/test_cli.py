@@ -76,3 +76,18 @@ def test_stability_command_refuses_bad_grids_and_unknown_ids(capsys) -> None:
     assert "--position-cm/--yaw-deg" in capsys.readouterr().err
     assert main(["xai", "stability", "--random-actor", "--only", "S99"]) == 2
     assert "no scenario ['S99']" in capsys.readouterr().err
+
+
+def test_methods_command_compares_the_three_methods(tmp_path: Path) -> None:
+    from study.design import DEFAULT_SCENARIOS_PATH
+
+    if not DEFAULT_SCENARIOS_PATH.is_file():
+        pytest.skip(f"no scenario file at {DEFAULT_SCENARIOS_PATH} yet")
+    out = tmp_path / "methods"
+    assert main(["xai", "methods", "--random-actor", "--only", "T1", "--out", str(out)]) == 0
+    report = json.loads((out / "methods.json").read_text())
+    assert list(report["summaries"]) == ["vanilla_gradient", "smoothgrad", "integrated_gradients"]
+    assert report["settings"]["smoothgrad"]["samples"] == 16
+    assert len(report["agreement"]) == 3
+    assert "| smoothgrad |" in (out / "methods.md").read_text()
+    assert (out / "methods.png").stat().st_size > 1000

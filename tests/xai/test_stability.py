@@ -152,3 +152,15 @@ def test_start_stability_redrives_from_each_moved_start() -> None:
     assert start_stability(explainer, world, 0, reference).ranking_kept == pytest.approx(5 / 6)
     # One step of the drive (about 3 cm ahead) carries every start past the kink.
     assert start_stability(explainer, world, 1, reference).ranking_kept == 0.0
+
+
+def test_ranking_agreement_between_two_methods() -> None:
+    from study.xai.stability import ranking_agreement
+
+    a = [("o1", "o2", "o3"), ("o2", "o1", "o3")]
+    b = [("o1", "o2", "o3"), ("o2", "o3", "o1")]
+    result = ranking_agreement(a, b)
+    assert result["same_ranking"] == 0.5 and result["same_top"] == 1.0
+    assert result["mean_tau"] == pytest.approx((1 + 1 / 3) / 2)  # one discordant pair of three
+    with pytest.raises(AttributionError, match="aligned"):
+        ranking_agreement(a, b[:1])
