@@ -297,8 +297,8 @@ def _qualifies_sentence(label: str, anova: AnovaResult, simple: pd.DataFrame | N
         f"{effect} with {at.replace(' present', '').replace(' absent', '')} "
         f"{'present' if at.endswith('present') else 'absent'}: "
         f"*M*diff = {md:.2f}, 95% CI {ci_text(low, high, bounded=False)}, "
-        f"*t*({int(df)}) = {t:.2f}, *p* {format_p(p)} (*p*Holm {format_p(ph)}), "
-        f"*d*z = {dz:.2f}"
+        f"*t*({int(df)}) = {number(t)}, *p* {format_p(p)} (*p*Holm {format_p(ph)}), "
+        f"*d*z = {number(dz)}"
         for effect, at, md, low, high, df, t, p, ph, dz in _rows(
             simple,
             "effect",
@@ -582,10 +582,10 @@ def _robustness_tables(results: Results) -> list[tuple[str, str, pd.DataFrame]]:
                                 simple, "mean_difference", "ci95_low", "ci95_high"
                             )
                         ],
-                        "t(df)": [f"{t:.2f} ({int(d)})" for t, d in _rows(simple, "t", "df")],
+                        "t(df)": [f"{number(t)} ({int(d)})" for t, d in _rows(simple, "t", "df")],
                         "p": [format_p(v).removeprefix("= ") for v in simple["p"]],
                         "p Holm": [format_p(v).removeprefix("= ") for v in simple["p_holm"]],
-                        "dz": simple["dz"].map(lambda v: f"{v:.2f}"),
+                        "dz": simple["dz"].map(number),
                     }
                 ),
             )

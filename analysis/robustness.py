@@ -116,15 +116,16 @@ def paired_t(x: ArrayLike, y: ArrayLike) -> dict[str, float]:
     if n < 2:
         raise AnalysisError(f"a paired t test needs at least 2 pairs, got {n}")
     sd = d.std(ddof=1)
-    t = d.mean() / (sd / np.sqrt(n))
+    # every difference equal (tiny pilots, Likert ties): t and dz undefined, reported as NaN
+    t = d.mean() / (sd / np.sqrt(n)) if sd > 0 else float("nan")
     low, high = mean_ci(d)
     return {
         "n": n,
         "mean_difference": float(d.mean()),
         "t": float(t),
         "df": n - 1,
-        "p": float(2 * stats.t.sf(abs(t), n - 1)),
-        "dz": float(d.mean() / sd),
+        "p": float(2 * stats.t.sf(abs(t), n - 1)) if sd > 0 else float("nan"),
+        "dz": float(d.mean() / sd) if sd > 0 else float("nan"),
         "ci95_low": low,
         "ci95_high": high,
     }

@@ -18,6 +18,7 @@ from analysis.robustness import (
     mean_ci,
     mixed_model,
     mixed_model_frame,
+    paired_t,
     simple_effects,
     wide_cells,
     wilcoxon_contrasts,
@@ -196,3 +197,10 @@ def test_rm_anova_names_duplicated_participant_cells() -> None:
     cells = pd.concat([cells, cells.iloc[[5]]], ignore_index=True)
     with pytest.raises(DataError, match=r"P001 xai=False lidar=True \(rows 5, 24\)"):
         rm_anova_two_way(cells, dv="y")
+
+
+def test_a_paired_t_of_identical_differences_is_nan_not_infinite() -> None:
+    """A tiny pilot's Likert differences can all be equal: SD 0, t and dz undefined."""
+    result = paired_t([2, 3, 4], [1, 2, 3])
+    assert np.isnan(result["t"]) and np.isnan(result["p"]) and np.isnan(result["dz"])
+    assert result["mean_difference"] == 1.0
