@@ -170,14 +170,9 @@ class SessionRuntime:
         Written under the session's lock like every record, but without holding up the
         handshake (its heartbeats are answered at once); :meth:`links_written` waits for it.
         """
-        task = asyncio.create_task(self._record_link(dict(link), t))
+        task = asyncio.create_task(self.record_event("server", "connection", dict(link), t))
         self._link_writes.add(task)
         task.add_done_callback(self._link_writes.discard)
-
-    async def _record_link(self, link: dict[str, Any], t: float) -> None:
-        async with self.lock:
-            if self.recorder is not None and self.finished is None:
-                await asyncio.to_thread(self.recorder.log_event, "server", "connection", link, t=t)
 
     async def links_written(self) -> None:
         """Return once every link or drop logged so far is written."""
@@ -273,9 +268,9 @@ class SessionRuntime:
 
     async def record_event(self, source: str, kind: str, payload: dict[str, Any], t: float) -> None:
         """One entry in the session's event log (under the lock, off the event loop)."""
-        if self.recorder is None or self.finished is not None:
-            return
-        async with self.lock:
+        async with self.lock:  # finished is read under it: the session may end while waiting
+            if self.recorder is None or self.finished is not None:
+                return
             await asyncio.to_thread(self.recorder.log_event, source, kind, payload, t=t)
 
     async def note_hello(self, hello: Hello, connection_id: str, *, resumed: bool) -> None:
