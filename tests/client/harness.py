@@ -12,8 +12,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-import inspect
 import json
 import math
 import random
@@ -62,20 +60,12 @@ class ClientStudy:
         """Start (or, after :meth:`stop`, restart on the same port) the server."""
         from study.server.launch import start_study_server
 
-        options: dict[str, Any] = {}
-        if "clock_speed" in inspect.signature(start_study_server).parameters:
-            options["clock_speed"] = self.clock_speed
         self.server = self.loop_thread.call(
             start_study_server(
                 self.study, [1], data_dir=self.data_dir, inputs=self.inputs, resume=resume,
-                port=self.port, token=self.token, **options,
+                port=self.port, token=self.token, clock_speed=self.clock_speed,
             )
         )  # fmt: skip
-        if "clock_speed" not in options and self.clock_speed != 1.0:
-            for runtime in self.server.runtimes:  # until start_study_server takes it
-                runtime.session.ctx = dataclasses.replace(
-                    runtime.session.ctx, clock_speed=self.clock_speed
-                )
         self.port = int(self.server.port)
 
     def stop(self) -> None:
@@ -299,8 +289,9 @@ def fill_freeform(quest: Quest, played: Played) -> None:
     quest.page.click("#freeform-submit")
 
 
-def rank_trial(quest: Quest, played: Played, rng: random.Random) -> None:
-    trial = quest.hooks("trial")
+def rank_trial(quest: Quest, played: Played, rng: random.Random) -> dict[str, Any]:
+    """Rank the trial's objects in a random order and confirm; returns the trial ranked."""
+    trial = dict(quest.hooks("trial"))
     order = list(trial["object_ids"])
     rng.shuffle(order)
     for k, object_id in enumerate(order):
@@ -309,6 +300,7 @@ def rank_trial(quest: Quest, played: Played, rng: random.Random) -> None:
     quest.shot(f"ranking-{quest.hooks('mode')}")
     quest.point_and_pull("button", "confirm")
     played.rankings[(trial["trial_id"], int(trial["attempt"]))] = order
+    return trial
 
 
 def answer_questionnaire(quest: Quest, played: Played, rng: random.Random) -> None:
@@ -370,8 +362,7 @@ def play_until(
                 trial["trial_id"],
             )
         elif phase == "ranking":
-            rank_trial(quest, played, rng)
-            trial = quest.hooks("trial")
+            trial = rank_trial(quest, played, rng)
             quest.wait_until(
                 "x.phase !== 'ranking' || !x.trial || x.trial.trial_id !== arg[0] "
                 "|| x.trial.attempt !== arg[1]",
