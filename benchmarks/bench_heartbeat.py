@@ -76,15 +76,15 @@ def _serve(code: str | None, data_dir: str, requests: Any, results: Any) -> None
                     intervals.append((started, time.monotonic(), kinds))
 
         answered: list[tuple[float, float, float]] = []
-        heartbeat = app.SessionRuntime.heartbeat
+        heartbeat = getattr(app.SessionRuntime, "heartbeat", None)  # not before the fix
 
         async def timed_heartbeat(self: Any, message: Any) -> None:
             started = time.monotonic()
-            await heartbeat(self, message)
+            await heartbeat(self, message)  # type: ignore[misc]
             answered.append((message.t, started, time.monotonic()))
 
         app.SessionRuntime._write = timed_write  # type: ignore[method-assign]
-        if hasattr(app.SessionRuntime, "heartbeat"):  # not before the fix
+        if heartbeat is not None:
             app.SessionRuntime.heartbeat = timed_heartbeat  # type: ignore[method-assign]
         server = await start_study_server(
             "bench-heartbeat", [1], data_dir=data_dir, token="bench", timeout_s=60.0

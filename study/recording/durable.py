@@ -29,13 +29,21 @@ def fsync_dir(folder: Path) -> None:
 
 
 def write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` so that ``path`` is never seen half-written."""
+    """Write ``data`` to ``path`` so that ``path`` is never seen half-written.
+
+    If the write fails (a full disk), the temporary file is removed, so the
+    space it took is free again and calling this again once there is room works.
+    """
     temp = path.with_name(f".{path.name}.{os.getpid()}{TEMP_SUFFIX}")
-    with open(temp, "wb") as handle:
-        handle.write(data)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(temp, path)
+    try:
+        with open(temp, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(temp, path)
+    except BaseException:
+        temp.unlink(missing_ok=True)
+        raise
     fsync_dir(path.parent)
 
 
@@ -57,27 +65,39 @@ def to_json_line(record: dict[str, Any]) -> bytes:
 
 
 class AppendLog:
-    """A JSON-lines file opened for appending; :meth:`append` fsyncs each line by default."""
+    """A JSON-lines file opened for appending; :meth:`append` fsyncs each line by default.
+
+    Lines are written unbuffered, whole or not at all: a line the disk had no
+    room for is cut off again, so the log never holds half a line followed by
+    more lines, and the same line can be appended once there is room.
+    """
 
     def __init__(self, path: Path) -> None:
         self.path = path
         created = not path.exists()
         if not created:
             _drop_torn_tail(path)
-        self._handle = open(path, "ab")  # noqa: SIM115 - held open for the session
+        self._handle = open(path, "ab", buffering=0)  # noqa: SIM115 - held open for the session
+        self._size = self._handle.seek(0, os.SEEK_END)
         if created:
             fsync_dir(path.parent)
 
     def append(self, record: dict[str, Any], *, sync: bool = True) -> None:
         """Append one line; with ``sync`` (the default) it is on disk when this returns."""
-        self._handle.write(to_json_line(record))
-        self._handle.flush()
-        if sync:
-            os.fsync(self._handle.fileno())
+        line = memoryview(to_json_line(record))
+        try:
+            written = 0
+            while written < len(line):
+                written += self._handle.write(line[written:]) or 0
+            if sync:
+                os.fsync(self._handle.fileno())
+        except BaseException:
+            os.truncate(self._handle.fileno(), self._size)
+            raise
+        self._size += len(line)
 
     def sync(self) -> None:
         """Make every appended line durable."""
-        self._handle.flush()
         os.fsync(self._handle.fileno())
 
     def close(self) -> None:

@@ -378,10 +378,11 @@ class SessionRecorder:
         }
         if key is not None:
             record["key"] = key
-            self._event_keys.add(key)
         now = time.monotonic()
         sync = durable if durable is not None else now - self._last_sync >= EVENT_SYNC_INTERVAL_S
-        self._log.append(record, sync=sync)
+        self._log.append(record, sync=sync)  # whole or not at all: a failed line can be retried
+        if key is not None:
+            self._event_keys.add(key)
         if sync:
             self._last_sync = now
         self._next_seq += 1
@@ -431,10 +432,12 @@ class SessionRecorder:
         begin = _only(keys, _BEGIN_NAMES, "trial keys")
         key = TrialKey.of(begin)
         t_shown = self.now() if t is None else float(t)
-        self._open_trial = _OpenTrial(begin, times={"t_shown": t_shown})
+        opened = _OpenTrial(begin, times={"t_shown": t_shown})
         if self._trial_on_disk(key):
+            self._open_trial = opened
             return False
         self.log_event("recorder", "trial_begin", begin, t=t_shown)
+        self._open_trial = opened  # only once logged: a failed begin can be called again
         return True
 
     def mark_trial_time(self, name: str, t: float) -> None:
@@ -456,17 +459,23 @@ class SessionRecorder:
             raise RecordingError("no trial is open; call begin_trial first")
         self._open_trial.steps.append(dict(step))
 
-    def end_trial(self, outcome: Mapping[str, Any]) -> bool:
+    def end_trial(
+        self, outcome: Mapping[str, Any], *, steps: Sequence[Mapping[str, Any]] | None = None
+    ) -> bool:
         """Record the open attempt with its outcome and steps; False if it was already recorded.
 
         ``outcome``: ``status`` and ``revisions`` and any of the trial table's
         nullable columns (ranking, importance, tau, t_*); ``response_time_s``
-        defaults to ``t_confirmed - t_hold_end``.
+        defaults to ``t_confirmed - t_hold_end``. ``steps``, if given, are the
+        attempt's steps (instead of those added by :meth:`record_step`). If the
+        write fails (a full disk), the attempt stays open, so the same call can
+        be made again once there is room.
         """
         if self._open_trial is None:
             raise RecordingError("no trial is open; call begin_trial first")
         trial = self._open_trial
-        self._open_trial = None
+        if steps is not None:
+            trial.steps = [dict(step) for step in steps]
         row = {**trial.keys, **outcome}
         for name, value in trial.times.items():
             if row.get(name) is None:
@@ -476,7 +485,9 @@ class SessionRecorder:
             row.get("t_hold_end"),
         ):
             row["response_time_s"] = float(row["t_confirmed"]) - float(row["t_hold_end"])
-        return self.record_trial(row, trial.steps)
+        recorded = self.record_trial(row, trial.steps)
+        self._open_trial = None
+        return recorded
 
     def record_trial(
         self, trial: Mapping[str, Any], steps: Sequence[Mapping[str, Any]] = ()

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import errno
 import importlib
 import itertools
 import logging
@@ -19,7 +20,7 @@ import secrets
 import ssl
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from aiohttp import WSMsgType, web
@@ -41,7 +42,14 @@ from study.server.codec import (
     encode,
 )
 from study.server.hub import SessionHub
-from study.server.records import EndTrial, FinishSession, Recorder, apply_records
+from study.server.records import (
+    EndTrial,
+    EventRecord,
+    FinishSession,
+    Record,
+    Recorder,
+    apply_record,
+)
 from study.server.session import (
     ControlAction,
     Received,
@@ -77,6 +85,31 @@ class TakeoverRequest:
 
 FRAME_QUEUE = 256
 """Frames of one connection read but not yet processed; beyond it reading waits."""
+
+
+DISK_FULL_REASON = (
+    "the recording disk is full; the experimenter frees space and resumes, nothing recorded is lost"
+)
+"""The ``paused`` reason (``reason_code`` ``disk_full``) while records cannot be written."""
+
+
+def is_disk_full(error: BaseException) -> bool:
+    """Whether a failed write failed for want of space (``ENOSPC``, or a quota)."""
+    return isinstance(error, OSError) and error.errno in (errno.ENOSPC, errno.EDQUOT)
+
+
+@dataclass
+class DiskFull:
+    """A transition whose records could not all be written for want of space.
+
+    ``written`` records of it are on disk; the rest are written, and its
+    messages sent, when the experimenter resumes and there is room.
+    """
+
+    result: Transition
+    written: int
+    error: str
+    since: float
 
 
 @dataclass(frozen=True)
@@ -142,6 +175,8 @@ class SessionRuntime:
         self.lock = asyncio.Lock()
         self._link_writes: set[asyncio.Task[None]] = set()
         self.durable_state = session.state
+        self.disk_full: DiskFull | None = None
+        """Set while the session is held because its records could not be written."""
         """The state as of the last transition whose records are on disk (what ``ack`` may say)."""
         self.connection: web.WebSocketResponse | None = None
         self.connection_id: str | None = None
@@ -189,6 +224,11 @@ class SessionRuntime:
 
     async def receive(self, message: Any, received_at: float) -> Transition:
         async with self.lock:
+            if self.disk_full is not None:
+                # Held: nothing is applied (the headset keeps its unacknowledged events).
+                held = Transition(self.session.state, (self._disk_full_message(),))
+                await self._announce(held)
+                return held
             before = self.session.state
             result = self.session.receive(message, self.clock())
             await self._commit_or_roll_back(result, before)
@@ -209,6 +249,16 @@ class SessionRuntime:
                 f"use one of {[a.value for a in ControlAction] + [ALLOW_TAKEOVER]}",
             }
         async with self.lock:
+            if self.disk_full is not None:
+                if not await self._write_held():
+                    return {
+                        "ok": False,
+                        "code": "disk_full",
+                        "reason": f"the recording disk is still full ({self.disk_full.error}); "
+                        "free space on it, then resume",
+                    }
+                if parsed is ControlAction.RESUME and self.session.state.phase.value != "paused":
+                    return {"ok": True, "code": None, "reason": None}
             before = self.session.state
             result = self.session.control(parsed, self.clock(), reason=reason, note=note)
             try:
@@ -216,6 +266,8 @@ class SessionRuntime:
             except Exception as exc:
                 log.exception("%s: control %s failed", self.participant, action)
                 return {"ok": False, "code": "internal_error", "reason": f"not applied: {exc}"}
+            if self.disk_full is not None and self.disk_full.result is result:
+                return {"ok": False, "code": "disk_full", "reason": DISK_FULL_REASON}
         if result.refusal is not None:
             return {"ok": False, "code": result.refusal.code, "reason": result.refusal.reason}
         return {"ok": True, "code": None, "reason": None}
@@ -299,13 +351,80 @@ class SessionRuntime:
         The event then counts as not received (its seq too): the headset may send it again,
         and records already written are not written twice (the recorder's keys).
         """
+        progress = [0]
         try:
-            await self._write(result)
-        except Exception:
+            await self._write(result, progress)
+        except Exception as exc:
             self.session.state = before
-            raise
+            if not is_disk_full(exc):
+                raise
+            await self._hold_for_disk(DiskFull(result, progress[0], str(exc), self.clock()))
+            return
         self.durable_state = result.state
         await self._announce(result)
+
+    def _disk_full_message(self) -> dict[str, Any]:
+        return {
+            "type": "paused",
+            "ack": self.durable_state.last_seq,
+            "reason": DISK_FULL_REASON,
+            "reason_code": "disk_full",
+        }
+
+    async def _hold_for_disk(self, held: DiskFull) -> None:
+        """Pause for a full disk: the headset is sent ``paused`` (``disk_full``) and the
+        console an alert; the transition waits, unacknowledged, for :meth:`_write_held`."""
+        self.disk_full = held
+        log.error(
+            "%s: the recording disk is full (%s); session paused", self.participant, held.error
+        )
+        where = describe(self.session.ctx, self.session.state)
+        alert = (
+            f"RECORDING DISK FULL ({held.error}): the session is paused and nothing "
+            "acknowledged is lost; free space on the data disk, then press Resume"
+        )
+        notices = (
+            {"kind": "log", "level": "error", "message": alert, "code": "disk_full"},
+            {
+                **where,
+                "kind": "phase",
+                "phase": "paused",
+                "reason": DISK_FULL_REASON,
+                "reason_code": "disk_full",
+            },
+        )
+        await self._announce(
+            Transition(self.session.state, (self._disk_full_message(),), notices=notices)
+        )
+
+    async def _write_held(self) -> bool:
+        """Write the rest of the held transition and send its messages; False if still full."""
+        held = self.disk_full
+        assert held is not None
+        progress = [held.written]
+        try:
+            await self._write(held.result, progress)
+        except Exception as exc:
+            held.written = progress[0]
+            held.error = str(exc)
+            log.error("%s: still cannot write (%s)", self.participant, exc)
+            return False
+        self.disk_full = None
+        self.session.state = self.durable_state = held.result.state
+        t = self.clock()
+        note = EventRecord(
+            "server", "disk_full", {"since": held.since, "until": t, "error": held.error}, t=t
+        )
+        with contextlib.suppress(Exception):  # the record of the pause itself is best effort
+            await self._write(Transition(held.result.state, records=(note,)))
+        resumed = {
+            "kind": "log",
+            "level": "info",
+            "message": "recording disk has room again; the session goes on",
+        }
+        phase = {"kind": "phase", **describe(self.session.ctx, self.session.state)}
+        await self._announce(replace(held.result, notices=(*held.result.notices, resumed, phase)))
+        return True
 
     async def _commit(self, result: Transition, *, send: bool = True) -> None:
         """Records first (durable), then console notices, then the headset's messages."""
@@ -313,16 +432,24 @@ class SessionRuntime:
         self.durable_state = result.state
         await self._announce(result, send=send)
 
-    async def _write(self, result: Transition) -> None:
+    async def _write(self, result: Transition, progress: list[int] | None = None) -> None:
+        """Apply the transition's records in a worker thread, from ``progress[0]`` on;
+        ``progress[0]`` counts those written (so a failed write resumes where it stopped)."""
         if result.records:
             if self.recorder is not None and self.finished is None:
-                protocol = self.session.ctx.protocol
-                await asyncio.to_thread(apply_records, self.recorder, result.records, protocol)
+                await asyncio.to_thread(self._apply, result.records, progress or [0])
             for record in result.records:
                 if isinstance(record, FinishSession):
                     self._finished(record.status)
                 elif isinstance(record, EndTrial) and record.outcome["status"] == "completed":
                     self.completed_trials += 1
+
+    def _apply(self, records: Sequence[Record], progress: list[int]) -> None:
+        assert self.recorder is not None
+        protocol = self.session.ctx.protocol
+        for index in range(progress[0], len(records)):
+            apply_record(self.recorder, records[index], protocol)
+            progress[0] = index + 1
 
     async def _announce(self, result: Transition, *, send: bool = True) -> None:
         """Notices and messages; a link that breaks now loses nothing (``ready`` resyncs)."""
@@ -376,6 +503,12 @@ class SessionRuntime:
                 "connected_device_id": self.takeover_request.connected_device_id,
                 "t": self.takeover_request.t,
             },
+            "disk_full": self.disk_full is not None,
+            **(
+                {"phase": "paused", "paused_from": state.phase.value}
+                if self.disk_full is not None
+                else {}
+            ),
         }
 
 

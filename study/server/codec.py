@@ -26,7 +26,7 @@ import json
 import math
 import re
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from enum import StrEnum
 from functools import cache
 from pathlib import Path
@@ -424,6 +424,28 @@ def _find_unacceptable(
     return None
 
 
+INT64_RANGE: Final = range(-(2**63), 2**63)
+"""Integers the recorder (int64 columns) can hold; every protocol integer is far inside."""
+
+
+def _beyond_int64(message: ClientMessage) -> str | None:
+    """The first integer field (or integer answer) outside :data:`INT64_RANGE`, if any.
+
+    JSON integers have no size limit and an integral number like ``1e308`` is
+    an integer too (protocol 1.3.0), so ``revisions: 1e308`` would otherwise
+    reach the recorder and fail there.
+    """
+    for f in fields(message):
+        value = getattr(message, f.name)
+        if type(value) is int and value not in INT64_RANGE:
+            return f"'{f.name}' ({value:.3g})"
+        if isinstance(value, Mapping):
+            for key, item in value.items():
+                if type(item) is int and item not in INT64_RANGE:
+                    return f"'{f.name}.{key}' ({item:.3g})"
+    return None
+
+
 def _explain(code: ErrorCode, path: str) -> tuple[ErrorCode, str]:
     """A violation found by :func:`_find_unacceptable` with a reason that says what to fix."""
     where = path or "<message>"
@@ -544,6 +566,12 @@ class Codec:
             message = _BUILDERS[message_type](data)
         except OverflowError:
             return violation(ErrorCode.NON_FINITE_NUMBER, "a number is too large for float64")
+        too_big = _beyond_int64(message)
+        if too_big:
+            return violation(
+                ErrorCode.OUT_OF_RANGE,
+                f"{too_big} is beyond the 64-bit integer range; no protocol integer is this large",
+            )
         if isinstance(message, StateReport):
             return self._check_state(message, violation)
         return message

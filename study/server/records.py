@@ -98,7 +98,9 @@ class Recorder(TypingProtocol):
     def begin_trial(self, keys: Mapping[str, Any], *, t: float | None = None) -> bool: ...
     def mark_trial_time(self, name: str, t: float) -> None: ...
     def record_step(self, step: Mapping[str, Any]) -> None: ...
-    def end_trial(self, outcome: Mapping[str, Any]) -> bool: ...
+    def end_trial(
+        self, outcome: Mapping[str, Any], *, steps: Sequence[Mapping[str, Any]] | None = None
+    ) -> bool: ...
     def record_questionnaire(
         self,
         block: Mapping[str, Any],
@@ -138,9 +140,7 @@ def apply_record(recorder: Recorder, record: Record, protocol: Protocol) -> None
         case TrialTime(name, t):
             recorder.mark_trial_time(name, t)
         case EndTrial(outcome, steps):
-            for step in steps:
-                recorder.record_step(step)
-            recorder.end_trial(outcome)
+            recorder.end_trial(outcome, steps=steps)
         case QuestionnaireRecord(block, answers, t):
             recorder.record_questionnaire(block, answers, protocol.questionnaire, t=t)
         case DemographicsRecord(answers):

@@ -359,7 +359,7 @@ def test_a_silent_headset_times_out_and_can_come_back() -> None:
 
 
 class FlakyRecorder:
-    """Records nothing; its first end_trial fails like a full disk."""
+    """Records nothing; its first end_trial fails like a broken disk."""
 
     def __init__(self) -> None:
         self.ended: list[dict[str, Any]] = []
@@ -368,10 +368,10 @@ class FlakyRecorder:
     def __getattr__(self, name: str) -> Any:
         return lambda *args, **kwargs: None
 
-    def end_trial(self, outcome: dict[str, Any]) -> bool:
+    def end_trial(self, outcome: dict[str, Any], **_: Any) -> bool:
         if self.failures:
             self.failures -= 1
-            raise OSError(28, "No space left on device")
+            raise OSError(5, "Input/output error")  # a full disk pauses instead (test_disk_full)
         self.ended.append(outcome)
         return True
 
@@ -505,7 +505,7 @@ class SlowRecorder:
     def __getattr__(self, name: str) -> Any:
         return lambda *args, **kwargs: None
 
-    def end_trial(self, outcome: dict[str, Any]) -> bool:
+    def end_trial(self, outcome: dict[str, Any], **_: Any) -> bool:
         self.writing.set()
         assert self.release.wait(timeout=30), "the test never released the write"
         return True

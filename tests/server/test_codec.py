@@ -300,3 +300,18 @@ def test_a_surrogate_pair_is_text(codec: Codec) -> None:
     result = codec.decode(frame)
     assert not isinstance(result, ProtocolViolation)
     assert result.answers["FQ1"] == "\U0001f600"  # type: ignore[union-attr]
+
+
+@pytest.mark.parametrize("revisions", ["1e308", "9223372036854775808", "-9223372036854775809"])
+def test_an_integer_beyond_64_bits_is_out_of_range(codec: Codec, revisions: str) -> None:
+    """Found by tests/server/test_fuzz.py: the recorder's int64 column failed on it."""
+    frame = (
+        '{"type": "ranking", "seq": 3, "trial_id": "T1", "attempt": 1, "ranking": ["o1"], '
+        f'"revisions": {revisions}, "response_time_s": 1.0}}'
+    )
+    result = codec.decode(frame)
+    if revisions.startswith("-"):  # the schema's minimum 0 refuses it first
+        assert isinstance(result, ProtocolViolation) and result.code is ErrorCode.SCHEMA_VIOLATION
+        return
+    assert isinstance(result, ProtocolViolation) and result.code is ErrorCode.OUT_OF_RANGE
+    assert "revisions" in result.reason and "64-bit" in result.reason
