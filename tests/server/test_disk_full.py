@@ -27,7 +27,7 @@ from study.server.app import ServerConfig, SessionRuntime, StudyServer
 from study.server.hub import SessionHub
 from study.server.session import Session
 from tests.server.helpers import TOKEN, ScriptedHeadset, context, hello
-from tests.server.test_app import receive, run
+from tests.server.test_app import FAST, receive, run
 
 pytestmark = pytest.mark.network
 
@@ -51,6 +51,12 @@ def small_disk(tmp_path: Path) -> Iterator[Path]:
         subprocess.run(["umount", "-l", str(mount)], check=False)
 
 
+async def wait_out_the_hold(headset: ScriptedHeadset, message: dict[str, Any]) -> None:
+    hold = headset.wait_before(message)
+    if hold:
+        await asyncio.sleep(hold)  # the protocol's hold (a requirement, not a timing assertion)
+
+
 def fill(disk: Path) -> Path:
     """Fill the disk to the last byte with a ballast file; return it."""
     ballast = disk / "ballast"
@@ -72,13 +78,13 @@ def test_a_full_disk_pauses_the_session_and_loses_nothing_acknowledged(small_dis
     async def scenario() -> None:
         hub = SessionHub("test")
         notices = hub.subscribe()
-        ctx = context(trials_per_block=1)
+        ctx = context(trials_per_block=1, clock_speed=FAST)
         recorder = SessionRecorder.open(small_disk, "test", "P001", info=example_info())
         runtime = SessionRuntime(Session(ctx), recorder=recorder, hub=hub)
         hub.add_session(runtime)
         server = StudyServer([runtime], hub, ServerConfig(token=TOKEN, port=0))
         await server.start()
-        headset = ScriptedHeadset()
+        headset = ScriptedHeadset(clock_speed=FAST)
         sent: list[dict[str, Any]] = []
         trials_seen = 0
         async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
@@ -96,6 +102,7 @@ def test_a_full_disk_pauses_the_session_and_loses_nothing_acknowledged(small_dis
                 if message["type"] == "paused" and message.get("reason_code") == "disk_full":
                     paused = message
                     break
+                await wait_out_the_hold(headset, message)
                 for frame in headset.respond(message):
                     sent.append(json.loads(frame))
                     await ws.send_str(frame)
@@ -140,6 +147,7 @@ def test_a_full_disk_pauses_the_session_and_loses_nothing_acknowledged(small_dis
                 message = await receive(ws)
                 if message["type"] == "done":
                     break
+                await wait_out_the_hold(headset, message)
                 for frame in headset.respond(message):
                     await ws.send_str(frame)
         await server.stop()
