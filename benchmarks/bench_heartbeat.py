@@ -19,7 +19,9 @@ trial's records were being written, and the write times. Script::
     .venv/bin/python benchmarks/bench_heartbeat.py [--burners 2] [--heartbeat-s 0.05]
 
 ``--code DIR`` runs the server from another checkout's ``study`` package
-(e.g. the commit before the fix, exported with ``git archive``) for an A/B.
+for an A/B: export ``study``, ``protocols`` and ``data`` of that commit
+(``git archive COMMIT study protocols data | tar -x -C DIR``; the package
+finds its protocol and shipped data beside itself).
 """
 
 from __future__ import annotations
