@@ -39,6 +39,7 @@ from study.server.codec import (
     Hello,
     ProtocolViolation,
     RefusalCode,
+    announced_protocol_version,
     encode,
 )
 from study.server.hub import SessionHub
@@ -512,23 +513,31 @@ class SessionRuntime:
         }
 
 
-def check_hello(hello: Hello, *, token: str) -> tuple[RefusalCode, str] | None:
-    """Why a ``hello`` is refused (version rule, then token), or None to accept it."""
+def version_problem(protocol_version: str) -> tuple[RefusalCode, str] | None:
+    """Why a headset speaking ``protocol_version`` is refused (the version rule), or None."""
     try:
-        major, minor, _ = (int(part) for part in hello.protocol_version.split("."))
+        major, minor, _ = (int(part) for part in protocol_version.split("."))
         own_major, own_minor, _ = (int(part) for part in PROTOCOL_VERSION.split("."))
     except ValueError:
         return (
             RefusalCode.HELLO_REQUIRED,
-            f"protocol_version {hello.protocol_version!r} is not semver",
+            f"protocol_version {protocol_version!r} is not semver",
         )
     if major != own_major or minor > own_minor:
         return (
             RefusalCode.VERSION_MISMATCH,
-            f"the headset speaks protocol {hello.protocol_version}, "
+            f"the headset speaks protocol {protocol_version}, "
             f"this server {PROTOCOL_VERSION}; "
             f"install an app for protocol {own_major}.x (x <= {own_minor}) or update the server",
         )
+    return None
+
+
+def check_hello(hello: Hello, *, token: str) -> tuple[RefusalCode, str] | None:
+    """Why a ``hello`` is refused (version rule, then token), or None to accept it."""
+    problem = version_problem(hello.protocol_version)
+    if problem is not None:
+        return problem
     if not secrets.compare_digest(hello.token.encode(), token.encode()):
         return RefusalCode.BAD_TOKEN, "the pairing token is wrong; use the token xvr serve printed"
     return None
@@ -641,6 +650,13 @@ class HeadsetEndpoint:
             return None
         hello = self.codec.decode(frame.data)
         if not isinstance(hello, Hello):
+            # The version is judged before the schema: a newer minor's hello may
+            # carry fields this server does not know.
+            announced = announced_protocol_version(frame.data)
+            mismatch = version_problem(announced) if announced is not None else None
+            if mismatch is not None and mismatch[0] is RefusalCode.VERSION_MISMATCH:
+                await self._refuse(ws, clog, *mismatch)
+                return None
             why = (
                 hello.reason
                 if isinstance(hello, ProtocolViolation)

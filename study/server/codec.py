@@ -279,6 +279,22 @@ _BUILDERS: Final[Mapping[str, Callable[[dict[str, Any]], ClientMessage]]] = {
 }
 
 
+def announced_protocol_version(text: str | bytes) -> str | None:
+    """The ``protocol_version`` a frame that failed to decode as ``hello`` announces, if any.
+
+    Lets the handshake judge the version before the schema (a newer minor's
+    hello may carry fields this server does not know).
+    """
+    try:
+        frame = json.loads(text)
+    except (ValueError, RecursionError):
+        return None
+    if not isinstance(frame, dict) or frame.get("type") != "hello":
+        return None
+    version = frame.get("protocol_version")
+    return version if isinstance(version, str) else None
+
+
 @dataclass(frozen=True)
 class _Checker:
     """A message type's validator, with the bulk arrays' items split off."""

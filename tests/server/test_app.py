@@ -106,6 +106,9 @@ def test_a_session_runs_and_is_recorded_over_a_real_socket(tmp_path: Path) -> No
         (hello(token="wrong"), "bad_token", 4001),
         (hello(protocol_version="2.0.0"), "version_mismatch", 4002),
         (hello(protocol_version="1.9.0"), "version_mismatch", 4002),
+        # the version is judged before the schema: a newer minor may bring new fields
+        (hello(protocol_version="1.9.0", hand="left"), "version_mismatch", 4002),
+        (hello(hand="left"), "hello_required", 4003),
         ('{"type": "ready"}', "hello_required", 4003),
         ("not json", "hello_required", 4003),
         (hello(participant="P099"), "no_session", 4004),
