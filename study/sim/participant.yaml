@@ -11,9 +11,9 @@ ranking:
     path_proximity: 0.3     # nearer to the path the robot drove
     in_sight: 1.0           # in the robot's line of sight at the halt (not hidden behind another)
   xai_weight: 1.6           # weight of the perceived outline widths (XAI shown)
-  xai_perception_sd: 0.509   # noise on a perceived width, in importance units (0-1)
+  xai_perception_sd: 0.483   # noise on a perceived width, in importance units (0-1)
   lidar_weight: 0.15        # weight of "the rays hit it" (lidar shown)
-  decision_sd: 0.052          # per-object noise of the final judgement (z units)
+  decision_sd: 1.372          # per-object noise of the final judgement (z units)
   skill_sd: 0.8             # participant random effect: log-sd of the signal-to-noise gain
   xai_uptake_sd: 1.0        # participant random effect: log-sd of the XAI weight
   heuristic_sd: 0.5         # participant random effect: sd of each own heuristic weight
