@@ -22,6 +22,7 @@ from typing import Any
 
 import aiohttp
 
+from study.recording.reader import read_table
 from tests.console.conftest import LoopThread
 
 REPO = Path(__file__).resolve().parents[2]
@@ -230,13 +231,57 @@ class Quest:
     def point_and_pull(self, kind: str, target_id: str, hand: str = "right") -> None:
         """Aim at a target of ``__xvr.targets()`` and pull the trigger (desktop: click it)."""
         if not self.xr:
-            point = self.hooks(f"screenPoint({json.dumps(kind)}, {json.dumps(target_id)})")
-            assert point is not None, f"{kind} {target_id} not on screen in phase {self.phase}"
+            point, turned = self.look_towards(kind, target_id)
             self.page.mouse.click(point["x"], point["y"])
+            self.drag_view(-turned[0], -turned[1])  # back to the observer's view
             return
         self.aim(self.target(kind, target_id)["world"], hand)
         self.wait_frames(2)  # the pose reaches the controller's matrix
         self.press("trigger", hand)
+
+    def drag_view(self, dx: float, dy: float) -> None:
+        """Desktop: drag from the middle of the view by (dx, dy) pixels (turns, never clicks)."""
+        if dx == 0.0 and dy == 0.0:
+            return
+        size = self.page.viewport_size
+        x0, y0 = size["width"] / 2, size["height"] / 2
+        self.page.mouse.move(x0, y0)
+        self.page.mouse.down()
+        self.page.mouse.move(x0 + dx, y0 + dy, steps=5)
+        self.page.mouse.up()
+
+    def look_towards(
+        self, kind: str, target_id: str
+    ) -> tuple[dict[str, float], tuple[float, float]]:
+        """Desktop: drag the view (as a participant looks around) until the target is on screen.
+
+        The desktop view spans 100 degrees; an object further to the side is brought in by
+        dragging toward it (the app turns 0.004 rad per pixel dragged); returns the point
+        and the drag, which the caller undoes after the click so that the next target is
+        sought from the observer's view (never behind the camera).
+        """
+        call = f"screenPoint({json.dumps(kind)}, {json.dumps(target_id)})"
+        size = self.page.viewport_size
+        margin = 20
+        total_x = total_y = 0.0
+        for _ in range(4):
+            point = self.hooks(call)
+            assert point is not None, f"{kind} {target_id} not pointable in phase {self.phase}"
+            dx = (
+                0.0
+                if margin <= point["x"] <= size["width"] - margin
+                else (150.0 if point["x"] < margin else -150.0)
+            )
+            dy = (
+                0.0
+                if margin <= point["y"] <= size["height"] - margin
+                else (-100.0 if point["y"] > size["height"] - margin else 100.0)
+            )
+            if dx == 0.0 and dy == 0.0:
+                return dict(point), (total_x, total_y)
+            self.drag_view(dx, dy)
+            total_x, total_y = total_x + dx, total_y + dy
+        raise AssertionError(f"{kind} {target_id} stayed off screen: {self.hooks(call)}")
 
     def press_a(self) -> None:
         if self.xr:
@@ -370,3 +415,40 @@ def play_until(
             )
         elif phase == "questionnaire":
             answer_questionnaire(quest, played, rng)
+
+
+def check_recorded(folder: Path, played: Played) -> None:
+    """Every ranking and answer the test gave is recorded exactly once, as given."""
+    trials = read_table(folder, "trials").to_pylist()
+    completed = {
+        (t["phase"], t["trial_index"], t["attempt"]): t for t in trials if t["ranking"] is not None
+    }
+    by_id: dict[tuple[str, int], list[str]] = {}
+    for t in trials:
+        if t["ranking"] is not None:
+            label = (
+                f"T{t['trial_index']}"
+                if t["phase"] == "training"
+                else (f"B{t['block']}-T{t['trial_in_block']:02d}")
+            )
+            assert (label, t["attempt"]) not in by_id, f"{label} recorded twice"
+            by_id[(label, t["attempt"])] = list(t["ranking"])
+    assert by_id == played.rankings
+    assert len(completed) == len(played.rankings)
+    answers = read_table(folder, "questionnaire").to_pylist()
+    recorded = {}
+    for row in answers:
+        key = (row["block"], row["item"])
+        assert key not in recorded, f"questionnaire {key} recorded twice"
+        recorded[key] = row["answer"]
+    expected = {
+        (b, item): v for b, items in played.questionnaires.items() for item, v in items.items()
+    }
+    assert recorded == expected
+    demographics = {r["field"]: r["value"] for r in read_table(folder, "demographics").to_pylist()}
+    assert demographics == {k: str(v) for k, v in played.demographics.items()}
+    freeform = read_table(folder, "freeform").to_pylist()
+    assert {r["question"]: r["answer"] for r in freeform} == played.freeform
+    assert len(freeform) == len(played.freeform)
+    session = json.loads((folder / "session.json").read_text())
+    assert session["status"] == "completed"

@@ -46,9 +46,7 @@ def _fixtures(seed: int = 13, scenes: int = 12, poses: int = 25) -> list[dict]:
                     "yaw": float(rng.uniform(-math.pi, math.pi)),
                 }
             )
-        velocities = [
-            [float(rng.uniform(0, 0.5)), float(rng.uniform(-1, 1))] for _ in range(30)
-        ]
+        velocities = [[float(rng.uniform(0, 0.5)), float(rng.uniform(-1, 1))] for _ in range(30)]
         out.append(
             {
                 "obstacles": obstacles,

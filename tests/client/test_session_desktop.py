@@ -1,0 +1,42 @@
+"""A participant in desktop mode (no XR) plays a short session by mouse against the real server.
+
+The recorded data must hold every ranking and answer the test clicked, exactly once,
+also when the server drops the socket in the middle of a trial and the app reconnects
+by itself.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import pytest
+
+from tests.client.harness import ClientStudy, Quest, check_recorded, play_until
+
+pytestmark = [pytest.mark.network, pytest.mark.slow]
+
+
+def start_desktop_session(study: ClientStudy, open_quest: Callable[..., Quest]) -> Quest:
+    """Open the page in desktop mode, wait for the consent pause, confirm it from the console."""
+    quest = open_quest(study.page_url(mode="desktop"), xr=False)
+    quest.wait_phase("paused")
+    assert quest.hooks("mode") == "desktop"
+    assert quest.hooks("inXR") is False
+    quest.shot("consent-wait-desktop")
+    study.confirm_consent()
+    return quest
+
+
+def test_short_session_by_mouse_in_desktop_mode(
+    short_study: ClientStudy, open_quest: Callable[..., Quest]
+) -> None:
+    quest = start_desktop_session(short_study, open_quest)
+    played = play_until(quest, lambda q, p: False)
+    assert quest.phase == "done", played.phases_seen
+    for phase in ("demographics", "trial_ready", "ranking", "questionnaire", "freeform"):
+        assert phase in played.phases_seen, played.phases_seen
+    assert any(label.startswith("T") for label, _ in played.rankings), played.rankings
+    assert any(label.startswith("B") for label, _ in played.rankings), played.rankings
+    assert played.questionnaires, "no questionnaire was answered"
+    check_recorded(short_study.data_dir / "clienttest" / "P001", played)
+    assert quest.hooks("xrFrames") == 0
