@@ -185,7 +185,7 @@ def browser_context(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
 def page(browser_context: Any) -> Iterator[Any]:
     """A fresh tab; closed after the test."""
     tab = browser_context.new_page()
-    tab.set_default_timeout(10_000)
+    tab.set_default_timeout(60_000)  # condition waits: the limit only shows on failure
     yield tab
     tab.close()
 

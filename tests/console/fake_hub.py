@@ -125,6 +125,7 @@ class ScriptedSession:
     presented: list[tuple[str, int]] = field(default_factory=list)
     repeated: list[tuple[str, int]] = field(default_factory=list)
     _resumed: asyncio.Event = field(default_factory=asyncio.Event)
+    held: bool = False  # the scripted session is blocked at a pause (tests wait on it)
     _repeat: bool = False
     _abort: str | None = None
     phase: str = "setup"
@@ -260,7 +261,7 @@ class ScriptedSession:
     ) -> bool:
         attempt = 1
         while True:
-            await self._resumed.wait()
+            await self._hold()
             if self._abort is not None:
                 self._set_phase("aborted", reason=self._abort)
                 self._summary("aborted", time.time())
@@ -295,12 +296,19 @@ class ScriptedSession:
                 return True
             attempt += 1
 
+    async def _hold(self) -> None:
+        """Wait while paused, with ``held`` set so a test can see the session is blocked."""
+        if not self._resumed.is_set():
+            self.held = True
+            await self._resumed.wait()
+            self.held = False
+
     async def _drive(self, trial_id: str, scene: Scene) -> np.ndarray:
         world = World(scene)
         pose = scene.start
         importance = np.zeros(len(scene.obstacles))
         for step in range(self.steps):
-            await self._resumed.wait()  # a pause holds the drive, as the server holds a trial
+            await self._hold()  # a pause holds the drive, as the server holds a trial
             scan = world.scan(pose)
             pooled = world.state(pose, scan)[:15]
             g_star = (pooled.max() - pooled) / max(float(np.ptp(pooled)), 1e-9)
