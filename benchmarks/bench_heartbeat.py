@@ -68,10 +68,10 @@ def _serve(code: str | None, data_dir: str, requests: Any, results: Any) -> None
         intervals: list[tuple[float, float, str]] = []
         write = app.SessionRuntime._write
 
-        async def timed_write(self: Any, result: Any) -> None:
+        async def timed_write(self: Any, result: Any, *args: Any, **kwargs: Any) -> None:
             started = time.monotonic()
             try:
-                await write(self, result)
+                await write(self, result, *args, **kwargs)
             finally:
                 if result.records:
                     kinds = ",".join(sorted({type(r).__name__ for r in result.records}))
