@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
-from collections.abc import Awaitable, Callable
+from collections.abc import AsyncIterator, Awaitable, Callable
 from pathlib import Path
 from typing import Any
 
@@ -379,17 +380,21 @@ class FlakyRecorder:
         return True
 
 
-def test_a_failed_write_changes_nothing_and_the_event_can_be_sent_again() -> None:
-    async def scenario() -> None:
-        hub = SessionHub("test")
-        recorder = FlakyRecorder()
-        runtime = SessionRuntime(
-            Session(context(trials_per_block=1, clock_speed=FAST)), recorder=recorder, hub=hub
-        )  # type: ignore[arg-type]
-        hub.add_session(runtime)
-        server = StudyServer([runtime], hub, ServerConfig(token=TOKEN, port=0))
-        await server.start()
-        headset = ScriptedHeadset(clock_speed=FAST)
+@contextlib.asynccontextmanager
+async def ranking_sent(recorder: Any) -> AsyncIterator[tuple[SessionRuntime, Any, str]]:
+    """A one-trial session over a real socket, driven to its halt; the ranking sent once.
+
+    Yields the runtime, the headset's socket and the ranking frame (to send again).
+    """
+    hub = SessionHub("test")
+    runtime = SessionRuntime(
+        Session(context(trials_per_block=1, clock_speed=FAST)), recorder=recorder, hub=hub
+    )
+    hub.add_session(runtime)
+    server = StudyServer([runtime], hub, ServerConfig(token=TOKEN, port=0))
+    await server.start()
+    headset = ScriptedHeadset(clock_speed=FAST)
+    try:
         async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
             await ws.send_str(hello())
             await receive(ws)
@@ -398,6 +403,15 @@ def test_a_failed_write_changes_nothing_and_the_event_can_be_sent_again() -> Non
             await asyncio.sleep(headset.wait_before(halt))  # the hold (protocol 1.3.0)
             (ranking,) = headset.respond(halt)
             await ws.send_str(ranking)
+            yield runtime, ws, ranking
+    finally:
+        await server.stop()
+
+
+def test_a_failed_write_changes_nothing_and_the_event_can_be_sent_again() -> None:
+    async def scenario() -> None:
+        recorder = FlakyRecorder()
+        async with ranking_sent(recorder) as (runtime, ws, ranking):
             error = await receive(ws)
             assert (
                 error["code"] == "internal_error" and error["ack"] == json.loads(ranking)["seq"] - 1
@@ -406,7 +420,6 @@ def test_a_failed_write_changes_nothing_and_the_event_can_be_sent_again() -> Non
             await ws.send_str(ranking)
             assert (await receive(ws))["type"] == "trial"
             assert [o["status"] for o in recorder.ended] == ["completed"]
-        await server.stop()
 
     run(scenario())
 
@@ -516,23 +529,8 @@ class SlowRecorder:
 
 def test_heartbeats_are_answered_while_a_trial_is_written() -> None:
     async def scenario() -> None:
-        hub = SessionHub("test")
         recorder = SlowRecorder()
-        runtime = SessionRuntime(
-            Session(context(trials_per_block=1, clock_speed=FAST)), recorder=recorder, hub=hub
-        )  # type: ignore[arg-type]
-        hub.add_session(runtime)
-        server = StudyServer([runtime], hub, ServerConfig(token=TOKEN, port=0))
-        await server.start()
-        headset = ScriptedHeadset(clock_speed=FAST)
-        async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
-            await ws.send_str(hello())
-            await receive(ws)
-            await ws.send_str(json.dumps({"type": "ready"}))
-            halt = (await drive(ws, headset, stop=lambda m: m["type"] == "halt"))[-1]
-            await asyncio.sleep(headset.wait_before(halt))  # the hold (protocol 1.3.0)
-            (ranking,) = headset.respond(halt)
-            await ws.send_str(ranking)
+        async with ranking_sent(recorder) as (_, ws, ranking):
             assert await asyncio.to_thread(recorder.writing.wait, 10)
             try:
                 for beat in (1.0, 2.0):
@@ -545,6 +543,5 @@ def test_heartbeats_are_answered_while_a_trial_is_written() -> None:
                 recorder.release.set()
             trial = await receive(ws)
             assert trial["type"] == "trial" and trial["ack"] == json.loads(ranking)["seq"]
-        await server.stop()
 
     run(scenario())
