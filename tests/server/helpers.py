@@ -18,7 +18,7 @@ from study.nav.settings import NavSettings, default_settings
 from study.policy.network import ActorNetwork
 from study.protocol import Protocol, load_protocol
 from study.server.plan import SessionPlan, build_plan
-from study.server.session import SessionContext
+from study.server.session import Session, SessionContext
 from study.xai import Explainer
 
 TOKEN = "test-token-123"
@@ -222,6 +222,13 @@ class ScriptedHeadset:
 def message_drive_steps(trial: dict[str, Any] | None) -> int:
     assert trial is not None
     return int(trial["drive_steps"])
+
+
+def fresh(ctx: SessionContext) -> tuple[Session, ScriptedHeadset]:
+    """A started session of ``ctx`` and a scripted headset for it."""
+    session = Session(ctx)
+    session.start(0.0)
+    return session, ScriptedHeadset()
 
 
 def play(

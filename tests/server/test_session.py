@@ -30,13 +30,7 @@ from study.server.session import (
     ranking_tau,
     resumed_state,
 )
-from tests.server.helpers import DEMOGRAPHICS, ScriptedHeadset, context, play
-
-
-def fresh(ctx: SessionContext) -> tuple[Session, ScriptedHeadset]:
-    session = Session(ctx)
-    session.start(0.0)
-    return session, ScriptedHeadset()
+from tests.server.helpers import DEMOGRAPHICS, ScriptedHeadset, context, fresh, play
 
 
 def until_type(kind: str, nth: int = 1) -> Any:

@@ -22,14 +22,9 @@ from tests.server.helpers import (
     QUESTIONNAIRE,
     ScriptedHeadset,
     context,
+    fresh,
     play,
 )
-
-
-def fresh(ctx: SessionContext) -> tuple[Session, ScriptedHeadset]:
-    session = Session(ctx)
-    session.start(0.0)
-    return session, ScriptedHeadset()
 
 
 def until(kind: str) -> Any:
