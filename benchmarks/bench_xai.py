@@ -93,6 +93,20 @@ def timings(call: Callable[[], object], repeats: int) -> list[float]:
     return samples
 
 
+Case = tuple[str, int, int, int, Callable[[], object]]
+"""A benchmark case: name, states per call, calls per round, torch threads, the call."""
+
+
+def interleaved_samples(cases: list[Case], rounds: int) -> dict[str, list[float]]:
+    """Seconds per call of every case, the cases run in turn each round (a load spike hits all)."""
+    samples: dict[str, list[float]] = {name: [] for name, *_ in cases}
+    for _ in range(rounds):
+        for name, _, calls, threads, call in cases:
+            torch.set_num_threads(threads)
+            samples[name] += timings(call, calls)
+    return samples
+
+
 def summary(samples: list[float], states: int) -> tuple[float, float, float]:
     """Median and p99 in milliseconds, states per second at the median."""
     median = statistics.median(samples)
@@ -117,7 +131,7 @@ def main() -> None:
     one = torch.from_numpy(inputs.states[:1].copy())
     batch = torch.from_numpy(inputs.states.copy())
     single, many = args.repeats // args.rounds, max(args.batch_repeats // args.rounds, 1)
-    cases: list[tuple[str, int, int, int, Callable[[], object]]] = [
+    cases: list[Case] = [
         # name, states per call, calls per round, torch threads, call
         ("captum Saliency, 1 state (torch threads 1)", 1, single, 1, lambda: captum(one.clone())),
         ("captum Saliency, 1 state (torch threads 2)", 1, single, 2, lambda: captum(one.clone())),
@@ -132,11 +146,7 @@ def main() -> None:
         ("Explainer.explain_batch, 10k states end to end", BATCH, many, 2,
          lambda: explainer.explain_batch(inputs.states, inputs.distances, inputs.hit_index, 5)),
     ]  # fmt: skip
-    samples: dict[str, list[float]] = {name: [] for name, *_ in cases}
-    for _ in range(args.rounds):
-        for name, _, calls, threads, call in cases:
-            torch.set_num_threads(threads)
-            samples[name] += timings(call, calls)
+    samples = interleaved_samples(cases, args.rounds)
     results = {name: summary(samples[name], states) for name, states, *_ in cases}
     print(
         f"actor: {actor_name}; machine: {platform.machine()}, {os.cpu_count()} cores, load "

@@ -26,7 +26,7 @@ from collections.abc import Callable
 
 import numpy as np
 import torch
-from bench_xai import BATCH, load_actor, make_inputs, summary, timings
+from bench_xai import BATCH, Case, interleaved_samples, load_actor, make_inputs, summary
 from captum.attr import IntegratedGradients, NoiseTunnel, Saliency
 
 from study.policy.network import DEFAULT_POLICY_DIR
@@ -77,7 +77,7 @@ def main() -> None:
     one = torch.from_numpy(inputs.states[:1].copy())
     batch = torch.from_numpy(inputs.states.copy())
     single, many = args.repeats // args.rounds, max(args.batch_repeats // args.rounds, 1)
-    cases: list[tuple[str, int, int, int, Callable[[], object]]] = []
+    cases: list[Case] = []
     for method, settings in SETTINGS.items():
         explainer = Explainer(actor, attribution=settings)
         cases += [
@@ -89,11 +89,7 @@ def main() -> None:
                  inputs.states, inputs.distances, inputs.hit_index, 5)),
             (f"{method}: captum, 10k states", BATCH, many, 2, captum_call(actor, method, batch)),
         ]  # fmt: skip
-    samples: dict[str, list[float]] = {name: [] for name, *_ in cases}
-    for _ in range(args.rounds):
-        for name, _, calls, threads, call in cases:
-            torch.set_num_threads(threads)
-            samples[name] += timings(call, calls)
+    samples = interleaved_samples(cases, args.rounds)
     print(
         f"actor: {actor_name}; machine: {platform.machine()}, {os.cpu_count()} cores, load "
         f"{os.getloadavg()[0]:.1f}; torch {torch.__version__}, numpy {np.__version__}"
