@@ -36,7 +36,7 @@ from analysis.questionnaire import (
     scale_scores,
     score_answers,
 )
-from analysis.ranking import cell_means, ranking_tau, ranks_from_rankings
+from analysis.ranking import cell_means, ranks_from_rankings
 from analysis.robustness import (
     MIXED_MODEL_MAX_TRIALS,
     MixedModelResult,
@@ -48,6 +48,7 @@ from analysis.robustness import (
     wilcoxon_contrasts,
 )
 from study.protocol import Protocol, Questionnaire
+from study.scoring import ranking_taus
 
 TAU_TOLERANCE = 1e-9
 BOUNDARY_WARNINGS = ("on the boundary", "Hessian matrix")
@@ -326,7 +327,7 @@ def _recompute_tau(done: pd.DataFrame) -> np.ndarray:
             f"participant {row['participant']} trial {row['trial_index']}: ranking "
             f"{list(row['ranking'])} is not a permutation of the objects {list(row['object_ids'])}"
         )
-    return ranking_tau(ranks, np.stack(list(done["importance"])).astype(float))
+    return ranking_taus(ranks, np.stack(list(done["importance"])).astype(float))
 
 
 def _unfinished_session_notes(sessions: pd.DataFrame) -> list[str]:

@@ -20,7 +20,6 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from analysis.ranking import ranking_tau
 from study.design.scenario_file import ScenarioSet
 from study.protocol import Protocol, load_protocol
 from study.recording.schema import (
@@ -30,6 +29,7 @@ from study.recording.schema import (
     participant_dir,
     table_file,
 )
+from study.scoring import ranking_taus
 
 STEPS_PER_TRIAL = 30
 N_OBJECTS = 5
@@ -160,7 +160,7 @@ def _trials_and_steps(
     ranks = np.empty_like(order_idx, dtype=float)
     np.put_along_axis(ranks, order_idx, np.arange(1, N_OBJECTS + 1, dtype=float)[None, :], axis=1)
     completed = status == "completed"
-    tau = ranking_tau(ranks, importance.astype(float))
+    tau = ranking_taus(ranks, importance.astype(float))
     t0 = np.arange(n) * 25.0 + 60.0
     trial_keys: dict[str, object] = {
         "study": [study] * n,

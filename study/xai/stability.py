@@ -40,7 +40,7 @@ from scipy.stats import rankdata
 
 from study.nav.geometry import Pose, Scene
 from study.nav.world import World
-from study.scoring import ranking_tau
+from study.scoring import ranking_tau, ranking_taus
 from study.xai.errors import AttributionError
 
 if TYPE_CHECKING:  # torch is imported only where a policy runs
@@ -148,7 +148,7 @@ def compare_rankings(reference: ArrayLike, perturbed: ArrayLike) -> RankingStabi
     kept = np.all(_ranks(rows) == ref_ranks, axis=1)
     top = ref == ref.max()
     top_kept = np.all((rows == rows.max(axis=1, keepdims=True)) == top, axis=1)
-    taus = np.array([ranking_tau(ref_ranks, row) for row in rows])
+    taus = ranking_taus(np.broadcast_to(ref_ranks, rows.shape), rows)
     taus = np.where(np.isnan(taus), 0.0, taus)
     return RankingStability(
         perturbations=len(rows),
