@@ -21,9 +21,9 @@ from typing import Literal, NoReturn
 
 from study.config import build, content_hash, read_yaml_mapping
 from study.errors import ProtocolError
+from study.shipped import STUDY_PROTOCOL
 
-PROTOCOLS_DIR = Path(__file__).resolve().parent.parent / "protocols"
-DEFAULT_PROTOCOL_PATH = PROTOCOLS_DIR / "study.yaml"
+DEFAULT_PROTOCOL_PATH = STUDY_PROTOCOL
 SCHEMA_VERSION = 1
 
 Fail = Callable[[str, str], NoReturn]

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+from study.shipped import POLICY_DIR
 
-DEFAULT_POLICY_DIR = Path(__file__).resolve().parents[2] / "data" / "policy"
+DEFAULT_POLICY_DIR = POLICY_DIR
 ACTOR_FILE = "actor.pt"
 METADATA_FILE = "policy.json"

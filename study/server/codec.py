@@ -37,13 +37,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from study.nav.geometry import Pose
-from study.protocol import PROTOCOLS_DIR
 from study.server.fastschema import Check, compile_schema
+from study.shipped import HEADSET_SCHEMAS
 
 PROTOCOL_VERSION: Final = "1.3.0"
 """The protocol this server speaks (semver); see the handshake's version rule."""
 
-SCHEMAS_DIR: Final = PROTOCOLS_DIR / "schemas"
+SCHEMAS_DIR: Final = HEADSET_SCHEMAS
 MAX_FRAME_BYTES: Final = 65_536
 """Largest frame the protocol allows; larger frames get ``frame_too_large``."""
 

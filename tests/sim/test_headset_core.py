@@ -12,13 +12,14 @@ import numpy as np
 import pytest
 
 from study.nav.worlds import random_scene
-from study.protocol import PROTOCOLS_DIR, load_protocol
+from study.protocol import load_protocol
+from study.server.codec import SCHEMAS_DIR
 from study.sim.errors import HeadsetRefusedError
 from study.sim.headset import HeadsetCore, Send
 from study.sim.participant import SimulatedParticipant, load_model
 
 PROTOCOL = load_protocol()
-SCHEMAS = PROTOCOLS_DIR / "schemas" / "headset"
+SCHEMAS = SCHEMAS_DIR / "headset"
 
 
 def check_schema(message: dict[str, Any]) -> None:
