@@ -22,9 +22,7 @@ console socket on this machine from the experimenter's browser.
 from __future__ import annotations
 
 import hmac
-import ipaddress
 import json
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -214,21 +212,6 @@ def sector_rays(distances: list[float], sectors: int) -> list[list[float]]:
     return [[int(ray), float(scan[ray])] for ray in rays]
 
 
-def json_safe(value: Any) -> Any:
-    """``value`` with non-finite floats as ``None``, since JSON has no NaN (tau may be NaN)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [json_safe(v) for v in value]
-    if isinstance(value, np.generic):
-        return json_safe(value.item())
-    if isinstance(value, np.ndarray):
-        return json_safe(value.tolist())
-    return value
-
-
 def token_matches(expected: str | None, given: str | None) -> bool:
     """Whether a console presented the session's token; ``expected=None`` means none is needed."""
     if expected is None:
@@ -248,13 +231,3 @@ def same_origin(origin: str | None, host: str | None) -> bool:
         return False
     parts = urlsplit(origin)
     return parts.scheme in ("http", "https") and parts.netloc.lower() == host.lower()
-
-
-def is_loopback(address: str | None) -> bool:
-    """Whether a socket address is a loopback address (127.0.0.0/8 or ::1)."""
-    if not address:
-        return False
-    try:
-        return ipaddress.ip_address(address.split("%")[0]).is_loopback
-    except ValueError:
-        return address == "localhost"

@@ -29,14 +29,14 @@ from study.console.messages import (
     ControlRequest,
     SetupRequest,
     control_reply,
-    is_loopback,
-    json_safe,
     parse_request,
     same_origin,
     token_matches,
 )
 from study.console.view import ConsoleView
 from study.errors import StudyError
+from study.recording.durable import json_safe
+from study.server.hosts import is_loopback
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 """The page's HTML, CSS and JavaScript, shipped in the package (no build step)."""

@@ -10,8 +10,9 @@ appends; a torn last line (a crash mid-write) is skipped on reading.
 from __future__ import annotations
 
 import json
+import math
 import os
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -59,8 +60,25 @@ def make_dirs_durable(folder: Path) -> None:
         fsync_dir(created.parent)
 
 
+def json_safe(value: Any) -> Any:
+    """``value`` as strict JSON values: non-finite floats become None, NumPy values Python ones.
+
+    JSON has no NaN (a trial's tau may be NaN); the event log, ``session.json`` and the
+    console's frames all pass their payloads through this one function.
+    """
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, Mapping):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if hasattr(value, "tolist"):  # NumPy arrays and scalars
+        return json_safe(value.tolist())
+    return value
+
+
 def to_json_line(record: dict[str, Any]) -> bytes:
-    """One compact JSON line (NaN is not JSON: callers pass None instead)."""
+    """One compact JSON line (NaN is not JSON: callers pass :func:`json_safe` values)."""
     return (json.dumps(record, separators=(",", ":"), allow_nan=False) + "\n").encode("utf-8")
 
 

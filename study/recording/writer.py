@@ -30,7 +30,6 @@ from __future__ import annotations
 import contextlib
 import datetime as dt
 import json
-import math
 import platform
 import time
 from collections.abc import Iterable, Mapping, Sequence
@@ -47,6 +46,7 @@ from study.protocol import DemographicField, FreeformQuestion, Questionnaire
 from study.recording.durable import (
     AppendLog,
     fsync_dir,
+    json_safe,
     make_dirs_durable,
     read_json_lines,
     write_atomic,
@@ -374,7 +374,7 @@ class SessionRecorder:
             "wall_time": now_iso(),
             "source": source,
             "kind": kind,
-            "payload": _json_safe(dict(payload)),
+            "payload": json_safe(dict(payload)),
         }
         if key is not None:
             record["key"] = key
@@ -628,7 +628,7 @@ class SessionRecorder:
         (``{"mode", "user_agent"}`` of the hello, or null for an app before protocol 1.3).
         """
         self._check_open()
-        entry = _json_safe(dict(headset))
+        entry = json_safe(dict(headset))
         known = self.session.setdefault("headsets", [])
         if entry not in known:
             known.append(entry)
@@ -818,16 +818,3 @@ def _check_choice(row: Mapping[str, Any], column: str, choices: Sequence[str]) -
 
 def _key_dict(row: Mapping[str, Any]) -> dict[str, Any]:
     return {"phase": row["phase"], "trial_index": row["trial_index"], "attempt": row["attempt"]}
-
-
-def _json_safe(value: Any) -> Any:
-    """Payload values as strict JSON: non-finite floats become None, arrays lists."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, Mapping):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    if hasattr(value, "tolist"):
-        return _json_safe(value.tolist())
-    return value

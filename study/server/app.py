@@ -42,6 +42,7 @@ from study.server.codec import (
     announced_protocol_version,
     encode,
 )
+from study.server.hosts import binds_every_interface, is_loopback
 from study.server.hub import SessionHub
 from study.server.records import (
     EndTrial,
@@ -899,8 +900,7 @@ def build_app(endpoint: HeadsetEndpoint, hub: SessionHub, config: ServerConfig) 
     add_routes = getattr(console, "add_console_routes", None)
     if add_routes is not None:
         # Beyond loopback the console, like the headset, needs the pairing token.
-        loopback = config.host in ("127.0.0.1", "localhost", "::1")
-        add_routes(app, hub, token=None if loopback else config.token)
+        add_routes(app, hub, token=None if is_loopback(config.host) else config.token)
     add_client_routes(app)
     return app
 
@@ -952,7 +952,7 @@ class StudyServer:
     @property
     def url(self) -> str:
         """The headset socket's URL on the bound address (127.0.0.1 when bound to all)."""
-        host = "127.0.0.1" if self.config.host in ("0.0.0.0", "::", "") else self.config.host
+        host = "127.0.0.1" if binds_every_interface(self.config.host) else self.config.host
         return self.url_for(host)
 
     def origin_for(self, host: str) -> str:

@@ -35,6 +35,7 @@ from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from study.errors import StudyError
+from study.server.hosts import LOOPBACK_NAMES, binds_every_interface
 
 DEFAULT_CERT_DIR = Path("data/certs")
 VALIDITY = dt.timedelta(days=825)
@@ -193,9 +194,6 @@ def ensure_certificate(
     )  # fmt: skip
 
 
-LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1")
-
-
 def local_names(bound_host: str) -> tuple[str, ...]:
     """This computer's host names and addresses a headset may use to reach ``bound_host``.
 
@@ -203,7 +201,7 @@ def local_names(bound_host: str) -> tuple[str, ...]:
     address the name resolves to, the address of the default route's interface,
     and loopback; bound to one address: that address (or name) and loopback.
     """
-    if bound_host not in ("0.0.0.0", "::", ""):
+    if not binds_every_interface(bound_host):
         return _unique((bound_host, *LOOPBACK_NAMES))
     hostname = socket.gethostname()
     names = [hostname, f"{hostname.split('.')[0]}.local"]

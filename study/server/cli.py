@@ -11,13 +11,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from study.protocol import DEFAULT_PROTOCOL_PATH
+from study.server.hosts import LOOPBACK_NAMES, binds_every_interface, is_loopback
 
 if TYPE_CHECKING:
     from study.server.app import StudyServer
     from study.server.certificate import ServerCertificate
-
-LOOPBACK = ("127.0.0.1", "localhost", "::1")
-ANY_HOST = ("0.0.0.0", "::", "")
 
 
 def add_parser(subparsers: Any) -> None:
@@ -159,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
         "policy_dir": args.policy,
         "study_seed": args.study_seed,
     }
-    if args.adb and args.host not in (*LOOPBACK, *ANY_HOST):
+    if args.adb and not (is_loopback(args.host) or binds_every_interface(args.host)):
         raise_usage(
             f"--adb reaches this computer's localhost, but --host {args.host} does not listen "
             "there; drop --host or use --host 0.0.0.0"
@@ -282,7 +280,7 @@ def run(args: argparse.Namespace) -> int:
 
 def serving_certificate(args: argparse.Namespace) -> ServerCertificate | None:
     """The certificate to serve with (``--https``, by default beyond loopback), or None."""
-    use_https = args.https if args.https is not None else args.host not in LOOPBACK
+    use_https = args.https if args.https is not None else not is_loopback(args.host)
     if not use_https:
         return None
     from study.server.certificate import DEFAULT_CERT_DIR, ensure_certificate, local_names
@@ -296,7 +294,7 @@ def say(line: str) -> None:
 
 def lab_address(bound_host: str) -> str:
     """The address a headset on the lab network types (bound to all: the first one found)."""
-    if bound_host not in ANY_HOST:
+    if not binds_every_interface(bound_host):
         return bound_host
     import ipaddress
 
@@ -323,7 +321,7 @@ def print_addresses(
     from study.client import CLIENT_PATH
     from study.server.session import Phase
 
-    host = "localhost" if adb or bound_host in LOOPBACK else lab_address(bound_host)
+    host = "localhost" if adb or is_loopback(bound_host) else lab_address(bound_host)
     origin = server.origin_for(host)
     say(f"participant page (open on the headset): {origin}{CLIENT_PATH}?token={server.token}")
     say(f"headset socket (native apps): {server.url_for(host)}")
@@ -336,12 +334,13 @@ def print_addresses(
                 "choose Advanced > Proceed; native apps pin the fingerprint above"
                 + ("" if certificate.replaced is None else f" (was {certificate.replaced})")
             )
-    if bound_host in LOOPBACK and not adb:
+    if is_loopback(bound_host) and not adb:
         say("  (loopback only: this computer's browser, or the headset over USB with --adb)")
-    local = "127.0.0.1" if bound_host in (*ANY_HOST, *LOOPBACK) else bound_host
-    guard = "" if bound_host in LOOPBACK else f"?token={server.token}"
+    everywhere = binds_every_interface(bound_host) or bound_host in LOOPBACK_NAMES
+    local = "127.0.0.1" if everywhere else bound_host
+    guard = "" if is_loopback(bound_host) else f"?token={server.token}"
     say(f"experimenter console: {server.origin_for(local)}/{guard}")
-    if bound_host not in LOOPBACK:
+    if not is_loopback(bound_host):
         say("(the headset must be on the same network and present this token)")
     if any(r.session.state.phase is Phase.CONSENT for r in server.runtimes):
         say("the session waits until you confirm consent in the console")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 import pytest
@@ -15,8 +14,6 @@ from study.console.messages import (
     SetupRequest,
     console_event,
     control_reply,
-    is_loopback,
-    json_safe,
     parse_control,
     parse_request,
     same_origin,
@@ -126,14 +123,6 @@ def test_console_event_adds_sector_rays_only_to_steps_with_a_scan() -> None:
     assert sector_rays([1.0] * 359, 15) == []
 
 
-def test_json_safe_turns_nan_tau_into_null() -> None:
-    value = json_safe(
-        {"tau": math.nan, "g": np.array([1.0, np.inf]), "n": np.int64(3), "ok": [1.5]}
-    )
-    assert value == {"tau": None, "g": [1.0, None], "n": 3, "ok": [1.5]}
-    json.dumps(value, allow_nan=False)
-
-
 def test_token_matches_only_the_exact_token() -> None:
     assert token_matches(None, None)
     assert token_matches("abc", "abc")
@@ -148,22 +137,6 @@ def test_same_origin_refuses_pages_of_other_sites() -> None:
     assert not same_origin("http://127.0.0.1:9999", "127.0.0.1:8765")
     assert not same_origin("http://evil.example", "127.0.0.1:8765")
     assert not same_origin("null", "127.0.0.1:8765")
-
-
-@pytest.mark.parametrize(
-    ("address", "loopback"),
-    [
-        ("127.0.0.1", True),
-        ("127.3.2.1", True),
-        ("::1", True),
-        ("0.0.0.0", False),
-        ("192.168.1.20", False),
-        ("", False),
-        (None, False),
-    ],
-)
-def test_is_loopback(address: str | None, loopback: bool) -> None:
-    assert is_loopback(address) is loopback
 
 
 def test_consent_goes_to_the_hub_as_its_own_action() -> None:

@@ -1,0 +1,62 @@
+"""One rule for what a bound host means: loopback only, or every interface."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+
+from study.server.cli import print_addresses, serving_certificate
+from study.server.hosts import binds_every_interface, is_loopback
+
+
+@pytest.mark.parametrize(
+    ("address", "loopback"),
+    [
+        ("127.0.0.1", True),
+        ("127.3.2.1", True),
+        ("::1", True),
+        ("::1%lo", True),
+        ("localhost", True),
+        ("0.0.0.0", False),
+        ("::", False),
+        ("192.168.1.20", False),
+        ("lab-pc.local", False),
+        ("", False),
+        (None, False),
+    ],
+)
+def test_is_loopback(address: str | None, loopback: bool) -> None:
+    assert is_loopback(address) is loopback
+
+
+def test_every_interface_is_the_wildcard_binds_only() -> None:
+    assert all(map(binds_every_interface, ("0.0.0.0", "::", "")))
+    assert not any(map(binds_every_interface, ("127.0.0.1", "192.168.1.20", "localhost")))
+
+
+def test_a_loopback_address_beyond_127_0_0_1_gets_no_certificate(tmp_path: Path) -> None:
+    args = argparse.Namespace(https=None, host="127.0.0.2", cert_dir=tmp_path)
+    assert serving_certificate(args) is None
+    assert not any(tmp_path.iterdir())
+
+
+def test_the_console_on_a_loopback_address_asks_no_token(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    server = SimpleNamespace(
+        token="T0KEN",
+        runtimes=[],
+        origin_for=lambda host: f"http://{host}:8765",
+        url_for=lambda host: f"ws://{host}:8765/ws/headset",
+    )
+    print_addresses(server, "127.0.0.2")  # type: ignore[arg-type]
+    loopback = capsys.readouterr().out
+    assert "experimenter console: http://127.0.0.2:8765/\n" in loopback
+    assert "loopback only" in loopback and "same network" not in loopback
+    print_addresses(server, "0.0.0.0")  # type: ignore[arg-type]
+    lab = capsys.readouterr().out
+    assert "experimenter console: http://127.0.0.1:8765/?token=T0KEN" in lab
+    assert "same network" in lab
