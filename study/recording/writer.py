@@ -42,6 +42,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from study.forms import demographics_problem, freeform_problem, questionnaire_problem
 from study.protocol import DemographicField, FreeformQuestion, Questionnaire
 from study.recording.durable import (
     AppendLog,
@@ -539,23 +540,13 @@ class SessionRecorder:
         path = self.folder / "questionnaire" / f"part-block-{int(keys['block'])}.parquet"
         if path.is_file():
             return False
+        problem = questionnaire_problem(answers, questionnaire)
+        if problem is not None:
+            raise RecordValidationError(f"questionnaire of block {keys['block']}: {problem}")
         scale = questionnaire.scale
-        missing = [i for i in questionnaire.item_ids if i not in answers]
-        unknown = [i for i in answers if i not in questionnaire.item_ids]
-        if missing or unknown:
-            raise RecordValidationError(
-                f"questionnaire of block {keys['block']}: "
-                f"missing items {missing}, unknown items {unknown}"
-            )
         rows = []
         for item in questionnaire.item_ids:
             answer = answers[item]
-            if isinstance(answer, bool) or not isinstance(answer, int):
-                raise RecordValidationError(f"item {item}: answer {answer!r} is not an integer")
-            if not scale.min <= answer <= scale.max:
-                raise RecordValidationError(
-                    f"item {item}: answer {answer} is outside the scale {scale.min}-{scale.max}"
-                )
             reverse = item in questionnaire.reverse_coded
             rows.append(
                 {
@@ -581,12 +572,9 @@ class SessionRecorder:
         path = self.folder / "demographics.parquet"
         if path.is_file():
             return False
-        missing = [f.id for f in fields if f.id not in answers]
-        unknown = sorted(set(answers) - {f.id for f in fields})
-        if missing or unknown:
-            raise RecordValidationError(
-                f"demographics: missing fields {missing}, unknown fields {unknown}"
-            )
+        problem = demographics_problem(answers, fields)
+        if problem is not None:
+            raise RecordValidationError(f"demographics: {problem}")
         rows = []
         for f in fields:
             value = answers[f.id]
@@ -609,9 +597,9 @@ class SessionRecorder:
         path = self.folder / "freeform.parquet"
         if path.is_file():
             return False
-        missing = [q.id for q in questions if q.id not in answers]
-        if missing:
-            raise RecordValidationError(f"freeform: no answer to {missing}")
+        problem = freeform_problem(answers, questions)
+        if problem is not None:
+            raise RecordValidationError(f"freeform: {problem}")
         rows = [
             {**self._identity, "question": q.id, "text": q.text, "answer": answers[q.id], "t": t}
             for q in questions

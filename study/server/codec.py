@@ -234,49 +234,74 @@ def _pose(d: Mapping[str, Any]) -> Pose:
     return Pose(float(d["x"]), float(d["y"]), float(d["yaw"]))
 
 
-_BUILDERS: Final[Mapping[str, Callable[[dict[str, Any]], ClientMessage]]] = {
-    "hello": lambda m: Hello(
-        m["protocol_version"],
-        m["app_version"],
-        m["device_id"],
-        m["token"],
-        m.get("session_id"),
-        m.get("participant"),
-        ClientInfo(m["client"]["mode"], m["client"]["user_agent"]) if "client" in m else None,
+_MESSAGES: Final[Mapping[str, tuple[type, Callable[[dict[str, Any]], ClientMessage]]]] = {
+    "hello": (
+        Hello,
+        lambda m: Hello(
+            m["protocol_version"],
+            m["app_version"],
+            m["device_id"],
+            m["token"],
+            m.get("session_id"),
+            m.get("participant"),
+            ClientInfo(m["client"]["mode"], m["client"]["user_agent"]) if "client" in m else None,
+        ),
     ),
-    "ready": lambda m: Ready(),
-    "heartbeat": lambda m: Heartbeat(
-        float(m["t"]), None if m.get("rtt_ms") is None else float(m["rtt_ms"])
+    "ready": (Ready, lambda m: Ready()),
+    "heartbeat": (
+        Heartbeat,
+        lambda m: Heartbeat(float(m["t"]), None if m.get("rtt_ms") is None else float(m["rtt_ms"])),
     ),
-    "demographics": lambda m: DemographicsAnswers(
-        int(m["seq"]), {k: _integral(v) for k, v in m["answers"].items()}
+    "demographics": (
+        DemographicsAnswers,
+        lambda m: DemographicsAnswers(
+            int(m["seq"]), {k: _integral(v) for k, v in m["answers"].items()}
+        ),
     ),
-    "instructions_done": lambda m: InstructionsDone(int(m["seq"])),
-    "a_press": lambda m: APress(int(m["seq"]), m["trial_id"], int(m["attempt"])),
-    "state": lambda m: StateReport(
-        int(m["seq"]),
-        m["trial_id"],
-        int(m["attempt"]),
-        int(m["step"]),
-        float(m["t"]),
-        _pose(m["pose"]),
-        (float(m["goal"]["x"]), float(m["goal"]["y"])),
-        np.asarray(m["distances"], dtype=np.float64),
-        tuple(m["hit_ids"]),
+    "instructions_done": (InstructionsDone, lambda m: InstructionsDone(int(m["seq"]))),
+    "a_press": (APress, lambda m: APress(int(m["seq"]), m["trial_id"], int(m["attempt"]))),
+    "state": (
+        StateReport,
+        lambda m: StateReport(
+            int(m["seq"]),
+            m["trial_id"],
+            int(m["attempt"]),
+            int(m["step"]),
+            float(m["t"]),
+            _pose(m["pose"]),
+            (float(m["goal"]["x"]), float(m["goal"]["y"])),
+            np.asarray(m["distances"], dtype=np.float64),
+            tuple(m["hit_ids"]),
+        ),
     ),
-    "ranking": lambda m: RankingAnswer(
-        int(m["seq"]),
-        m["trial_id"],
-        int(m["attempt"]),
-        tuple(m["ranking"]),
-        int(m["revisions"]),
-        float(m["response_time_s"]),
+    "ranking": (
+        RankingAnswer,
+        lambda m: RankingAnswer(
+            int(m["seq"]),
+            m["trial_id"],
+            int(m["attempt"]),
+            tuple(m["ranking"]),
+            int(m["revisions"]),
+            float(m["response_time_s"]),
+        ),
     ),
-    "questionnaire": lambda m: QuestionnaireAnswers(
-        int(m["seq"]), int(m["block"]), {k: int(v) for k, v in m["answers"].items()}
+    "questionnaire": (
+        QuestionnaireAnswers,
+        lambda m: QuestionnaireAnswers(
+            int(m["seq"]), int(m["block"]), {k: int(v) for k, v in m["answers"].items()}
+        ),
     ),
-    "freeform": lambda m: FreeformAnswers(int(m["seq"]), m["answers"]),
+    "freeform": (FreeformAnswers, lambda m: FreeformAnswers(int(m["seq"]), m["answers"])),
 }
+"""Every headset message type: its class, and how a validated frame becomes one."""
+
+MESSAGE_TYPES: Final[Mapping[type, str]] = {cls: name for name, (cls, _) in _MESSAGES.items()}
+"""A decoded message's class -> its wire ``type`` (the codec's table read the other way)."""
+
+
+def message_type(message: ClientMessage) -> str:
+    """The wire ``type`` of a decoded message (``"state"`` for a :class:`StateReport`)."""
+    return MESSAGE_TYPES[type(message)]
 
 
 def announced_protocol_version(text: str | bytes) -> str | None:
@@ -333,7 +358,7 @@ def _checkers() -> dict[str, _Checker]:
         checkers[message_type] = _Checker(
             jsonschema.Draft202012Validator(reduced), compile_schema(reduced), bulk
         )
-    assert set(checkers) == set(_BUILDERS), "every schema file needs a builder and back"
+    assert set(checkers) == set(_MESSAGES), "every schema file needs a builder and back"
     return checkers
 
 
@@ -579,7 +604,7 @@ class Codec:
             if wrong_item:
                 return violation(ErrorCode.SCHEMA_VIOLATION, wrong_item)
         try:
-            message = _BUILDERS[message_type](data)
+            message = _MESSAGES[message_type][1](data)
         except OverflowError:
             return violation(ErrorCode.NON_FINITE_NUMBER, "a number is too large for float64")
         too_big = _beyond_int64(message)

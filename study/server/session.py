@@ -38,6 +38,7 @@ from typing import Protocol as TypingProtocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from study.forms import demographics_problem, freeform_problem, questionnaire_problem
 from study.nav.geometry import NO_HIT, Pose
 from study.nav.kinematics import unicycle_step
 from study.nav.sensing import make_state
@@ -60,6 +61,7 @@ from study.server.codec import (
     RankingAnswer,
     Ready,
     StateReport,
+    message_type,
 )
 from study.server.consistency import lidar_problem, pose_problem
 from study.server.plan import FormItem, PlannedQuestionnaire, PlannedTrial, SessionPlan
@@ -383,7 +385,7 @@ def transition(ctx: SessionContext, state: SessionState, event: SessionEvent) ->
             t,
         )
     seq = message.seq
-    name = _message_type(message)
+    name = message_type(message)
     if seq <= state.last_seq:
         recorded = state.fingerprints.get(seq)
         if recorded is None or recorded == fingerprint(message):
@@ -458,10 +460,6 @@ def fingerprint(message: ClientEvent) -> bytes:
 def _finish(state: SessionState, effects: _Effects) -> Transition:
     messages = tuple({**m, "ack": state.last_seq} for m in effects.messages)
     return Transition(state, messages, effects.records, effects.notices)
-
-
-def _message_type(message: ClientMessage) -> str:
-    return _TYPE_NAMES[type(message)]
 
 
 REJECTIONS_LOGGED_PER_CODE = 20
@@ -778,33 +776,10 @@ HandlerResult = tuple[SessionState, _Effects] | ProtocolViolation
 def _on_demographics(
     ctx: SessionContext, state: SessionState, message: DemographicsAnswers, t: float
 ) -> HandlerResult:
-    fields = {f.id: f for f in ctx.protocol.demographics}
     answers = message.answers
-    missing = [name for name in fields if name not in answers]
-    unknown = sorted(set(answers) - set(fields))
-    if missing or unknown:
-        return ProtocolViolation(
-            ErrorCode.INVALID_ANSWER,
-            f"answer every field once: missing {missing}, unknown {unknown}",
-        )
-    for name, value in answers.items():
-        f = fields[name]
-        if f.type == "integer":
-            if not isinstance(value, int) or not (f.min or 0) <= value <= (f.max or 0):
-                return ProtocolViolation(
-                    ErrorCode.INVALID_ANSWER,
-                    f"{name} must be an integer from {f.min} to {f.max}, got {value!r}",
-                )
-        elif f.type == "choice":
-            if value not in (f.choices or ()):
-                return ProtocolViolation(
-                    ErrorCode.INVALID_ANSWER,
-                    f"{name} must be one of {list(f.choices or ())}, got {value!r}",
-                )
-        elif not isinstance(value, str):
-            return ProtocolViolation(
-                ErrorCode.INVALID_ANSWER, f"{name} must be a text, got {value!r}"
-            )
+    problem = demographics_problem(answers, ctx.protocol.demographics)
+    if problem is not None:
+        return ProtocolViolation(ErrorCode.INVALID_ANSWER, problem)
     new_state, effects = _enter(ctx, state, state.item + 1, t)
     record = _Effects(
         records=(DemographicsRecord(dict(answers)),),
@@ -1061,20 +1036,9 @@ def _on_questionnaire(
             ErrorCode.WRONG_TRIAL,
             f"questionnaire for block {message.block}, but the current block is {planned.block}",
         )
-    q = ctx.protocol.questionnaire
-    missing = [i for i in q.item_ids if i not in message.answers]
-    unknown = sorted(set(message.answers) - set(q.item_ids))
-    if missing or unknown:
-        return ProtocolViolation(
-            ErrorCode.INVALID_ANSWER,
-            f"answer every item once: missing {missing}, unknown {unknown}",
-        )
-    outside = {i: a for i, a in message.answers.items() if not q.scale.min <= a <= q.scale.max}
-    if outside:
-        return ProtocolViolation(
-            ErrorCode.INVALID_ANSWER,
-            f"answers {outside} are outside the scale {q.scale.min}-{q.scale.max}",
-        )
+    problem = questionnaire_problem(message.answers, ctx.protocol.questionnaire)
+    if problem is not None:
+        return ProtocolViolation(ErrorCode.INVALID_ANSWER, problem)
     block = {
         "block": planned.block,
         "condition": planned.condition.name,
@@ -1094,15 +1058,9 @@ def _on_questionnaire(
 def _on_freeform(
     ctx: SessionContext, state: SessionState, message: FreeformAnswers, t: float
 ) -> HandlerResult:
-    ids = [f.id for f in ctx.protocol.freeform]
-    missing = [i for i in ids if i not in message.answers]
-    unknown = sorted(set(message.answers) - set(ids))
-    if missing or unknown:
-        return ProtocolViolation(
-            ErrorCode.INVALID_ANSWER,
-            "answer every question once (an empty text is allowed): "
-            f"missing {missing}, unknown {unknown}",
-        )
+    problem = freeform_problem(message.answers, ctx.protocol.freeform)
+    if problem is not None:
+        return ProtocolViolation(ErrorCode.INVALID_ANSWER, problem)
     recorded = _Effects(
         records=(FreeformRecord(dict(message.answers), t),),
         notices=({"kind": "form", "form": "freeform"},),
@@ -1121,16 +1079,6 @@ _HANDLERS: Mapping[tuple[Phase, type], Callable[..., HandlerResult]] = {
     (Phase.RANKING, RankingAnswer): _on_ranking,
     (Phase.QUESTIONNAIRE, QuestionnaireAnswers): _on_questionnaire,
     (Phase.FREEFORM, FreeformAnswers): _on_freeform,
-}
-
-_TYPE_NAMES: Mapping[type, str] = {
-    DemographicsAnswers: "demographics",
-    InstructionsDone: "instructions_done",
-    APress: "a_press",
-    StateReport: "state",
-    RankingAnswer: "ranking",
-    QuestionnaireAnswers: "questionnaire",
-    FreeformAnswers: "freeform",
 }
 
 

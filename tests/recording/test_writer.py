@@ -352,7 +352,7 @@ from tests.recording.helpers import record_full_trial
 protocol = load_protocol()
 recorder = SessionRecorder.open({str(tmp_path)!r}, "demo", "P001", info=example_info())
 before = set(sys.modules)
-recorder.record_demographics({{f.id: (30 if f.type == "integer" else (f.choices or ["x"])[0])
+recorder.record_demographics({{f.id: (f.min if f.type == "integer" else (f.choices or ["x"])[0])
                                for f in protocol.demographics}}, protocol.demographics)
 record_full_trial(recorder, 1)
 recorder.finish()

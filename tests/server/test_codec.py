@@ -12,6 +12,7 @@ import pytest
 
 from study.server.codec import (
     MAX_FRAME_BYTES,
+    MESSAGE_TYPES,
     PROTOCOL_VERSION,
     APress,
     Codec,
@@ -21,6 +22,7 @@ from study.server.codec import (
     ProtocolViolation,
     StateReport,
     load_schemas,
+    message_type,
 )
 from study.server.fastschema import UnsupportedSchemaError, compile_schema
 
@@ -184,6 +186,15 @@ def test_compiled_check_agrees_with_jsonschema(message_type: str) -> None:
     assert reference.is_valid(instances[0])
     for instance in instances:
         assert fast(instance) == reference.is_valid(instance), instance
+
+
+@pytest.mark.parametrize("name", sorted(EXAMPLES))
+def test_a_decoded_message_names_its_wire_type(name: str) -> None:
+    """The class -> type table is the codec's own table read back (the session uses it)."""
+    decoded = Codec(rays=2, range_m=6.0).decode(json.dumps(EXAMPLES[name]))
+    assert not isinstance(decoded, ProtocolViolation), decoded
+    assert message_type(decoded) == name
+    assert sorted(MESSAGE_TYPES.values()) == sorted(EXAMPLES)
 
 
 @pytest.mark.parametrize("message_type", sorted(load_schemas()["server"]))

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 from scipy import stats
 
+from study.recording.errors import RecordValidationError
+from study.recording.writer import SessionRecorder, example_info
 from study.server.codec import Codec
 from study.server.plan import PlannedTrial
 from study.server.records import (
@@ -281,6 +284,25 @@ def test_form_answers_are_checked_against_the_protocol(ctx: SessionContext, code
         )
         assert result.messages[0]["code"] == "invalid_answer"
     assert session.state.phase is Phase.DEMOGRAPHICS
+
+
+def test_the_session_and_the_recorder_refuse_bad_answers_in_the_same_words(
+    ctx: SessionContext, codec: Codec, tmp_path: Path
+) -> None:
+    """One validator (study.forms): the headset's error is the recorder's refusal."""
+    session, headset = fresh(ctx)
+    form = _advance_to(session, codec, headset, "questionnaire_form")
+    q = ctx.protocol.questionnaire
+    answers = {**dict.fromkeys(q.item_ids, q.scale.min), q.item_ids[-1]: q.scale.max + 3}
+    frame = headset.event({"type": "questionnaire", "block": form["block"], "answers": answers})
+    (error,) = session.receive(codec.decode(frame), 1.0).messages
+    assert error["code"] == "invalid_answer" and q.item_ids[-1] in error["reason"]
+    recorder = SessionRecorder.open(tmp_path, "demo", "P001", info=example_info())
+    keys = {"block": form["block"], "condition": form["condition"], "xai": True, "lidar": True}
+    with pytest.raises(RecordValidationError) as refused:
+        recorder.record_questionnaire(keys, answers, q)
+    recorder.close()
+    assert str(refused.value) == f"questionnaire of block {form['block']}: {error['reason']}"
 
 
 def test_pause_refuses_events_and_resume_restores_the_phase(
