@@ -115,10 +115,6 @@ class Scenario:
         """Importance per obstacle (aligned with ``scene.obstacles``) at the halt state."""
         return self.expected.importance
 
-    @property
-    def expected_ranking(self) -> tuple[str, ...]:
-        return self.expected.ranking
-
 
 @dataclass(frozen=True)
 class ScenarioSet:

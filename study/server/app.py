@@ -69,7 +69,6 @@ NOT_STARTED_REASON = (
     "no session has started yet: the experimenter starts it in the console "
     "(Before the session); connect again in a few seconds"
 )
-SERVER_KEY: web.AppKey[Any] = web.AppKey("server", object)
 ALLOW_TAKEOVER = "allow_takeover"
 """The console action that lets the device last refused ``device_busy`` take the session over."""
 TAKEOVER_APPROVAL_S = 300.0
