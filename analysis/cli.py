@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from analysis.errors import DataError
+from study import data_root
 from study.errors import StudyError
 
 if TYPE_CHECKING:
@@ -30,7 +31,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     parser.add_argument("data_dir", type=Path, metavar="DATA_DIR", help="data/raw/<study>")
     parser.add_argument(
-        "--out", type=Path, default=None, help="output folder (default reports/<study>)"
+        "--out", type=Path, default=None, help="output folder (default DATA_ROOT/reports/<study>)"
     )
     parser.add_argument(
         "--protocol",
@@ -102,9 +103,12 @@ def run(args: argparse.Namespace) -> int:
         min_trials_per_cell=args.min_trials_per_cell,
     )
     folder = study_folder(args.data_dir)
-    out = args.out or Path("reports") / folder.name
+    out = args.out or data_root.reports() / folder.name
     if out.resolve().is_relative_to(folder.resolve()):
-        raise DataError(f"--out {out} lies inside the recorded data {folder}; choose reports/NAME")
+        raise DataError(
+            f"--out {out} lies inside the recorded data {folder}; "
+            f"choose {data_root.reports() / folder.name}"
+        )
     bar = tqdm(total=len(STAGES), disable=args.quiet, desc="analyze", unit="stage", leave=False)
 
     def step(name: str) -> None:

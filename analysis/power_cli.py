@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from analysis.errors import AnalysisError
+from study import data_root
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -77,7 +78,9 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         help="Monte-Carlo participants: multivariate normal or study.sim's model",
     )
     parser.add_argument("--seed", type=int, default=0, help="Monte-Carlo random seed (default: 0)")
-    parser.add_argument("--out", type=Path, default=Path("reports/power"), help="output folder")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="output folder (default: DATA_ROOT/reports/power)"
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress display")
     parser.set_defaults(func=run)
 
@@ -103,18 +106,19 @@ def run(args: argparse.Namespace) -> int:
         table = analytic.merge(
             simulated.rename(columns={"power": "power_mc", "se": "se_mc"}), on=["effect", "n"]
         )
-    args.out.mkdir(parents=True, exist_ok=True)
-    table.to_csv(args.out / "power.csv", index=False)
+    out = args.out or data_root.reports() / "power"
+    out.mkdir(parents=True, exist_ok=True)
+    table.to_csv(out / "power.csv", index=False)
     on_grid = smallest_n(analytic, args.target)
     needed = {name: required_n(dz, args.target, args.alpha) for name, dz in effects.dz().items()}
-    (args.out / "power.md").write_text(
+    (out / "power.md").write_text(
         _markdown(table, effects, needed, on_grid, args), encoding="utf-8"
     )
-    save_figure(_curve(table, args.target), args.out / "power_curve")
+    save_figure(_curve(table, args.target), out / "power_curve")
     print(f"effect sizes: {effects.source}")
     for name, dz in effects.dz().items():
         print(f"{name}: dz = {dz:.2f}; {_reach_text(needed[name], on_grid[name], dz, args)}")
-    print(f"table -> {args.out / 'power.csv'}; curve -> {args.out / 'power_curve.pdf'}")
+    print(f"table -> {out / 'power.csv'}; curve -> {out / 'power_curve.pdf'}")
     return 0
 
 

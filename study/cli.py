@@ -6,17 +6,21 @@ returning an exit code). Every module is imported to build the parser, so
 command modules import heavy libraries (torch, matplotlib) inside ``func``.
 
 A :class:`~study.errors.StudyError` ends the command with exit code 2 and its
-message as the one-line reason.
+message as the one-line reason. ``--data-root DIR`` sets ``XVR_DATA_ROOT`` for
+the command and every process it starts (:mod:`study.data_root`).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
 
-from study import __version__
+from study import __version__, data_root
 from study.errors import StudyError
 
 COMMANDS: tuple[str, ...] = (
@@ -38,6 +42,14 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run, record and analyse immersive-explainability VR user studies.",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument(
+        "--data-root",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="the folder everything xvr writes goes under: raw/, ledger/, certs/, reports/ "
+        f"(default: ${data_root.ENVIRONMENT_VARIABLE}, else ./data)",
+    )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for module_name in COMMANDS:
         importlib.import_module(module_name).add_parser(subparsers)
@@ -48,7 +60,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``xvr`` console script."""
     args = build_parser().parse_args(argv)
     try:
-        code: int = args.func(args)
+        with data_root_set_to(args.data_root):
+            code: int = args.func(args)
     except StudyError as exc:
         end_progress_bars()
         print(f"xvr {args.command}: error: {exc}", file=sys.stderr)
@@ -58,6 +71,29 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"xvr {args.command}: interrupted", file=sys.stderr)
         return 130
     return code
+
+
+@contextmanager
+def data_root_set_to(folder: Path | None) -> Iterator[None]:
+    """``XVR_DATA_ROOT`` set to ``folder`` (if given) while a command runs, then restored.
+
+    Refuses a data root that is a file, before the command writes anything.
+    """
+    variable = data_root.ENVIRONMENT_VARIABLE
+    before = os.environ.get(variable)
+    if folder is not None:
+        os.environ[variable] = str(folder)
+    try:
+        root = data_root.root()
+        if root.exists() and not root.is_dir():
+            source = "--data-root" if folder is not None else variable
+            raise StudyError(f"{source} {root} is a file; pass a folder (it is created if missing)")
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(variable, None)
+        else:
+            os.environ[variable] = before
 
 
 def end_progress_bars() -> None:

@@ -5,9 +5,10 @@
    policy and scenario set;
 2. ``xvr analyze``: the paper's tables, figures, results and report from it.
 
-Everything goes to ``reports/demo/`` (``raw/demo/`` the recorded data, the rest
-the analysis). The folder is the demo's own: a rerun replaces the previous demo's
-output, and refuses to touch a folder it did not make.
+Everything goes to ``reports/demo/`` under the data root, ``data/reports/demo/`` by
+default (``raw/demo/`` the recorded data, the rest the analysis). The folder is
+the demo's own: a rerun replaces the previous demo's output, and refuses to
+touch a folder it did not make.
 """
 
 from __future__ import annotations
@@ -16,9 +17,9 @@ import argparse
 import shutil
 from pathlib import Path
 
+from study import data_root
 from study.errors import StudyError
 
-DEFAULT_OUT = Path("reports/demo")
 MARKER = ".xvr-demo"
 """File that marks a folder as demo output, which a rerun may replace."""
 
@@ -27,7 +28,9 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     parser = subparsers.add_parser(
         "demo", help="simulate a 24-participant study and analyse it (no headset needed)"
     )
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="output folder (default: DATA_ROOT/reports/demo)"
+    )
     parser.add_argument("--participants", type=int, default=24, help="simulated participants")
     parser.add_argument(
         "--seed", type=int, default=None, help="seed of the simulated participants (xvr simulate's)"
@@ -51,18 +54,19 @@ def prepare_output(out: Path) -> None:
 def run(args: argparse.Namespace) -> int:
     from study.cli import main
 
-    prepare_output(args.out)
-    raw = args.out / "raw" / "demo"  # xvr simulate names the study folder after the study
+    out = args.out or data_root.reports() / "demo"
+    prepare_output(out)
+    raw = out / "raw" / "demo"  # xvr simulate names the study folder after the study
     seed = [] if args.seed is None else ["--seed", str(args.seed)]
     steps = [
         ["simulate", "--study", "demo", "--participants", str(args.participants),
          *seed, "--out", str(raw)],
-        ["analyze", str(raw), "--out", str(args.out)],
+        ["analyze", str(raw), "--out", str(out)],
     ]  # fmt: skip
     for step in steps:
         print(f"xvr demo: xvr {' '.join(step)}", flush=True)
         code = main(step)
         if code:
             return code
-    print(f"xvr demo: done; open {args.out / 'report.pdf'}")
+    print(f"xvr demo: done; open {out / 'report.pdf'}")
     return 0

@@ -10,11 +10,10 @@ import argparse
 import time
 from pathlib import Path
 
+from study import data_root
 from study.design.errors import DesignError
 from study.design.scenario_file import DEFAULT_SCENARIOS_PATH
 
-DEFAULT_DESIGN_DIR = DEFAULT_SCENARIOS_PATH.parent
-DEFAULT_SHEET = Path("reports/design/scenarios.pdf")
 SCENARIOS_FILE = "scenarios.json"
 ORDERS_FILE = "orders.csv"
 DEFAULTS_SHOWN = argparse.ArgumentDefaultsHelpFormatter
@@ -28,7 +27,9 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
 
     generate = commands.add_parser("generate", help="generate scenarios.json (seeded)")
     generate.add_argument("--seed", required=True, help="generation seed (whole number >= 0)")
-    generate.add_argument("--out", type=Path, default=DEFAULT_DESIGN_DIR, help="output folder")
+    generate.add_argument(
+        "--out", type=Path, default=None, help="output folder (default: DATA_ROOT/design)"
+    )
     generate.add_argument("--policy", type=Path, default=None, help="policy folder (data/policy)")
     generate.add_argument("--protocol", type=Path, default=None, help="study protocol YAML")
     generate.add_argument("--min-gap", type=float, default=None, help="smallest importance gap")
@@ -57,7 +58,12 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     show.add_argument(
         "--scenarios", type=Path, default=DEFAULT_SCENARIOS_PATH, help="scenario file to draw"
     )
-    show.add_argument("--out", type=Path, default=DEFAULT_SHEET, help="PDF to write")
+    show.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="PDF (default: DATA_ROOT/reports/design/scenarios.pdf)",
+    )
     show.add_argument("--png", action="store_true", help="also write one PNG per page")
     show.add_argument("--force", action="store_true", help="overwrite an existing PDF")
     show.set_defaults(func=run_show)
@@ -74,7 +80,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     orders.add_argument("--protocol", type=Path, default=None, help="study protocol YAML")
     orders.add_argument(
-        "--out", type=Path, default=DEFAULT_DESIGN_DIR / ORDERS_FILE, help="CSV file to write"
+        "--out", type=Path, default=None, help="CSV file (default: DATA_ROOT/design/orders.csv)"
     )
     orders.add_argument("--force", action="store_true", help="overwrite an existing file")
     orders.set_defaults(func=run_orders)
@@ -153,10 +159,11 @@ def run_generate(args: argparse.Namespace) -> int:
     from study.policy.network import DEFAULT_POLICY_DIR, load_policy
     from study.protocol import DEFAULT_PROTOCOL_PATH, load_protocol
 
+    out = args.out or data_root.design()
     seed = parse_seed(args.seed)
-    if args.out.exists() and not args.out.is_dir():
-        raise DesignError(f"--out {args.out} is a file; pass the folder to write into")
-    target = args.out / SCENARIOS_FILE
+    if out.exists() and not out.is_dir():
+        raise DesignError(f"--out {out} is a file; pass the folder to write into")
+    target = out / SCENARIOS_FILE
     _refuse_overwrite(target, args.force)
     protocol = load_protocol(args.protocol or DEFAULT_PROTOCOL_PATH)
     policy = load_policy(args.policy or DEFAULT_POLICY_DIR)
@@ -185,7 +192,7 @@ def run_generate(args: argparse.Namespace) -> int:
             study_count=study_count,
             progress=lambda kept: bar.update(kept - bar.n),
         )
-    args.out.mkdir(parents=True, exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
     write_scenarios(scenarios, target)
     elapsed = time.perf_counter() - started
     worst = max(f["max_smd"] for f in scenarios.balance["by_feature"].values())
@@ -205,15 +212,16 @@ def run_show(args: argparse.Namespace) -> int:
     from study.design.scenario_file import load_scenarios
     from study.design.sheet import page_groups, write_sheet
 
-    _refuse_overwrite(args.out, args.force)
+    out = args.out or data_root.reports() / "design" / "scenarios.pdf"
+    _refuse_overwrite(out, args.force)
     scenarios = load_scenarios(args.scenarios)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
     count = len(scenarios.study) + len(scenarios.training)
     with tqdm(total=len(page_groups(scenarios)), desc=f"{count} scenarios", unit="page") as bar:
         pages = write_sheet(
-            scenarios, args.out, png=args.png, progress=lambda done, _: bar.update(done - bar.n)
+            scenarios, out, png=args.png, progress=lambda done, _: bar.update(done - bar.n)
         )
-    print(f"{count} scenarios on {pages} pages -> {args.out}")
+    print(f"{count} scenarios on {pages} pages -> {out}")
     return 0
 
 
@@ -224,7 +232,8 @@ def run_orders(args: argparse.Namespace) -> int:
     from study.design.scenario_file import load_scenarios
     from study.protocol import DEFAULT_PROTOCOL_PATH, load_protocol
 
-    _refuse_overwrite(args.out, args.force)
+    out = args.out or data_root.design() / ORDERS_FILE
+    _refuse_overwrite(out, args.force)
     scenarios = load_scenarios(args.scenarios)
     protocol = load_protocol(args.protocol or DEFAULT_PROTOCOL_PATH)
     seed = (
@@ -236,16 +245,15 @@ def run_orders(args: argparse.Namespace) -> int:
         seed,
         conditions=tuple(c.name for c in protocol.conditions),
     )
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    temporary = args.out.with_name(args.out.name + ".tmp")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    temporary = out.with_name(out.name + ".tmp")
     with temporary.open("w", newline="", encoding="utf-8") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    temporary.replace(args.out)
+    temporary.replace(out)
     print(
-        f"{args.participants} participants x {protocol.blocks} blocks "
-        f"(study seed {seed}) -> {args.out}"
+        f"{args.participants} participants x {protocol.blocks} blocks (study seed {seed}) -> {out}"
     )
     return 0
 

@@ -34,9 +34,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import IO, Literal
 
+from study import data_root
 from study.design.errors import LedgerError
-
-LEDGER_DIR = Path(__file__).resolve().parents[2] / "data" / "ledger"
 
 STUDY_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
 """A study name is a folder name: letters, digits, ``_`` and ``-``, at most 64."""
@@ -203,9 +202,12 @@ def uncovered_orders(state: LedgerState, order_count: int) -> list[tuple[int, tu
     ]
 
 
-def default_ledger_path(study: str, folder: Path = LEDGER_DIR) -> Path:
-    """``data/ledger/<study>.jsonl`` (git-ignored: it holds session history, not design)."""
-    return folder / f"{study}.jsonl"
+def default_ledger_path(study: str, folder: Path | None = None) -> Path:
+    """``<folder>/<study>.jsonl``, by default under the data root's ``ledger/`` (never the package).
+
+    In the repository that is ``data/ledger/`` (git-ignored: it holds session history, not design).
+    """
+    return (data_root.ledgers() if folder is None else folder) / f"{study}.jsonl"
 
 
 def _now() -> str:

@@ -18,6 +18,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from study import data_root
 from study.errors import PolicyError
 from study.policy.config import DEFAULT_CONFIG_PATH
 from study.policy.files import ACTOR_FILE, DEFAULT_POLICY_DIR, METADATA_FILE
@@ -29,7 +30,9 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
 
     train = commands.add_parser("train", help="train TD3 and write a policy folder")
     train.add_argument("--config", type=Path, default=DEFAULT_CONFIG_PATH, help="training YAML")
-    train.add_argument("--out", type=Path, default=DEFAULT_POLICY_DIR, help="policy folder")
+    train.add_argument(
+        "--out", type=Path, default=None, help="policy folder (default: DATA_ROOT/policy)"
+    )
     train.add_argument(
         "--timesteps", type=int, default=None, help="override total_timesteps (a short run)"
     )
@@ -72,7 +75,7 @@ def run_train(args: argparse.Namespace) -> int:
         from study.policy.training import with_timesteps
 
         config = with_timesteps(config, args.timesteps)
-    out: Path = args.out
+    out: Path = args.out or data_root.policy()
     if (out / ACTOR_FILE).exists() and not args.force:
         raise PolicyError(
             f"{out} already holds a policy; pass --force to replace it or choose another --out"

@@ -37,7 +37,6 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 from study.errors import StudyError
 from study.server.hosts import LOOPBACK_NAMES, binds_every_interface
 
-DEFAULT_CERT_DIR = Path("data/certs")
 VALIDITY = dt.timedelta(days=825)
 """How long a certificate is valid (Apple platforms refuse a longer-lived TLS leaf)."""
 RENEW_BEFORE = dt.timedelta(days=30)

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from study import data_root
 from study.protocol import DEFAULT_PROTOCOL_PATH
 from study.server.hosts import LOOPBACK_NAMES, binds_every_interface, is_loopback
 
@@ -50,7 +51,7 @@ def add_parser(subparsers: Any) -> None:
         "--resume", action="store_true", help="continue a recorded session after its last trial"
     )
     parser.add_argument(
-        "--data-dir", type=Path, default=Path("data/raw"), help="recorded data root"
+        "--data-dir", type=Path, default=None, help="recorded data (default: DATA_ROOT/raw)"
     )
     parser.add_argument("--policy", type=Path, default=None, help="policy folder (data/policy)")
     parser.add_argument(
@@ -83,7 +84,7 @@ def add_parser(subparsers: Any) -> None:
         "--cert-dir",
         type=Path,
         default=None,
-        help="where --https keeps its certificate and key (default: data/certs)",
+        help="where --https keeps its certificate and key (default: DATA_ROOT/certs)",
     )
     parser.add_argument(
         "--adb",
@@ -95,7 +96,7 @@ def add_parser(subparsers: Any) -> None:
         "--ledger",
         type=Path,
         default=None,
-        help="order ledger file of --study (default: data/ledger/STUDY.jsonl)",
+        help="order ledger file of --study (default: DATA_ROOT/ledger/STUDY.jsonl)",
     )
     parser.add_argument(
         "--clock-speed",
@@ -109,6 +110,7 @@ def add_parser(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    args.data_dir = args.data_dir or data_root.raw()
     # The first line comes before the imports and the loading: seconds on a busy machine.
     print(
         f"xvr serve: starting; loading the server, the protocol ({args.protocol}), the scenario "
@@ -283,9 +285,9 @@ def serving_certificate(args: argparse.Namespace) -> ServerCertificate | None:
     use_https = args.https if args.https is not None else not is_loopback(args.host)
     if not use_https:
         return None
-    from study.server.certificate import DEFAULT_CERT_DIR, ensure_certificate, local_names
+    from study.server.certificate import ensure_certificate, local_names
 
-    return ensure_certificate(args.cert_dir or DEFAULT_CERT_DIR, local_names(args.host))
+    return ensure_certificate(args.cert_dir or data_root.certificates(), local_names(args.host))
 
 
 def say(line: str) -> None:

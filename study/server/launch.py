@@ -46,8 +46,6 @@ from study.server.session import (
     resumed_state,
 )
 
-DEFAULT_DATA_DIR = Path("data/raw")
-
 log = logging.getLogger("study.server")
 
 
@@ -289,7 +287,7 @@ async def start_study_server(
     study: str,
     participants: Sequence[int | str],
     *,
-    data_dir: str | Path | None = DEFAULT_DATA_DIR,
+    data_dir: str | Path | None,
     resume: bool = False,
     host: str = "127.0.0.1",
     port: int = 0,
@@ -383,7 +381,7 @@ async def listen(server: StudyServer, data_dir: str | Path | None, lock: StudyLo
 async def start_lobby_server(
     inputs: StudyInputs,
     *,
-    data_dir: str | Path = DEFAULT_DATA_DIR,
+    data_dir: str | Path,
     ledger_path: Callable[[str], Path] | None = None,
     ledger_dir: Path | None = None,
     host: str = "127.0.0.1",

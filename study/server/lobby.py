@@ -21,8 +21,8 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from study import data_root
 from study.design.ledger import (
-    LEDGER_DIR,
     STUDY_NAME,
     Ledger,
     LedgerState,
@@ -45,6 +45,7 @@ if TYPE_CHECKING:
 FROM_LEDGER = "next in the order ledger"
 ENTERED = "entered by the experimenter"
 INTERRUPTED = "interrupted: in progress in the order ledger and its recording"
+
 
 class LobbyError(StudyError):
     """A session cannot be started as asked; the message says what to do instead."""
@@ -206,7 +207,7 @@ class SessionLobby:
     ledger_path
         The order ledger of a study (default ``<ledger_dir>/<study>.jsonl``).
     ledger_dir
-        Where the studies' ledgers are (default ``data/ledger``).
+        Where the studies' ledgers are (default: the data root's ``ledger/``).
     """
 
     def __init__(
@@ -223,7 +224,7 @@ class SessionLobby:
         self.hub = hub
         self.data_dir = Path(data_dir)
         self.default_study = check_study_name(default_study)
-        self.ledger_dir = LEDGER_DIR if ledger_dir is None else Path(ledger_dir)
+        self.ledger_dir = data_root.ledgers() if ledger_dir is None else Path(ledger_dir)
         self.ledger_path = ledger_path or (
             lambda study: default_ledger_path(study, self.ledger_dir)
         )

@@ -14,6 +14,8 @@ import logging
 import math
 from pathlib import Path
 
+from study import data_root
+
 
 def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     headset = subparsers.add_parser(
@@ -30,7 +32,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     simulate.add_argument("--study", default="demo", help="study name (folder under the output)")
     simulate.add_argument("--participants", type=int, default=24, help="how many participants")
-    simulate.add_argument("--out", type=Path, help="output folder (default data/raw/<study>)")
+    simulate.add_argument("--out", type=Path, help="output folder (default DATA_ROOT/raw/<study>)")
     simulate.add_argument("--protocol", type=Path, help="study protocol YAML (default: shipped)")
     simulate.add_argument("--scenarios", type=Path, help="scenario file (default: shipped)")
     simulate.add_argument("--policy", type=Path, help="policy folder (default: shipped)")
@@ -128,7 +130,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     settings = SimulationSettings(
         study=args.study,
         participants=args.participants,
-        out=args.out or Path("data/raw") / args.study,
+        out=args.out or data_root.raw() / args.study,
         protocol=args.protocol,
         scenarios=args.scenarios,
         policy=args.policy,

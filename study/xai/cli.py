@@ -24,9 +24,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from study import data_root
 from study.errors import StudyError
-
-DEFAULT_OUT = Path("reports/xai")
 
 
 def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -35,7 +34,9 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     figures = commands.add_parser(
         "figures", help="attribution distribution and example scenes from policy drives"
     )
-    figures.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
+    figures.add_argument(
+        "--out", type=Path, default=None, help="output folder (default: DATA_ROOT/reports/xai)"
+    )
     _add_policy_options(figures)
     figures.add_argument(
         "--scenarios",
@@ -62,7 +63,10 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         help="how robust each scenario's ground truth is to 1 cm / 1 deg moves of the robot",
     )
     stability.add_argument(
-        "--out", type=Path, default=DEFAULT_OUT / "stability", help="output folder"
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default: DATA_ROOT/reports/xai/stability)",
     )
     _add_policy_options(stability)
     stability.add_argument(
@@ -96,7 +100,12 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "methods",
         help="compare vanilla_gradient, smoothgrad and integrated_gradients on a scenario file",
     )
-    methods.add_argument("--out", type=Path, default=DEFAULT_OUT / "methods", help="output folder")
+    methods.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default: DATA_ROOT/reports/xai/methods)",
+    )
     _add_policy_options(methods)
     methods.add_argument(
         "--scenario-file", type=Path, default=None, metavar="FILE", help="scenario file"
@@ -157,9 +166,10 @@ def run_stability(args: argparse.Namespace) -> int:
     summary["file_ranking_matches"] = sum(
         d.ranking == s.expected.ranking for d, s in zip(drives, records, strict=True)
     )
-    args.out.mkdir(parents=True, exist_ok=True)
+    out = args.out or data_root.reports() / "xai" / "stability"
+    out.mkdir(parents=True, exist_ok=True)
     rows = [d.as_row() for d in drives]
-    with (args.out / "stability.csv").open("w", newline="", encoding="utf-8") as handle:
+    with (out / "stability.csv").open("w", newline="", encoding="utf-8") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
@@ -176,7 +186,7 @@ def run_stability(args: argparse.Namespace) -> int:
         "summary": summary,
         "scenarios": rows,
     }
-    (args.out / "stability.json").write_text(json.dumps(report, indent=2) + "\n")
+    (out / "stability.json").write_text(json.dumps(report, indent=2) + "\n")
     figure = stability_figure(
         [d.scenario_id for d in drives],
         [d.stability.halt.ranking_kept for d in drives],
@@ -186,9 +196,9 @@ def run_stability(args: argparse.Namespace) -> int:
         title=_stability_title(summary, grid),
     )
     for suffix in ("png", "pdf"):
-        figure.savefig(args.out / f"stability.{suffix}", dpi=200)
+        figure.savefig(out / f"stability.{suffix}", dpi=200)
     print(_stability_title(summary, grid).replace("\n", "; "))
-    print(f"  -> {args.out}/stability.{{json,csv,png,pdf}}")
+    print(f"  -> {out}/stability.{{json,csv,png,pdf}}")
     return 0
 
 
@@ -243,9 +253,10 @@ def run_methods(args: argparse.Namespace) -> int:
     agreement = {
         (a, b): ranking_agreement(rankings[a], rankings[b]) for a, b in combinations(methods, 2)
     }
-    args.out.mkdir(parents=True, exist_ok=True)
+    out = args.out or data_root.reports() / "xai" / "methods"
+    out.mkdir(parents=True, exist_ok=True)
     table = methods_table(summaries, agreement)
-    (args.out / "methods.md").write_text(table)
+    (out / "methods.md").write_text(table)
     report = {
         "policy": policy_name,
         "scenario_file": str(path),
@@ -253,12 +264,12 @@ def run_methods(args: argparse.Namespace) -> int:
         "summaries": summaries,
         "agreement": [{"methods": list(k), **v} for k, v in agreement.items()],
     }
-    (args.out / "methods.json").write_text(json.dumps(report, indent=2) + "\n")
+    (out / "methods.json").write_text(json.dumps(report, indent=2) + "\n")
     figure = methods_figure(summaries, agreement)
     for suffix in ("png", "pdf"):
-        figure.savefig(args.out / f"methods.{suffix}", dpi=200)
+        figure.savefig(out / f"methods.{suffix}", dpi=200)
     print(table)
-    print(f"  -> {args.out}/methods.{{md,json,png,pdf}}")
+    print(f"  -> {out}/methods.{{md,json,png,pdf}}")
     return 0
 
 
@@ -358,7 +369,8 @@ def run_figures(args: argparse.Namespace) -> int:
         steps=steps,
         progress=lambda scenes: tqdm(scenes, desc="drives", unit="drive"),
     )
-    args.out.mkdir(parents=True, exist_ok=True)
+    out = args.out or data_root.reports() / "xai"
+    out.mkdir(parents=True, exist_ok=True)
     distribution = attribution_distribution_figure(sample.g_lidar, sample.g_goal, sample.g_star)
     panels = []
     for episode, scene in enumerate(scenes[: args.examples]):
@@ -368,11 +380,11 @@ def run_figures(args: argparse.Namespace) -> int:
     written = []
     for figure, stem in ((distribution, "attribution_distribution"), (examples, "example_scenes")):
         for suffix in ("png", "pdf"):
-            path = args.out / f"{stem}.{suffix}"
+            path = out / f"{stem}.{suffix}"
             figure.savefig(path, dpi=200)
             written.append(path)
     np.savez_compressed(
-        args.out / "attributions.npz",
+        out / "attributions.npz",
         **{name: getattr(sample, name) for name in sample.__dataclass_fields__},
     )
     summary = {
@@ -387,10 +399,10 @@ def run_figures(args: argparse.Namespace) -> int:
         "g_star": _describe(sample.g_star),
         "g_star_mean_by_sector": [round(float(m), 4) for m in sample.g_star.mean(axis=0)],
     }
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(
         f"{len(sample)} states from {len(scenes)} drives "
-        f"({summary['degenerate_states']} degenerate) -> {args.out}/"
+        f"({summary['degenerate_states']} degenerate) -> {out}/"
     )
     for path in written:
         print(f"  {path}")

@@ -53,10 +53,20 @@ def test_audit_trail_records_time_action_participant_reason(ledger: Ledger) -> N
     ledger.assign_next()
     ledger.mark_aborted(1, "participant felt unwell")
     assert lines(ledger) == [
-        {"time": "2026-12-13T09:00:00+00:00", "action": "assign", "participant": 1,
-         "reason": None, "forced": False},
-        {"time": "2026-12-13T09:00:00+00:00", "action": "abort", "participant": 1,
-         "reason": "participant felt unwell", "forced": False},
+        {
+            "time": "2026-12-13T09:00:00+00:00",
+            "action": "assign",
+            "participant": 1,
+            "reason": None,
+            "forced": False,
+        },
+        {
+            "time": "2026-12-13T09:00:00+00:00",
+            "action": "abort",
+            "participant": 1,
+            "reason": "participant felt unwell",
+            "forced": False,
+        },
     ]
 
 
@@ -159,6 +169,8 @@ def test_replay_is_pure_and_last_event_decides() -> None:
     assert state.next_participant() == 1
 
 
-def test_default_location_is_the_git_ignored_ledger_folder() -> None:
-    path = default_ledger_path("immersive-xai")
-    assert path.parts[-3:] == ("data", "ledger", "immersive-xai.jsonl")
+def test_default_location_is_the_data_roots_ledger_folder(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("XVR_DATA_ROOT", raising=False)
+    assert default_ledger_path("immersive-xai") == Path("data/ledger/immersive-xai.jsonl")
+    monkeypatch.setenv("XVR_DATA_ROOT", "/srv/lab")
+    assert default_ledger_path("immersive-xai") == Path("/srv/lab/ledger/immersive-xai.jsonl")

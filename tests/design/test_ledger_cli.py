@@ -26,10 +26,7 @@ def test_a_study_name_that_is_no_plain_folder_is_refused_by_every_ledger_command
     for action in (["assign"], ["complete", "1"], ["abort", "1", "--reason", "x"], ["ledger"]):
         code, _, err = run(["design", *action, "--study", name], capsys)
         assert code == 2 and "cannot be a folder name" in err, (action, err)
-    assert list(tmp_path.rglob("*.jsonl")) == []  # nothing written anywhere
-    from study.design.ledger import LEDGER_DIR
-
-    assert not (LEDGER_DIR.parent / "evil.jsonl").exists()
+    assert list(tmp_path.rglob("*.jsonl")) == []  # nothing written anywhere (the data root is here)
 
 
 def test_participants_are_spelled_as_serve_and_the_console_spell_them(
