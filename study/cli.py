@@ -41,7 +41,12 @@ def build_parser() -> argparse.ArgumentParser:
         prog="xvr",
         description="Run, record and analyse immersive-explainability VR user studies.",
     )
-    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument(
+        "--version",
+        action=VersionAction,
+        help="print the package version, the headset protocol's version and the content "
+        "hashes of the shipped study protocol and policy, then exit",
+    )
     parser.add_argument(
         "--data-root",
         type=Path,
@@ -54,6 +59,39 @@ def build_parser() -> argparse.ArgumentParser:
     for module_name in COMMANDS:
         importlib.import_module(module_name).add_parser(subparsers)
     return parser
+
+
+def version_lines() -> list[str]:
+    """What ``xvr --version`` prints: what a recorded session's ``session.json`` is compared to.
+
+    The policy's hash is the one ``policy.json`` records (no torch import);
+    loading the policy checks ``actor.pt`` against it.
+    """
+    import json
+
+    from study.policy.files import DEFAULT_POLICY_DIR, METADATA_FILE
+    from study.protocol import load_protocol
+    from study.server.codec import PROTOCOL_VERSION
+
+    protocol = load_protocol()
+    policy = json.loads((DEFAULT_POLICY_DIR / METADATA_FILE).read_text(encoding="utf-8"))
+    return [
+        f"xvr {__version__}",
+        f"headset protocol {PROTOCOL_VERSION}",
+        f"study protocol {protocol.name} {protocol.content_hash}",
+        f"shipped policy {policy['content_hash']}",
+    ]
+
+
+class VersionAction(argparse.Action):
+    """``--version``: computed when asked, so other commands do not load the protocol for it."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: object) -> None:
+        super().__init__(option_strings, dest, nargs=0, help=str(kwargs.get("help")))
+
+    def __call__(self, parser: argparse.ArgumentParser, *_: object) -> None:
+        print("\n".join(version_lines()))
+        parser.exit()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
