@@ -122,25 +122,16 @@ def run(args: argparse.Namespace) -> int:
 
     from study.design import Ledger, default_ledger_path
     from study.protocol import load_protocol
-    from study.recording.writer import set_aside_aborted
     from study.server.adb import find_adb
     from study.server.launch import (
         check_clock_speed,
         check_port,
         load_inputs,
-        note_start,
         parse_participant,
         start_lobby_server,
-        start_study_server,
     )
-    from study.server.lobby import (
-        admission_problem,
-        check_study_name,
-        ledger_updater,
-        recorded_status,
-    )
+    from study.server.lobby import candidate, check_study_name, recorded_status
     from study.server.ownership import StudyLock
-    from study.server.plan import participant_label
 
     logging.basicConfig(
         level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
@@ -179,23 +170,27 @@ def run(args: argparse.Namespace) -> int:
     lock = StudyLock.acquire(args.data_dir, study, host=args.host, port=args.port)
     participant: int | None = None
     from_ledger = args.participant is not None and args.participant.strip().lower() == "next"
+    source = (
+        "next in the order ledger (--participant next)"
+        if from_ledger
+        else "--participant on the command line"
+    )
     if args.participant is not None:
         participant = (
             ledger.state().next_participant()
             if from_ledger
             else parse_participant(args.participant)
         )
-        recorded = recorded_status(args.data_dir, study, participant)
-        problem = admission_problem(ledger.state(), participant, recorded, resume=args.resume)
-        if problem is not None:
-            raise_usage(problem)
-        if not args.resume:
-            folder = args.data_dir / study / participant_label(participant)
-            retired = set_aside_aborted(folder)
-            if retired is not None:
-                print(
-                    f"xvr serve: the aborted session of this number moved to {retired}", flush=True
-                )
+        # Refused before the policy loads; SessionLobby.start asks the same again when it starts.
+        early = candidate(
+            study,
+            ledger.state(),
+            participant,
+            lambda n: recorded_status(args.data_dir, study, n),
+            resume=args.resume,
+        )
+        if early.problem is not None:
+            raise_usage(early.problem)
 
     clock_speed = check_clock_speed(args.clock_speed)
     if clock_speed != 1.0:
@@ -206,18 +201,24 @@ def run(args: argparse.Namespace) -> int:
         )
 
     async def serve() -> int:
+        # One way in: the console's Start and --participant both go through SessionLobby.start.
+        inputs = replace(load_inputs(study, **inputs_from), clock_speed=clock_speed)
+        server = await start_lobby_server(
+            inputs, data_dir=args.data_dir, ledger_path=ledger_path, study_lock=lock, **network
+        )
+        lobby = server.hub.lobby
+        assert lobby is not None  # start_lobby_server gives the hub its lobby
+        try:
+            if participant is not None:
+                started = await lobby.start(
+                    study, str(participant), resume=args.resume, source=source, by="server"
+                )
+        except BaseException:
+            await server.stop()
+            raise
         if participant is None:
-            inputs = replace(load_inputs(study, **inputs_from), clock_speed=clock_speed)
-            server = await start_lobby_server(
-                inputs,
-                data_dir=args.data_dir,
-                ledger_path=ledger_path,
-                study_lock=lock,
-                **network,
-            )
             print(f"xvr serve: study {study}; no session yet", flush=True)
-            assert server.hub.lobby is not None  # start_lobby_server gives the hub its lobby
-            proposal = server.hub.lobby.describe()["proposal"]
+            proposal = lobby.describe()["proposal"]
             print(
                 f"  choose the participant in the console (proposed: {proposal['participant']}, "
                 f"{proposal['source']})"
@@ -233,26 +234,13 @@ def run(args: argparse.Namespace) -> int:
                     flush=True,
                 )
         else:
-            server = await start_study_server(
-                study,
-                [participant],
-                data_dir=args.data_dir,
-                resume=args.resume,
-                on_finish=ledger_updater(ledger),
-                study_lock=lock,
-                clock_speed=clock_speed,
-                **inputs_from,
-                **network,
-            )
-            if not args.resume:
-                ledger.assign(participant)
+            if started["moved_aside"] is not None:
+                print(
+                    f"xvr serve: the aborted session of this number moved to "
+                    f"{started['moved_aside']}",
+                    flush=True,
+                )
             runtime = server.runtimes[0]
-            source = (
-                "next in the order ledger (--participant next)"
-                if from_ledger
-                else "--participant on the command line"
-            )
-            note_start(runtime, source, by="server", resumed=args.resume)
             print(f"xvr serve: study {study}, participant {runtime.participant}", flush=True)
             print(f"  block order: {', '.join(runtime.session.ctx.plan.block_order)}", flush=True)
         print_addresses(server, args.host, certificate, adb=args.adb)

@@ -127,8 +127,8 @@ class SessionHub:
             return {
                 "ok": False,
                 "code": "no_lobby",
-                "reason": "this server's participant was chosen on the command line "
-                "(xvr serve --participant); restart it without --participant to choose here",
+                "reason": "this server runs only the sessions it was started with "
+                "(start_study_server, as xvr simulate uses); start xvr serve to choose here",
             }
         if action not in SETUP_ACTIONS:
             return {

@@ -149,15 +149,22 @@ class Candidate:
 
 
 def candidate(
-    study: str, ledger: LedgerState, number: int | None, recorded_of: Callable[[int], str | None]
+    study: str,
+    ledger: LedgerState,
+    number: int | None,
+    recorded_of: Callable[[int], str | None],
+    *,
+    resume: bool | None = None,
 ) -> Candidate:
     """The proposal for ``number`` (None: an interrupted session, else the ledger's next free).
 
     Its ``source`` says whether it is an interrupted session (proposed before
     anyone new, so no number is left in progress), the ledger's next (typed in
-    or not) or another number the experimenter entered. An interrupted session
-    (in progress in the ledger and in its recording) is proposed for resuming;
-    anything else starts anew.
+    or not) or another number the experimenter entered. With ``resume=None``
+    (the console) an interrupted session (in progress in the ledger and in its
+    recording) is proposed for resuming and anything else starts anew; with
+    ``resume`` True or False (``xvr serve --participant P [--resume]``) that is
+    what is asked, and a session it does not fit gets a ``problem``.
     """
     following = ledger.next_participant()
     waiting = interrupted_numbers(ledger, recorded_of)
@@ -167,7 +174,8 @@ def candidate(
         chosen = following if number is None else number
         source = FROM_LEDGER if chosen == following else ENTERED
     recorded = recorded_of(chosen)
-    resume = recorded == "in_progress" and ledger.status(chosen) is Status.IN_PROGRESS
+    if resume is None:
+        resume = recorded == "in_progress" and ledger.status(chosen) is Status.IN_PROGRESS
     return Candidate(
         study=study,
         number=chosen,
@@ -348,8 +356,13 @@ class SessionLobby:
             pass
         return sorted(n for n in names if STUDY_NAME.fullmatch(n))
 
-    def propose(self, study: object, participant: object = None) -> dict[str, Any]:
-        """What starting would do, with the participant's plan (raises LobbyError)."""
+    def propose(
+        self, study: object, participant: object = None, *, resume: bool | None = None
+    ) -> dict[str, Any]:
+        """What starting would do, with the participant's plan (raises LobbyError).
+
+        ``resume``: as in :func:`candidate` (None: resume an interrupted session).
+        """
         from study.server.launch import parse_participant, plan_for
 
         name = check_study_name(study)
@@ -364,6 +377,7 @@ class SessionLobby:
             Ledger(self.ledger_path(name)).state(),
             number,
             lambda n: recorded_status(self.data_dir, name, n),
+            resume=resume,
         )
         owner = self.owner_problem(name)
         if owner is not None:
@@ -392,11 +406,28 @@ class SessionLobby:
             "running": running.participant if running is not None else None,
         }
 
-    async def start(self, study: object, participant: object) -> dict[str, Any]:
-        """Open and start the session (resuming an interrupted one); returns its proposal.
+    async def start(
+        self,
+        study: object,
+        participant: object,
+        *,
+        resume: bool | None = None,
+        source: str | None = None,
+        by: str = "console",
+    ) -> dict[str, Any]:
+        """Open and start the session; returns its proposal (``moved_aside``: where an
+        aborted recording of the number went, or None).
 
-        Refused (:class:`LobbyError`) while another session runs, or when the
-        participant cannot be started (:func:`admission_problem`).
+        The one start sequence, for the console's Start and ``xvr serve
+        --participant`` alike: admit (:func:`candidate`), move an aborted folder
+        aside, open the session, assign the number in the ledger, note the start,
+        and enter its first item. The options are what differs: ``resume`` None
+        resumes an interrupted session by itself (the console), True or False is
+        ``--resume`` given or not (a session it does not fit is refused);
+        ``source`` replaces the proposal's description of where the participant
+        came from; ``by`` is who started it (``console``, or ``server`` for the
+        command line). Refused (:class:`LobbyError`) while another session runs,
+        or when the participant cannot be started (:func:`admission_problem`).
         """
         from study.recording.writer import set_aside_aborted
         from study.server.launch import note_start, open_runtime
@@ -410,14 +441,16 @@ class SessionLobby:
                     f"the session of {running.participant} is running; "
                     "it must end (or be aborted) before another starts"
                 )
-            proposal = self.propose(study, participant)
+            proposal = self.propose(study, participant, resume=resume)
             if proposal["problem"] is not None:
                 raise LobbyError(proposal["problem"])
+            if source is not None:
+                proposal["source"] = source
             name, number, resume = proposal["study"], proposal["number"], proposal["resume"]
             self.own(name)
             ledger = Ledger(self.ledger_path(name))
-            if not resume:
-                set_aside_aborted(Path(proposal["data_path"]))
+            moved = None if resume else set_aside_aborted(Path(proposal["data_path"]))
+            proposal["moved_aside"] = None if moved is None else str(moved)
             runtime = open_runtime(
                 replace(self.inputs, study=name),
                 number,
@@ -428,7 +461,7 @@ class SessionLobby:
             )
             if not resume:
                 ledger.assign(number)
-            note_start(runtime, proposal["source"], by="console", resumed=resume)
+            note_start(runtime, proposal["source"], by=by, resumed=resume)
             self.hub.study = name
             # Announced before the session's first events, so consoles fold it from scratch.
             self.hub.publish({"kind": "lobby", "participant": None, "started": runtime.participant})

@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import aiohttp
 import pytest
@@ -72,8 +73,11 @@ def test_serve_refuses_to_overwrite_and_resumes(tmp_path: Path) -> None:
     save_policy(tmp_path / "policy", actor.mu.state_dict(), {"architecture": architecture})
 
     first = serve(tmp_path)
-    welcome, command = asyncio.run(hello_and_first_command(headset_url(first)))
+    url = headset_url(first)
+    welcome, command = asyncio.run(hello_and_first_command(url))
     assert welcome["participant"] == "P004"
+    # --participant starts through the console's own start sequence: its lobby runs P004.
+    assert asyncio.run(console_snapshot(url))["lobby"]["running"] == "P004"
     assert command == {
         "type": "paused",
         "ack": 0,
@@ -102,9 +106,17 @@ def test_serve_refuses_to_overwrite_and_resumes(tmp_path: Path) -> None:
     ]
 
 
+def console_url(headset: str) -> str:
+    return headset.replace("ws://", "http://").replace("/ws/headset", "/ws/console")
+
+
+async def console_snapshot(url: str) -> dict[str, Any]:
+    async with aiohttp.ClientSession() as client, client.ws_connect(console_url(url)) as ws:
+        return dict(json.loads((await ws.receive(timeout=30)).data))
+
+
 async def start_in_console(url: str) -> tuple[dict[str, object], dict[str, object]]:
-    console = url.replace("ws://", "http://").replace("/ws/headset", "/ws/console")
-    async with aiohttp.ClientSession() as client, client.ws_connect(console) as ws:
+    async with aiohttp.ClientSession() as client, client.ws_connect(console_url(url)) as ws:
         snapshot = json.loads((await ws.receive(timeout=30)).data)
         await ws.send_str(json.dumps({"kind": "setup", "action": "start", "study": "clitest"}))
         while (reply := json.loads((await ws.receive(timeout=30)).data))["kind"] != "setup_result":

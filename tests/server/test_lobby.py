@@ -179,6 +179,8 @@ def test_the_console_chooses_starts_and_after_an_abort_starts_the_next(
         assert len(server.runtimes) == 2
         # The first attempt's recording was moved aside whole, not overwritten.
         assert (data_dir / "lobby" / "aborted" / "P001-1" / "session.json").is_file()
+        assert again["proposal"]["moved_aside"] == str(data_dir / "lobby" / "aborted" / "P001-1")
+        assert started["proposal"]["moved_aside"] is None
         # A headset that kept the aborted session's id goes on to the new one.
         resumed = await first_reply(server.url, hello(session_id=runtime.session_id))
         assert resumed["session_id"] == server.runtimes[1].session_id
@@ -222,6 +224,43 @@ def test_an_interrupted_session_is_resumed_from_the_console(tmp_path: Path, inpu
     ]
 
 
+def test_the_command_line_starts_through_the_same_sequence_with_resume_stated(
+    tmp_path: Path, inputs: Any
+) -> None:
+    """``xvr serve --participant P [--resume]``: SessionLobby.start with resume given, not
+    guessed; an interrupted session is resumed only when asked, and the start is the server's."""
+    cli = "--participant on the command line"
+
+    async def scenario() -> None:
+        server = await lobby_server(tmp_path, inputs)
+        assert (await server.hub.setup("start", study="lobby"))["ok"]
+        await server.stop()  # a crash: P001 stays in progress
+        server = await lobby_server(tmp_path, inputs)
+        lobby = server.hub.lobby
+        with pytest.raises(LobbyError, match="in progress in the order ledger; resume"):
+            await lobby.start("lobby", "1", resume=False, source=cli, by="server")
+        with pytest.raises(LobbyError, match="nothing of P002 is recorded to resume"):
+            await lobby.start("lobby", "2", resume=True, source=cli, by="server")
+        assert server.runtimes == []
+        started = await lobby.start("lobby", "1", resume=True, source=cli, by="server")
+        assert (started["participant"], started["resume"], started["source"]) == ("P001", True, cli)
+        (runtime,) = server.runtimes
+        assert runtime.snapshot()["participant_source"] == cli + ", resumed"
+        await server.stop()
+
+    run(scenario())
+    events = read_table(tmp_path / "raw" / "lobby" / "P001", "events").to_pylist()
+    starts = [
+        (e["source"], json.loads(e["payload"])) for e in events if e["kind"] == "session_start"
+    ]
+    assert starts == [
+        ("console", {"participant_source": FROM_LEDGER, "resumed": False}),
+        ("server", {"participant_source": cli, "resumed": True}),
+    ]
+    ledger = Ledger(tmp_path / "ledger" / "lobby.jsonl")
+    assert [e.action for e in ledger.events()] == ["assign"]  # a resume assigns nothing
+
+
 def test_an_interrupted_session_given_up_frees_its_number(tmp_path: Path, inputs: Any) -> None:
     ledger_file = tmp_path / "ledger" / "lobby.jsonl"
 
@@ -240,7 +279,8 @@ def test_an_interrupted_session_given_up_frees_its_number(tmp_path: Path, inputs
         Ledger(ledger_file).assign(3)
         listed = (await server.hub.setup("propose", study="lobby"))["proposal"]["interrupted"]
         assert [(i["participant"], i["resumable"]) for i in listed] == [
-            ("P001", True), ("P003", False)
+            ("P001", True),
+            ("P003", False),
         ]
         assert "nothing is recorded" in listed[1]["problem"]
         assert (await server.hub.setup("abort", study="lobby", participant=3, reason="no"))["ok"]
@@ -292,7 +332,7 @@ def test_a_second_server_of_the_study_is_refused_until_the_first_stops(
     run(scenario())
 
 
-def test_a_server_with_a_chosen_participant_has_no_lobby(tmp_path: Path, inputs: Any) -> None:
+def test_a_server_started_with_its_sessions_has_no_lobby(tmp_path: Path, inputs: Any) -> None:
     from study.server.launch import start_study_server
 
     async def scenario() -> None:
@@ -300,7 +340,7 @@ def test_a_server_with_a_chosen_participant_has_no_lobby(tmp_path: Path, inputs:
         assert "lobby" not in server.hub.snapshot()
         answer = await server.hub.setup("start", study="lobby", participant="2")
         assert not answer["ok"] and answer["code"] == "no_lobby"
-        assert "--participant" in answer["reason"]
+        assert "start_study_server" in answer["reason"] and "xvr serve" in answer["reason"]
         await server.stop()
 
     run(scenario())
