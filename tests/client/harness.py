@@ -142,6 +142,27 @@ class Quest:
     xr: bool = True
     screenshots: Path | None = None
     shot_names: set[str] = field(default_factory=set)
+    page_errors: list[str] = field(default_factory=list)
+    released_at_frame: int = -1
+
+    def __post_init__(self) -> None:
+        self.page.on("pageerror", lambda error: self.page_errors.append(str(error)))
+        self.page.on(
+            "console",
+            lambda message: message.type == "error" and self.page_errors.append(message.text),
+        )
+
+    def diagnosis(self) -> str:
+        """What the page said: its errors and the app's last log lines, for a failed wait."""
+        try:
+            log = self.page.evaluate("() => (window.__xvr?.log ?? []).slice(-15)")
+            state = self.page.evaluate(
+                "() => { const x = window.__xvr; return x && {phase: x.phase, inXR: x.inXR, "
+                "xrFrames: x.xrFrames, lastError: x.lastError}; }"
+            )
+        except Exception as error:  # the page itself is gone
+            log, state = [], f"page unreadable: {error}"
+        return f"page errors: {self.page_errors[-5:]}\nstate: {state}\nlog:\n" + "\n".join(log)
 
     def hooks(self, expression: str) -> Any:
         return self.page.evaluate(f"() => window.__xvr && window.__xvr.{expression}")
@@ -151,27 +172,34 @@ class Quest:
         return str(self.hooks("phase"))
 
     def wait_phase(self, *phases: str, timeout_ms: int = WAIT_MS) -> str:
-        self.page.wait_for_function(
-            "phases => window.__xvr && phases.includes(window.__xvr.phase)",
-            arg=list(phases),
-            timeout=timeout_ms,
-            polling=50,
-        )
+        self.wait_until("arg.includes(x.phase)", list(phases), timeout_ms)
         return self.phase
 
     def wait_until(self, expression: str, arg: Any = None, timeout_ms: int = WAIT_MS) -> None:
         """Wait until the JavaScript ``x => ...`` over ``__xvr`` is true."""
-        self.page.wait_for_function(
-            f"arg => {{ const x = window.__xvr; return Boolean(x && ({expression})); }}",
-            arg=arg,
-            timeout=timeout_ms,
-            polling=50,
-        )
+        try:
+            self.page.wait_for_function(
+                f"arg => {{ const x = window.__xvr; return Boolean(x && ({expression})); }}",
+                arg=arg,
+                timeout=timeout_ms,
+                polling=50,
+            )
+        except Exception as error:
+            if "Timeout" not in type(error).__name__:
+                raise
+            raise AssertionError(
+                f"waited {timeout_ms / 1000:.0f} s for {expression} (arg {arg!r})\n"
+                + self.diagnosis()
+            ) from error
 
     def wait_frames(self, n: int = 1) -> None:
-        """Wait until ``n`` more XR frames have been rendered."""
+        """Wait until ``n`` more XR frames have been rendered, or the XR session has ended.
+
+        (A press that sends the last answer before a 2-D form ends the session: the app
+        leaves VR for the form, and no further frame comes.)
+        """
         target = int(self.hooks("xrFrames")) + n
-        self.wait_until("x.xrFrames >= arg", target)
+        self.wait_until("x.xrFrames >= arg || !x.inXR", target)
 
     def shot(self, name: str) -> None:
         """Screenshot the page once per name into ``tests/artifacts/``."""
@@ -218,15 +246,22 @@ class Quest:
         )
 
     def press(self, button: str, hand: str = "right") -> None:
-        """Press and release a controller button, one XR frame each."""
+        """Hold a controller button down for one XR frame, then let go.
+
+        The release takes effect with the next frame, which whatever the test does next
+        waits for (an aim waits a frame; a second press first waits past the release).
+        """
+        self.wait_until("x.xrFrames > arg || !x.inXR", self.released_at_frame)
+        self.set_button(hand, button, 1.0)
+        self.wait_frames(1)
+        self.set_button(hand, button, 0.0)
+        self.released_at_frame = int(self.hooks("xrFrames"))
+
+    def set_button(self, hand: str, button: str, value: float) -> None:
         self.page.evaluate(
-            "([hand, b]) => window.__iwer.controllers[hand].updateButtonValue(b, 1)", [hand, button]
+            "([hand, b, v]) => window.__iwer.controllers[hand].updateButtonValue(b, v)",
+            [hand, button, value],
         )
-        self.wait_frames(2)
-        self.page.evaluate(
-            "([hand, b]) => window.__iwer.controllers[hand].updateButtonValue(b, 0)", [hand, button]
-        )
-        self.wait_frames(2)
 
     def point_and_pull(self, kind: str, target_id: str, hand: str = "right") -> None:
         """Aim at a target of ``__xvr.targets()`` and pull the trigger (desktop: click it)."""
@@ -236,7 +271,7 @@ class Quest:
             self.drag_view(-turned[0], -turned[1])  # back to the observer's view
             return
         self.aim(self.target(kind, target_id)["world"], hand)
-        self.wait_frames(2)  # the pose reaches the controller's matrix
+        self.wait_frames(1)  # three puts the pose into the controller's matrix
         self.press("trigger", hand)
 
     def drag_view(self, dx: float, dy: float) -> None:

@@ -12,6 +12,7 @@ from tests.client.harness import ClientStudy, Quest, check_recorded, play_until
 pytestmark = [
     pytest.mark.network,
     pytest.mark.slow,
+    pytest.mark.timeout(900),
     pytest.mark.skipif(
         os.environ.get("XVR_CLIENT_E2E") != "1",
         reason="opt-in (XVR_CLIENT_E2E=1): a short session in the emulated Quest 3 took more "

@@ -706,7 +706,18 @@ function advanceTrial(now) {
   }
 }
 
+// One frame; an exception is logged and the loop goes on (three's loop would stop at it,
+// freezing the participant's view).
 function frame(time, xrFrame) {
+  try {
+    drawFrame(xrFrame);
+  } catch (error) {
+    hooks.lastError = { code: 'frame', reason: String(error?.stack ?? error) };
+    logEvent(`frame error: ${error}`);
+  }
+}
+
+function drawFrame(xrFrame) {
   const now = performance.now();
   if (xrFrame) hooks.xrFrames += 1;
   if (trial && (trial.sub === 'driving' || trial.sub === 'hold') && hooks.phase !== 'paused') {
@@ -818,6 +829,7 @@ async function enterVR() {
   if (!navigator.xr || renderer.xr.isPresenting) return;
   const session = await navigator.xr.requestSession('immersive-vr', { optionalFeatures: ['local-floor'] });
   session.addEventListener('end', () => {
+    logEvent('xr session ended');
     hooks.inXR = false;
     refreshPage();
   });
