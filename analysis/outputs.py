@@ -147,7 +147,7 @@ def write_outputs(
     panels, why_not = _example_panels(results, g_star, scenario_lookup)
     if panels:
         figure_paths["example_scenes"] = figures.save_figure(
-            example_scene_figure(panels), out / "figures" / "example_scenes"
+            example_scene_figure(panels, settings=protocol.nav), out / "figures" / "example_scenes"
         )
     else:
         skipped.append(f"example scenes: {why_not}")

@@ -35,12 +35,13 @@ from study.console import CONSOLE_SOCKET_PATH, add_console_routes
 from study.console.routes import encode
 from study.console.view import ConsoleView
 from study.nav import World, random_scene
+from study.protocol import default_nav_settings
 
 
 def step_event(step: int = 0) -> dict[str, Any]:
     """A step notice as the server publishes it: pose, g*, importance, the full scan."""
     scene = random_scene(np.random.default_rng(7), n_obstacles=5, scene_id="bench")
-    scan = World(scene).scan(scene.start)
+    scan = World(scene, default_nav_settings()).scan(scene.start)
     rng = np.random.default_rng(step)
     return {
         "kind": "step", "participant": "P001", "t": 12.5 + step * 0.1,

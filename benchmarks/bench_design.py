@@ -17,7 +17,7 @@ from study.design.scenarios import generate_scenarios
 from study.nav.world import World
 from study.nav.worlds import random_scene
 from study.policy.network import ActorNetwork
-from study.protocol import load_protocol
+from study.protocol import default_nav_settings, load_protocol
 from study.xai import Explainer
 
 PROTOCOL = load_protocol()
@@ -35,7 +35,7 @@ def test_policy_drive_30_steps(benchmark, actor: ActorNetwork) -> None:
 
     from study.design.scenarios import drive
 
-    world = World(random_scene(np.random.default_rng(2), n_obstacles=5))
+    world = World(random_scene(np.random.default_rng(2), n_obstacles=5), default_nav_settings())
     explainer = Explainer(actor)
     result = benchmark(drive, world, explainer, PROTOCOL.timing.drive_steps)
     assert len(result.path) >= 2

@@ -12,12 +12,13 @@ import pytest
 
 from study.nav import NavEnv, World
 from study.nav.worlds import random_scene
+from study.protocol import default_nav_settings
 
 
 @pytest.fixture(scope="module")
 def five_obstacle_env() -> NavEnv:
     scene = random_scene(np.random.default_rng(1), n_obstacles=5)
-    env = NavEnv(scene=scene)
+    env = NavEnv(scene=scene, settings=default_nav_settings())
     env.reset(seed=0)
     return env
 

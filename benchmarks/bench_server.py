@@ -37,8 +37,7 @@ import numpy as np
 from study.design.orders import BlockPlan, ParticipantPlan
 from study.nav import World, random_scene
 from study.nav.geometry import Pose, Scene
-from study.nav.settings import NavSettings
-from study.protocol import load_protocol
+from study.protocol import default_nav_settings, load_protocol
 
 TOKEN = "bench"
 
@@ -66,7 +65,7 @@ def make_sessions(count: int) -> list[Any]:
     from study.xai import Explainer
 
     protocol = load_protocol()
-    settings = NavSettings.from_protocol(protocol)
+    settings = protocol.nav
     torch.manual_seed(0)
     explainer = Explainer(ActorNetwork(17, 2, (256, 128, 64)), settings)
     scenario = _scenario()
@@ -144,7 +143,7 @@ class BenchHeadset:
         self.seq = 0
         self.step = 0
         scenario = _scenario()
-        world = World(scenario.scene)
+        world = World(scenario.scene, default_nav_settings())
         scan = world.scan(scenario.scene.start)
         start = scenario.scene.start
         body = {

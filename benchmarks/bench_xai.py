@@ -34,6 +34,7 @@ from captum.attr import Saliency
 from study.errors import PolicyError
 from study.nav import World, random_scene
 from study.policy.network import DEFAULT_POLICY_DIR, ActorNetwork, load_policy
+from study.protocol import default_nav_settings
 from study.xai import Explainer
 
 BATCH = 10_000
@@ -51,7 +52,8 @@ class Inputs:
 
 def make_inputs(seed: int = 0) -> Inputs:
     worlds = [
-        World(random_scene(np.random.default_rng([seed, i]), n_obstacles=5)) for i in range(SCENES)
+        World(random_scene(np.random.default_rng([seed, i]), n_obstacles=5), default_nav_settings())
+        for i in range(SCENES)
     ]
     scans = [world.scan(world.scene.start) for world in worlds]
     states = np.stack([w.state(w.scene.start, s) for w, s in zip(worlds, scans, strict=True)])

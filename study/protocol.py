@@ -16,11 +16,20 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import cache
 from pathlib import Path
 from typing import Literal, NoReturn
 
 from study.config import build, content_hash, read_yaml_mapping
 from study.errors import ProtocolError
+from study.nav.settings import (
+    ActionSettings,
+    GoalSettings,
+    LidarSettings,
+    NavSettings,
+    RewardSettings,
+    RobotSettings,
+)
 from study.shipped import STUDY_PROTOCOL
 
 DEFAULT_PROTOCOL_PATH = STUDY_PROTOCOL
@@ -59,53 +68,6 @@ class Timing:
     def drive_steps(self) -> int:
         """Policy steps in one drive phase (30 at 3.0 s and 10 Hz)."""
         return round(self.drive_s * self.policy_hz)
-
-
-@dataclass(frozen=True)
-class LidarSettings:
-    """The 2-D lidar: ray count, range and the min-pooled sectors of the state."""
-
-    rays: int
-    range_m: float
-    sectors: int
-
-
-@dataclass(frozen=True)
-class RobotSettings:
-    """The robot disc."""
-
-    radius_m: float
-
-
-@dataclass(frozen=True)
-class GoalSettings:
-    """Goal-reached radius and the distance cap of the goal's state entry."""
-
-    reached_m: float
-    distance_cap_m: float
-
-
-@dataclass(frozen=True)
-class ActionSettings:
-    """Physical action limits; the network acts in [-1, 1]^2 and is mapped affinely."""
-
-    v_min: float
-    v_max: float
-    omega_min: float
-    omega_max: float
-
-
-@dataclass(frozen=True)
-class RewardSettings:
-    """Reward terms of SPEC section 3."""
-
-    goal: float
-    collision: float
-    timeout: float
-    jerk_weight: float
-    time: float
-    proximity: float
-    proximity_m: float
 
 
 AttributionMethod = Literal["vanilla_gradient", "smoothgrad", "integrated_gradients"]
@@ -233,6 +195,18 @@ class Protocol:
         return len(self.conditions)
 
     @property
+    def nav(self) -> NavSettings:
+        """The settings the navigation world runs on (lidar, robot, goal, action, reward, rate)."""
+        return NavSettings(
+            lidar=self.lidar,
+            robot=self.robot,
+            goal=self.goal,
+            action=self.action,
+            reward=self.reward,
+            policy_hz=self.timing.policy_hz,
+        )
+
+    @property
     def study_trials(self) -> int:
         """Analysed trials per participant (48 in the paper)."""
         return self.blocks * self.design.trials_per_block
@@ -254,6 +228,12 @@ def load_protocol(path: str | Path = DEFAULT_PROTOCOL_PATH) -> Protocol:
     protocol = build(Protocol, data, file=str(path))
     _validate(protocol, str(path))
     return replace(protocol, source=str(path), content_hash=content_hash(data))
+
+
+@cache
+def default_nav_settings() -> NavSettings:
+    """The navigation settings of the shipped study protocol (loaded once)."""
+    return load_protocol().nav
 
 
 def _validate(p: Protocol, file: str) -> None:

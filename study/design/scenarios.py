@@ -373,7 +373,7 @@ def generate_scenarios(
         raise GenerationError(
             f"{study_total} study scenarios cannot be split into {n_sets} equal sets"
         )
-    nav = NavSettings.from_protocol(protocol)
+    nav = protocol.nav
     explainer = Explainer(actor, nav, protocol.attribution)
     rng = np.random.default_rng(seed)
     catalog = catalog or default_catalog()

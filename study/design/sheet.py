@@ -26,6 +26,7 @@ from matplotlib.patches import Wedge
 
 from study.design.scenario_file import Scenario, ScenarioSet
 from study.nav.render import draw_scene
+from study.protocol import default_nav_settings
 
 COLUMNS = 4
 ROWS = 3
@@ -41,6 +42,7 @@ def draw_scenario(ax: Axes, scenario: Scenario, fov_deg: float) -> None:
     draw_scene(
         ax,
         scenario.scene,
+        settings=default_nav_settings(),
         path=expected.path,
         label_obstacles=True,
         outline_widths=dict(zip(ids, expected.importance, strict=True)),

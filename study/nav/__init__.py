@@ -2,7 +2,7 @@
 
 from study.nav.env import ENV_ID, NavEnv, register
 from study.nav.geometry import NO_HIT, Obstacle, Pose, Scene, cast_rays, clearance
-from study.nav.settings import NavSettings, default_settings
+from study.nav.settings import NavSettings
 from study.nav.world import Scan, World
 from study.nav.worlds import WorldDistribution, random_scene
 
@@ -19,7 +19,6 @@ __all__ = [
     "WorldDistribution",
     "cast_rays",
     "clearance",
-    "default_settings",
     "random_scene",
     "register",
 ]

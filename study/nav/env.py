@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from study.nav.geometry import Pose, Scene
 from study.nav.kinematics import to_velocity, unicycle_step
 from study.nav.reward import jerk_max, normalised_jerk, reward_terms
-from study.nav.settings import NavSettings, default_settings
+from study.nav.settings import NavSettings
 from study.nav.world import Scan, World
 from study.nav.worlds import WorldDistribution, random_scene
 
@@ -30,7 +30,7 @@ class NavEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ## Action Space
     ``Box(-1, 1, (2,), float32)``: ``a0`` maps to the linear velocity
     ``v = (a0 + 1) / 2 * 0.5`` m/s, ``a1`` to the angular velocity
-    ``omega = a1 * 1.0`` rad/s (limits from the protocol).
+    ``omega = a1 * 1.0`` rad/s (limits from ``settings.action``).
 
     ## Observation Space
     ``Box((17,), float32)``:
@@ -60,13 +60,13 @@ class NavEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def __init__(
         self,
         *,
-        settings: NavSettings | None = None,
+        settings: NavSettings,
         distribution: WorldDistribution | None = None,
         scene: Scene | None = None,
         max_episode_steps: int = 300,
         render_mode: str | None = None,
     ) -> None:
-        self.settings = settings or default_settings()
+        self.settings = settings
         self.distribution = distribution or WorldDistribution()
         self.fixed_scene = scene
         self.max_episode_steps = max_episode_steps

@@ -9,7 +9,7 @@ from numpy.typing import ArrayLike
 
 from study.nav.geometry import Pose
 from study.nav.sensing import wrap_angle
-from study.protocol import ActionSettings
+from study.nav.settings import ActionSettings
 
 
 def to_velocity(action: ArrayLike, limits: ActionSettings) -> tuple[float, float]:

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from study.nav.geometry import FloatArray, Pose, Scene
 from study.nav.sensing import pooled_ray_index
-from study.nav.settings import NavSettings, default_settings
+from study.nav.settings import NavSettings
 from study.nav.world import World
 
 RAY_CMAP = "viridis"
@@ -35,15 +35,14 @@ def draw_scene(
     scene: Scene,
     pose: Pose | None = None,
     *,
+    settings: NavSettings,
     sector_values: Sequence[float] | FloatArray | None = None,
-    settings: NavSettings | None = None,
     path: Sequence[Pose] | None = None,
     label_obstacles: bool = False,
     outline_widths: dict[str, float] | None = None,
     add_colorbar: bool = True,
 ) -> None:
     """Draw ``scene`` with the robot at ``pose`` (its start if omitted) onto ``ax``."""
-    settings = settings or default_settings()
     pose = pose or scene.start
     for obstacle in scene.obstacles:
         width = 0.6 + 4.0 * (outline_widths or {}).get(obstacle.id, 0.0)

@@ -21,7 +21,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from study.protocol import ActionSettings, RewardSettings
+from study.nav.settings import ActionSettings, RewardSettings
 
 Velocity = Sequence[float]
 """A physical action (v in m/s, omega in rad/s)."""

@@ -1,19 +1,61 @@
-"""The navigation settings the world needs, taken from a study protocol."""
+"""The settings the navigation world runs on: sensor, robot, goal, action limits, reward, rate.
+
+The world knows nothing of where they come from: whoever builds a
+:class:`~study.nav.world.World` or :class:`~study.nav.env.NavEnv` passes them.
+The study's are :attr:`study.protocol.Protocol.nav`, loaded from the
+protocol's ``lidar``, ``robot``, ``goal``, ``action`` and ``reward`` sections.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cache
 
-from study.protocol import (
-    ActionSettings,
-    GoalSettings,
-    LidarSettings,
-    Protocol,
-    RewardSettings,
-    RobotSettings,
-    load_protocol,
-)
+
+@dataclass(frozen=True)
+class LidarSettings:
+    """The 2-D lidar: ray count, range and the min-pooled sectors of the state."""
+
+    rays: int
+    range_m: float
+    sectors: int
+
+
+@dataclass(frozen=True)
+class RobotSettings:
+    """The robot disc."""
+
+    radius_m: float
+
+
+@dataclass(frozen=True)
+class GoalSettings:
+    """Goal-reached radius and the distance cap of the goal's state entry."""
+
+    reached_m: float
+    distance_cap_m: float
+
+
+@dataclass(frozen=True)
+class ActionSettings:
+    """Physical action limits; the network acts in [-1, 1]^2 and is mapped affinely."""
+
+    v_min: float
+    v_max: float
+    omega_min: float
+    omega_max: float
+
+
+@dataclass(frozen=True)
+class RewardSettings:
+    """Reward terms of SPEC section 3."""
+
+    goal: float
+    collision: float
+    timeout: float
+    jerk_weight: float
+    time: float
+    proximity: float
+    proximity_m: float
 
 
 @dataclass(frozen=True)
@@ -36,20 +78,3 @@ class NavSettings:
     def state_size(self) -> int:
         """Lidar sectors plus the two goal entries (17 in the paper)."""
         return self.lidar.sectors + 2
-
-    @classmethod
-    def from_protocol(cls, protocol: Protocol) -> NavSettings:
-        return cls(
-            lidar=protocol.lidar,
-            robot=protocol.robot,
-            goal=protocol.goal,
-            action=protocol.action,
-            reward=protocol.reward,
-            policy_hz=protocol.timing.policy_hz,
-        )
-
-
-@cache
-def default_settings() -> NavSettings:
-    """Settings of the shipped study protocol."""
-    return NavSettings.from_protocol(load_protocol())

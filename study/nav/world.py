@@ -23,7 +23,7 @@ from study.nav.geometry import (
 )
 from study.nav.kinematics import to_velocity, unicycle_step
 from study.nav.sensing import goal_polar, make_state
-from study.nav.settings import NavSettings, default_settings
+from study.nav.settings import NavSettings
 
 
 @dataclass(frozen=True)
@@ -46,7 +46,7 @@ class World:
     """A scene with the settings of the robot that moves through it."""
 
     scene: Scene
-    settings: NavSettings = field(default_factory=default_settings)
+    settings: NavSettings
     directions: FloatArray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

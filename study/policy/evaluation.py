@@ -22,6 +22,7 @@ from study.nav.env import NavEnv
 from study.nav.settings import NavSettings
 from study.nav.worlds import WorldDistribution
 from study.policy.config import TrainingConfig
+from study.protocol import default_nav_settings
 
 Outcome = Literal["success", "collision", "timeout"]
 OUTCOMES: tuple[Outcome, ...] = ("success", "collision", "timeout")
@@ -123,8 +124,15 @@ def evaluate(
     settings: NavSettings | None = None,
     progress: Callable[[EpisodeOutcome], None] | None = None,
 ) -> EvaluationResult:
-    """Run one episode per seed and collect the outcomes (``progress`` is told each one)."""
-    env = NavEnv(settings=settings, distribution=distribution, max_episode_steps=max_episode_steps)
+    """Run one episode per seed and collect the outcomes (``progress`` is told each one).
+
+    ``settings`` default to the shipped study protocol's world, the one the policy is trained in.
+    """
+    env = NavEnv(
+        settings=settings or default_nav_settings(),
+        distribution=distribution,
+        max_episode_steps=max_episode_steps,
+    )
     episodes = []
     for seed in seeds:
         episode = run_episode(env, act, seed)

@@ -45,6 +45,7 @@ from study.policy.evaluation import (
     held_out_evaluation,
 )
 from study.policy.network import ACTOR_FILE, METADATA_FILE, ActorNetwork, save_policy
+from study.protocol import default_nav_settings
 
 TRAINING_LOG_FILE = "training_log.csv"
 VALIDATION_LOG_FILE = "validation_log.csv"
@@ -66,13 +67,18 @@ VALIDATION_LOG_COLUMNS = ("timesteps", "episodes", "success", "collision", "time
 
 
 def make_training_env(config: TrainingConfig) -> VecEnv:
-    """``n_envs`` Monitor-wrapped NavEnvs in one DummyVecEnv; env ``i`` seeded ``seed + i``."""
+    """``n_envs`` Monitor-wrapped NavEnvs in one DummyVecEnv; env ``i`` seeded ``seed + i``.
+
+    The world is the shipped study protocol's (sensor, limits, reward): the policy is trained
+    for the study it serves.
+    """
     return make_vec_env(
         NavEnv,
         n_envs=config.n_envs,
         seed=config.seed,
         vec_env_cls=DummyVecEnv,
         env_kwargs={
+            "settings": default_nav_settings(),
             "distribution": config.worlds_at(0),
             "max_episode_steps": config.max_episode_steps,
         },

@@ -104,7 +104,7 @@ def load_inputs(
     from study.xai import Explainer
 
     protocol = load_protocol(protocol_path)
-    settings = NavSettings.from_protocol(protocol)
+    settings = protocol.nav
     scenarios_file = Path(scenarios_path or DEFAULT_SCENARIOS_PATH)
     scenario_set = load_scenarios(scenarios_file)
     policy = load_policy(policy_dir or DEFAULT_POLICY_DIR)

@@ -29,7 +29,7 @@ import pandas as pd
 
 from study.nav.geometry import Pose, Scene
 from study.nav.world import World
-from study.protocol import Condition, Protocol, load_protocol
+from study.protocol import Condition, Protocol, default_nav_settings, load_protocol
 from study.scoring import ranking_tau, ranks_of
 from study.sim.participant import (
     DEFAULT_MODEL_PATH,
@@ -72,7 +72,7 @@ def material_from_scenarios(path: str | Path | None = None) -> list[TrialMateria
     material = []
     for scenario in scenarios.study:
         expected = scenario.expected
-        world = World(scenario.scene)
+        world = World(scenario.scene, default_nav_settings())
         scan = world.scan(expected.path[expected.halt_step])
         material.append(
             TrialMaterial(
@@ -92,13 +92,12 @@ def material_from_rollouts(
     """``count`` random five-object scenes driven by the policy (a seeded random actor if none)."""
     import torch
 
-    from study.nav.settings import NavSettings
     from study.nav.worlds import random_scene
     from study.policy.network import ActorNetwork, load_policy
     from study.xai.live import Explainer
 
     protocol = protocol or load_protocol()
-    settings = NavSettings.from_protocol(protocol)
+    settings = protocol.nav
     if policy_dir is not None and (policy_dir / "actor.pt").is_file():
         actor = load_policy(policy_dir).actor
     else:

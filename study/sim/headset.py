@@ -35,9 +35,14 @@ import numpy as np
 
 from study.nav.geometry import Pose, Scene
 from study.nav.kinematics import unicycle_step
-from study.nav.settings import NavSettings, default_settings
+from study.nav.settings import NavSettings
 from study.nav.world import Scan, World
-from study.protocol import DemographicField, FreeformQuestion, Protocol, load_protocol
+from study.protocol import (
+    DemographicField,
+    FreeformQuestion,
+    Protocol,
+    load_protocol,
+)
 from study.sim.errors import HeadsetRefusedError
 from study.sim.participant import SimulatedParticipant, TrialView
 
@@ -134,7 +139,7 @@ class HeadsetCore:
     ) -> None:
         self.participant = participant
         self.protocol = protocol or load_protocol()
-        self.settings = settings or default_settings()
+        self.settings = settings or self.protocol.nav
         self.session_id: str | None = None
         self.clock_speed = 1.0  # welcome.clock_speed: the hold lasts hold_s / clock_speed
         self.next_seq = 1

@@ -16,7 +16,6 @@ import yaml
 from study.design.scenario_file import Difficulty, Expected, Scenario, ScenarioSet
 from study.design.scenarios import GenerationSettings
 from study.nav.geometry import Pose
-from study.nav.settings import NavSettings
 from study.nav.worlds import random_scene
 from study.protocol import DEFAULT_PROTOCOL_PATH, load_protocol
 from study.server.launch import StudyInputs
@@ -87,7 +86,7 @@ def synthetic_inputs(
         study=study_scenarios, training=training, seed=seed, policy_hash=HASH,
         protocol_hash=protocol.content_hash, fov_deg=90.0,
     )  # fmt: skip
-    settings = NavSettings.from_protocol(protocol)
+    settings = protocol.nav
     torch.manual_seed(seed)
     actor = ActorNetwork(settings.state_size, 2, (256, 128, 64))
     return StudyInputs(

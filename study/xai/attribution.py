@@ -38,9 +38,9 @@ from scipy.stats import rankdata
 
 from study.nav.geometry import NO_HIT
 from study.nav.sensing import pooled_ray_index, sector_ray_index
-from study.nav.settings import NavSettings, default_settings
+from study.nav.settings import NavSettings
 from study.policy.network import ActorNetwork
-from study.protocol import AttributionMethod, AttributionSettings
+from study.protocol import AttributionMethod, AttributionSettings, default_nav_settings
 from study.xai.errors import AttributionError
 
 Output = Literal["pre_tanh", "tanh", "velocity"]
@@ -143,7 +143,7 @@ def vanilla_gradient(
         else:
             explained = actor(batch)[:, LINEAR_VELOCITY]
             if output == "velocity":
-                limits = (settings or default_settings()).action
+                limits = (settings or default_nav_settings()).action
                 explained = affine_from_unit(explained, limits.v_min, limits.v_max)
         (gradient,) = torch.autograd.grad(explained.sum(), batch)
     result: NDArray[np.float32] = gradient.numpy().reshape(array.shape)

@@ -376,7 +376,7 @@ def run_figures(args: argparse.Namespace) -> int:
     for episode, scene in enumerate(scenes[: args.examples]):
         first = int(np.flatnonzero(sample.episode == episode)[0])
         panels.append(ExamplePanel(scene, scene.start, sample.g_star[first], title=scene.id))
-    examples = example_scene_figure(panels)
+    examples = example_scene_figure(panels, settings=explainer.settings)
     written = []
     for figure, stem in ((distribution, "attribution_distribution"), (examples, "example_scenes")):
         for suffix in ("png", "pdf"):

@@ -85,7 +85,7 @@ class ExamplePanel:
 def example_scene_figure(
     panels: Sequence[ExamplePanel],
     *,
-    settings: NavSettings | None = None,
+    settings: NavSettings,
     columns: int | None = None,
     label_obstacles: bool = False,
 ) -> Figure:

@@ -13,7 +13,7 @@ and captum.
 >>> _ = torch.manual_seed(0)
 >>> explainer = Explainer(ActorNetwork(17, 2, (256, 128, 64)))
 >>> scene = random_scene(np.random.default_rng(1), n_obstacles=5)
->>> world = World(scene)
+>>> world = World(scene, explainer.settings)
 >>> scan = world.scan(scene.start)
 >>> step = explainer.explain(world.state(scene.start, scan), scan.distances, scan.hit_index, 5)
 >>> step.g.shape, step.g_star.shape, step.importance.shape
@@ -32,8 +32,8 @@ from numpy.typing import ArrayLike, NDArray
 from threadpoolctl import ThreadpoolController
 from torch import nn
 
-from study.nav.settings import NavSettings, default_settings
-from study.protocol import AttributionSettings
+from study.nav.settings import NavSettings
+from study.protocol import AttributionSettings, default_nav_settings
 from study.xai.attribution import (
     LINEAR_VELOCITY,
     METHODS,
@@ -153,7 +153,7 @@ class Explainer:
         settings: NavSettings | None = None,
         attribution: AttributionSettings | None = None,
     ) -> None:
-        self.settings = settings or default_settings()
+        self.settings = settings or default_nav_settings()
         self.attribution = attribution or AttributionSettings()
         if self.attribution.method not in METHODS:
             raise AttributionError(

@@ -23,6 +23,7 @@ from scipy.stats import kendalltau
 
 from study.errors import StudyError
 from study.nav import Pose, Scene, World
+from study.protocol import default_nav_settings
 from study.xai.attribution import object_importance
 
 CLASSES = ("chair", "table", "plant", "box", "shelf")
@@ -304,7 +305,7 @@ class ScriptedSession:
             self.held = False
 
     async def _drive(self, trial_id: str, scene: Scene) -> np.ndarray:
-        world = World(scene)
+        world = World(scene, default_nav_settings())
         pose = scene.start
         importance = np.zeros(len(scene.obstacles))
         for step in range(self.steps):

@@ -23,6 +23,7 @@ from study.console.messages import (
 from study.errors import StudyError
 from study.nav import World
 from study.nav.sensing import pool_sectors
+from study.protocol import default_nav_settings
 from tests.console.fake_hub import make_scene
 
 
@@ -102,7 +103,7 @@ def test_malformed_setup_frames_are_refused_with_the_reason(
 
 def test_sector_rays_are_the_rays_min_pooling_keeps() -> None:
     scene = make_scene(3)
-    world = World(scene)
+    world = World(scene, default_nav_settings())
     scan = world.scan(scene.start)
     rays = sector_rays(scan.distances.tolist(), 15)
     assert len(rays) == 15

@@ -20,10 +20,9 @@ from study.design.scenario_file import ScenarioSet
 from study.design.scenarios import GenerationSettings, generate_scenarios
 from study.nav.catalog import default_catalog
 from study.nav.geometry import Pose, cast_rays, clearance
-from study.nav.settings import default_settings
 from study.nav.world import World
 from study.policy.network import ActorNetwork, state_dict_hash
-from study.protocol import load_protocol
+from study.protocol import default_nav_settings, load_protocol
 from study.xai import object_importance, postprocess, vanilla_gradient
 
 PROTOCOL = load_protocol()
@@ -79,7 +78,7 @@ def test_each_scenario_has_five_catalog_obstacles_o1_to_o5(generated: ScenarioSe
 
 
 def test_layouts_do_not_overlap_and_start_goal_are_clear(generated: ScenarioSet) -> None:
-    radius = default_settings().robot.radius_m
+    radius = default_nav_settings().robot.radius_m
     for s in all_scenarios(generated):
         obstacles = s.scene.obstacles
         for i, a in enumerate(obstacles):
@@ -104,7 +103,7 @@ def test_torch_replay_of_the_drive_never_collides_and_matches_the_path(
 ) -> None:
     steps = PROTOCOL.timing.drive_steps
     for s in all_scenarios(generated):
-        world = World(s.scene)
+        world = World(s.scene, default_nav_settings())
         pose = s.scene.start
         path = [pose]
         for _ in range(steps):
@@ -129,7 +128,7 @@ def test_expected_importance_matches_torch_autograd_at_the_halt_state(
 ) -> None:
     """Reference: study.xai.vanilla_gradient (torch autograd), not the generator's numpy path."""
     for s in all_scenarios(generated):
-        world = World(s.scene)
+        world = World(s.scene, default_nav_settings())
         halt = s.expected.halt_pose
         scan = world.scan(halt)
         g = vanilla_gradient(actor, world.state(halt, scan))
@@ -174,7 +173,7 @@ def test_every_kept_ground_truth_survives_every_move_of_the_halt_grid(
     ]
     assert SETTINGS.min_halt_stability == 1.0 and len(grid) == 26
     for s in all_scenarios(generated):
-        world = World(s.scene)
+        world = World(s.scene, default_nav_settings())
         for a, b, c in grid:
             pose = moved(s.expected.halt_pose, a * step, b * step, c * turn)
             assert torch_ranks_at(world, actor, pose) == s.expected.ranks, (s.id, a, b, c)
@@ -192,7 +191,7 @@ def test_the_start_figure_is_the_share_of_redrives_keeping_the_ranking(
     moves = [(sign * step, 0, 0) for sign in (-1, 1)] + [(0, sign * step, 0) for sign in (-1, 1)]
     moves += [(0, 0, sign * turn) for sign in (-1, 1)]
     for s in all_scenarios(generated)[:4]:
-        world = World(s.scene)
+        world = World(s.scene, default_nav_settings())
         kept = 0
         for offset in moves:
             pose = moved(s.scene.start, *offset)

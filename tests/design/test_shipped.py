@@ -20,7 +20,7 @@ from study.design import DEFAULT_SCENARIOS_PATH, ScenarioSet, load_scenarios, pa
 from study.nav.geometry import Pose
 from study.nav.world import World
 from study.policy.network import DEFAULT_POLICY_DIR, LoadedPolicy, load_policy
-from study.protocol import load_protocol
+from study.protocol import default_nav_settings, load_protocol
 from study.xai import Explainer, object_importance, postprocess, vanilla_gradient
 
 ORDERS_PATH = DEFAULT_SCENARIOS_PATH.parent / "orders.csv"
@@ -62,7 +62,7 @@ def test_drives_replay_without_collision_and_ground_truth_matches(
 ) -> None:
     explainer = Explainer(policy.actor)
     for s in (*shipped.training, *shipped.study):
-        world = World(s.scene)
+        world = World(s.scene, default_nav_settings())
         pose = s.scene.start
         for step in range(PROTOCOL.timing.drive_steps):
             with torch.no_grad():
@@ -86,7 +86,7 @@ def test_every_ground_truth_keeps_its_ranking_under_every_move_of_the_halt_grid(
     assert shipped.settings["min_halt_stability"] == 1.0
     assert shipped.settings["stability_position_m"] == step
     for s in (*shipped.training, *shipped.study):
-        world = World(s.scene)
+        world = World(s.scene, default_nav_settings())
         halt = s.expected.halt_pose
         c, si = math.cos(halt.yaw), math.sin(halt.yaw)
         poses = [

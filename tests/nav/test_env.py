@@ -14,10 +14,11 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from study.nav import ENV_ID, NavEnv
 from study.nav.geometry import Obstacle, Pose, Scene
 from study.nav.worlds import WorldDistribution, random_scene
+from study.protocol import default_nav_settings
 
 
 def rollout(seed: int, steps: int = 200):
-    env = NavEnv()
+    env = NavEnv(settings=default_nav_settings())
     env.action_space.seed(seed)
     obs, _ = env.reset(seed=seed)
     trace = [obs]
@@ -33,12 +34,12 @@ def rollout(seed: int, steps: int = 200):
 def test_passes_gymnasium_and_sb3_env_checkers():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # render-mode probing needs a spec
-        check_env(NavEnv(), skip_render_check=True)
-    sb3_check_env(NavEnv(), warn=False)
+        check_env(NavEnv(settings=default_nav_settings()), skip_render_check=True)
+    sb3_check_env(NavEnv(settings=default_nav_settings()), warn=False)
 
 
 def test_registered_with_gymnasium():
-    env = gym.make(ENV_ID)
+    env = gym.make(ENV_ID, settings=default_nav_settings())
     obs, _ = env.reset(seed=1)
     assert obs.shape == (17,)
     env.close()
@@ -50,7 +51,7 @@ def test_two_rollouts_with_one_seed_are_identical_and_other_seeds_differ():
 
 
 def test_observations_stay_inside_the_observation_space():
-    env = NavEnv()
+    env = NavEnv(settings=default_nav_settings())
     obs, _ = env.reset(seed=0)
     for _ in range(300):
         assert env.observation_space.contains(obs)
@@ -64,7 +65,7 @@ def corridor(goal_x: float, *obstacles: Obstacle) -> Scene:
 
 
 def test_reaching_the_goal_terminates_with_plus_20():
-    env = NavEnv(scene=corridor(1.02))
+    env = NavEnv(scene=corridor(1.02), settings=default_nav_settings())
     env.reset(seed=0)
     for _ in range(20):
         _, reward, terminated, truncated, info = env.step(np.array([1.0, 0.0], np.float32))
@@ -80,7 +81,7 @@ def test_reaching_the_goal_terminates_with_plus_20():
 
 def test_collision_terminates_with_minus_20():
     wall = Obstacle("o1", "shelf", "box", 1.0, 0.0, 0.0, 0.4, 2.0, 1.8)
-    env = NavEnv(scene=corridor(3.0, wall))
+    env = NavEnv(scene=corridor(3.0, wall), settings=default_nav_settings())
     env.reset(seed=0)
     for _ in range(40):
         _, _, terminated, _, info = env.step(np.array([1.0, 0.0], np.float32))
@@ -92,7 +93,7 @@ def test_collision_terminates_with_minus_20():
 
 
 def test_step_limit_truncates_with_minus_1():
-    env = NavEnv(scene=corridor(5.0), max_episode_steps=5)
+    env = NavEnv(scene=corridor(5.0), max_episode_steps=5, settings=default_nav_settings())
     env.reset(seed=0)
     for _ in range(5):
         _, _, terminated, truncated, info = env.step(np.array([-1.0, 1.0], np.float32))
@@ -101,7 +102,7 @@ def test_step_limit_truncates_with_minus_1():
 
 def test_reset_option_loads_a_fixed_scene():
     scene = random_scene(np.random.default_rng(5), n_obstacles=5)
-    env = NavEnv()
+    env = NavEnv(settings=default_nav_settings())
     obs, info = env.reset(seed=0, options={"scene": scene})
     assert env.world is not None and env.world.scene is scene
     assert info["pose"] == scene.start
@@ -131,7 +132,7 @@ def test_an_impossible_world_is_a_clear_error():
 
 
 def test_rgb_render_draws_an_image():
-    env = NavEnv(render_mode="rgb_array")
+    env = NavEnv(render_mode="rgb_array", settings=default_nav_settings())
     env.reset(seed=2)
     frame = env.render()
     assert frame is not None and frame.ndim == 3 and frame.shape[2] == 3

@@ -10,6 +10,7 @@ import pytest
 from study.errors import SceneError
 from study.nav.geometry import NO_HIT, Obstacle, Pose, Scene, clearance
 from study.nav.world import World
+from study.protocol import default_nav_settings
 
 
 def box(oid: str, x: float, y: float, *, yaw: float = 0.0, length: float = 1.0, width: float = 1.0):
@@ -25,7 +26,7 @@ ORIGIN = Pose(0.0, 0.0, 0.0)
 
 def scan(*obstacles: Obstacle, pose: Pose = ORIGIN):
     scene = Scene(start=pose, goal=(10.0, 0.0), obstacles=obstacles)
-    return World(scene).scan(pose)
+    return World(scene, default_nav_settings()).scan(pose)
 
 
 def test_box_straight_ahead_reads_distance_to_its_near_face():
@@ -170,7 +171,7 @@ def test_vectorised_cast_matches_the_per_ray_reference_in_random_worlds(seed):
     scene = random_scene(rng, n_obstacles=5)
     for _ in range(5):
         pose = Pose(*rng.uniform(-2, 4, size=2), rng.uniform(-math.pi, math.pi))
-        result = World(scene).scan(pose)
+        result = World(scene, default_nav_settings()).scan(pose)
         distances, hits = reference_cast(scene, pose)
         np.testing.assert_allclose(result.distances, distances, atol=1e-9)
         assert np.array_equal(result.hit_index, hits)

@@ -8,9 +8,9 @@ import pytest
 
 from study.nav.geometry import Pose
 from study.nav.kinematics import to_velocity, unicycle_step
-from study.nav.settings import default_settings
+from study.protocol import default_nav_settings
 
-LIMITS = default_settings().action
+LIMITS = default_nav_settings().action
 
 
 @pytest.mark.parametrize(

@@ -10,9 +10,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from study.nav.reward import jerk_max, normalised_jerk, reward_terms
-from study.nav.settings import default_settings
+from study.protocol import default_nav_settings
 
-SETTINGS = default_settings()
+SETTINGS = default_nav_settings()
 J_MAX = jerk_max(SETTINGS.action, SETTINGS.policy_hz)
 
 

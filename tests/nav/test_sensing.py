@@ -16,7 +16,7 @@ from study.nav.sensing import (
     sector_ray_index,
     wrap_angle,
 )
-from study.nav.settings import default_settings
+from study.protocol import default_nav_settings
 
 
 def test_sector_zero_is_centred_on_the_heading_and_wraps_around():
@@ -73,7 +73,7 @@ def test_goal_polar_is_relative_to_the_heading():
 
 
 def test_state_layout_and_caps():
-    settings = default_settings()
+    settings = default_nav_settings()
     scan = np.full(360, 6.0)
     scan[0] = 3.0
     state = make_state(scan, Pose(0.0, 0.0, 0.0), (0.0, -20.0), settings)

@@ -17,6 +17,7 @@ from study.policy.evaluation import (
     run_episode,
     wilson_interval,
 )
+from study.protocol import default_nav_settings
 
 EMPTY_WORLDS = WorldDistribution(min_obstacles=0, max_obstacles=0, facing_goal_fraction=1.0)
 CROWDED_WORLDS = WorldDistribution(min_obstacles=5, max_obstacles=5)
@@ -65,7 +66,9 @@ def test_goal_seeker_reaches_every_goal_in_empty_worlds() -> None:
 def test_counts_match_independent_rollouts() -> None:
     seeds = range(100, 106)
     result = evaluate(seek_goal, seeds, CROWDED_WORLDS, max_episode_steps=120)
-    env = NavEnv(distribution=CROWDED_WORLDS, max_episode_steps=120)
+    env = NavEnv(
+        distribution=CROWDED_WORLDS, max_episode_steps=120, settings=default_nav_settings()
+    )
     for seed, episode in zip(seeds, result.episodes, strict=True):
         state, _ = env.reset(seed=seed)
         total, done = 0.0, False
@@ -83,7 +86,7 @@ def test_counts_match_independent_rollouts() -> None:
 
 
 def test_same_seed_same_world() -> None:
-    env = NavEnv(distribution=CROWDED_WORLDS, max_episode_steps=50)
+    env = NavEnv(distribution=CROWDED_WORLDS, max_episode_steps=50, settings=default_nav_settings())
     assert run_episode(env, seek_goal, 7) == run_episode(env, seek_goal, 7)
 
 

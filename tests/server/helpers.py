@@ -14,9 +14,9 @@ from study.design.orders import BlockPlan, ParticipantPlan
 from study.nav import World, random_scene
 from study.nav.geometry import Pose, Scene
 from study.nav.kinematics import unicycle_step
-from study.nav.settings import NavSettings, default_settings
+from study.nav.settings import NavSettings
 from study.policy.network import ActorNetwork
-from study.protocol import Protocol, load_protocol
+from study.protocol import Protocol, default_nav_settings, load_protocol
 from study.server.plan import SessionPlan, build_plan
 from study.server.session import Session, SessionContext
 from study.xai import Explainer
@@ -102,7 +102,7 @@ def context(
         protocol,
         plan,
         seeded_explainer(),
-        default_settings(),
+        default_nav_settings(),
         session_id,
         require_consent,
         clock_speed,
@@ -129,7 +129,7 @@ class ScriptedHeadset:
     """
 
     def __init__(self, settings: NavSettings | None = None, *, clock_speed: float = 1.0) -> None:
-        self.settings = settings or default_settings()
+        self.settings = settings or default_nav_settings()
         self.clock_speed = clock_speed
         self.seq = 0
         self.trial: dict[str, Any] | None = None

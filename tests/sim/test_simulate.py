@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from study.nav.geometry import Pose
+from study.protocol import default_nav_settings
 from study.recording.reader import read_table
 from study.server.launch import StudyInputs
 from study.sim.study import SimulationSettings, dataset_problems, simulate_async
@@ -105,7 +106,7 @@ def test_the_headsets_participant_ranked_exactly_what_the_recording_shows(
         view = TrialView.of(
             scene,
             path,
-            halt_hit_index=World(scene).scan(path[-2]).hit_index,
+            halt_hit_index=World(scene, default_nav_settings()).scan(path[-2]).hit_index,
             outline_widths=trial["importance"] if trial["xai"] else None,
             lidar=trial["lidar"],
         )

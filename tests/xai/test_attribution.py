@@ -12,8 +12,8 @@ from scipy.stats import kendalltau
 
 from study.nav import NO_HIT, World, random_scene
 from study.nav.sensing import sector_ray_index
-from study.nav.settings import default_settings
 from study.policy.network import ActorNetwork
+from study.protocol import default_nav_settings
 from study.xai import (
     AttributionError,
     ground_truth,
@@ -24,7 +24,7 @@ from study.xai import (
 from study.xai.attribution import MAPPING_CHUNK, MAPPING_MODES
 from tests.xai.conftest import random_actor, random_states
 
-LIMITS = default_settings().action
+LIMITS = default_nav_settings().action
 
 
 def velocity_outputs(actions: torch.Tensor) -> torch.Tensor:
@@ -262,7 +262,7 @@ def test_importance_in_random_worlds_matches_the_spec_written_as_loops(mode: str
     states = []
     for seed in range(12):
         scene = random_scene(np.random.default_rng(seed), n_obstacles=5)
-        scan = World(scene).scan(scene.start)
+        scan = World(scene, default_nav_settings()).scan(scene.start)
         g_star = rng.uniform(0, 1, SECTORS).astype(np.float32)
         expected = reference_importance(g_star, scan.distances, scan.hit_index, 5, mode)
         result = object_importance(g_star, scan.distances, scan.hit_index, 5, mode=mode)  # type: ignore[arg-type]
@@ -280,7 +280,10 @@ def test_importance_in_random_worlds_matches_the_spec_written_as_loops(mode: str
 
 def test_batches_larger_than_a_mapping_chunk_equal_the_per_state_mapping() -> None:
     rng = np.random.default_rng(7)
-    worlds = [World(random_scene(np.random.default_rng(s), n_obstacles=5)) for s in range(10)]
+    worlds = [
+        World(random_scene(np.random.default_rng(s), n_obstacles=5), default_nav_settings())
+        for s in range(10)
+    ]
     scans = [world.scan(world.scene.start) for world in worlds]
     picks = rng.integers(0, 10, MAPPING_CHUNK * 2 + 5)
     distances = np.stack([scans[i].distances for i in picks])

@@ -7,6 +7,7 @@ import pytest
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
+from study.protocol import default_nav_settings
 from study.xai.figures import ExamplePanel, attribution_distribution_figure, example_scene_figure
 from study.xai.sampling import study_like_scene
 
@@ -32,7 +33,7 @@ def test_example_scene_figure_colours_the_15_pooled_rays_by_g_star() -> None:
     scenes = [study_like_scene(0, episode) for episode in range(3)]
     values = [np.linspace(0, 1, 15), np.zeros(15), np.linspace(1, 0, 15)]
     panels = [ExamplePanel(s, s.start, v) for s, v in zip(scenes, values, strict=True)]
-    fig = example_scene_figure(panels)
+    fig = example_scene_figure(panels, settings=default_nav_settings())
     drawn = [ax for ax in fig.axes if ax.get_title(loc="left")]
     assert len(drawn) == 3
     for ax, expected in zip(drawn, values, strict=True):
@@ -44,4 +45,4 @@ def test_example_scene_figure_colours_the_15_pooled_rays_by_g_star() -> None:
 
 def test_example_scene_figure_needs_a_panel() -> None:
     with pytest.raises(ValueError, match="at least one panel"):
-        example_scene_figure([])
+        example_scene_figure([], settings=default_nav_settings())

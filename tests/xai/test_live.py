@@ -11,8 +11,8 @@ from torch import nn
 
 from study.nav import World, random_scene
 from study.nav.kinematics import to_velocity
-from study.nav.settings import default_settings
 from study.policy.network import ActorNetwork
+from study.protocol import default_nav_settings
 from study.xai import (
     AttributionError,
     Explainer,
@@ -57,7 +57,7 @@ def float64_velocity_gradient(actor: ActorNetwork, state: np.ndarray) -> np.ndar
     float64; 1 / cosh^2 has no cancellation.)
     """
     double = copy.deepcopy(actor).double()
-    limits = default_settings().action
+    limits = default_nav_settings().action
     x = torch.from_numpy(state.astype(np.float64)).requires_grad_(True)
     z_v = double.pre_activation(x[None])[0, 0]
     (gradient,) = torch.autograd.grad(z_v, x)
@@ -67,10 +67,10 @@ def float64_velocity_gradient(actor: ActorNetwork, state: np.ndarray) -> np.ndar
 
 def test_explain_matches_the_reference_pipeline(actor: ActorNetwork) -> None:
     explainer = Explainer(actor)
-    limits = default_settings().action
+    limits = default_nav_settings().action
     for seed in range(8):
         scene = random_scene(np.random.default_rng(seed), n_obstacles=5)
-        world = World(scene)
+        world = World(scene, default_nav_settings())
         scan = world.scan(scene.start)
         state = world.state(scene.start, scan)
         step = explainer.explain(state, scan.distances, scan.hit_index, 5)
@@ -97,7 +97,7 @@ def test_explain_matches_the_reference_pipeline(actor: ActorNetwork) -> None:
 def test_explain_batch_equals_explain_per_state(mode: str) -> None:
     explainer = Explainer(random_actor())
     scenes = [random_scene(np.random.default_rng(seed), n_obstacles=5) for seed in range(6)]
-    worlds = [World(scene) for scene in scenes]
+    worlds = [World(scene, default_nav_settings()) for scene in scenes]
     scans = [world.scan(world.scene.start) for world in worlds]
     states = np.stack(
         [world.state(world.scene.start, scan) for world, scan in zip(worlds, scans, strict=True)]
@@ -167,7 +167,7 @@ def test_raw_gradient_stays_nonzero_where_one_minus_tanh_squared_underflows() ->
     with torch.no_grad():
         z_v = actor.pre_activation(torch.from_numpy(states))[:, 0].double().numpy()
     assert np.all(z_v > 20) and np.all(1 - np.tanh(z_v) ** 2 == 0)
-    limits = default_settings().action
+    limits = default_nav_settings().action
     expected = dz_ds * ((limits.v_max - limits.v_min) / 2 / np.cosh(z_v) ** 2)[:, None]
     batch = explainer.explain_batch(states, np.full((6, 360), 6.0), np.full((6, 360), -1), 5)
     for i, state in enumerate(states):

@@ -12,7 +12,12 @@ from captum.attr import IntegratedGradients, NoiseTunnel, Saliency
 from study.errors import ProtocolError
 from study.nav import World, random_scene
 from study.policy.network import ActorNetwork
-from study.protocol import DEFAULT_PROTOCOL_PATH, AttributionSettings, load_protocol
+from study.protocol import (
+    DEFAULT_PROTOCOL_PATH,
+    AttributionSettings,
+    default_nav_settings,
+    load_protocol,
+)
 from study.xai import Explainer, object_importance, postprocess
 from study.xai.attribution import ig_baseline, method_attribution, smoothgrad_noise
 from tests.xai.conftest import random_actor, random_states
@@ -89,7 +94,7 @@ def test_explain_maps_the_method_through_eq2_and_keeps_raw_g_vanilla(settings) -
     scenes = [random_scene(np.random.default_rng(seed), n_obstacles=5) for seed in range(4)]
     rows = []
     for scene in scenes:
-        world = World(scene)
+        world = World(scene, default_nav_settings())
         scan = world.scan(scene.start)
         state = world.state(scene.start, scan)
         step = method.explain(state, scan.distances, scan.hit_index, 5)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from study.nav import World, random_scene
+from study.protocol import default_nav_settings
 from study.xai import AttributionError, Explainer
 from study.xai.sampling import drive, in_robot_frame, rollout_attributions, study_like_scene
 from tests.xai.conftest import random_actor
@@ -17,7 +18,7 @@ def test_robot_frame_keeps_what_the_robot_senses() -> None:
     scene = random_scene(np.random.default_rng(3), n_obstacles=5)
     turned = in_robot_frame(scene)
     assert (turned.start.x, turned.start.y, turned.start.yaw) == (0.0, 0.0, 0.0)
-    before, after = World(scene), World(turned)
+    before, after = World(scene, default_nav_settings()), World(turned, default_nav_settings())
     scan, turned_scan = before.scan(scene.start), after.scan(turned.start)
     np.testing.assert_allclose(turned_scan.distances, scan.distances, atol=1e-9)
     np.testing.assert_array_equal(turned_scan.hit_index, scan.hit_index)
@@ -38,7 +39,7 @@ def test_drive_explains_each_state_and_stops_at_the_limit() -> None:
     scene = study_like_scene(0, 0)
     poses, sample = drive(explainer, scene, 12)
     assert len(sample) <= 12 and len(poses) == len(sample) + 1
-    world = World(scene)
+    world = World(scene, default_nav_settings())
     for pose, state in zip(poses, sample.states, strict=False):
         np.testing.assert_array_equal(state, world.state(pose))
     assert sample.g.shape == (len(sample), 17) and sample.importance.shape == (len(sample), 5)

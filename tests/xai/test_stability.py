@@ -11,6 +11,7 @@ import torch
 from study.nav import World
 from study.nav.geometry import Obstacle, Pose, Scene
 from study.policy.network import ActorNetwork
+from study.protocol import default_nav_settings
 from study.xai import AttributionError, Explainer, ground_truth
 from study.xai.stability import (
     PerturbationGrid,
@@ -124,7 +125,7 @@ def kinked_scene() -> Scene:
 
 def test_the_hand_built_ranking_flips_exactly_where_the_robot_moves_1_cm_ahead() -> None:
     explainer, scene = Explainer(kinked_actor()), kinked_scene()
-    world = World(scene)
+    world = World(scene, default_nav_settings())
     halt = scene.start
     reference = importance_at(explainer, world, [halt])[0]
     assert ground_truth(reference, scene.obstacle_ids).ranking == ("o1", "o2")
@@ -146,7 +147,7 @@ def test_the_hand_built_ranking_flips_exactly_where_the_robot_moves_1_cm_ahead()
 
 def test_start_stability_redrives_from_each_moved_start() -> None:
     explainer, scene = Explainer(kinked_actor()), kinked_scene()
-    world = World(scene)
+    world = World(scene, default_nav_settings())
     reference = importance_at(explainer, world, [scene.start])[0]
     # halt_step 0: the halt state is the start itself, so only the start 1 cm ahead flips.
     assert start_stability(explainer, world, 0, reference).ranking_kept == pytest.approx(5 / 6)
