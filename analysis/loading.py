@@ -21,9 +21,9 @@ import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 from analysis.errors import DataError
+from study.participants import PARTICIPANT_ID
 from study.recording.reader import part_files
 from study.recording.schema import (
-    PARTICIPANT_ID,
     SESSION_FILE,
     SchemaError,
     read_session,

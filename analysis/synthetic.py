@@ -21,6 +21,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from study.design.scenario_file import ScenarioSet
+from study.participants import participant_label
 from study.protocol import Protocol, load_protocol
 from study.recording.schema import (
     SCHEMA_VERSION,
@@ -88,7 +89,7 @@ def write_synthetic_study(
     orders = list(itertools.permutations(c.name for c in protocol.conditions))
     for p in range(n_participants):
         rng = np.random.default_rng([seed, p])
-        participant = f"P{p + 1:03d}"
+        participant = participant_label(p + 1)
         folder = participant_dir(root, study, participant)
         folder.mkdir(parents=True, exist_ok=False)
         order = orders[p % len(orders)]

@@ -6,6 +6,7 @@ to do about it, so the CLI can print it as a one-line reason.
 - :class:`ProtocolError`: a study protocol file is malformed.
 - :class:`SceneError`: a scenario or scene description is malformed.
 - :class:`PolicyError`: a policy file is missing or unusable.
+- :class:`ParticipantError`: a participant is not spelled like ``P007`` or ``7``.
 """
 
 from __future__ import annotations
@@ -31,3 +32,7 @@ class SceneError(StudyError):
 
 class PolicyError(StudyError):
     """A policy file is missing, unreadable or does not match the navigation state."""
+
+
+class ParticipantError(StudyError):
+    """A participant number or label is malformed (:mod:`study.participants`)."""

@@ -274,10 +274,10 @@ def run_ledger(args: argparse.Namespace) -> int:
         Ledger,
         Status,
         default_ledger_path,
-        parse_participant_number,
         uncovered_orders,
     )
     from study.design.orders import block_order, block_orders
+    from study.participants import parse_participant_number
     from study.protocol import DEFAULT_PROTOCOL_PATH, load_protocol
 
     protocol = load_protocol(args.protocol or DEFAULT_PROTOCOL_PATH)

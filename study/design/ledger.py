@@ -169,19 +169,6 @@ def study_name_problem(name: object) -> str | None:
     )
 
 
-def parse_participant_number(text: object) -> int:
-    """``P007``, ``p7``, ``7`` (or the int 7) -> 7; :class:`LedgerError` otherwise.
-
-    The one spelling of a participant for every command and the console.
-    """
-    if isinstance(text, int) and not isinstance(text, bool):
-        text = str(text)
-    match = re.fullmatch(r"[Pp]?0*(\d+)", text.strip()) if isinstance(text, str) else None
-    if match is None or int(match.group(1)) < 1:
-        raise LedgerError(f"participant {text!r} is not like P007 or 7; use a number from 1")
-    return int(match.group(1))
-
-
 def uncovered_orders(state: LedgerState, order_count: int) -> list[tuple[int, tuple[int, ...]]]:
     """Block orders (0-based index) not yet run by a completed session, with the numbers in
     progress that hold them, among the orders of every cycle the completed sessions reach.

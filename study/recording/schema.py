@@ -34,7 +34,6 @@ and the attribution figure stay vectorised without pivots or group-bys.
 from __future__ import annotations
 
 import json
-import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +43,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from study.errors import StudyError
+from study.participants import PARTICIPANT_ID
 
 SCHEMA_VERSION: Final = 1
 """Version of the recorded data format; raised only for incompatible changes."""
@@ -52,8 +52,6 @@ VERSION_KEY: Final = b"xvr.schema_version"
 TABLE_KEY: Final = b"xvr.table"
 
 SESSION_FILE: Final = "session.json"
-PARTICIPANT_ID: Final = re.compile(r"^P\d{3,}$")
-"""Participant ids: ``P`` and at least three digits (``P001``)."""
 
 PHASES: Final = ("training", "study")
 TRIAL_STATUSES: Final = ("completed", "aborted", "skipped", "repeated")

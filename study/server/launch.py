@@ -21,6 +21,7 @@ from typing import Any
 
 from study.errors import StudyError
 from study.nav.settings import NavSettings
+from study.participants import parse_participant_number, participant_label
 from study.protocol import DEFAULT_PROTOCOL_PATH, Protocol, load_protocol
 from study.server.app import ServerConfig, SessionRuntime, StudyServer, new_token
 from study.server.codec import PROTOCOL_VERSION
@@ -33,7 +34,6 @@ from study.server.plan import (
     PlannedTrial,
     SessionPlan,
     build_plan,
-    participant_label,
 )
 from study.server.session import (
     ControlAction,
@@ -50,9 +50,7 @@ log = logging.getLogger("study.server")
 
 
 def parse_participant(text: str | int) -> int:
-    """``P007``, ``p7`` or ``7`` -> 7 (:func:`study.design.ledger.parse_participant_number`)."""
-    from study.design.ledger import parse_participant_number
-
+    """``P007``, ``p7`` or ``7`` -> 7 (:func:`study.participants.parse_participant_number`)."""
     try:
         return parse_participant_number(text)
     except StudyError as exc:

@@ -31,11 +31,11 @@ from study.design.ledger import (
     study_name_problem,
 )
 from study.errors import StudyError
+from study.participants import participant_label
 from study.recording.reader import read_table
 from study.recording.schema import SESSION_FILE, SchemaError, participant_dir, read_session
 from study.recording.writer import FINAL_TRIAL_STATUSES
 from study.server.ownership import StudyLock, busy_message, live_holder
-from study.server.plan import participant_label
 
 if TYPE_CHECKING:
     from study.server.app import StudyServer

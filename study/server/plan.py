@@ -14,6 +14,7 @@ from typing import Protocol as TypingProtocol
 
 from study.design.orders import ParticipantPlan
 from study.nav.geometry import Pose, Scene
+from study.participants import participant_label
 from study.protocol import Condition, Protocol
 
 
@@ -111,11 +112,6 @@ def trial_id(phase: str, block: int, trial_in_block: int, trial_index: int) -> s
     if phase == "training":
         return f"T{trial_index}"
     return f"B{block}-T{trial_in_block:02d}"
-
-
-def participant_label(number: int) -> str:
-    """``P007`` for participant 7 (the recorded folder name)."""
-    return f"P{number:03d}"
 
 
 def build_plan(

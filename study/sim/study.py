@@ -17,10 +17,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from study.participants import participant_label
 from study.recording.errors import ParticipantExistsError
 from study.recording.reader import read_table
 from study.recording.schema import read_session
-from study.server.plan import PlannedQuestionnaire, SessionPlan, participant_label
+from study.server.plan import PlannedQuestionnaire, SessionPlan
 from study.sim.errors import SimulationError
 from study.sim.headset import HeadsetCore, HeadsetOptions, HeadsetStats, run_headset
 from study.sim.participant import DEFAULT_MODEL_PATH, SimulatedParticipant, load_model

@@ -11,7 +11,6 @@ from study.server.plan import (
     PlannedQuestionnaire,
     PlannedTrial,
     build_plan,
-    participant_label,
     trial_id,
 )
 
@@ -49,7 +48,6 @@ def test_a_participant_walks_the_procedure_of_spec_8(scenario_set: ScenarioSet) 
             assert t.object_ids == ("o1", "o2", "o3", "o4", "o5")
 
 
-def test_ids_and_labels() -> None:
+def test_trial_ids() -> None:
     assert trial_id("training", 0, 2, 2) == "T2"
     assert trial_id("study", 3, 7, 31) == "B3-T07"
-    assert participant_label(7) == "P007" and participant_label(124) == "P124"
