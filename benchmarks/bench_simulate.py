@@ -1,9 +1,9 @@
 """Benchmark: the 24-participant simulated study (``xvr simulate``) end to end.
 
-Run ``python benchmarks/bench_simulate.py [--participants 24] [--synthetic]``.
+Run ``PYTHONPATH=. python benchmarks/bench_simulate.py [--participants 24] [--synthetic]``.
 It uses the shipped scenario file and policy when they exist (exactly what
 ``xvr simulate`` runs), else (or with ``--synthetic``) the same-size synthetic
-study of :mod:`study.sim.synthetic`. Prints the wall time, CPU time of this
+study of :mod:`tests.fixtures`. Prints the wall time, CPU time of this
 process and the summary; results go in benchmarks/README.md.
 """
 
@@ -19,7 +19,7 @@ from pathlib import Path
 from study.design import DEFAULT_SCENARIOS_PATH
 from study.policy.network import DEFAULT_POLICY_DIR
 from study.sim.study import SimulationSettings, simulate_async
-from study.sim.synthetic import synthetic_inputs
+from tests.fixtures import synthetic_inputs
 
 
 def main() -> None:

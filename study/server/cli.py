@@ -121,7 +121,6 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from study.design import Ledger, default_ledger_path
-    from study.participants import participant_label
     from study.protocol import load_protocol
     from study.server.adb import find_adb
     from study.server.launch import (

@@ -69,7 +69,7 @@ def open_quest(client_browser: Any, artifacts: Path) -> Iterator[Callable[..., Q
 
 def make_study(tmp_path: Path, trials_per_block: int, clock_speed: float) -> ClientStudy:
     """A server for one participant with a short synthetic study (or the shipped one at 12)."""
-    from study.sim.synthetic import reduced_protocol, synthetic_inputs
+    from tests.fixtures import reduced_protocol, synthetic_inputs
 
     inputs = synthetic_inputs(reduced_protocol(tmp_path, trials_per_block), study="clienttest")
     return ClientStudy(LoopThread(), inputs, tmp_path / "raw", "clienttest", clock_speed)

@@ -244,7 +244,7 @@ class LiveStudy:
 def start_live_study(tmp_path: Path, host: str) -> Iterator[LiveStudy]:
     """One participant's real session (2 trials per block, synthetic scenarios, random policy)."""
     from study.server.launch import start_study_server
-    from study.sim.synthetic import reduced_protocol, synthetic_inputs
+    from tests.fixtures import reduced_protocol, synthetic_inputs
 
     inputs = synthetic_inputs(reduced_protocol(tmp_path, trials_per_block=2), study="consoletest")
     data_dir = tmp_path / "raw"
@@ -276,7 +276,7 @@ def lab_network_study(tmp_path: Path) -> Iterator[LiveStudy]:
 def lobby_study(tmp_path: Path) -> Iterator[LiveStudy]:
     """``xvr serve`` without ``--participant``: no session until the console starts one."""
     from study.server.launch import start_lobby_server
-    from study.sim.synthetic import reduced_protocol, synthetic_inputs
+    from tests.fixtures import reduced_protocol, synthetic_inputs
 
     inputs = synthetic_inputs(reduced_protocol(tmp_path, trials_per_block=2), study="lobbytest")
     data_dir, ledger_dir = tmp_path / "raw", tmp_path / "ledger"

@@ -85,7 +85,7 @@ def test_local_names_bound_to_one_address_name_it_and_loopback() -> None:
 @pytest.mark.network
 def test_https_server_serves_page_and_wss_with_the_pinned_certificate(tmp_path: Path) -> None:
     from study.server.launch import start_study_server
-    from study.sim.synthetic import reduced_protocol, synthetic_inputs
+    from tests.fixtures import reduced_protocol, synthetic_inputs
 
     cert = ensure_certificate(tmp_path / "certs", local_names("127.0.0.1"))
     inputs = synthetic_inputs(reduced_protocol(tmp_path, trials_per_block=1), study="tlstest")

@@ -11,7 +11,7 @@ from study.cli import main
 from study.design import DEFAULT_SCENARIOS_PATH, load_scenarios
 from study.protocol import DEFAULT_PROTOCOL_PATH, load_protocol
 from study.server.launch import scenario_mismatches
-from study.sim.synthetic import reduced_protocol
+from tests.fixtures import reduced_protocol
 
 
 def edited_protocol(folder: Path, **design: int) -> Path:

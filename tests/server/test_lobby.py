@@ -26,7 +26,7 @@ from study.server.lobby import (
     check_study_name,
 )
 from study.server.session import Phase
-from study.sim.synthetic import reduced_protocol, synthetic_inputs
+from tests.fixtures import reduced_protocol, synthetic_inputs
 from tests.server.helpers import TOKEN, hello
 
 

@@ -123,7 +123,7 @@ def test_lock_holds_for_the_server_and_is_freed_at_stop(tmp_path: Path) -> None:
     import asyncio
 
     from study.server.launch import start_study_server
-    from study.sim.synthetic import synthetic_inputs
+    from tests.fixtures import synthetic_inputs
 
     inputs = synthetic_inputs(study="owned")
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from study.server.launch import StudyInputs
-from study.sim.synthetic import reduced_protocol, synthetic_inputs
+from tests.fixtures import reduced_protocol, synthetic_inputs
 
 
 @pytest.fixture

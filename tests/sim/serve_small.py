@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 from study.server.launch import confirm_consent, start_study_server
-from study.sim.synthetic import synthetic_inputs
+from tests.fixtures import synthetic_inputs
 
 
 async def serve(root: Path, protocol: Path, port: int, token: str, resume: bool) -> None:

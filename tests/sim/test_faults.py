@@ -18,7 +18,7 @@ from study.server.launch import plan_for
 from study.sim.headset import HeadsetCore, HeadsetOptions, HeadsetStats, run_headset
 from study.sim.participant import SimulatedParticipant, load_model
 from study.sim.study import SimulationSettings, dataset_problems, simulate_async
-from study.sim.synthetic import reduced_protocol, synthetic_inputs
+from tests.fixtures import reduced_protocol, synthetic_inputs
 
 REPO = Path(__file__).resolve().parents[2]
 

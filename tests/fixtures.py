@@ -1,4 +1,8 @@
-"""A synthetic study for tests and benchmarks: no shipped scenario file or trained policy needed.
+"""Test fixtures: a synthetic study for tests and benchmarks, no shipped scenario file or policy.
+
+Not part of the package (no shipped command needs them): the server, sim,
+console and client tests and ``benchmarks/bench_simulate.py`` import them
+from here.
 
 Random five-object scenes from the scenario generator's distribution (goal
 3-5 m ahead, facing it) stand in for the scenario file, and a seeded random
