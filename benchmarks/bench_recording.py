@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from study.nav.worlds import random_scene
-from study.recording.writer import SessionRecorder, example_info
+from study.recording.folders import example_info
+from study.recording.writer import SessionRecorder
 from study.sim.headset import HeadsetCore
 from study.sim.participant import SimulatedParticipant, TrialView, load_model
 from tests.recording.helpers import record_full_trial

@@ -1,4 +1,5 @@
-"""Durable file primitives: atomic replace and an fsynced append-only log.
+"""Durable file primitives: atomic replace (bytes or a parquet table) and an fsynced
+append-only log of strict JSON lines.
 
 A file written by :func:`write_atomic` is either absent or complete on disk:
 the bytes go to a temporary file in the same folder, which is flushed,
@@ -15,6 +16,9 @@ import os
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 TEMP_SUFFIX = ".tmp"
 """Suffix of files being written; a leftover one is an unfinished write and is ignored."""
@@ -46,6 +50,13 @@ def write_atomic(path: Path, data: bytes) -> None:
         temp.unlink(missing_ok=True)
         raise
     fsync_dir(path.parent)
+
+
+def write_table_atomic(path: Path, table: pa.Table) -> None:
+    """Write ``table`` as a parquet file at ``path`` with :func:`write_atomic`."""
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    write_atomic(path, sink.getvalue().to_pybytes())
 
 
 def make_dirs_durable(folder: Path) -> None:

@@ -15,7 +15,13 @@ the call that records it returns, so a crash loses at most the trial in
 progress. A part's name is its record's key, so a record whose key is already
 on disk is not written again, and nothing is ever overwritten.
 
+The parts around the recorder have their own modules: the event log
+(:mod:`study.recording.events`), the folder and ``session.json``
+(:mod:`study.recording.folders`), what a resume continues from
+(:mod:`study.recording.resume`).
+
 >>> import tempfile
+>>> from study.recording.folders import example_info
 >>> root = tempfile.mkdtemp()
 >>> recorder = SessionRecorder.open(root, "demo", "P001", info=example_info())
 >>> recorder.log_event("headset", "hello", {"device": "sim"}, key="headset:0")
@@ -27,15 +33,11 @@ True
 
 from __future__ import annotations
 
-import contextlib
 import datetime as dt
-import json
-import platform
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cache
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -44,110 +46,38 @@ import pyarrow.parquet as pq
 
 from study.forms import demographics_problem, freeform_problem, questionnaire_problem
 from study.protocol import DemographicField, FreeformQuestion, Questionnaire
-from study.recording.durable import (
-    AppendLog,
-    fsync_dir,
-    json_safe,
-    make_dirs_durable,
-    read_json_lines,
-    write_atomic,
-)
+from study.recording.durable import json_safe, write_table_atomic
 from study.recording.errors import (
-    NothingToResumeError,
     ParticipantExistsError,
     RecordingError,
     RecordValidationError,
 )
-from study.recording.reader import read_table
+from study.recording.events import EventLog
+from study.recording.folders import (
+    create_folder,
+    exists_message,
+    new_session,
+    now_iso,
+    write_session,
+)
+from study.recording.resume import ResumePoint, TrialKey, read_resume_point, resumable_session
 from study.recording.schema import (
     BLOCK_KEYS,
     EVENT_SOURCES,
     IDENTITY,
     PHASES,
-    SCHEMA_VERSION,
-    SESSION_FILE,
     TABLES,
     TRIAL_KEYS,
     TRIAL_STATUSES,
     SchemaError,
     build_table,
     participant_dir,
-    read_session,
 )
-
-EVENTS_LOG = "events.jsonl"
-INFO_KEYS = ("protocol_hash", "policy_hash", "scenario_set_hash", "block_order", "seeds")
-"""What the caller of :meth:`SessionRecorder.open` states about a new session."""
-EVENT_SYNC_INTERVAL_S = 0.25
-"""Longest time a logged event waits for its fsync (see :meth:`SessionRecorder.log_event`)."""
-FINAL_TRIAL_STATUSES = frozenset({"completed", "skipped"})
-"""Statuses after which a trial is not presented again."""
 
 _IDENTITY_NAMES = tuple(c.name for c in IDENTITY)
 _TRIAL_KEY_NAMES = tuple(c.name for c in TRIAL_KEYS if c.name not in _IDENTITY_NAMES)
 _BEGIN_NAMES = (*_TRIAL_KEY_NAMES, "scenario_set", "object_ids")
 _BLOCK_KEY_NAMES = tuple(c.name for c in BLOCK_KEYS if c.name not in _IDENTITY_NAMES)
-
-
-@dataclass(frozen=True)
-class TrialKey:
-    """One trial attempt: (phase, trial_index, attempt) within a participant."""
-
-    phase: str
-    trial_index: int
-    attempt: int
-
-    @classmethod
-    def of(cls, row: Mapping[str, Any]) -> TrialKey:
-        return cls(str(row["phase"]), int(row["trial_index"]), int(row["attempt"]))
-
-    @property
-    def part_name(self) -> str:
-        """Part file name; sorts training before study, then by trial and attempt."""
-        order = PHASES.index(self.phase) + 1
-        return f"part-{order}-{self.phase}-{self.trial_index:03d}-a{self.attempt:02d}.parquet"
-
-
-@dataclass(frozen=True)
-class ResumePoint:
-    """What a resumed participant folder already holds.
-
-    ``interrupted`` is the attempt that was in progress when the session
-    stopped; it is now recorded as ``aborted`` and the session presents the
-    trial again as attempt ``interrupted["attempt"] + 1``.
-    """
-
-    trials: tuple[dict[str, Any], ...]
-    interrupted: dict[str, Any] | None
-    questionnaire_blocks: frozenset[int]
-    demographics_done: bool
-    freeform_done: bool
-    consent_confirmed: bool
-    """Whether the event log holds the experimenter's consent confirmation."""
-
-    @property
-    def last_trial(self) -> dict[str, Any] | None:
-        """The last recorded trial attempt in session order (None before the first)."""
-        return self.trials[-1] if self.trials else None
-
-    def is_done(self, phase: str, trial_index: int) -> bool:
-        """Whether the trial has a completed or skipped attempt (so it is not presented again)."""
-        return any(
-            t["phase"] == phase
-            and t["trial_index"] == trial_index
-            and t["status"] in FINAL_TRIAL_STATUSES
-            for t in self.trials
-        )
-
-    def next_attempt(self, phase: str, trial_index: int) -> int:
-        """The attempt number the trial gets when presented next."""
-        attempts = [
-            int(t["attempt"])
-            for t in self.trials
-            if t["phase"] == phase and t["trial_index"] == trial_index
-        ]
-        return max(attempts, default=0) + 1
-
 
 TRIAL_TIMES = ("t_shown", "t_start", "t_drive_end")
 """Times of an attempt logged as they happen, so an attempt cut short keeps them."""
@@ -158,39 +88,6 @@ class _OpenTrial:
     keys: dict[str, Any]
     steps: list[dict[str, Any]] = field(default_factory=list)
     times: dict[str, float] = field(default_factory=dict)
-
-
-def now_iso() -> str:
-    """The wall clock in ISO 8601 UTC with a ``Z``."""
-    return dt.datetime.now(dt.UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
-
-
-def software_versions() -> dict[str, str]:
-    """Versions of the software that shapes recorded data."""
-    versions = {"python": platform.python_version()}
-    for distribution, name in (
-        ("immersive-xai-study", "xvr"),
-        ("numpy", "numpy"),
-        ("pyarrow", "pyarrow"),
-        ("torch", "torch"),
-        ("aiohttp", "aiohttp"),
-    ):
-        try:
-            versions[name] = metadata.version(distribution)
-        except metadata.PackageNotFoundError:
-            continue
-    return versions
-
-
-def example_info() -> dict[str, Any]:
-    """A session description for examples and tests (hashes are placeholders)."""
-    return {
-        "protocol_hash": "sha256:protocol",
-        "policy_hash": "sha256:policy",
-        "scenario_set_hash": "sha256:scenarios",
-        "block_order": ["None", "XAI", "Lidar", "XAI+Lidar"],
-        "seeds": {"study_seed": 2024, "trial_order_seed": 1},
-    }
 
 
 class SessionRecorder:
@@ -210,15 +107,7 @@ class SessionRecorder:
         self._identity = {"study": self.study, "participant": self.participant}
         started = dt.datetime.fromisoformat(session["started_at"].replace("Z", "+00:00"))
         self._clock_origin = time.monotonic() - (dt.datetime.now(dt.UTC) - started).total_seconds()
-        records = list(read_json_lines(folder / EVENTS_LOG))
-        self._next_seq = max((int(r["seq"]) for r in records), default=-1) + 1
-        self._event_keys = {r["key"] for r in records if r.get("key") is not None}
-        self._consent_in_log_at_open = any(_is_consent(r) for r in records)
-        self._begun_in_log_at_open = _last_unrecorded_begin(records)
-        self._flushed_seq = _flushed_event_seq(folder)
-        self._pending_events = [r for r in records if int(r["seq"]) > self._flushed_seq]
-        self._log = AppendLog(folder / EVENTS_LOG)
-        self._last_sync = time.monotonic()
+        self._events = EventLog(folder, self._identity)
         self._open_trial: _OpenTrial | None = None
         self._closed = False
 
@@ -236,7 +125,7 @@ class SessionRecorder:
     ) -> SessionRecorder:
         """Start a participant's session, or with ``resume=True`` continue a recorded one.
 
-        A new session needs ``info`` with :data:`INFO_KEYS` (``software`` is
+        A new session needs ``info`` with :data:`~study.recording.folders.INFO_KEYS` (``software`` is
         filled in if absent). Starting a participant whose folder already
         holds data raises :class:`ParticipantExistsError`. On resume, ``info``
         (if given) must name the same protocol, policy, scenario set, order and
@@ -250,77 +139,31 @@ class SessionRecorder:
         if resume:
             return cls._resume(folder, info)
         if folder.exists() and any(folder.iterdir()):
-            raise ParticipantExistsError(folder, _exists_message(folder))
-        if info is None:
-            raise RecordingError(f"a new session needs its description: {list(INFO_KEYS)}")
-        missing = [k for k in INFO_KEYS if k not in info]
-        if missing:
-            raise RecordingError(f"the session description lacks {missing}")
-        session: dict[str, Any] = {
-            "schema_version": SCHEMA_VERSION,
-            "study": study,
-            "participant": participant,
-            **{k: info[k] for k in INFO_KEYS},
-            "software": dict(info.get("software") or software_versions()),
-            "started_at": now_iso(),
-            "ended_at": None,
-            "status": "in_progress",
-            "resumed_at": [],
-        }
-        extra = {k: v for k, v in info.items() if k not in session and k != "software"}
-        session.update(extra)
-        make_dirs_durable(folder)
-        for name in ("trials", "steps", "questionnaire", "events"):
-            (folder / name).mkdir(exist_ok=True)
-        fsync_dir(folder)
-        _write_session(folder, session)
+            raise ParticipantExistsError(folder, exists_message(folder))
+        session = new_session(study, participant, info)
+        create_folder(folder)
+        write_session(folder, session)
         recorder = cls(folder, session, None)
         recorder.log_event("recorder", "session_started", {"participant": participant})
         return recorder
 
     @classmethod
     def _resume(cls, folder: Path, info: Mapping[str, Any] | None) -> SessionRecorder:
-        if not (folder / SESSION_FILE).is_file():
-            raise NothingToResumeError(
-                f"{folder} holds no recorded session to resume; start it without --resume"
-            )
-        try:
-            session = read_session(folder)
-        except SchemaError as exc:
-            raise RecordingError(f"cannot resume: {exc}") from exc
-        if session["status"] == "completed":
-            raise RecordingError(
-                f"{folder}: the session of {session['participant']} is already completed; "
-                "there is nothing to resume"
-            )
-        if info is not None:
-            changed = [k for k in INFO_KEYS if k in info and info[k] != session[k]]
-            if changed:
-                raise RecordingError(
-                    f"{folder}: cannot resume with a different {', '.join(changed)} than the "
-                    "recorded session; resume with the files it was started with"
-                )
+        session = resumable_session(folder, info)
         session["status"] = "in_progress"
         session["ended_at"] = None
         session.setdefault("resumed_at", []).append(now_iso())
-        _write_session(folder, session)
+        write_session(folder, session)
         recorder = cls(folder, session, None)
         interrupted = recorder._abort_interrupted_trial()
-        trials = read_table(folder, "trials").to_pylist()
-        questionnaire = read_table(folder, "questionnaire").column("block").to_pylist()
-        recorder.resume_point = ResumePoint(
-            trials=tuple(sorted(trials, key=lambda t: TrialKey.of(t).part_name)),
-            interrupted=interrupted,
-            questionnaire_blocks=frozenset(int(b) for b in questionnaire),
-            demographics_done=(folder / "demographics.parquet").is_file(),
-            freeform_done=(folder / "freeform.parquet").is_file(),
-            consent_confirmed=recorder._consent_in_log_at_open,
+        recorder.resume_point = point = read_resume_point(
+            folder, interrupted, consent_confirmed=recorder._events.consent_logged
         )
         recorder.log_event(
             "recorder",
             "session_resumed",
             {
-                "recorded_trials": len(trials),
+                "recorded_trials": len(point.trials),
                 "interrupted": None if interrupted is None else _key_dict(interrupted),
             },
         )
@@ -328,7 +171,7 @@ class SessionRecorder:
 
     def _abort_interrupted_trial(self) -> dict[str, Any] | None:
         """Record the attempt begun but never ended (a crash) as aborted; return its row."""
-        begun = self._begun_in_log_at_open
+        begun = self._events.unrecorded_begin
         if begun is None or self._trial_on_disk(TrialKey.of(begun)):
             return None
         row = {**begun, "status": "aborted", "revisions": 0}
@@ -356,7 +199,7 @@ class SessionRecorder:
         ``key`` identifies a client event (e.g. ``"headset:<seq>"``) so that a
         resend after a reconnect is logged once. The line is fsynced when
         ``durable`` is true; by default (None) lines are group-committed: fsynced
-        when :data:`EVENT_SYNC_INTERVAL_S` has passed since the last fsync, and
+        when :data:`~study.recording.events.EVENT_SYNC_INTERVAL_S` has passed since the last fsync, and
         always with the next trial, questionnaire or form record. The log
         becomes parquet parts of the events table at each questionnaire and
         form, and at the end (:meth:`flush_events`). So states
@@ -366,53 +209,12 @@ class SessionRecorder:
         self._check_open()
         if source not in EVENT_SOURCES:
             raise RecordValidationError(f"event source {source!r} is not one of {EVENT_SOURCES}")
-        if key is not None and key in self._event_keys:
-            return None
-        seq = self._next_seq
-        record = {
-            "seq": seq,
-            "t": self.now() if t is None else float(t),
-            "wall_time": now_iso(),
-            "source": source,
-            "kind": kind,
-            "payload": json_safe(dict(payload)),
-        }
-        if key is not None:
-            record["key"] = key
-        now = time.monotonic()
-        sync = durable if durable is not None else now - self._last_sync >= EVENT_SYNC_INTERVAL_S
-        self._log.append(record, sync=sync)  # whole or not at all: a failed line can be retried
-        if key is not None:
-            self._event_keys.add(key)
-        if sync:
-            self._last_sync = now
-        self._next_seq += 1
-        self._pending_events.append(record)
-        return seq
+        when = self.now() if t is None else float(t)
+        return self._events.append(source, kind, payload, t=when, key=key, durable=durable)
 
     def flush_events(self) -> None:
         """Write the events logged since the last flush as one parquet part."""
-        if not self._pending_events:
-            return
-        self._log.sync()
-        self._last_sync = time.monotonic()
-        records = self._pending_events
-        first, last = int(records[0]["seq"]), int(records[-1]["seq"])
-        columns = {
-            **{name: [value] * len(records) for name, value in self._identity.items()},
-            "seq": [int(r["seq"]) for r in records],
-            "t": [float(r["t"]) for r in records],
-            "wall_time": [
-                dt.datetime.fromisoformat(r["wall_time"].replace("Z", "+00:00")) for r in records
-            ],
-            "source": [r["source"] for r in records],
-            "kind": [r["kind"] for r in records],
-            "payload": [json.dumps(r["payload"], separators=(",", ":")) for r in records],
-        }
-        table = build_table("events", columns)
-        _write_part(self.folder / "events" / f"part-{first:06d}-{last:06d}.parquet", table)
-        self._flushed_seq = last
-        self._pending_events = []
+        self._events.flush()
 
     # -- trials ----------------------------------------------------------------------------
 
@@ -510,8 +312,8 @@ class SessionRecorder:
         trial_table = self._build("trials", [row])
         steps_table = self._build("steps", [{**keys, **s} for s in steps]) if steps else None
         if steps_table is not None:
-            _write_part(self.folder / "steps" / key.part_name, steps_table)
-        _write_part(self.folder / "trials" / key.part_name, trial_table)
+            write_table_atomic(self.folder / "steps" / key.part_name, steps_table)
+        write_table_atomic(self.folder / "trials" / key.part_name, trial_table)
         self.log_event(
             "recorder", "trial_recorded", {**_key_dict(row), "status": row["status"]}, durable=True
         )
@@ -559,7 +361,7 @@ class SessionRecorder:
                     "t": t,
                 }
             )
-        _write_part(path, self._build("questionnaire", rows))
+        write_table_atomic(path, self._build("questionnaire", rows))
         self.log_event("recorder", "questionnaire_recorded", {"block": int(keys["block"])})
         self.flush_events()
         return True
@@ -580,7 +382,7 @@ class SessionRecorder:
             value = answers[f.id]
             number = float(value) if f.type == "integer" else None
             rows.append({**self._identity, "field": f.id, "value": str(value), "number": number})
-        _write_part(path, self._build("demographics", rows))
+        write_table_atomic(path, self._build("demographics", rows))
         self.log_event("recorder", "demographics_recorded", {})
         self.flush_events()
         return True
@@ -604,7 +406,7 @@ class SessionRecorder:
             {**self._identity, "question": q.id, "text": q.text, "answer": answers[q.id], "t": t}
             for q in questions
         ]
-        _write_part(path, self._build("freeform", rows))
+        write_table_atomic(path, self._build("freeform", rows))
         self.log_event("recorder", "freeform_recorded", {})
         self.flush_events()
         return True
@@ -620,7 +422,7 @@ class SessionRecorder:
         known = self.session.setdefault("headsets", [])
         if entry not in known:
             known.append(entry)
-            _write_session(self.folder, self.session)
+            write_session(self.folder, self.session)
 
     # -- closing ---------------------------------------------------------------------------
 
@@ -633,15 +435,14 @@ class SessionRecorder:
         self.flush_events()
         self.session["status"] = status
         self.session["ended_at"] = now_iso()
-        _write_session(self.folder, self.session)
+        write_session(self.folder, self.session)
         self.close()
 
     def close(self) -> None:
         """Flush and close without ending the session (it stays resumable)."""
         if self._closed:
             return
-        self.flush_events()
-        self._log.close()
+        self._events.close()
         self._closed = True
 
     def _check_open(self) -> None:
@@ -689,56 +490,6 @@ def _culprit(name: str, columns: Mapping[str, list[Any]], error: Exception) -> s
     return str(error)
 
 
-ABORTED_DIR = "aborted"
-"""Where a study keeps the folders of aborted sessions whose number was given out again."""
-
-
-def set_aside_aborted(folder: Path) -> Path | None:
-    """Move an aborted session's folder to ``<study>/aborted/<id>-<n>``, losing nothing.
-
-    The order ledger frees an aborted participant's number (its block order)
-    for the next person; their session needs the folder name, so the aborted
-    recording moves aside, whole, by one atomic rename. Returns the new place,
-    or None when ``folder`` does not exist. A folder whose session is not
-    ``aborted`` is left alone (the recorder then refuses to overwrite it).
-    """
-    if not folder.exists():
-        return None
-    try:
-        status = read_session(folder)["status"]
-    except SchemaError:
-        return None
-    if status != "aborted":
-        return None
-    retired = folder.parent / ABORTED_DIR
-    make_dirs_durable(retired)
-    attempt = 1
-    while (retired / f"{folder.name}-{attempt}").exists():
-        attempt += 1
-    target = retired / f"{folder.name}-{attempt}"
-    folder.rename(target)
-    fsync_dir(folder.parent)
-    fsync_dir(retired)
-    return target
-
-
-def _exists_message(folder: Path) -> str:
-    status = "unknown status"
-    with contextlib.suppress(SchemaError):
-        status = read_session(folder)["status"]
-    trials = len(list((folder / "trials").glob("*.parquet")))
-    return (
-        f"{folder} already holds a session ({status}, {trials} trial attempts recorded); "
-        "recorded data is never overwritten: pass --resume to continue it, "
-        "or choose another participant id"
-    )
-
-
-def _write_session(folder: Path, session: Mapping[str, Any]) -> None:
-    text = json.dumps(session, indent=2, ensure_ascii=False) + "\n"
-    write_atomic(folder / SESSION_FILE, text.encode("utf-8"))
-
-
 @cache
 def warm_up() -> None:
     """Pay the first parquet write's one-time cost now, before the session runs.
@@ -750,45 +501,6 @@ def warm_up() -> None:
     """
     table = build_table("demographics", {c.name: [] for c in TABLES["demographics"]})
     pq.write_table(table, pa.BufferOutputStream())
-
-
-def _write_part(path: Path, table: pa.Table) -> None:
-    sink = pa.BufferOutputStream()
-    pq.write_table(table, sink)
-    write_atomic(path, sink.getvalue().to_pybytes())
-
-
-def _last_unrecorded_begin(records: list[dict[str, Any]]) -> dict[str, Any] | None:
-    """The keys of the last ``trial_begin`` in the log that no ``trial_recorded`` follows,
-    with the times logged for it (``t_shown`` from the begin, then ``trial_time`` lines)."""
-    begun: dict[str, Any] | None = None
-    for record in records:
-        if record["source"] != "recorder":
-            continue
-        if record["kind"] == "trial_begin":
-            begun = {**record["payload"], "t_shown": float(record["t"])}
-        elif record["kind"] == "trial_time" and begun is not None:
-            begun[str(record["payload"]["name"])] = float(record["t"])
-        elif record["kind"] == "trial_recorded":
-            begun = None
-    return begun
-
-
-def _is_consent(record: Mapping[str, Any]) -> bool:
-    """Whether an event-log record is the experimenter's consent confirmation."""
-    payload = record.get("payload")
-    return (
-        record.get("source") == "console"
-        and record.get("kind") == "control"
-        and isinstance(payload, Mapping)
-        and payload.get("action") == "consent"
-    )
-
-
-def _flushed_event_seq(folder: Path) -> int:
-    """The last seq already in a parquet part of the events table (-1 if none)."""
-    lasts = [int(p.stem.rsplit("-", 1)[1]) for p in (folder / "events").glob("part-*.parquet")]
-    return max(lasts, default=-1)
 
 
 def _only(values: Mapping[str, Any], names: Sequence[str], what: str) -> dict[str, Any]:

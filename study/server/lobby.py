@@ -33,8 +33,8 @@ from study.design.ledger import (
 from study.errors import StudyError
 from study.participants import participant_label
 from study.recording.reader import read_table
+from study.recording.resume import FINAL_TRIAL_STATUSES
 from study.recording.schema import SESSION_FILE, SchemaError, participant_dir, read_session
-from study.recording.writer import FINAL_TRIAL_STATUSES
 from study.server.ownership import StudyLock, busy_message, live_holder
 
 if TYPE_CHECKING:
@@ -68,7 +68,7 @@ def admission_problem(
     ``recorded`` is the status in the participant's ``session.json``
     (``in_progress``, ``completed``, ``aborted``) or None when nothing is
     recorded. An aborted recording does not block a new session: it is moved
-    aside first (:func:`study.recording.writer.set_aside_aborted`).
+    aside first (:func:`study.recording.folders.set_aside_aborted`).
     """
     label = participant_label(number)
     status = ledger.status(number)
@@ -429,7 +429,7 @@ class SessionLobby:
         command line). Refused (:class:`LobbyError`) while another session runs,
         or when the participant cannot be started (:func:`admission_problem`).
         """
-        from study.recording.writer import set_aside_aborted
+        from study.recording.folders import set_aside_aborted
         from study.server.launch import note_start, open_runtime
 
         if self.server is None:

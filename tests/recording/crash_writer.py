@@ -17,7 +17,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from helpers import record_full_trial
 
-from study.recording.writer import SessionRecorder, example_info
+from study.recording.folders import example_info
+from study.recording.writer import SessionRecorder
 
 PACE_S = 0.08  # 48 trials take > 3.8 s, longer than the test waits for a mid-write moment
 

@@ -20,9 +20,11 @@ from study.recording.errors import (
     RecordingError,
     RecordValidationError,
 )
+from study.recording.folders import example_info
 from study.recording.reader import read_table
+from study.recording.resume import TrialKey
 from study.recording.schema import SCHEMA_VERSION, VERSION_KEY, read_session, validate_table
-from study.recording.writer import SessionRecorder, TrialKey, example_info
+from study.recording.writer import SessionRecorder
 from tests.recording.helpers import outcome, record_full_trial, step_row, trial_keys
 
 PROTOCOL = load_protocol()
@@ -292,7 +294,7 @@ def test_a_torn_last_log_line_is_cut_before_the_log_grows(tmp_path: Path) -> Non
 def test_an_aborted_session_moves_aside_whole_so_its_number_can_be_given_out_again(
     tmp_path: Path,
 ) -> None:
-    from study.recording.writer import set_aside_aborted
+    from study.recording.folders import set_aside_aborted
 
     folder = tmp_path / "demo" / "P003"
     assert set_aside_aborted(folder) is None  # nothing recorded yet
@@ -346,7 +348,8 @@ def test_a_session_imports_nothing_after_the_recorder_opens(tmp_path: Path) -> N
 import sys
 import numpy.random  # the test's own trial rows use it
 from study.protocol import load_protocol
-from study.recording.writer import SessionRecorder, example_info
+from study.recording.folders import example_info
+from study.recording.writer import SessionRecorder
 sys.path.insert(0, {str(Path(__file__).resolve().parents[2])!r})
 from tests.recording.helpers import record_full_trial
 protocol = load_protocol()

@@ -12,8 +12,9 @@ from typing import Any
 import aiohttp
 import pytest
 
+from study.recording.folders import example_info
 from study.recording.reader import read_table
-from study.recording.writer import SessionRecorder, example_info
+from study.recording.writer import SessionRecorder
 from study.server.app import ServerConfig, SessionRuntime, StudyServer
 from study.server.codec import Codec
 from study.server.hub import SessionHub

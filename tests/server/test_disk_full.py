@@ -21,8 +21,9 @@ import aiohttp
 import pytest
 
 from study.recording.durable import read_json_lines
+from study.recording.folders import example_info
 from study.recording.reader import read_table
-from study.recording.writer import SessionRecorder, example_info
+from study.recording.writer import SessionRecorder
 from study.server.app import ServerConfig, SessionRuntime, StudyServer
 from study.server.hub import SessionHub
 from study.server.session import Session

@@ -21,8 +21,9 @@ from typing import Any
 
 import pytest
 
+from study.recording.folders import example_info
 from study.recording.reader import read_table
-from study.recording.writer import SessionRecorder, example_info
+from study.recording.writer import SessionRecorder
 from study.server.codec import (
     MAX_FRAME_BYTES,
     ClientEvent,

@@ -12,7 +12,8 @@ import pytest
 from scipy import stats
 
 from study.recording.errors import RecordValidationError
-from study.recording.writer import SessionRecorder, example_info
+from study.recording.folders import example_info
+from study.recording.writer import SessionRecorder
 from study.server.codec import Codec
 from study.server.plan import PlannedTrial
 from study.server.records import (
@@ -473,8 +474,9 @@ def test_heartbeats_are_acknowledged_and_show_the_round_trip_to_the_console(
 def test_a_trial_cut_short_by_a_crash_is_recorded_with_its_shown_and_start_times(
     ctx: SessionContext, codec: Codec, tmp_path: Any
 ) -> None:
+    from study.recording.folders import example_info
     from study.recording.reader import read_table
-    from study.recording.writer import SessionRecorder, example_info
+    from study.recording.writer import SessionRecorder
     from study.server.records import apply_records
 
     session, headset = fresh(ctx)
