@@ -1,8 +1,9 @@
 """The thin asyncio server: aiohttp WebSockets around the sans-I/O codec and session.
 
-``/ws/headset`` speaks ``protocols/headset-protocol.md``; the console's
-routes come from ``study.console.add_console_routes(app, hub)`` when that
-module exists. Everything the study decides happens in
+``/ws/headset`` speaks ``protocols/headset-protocol.md``. The experimenter
+console is a view on the server's hub: whoever assembles a server passes its
+routes (``StudyServer(..., console=study.console.add_console_routes)``), so
+this package never imports the console. Everything the study decides happens in
 :mod:`study.server.session`; this module only moves frames, stamps times,
 writes records (in a worker thread, before the messages they precede are
 sent) and keeps one live connection per session.
@@ -13,7 +14,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import errno
-import importlib
 import itertools
 import logging
 import secrets
@@ -22,6 +22,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
+from typing import Protocol as TypingProtocol
 
 from aiohttp import WSMsgType, web
 
@@ -885,21 +886,29 @@ class HeadsetEndpoint:
                 )
 
 
-def build_app(endpoint: HeadsetEndpoint, hub: SessionHub, config: ServerConfig) -> web.Application:
+class ConsoleRoutes(TypingProtocol):
+    """Mounts a console on the server's app, live from its hub.
+
+    :func:`study.console.add_console_routes` is one; ``token`` is the pairing
+    token the console must demand, ``None`` on loopback.
+    """
+
+    def __call__(self, app: web.Application, hub: SessionHub, *, token: str | None) -> None: ...
+
+
+def build_app(
+    endpoint: HeadsetEndpoint,
+    hub: SessionHub,
+    config: ServerConfig,
+    console: ConsoleRoutes | None = None,
+) -> web.Application:
     """The aiohttp application: ``/ws/headset``, the participant app (``/client/``), the console."""
     app = web.Application()
     app[HUB_KEY] = hub
     app.router.add_get("/ws/headset", endpoint.handle)
-    try:
-        console = importlib.import_module("study.console")
-    except ModuleNotFoundError as exc:
-        if exc.name not in ("study.console",):
-            raise
-        console = None
-    add_routes = getattr(console, "add_console_routes", None)
-    if add_routes is not None:
+    if console is not None:
         # Beyond loopback the console, like the headset, needs the pairing token.
-        add_routes(app, hub, token=None if is_loopback(config.host) else config.token)
+        console(app, hub, token=None if is_loopback(config.host) else config.token)
     add_client_routes(app)
     return app
 
@@ -919,6 +928,7 @@ class StudyServer:
         *,
         protocol: Protocol | None = None,
         sessions_from_console: bool = False,
+        console: ConsoleRoutes | None = None,
     ) -> None:
         if protocol is None:
             if not runtimes:
@@ -935,7 +945,7 @@ class StudyServer:
         self.endpoint = HeadsetEndpoint(
             self.runtimes, config, codec, hub, sessions_from_console=sessions_from_console
         )
-        self.app = build_app(self.endpoint, hub, config)
+        self.app = build_app(self.endpoint, hub, config, console)
         self._runner: web.AppRunner | None = None
         self.port: int | None = None
         self._session_added = asyncio.Event()

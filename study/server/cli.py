@@ -120,6 +120,7 @@ def run(args: argparse.Namespace) -> int:
     )
     from dataclasses import replace
 
+    from study.console import add_console_routes
     from study.design import Ledger, default_ledger_path
     from study.protocol import load_protocol
     from study.server.adb import find_adb
@@ -204,7 +205,12 @@ def run(args: argparse.Namespace) -> int:
         # One way in: the console's Start and --participant both go through SessionLobby.start.
         inputs = replace(load_inputs(study, **inputs_from), clock_speed=clock_speed)
         server = await start_lobby_server(
-            inputs, data_dir=args.data_dir, ledger_path=ledger_path, study_lock=lock, **network
+            inputs,
+            data_dir=args.data_dir,
+            ledger_path=ledger_path,
+            study_lock=lock,
+            console=add_console_routes,
+            **network,
         )
         lobby = server.hub.lobby
         assert lobby is not None  # start_lobby_server gives the hub its lobby

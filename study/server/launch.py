@@ -23,7 +23,7 @@ from study.errors import StudyError
 from study.nav.settings import NavSettings
 from study.participants import parse_participant_number, participant_label
 from study.protocol import DEFAULT_PROTOCOL_PATH, Protocol, load_protocol
-from study.server.app import ServerConfig, SessionRuntime, StudyServer, new_token
+from study.server.app import ConsoleRoutes, ServerConfig, SessionRuntime, StudyServer, new_token
 from study.server.codec import PROTOCOL_VERSION
 from study.server.errors import InputsMismatchError, PortInUseError, ServeError
 from study.server.hub import SessionHub
@@ -301,8 +301,12 @@ async def start_study_server(
     ssl_context: ssl.SSLContext | None = None,
     study_lock: StudyLock | None = None,
     clock_speed: float | None = None,
+    console: ConsoleRoutes | None = None,
 ) -> StudyServer:
     """Open one session per participant, start listening, return the running server.
+
+    ``console`` mounts the experimenter console (``study.console.add_console_routes``;
+    ``xvr serve`` passes it, a server without one has no console page).
 
     ``clock_speed`` (default: the inputs', 1.0) is ``xvr serve --clock-speed``.
 
@@ -344,7 +348,7 @@ async def start_study_server(
         config = ServerConfig(
             token or new_token(), host, port, heartbeat_s, timeout_s, ssl_context=ssl_context
         )
-        server = StudyServer(runtimes, hub, config, protocol=inputs.protocol)
+        server = StudyServer(runtimes, hub, config, protocol=inputs.protocol, console=console)
         await listen(server, data_dir, lock)
     except BaseException:
         if lock is not None:
@@ -389,8 +393,9 @@ async def start_lobby_server(
     timeout_s: float = 10.0,
     ssl_context: ssl.SSLContext | None = None,
     study_lock: StudyLock | None = None,
+    console: ConsoleRoutes | None = None,
 ) -> StudyServer:
-    """Listen with no session: the experimenter chooses and starts one in the console.
+    """Listen with no session: the experimenter chooses and starts one in ``console``.
 
     ``inputs.study`` is the study the console proposes first (any other may be
     typed in); see :mod:`study.server.lobby`. Headsets that connect before a
@@ -415,7 +420,9 @@ async def start_lobby_server(
         config = ServerConfig(
             token or new_token(), host, port, heartbeat_s, timeout_s, ssl_context=ssl_context
         )
-        server = StudyServer([], hub, config, protocol=inputs.protocol, sessions_from_console=True)
+        server = StudyServer(
+            [], hub, config, protocol=inputs.protocol, sessions_from_console=True, console=console
+        )
         lobby.server = server
         lobby.locks[inputs.study] = lock
         hub.lobby = lobby

@@ -250,7 +250,15 @@ def start_live_study(tmp_path: Path, host: str) -> Iterator[LiveStudy]:
     data_dir = tmp_path / "raw"
     loop_thread = LoopThread()
     server = loop_thread.call(
-        start_study_server("consoletest", [1], data_dir=data_dir, inputs=inputs, host=host, port=0)
+        start_study_server(
+            "consoletest",
+            [1],
+            data_dir=data_dir,
+            inputs=inputs,
+            host=host,
+            port=0,
+            console=add_console_routes,
+        )
     )
     try:
         yield LiveStudy(loop_thread, server, inputs, data_dir)
@@ -283,7 +291,9 @@ def lobby_study(tmp_path: Path) -> Iterator[LiveStudy]:
     ledger_dir.mkdir()
     loop_thread = LoopThread()
     server = loop_thread.call(
-        start_lobby_server(inputs, data_dir=data_dir, ledger_dir=ledger_dir, port=0)
+        start_lobby_server(
+            inputs, data_dir=data_dir, ledger_dir=ledger_dir, port=0, console=add_console_routes
+        )
     )
     try:
         yield LiveStudy(loop_thread, server, inputs, data_dir)

@@ -150,6 +150,7 @@ def test_the_bare_address_follows_the_live_session_of_the_day(
 def test_after_a_crash_the_card_lists_the_interrupted_session_first_with_resume_and_abort(
     lobby_study: LiveStudy, page: Any, artifacts_dir: Path
 ) -> None:
+    from study.console import add_console_routes
     from study.server.launch import start_lobby_server
 
     call = lobby_study.loop_thread.call
@@ -166,7 +167,11 @@ def test_after_a_crash_the_card_lists_the_interrupted_session_first_with_resume_
     call(first.stop())  # the crash: P001 stays in progress in the ledger and its recording
     restarted = call(
         start_lobby_server(
-            lobby_study.inputs, data_dir=lobby_study.data_dir, ledger_dir=ledger_dir, port=0
+            lobby_study.inputs,
+            data_dir=lobby_study.data_dir,
+            ledger_dir=ledger_dir,
+            port=0,
+            console=add_console_routes,
         )
     )
     try:

@@ -1,0 +1,230 @@
+"""Which package may import which: the layers of ``study`` and ``analysis``, checked on the source.
+
+:data:`MAY_IMPORT` is the rule (ARCHITECTURE.md shows it as a picture): each
+unit (a subpackage, or a module at the top of ``study``) names the units it may
+import; anything else is a forbidden import. Command modules (``*.cli``, ``*_cli``,
+``study.cli``, ``study.demo``) are the outer ring: they assemble the packages
+(``xvr serve`` mounts the console on the server) and may import any of them,
+and only a command imports a command. Every ``import``, ``from ... import`` and
+``importlib.import_module("...")`` with a literal name counts, also those inside
+functions or under ``if TYPE_CHECKING``: a lazy import is still a dependency.
+"""
+
+from __future__ import annotations
+
+import ast
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("study", "analysis")
+
+BASE = frozenset({"study", "study.errors"})
+"""``study`` itself (its ``__version__``) and the base error class: every unit may use them."""
+
+MAY_IMPORT: dict[str, frozenset[str]] = {
+    "study": frozenset(),
+    "study.errors": frozenset(),
+    "study.config": BASE,
+    "study.protocol": BASE | {"study.config"},
+    "study.scoring": BASE,
+    # Issue 12 (lane layers) takes study.protocol out of study.nav; then drop it here.
+    "study.nav": BASE | {"study.config", "study.protocol"},
+    "study.policy": BASE | {"study.config", "study.nav"},
+    "study.xai": BASE | {"study.nav", "study.policy", "study.protocol", "study.scoring"},
+    "study.design": BASE | {"study.nav", "study.policy", "study.protocol", "study.xai"},
+    "study.recording": BASE | {"study.protocol"},
+    "study.client": BASE,
+    "study.server": BASE
+    | {
+        "study.client",
+        "study.design",
+        "study.nav",
+        "study.policy",
+        "study.protocol",
+        "study.recording",
+        "study.scoring",
+        "study.xai",
+    },
+    # The console is a view on the server: it may import the server, never the reverse.
+    "study.console": BASE | {"study.nav", "study.protocol", "study.server"},
+    "study.sim": BASE
+    | {
+        "study.config",
+        "study.design",
+        "study.nav",
+        "study.policy",
+        "study.protocol",
+        "study.recording",
+        "study.scoring",
+        "study.server",
+        "study.xai",
+    },
+    # Analysis reads what the study recorded; the study never imports analysis.
+    "analysis": BASE
+    | {
+        "study.config",
+        "study.design",
+        "study.nav",
+        "study.protocol",
+        "study.recording",
+        "study.scoring",
+        "study.xai",
+    },
+}
+"""Per unit, the units it may import (besides itself)."""
+
+
+@dataclass(frozen=True)
+class Import:
+    """One import statement: the importing module, the imported module and where."""
+
+    module: str
+    imported: str
+    line: int
+
+
+def unit_of(module: str) -> str:
+    """The unit a dotted module belongs to: ``study.server.app`` -> ``study.server``."""
+    parts = module.split(".")
+    if parts[0] == "analysis":
+        return "analysis"
+    return ".".join(parts[:2])
+
+
+def is_command(module: str) -> bool:
+    """Whether ``module`` is a command module (the outer ring)."""
+    name = module.rsplit(".", 1)[-1]
+    return module in ("study.cli", "study.demo") or name == "cli" or name.endswith("_cli")
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def imports_in(source: str, module: str, *, is_package: bool = False) -> Iterator[Import]:
+    """Every import of ``study``/``analysis`` modules in ``source`` (absolute or relative)."""
+    parts = module.split(".")
+    package = parts if is_package else parts[:-1]
+    for node in ast.walk(ast.parse(source)):
+        names: list[str] = []
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[: len(package) - node.level + 1]  # level 1: this package
+                names = [".".join([*base, *([node.module] if node.module else [])])]
+            elif node.module:
+                names = [node.module]
+        elif (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute | ast.Name)
+            and (node.func.attr if isinstance(node.func, ast.Attribute) else node.func.id)
+            == "import_module"
+            and node.args
+            and isinstance(node.args[0], ast.Constant)
+            and isinstance(node.args[0].value, str)
+        ):
+            names = [node.args[0].value]
+        for name in names:
+            if name.split(".")[0] in PACKAGES:
+                yield Import(module, name, node.lineno)
+
+
+def all_imports() -> Iterator[Import]:
+    for package in PACKAGES:
+        for path in sorted((ROOT / package).rglob("*.py")):
+            module = module_name(path)
+            source = path.read_text(encoding="utf-8")
+            yield from imports_in(source, module, is_package=path.name == "__init__.py")
+
+
+def forbidden(found: Import) -> str | None:
+    """Why ``found`` breaks the layers, or ``None`` when it is allowed."""
+    source, target = unit_of(found.module), unit_of(found.imported)
+    if is_command(found.imported) and not is_command(found.module):
+        return "only a command module imports a command module"
+    if source == target or is_command(found.module):
+        return None
+    allowed = MAY_IMPORT.get(source)
+    if allowed is None:
+        return f"{source} is not in MAY_IMPORT; give the new unit its row"
+    if target not in allowed:
+        return f"{source} may not import {target} (MAY_IMPORT)"
+    return None
+
+
+def test_no_module_imports_across_the_layers() -> None:
+    problems = [
+        f"{found.module}:{found.line} imports {found.imported}: {why}"
+        for found in all_imports()
+        if (why := forbidden(found)) is not None
+    ]
+    assert not problems, "\n".join(problems)
+
+
+def test_the_table_has_no_cycle_and_names_only_known_units() -> None:
+    """Two units that may import each other would make the rule meaningless."""
+    for unit, allowed in MAY_IMPORT.items():
+        assert allowed <= set(MAY_IMPORT), f"{unit} names unknown units {allowed - set(MAY_IMPORT)}"
+    order: list[str] = []
+    visiting: set[str] = set()
+
+    def visit(unit: str, path: tuple[str, ...]) -> None:
+        assert unit not in visiting, f"cycle in MAY_IMPORT: {' -> '.join((*path, unit))}"
+        if unit in order:
+            return
+        visiting.add(unit)
+        for below in sorted(MAY_IMPORT[unit]):
+            visit(below, (*path, unit))
+        visiting.discard(unit)
+        order.append(unit)
+
+    for unit in MAY_IMPORT:
+        visit(unit, ())
+
+
+def test_every_unit_of_the_source_has_a_row() -> None:
+    units = {unit_of(module_name(p)) for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")}
+    commands = {"study.cli", "study.demo"}
+    assert units - commands <= set(MAY_IMPORT), sorted(units - commands - set(MAY_IMPORT))
+
+
+@pytest.mark.parametrize(
+    ("module", "source", "why"),
+    [
+        ("study.server.app", "import study.console", "study.server may not import study.console"),
+        (
+            "study.server.app",
+            "console = importlib.import_module('study.console')",
+            "study.server may not import study.console",
+        ),
+        ("study.nav.world", "from study.server.hub import SessionHub", "study.nav may not import"),
+        ("study.recording.writer", "from analysis.tables import x", "may not import analysis"),
+        ("study.server.app", "from ..console import routes", "may not import study.console"),
+        ("study.server.launch", "from study.server.cli import add_parser", "command module"),
+    ],
+)
+def test_a_forbidden_import_is_found(module: str, source: str, why: str) -> None:
+    """The scan sees plain, dotted, relative and ``importlib`` imports, and names the rule."""
+    problems = [w for found in imports_in(source, module) if (w := forbidden(found))]
+    assert len(problems) == 1 and why in problems[0], problems
+
+
+@pytest.mark.parametrize(
+    ("module", "source"),
+    [
+        ("study.console.routes", "from study.server.hub import SessionHub"),
+        ("study.server.cli", "from study.console import add_console_routes"),
+        ("analysis.report", "from study.recording.reader import load"),
+        ("study.server.session", "from study.server.controls import ControlAction"),
+    ],
+)
+def test_an_allowed_import_passes(module: str, source: str) -> None:
+    assert [forbidden(found) for found in imports_in(source, module)] == [None]
