@@ -32,25 +32,14 @@ import numpy as np
 
 from study.console.errors import ControlRequestError
 from study.nav.sensing import pooled_ray_index
-from study.server.hub import SETUP_ACTIONS
-
-CONTROL_ACTIONS: tuple[str, ...] = (
-    "pause",
-    "resume",
-    "repeat",
-    "skip",
-    "abort",
-    "note",
-    "consent",
-    "allow_takeover",  # protocol 1.3: the headset refused device_busy may take over
+from study.server.controls import (
+    CONTROL_ACTIONS,
+    MAX_TEXT_CHARS,
+    NEEDS_NOTE,
+    NEEDS_REASON,
+    SETUP_ACTIONS,
+    SETUP_NEEDS_REASON,
 )
-"""Actions a console may ask of the session hub."""
-
-REASON_REQUIRED: frozenset[str] = frozenset({"repeat", "skip", "abort"})
-"""Actions refused without a reason: the reason goes into the participant's event log."""
-
-MAX_TEXT_CHARS = 2000
-"""Longest reason or note accepted; a longer one is refused rather than cut."""
 
 UNAUTHORIZED_CLOSE_CODE = 4401
 """WebSocket close code for a console without the right token (the page then asks for it)."""
@@ -121,9 +110,9 @@ def _control_request(message: Mapping[str, Any]) -> ControlRequest:
         )
     reason = _optional_text(message, "reason")
     note = _optional_text(message, "note")
-    if action in REASON_REQUIRED and reason is None:
+    if action in NEEDS_REASON and reason is None:
         raise ControlRequestError(f"'{action}' needs a reason; it is recorded in the event log")
-    if action == "note" and note is None:
+    if action in NEEDS_NOTE and note is None:
         raise ControlRequestError("'note' needs the note's text")
     return ControlRequest(action, reason, note, _request_id(message))
 
@@ -138,12 +127,17 @@ def _setup_request(message: Mapping[str, Any]) -> SetupRequest:
     if isinstance(participant, int) and not isinstance(participant, bool):
         participant = str(participant)
     fields = {**message, "participant": participant}
+    reason = _optional_text(fields, "reason")
+    if action in SETUP_NEEDS_REASON and reason is None:
+        raise ControlRequestError(
+            f"setup '{action}' needs a reason; it is recorded in the participant's event log"
+        )
     return SetupRequest(
         action,
         _optional_text(fields, "study"),
         _optional_text(fields, "participant"),
         _request_id(message),
-        _optional_text(fields, "reason"),
+        reason,
     )
 
 

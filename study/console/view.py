@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from study.console.messages import console_event
+from study.server.controls import control_vocabulary
 from study.server.plan import trial_id
 
 MAX_LOG_ENTRIES = 20_000
@@ -339,6 +340,7 @@ class ConsoleView:
             participant=participant,
             participants=self.participants(hub_snapshot),
             server=hub_snapshot.get("server"),
+            controls=control_vocabulary(),
         )
         if hub_snapshot.get("lobby") is not None:
             snapshot["lobby"] = hub_snapshot["lobby"]

@@ -43,6 +43,7 @@ from study.server.codec import (
     announced_protocol_version,
     encode,
 )
+from study.server.controls import ALLOW_TAKEOVER, CONTROL_ACTIONS, ControlAction
 from study.server.hosts import binds_every_interface, is_loopback
 from study.server.hub import SessionHub
 from study.server.records import (
@@ -54,7 +55,6 @@ from study.server.records import (
     apply_record,
 )
 from study.server.session import (
-    ControlAction,
     Received,
     Session,
     SessionState,
@@ -70,8 +70,6 @@ NOT_STARTED_REASON = (
     "no session has started yet: the experimenter starts it in the console "
     "(Before the session); connect again in a few seconds"
 )
-ALLOW_TAKEOVER = "allow_takeover"
-"""The console action that lets the device last refused ``device_busy`` take the session over."""
 TAKEOVER_APPROVAL_S = 300.0
 """How long an approval waits for the refused device's next hello (protocol section 2)."""
 
@@ -248,7 +246,7 @@ class SessionRuntime:
                 "ok": False,
                 "code": "unknown_action",
                 "reason": f"unknown action {action!r}; "
-                f"use one of {[a.value for a in ControlAction] + [ALLOW_TAKEOVER]}",
+                f"use one of {list(CONTROL_ACTIONS)}",
             }
         async with self.lock:
             if self.disk_full is not None:

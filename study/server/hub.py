@@ -33,14 +33,12 @@ from typing import TYPE_CHECKING, Any
 from typing import Protocol as TypingProtocol
 
 from study.errors import StudyError
+from study.server.controls import SETUP_ACTIONS
 
 if TYPE_CHECKING:
     from study.server.lobby import SessionLobby
 
 QUEUE_SIZE = 2000
-SETUP_ACTIONS: tuple[str, ...] = ("propose", "start", "abort")
-"""What a console may ask before a session (``hub.setup``): what starting would do, start,
-and abort an interrupted session (with a reason) so its number is free again."""
 
 
 class ControlledSession(TypingProtocol):

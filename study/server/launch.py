@@ -25,6 +25,7 @@ from study.participants import parse_participant_number, participant_label
 from study.protocol import DEFAULT_PROTOCOL_PATH, Protocol, load_protocol
 from study.server.app import ConsoleRoutes, ServerConfig, SessionRuntime, StudyServer, new_token
 from study.server.codec import PROTOCOL_VERSION
+from study.server.controls import ControlAction
 from study.server.errors import InputsMismatchError, PortInUseError, ServeError
 from study.server.hub import SessionHub
 from study.server.ownership import StudyLock, port_in_use_message, port_is_free
@@ -36,7 +37,6 @@ from study.server.plan import (
     build_plan,
 )
 from study.server.session import (
-    ControlAction,
     ExplainerLike,
     Phase,
     Session,

@@ -64,6 +64,7 @@ from study.server.codec import (
     message_type,
 )
 from study.server.consistency import lidar_problem, pose_problem
+from study.server.controls import NEEDS_REASON, ControlAction
 from study.server.plan import FormItem, PlannedQuestionnaire, PlannedTrial, SessionPlan
 from study.server.records import (
     BeginTrial,
@@ -119,21 +120,6 @@ EXPECTED: Mapping[Phase, str] = {
     Phase.DONE: "no events: the session is complete",
     Phase.ABORTED: "no events: the session was aborted",
 }
-
-
-class ControlAction(StrEnum):
-    """Experimenter actions (from the console)."""
-
-    PAUSE = "pause"
-    RESUME = "resume"
-    REPEAT = "repeat"
-    SKIP = "skip"
-    ABORT = "abort"
-    NOTE = "note"
-    CONSENT = "consent"
-
-
-NEEDS_REASON = frozenset({ControlAction.REPEAT, ControlAction.SKIP, ControlAction.ABORT})
 
 
 class StepExplanationLike(TypingProtocol):

@@ -9,7 +9,6 @@ import pytest
 
 from study.console.errors import ControlRequestError
 from study.console.messages import (
-    MAX_TEXT_CHARS,
     ControlRequest,
     SetupRequest,
     console_event,
@@ -20,10 +19,19 @@ from study.console.messages import (
     sector_rays,
     token_matches,
 )
+from study.console.view import ConsoleView
 from study.errors import StudyError
 from study.nav import World
 from study.nav.sensing import pool_sectors
 from study.protocol import default_nav_settings
+from study.server.controls import (
+    CONTROL_ACTIONS,
+    MAX_TEXT_CHARS,
+    NEEDS_REASON,
+    SETUP_ACTIONS,
+    ControlAction,
+    control_vocabulary,
+)
 from tests.console.fake_hub import make_scene
 
 
@@ -92,6 +100,7 @@ def test_setup_frames_propose_or_start_a_participant() -> None:
         ({"action": "start", "participant": 1.5}, "participant must be a text"),
         ({"action": "start", "participant": True}, "participant must be a text"),
         ({"action": "start", "request_id": [1]}, "request_id"),
+        ({"action": "abort", "participant": "P003", "reason": "  "}, "needs a reason"),
     ],
 )
 def test_malformed_setup_frames_are_refused_with_the_reason(
@@ -145,3 +154,29 @@ def test_consent_goes_to_the_hub_as_its_own_action() -> None:
     assert (consent.action, consent.reason, consent.note) == ("consent", None, None)
     skip = parse_control(frame(action="skip", reason="r"))
     assert (skip.action, skip.reason, skip.note) == ("skip", "r", None)
+
+
+def required_fields(action: str) -> dict[str, str]:
+    """What the vocabulary says ``action`` needs, filled in."""
+    vocabulary = control_vocabulary()
+    fields = {"reason": "why"} if action in vocabulary["needs_reason"] else {}
+    return fields | ({"note": "text"} if action in vocabulary["needs_note"] else {})
+
+
+@pytest.mark.parametrize("action", CONTROL_ACTIONS)
+def test_the_console_accepts_exactly_the_servers_vocabulary(action: str) -> None:
+    """Every action of study.server.controls passes with what it needs, and fails without it."""
+    assert parse_control(frame(action=action, **required_fields(action))).action == action
+    if required_fields(action):
+        with pytest.raises(ControlRequestError, match="needs"):
+            parse_control(frame(action=action))
+
+
+def test_the_vocabulary_the_page_receives_is_the_servers() -> None:
+    vocabulary = json.loads(json.dumps(control_vocabulary()))
+    assert vocabulary["actions"] == [*(a.value for a in ControlAction), "allow_takeover"]
+    assert set(vocabulary["needs_reason"]) == {a.value for a in NEEDS_REASON}
+    assert vocabulary["setup_actions"] == list(SETUP_ACTIONS)
+    assert vocabulary["max_text_chars"] == MAX_TEXT_CHARS
+    snapshot = ConsoleView().snapshot(None, {"sessions": []})
+    assert snapshot["controls"] == vocabulary

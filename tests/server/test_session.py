@@ -15,6 +15,7 @@ from study.recording.errors import RecordValidationError
 from study.recording.folders import example_info
 from study.recording.writer import SessionRecorder
 from study.server.codec import Codec
+from study.server.controls import ControlAction
 from study.server.plan import PlannedTrial
 from study.server.records import (
     BeginTrial,
@@ -27,7 +28,6 @@ from study.server.records import (
 )
 from study.server.session import (
     CONSENT_PENDING,
-    ControlAction,
     Phase,
     Session,
     SessionContext,

@@ -38,6 +38,7 @@
     proposal: null,
     server: null,
     waitingHeadset: null,
+    controls: null, // the server's control vocabulary (study.server.controls), from the snapshot
   };
   window.consoleState = state; // read-only view for debugging from the browser's devtools
 
@@ -170,6 +171,7 @@
     state.summary = snap.summary || null;
     state.lobby = snap.lobby || null;
     state.server = snap.server || null;
+    applyVocabulary(snap.controls);
     if (state.lobby) {
       state.proposal = state.lobby.proposal || null;
       if (!$("setup-study").value) $("setup-study").value = state.lobby.study || "";
@@ -342,7 +344,8 @@
   function derivedSummary() {
     const order = (state.session && state.session.order) || [];
     const study = [...state.rankings.values()].filter(isStudyRanking);
-    const ended = state.log.filter((e) => e.kind === "control" && e.ok !== false && ["repeat", "skip", "abort"].includes(e.action) && e.trial_id);
+    const endsAttempt = new Set((state.controls && state.controls.ends_attempt) || []);
+    const ended = state.log.filter((e) => e.kind === "control" && e.ok !== false && endsAttempt.has(e.action) && e.trial_id);
     const end = state.endT ?? state.lastT;
     return {
       status: state.phase.phase,
@@ -624,7 +627,7 @@
       return;
     }
     const reason = $("setup-abort-reason").value.trim();
-    if (!reason) {
+    if (!reason && needs("setup_needs_reason", "abort")) {
       setupFeedback(`type why ${participant} is aborted in the reason field first`, "error");
       $("setup-abort-reason").focus();
       return;
@@ -852,8 +855,8 @@
   function showControlResult(reply) {
     if (reply.ok) {
       feedback(`${reply.action} applied`, "ok");
-      if (["repeat", "skip", "abort"].includes(reply.action)) $("reason-input").value = "";
-      if (reply.action === "note") $("note-input").value = "";
+      if (needs("needs_reason", reply.action)) $("reason-input").value = "";
+      if (needs("needs_note", reply.action)) $("note-input").value = "";
     } else {
       feedback(reply.error || `${reply.action} refused`, "error");
     }
@@ -871,12 +874,43 @@
       box = el("div", { id: "takeover-request", class: "takeover-request", role: "alert" },
         el("span", { id: "takeover-text" }),
         el("button", { id: "takeover-allow", type: "button" }, "Allow"));
-      box.querySelector("button").addEventListener("click", () => send("allow_takeover"));
+      box.querySelector("button").addEventListener("click", () => control("allow_takeover"));
       document.body.prepend(box);
     }
     $("takeover-text").textContent = `Headset ${request.device_id} asks to take over this session ` +
       `from ${request.connected_device_id ?? "the connected headset"}. `;
     box.hidden = false;
+  }
+
+  // The vocabulary comes from the server: which actions exist, which need a reason or a note.
+  function applyVocabulary(vocabulary) {
+    state.controls = vocabulary || null;
+    if (!state.controls) return;
+    for (const id of ["reason-input", "note-input", "setup-abort-reason"]) $(id).maxLength = state.controls.max_text_chars;
+  }
+
+  function needs(what, action) {
+    return Boolean(state.controls && (state.controls[what] || []).includes(action));
+  }
+
+  const ACTION_WORDS = { repeat: "repeat the trial", skip: "skip the trial", abort: "abort the session" };
+
+  // One control: refused here if the server does not offer it or it lacks its reason or note.
+  function control(action) {
+    if (!state.controls || !state.controls.actions.includes(action)) {
+      feedback(`the server offers no "${action}" control`, "error");
+      return;
+    }
+    const extra = {};
+    if (needs("needs_reason", action)) {
+      extra.reason = withReason(ACTION_WORDS[action] || action);
+      if (!extra.reason) return;
+    }
+    if (needs("needs_note", action)) {
+      extra.note = withNote();
+      if (!extra.note) return;
+    }
+    send(action, extra);
   }
 
   function send(action, extra = {}) {
@@ -901,11 +935,23 @@
     return reason;
   }
 
+  function withNote() {
+    const input = $("note-input");
+    const note = input.value.trim();
+    if (!note) {
+      input.classList.add("invalid");
+      feedback("type the note first", "error");
+      return null;
+    }
+    input.classList.remove("invalid");
+    return note;
+  }
+
   let abortArmed = null;
   function bindControls() {
-    $("btn-pause").addEventListener("click", () => send("pause"));
-    $("btn-resume").addEventListener("click", () => send("resume"));
-    $("btn-consent").addEventListener("click", () => send("consent"));
+    for (const action of ["pause", "resume", "consent", "repeat", "skip", "note"]) {
+      $(`btn-${action}`).addEventListener("click", () => control(action));
+    }
     $("setup-study").addEventListener("input", requestProposal);
     $("setup-participant").addEventListener("input", requestProposal);
     $("setup-interrupted-list").addEventListener("click", onInterruptedClick);
@@ -917,17 +963,8 @@
       $("btn-start").disabled = true; // one click, one session
       sendSetup("start");
     });
-    $("btn-repeat").addEventListener("click", () => {
-      const reason = withReason("repeat the trial");
-      if (reason) send("repeat", { reason });
-    });
-    $("btn-skip").addEventListener("click", () => {
-      const reason = withReason("skip the trial");
-      if (reason) send("skip", { reason });
-    });
     $("btn-abort").addEventListener("click", () => {
-      const reason = withReason("abort the session");
-      if (!reason) return;
+      if (needs("needs_reason", "abort") && !withReason(ACTION_WORDS.abort)) return;
       const button = $("btn-abort");
       if (!abortArmed) {
         button.classList.add("armed");
@@ -936,7 +973,7 @@
         return;
       }
       disarmAbort();
-      send("abort", { reason });
+      control("abort");
     });
     $("reason-input").addEventListener("input", (e) => e.target.classList.remove("invalid"));
     $("participant-select").addEventListener("change", (e) => {
@@ -944,18 +981,7 @@
       url.searchParams.set("participant", e.target.value);
       location.assign(url);
     });
-    const addNote = () => {
-      const note = $("note-input").value.trim();
-      if (!note) {
-        $("note-input").classList.add("invalid");
-        feedback("type the note first", "error");
-        return;
-      }
-      $("note-input").classList.remove("invalid");
-      send("note", { note });
-    };
-    $("btn-note").addEventListener("click", addNote);
-    $("note-input").addEventListener("keydown", (e) => { if (e.key === "Enter") addNote(); });
+    $("note-input").addEventListener("keydown", (e) => { if (e.key === "Enter") control("note"); });
     $("login-form").addEventListener("submit", (e) => {
       e.preventDefault();
       token = $("login-token").value.trim();
