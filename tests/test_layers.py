@@ -22,12 +22,14 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("study", "analysis")
 
-BASE = frozenset({"study", "study.errors"})
-"""``study`` itself (its ``__version__``) and the base error class: every unit may use them."""
+BASE = frozenset({"study", "study.errors", "study.shipped"})
+"""``study`` itself (its ``__version__``), the base error class and where the shipped files are
+(``study.shipped``): every unit may use them."""
 
 MAY_IMPORT: dict[str, frozenset[str]] = {
     "study": frozenset(),
     "study.errors": frozenset(),
+    "study.shipped": frozenset({"study", "study.errors"}),
     "study.config": BASE,
     "study.protocol": BASE | {"study.config"},
     "study.scoring": BASE,
@@ -50,7 +52,7 @@ MAY_IMPORT: dict[str, frozenset[str]] = {
         "study.xai",
     },
     # The console is a view on the server: it may import the server, never the reverse.
-    "study.console": BASE | {"study.nav", "study.protocol", "study.server"},
+    "study.console": BASE | {"study.nav", "study.protocol", "study.recording", "study.server"},
     "study.sim": BASE
     | {
         "study.config",
