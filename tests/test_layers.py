@@ -22,29 +22,34 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("study", "analysis")
 
-BASE = frozenset({"study", "study.errors", "study.shipped"})
-"""``study`` itself (its ``__version__``), the base error class and where the shipped files are
-(``study.shipped``): every unit may use them."""
+BASE = frozenset({"study", "study.errors", "study.shipped", "study.data_root"})
+"""``study`` itself (its ``__version__``), the base error class, where the shipped files are
+(``study.shipped``) and where the program writes (``study.data_root``): every unit may use them."""
 
 MAY_IMPORT: dict[str, frozenset[str]] = {
     "study": frozenset(),
     "study.errors": frozenset(),
     "study.shipped": frozenset({"study", "study.errors"}),
+    "study.participants": BASE,
+    "study.data_root": frozenset({"study", "study.errors"}),
     "study.config": BASE,
-    "study.protocol": BASE | {"study.config"},
     "study.scoring": BASE,
-    # Issue 12 (lane layers) takes study.protocol out of study.nav; then drop it here.
-    "study.nav": BASE | {"study.config", "study.protocol"},
-    "study.policy": BASE | {"study.config", "study.nav"},
+    "study.nav": BASE | {"study.config"},
+    "study.protocol": BASE | {"study.config", "study.nav"},
+    "study.forms": BASE | {"study.protocol"},
+    "study.policy": BASE | {"study.config", "study.nav", "study.protocol"},
     "study.xai": BASE | {"study.nav", "study.policy", "study.protocol", "study.scoring"},
-    "study.design": BASE | {"study.nav", "study.policy", "study.protocol", "study.xai"},
-    "study.recording": BASE | {"study.protocol"},
+    "study.design": BASE
+    | {"study.nav", "study.participants", "study.policy", "study.protocol", "study.xai"},
+    "study.recording": BASE | {"study.forms", "study.participants", "study.protocol"},
     "study.client": BASE,
     "study.server": BASE
     | {
         "study.client",
         "study.design",
+        "study.forms",
         "study.nav",
+        "study.participants",
         "study.policy",
         "study.protocol",
         "study.recording",
@@ -58,6 +63,7 @@ MAY_IMPORT: dict[str, frozenset[str]] = {
         "study.config",
         "study.design",
         "study.nav",
+        "study.participants",
         "study.policy",
         "study.protocol",
         "study.recording",
@@ -71,6 +77,7 @@ MAY_IMPORT: dict[str, frozenset[str]] = {
         "study.config",
         "study.design",
         "study.nav",
+        "study.participants",
         "study.protocol",
         "study.recording",
         "study.scoring",
@@ -110,6 +117,12 @@ def module_name(path: Path) -> str:
     return ".".join(parts)
 
 
+def submodule_or_self(module: str, name: str) -> str:
+    """``module.name`` when that is a module of the source tree, else ``module``."""
+    path = ROOT.joinpath(*module.split("."), name)
+    return f"{module}.{name}" if path.with_suffix(".py").exists() or path.is_dir() else module
+
+
 def imports_in(source: str, module: str, *, is_package: bool = False) -> Iterator[Import]:
     """Every import of ``study``/``analysis`` modules in ``source`` (absolute or relative)."""
     parts = module.split(".")
@@ -121,9 +134,11 @@ def imports_in(source: str, module: str, *, is_package: bool = False) -> Iterato
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 base = package[: len(package) - node.level + 1]  # level 1: this package
-                names = [".".join([*base, *([node.module] if node.module else [])])]
-            elif node.module:
-                names = [node.module]
+                origin = ".".join([*base, *([node.module] if node.module else [])])
+            else:
+                origin = node.module or ""
+            # ``from study import data_root`` imports the module study.data_root
+            names = [submodule_or_self(origin, alias.name) for alias in node.names]
         elif (
             isinstance(node, ast.Call)
             and isinstance(node.func, ast.Attribute | ast.Name)
@@ -208,8 +223,10 @@ def test_every_unit_of_the_source_has_a_row() -> None:
             "study.server may not import study.console",
         ),
         ("study.nav.world", "from study.server.hub import SessionHub", "study.nav may not import"),
+        ("study.nav.world", "from study.protocol import Protocol", "may not import study.protocol"),
         ("study.recording.writer", "from analysis.tables import x", "may not import analysis"),
         ("study.server.app", "from ..console import routes", "may not import study.console"),
+        ("study.server.app", "from study import console", "may not import study.console"),
         ("study.server.launch", "from study.server.cli import add_parser", "command module"),
     ],
 )
