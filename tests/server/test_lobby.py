@@ -189,6 +189,12 @@ def test_the_console_chooses_starts_and_after_an_abort_starts_the_next(
     run(scenario())
 
 
+def session_starts(folder: Path) -> list[tuple[str, dict[str, Any]]]:
+    """Who started each run of a recorded session, and the ``session_start`` payload."""
+    events = read_table(folder, "events").to_pylist()
+    return [(e["source"], json.loads(e["payload"])) for e in events if e["kind"] == "session_start"]
+
+
 def test_an_interrupted_session_is_resumed_from_the_console(tmp_path: Path, inputs: Any) -> None:
     ledger_dir = tmp_path / "ledger"
 
@@ -214,11 +220,7 @@ def test_an_interrupted_session_is_resumed_from_the_console(tmp_path: Path, inpu
         await server.stop()
 
     run(scenario())
-    events = read_table(tmp_path / "raw" / "lobby" / "P001", "events").to_pylist()
-    starts = [
-        (e["source"], json.loads(e["payload"])) for e in events if e["kind"] == "session_start"
-    ]
-    assert starts == [
+    assert session_starts(tmp_path / "raw" / "lobby" / "P001") == [
         ("console", {"participant_source": FROM_LEDGER, "resumed": False}),
         ("console", {"participant_source": INTERRUPTED, "resumed": True}),
     ]
@@ -249,11 +251,7 @@ def test_the_command_line_starts_through_the_same_sequence_with_resume_stated(
         await server.stop()
 
     run(scenario())
-    events = read_table(tmp_path / "raw" / "lobby" / "P001", "events").to_pylist()
-    starts = [
-        (e["source"], json.loads(e["payload"])) for e in events if e["kind"] == "session_start"
-    ]
-    assert starts == [
+    assert session_starts(tmp_path / "raw" / "lobby" / "P001") == [
         ("console", {"participant_source": FROM_LEDGER, "resumed": False}),
         ("server", {"participant_source": cli, "resumed": True}),
     ]
