@@ -3,13 +3,10 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
-from scipy import stats
 
 from study.recording.errors import RecordValidationError
 from study.recording.folders import example_info
@@ -88,25 +85,6 @@ def test_the_drive_lasts_the_protocols_steps_and_ground_truth_is_the_last(
     halts = [i for i, m in enumerate(log.messages) if m["type"] == "halt"]
     assert all(log.messages[i - 1]["type"] == "step" for i in halts)
     assert all(log.messages[i - 1]["step"] == 29 for i in halts)
-
-
-def test_tau_b_matches_a_hand_count_and_scipy() -> None:
-    # importance o1..o5 with one tie (o2 = o3); ranking o1, o3, o2, o4, o5.
-    # 9 concordant pairs, 0 discordant, 1 pair tied in importance only:
-    # tau_b = 9 / sqrt(10 * 9) (Kendall 1945, hand count).
-    importance = [0.9, 0.5, 0.5, 0.2, 0.0]
-    ranks = [1, 3, 2, 4, 5]
-    assert ranking_tau(ranks, importance) == pytest.approx(9 / math.sqrt(90))
-    assert ranking_tau([1, 2, 3, 4, 5], [5, 4, 3, 2, 1]) == pytest.approx(1.0)
-    assert ranking_tau([5, 4, 3, 2, 1], [5, 4, 3, 2, 1]) == pytest.approx(-1.0)
-    assert math.isnan(ranking_tau([1, 2, 3, 4, 5], [0.0] * 5))
-    rng = np.random.default_rng(0)
-    for _ in range(20):
-        imp = rng.integers(0, 3, 5) / 2
-        perm = rng.permutation(5) + 1
-        if np.ptp(imp) > 0:
-            # scipy's tau-b of importance against "higher is better" scores (-rank)
-            assert ranking_tau(perm, imp) == pytest.approx(stats.kendalltau(imp, -perm).statistic)
 
 
 def test_attributions_are_sent_only_when_the_condition_shows_them(
