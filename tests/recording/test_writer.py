@@ -228,22 +228,32 @@ def test_a_killed_writer_leaves_every_finished_trial_readable(tmp_path: Path) ->
     script = Path(__file__).with_name("crash_writer.py")
     rng = np.random.default_rng(5)
     folder = tmp_path / "crash" / "P001"
-    # Three kills at random moments, one the moment a part file is being written.
+    # Three kills at random moments, one inside a part file's write (the writer
+    # announces it from within write_atomic, so the kill lands there for certain).
     for delay in [*rng.uniform(0.0, 0.4, size=3), None]:
         shutil_rmtree(tmp_path / "crash")
+        mid_write = ["--block-in-write", "5"] if delay is None else []
         process = subprocess.Popen(
-            [sys.executable, str(script), str(tmp_path)], stdout=subprocess.PIPE, text=True
+            [sys.executable, str(script), str(tmp_path), *mid_write],
+            stdout=subprocess.PIPE,
+            text=True,
         )
         assert process.stdout is not None
-        first = int(process.stdout.readline())  # recording is under way
+        lines = [process.stdout.readline().split()]  # recording is under way
         if delay is None:
-            deadline = time.monotonic() + 3.0
-            while not list(folder.glob("*/.*.tmp")) and time.monotonic() < deadline:
-                pass
+            while lines[-1] and lines[-1][0] != "mid-write":
+                lines.append(process.stdout.readline().split())
+            assert lines[-1], "the writer ended before the write it should block in"
+            temporary = Path(lines[-1][1])
+            assert temporary.is_file() and temporary.stat().st_size > 0  # written, not renamed
         else:
             time.sleep(float(delay))
         process.send_signal(signal.SIGKILL)
-        reported = [first, *(int(line) for line in process.communicate()[0].split())]
+        lines += [line.split() for line in process.communicate()[0].splitlines()]
+        reported = [int(line[0]) for line in lines if line and line[0].isdigit()]
+        if delay is None:
+            assert process.returncode == -signal.SIGKILL and temporary.is_file()
+            assert reported == [1, 2], "parts 1-4 are trials 1 and 2 (steps, then trial)"
         trials = read_table(folder, "trials").to_pylist()
         indices = [t["trial_index"] for t in trials]
         assert indices == list(range(1, len(indices) + 1))  # no gap, nothing half-written

@@ -297,7 +297,10 @@ def test_the_hub_streams_events_and_pauses_the_headset() -> None:
     run(scenario())
 
 
-def test_a_killed_server_resumes_after_the_last_recorded_trial(tmp_path: Path) -> None:
+def test_a_server_stopped_mid_trial_resumes_after_the_last_recorded_trial(tmp_path: Path) -> None:
+    """stop() in a drive, then --resume; a real SIGKILL of the server process is
+    tests/sim/test_faults.py::test_a_killed_server_resumed_with_resume_loses_and_duplicates_nothing.
+    """
     async def first_run() -> str:
         server = await serve([context(trials_per_block=1, clock_speed=FAST)], data_dir=tmp_path)
         async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
