@@ -120,7 +120,6 @@ class ParticipantHistory:
     questionnaire: list[dict[str, Any]] = field(default_factory=list)
     forms: dict[str, Any] = field(default_factory=dict)
     log: deque[dict[str, Any]] = field(default_factory=lambda: deque(maxlen=MAX_LOG_ENTRIES))
-    summary: dict[str, Any] | None = None
     started_t: float | None = None
     last_t: float | None = None
     block_times: dict[int, dict[str, Any]] = field(default_factory=dict)
@@ -143,7 +142,7 @@ class ParticipantHistory:
         if kind == "session":
             self.session.update(event)
             self._positions = trial_positions(self.session)
-        elif kind in ("headset", "connection"):
+        elif kind == "connection":
             self.headset.update({k: v for k, v in event.items() if k != "kind"})
         elif kind == "heartbeat":
             self.headset.update(connected=True, last_heartbeat=event.get("received_at"))
@@ -182,8 +181,6 @@ class ParticipantHistory:
             self.questionnaire.append(dict(event))
         elif kind == "form":
             self.forms[str(event.get("form"))] = event.get("answers")
-        elif kind == "summary":
-            self.summary = dict(event)
         if kind in LOGGED_KINDS or self._is_milestone(event):
             self.log.append(dict(event))
             return True
@@ -252,7 +249,6 @@ class ParticipantHistory:
             "questionnaire": list(self.questionnaire),
             "forms": dict(self.forms),
             "log": list(self.log),
-            "summary": self.summary,
             "started_t": self.started_t,
             "last_t": self.last_t,
             "block_times": [{"block": b, **times} for b, times in sorted(self.block_times.items())],
@@ -332,9 +328,6 @@ class ConsoleView:
         )
         if server_session is not None:
             _merge_server_session(snapshot, server_session, hub_snapshot)
-        for key in ("session", "headset", "phase", "trial", "summary"):
-            if hub_snapshot.get(key) is not None and not snapshot.get(key):
-                snapshot[key] = hub_snapshot[key]  # a hub that keeps the console's own shapes
         snapshot.update(
             kind="snapshot",
             participant=participant,
@@ -397,7 +390,7 @@ def _merge_server_session(
         phase = {**phase, "phase": server["paused_from"], "paused": True}
     if phase and snapshot["phase"] is None:
         snapshot["phase"] = phase
-    if server.get("finished") and snapshot.get("summary") is None:
+    if server.get("finished"):
         snapshot["finished"] = server["finished"]
 
 

@@ -1,13 +1,18 @@
 """An in-memory stand-in for the server's SessionHub, with a scripted session.
 
 :class:`FakeHub` implements exactly what the console uses (``subscribe``,
-``unsubscribe``, ``snapshot``, ``await control``); its snapshot knows no
+``unsubscribe``, ``snapshot``, ``await control``) and checks every event it
+publishes against the console wire format (``protocols/schemas/console/``),
+so it can only send what the real server sends; its snapshot knows no
 session, so what a late console sees comes from the console's own history.
-:class:`ScriptedSession` plays a short session through it with the real
-World (ray casting) and the real object-importance mapping, and honours the
-experimenter's controls as the server does: pause holds the next trial until
+:class:`ScriptedSession` plays a short session through it in the server's
+shapes (phases ``trial_ready``, ``driving``, ``ranking``; trial ids ``T1``,
+``B1-T01``; the headset's ``trial`` message) with the real World (ray
+casting) and the real object-importance mapping, and honours the
+experimenter's controls as the server does: pause holds the trial until
 resume, repeat re-presents the current trial with the next attempt number,
-skip moves on, abort ends the session.
+skip moves on, abort ends the session; a control the session cannot apply
+is refused with the server's reply and ``control`` event.
 """
 
 from __future__ import annotations
@@ -21,17 +26,17 @@ from typing import Any
 import numpy as np
 from scipy.stats import kendalltau
 
-from study.errors import StudyError
 from study.nav import Pose, Scene, World
 from study.protocol import default_nav_settings
+from study.server.plan import trial_id
 from study.xai.attribution import object_importance
+from tests.console.wire_schemas import check_event
 
 CLASSES = ("chair", "table", "plant", "box", "shelf")
 SHAPES = {"plant": "circle"}
-
-
-class FakeControlError(StudyError):
-    """A control the scripted session refuses in its current phase."""
+STUDY = "demo"
+PARTICIPANT = "P007"
+DATA_PATH = "data/raw/demo/P007"
 
 
 def make_scene(index: int) -> Scene:
@@ -58,20 +63,44 @@ def make_scene(index: int) -> Scene:
         {
             "id": f"s{index:02d}",
             "start": {"x": 0.0, "y": 0.0, "yaw": 0.0},
+            "observer": {"x": -2.0, "y": 0.0, "yaw": 0.0},
             "goal": {"x": 5.0, "y": 0.3},
             "obstacles": obstacles,
         }
     )
 
 
+def session_outline(order: list[dict[str, Any]], training: list[str]) -> dict[str, Any]:
+    """A ``session`` event as the server's ``study.server.session.outline`` writes it."""
+    return {
+        "kind": "session",
+        "study": STUDY,
+        "title": "Immersive Explainability (fake)",
+        "session_id": f"{STUDY}/{PARTICIPANT}/fake",
+        "order": order,
+        "training": training,
+        "trials_per_block": max((len(b["scenarios"]) for b in order), default=0),
+        "questionnaire_items": [f"Q{i}" for i in range(1, 9)],
+        "reverse_coded": ["Q2", "Q4", "Q6"],
+        "participant_source": "next in the order ledger",
+        "data_path": DATA_PATH,
+    }
+
+
+def log_line(message: str, level: str = "info") -> dict[str, Any]:
+    """A ``log`` event."""
+    return {"kind": "log", "level": level, "message": message}
+
+
 @dataclass
 class FakeHub:
     """The console-facing side of a session hub, in memory."""
 
-    participant: str = "P007"
+    participant: str = PARTICIPANT
     queues: list[asyncio.Queue[dict[str, Any]]] = field(default_factory=list)
     controls: list[tuple[str, str | None, str | None]] = field(default_factory=list)
     session: ScriptedSession | None = None
+    clock_zero: float = field(default_factory=time.monotonic)
 
     def subscribe(self) -> asyncio.Queue[dict[str, Any]]:
         queue: asyncio.Queue[dict[str, Any]] = asyncio.Queue()
@@ -82,23 +111,34 @@ class FakeHub:
         self.queues.remove(queue)
 
     def snapshot(self) -> dict[str, Any]:
-        return {"study": "demo", "server": {"host": "127.0.0.1"}, "sessions": []}
+        return {"study": STUDY, "server": {"host": "127.0.0.1"}, "sessions": []}
 
     async def control(
         self, action: str, reason: str | None = None, note: str | None = None
-    ) -> None:
-        if self.session is not None:
-            self.session.check_control(action)
+    ) -> dict[str, Any]:
+        """Like the server's hub: applied (a ``control`` event) or refused with its reason."""
+        where = self.session.where() if self.session is not None else {"phase": "consent"}
+        refusal = self.session.refusal(action) if self.session is not None else None
+        if refusal is not None:
+            self.publish(
+                {"kind": "control", "ok": False, "action": action, "code": "wrong_state",
+                 "reason": refusal, "state": where["phase"]}
+            )  # fmt: skip
+            return {"ok": False, "code": "wrong_state", "reason": refusal}
         self.controls.append((action, reason, note))
         self.publish(
-            {"kind": "control", "ok": True, "action": action, "reason": reason, "note": note}
-        )
+            {"kind": "control", "ok": True, "action": action, "reason": reason, "note": note,
+             **where}
+        )  # fmt: skip
         if self.session is not None:
-            self.session.apply_control(action, reason)
+            self.session.apply_control(action)
+        return {"ok": True, "code": None, "reason": None}
 
     def publish(self, event: dict[str, Any]) -> None:
-        # Like the server's hub: every event names its participant and carries a time.
-        event = {"t": time.time(), "participant": self.participant, **event}
+        """Hand one event to every subscriber, after checking it against the wire format."""
+        # Like the server's hub: every event names its participant and carries the session clock.
+        event = {"participant": self.participant, "t": time.monotonic() - self.clock_zero, **event}
+        check_event(event)
         for queue in self.queues:
             queue.put_nowait(event)
 
@@ -109,11 +149,12 @@ CONDITIONS = (
     {"name": "XAI+Lidar", "xai": True, "lidar": True},
     {"name": "Lidar", "xai": False, "lidar": True},
 )
+TRIAL_PHASES = ("trial_ready", "driving", "ranking")
 
 
 @dataclass
 class ScriptedSession:
-    """A short session: 2 training trials, then ``blocks`` x ``trials`` study trials."""
+    """A short session: ``training_trials`` training trials, then ``blocks`` x ``trials``."""
 
     hub: FakeHub
     blocks: int = 2
@@ -128,174 +169,150 @@ class ScriptedSession:
     _resumed: asyncio.Event = field(default_factory=asyncio.Event)
     held: bool = False  # the scripted session is blocked at a pause (tests wait on it)
     _repeat: bool = False
-    _abort: str | None = None
-    phase: str = "setup"
+    _abort: bool = False
+    phase: str = "consent"
+    _where: dict[str, Any] = field(default_factory=lambda: {"phase": "consent", "item": -1})
 
     def __post_init__(self) -> None:
         self._resumed.set()
         self.hub.session = self
 
-    def check_control(self, action: str) -> None:
-        if action in ("repeat", "skip") and self.phase not in ("training", "trial"):
-            raise FakeControlError(f"cannot {action} in state {self.phase}; there is no trial")
-        if self.phase in ("done", "aborted") and action != "note":
-            raise FakeControlError(f"the session is {self.phase}")
+    def where(self) -> dict[str, Any]:
+        """Where the session is, as the server's ``describe`` says it."""
+        return dict(self._where)
 
-    def apply_control(self, action: str, reason: str | None) -> None:
+    def refusal(self, action: str) -> str | None:
+        """Why the session cannot apply ``action`` now (the server's wording), or None."""
+        if self.phase in ("done", "aborted") and action != "note":
+            return f"cannot {action} in phase '{self.phase}': the session has ended"
+        if action in ("repeat", "skip") and self.phase not in TRIAL_PHASES:
+            return (
+                f"cannot {action} in phase '{self.phase}': only a trial can be repeated or skipped"
+            )
+        if action == "resume" and self._resumed.is_set():
+            return f"cannot resume in phase '{self.phase}': the session is not paused"
+        return None
+
+    def apply_control(self, action: str) -> None:
         if action == "pause":
             self._resumed.clear()
-            self.hub.publish({"kind": "paused", "paused": True})
+            self.hub.publish({"kind": "phase", **self._where, "phase": "paused"})
         elif action == "resume":
             self._resumed.set()
-            self.hub.publish({"kind": "paused", "paused": False})
+            self.hub.publish({"kind": "phase", **self._where})
         elif action == "repeat":
             self._repeat = True
             self.repeated.append(self.presented[-1])
-            self.hub.publish(
-                {
-                    "kind": "log",
-                    "level": "warning",
-                    "source": "session",
-                    "message": f"trial will be repeated: {reason}",
-                }
-            )
         elif action == "abort":
-            self._abort = reason
+            self._abort = True
             self._resumed.set()
 
-    async def run(self) -> None:
-        hub = self.hub
+    def _plan(self) -> tuple[list[dict[str, Any]], list[str]]:
         order = [
             {
                 "block": b + 1,
                 "condition": CONDITIONS[b]["name"],
                 "scenario_set": b + 1,
-                "scenarios": [f"s{b * self.trials + t + 1:02d}" for t in range(self.trials)],
+                "scenarios": [f"S{b * self.trials + t + 1:02d}" for t in range(self.trials)],
             }
             for b in range(self.blocks)
         ]
-        hub.publish(
-            {
-                "kind": "session",
-                "study": "demo",
-                "title": "Immersive Explainability (fake)",
-                "participant": "P007",
-                "participant_source": "order ledger",
-                "data_path": "data/raw/demo/P007",
-                "order": order,
-                "training": ["t01", "t02"],
-                "pairing_token": None,
-                "token_required": False,
-                "questionnaire_items": ["Q1", "Q2", "Q3", "Q4", "Q5", "Q6", "Q7", "Q8"],
-                "reverse_coded": ["Q2", "Q4", "Q6"],
-            }
-        )
-        hub.publish(
-            {
-                "kind": "headset",
-                "connected": True,
-                "device_id": "sim-1",
-                "latency_ms": 0.8,
-                "last_heartbeat": time.time(),
-            }
-        )
-        started = time.time()
-        self._set_phase("demographics")
-        hub.publish(
-            {"kind": "form", "form": "demographics", "answers": {"age": 24, "gender": "woman"}}
-        )
-        self._set_phase("training")
-        for t in range(self.training_trials):
-            if not await self._trial(
-                f"t0{t + 1}", None, t + 1, self.training_trials, make_scene(100 + t), CONDITIONS[2]
-            ):
+        training = [f"TS{t + 1}" for t in range(self.training_trials)]
+        return order, training
+
+    async def run(self) -> None:
+        hub = self.hub
+        order, training = self._plan()
+        hub.publish(session_outline(order, training))
+        hub.publish({"kind": "connection", "connected": True, "resumed": False,
+                     "connection_id": "c1", "device_id": "sim-1"})  # fmt: skip
+        hub.publish({"kind": "heartbeat", "latency_ms": 0.8})
+        self._set_phase("demographics", item=0)
+        hub.publish({"kind": "form", "form": "demographics"})
+        self._set_phase("instructions", item=1)
+        item = 2
+        for t, scenario_id in enumerate(training):
+            condition = CONDITIONS[2]
+            if not await self._trial(item, scenario_id, 0, t + 1, t + 1, make_scene(100 + t),
+                                     condition):  # fmt: skip
                 return
+            item += 1
+        index = len(training)
         for b, block in enumerate(order):
             condition = CONDITIONS[b]
-            for t, scenario in enumerate(block["scenarios"]):
-                if not await self._trial(
-                    scenario, b + 1, t + 1, self.trials, make_scene(b * self.trials + t), condition
-                ):
+            for t, scenario_id in enumerate(block["scenarios"]):
+                index += 1
+                scene = make_scene(b * self.trials + t)
+                if not await self._trial(item, scenario_id, b + 1, t + 1, index, scene, condition):
                     return
-            self._set_phase("questionnaire", block=b + 1, condition=condition["name"])
-            for item in range(1, 9):
-                hub.publish(
-                    {
-                        "kind": "questionnaire",
-                        "block": b + 1,
-                        "condition": condition["name"],
-                        "item": f"Q{item}",
-                        "answer": 1 + (item + b) % 7,
-                        "reverse_coded": item in (2, 4, 6),
-                    }
-                )
-        self._set_phase("freeform")
-        hub.publish({"kind": "form", "form": "freeform", "answers": {"FQ1": "avoid obstacles"}})
-        self._set_phase("done")
-        self._summary("done", started)
+                item += 1
+            self._set_phase("questionnaire", item=item, block=b + 1, condition=condition["name"])
+            answers = {f"Q{i}": 1 + (i + b) % 7 for i in range(1, 9)}
+            hub.publish({"kind": "questionnaire", "block": b + 1, "answers": answers})
+            item += 1
+        self._set_phase("freeform", item=item)
+        hub.publish({"kind": "form", "form": "freeform"})
+        self._set_phase("done", item=item + 1)
 
-    def _set_phase(self, phase: str, **fields: Any) -> None:
+    def _set_phase(self, phase: str, **where: Any) -> None:
         self.phase = phase
-        self.hub.publish({"kind": "phase", "phase": phase, "blocks": self.blocks, **fields})
-
-    def _summary(self, status: str, started: float) -> None:
-        self.hub.publish(
-            {
-                "kind": "summary",
-                "status": status,
-                "trials_done": len(self.taus),
-                "trials_total": self.blocks * self.trials,
-                "aborted_attempts": sum(1 for _, a in self.presented if a > 1),
-                "duration_s": time.time() - started,
-                "data_path": "data/raw/demo/P007",
-            }
-        )
+        self._where = {"phase": phase, **where}
+        self.hub.publish({"kind": "phase", **self._where})
 
     async def _trial(
         self,
+        item: int,
         scenario_id: str,
-        block: int | None,
-        trial: int,
-        trials: int,
+        block: int,
+        in_block: int,
+        index: int,
         scene: Scene,
         condition: dict[str, Any],
     ) -> bool:
+        """Present, drive and rank one trial (again after a repeat); False once aborted."""
+        stage = "training" if block == 0 else "study"
+        trial = trial_id(stage, block, in_block, index)
         attempt = 1
         while True:
-            await self._hold()
-            if self._abort is not None:
-                self._set_phase("aborted", reason=self._abort)
-                self._summary("aborted", time.time())
-                return False
-            phase = "training" if block is None else "trial"
-            self._set_phase(
-                phase,
-                block=block,
-                trial=trial,
-                trials=trials,
-                condition=condition["name"],
-                paused=not self._resumed.is_set(),
-            )
+            where = {"item": item, "trial_id": trial, "attempt": attempt, "block": block,
+                     "condition": condition["name"], "scenario_id": scenario_id}  # fmt: skip
             self._repeat = False
-            trial_id = f"{scenario_id}#{block or 0}"
-            self.presented.append((trial_id, attempt))
+            self._set_phase("trial_ready", **where)
+            self.presented.append((trial, attempt))
+            scenario = {**scene.to_dict(), "id": scenario_id, "observer": {"x": -2.0, "y": 0.0,
+                                                                           "yaw": 0.0}}  # fmt: skip
             self.hub.publish(
-                {
-                    "kind": "trial",
-                    "trial_id": trial_id,
-                    "scenario_id": scenario_id,
-                    "block": block,
-                    "trial": trial,
-                    "attempt": attempt,
-                    "condition": condition,
-                    "scene": scene.to_dict(),
-                }
-            )
-            importance = await self._drive(trial_id, scene)
-            if not self._repeat:
-                self._rank(trial_id, block, trial, condition, scene, importance)
-                return True
-            attempt += 1
+                {"kind": "trial", "trial_id": trial, "attempt": attempt, "phase": stage,
+                 "block": block, "trial_in_block": in_block, "trial_index": index,
+                 "condition": condition["name"],
+                 "visualisation": {"xai": condition["xai"], "lidar": condition["lidar"]},
+                 "drive_steps": self.steps, "policy_hz": 10.0, "hold_s": 1.0,
+                 "scenario": scenario}
+            )  # fmt: skip
+            await self._hold()
+            if self._aborted():
+                return False
+            self._set_phase("driving", **where)
+            importance = await self._drive(trial, attempt, scene)
+            if self._aborted():
+                return False
+            if self._repeat:
+                attempt += 1
+                continue
+            self._set_phase("ranking", **where)
+            await self._hold()
+            if self._aborted():
+                return False
+            if self._repeat:
+                attempt += 1
+                continue
+            self._rank(trial, attempt, block, condition, scene, importance)
+            return True
+
+    def _aborted(self) -> bool:
+        if self._abort:
+            self._set_phase("aborted", item=self._where.get("item", 0))
+        return self._abort
 
     async def _hold(self) -> None:
         """Wait while paused, with ``held`` set so a test can see the session is blocked."""
@@ -304,12 +321,14 @@ class ScriptedSession:
             await self._resumed.wait()
             self.held = False
 
-    async def _drive(self, trial_id: str, scene: Scene) -> np.ndarray:
+    async def _drive(self, trial: str, attempt: int, scene: Scene) -> np.ndarray:
         world = World(scene, default_nav_settings())
         pose = scene.start
         importance = np.zeros(len(scene.obstacles))
         for step in range(self.steps):
             await self._hold()  # a pause holds the drive, as the server holds a trial
+            if self._abort or self._repeat:
+                break
             scan = world.scan(pose)
             pooled = world.state(pose, scan)[:15]
             g_star = (pooled.max() - pooled) / max(float(np.ptp(pooled)), 1e-9)
@@ -319,9 +338,11 @@ class ScriptedSession:
             self.hub.publish(
                 {
                     "kind": "step",
-                    "trial_id": trial_id,
+                    "trial_id": trial,
+                    "attempt": attempt,
                     "step": step,
                     "pose": {"x": pose.x, "y": pose.y, "yaw": pose.yaw},
+                    "velocity": {"v": 0.15 * 10.0, "omega": 0.3},
                     "distances": [round(d, 3) for d in scan.distances.tolist()],
                     "hit_ids": scan.hit_ids(scene),
                     "g_star": g_star.tolist(),
@@ -334,9 +355,9 @@ class ScriptedSession:
 
     def _rank(
         self,
-        trial_id: str,
-        block: int | None,
-        trial: int,
+        trial: str,
+        attempt: int,
+        block: int,
         condition: dict[str, Any],
         scene: Scene,
         importance: np.ndarray,
@@ -350,19 +371,18 @@ class ScriptedSession:
         ranks = [ranking.index(o) + 1 for o in ids]
         result = kendalltau(ranks, -importance)
         tau = float(result.statistic) if np.isfinite(result.statistic) else None
-        if block is not None and tau is not None:
+        if block > 0 and tau is not None:
             self.taus.append((condition["name"], tau))
         self.hub.publish(
             {
                 "kind": "ranking",
-                "trial_id": trial_id,
-                "block": block,
-                "trial": trial,
-                "condition": condition["name"],
-                "training": block is None,
+                "trial_id": trial,
+                "attempt": attempt,
                 "ranking": ranking,
+                "revisions": 1,
+                "headset_response_time_s": 2.5,
                 "ground_truth": truth,
-                "ground_truth_importance": dict(zip(ids, importance.tolist(), strict=True)),
+                "importance": dict(zip(ids, importance.tolist(), strict=True)),
                 "tau": tau,
             }
         )

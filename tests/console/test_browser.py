@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from tests.console.conftest import RECORD_PHASES, ConsoleServer
-from tests.console.fake_hub import ScriptedSession
+from tests.console.fake_hub import ScriptedSession, session_outline
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
@@ -49,12 +49,12 @@ def test_phase_and_trial_counter_advance_to_the_summary(
     )
     seen: list[str] = page.evaluate("window.__phases")
     study_views = [s for s in seen if s.startswith("Block")]
-    assert "Block 1 of 2 · XAI | trial 1 of 3" in study_views
-    assert "Block 1 of 2 · XAI | trial 3 of 3" in study_views
-    assert "Block 2 of 2 · None | trial 2 of 3" in study_views
-    assert study_views.index("Block 1 of 2 · XAI | trial 1 of 3") < study_views.index(
-        "Block 2 of 2 · None | trial 2 of 3"
-    )
+
+    def first(view: str) -> int:  # the detail goes on with the trial's step ("· robot driving")
+        return next(i for i, shown in enumerate(study_views) if shown.startswith(view))
+
+    assert first("Block 1 of 2 · XAI | trial 1 of 3") < first("Block 1 of 2 · XAI | trial 3 of 3")
+    assert first("Block 1 of 2 · XAI | trial 3 of 3") < first("Block 2 of 2 · None | trial 2 of 3")
     assert page.locator("#phase-steps li.current").inner_text() == "Done"
     assert page.is_visible("#summary-card")
     summary = page.inner_text("#summary-facts")
@@ -172,7 +172,7 @@ def test_a_guarded_console_shows_nothing_until_the_token_is_given(
     guarded_console_server: ConsoleServer, page: Any
 ) -> None:
     console = guarded_console_server
-    console.hub.publish({"kind": "session", "study": "demo", "order": []})
+    console.hub.publish(session_outline([], []))
     page.goto(console.page_url())
     page.wait_for_selector("#login:not([hidden])")
     assert page.inner_text("#participant-id") == "participant –"
@@ -192,7 +192,7 @@ def test_a_guarded_console_shows_nothing_until_the_token_is_given(
 def test_consent_is_confirmed_once_and_late_consoles_know_it(
     console_server: ConsoleServer, page: Any, browser_context: Any
 ) -> None:
-    console_server.hub.publish({"kind": "session", "study": "demo"})
+    console_server.hub.publish(session_outline([], []))
     page.goto(console_server.page_url())
     page.wait_for_selector("#btn-consent:not([hidden])")
     assert page.inner_text("#consent-state") == "consent not confirmed"
@@ -216,7 +216,7 @@ def test_a_console_can_switch_between_the_servers_sessions(
 ) -> None:
     hub = console_server.hub
     for participant in ("P001", "P002"):
-        hub.publish({"kind": "session", "study": "sim", "participant": participant})
+        hub.publish({**session_outline([], []), "participant": participant})
     page.goto(console_server.page_url() + "?participant=P002")
     page.wait_for_function(
         "document.querySelector('#participant-id').textContent === 'participant P002'"

@@ -13,7 +13,7 @@ from aiohttp.test_utils import TestClient, TestServer
 
 from study.console import CONSOLE_SOCKET_PATH, add_console_routes
 from study.console.messages import UNAUTHORIZED_CLOSE_CODE
-from tests.console.fake_hub import FakeHub, ScriptedSession
+from tests.console.fake_hub import FakeHub, ScriptedSession, log_line, session_outline
 
 pytestmark = pytest.mark.network
 TOKEN = "pairing-token-42"
@@ -51,12 +51,16 @@ def test_page_and_its_files_are_served() -> None:
 
 def test_console_gets_the_snapshot_then_every_event() -> None:
     async def scenario(client: TestClient, hub: FakeHub) -> None:
-        hub.publish({"kind": "session", "study": "demo"})
+        hub.publish(session_outline([], []))
         await asyncio.sleep(0.05)  # the console's broadcaster folds it in
         ws = await client.ws_connect(CONSOLE_SOCKET_PATH)
         snapshot = await receive(ws)
         assert snapshot["kind"] == "snapshot" and snapshot["session"]["participant"] == "P007"
-        hub.publish({"kind": "ranking", "trial_id": "s01", "tau": float("nan")})
+        hub.publish(
+            {"kind": "ranking", "trial_id": "B1-T01", "attempt": 1, "ranking": ["o1", "o2"],
+             "ground_truth": ["o1", "o2"], "importance": {"o1": 0.0, "o2": 0.0},
+             "tau": float("nan")}
+        )  # fmt: skip
         ranking = await receive(ws)
         assert ranking["kind"] == "ranking" and ranking["tau"] is None  # NaN is not JSON
         await ws.close()
@@ -94,7 +98,7 @@ def test_controls_reach_the_hub_and_each_gets_a_reply() -> None:
 
 def test_a_control_the_session_refuses_is_answered_with_the_sessions_reason() -> None:
     async def scenario(client: TestClient, hub: FakeHub) -> None:
-        ScriptedSession(hub)  # in state 'setup': there is no trial to repeat
+        ScriptedSession(hub)  # waiting for consent: there is no trial to repeat
         ws = await client.ws_connect(CONSOLE_SOCKET_PATH)
         await receive(ws)
         await ws.send_json(
@@ -102,7 +106,9 @@ def test_a_control_the_session_refuses_is_answered_with_the_sessions_reason() ->
         )
         reply = await receive(ws)
         assert (
-            reply["ok"] is False and "state setup" in reply["error"] and reply["request_id"] == "r"
+            reply["ok"] is False
+            and "phase 'consent'" in reply["error"]
+            and reply["request_id"] == "r"
         )
         assert hub.controls == []
         await ws.close()
@@ -113,7 +119,7 @@ def test_a_control_the_session_refuses_is_answered_with_the_sessions_reason() ->
 @pytest.mark.parametrize("query", ["", "?token=", "?token=pairing-token-41"])
 def test_without_the_token_a_console_sees_nothing_and_changes_nothing(query: str) -> None:
     async def scenario(client: TestClient, hub: FakeHub) -> None:
-        hub.publish({"kind": "session", "study": "demo"})
+        hub.publish(session_outline([], []))
         ws = await client.ws_connect(CONSOLE_SOCKET_PATH + query)
         await ws.send_json({"kind": "control", "action": "abort", "reason": "x"})
         message = await ws.receive(2.0)
@@ -159,11 +165,11 @@ def test_several_consoles_follow_and_one_leaving_does_not_disturb_the_others() -
         for ws in consoles:
             await receive(ws)
         assert len(hub.queues) == 1  # one hub subscription, whatever the number of consoles
-        hub.publish({"kind": "log", "message": "first"})
+        hub.publish(log_line("first"))
         for ws in consoles:
             assert (await receive(ws))["message"] == "first"
         await consoles[0].close()
-        hub.publish({"kind": "log", "message": "second"})
+        hub.publish(log_line("second"))
         for ws in consoles[1:]:
             assert (await receive(ws))["message"] == "second"
         late = await client.ws_connect(CONSOLE_SOCKET_PATH)
@@ -186,7 +192,7 @@ def test_a_failing_hub_costs_the_console_nothing_but_that_control() -> None:
         await ws.send_json({"kind": "control", "action": "pause", "request_id": 9})
         reply = await receive(ws)
         assert reply["ok"] is False and "failed" in reply["error"] and reply["request_id"] == 9
-        hub.publish({"kind": "log", "message": "still here"})
+        hub.publish(log_line("still here"))
         assert (await receive(ws))["message"] == "still here"
         await ws.close()
 
@@ -221,8 +227,8 @@ def test_a_console_follows_one_participant_and_steers_only_that_session() -> Non
             assert snapshot["participant"] == "P002"
             assert snapshot["participants"] == ["P001", "P002"]
             assert snapshot["phase"]["phase"] == "instructions"
-            hub.publish({"kind": "log", "message": "for P001", "participant": "P001"})
-            hub.publish({"kind": "log", "message": "for P002", "participant": "P002"})
+            hub.publish({**log_line("for P001"), "participant": "P001"})
+            hub.publish({**log_line("for P002"), "participant": "P002"})
             assert (await receive(ws))["message"] == "for P002"
             await ws.send_json({"kind": "control", "action": "pause", "request_id": 1})
             assert (await receive(ws))["ok"] is True

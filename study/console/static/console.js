@@ -1,9 +1,7 @@
 // The experimenter console: folds the server's events into one state and renders it.
-// Frames in: {"kind": "snapshot" | "session" | "headset" | "phase" | "paused" | "trial" | "step" |
-// "ranking" | "questionnaire" | "form" | "log" | "control" | "summary" | "control_result" |
-// "setup_result" | "lobby", ...} (docs/console.md). Frames out: {"kind": "control", "action",
-// "reason", "note", "request_id"} and, before a session, {"kind": "setup", "action": "propose" |
-// "start", "study", "participant", "request_id"}.
+// Frames in and out are the console wire format, one JSON Schema per kind in
+// protocols/schemas/console/ (docs/console.md): the snapshot, the hub's events, the replies;
+// out: {"kind": "control", ...} and, before a session, {"kind": "setup", ...}.
 "use strict";
 
 (() => {
@@ -32,7 +30,6 @@
     questionnaire: [],
     forms: {},
     log: [],
-    summary: null,
     progress: null, // trial x of N, elapsed, expected end (study.console.view.SessionPace)
     lobby: null, // the Before-the-session card of a server started without --participant
     proposal: null,
@@ -79,7 +76,6 @@
     switch (ev.kind) {
       case "snapshot": return applySnapshot(ev);
       case "session": state.session = { ...(state.session || {}), ...ev }; break;
-      case "headset": state.headset = { ...state.headset, ...ev }; break;
       case "connection":
         state.waitingHeadset = null; // it got a session
         state.headset = { ...state.headset, connected: Boolean(ev.connected), device_id: ev.device_id ?? state.headset.device_id };
@@ -96,7 +92,6 @@
           requestProposal();
         }
         break;
-      case "paused": state.paused = Boolean(ev.paused); break;
       case "trial": applyTrial(ev); break;
       case "step":
         if (state.trial && ev.trial_id && state.trial.trial_id && ev.trial_id !== state.trial.trial_id) break;
@@ -106,9 +101,8 @@
         break;
       case "ranking": applyRanking(ev); break;
       case "questionnaire": state.questionnaire.push(...questionnaireAnswers(ev)); break;
-      case "form": state.forms[ev.form] = ev.answers || state.forms[ev.form] || {}; break;
+      case "form": state.forms[ev.form] = {}; break;
       case "log": case "control": case "rejected": break;
-      case "summary": state.summary = ev; break;
       case "control_result": showControlResult(ev); return;
       case "setup_result": showSetupResult(ev); return;
       case "lobby": followSession(ev.started); return;
@@ -168,7 +162,6 @@
     $("event-log").replaceChildren();
     for (const entry of snap.log || []) pushLog(logEntry(entry));
     state.progress = snap.progress || null;
-    state.summary = snap.summary || null;
     state.lobby = snap.lobby || null;
     state.server = snap.server || null;
     applyVocabulary(snap.controls);
@@ -179,20 +172,15 @@
     render("snapshot");
   }
 
-  // The trial's number in its block: given, or read from a protocol trial id ("B2-T07", "T1").
+  // The trial's number in its block, read from the protocol's trial id ("B2-T07", "T1").
   function trialNumber(ev) {
-    if (ev.trial_in_block != null) return ev.trial_in_block;
-    if (ev.trial != null) return ev.trial;
     const match = /T(\d+)$/.exec(ev.trial_id || "");
     return match ? Number(match[1]) : null;
   }
 
+  // Training trials have the protocol's ids "T1", "T2" (study trials "B1-T01").
   function isTraining(ev) {
-    return ev.training === true || ev.phase === "training" || ev.block === 0 || /^T\d+$/.test(ev.trial_id || "");
-  }
-
-  function conditionName(c) {
-    return c && typeof c === "object" ? c.name : c;
+    return /^T\d+$/.test(ev.trial_id);
   }
 
   function trialsInBlock(block) {
@@ -209,7 +197,7 @@
     const t = ev.t ?? state.lastT ?? 0;
     state.firstT = state.firstT ?? t;
     if (ev.block != null && ev.block > 0) {
-      const times = state.blockTimes.get(ev.block) || { start: t, end: t, condition: conditionName(ev.condition) };
+      const times = state.blockTimes.get(ev.block) || { start: t, end: t, condition: ev.condition };
       times.end = t;
       state.blockTimes.set(ev.block, times);
     }
@@ -219,25 +207,24 @@
       return;
     }
     const p = { ...ev };
-    if (ev.phase in SERVER_TRIAL_STEPS || ev.phase === "trial" || ev.phase === "training") {
-      p.step_name = ev.step_name ?? SERVER_TRIAL_STEPS[ev.phase];
+    if (ev.phase in SERVER_TRIAL_STEPS) {
+      p.step_name = SERVER_TRIAL_STEPS[ev.phase];
       p.phase = isTraining(ev) ? "training" : "trial";
       p.trial = trialNumber(ev);
       const training = (state.session && state.session.training) || [];
-      p.trials = ev.trials ?? (p.phase === "training" ? training.length || 2 : trialsInBlock(ev.block));
-      if (ev.trial_id) state.trialConditions.set(ev.trial_id, conditionName(ev.condition));
+      p.trials = p.phase === "training" ? training.length : trialsInBlock(ev.block);
+      state.trialConditions.set(ev.trial_id, ev.condition);
     }
     state.phase = p;
     state.paused = typeof ev.paused === "boolean" ? ev.paused : false;
   }
 
-  // A trial presented: its scene (ours: `scene`; the headset command's: `scenario`) and condition.
+  // A trial presented (the headset's trial message): its scene and what the condition shows.
   function applyTrial(ev) {
-    const condition = ev.condition && typeof ev.condition === "object"
-      ? ev.condition : { name: ev.condition, ...(ev.visualisation || {}) };
-    const scene = ev.scene || ev.scenario || null;
-    state.trial = { ...ev, condition, scene, scenario_id: ev.scenario_id ?? (scene && scene.id) };
-    if (ev.trial_id) state.trialConditions.set(ev.trial_id, condition.name);
+    const condition = { name: ev.condition, ...ev.visualisation };
+    const scene = ev.scenario;
+    state.trial = { ...ev, condition, scene, scenario_id: scene.id };
+    state.trialConditions.set(ev.trial_id, condition.name);
     state.path = [];
     state.step = null;
     state.frame = scene ? SceneView.bounds(scene, []) : null;
@@ -245,21 +232,16 @@
 
   function applyRanking(ev) {
     const r = { ...ev };
-    r.condition = conditionName(ev.condition) ?? state.trialConditions.get(ev.trial_id) ?? null;
+    r.condition = ev.condition ?? state.trialConditions.get(ev.trial_id) ?? null;
     r.training = isTraining(ev);
     r.trial = trialNumber(ev);
-    r.ground_truth_importance = ev.ground_truth_importance || ev.importance || {};
-    if (r.block == null && state.phase.block != null && r.trial_id === state.phase.trial_id) r.block = state.phase.block;
-    state.rankings.set(ev.trial_id ?? `${ev.block}:${ev.trial}`, r);
+    state.rankings.set(ev.trial_id, r);
     state.lastRanking = r;
   }
 
-  // One answer per row, whether the event carries one item or the whole form.
+  // One row per answer of a block's questionnaire.
   function questionnaireAnswers(ev) {
-    if (ev.answers && typeof ev.answers === "object") {
-      return Object.entries(ev.answers).map(([item, answer]) => ({ block: ev.block, condition: ev.condition, item, answer }));
-    }
-    return [ev];
+    return Object.entries(ev.answers).map(([item, answer]) => ({ block: ev.block, item, answer }));
   }
 
   function pushLog(entry) {
@@ -295,7 +277,7 @@
   }
 
   function describeMilestone(ev) {
-    const condition = conditionName(ev.condition);
+    const condition = ev.condition;
     switch (ev.phase) {
       case "consent": return "session opened; waiting for consent";
       case "demographics": return "demographics form";
@@ -326,7 +308,7 @@
     for (const name of conditionNames()) groups.set(name, []);
     for (const r of state.rankings.values()) {
       if (!isStudyRanking(r)) continue;
-      const name = typeof r.condition === "object" ? r.condition.name : r.condition;
+      const name = r.condition;
       if (!groups.has(name)) groups.set(name, []);
       if (r.tau != null && Number.isFinite(r.tau)) groups.get(name).push(r.tau);
     }
@@ -361,7 +343,7 @@
 
   function conditionNames() {
     const order = (state.session && state.session.order) || [];
-    return order.map((b) => (typeof b.condition === "object" ? b.condition.name : b.condition));
+    return order.map((b) => b.condition);
   }
 
   // ---------- rendering ----------
@@ -464,11 +446,10 @@
 
   function phaseSteps() {
     const blocks = (state.session && state.session.order) || [];
-    const n = blocks.length || state.phase.blocks || 4;
+    const n = blocks.length;
     const steps = [["consent", "Consent"], ["demographics", "Demographics"], ["instructions", "Instructions"], ["training", "Training"]];
     for (let b = 1; b <= n; b++) {
-      const name = blocks[b - 1] ? (typeof blocks[b - 1].condition === "object" ? blocks[b - 1].condition.name : blocks[b - 1].condition) : "";
-      steps.push([`block${b}`, `Block ${b}${name ? ` · ${name}` : ""}`]);
+      steps.push([`block${b}`, `Block ${b} · ${blocks[b - 1].condition}`]);
     }
     steps.push(["freeform", "Freeform"], ["done", "Done"]);
     return steps;
@@ -494,7 +475,7 @@
       return el("li", { class: cls, "data-step": k, title: cls === "missing" ? "consent was not confirmed in the console" : "" }, label);
     }));
     const p = state.phase;
-    const condition = p.condition && typeof p.condition === "object" ? p.condition.name : p.condition;
+    const condition = p.condition;
     let title = "Waiting for the session";
     let detail = "";
     switch (p.phase) {
@@ -506,16 +487,16 @@
       case "instructions": title = "Instructions"; break;
       case "training": title = "Training"; detail = `trial ${p.trial ?? "–"} of ${p.trials ?? 2}`; break;
       case "trial": case "block":
-        title = `Block ${p.block} of ${p.blocks ?? steps.length - 6} · ${condition ?? ""}`;
+        title = `Block ${p.block} of ${steps.length - 6} · ${condition ?? ""}`;
         detail = `trial ${p.trial ?? "–"} of ${p.trials ?? 12}${p.step_name ? ` · ${p.step_name}` : ""}`;
         break;
       case "questionnaire":
-        title = `Block ${p.block} of ${p.blocks ?? steps.length - 6} · ${condition ?? ""}`;
+        title = `Block ${p.block} of ${steps.length - 6} · ${condition ?? ""}`;
         detail = "questionnaire";
         break;
       case "freeform": title = "Freeform questions"; break;
       case "done": title = "Session complete"; break;
-      case "aborted": title = "Session aborted"; detail = p.reason || ""; break;
+      case "aborted": title = "Session aborted"; break;
       default: title = p.phase || title;
     }
     $("phase-title").textContent = title;
@@ -550,7 +531,7 @@
   // The block order table: per block its condition, scenario set and scenario ids; training first.
   function orderRows(plan, currentBlock, inTraining) {
     const rows = (plan.order || []).map((b) => {
-      const name = typeof b.condition === "object" ? b.condition.name : b.condition;
+      const name = b.condition;
       const scenarios = (b.scenarios || []).join(" ");
       return el("tr", { class: b.block === currentBlock ? "current" : "" },
         el("td", {}, `${b.block}`), el("td", {}, name ?? ""), el("td", {}, `${b.scenario_set ?? "–"}`),
@@ -724,10 +705,9 @@
       $("ranking-tau").textContent = "–";
       return;
     }
-    const name = typeof r.condition === "object" ? r.condition?.name : r.condition;
-    $("ranking-label").textContent = r.training ? `training trial ${r.trial ?? ""}` : `block ${r.block ?? "–"} · ${name ?? ""} · trial ${r.trial ?? "–"}`;
-    const truth = r.ground_truth || [];
-    const importance = r.ground_truth_importance || r.importance || {};
+    $("ranking-label").textContent = r.training ? `training trial ${r.trial ?? ""}` : `block ${r.block ?? "–"} · ${r.condition ?? ""} · trial ${r.trial ?? "–"}`;
+    const truth = r.ground_truth;
+    const importance = r.importance;
     const rows = (r.ranking || []).map((id, i) => el("tr", {},
       el("td", {}, `${i + 1}`),
       el("td", { class: truth[i] === id ? "match" : "" }, objectLabel(id)),
@@ -751,11 +731,9 @@
     const answers = state.questionnaire;
     const table = $("questionnaire-table");
     const items = (state.session && state.session.questionnaire_items) || [...new Set(answers.map((a) => a.item))].sort();
-    const reverse = new Set((state.session && state.session.reverse_coded) || answers.filter((a) => a.reverse_coded).map((a) => a.item));
-    const blocks = ((state.session && state.session.order) || []).map((b) => ({
-      block: b.block, name: typeof b.condition === "object" ? b.condition.name : b.condition,
-    }));
-    for (const a of answers) if (!blocks.some((b) => b.block === a.block)) blocks.push({ block: a.block, name: a.condition });
+    const reverse = new Set((state.session && state.session.reverse_coded) || []);
+    const blocks = ((state.session && state.session.order) || []).map((b) => ({ block: b.block, name: b.condition }));
+    for (const a of answers) if (!blocks.some((b) => b.block === a.block)) blocks.push({ block: a.block, name: "" });
     table.tHead.replaceChildren(el("tr", {}, el("th", {}, "item"), ...blocks.map((b) => el("th", {}, `B${b.block} ${b.name ?? ""}`))));
     const value = (item, block) => {
       const hit = answers.filter((a) => a.item === item && a.block === block).pop();
@@ -828,19 +806,20 @@
 
   function renderSummary() {
     const card = $("summary-card");
-    const s = state.summary || (FINAL_PHASES.has(state.phase.phase) ? derivedSummary() : null);
+    // The server sends no summary: the page derives it from what it saw (docs/console.md).
+    const s = FINAL_PHASES.has(state.phase.phase) ? derivedSummary() : null;
     card.hidden = !s;
     if (!s) return;
-    $("summary-state").textContent = s.status || state.phase.phase;
-    $("summary-state").className = `tag ${s.status === "aborted" || state.phase.phase === "aborted" ? "tag-bad" : "tag-ok"}`;
-    const means = s.mean_tau || Object.fromEntries(meanTauByCondition().map((c) => [c.name, c.mean]));
+    $("summary-state").textContent = s.status;
+    $("summary-state").className = `tag ${s.status === "aborted" ? "tag-bad" : "tag-ok"}`;
+    const means = Object.fromEntries(meanTauByCondition().map((c) => [c.name, c.mean]));
     const facts = [
       ["trials done", `${s.trials_done ?? "–"}${s.trials_total ? ` of ${s.trials_total}` : ""}`],
       ["aborted attempts", `${s.aborted_attempts ?? 0}`],
       ["session", duration(s.duration_s)],
       ...(s.block_durations || []).map((b) => [`block ${b.block} ${b.condition ?? ""}`, duration(b.duration_s)]),
       ...Object.entries(means).map(([name, mean]) => [`mean τ ${name}`, fmt(mean, 3)]),
-      ["data", s.data_path || (state.session && state.session.data_path) || "–"],
+      ["data", s.data_path || "–"],
     ];
     $("summary-facts").replaceChildren(...facts.flatMap(([k, v]) => [el("dt", {}, k), el("dd", { class: k === "data" ? "mono" : "" }, v)]));
   }

@@ -60,23 +60,13 @@ const SceneView = (() => {
     };
   }
 
-  function importanceOf(step, scene) {
-    const result = {};
-    if (!step || step.importance == null) return result;
-    if (Array.isArray(step.importance)) {
-      scene.obstacles.forEach((o, i) => { result[o.id] = step.importance[i] ?? 0; });
-    } else {
-      Object.assign(result, step.importance);
-    }
-    return result;
+  // A step's importance ({id: value}, every object) and per-ray hit ids (null: nothing hit).
+  function importanceOf(step) {
+    return step && step.importance ? step.importance : {};
   }
 
-  function hitIdsOf(step, scene) {
-    if (Array.isArray(step.hit_ids)) return step.hit_ids;
-    if (Array.isArray(step.hit_index)) {
-      return step.hit_index.map((i) => (i >= 0 ? scene.obstacles[i].id : null));
-    }
-    return null;
+  function hitIdsOf(step) {
+    return Array.isArray(step.hit_ids) ? step.hit_ids : null;
   }
 
   function drawGrid(ctx, t, b) {
@@ -160,7 +150,7 @@ const SceneView = (() => {
 
   function drawScanRays(ctx, t, pose, step, scene, showsLidar) {
     const distances = step.distances;
-    const hits = hitIdsOf(step, scene);
+    const hits = hitIdsOf(step);
     if (!Array.isArray(distances) || !hits) return;
     const n = distances.length;
     ctx.save();
@@ -297,7 +287,7 @@ const SceneView = (() => {
     const frame = view.frame || bounds(scene, view.path);
     const t = transform(canvas, frame);
     const condition = view.condition || {};
-    const importance = importanceOf(step, scene);
+    const importance = importanceOf(step);
     ctx.clearRect(0, 0, canvas.width, canvas.height);
     drawGrid(ctx, t, frame);
     if (step) drawScanRays(ctx, t, pose, step, scene, Boolean(condition.lidar));
