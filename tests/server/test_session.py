@@ -11,6 +11,7 @@ import pytest
 from study.recording.errors import RecordValidationError
 from study.recording.folders import example_info
 from study.recording.writer import SessionRecorder
+from study.scoring import ranking_tau
 from study.server.codec import Codec
 from study.server.controls import ControlAction
 from study.server.plan import PlannedTrial
@@ -28,7 +29,6 @@ from study.server.session import (
     Phase,
     Session,
     SessionContext,
-    ranking_tau,
     resumed_state,
 )
 from tests.server.helpers import DEMOGRAPHICS, ScriptedHeadset, context, fresh, play

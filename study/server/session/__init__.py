@@ -1,0 +1,64 @@
+"""The session as a state machine (sans-I/O): see :mod:`study.server.session.machine`.
+
+Modules: ``state`` (types), ``messages`` (what is sent), ``core`` (acks, errors, plan
+items), ``headset`` (the headset's events), ``experimenter`` (the console's actions),
+``machine`` (:func:`transition`, :class:`Session`).
+"""
+
+from study.server.session.core import REJECTIONS_LOGGED_PER_CODE
+from study.server.session.machine import (
+    Session,
+    fingerprint,
+    initial_state,
+    resumed_state,
+    start,
+    transition,
+)
+from study.server.session.messages import describe, outline, phase_messages
+from study.server.session.state import (
+    CONSENT_PENDING,
+    EXPECTED,
+    PAUSE_CODES,
+    TRIAL_PHASES,
+    Control,
+    ControlRefusal,
+    ExplainerLike,
+    Message,
+    Phase,
+    Received,
+    SessionContext,
+    SessionEvent,
+    SessionState,
+    StepExplanationLike,
+    Transition,
+    TrialProgress,
+)
+
+__all__ = [
+    "CONSENT_PENDING",
+    "EXPECTED",
+    "PAUSE_CODES",
+    "REJECTIONS_LOGGED_PER_CODE",
+    "TRIAL_PHASES",
+    "Control",
+    "ControlRefusal",
+    "ExplainerLike",
+    "Message",
+    "Phase",
+    "Received",
+    "Session",
+    "SessionContext",
+    "SessionEvent",
+    "SessionState",
+    "StepExplanationLike",
+    "Transition",
+    "TrialProgress",
+    "describe",
+    "fingerprint",
+    "initial_state",
+    "outline",
+    "phase_messages",
+    "resumed_state",
+    "start",
+    "transition",
+]

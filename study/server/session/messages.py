@@ -1,0 +1,199 @@
+"""What the session sends: the commands that put a headset into a phase, and descriptions.
+
+:func:`phase_messages` builds the message(s) of the current phase (sent on
+entering it and again after a reconnect), :func:`describe` and :func:`outline`
+what the console and the event log are told. Pure.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from study.nav.geometry import Pose
+from study.server.plan import FormItem, PlannedQuestionnaire, PlannedTrial
+from study.server.session.state import (
+    CONSENT_PENDING,
+    Message,
+    Phase,
+    SessionContext,
+    SessionState,
+    TrialProgress,
+)
+
+
+def outline(ctx: SessionContext) -> Message:
+    """The participant's plan at a glance (a console notice): blocks, scenario sets, items."""
+    questionnaire = ctx.protocol.questionnaire
+    return {
+        "kind": "session",
+        "study": ctx.plan.study,
+        "title": ctx.protocol.title,
+        "session_id": ctx.session_id,
+        **ctx.plan.outline(),
+        "trials_per_block": ctx.protocol.design.trials_per_block,
+        "questionnaire_items": list(questionnaire.item_ids),
+        "reverse_coded": list(questionnaire.reverse_coded),
+    }
+
+
+def describe(ctx: SessionContext, state: SessionState) -> dict[str, Any]:
+    """Where the session is: phase, item and the trial or block (for logs and the console)."""
+    where: dict[str, Any] = {"phase": state.phase.value, "item": state.item}
+    planned = planned_item(ctx, state)
+    if isinstance(planned, PlannedTrial) and state.trial is not None:
+        where.update(
+            trial_id=planned.trial_id,
+            attempt=state.trial.attempt,
+            block=planned.block,
+            condition=planned.condition.name,
+            scenario_id=planned.scenario.id,
+        )
+    elif isinstance(planned, PlannedQuestionnaire):
+        where.update(block=planned.block, condition=planned.condition.name)
+    return where
+
+
+def planned_item(
+    ctx: SessionContext, state: SessionState
+) -> FormItem | PlannedTrial | PlannedQuestionnaire | None:
+    if 0 <= state.item < len(ctx.plan.items):
+        return ctx.plan.items[state.item]
+    return None
+
+
+def current_trial(ctx: SessionContext, state: SessionState) -> tuple[PlannedTrial, TrialProgress]:
+    planned = planned_item(ctx, state)
+    assert isinstance(planned, PlannedTrial) and state.trial is not None, state
+    return planned, state.trial
+
+
+def phase_messages(ctx: SessionContext, state: SessionState) -> tuple[Message, ...]:
+    """The command(s) that put a (re)connected headset into the current phase (no ``ack``)."""
+    protocol = ctx.protocol
+    phase = state.phase
+    if phase is Phase.PAUSED:
+        return ({"type": "paused", "reason": state.pause_reason, "reason_code": state.pause_code},)
+    if phase is Phase.CONSENT:
+        return ({"type": "paused", "reason": CONSENT_PENDING, "reason_code": "consent"},)
+    if phase is Phase.DONE:
+        return ({"type": "done"},)
+    if phase is Phase.ABORTED:
+        return ({"type": "aborted", "reason": state.abort_reason or "aborted"},)
+    if phase is Phase.DEMOGRAPHICS:
+        fields = []
+        for f in protocol.demographics:
+            entry: Message = {"id": f.id, "label": f.label, "type": f.type}
+            if f.type == "integer":
+                entry.update(min=f.min, max=f.max)
+            if f.type == "choice":
+                entry["choices"] = list(f.choices or ())
+            fields.append(entry)
+        return ({"type": "demographics_form", "fields": fields},)
+    if phase is Phase.INSTRUCTIONS:
+        return (
+            {
+                "type": "instructions",
+                "training_trials": len([t for t in ctx.plan.trials if t.phase == "training"]),
+            },
+        )
+    if phase is Phase.QUESTIONNAIRE:
+        planned = planned_item(ctx, state)
+        assert isinstance(planned, PlannedQuestionnaire)
+        q = protocol.questionnaire
+        return (
+            {
+                "type": "questionnaire_form",
+                "block": planned.block,
+                "condition": planned.condition.name,
+                "scale": {
+                    "min": q.scale.min,
+                    "max": q.scale.max,
+                    "labels": [{"value": s.value, "text": s.text} for s in q.scale.labels],
+                },
+                "items": [{"id": i.id, "text": i.text} for i in q.items],
+            },
+        )
+    if phase is Phase.FREEFORM:
+        return (
+            {
+                "type": "freeform_form",
+                "questions": [{"id": f.id, "text": f.text} for f in protocol.freeform],
+            },
+        )
+    planned_trial, progress = current_trial(ctx, state)
+    messages: list[Message] = [trial_message(ctx, planned_trial, progress.attempt)]
+    ids = {"trial_id": planned_trial.trial_id, "attempt": progress.attempt}
+    if phase is Phase.DRIVING:
+        messages.append(
+            {
+                "type": "drive",
+                **ids,
+                "next_step": progress.next_step,
+                "pose": pose_dict(progress.pose),
+            }
+        )
+    elif phase is Phase.RANKING:
+        messages.append(halt_message(ctx, planned_trial, progress.attempt, progress.pose))
+    return tuple(messages)
+
+
+def trial_message(ctx: SessionContext, planned: PlannedTrial, attempt: int) -> Message:
+    scenario = planned.scenario
+    scene = scenario.scene.to_dict()
+    timing = ctx.protocol.timing
+    return {
+        "type": "trial",
+        "trial_id": planned.trial_id,
+        "attempt": attempt,
+        "phase": planned.phase,
+        "block": planned.block,
+        "trial_in_block": planned.trial_in_block,
+        "trial_index": planned.trial_index,
+        "condition": planned.condition.name,
+        "visualisation": {"xai": planned.condition.xai, "lidar": planned.condition.lidar},
+        "drive_steps": ctx.drive_steps,
+        "policy_hz": timing.policy_hz,
+        "hold_s": timing.hold_s,
+        "scenario": {
+            "id": scenario.id,
+            "observer": pose_dict(scenario.observer),
+            "start": scene["start"],
+            "goal": scene["goal"],
+            "obstacles": scene["obstacles"],
+        },
+    }
+
+
+def halt_message(ctx: SessionContext, planned: PlannedTrial, attempt: int, pose: Pose) -> Message:
+    return {
+        "type": "halt",
+        "trial_id": planned.trial_id,
+        "attempt": attempt,
+        "hold_s": ctx.protocol.timing.hold_s,
+        "pose": pose_dict(pose),
+        "object_ids": list(planned.object_ids),
+    }
+
+
+def pose_dict(pose: Pose) -> dict[str, float]:
+    return {"x": pose.x, "y": pose.y, "yaw": pose.yaw}
+
+
+def trial_keys(planned: PlannedTrial, attempt: int) -> dict[str, Any]:
+    return {
+        "phase": planned.phase,
+        "block": planned.block,
+        "trial_in_block": planned.trial_in_block,
+        "trial_index": planned.trial_index,
+        "attempt": attempt,
+        "condition": planned.condition.name,
+        "xai": planned.condition.xai,
+        "lidar": planned.condition.lidar,
+        "scenario_id": planned.scenario.id,
+        "scenario_set": planned.scenario.set_index if planned.phase == "study" else None,
+        "object_ids": list(planned.object_ids),
+    }
+
+
+def without_type(message: Message) -> Message:
+    return {k: v for k, v in message.items() if k != "type"}

@@ -1,0 +1,224 @@
+"""The session's types: phases, the fixed context, the state, events and transitions.
+
+Plain frozen data, no logic beyond what each type says about itself.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any
+from typing import Protocol as TypingProtocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from study.nav.geometry import Pose
+from study.nav.settings import NavSettings
+from study.nav.world import World
+from study.protocol import Protocol
+from study.server.codec import (
+    ClientMessage,
+    ProtocolViolation,
+)
+from study.server.controls import ControlAction
+from study.server.plan import SessionPlan
+from study.server.records import (
+    Record,
+)
+
+CONSENT_PENDING = "waiting for the experimenter to confirm consent"
+
+
+PAUSE_CODES = ("consent", "experimenter", "disk_full", "takeover")
+"""``paused.reason_code`` values (protocol 1.3.0): why the session is held."""
+"""The ``paused`` reason a session is held with until consent is confirmed (SPEC 8 step 1)."""
+
+
+Message = dict[str, Any]
+
+
+class Phase(StrEnum):
+    """The session's phases; ``error`` messages name them in ``state``."""
+
+    CONSENT = "consent"
+    DEMOGRAPHICS = "demographics"
+    INSTRUCTIONS = "instructions"
+    TRIAL_READY = "trial_ready"
+    DRIVING = "driving"
+    RANKING = "ranking"
+    QUESTIONNAIRE = "questionnaire"
+    FREEFORM = "freeform"
+    PAUSED = "paused"
+    DONE = "done"
+    ABORTED = "aborted"
+
+
+TRIAL_PHASES = frozenset({Phase.TRIAL_READY, Phase.DRIVING, Phase.RANKING})
+
+
+EXPECTED: Mapping[Phase, str] = {
+    Phase.CONSENT: "no events until the experimenter confirms consent",
+    Phase.DEMOGRAPHICS: "a demographics event",
+    Phase.INSTRUCTIONS: "instructions_done",
+    Phase.TRIAL_READY: "a_press",
+    Phase.DRIVING: "state events",
+    Phase.RANKING: "a ranking",
+    Phase.QUESTIONNAIRE: "a questionnaire event",
+    Phase.FREEFORM: "a freeform event",
+    Phase.PAUSED: "no events until the experimenter resumes",
+    Phase.DONE: "no events: the session is complete",
+    Phase.ABORTED: "no events: the session was aborted",
+}
+
+
+class StepExplanationLike(TypingProtocol):
+    @property
+    def action(self) -> NDArray[np.float32]: ...
+    @property
+    def velocity(self) -> tuple[float, float]: ...
+    @property
+    def g(self) -> NDArray[np.float32]: ...
+    @property
+    def g_star(self) -> NDArray[np.float32]: ...
+    @property
+    def degenerate(self) -> bool: ...
+    @property
+    def importance(self) -> NDArray[np.float32]: ...
+
+
+class ExplainerLike(TypingProtocol):
+    """The live path (:class:`study.xai.Explainer`)."""
+
+    def explain(
+        self, state: ArrayLike, distances: ArrayLike, hit_index: ArrayLike, n_objects: int
+    ) -> StepExplanationLike: ...
+
+
+@dataclass(frozen=True)
+class SessionContext:
+    """What stays fixed during a session run."""
+
+    protocol: Protocol
+    plan: SessionPlan
+    explainer: ExplainerLike
+    settings: NavSettings
+    session_id: str
+    require_consent: bool = True
+    """Hold the session before its first item until the experimenter confirms consent."""
+    clock_speed: float = 1.0
+    """``xvr serve --clock-speed``: the headset's robot time runs K x real time, the hold
+    lasts ``hold_s / K`` (tests and pilots; 1.0 in a study)."""
+
+    @property
+    def drive_steps(self) -> int:
+        return self.protocol.timing.drive_steps
+
+
+@dataclass(frozen=True)
+class TrialProgress:
+    """The attempt in progress: times, drive position and the steps so far."""
+
+    attempt: int
+    t_shown: float
+    pose: Pose
+    t_start: float | None = None
+    t_drive_end: float | None = None
+    next_step: int = 0
+    steps: tuple[Mapping[str, Any], ...] = ()
+    importance: tuple[float, ...] | None = None
+    last_reply: tuple[int, tuple[Message, ...]] | None = None
+    """The seq of the last state and the messages that answered it (resent on a duplicate)."""
+    world: World | None = None
+    """The trial's scene under the server's lidar (built at the first state)."""
+
+
+@dataclass(frozen=True)
+class SessionState:
+    """Where the session is. ``item`` indexes the plan's items."""
+
+    phase: Phase
+    item: int
+    last_seq: int = 0
+    trial: TrialProgress | None = None
+    paused_from: Phase | None = None
+    pause_reason: str | None = None
+    pause_code: str = "experimenter"
+    """``paused.reason_code`` while paused (:data:`PAUSE_CODES`)."""
+    abort_reason: str | None = None
+    next_attempts: Mapping[str, int] = field(default_factory=dict)
+    """Attempt number each trial gets when next presented (absent: 1)."""
+    consent_confirmed: bool = False
+    rejected: Mapping[str, int] = field(default_factory=dict)
+    """Rejected frames of this server run per error code (logged one by one up to
+    :data:`REJECTIONS_LOGGED_PER_CODE`)."""
+    rejected_reported: Mapping[str, int] = field(default_factory=dict)
+    """``rejected`` as of the last ``rejected_counts`` event."""
+    fingerprints: dict[int, bytes] = field(default_factory=dict, repr=False, compare=False)
+    """Per processed seq, a digest of the event (``b""`` for a rejected frame): how a resend
+    is told from another event under the same seq. Append-only and shared by the states of a
+    session (copying it per event would cost O(n)); an entry above ``last_seq`` is one rolled
+    back and is overwritten when that seq is processed again."""
+
+
+@dataclass(frozen=True)
+class Received:
+    """A decoded headset frame (or the violation decoding found), at session time ``t``."""
+
+    message: ClientMessage | ProtocolViolation
+    t: float
+
+
+@dataclass(frozen=True)
+class Control:
+    """An experimenter action at session time ``t``."""
+
+    action: ControlAction
+    t: float
+    reason: str | None = None
+    note: str | None = None
+    reason_code: str = "experimenter"
+    """For ``pause``: the ``paused.reason_code`` the headset is sent (:data:`PAUSE_CODES`)."""
+
+
+@dataclass(frozen=True)
+class ControlRefusal:
+    """Why an experimenter action was not applied."""
+
+    code: str
+    reason: str
+
+
+SessionEvent = Received | Control
+
+
+@dataclass(frozen=True)
+class Transition:
+    """The result of one event; apply ``records`` before sending ``messages``."""
+
+    state: SessionState
+    messages: tuple[Message, ...] = ()
+    records: tuple[Record, ...] = ()
+    notices: tuple[Message, ...] = ()
+    violation: ProtocolViolation | None = None
+    refusal: ControlRefusal | None = None
+
+
+@dataclass(frozen=True)
+class Effects:
+    """What a handler adds to a transition (messages without ``ack``)."""
+
+    messages: tuple[Message, ...] = ()
+    records: tuple[Record, ...] = ()
+    notices: tuple[Message, ...] = ()
+
+    def __add__(self, other: Effects) -> Effects:
+        return Effects(
+            self.messages + other.messages,
+            self.records + other.records,
+            self.notices + other.notices,
+        )
+
+
+HandlerResult = tuple[SessionState, Effects] | ProtocolViolation
