@@ -13,9 +13,9 @@ InstructionsDone(seq=2)
 Three things keep :meth:`Codec.decode` fast enough for 24 headsets at 10 Hz:
 the 360-entry lidar arrays of a ``state`` are checked by vectorised rules
 read from the same schema file (``jsonschema`` alone spends about 3 ms on
-them); the rest of each schema is compiled by :mod:`study.server.fastschema`
-into a quick yes/no check, and ``jsonschema`` runs only on a "no", to name
-the violation; numbers that overflowed to infinity (``1e999``) are found
+them); the rest of each schema is compiled by ``fastjsonschema`` into a
+quick yes/no check (:func:`fast_check`), and ``jsonschema`` runs only on a
+"no", to name the violation; numbers that overflowed to infinity (``1e999``) are found
 by a walk that leaves the bulk arrays to NumPy.
 """
 
@@ -32,12 +32,13 @@ from functools import cache
 from pathlib import Path
 from typing import Any, Final
 
+import fastjsonschema
 import jsonschema
 import numpy as np
 from numpy.typing import NDArray
 
 from study.nav.geometry import Pose
-from study.server.fastschema import Check, compile_schema
+from study.server.errors import UnsupportedSchemaError
 from study.shipped import HEADSET_SCHEMAS
 
 PROTOCOL_VERSION: Final = "1.3.0"
@@ -320,6 +321,74 @@ def announced_protocol_version(text: str | bytes) -> str | None:
     return version if isinstance(version, str) else None
 
 
+Check = Callable[[Any], bool]
+"""A yes/no validity check of one message against its schema."""
+
+SHARED_KEYWORDS: Final = frozenset(
+    {
+        "type", "const", "enum", "minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum",
+        "minLength", "maxLength", "pattern", "minItems", "maxItems", "items", "properties",
+        "required", "additionalProperties", "propertyNames", "anyOf",
+    }
+)  # fmt: skip
+"""Keywords that mean the same in draft 7 (fastjsonschema's newest) and in draft 2020-12
+(the schema files', ``jsonschema``'s), ``items`` as one schema for every item."""
+
+ANNOTATIONS: Final = frozenset({"$schema", "$id", "title", "description"})
+
+
+def _subschemas(keyword: str, value: Any) -> list[tuple[str, Any]]:
+    """The schemas inside one keyword's value, each with its path below the keyword's schema."""
+    if keyword == "properties":
+        return [(f"properties.{name}", sub) for name, sub in value.items()]
+    if keyword == "anyOf":
+        return [(f"anyOf[{i}]", sub) for i, sub in enumerate(value)]
+    if keyword in ("items", "propertyNames", "additionalProperties"):
+        return [(keyword, value)]
+    return []
+
+
+def _refuse_unshared_keywords(schema: Any, where: str) -> None:
+    """Raise :class:`UnsupportedSchemaError` for a keyword outside :data:`SHARED_KEYWORDS`.
+
+    fastjsonschema would read a draft 2020-12 keyword it does not know (say
+    ``dependentRequired``) as no rule at all, so the fast check would pass what
+    ``jsonschema`` refuses: a schema change must not weaken the check unseen.
+    """
+    if isinstance(schema, bool):
+        return
+    for keyword, value in schema.items():
+        if keyword in ANNOTATIONS:
+            continue
+        if keyword not in SHARED_KEYWORDS or (keyword == "items" and isinstance(value, list)):
+            raise UnsupportedSchemaError(
+                f"{where or '<schema>'}: keyword {keyword!r} is not among those draft 7 and "
+                f"draft 2020-12 read alike ({sorted(SHARED_KEYWORDS)}); the codec's fast check "
+                "cannot take it"
+            )
+        for path, sub in _subschemas(keyword, value):
+            _refuse_unshared_keywords(sub, f"{where}.{path}".lstrip("."))
+
+
+def fast_check(schema: Mapping[str, Any]) -> Check:
+    """A quick yes/no check of ``schema`` (fastjsonschema); ``jsonschema`` stays the authority.
+
+    Defaults are not filled in and formats not asserted, as ``jsonschema`` does.
+    """
+    _refuse_unshared_keywords(schema, "")
+    validate = fastjsonschema.compile(dict(schema), use_default=False, use_formats=False)
+    invalid = fastjsonschema.JsonSchemaValueException
+
+    def check(instance: Any) -> bool:
+        try:
+            validate(instance)
+        except invalid:
+            return False
+        return True
+
+    return check
+
+
 @dataclass(frozen=True)
 class _Checker:
     """A message type's validator, with the bulk arrays' items split off."""
@@ -356,7 +425,7 @@ def _checkers() -> dict[str, _Checker]:
         for name in BULK_ARRAYS.get(message_type, ()):
             bulk[name] = _item_checker(name, reduced["properties"][name].pop("items"))
         checkers[message_type] = _Checker(
-            jsonschema.Draft202012Validator(reduced), compile_schema(reduced), bulk
+            jsonschema.Draft202012Validator(reduced), fast_check(reduced), bulk
         )
     assert set(checkers) == set(_MESSAGES), "every schema file needs a builder and back"
     return checkers

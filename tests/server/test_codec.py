@@ -21,10 +21,11 @@ from study.server.codec import (
     Hello,
     ProtocolViolation,
     StateReport,
+    fast_check,
     load_schemas,
     message_type,
 )
-from study.server.fastschema import UnsupportedSchemaError, compile_schema
+from study.server.errors import UnsupportedSchemaError
 
 
 def state_body(**changes: Any) -> dict[str, Any]:
@@ -180,7 +181,7 @@ EXAMPLES = {
 def test_compiled_check_agrees_with_jsonschema(message_type: str) -> None:
     """The fast check is an optimisation only: jsonschema (the reference) decides the same."""
     schema = load_schemas()["headset"][message_type]
-    fast = compile_schema(schema)
+    fast = fast_check(schema)
     reference = jsonschema.Draft202012Validator(schema)
     instances = [EXAMPLES[message_type], *_mutations(EXAMPLES[message_type])]
     assert reference.is_valid(instances[0])
@@ -198,13 +199,28 @@ def test_a_decoded_message_names_its_wire_type(name: str) -> None:
 
 
 @pytest.mark.parametrize("message_type", sorted(load_schemas()["server"]))
-def test_every_server_schema_compiles(message_type: str) -> None:
-    compile_schema(load_schemas()["server"][message_type])
+def test_every_server_schema_uses_only_keywords_the_fast_check_reads_alike(
+    message_type: str,
+) -> None:
+    fast_check(load_schemas()["server"][message_type])
 
 
-def test_unsupported_keywords_are_refused() -> None:
-    with pytest.raises(UnsupportedSchemaError):
-        compile_schema({"type": "object", "dependentRequired": {"a": ["b"]}})
+@pytest.mark.parametrize(
+    ("schema", "where"),
+    [
+        ({"type": "object", "dependentRequired": {"a": ["b"]}}, "<schema>"),
+        (
+            {"properties": {"a": {"type": "array", "prefixItems": [{"type": "string"}]}}},
+            "properties.a",
+        ),
+        ({"type": "array", "items": [{"type": "string"}]}, "<schema>"),
+        ({"anyOf": [{"type": "string"}, {"format": "date"}]}, r"anyOf\[1\]"),
+    ],
+)
+def test_keywords_draft_7_reads_otherwise_are_refused(schema: dict[str, Any], where: str) -> None:
+    """fastjsonschema (draft 7) would take these as no rule; refusing keeps the check whole."""
+    with pytest.raises(UnsupportedSchemaError, match=f"^{where}: keyword"):
+        fast_check(schema)
 
 
 def test_schemas_are_draft_2020_12_and_one_per_message() -> None:
