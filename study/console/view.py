@@ -365,7 +365,6 @@ def _merge_server_session(
         "data_path",
         "training",
         "pairing_token",
-        "token_required",
         "participant_source",
         "takeover_request",
     ):

@@ -3,8 +3,9 @@
 :class:`FakeHub` implements exactly what the console uses (``subscribe``,
 ``unsubscribe``, ``snapshot``, ``await control``) and checks every event it
 publishes against the console wire format (``protocols/schemas/console/``),
-so it can only send what the real server sends; its snapshot knows no
-session, so what a late console sees comes from the console's own history.
+so it can only send what the real server sends; its snapshot describes
+the session as the server's does (data folder, where it is), and what a late
+console sees of the session so far comes from the console's own history.
 :class:`ScriptedSession` plays a short session through it in the server's
 shapes (phases ``trial_ready``, ``driving``, ``ranking``; trial ids ``T1``,
 ``B1-T01``; the headset's ``trial`` message) with the real World (ray
@@ -82,8 +83,6 @@ def session_outline(order: list[dict[str, Any]], training: list[str]) -> dict[st
         "trials_per_block": max((len(b["scenarios"]) for b in order), default=0),
         "questionnaire_items": [f"Q{i}" for i in range(1, 9)],
         "reverse_coded": ["Q2", "Q4", "Q6"],
-        "participant_source": "next in the order ledger",
-        "data_path": DATA_PATH,
     }
 
 
@@ -111,12 +110,40 @@ class FakeHub:
         self.queues.remove(queue)
 
     def snapshot(self) -> dict[str, Any]:
-        return {"study": STUDY, "server": {"host": "127.0.0.1"}, "sessions": []}
+        """Like the server's: the participant's session described (data folder, where it is)."""
+        where = self.session.where() if self.session is not None else {"phase": "consent"}
+        session = {
+            "participant": self.participant,
+            "session_id": f"{STUDY}/{self.participant}/fake",
+            **where,
+            "connected": False,
+            "device_id": None,
+            "data_path": DATA_PATH,
+            "participant_source": "next in the order ledger",
+            "finished": None,
+        }
+        return {"study": STUDY, "server": {"host": "127.0.0.1"}, "sessions": [session]}
+
+    async def setup(
+        self,
+        action: str,
+        study: str | None = None,
+        participant: str | None = None,
+        reason: str | None = None,
+    ) -> dict[str, Any]:
+        """Like a server started with its participant: no Before-the-session card."""
+        return {"ok": False, "code": "no_lobby", "reason": "this fake hub has no lobby"}
 
     async def control(
-        self, action: str, reason: str | None = None, note: str | None = None
+        self,
+        action: str,
+        reason: str | None = None,
+        note: str | None = None,
+        participant: str | None = None,
     ) -> dict[str, Any]:
         """Like the server's hub: applied (a ``control`` event) or refused with its reason."""
+        if participant not in (None, self.participant):
+            return {"ok": False, "code": "unknown_participant", "reason": f"no {participant!r}"}
         where = self.session.where() if self.session is not None else {"phase": "consent"}
         refusal = self.session.refusal(action) if self.session is not None else None
         if refusal is not None:

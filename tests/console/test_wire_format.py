@@ -25,8 +25,13 @@ import pytest
 
 from study.console import CONSOLE_SOCKET_PATH, add_console_routes
 from study.server.codec import ErrorCode, ProtocolViolation
-from study.server.controls import CONTROL_ACTIONS, SETUP_ACTIONS
-from tests.console.wire_schemas import check_event, check_request, console_schemas
+from study.server.controls import CONTROL_ACTIONS, MAX_TEXT_CHARS, SETUP_ACTIONS
+from tests.console.wire_schemas import (
+    CONSOLE_SCHEMAS,
+    check_event,
+    check_request,
+    console_schemas,
+)
 from tests.server.helpers import hello
 
 SESSION_KINDS = frozenset(
@@ -240,6 +245,8 @@ def test_the_scripts_cover_every_kind_and_the_vocabulary_matches_the_schemas() -
     requests = console_schemas()["requests"]
     assert requests["control"]["properties"]["action"]["enum"] == list(CONTROL_ACTIONS)
     assert requests["setup"]["properties"]["action"]["enum"] == list(SETUP_ACTIONS)
+    common = json.loads((CONSOLE_SCHEMAS / "common.json").read_text(encoding="utf-8"))
+    assert common["$defs"]["text"]["maxLength"] == MAX_TEXT_CHARS
 
 
 @pytest.mark.parametrize(

@@ -518,7 +518,7 @@
     $("fact-study").textContent = s.study ? `${s.study}${s.title ? ` — ${s.title}` : ""}` : "–";
     $("fact-participant").textContent = s.participant
       ? `${s.participant}${s.participant_source ? ` (${s.participant_source})` : ""}` : "–";
-    $("fact-token").textContent = s.pairing_token || (s.token_required === false ? "not needed (loopback only)" : "–");
+    $("fact-token").textContent = s.pairing_token || "–";
     $("fact-data").textContent = s.data_path || "–";
     const consent = $("consent-state");
     const confirmed = consentConfirmed();
