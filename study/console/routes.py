@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import inspect
 import itertools
 import json
 import logging
@@ -51,13 +50,27 @@ _console_ids = itertools.count(1)
 
 
 class ConsoleHub(Protocol):
-    """What the console needs of the server's session hub."""
+    """What the console needs of the server's session hub (:class:`study.server.hub.SessionHub`)."""
 
     def subscribe(self) -> asyncio.Queue[dict[str, Any]]: ...
 
+    def unsubscribe(self, queue: asyncio.Queue[dict[str, Any]]) -> None: ...
+
     async def control(
-        self, action: str, reason: str | None = None, note: str | None = None
-    ) -> Any: ...
+        self,
+        action: str,
+        reason: str | None = None,
+        note: str | None = None,
+        participant: str | None = None,
+    ) -> dict[str, Any]: ...
+
+    async def setup(
+        self,
+        action: str,
+        study: str | None = None,
+        participant: str | None = None,
+        reason: str | None = None,
+    ) -> dict[str, Any]: ...
 
     def snapshot(self) -> dict[str, Any]: ...
 
@@ -71,8 +84,8 @@ def add_console_routes(app: web.Application, hub: ConsoleHub, *, token: str | No
         The server's aiohttp application (the headset's socket lives beside it).
     hub
         The session hub. The console subscribes once, now, so it misses
-        nothing published before the app starts; if the hub has
-        ``unsubscribe(queue)``, the console calls it when the app stops.
+        nothing published before the app starts, and unsubscribes when the
+        app stops.
     token
         The pairing token when the server is bound beyond loopback; a console
         must then present it (``?token=`` on the page or the socket). ``None``
@@ -124,9 +137,7 @@ class _Broadcaster:
             self.task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await self.task
-        unsubscribe = getattr(self.hub, "unsubscribe", None)
-        if unsubscribe is not None:
-            unsubscribe(self.queue)
+        self.hub.unsubscribe(self.queue)
 
     async def _pump(self) -> None:
         while True:
@@ -185,7 +196,6 @@ class _ConsoleSocket:
         self.hub = hub
         self.broadcaster = broadcaster
         self.token = token
-        self._control_takes_participant = "participant" in inspect.signature(hub.control).parameters
 
     async def handle(self, request: web.Request) -> web.StreamResponse:
         console_id = next(_console_ids)
@@ -239,12 +249,19 @@ class _ConsoleSocket:
         try:
             request = parse_request(text)
             if isinstance(request, SetupRequest):
-                result = await self._setup(request)
+                result = await self.hub.setup(
+                    request.action,
+                    study=request.study,
+                    participant=request.participant,
+                    reason=request.reason,
+                )
             else:
-                options: dict[str, Any] = {"reason": request.reason, "note": request.note}
-                if self._control_takes_participant and console.participant is not None:
-                    options["participant"] = console.participant
-                result = await self.hub.control(request.action, **options)
+                result = await self.hub.control(
+                    request.action,
+                    reason=request.reason,
+                    note=request.note,
+                    participant=console.participant,
+                )
         except StudyError as exc:
             log.info("console %d: request refused: %s", console_id, exc)
             return control_reply(request, ok=False, error=str(exc))
@@ -262,15 +279,6 @@ class _ConsoleSocket:
             )
         log.info("console %d: %s applied", console_id, request.action)
         return control_reply(request, ok=True, proposal=proposal)
-
-    async def _setup(self, request: SetupRequest) -> Any:
-        setup = getattr(self.hub, "setup", None)
-        if setup is None:
-            return {"ok": False, "reason": "this server cannot start sessions from the console"}
-        options = {"study": request.study, "participant": request.participant}
-        if request.action == "abort":
-            options["reason"] = request.reason
-        return await setup(request.action, **options)
 
     async def _send_events(
         self, ws: web.WebSocketResponse, console: _Console, console_id: int

@@ -399,10 +399,16 @@ class _Checker:
 
 
 @cache
-def load_schemas(folder: Path = SCHEMAS_DIR) -> Mapping[str, Mapping[str, dict[str, Any]]]:
-    """Every schema file: ``{"headset": {type: schema}, "server": {type: schema}}``."""
+def load_schemas(
+    folder: Path = SCHEMAS_DIR, directions: tuple[str, ...] = ("headset", "server")
+) -> Mapping[str, Mapping[str, dict[str, Any]]]:
+    """Every schema file, checked: ``{"headset": {type: schema}, "server": {type: schema}}``.
+
+    ``folder`` and ``directions`` name another set laid out the same way (the
+    console's wire format: ``schemas/console``, ``("events", "requests")``).
+    """
     schemas: dict[str, dict[str, dict[str, Any]]] = {}
-    for direction in ("headset", "server"):
+    for direction in directions:
         schemas[direction] = {}
         for path in sorted((folder / direction).glob("*.json")):
             schema = json.loads(path.read_text(encoding="utf-8"))

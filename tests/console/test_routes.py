@@ -183,7 +183,7 @@ def test_several_consoles_follow_and_one_leaving_does_not_disturb_the_others() -
 
 def test_a_failing_hub_costs_the_console_nothing_but_that_control() -> None:
     async def scenario(client: TestClient, hub: FakeHub) -> None:
-        async def broken_control(action: str, reason: str | None = None, note: str | None = None):
+        async def broken_control(action: str, **options: str | None) -> None:
             raise ValueError("bug in the hub")
 
         hub.control = broken_control  # type: ignore[method-assign]

@@ -25,16 +25,12 @@ CONSOLE_SCHEMAS = Path(__file__).resolve().parents[2] / "protocols" / "schemas" 
 
 
 @cache
-def console_schemas() -> dict[str, dict[str, dict[str, Any]]]:
-    """``{"events": {kind: schema}, "requests": {kind: schema}}``, each schema checked."""
-    schemas: dict[str, dict[str, dict[str, Any]]] = {}
-    for direction in ("events", "requests"):
-        schemas[direction] = {}
-        for path in sorted((CONSOLE_SCHEMAS / direction).glob("*.json")):
-            schema = json.loads(path.read_text(encoding="utf-8"))
-            jsonschema.Draft202012Validator.check_schema(schema)
-            assert schema["properties"]["kind"] == {"const": path.stem}, path
-            schemas[direction][path.stem] = schema
+def console_schemas() -> Mapping[str, Mapping[str, dict[str, Any]]]:
+    """``{"events": {kind: schema}, "requests": {kind: schema}}``, each named for its kind."""
+    schemas = load_schemas(CONSOLE_SCHEMAS, ("events", "requests"))
+    for direction in schemas.values():
+        for kind, schema in direction.items():
+            assert schema["properties"]["kind"] == {"const": kind}, f"{kind}.json: kind"
     return schemas
 
 
