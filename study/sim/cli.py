@@ -23,7 +23,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     headset.add_argument("--url", required=True, help="the server's ws://HOST:PORT/ws/headset")
     headset.add_argument("--token", required=True, help="the pairing token xvr serve printed")
-    headset.add_argument("--participant", help="ask for this participant's session (e.g. P003)")
+    headset.add_argument("--participant", help="ask for this participant's session (P003, p3 or 3)")
     _common_options(headset)
     headset.set_defaults(func=run_headset_sim)
 
@@ -76,15 +76,10 @@ def _common_options(
     )
 
 
-def _participant_number(participant: str | None, fallback: int) -> int:
-    if participant and participant[1:].isdigit():
-        return int(participant[1:])
-    return fallback
-
-
 def run_headset_sim(args: argparse.Namespace) -> int:
     import asyncio
 
+    from study.participants import parse_participant_number, participant_label
     from study.sim.errors import SimulationError
     from study.sim.headset import HeadsetCore, HeadsetOptions, run_headset
     from study.sim.participant import DEFAULT_MODEL_PATH, SimulatedParticipant, load_model
@@ -95,15 +90,15 @@ def run_headset_sim(args: argparse.Namespace) -> int:
         )
     if args.speed <= 0 or not 0 <= args.drop_rate < 1:
         raise SimulationError("--speed must be positive and --drop-rate in [0, 1)")
+    # Spelled as everywhere (P003, p3, 3); the hello asks for the recorded label.
+    number = None if args.participant is None else parse_participant_number(args.participant)
     model = load_model(args.model or DEFAULT_MODEL_PATH)
-    person = SimulatedParticipant.create(
-        model, seed=args.seed, participant=_participant_number(args.participant, 1)
-    )
+    person = SimulatedParticipant.create(model, seed=args.seed, participant=number or 1)
     core = HeadsetCore(person)
     options = HeadsetOptions(
         url=args.url,
         token=args.token,
-        participant_id=args.participant,
+        participant_id=None if number is None else participant_label(number),
         speed=args.speed,
         drop_rate=args.drop_rate,
         drop_seed=args.seed,

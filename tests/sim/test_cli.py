@@ -86,3 +86,11 @@ def test_headset_sim_with_a_wrong_token_says_so(
 ) -> None:
     assert main(["headset-sim", "--url", served.url, "--token", "wrong"]) == 2
     assert "bad_token" in capsys.readouterr().err
+
+
+def test_headset_sim_refuses_a_malformed_participant_before_connecting(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    args = ["headset-sim", "--url", "ws://127.0.0.1:9/ws/headset", "--token", "t"]
+    assert main([*args, "--participant", "x7"]) == 2
+    assert "participant 'x7' is not like P007 or 7" in capsys.readouterr().err
