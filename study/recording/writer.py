@@ -125,8 +125,8 @@ class SessionRecorder:
     ) -> SessionRecorder:
         """Start a participant's session, or with ``resume=True`` continue a recorded one.
 
-        A new session needs ``info`` with :data:`~study.recording.folders.INFO_KEYS` (``software`` is
-        filled in if absent). Starting a participant whose folder already
+        A new session needs ``info`` with :data:`~study.recording.folders.INFO_KEYS`
+        (``software`` is filled in if absent). Starting a participant whose folder already
         holds data raises :class:`ParticipantExistsError`. On resume, ``info``
         (if given) must name the same protocol, policy, scenario set, order and
         seeds as the recorded session; :attr:`resume_point` tells what is done.
@@ -199,8 +199,8 @@ class SessionRecorder:
         ``key`` identifies a client event (e.g. ``"headset:<seq>"``) so that a
         resend after a reconnect is logged once. The line is fsynced when
         ``durable`` is true; by default (None) lines are group-committed: fsynced
-        when :data:`~study.recording.events.EVENT_SYNC_INTERVAL_S` has passed since the last fsync, and
-        always with the next trial, questionnaire or form record. The log
+        when :data:`~study.recording.events.EVENT_SYNC_INTERVAL_S` has passed since the
+        last fsync, and always with the next trial, questionnaire or form record. The log
         becomes parquet parts of the events table at each questionnaire and
         form, and at the end (:meth:`flush_events`). So states
         streamed at 10 Hz by 24 headsets do not cost an fsync each, and a crash
