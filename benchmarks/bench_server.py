@@ -90,8 +90,10 @@ async def start_server(count: int, *, server_times_ms: list[float] | None = None
     With ``server_times_ms``, each state's time inside the server (frame
     received -> step reply written) is appended to it.
     """
-    from study.server.app import ServerConfig, SessionRuntime, StudyServer
+    from study.server.app import StudyServer
+    from study.server.handshake import ServerConfig
     from study.server.hub import SessionHub
+    from study.server.runtime import SessionRuntime
 
     class TimedRuntime(SessionRuntime):
         async def receive(self, message: Any, received_at: float) -> Any:

@@ -42,7 +42,7 @@ QUEUE_SIZE = 2000
 
 
 class ControlledSession(TypingProtocol):
-    """What the hub needs of a running session (:class:`study.server.app.SessionRuntime`)."""
+    """What the hub needs of a running session (:class:`study.server.runtime.SessionRuntime`)."""
 
     participant: str
 

@@ -23,10 +23,11 @@ from study.errors import StudyError
 from study.nav.settings import NavSettings
 from study.participants import parse_participant_number, participant_label
 from study.protocol import DEFAULT_PROTOCOL_PATH, Protocol, load_protocol
-from study.server.app import ConsoleRoutes, ServerConfig, SessionRuntime, StudyServer, new_token
+from study.server.app import ConsoleRoutes, StudyServer
 from study.server.codec import PROTOCOL_VERSION
 from study.server.controls import ControlAction
 from study.server.errors import InputsMismatchError, PortInUseError, ServeError
+from study.server.handshake import ServerConfig, new_token
 from study.server.hub import SessionHub
 from study.server.ownership import StudyLock, port_in_use_message, port_is_free
 from study.server.plan import (
@@ -36,6 +37,7 @@ from study.server.plan import (
     SessionPlan,
     build_plan,
 )
+from study.server.runtime import SessionRuntime
 from study.server.session import (
     ExplainerLike,
     Phase,

@@ -15,10 +15,12 @@ import pytest
 from study.recording.folders import example_info
 from study.recording.reader import read_table
 from study.recording.writer import SessionRecorder
-from study.server.app import ServerConfig, SessionRuntime, StudyServer
+from study.server.app import StudyServer
 from study.server.codec import Codec
+from study.server.handshake import ServerConfig
 from study.server.hub import SessionHub
 from study.server.launch import resume_progress
+from study.server.runtime import SessionRuntime
 from study.server.session import Phase, Session, SessionContext
 from tests.server.helpers import TOKEN, ScriptedHeadset, context, hello
 
@@ -301,6 +303,7 @@ def test_a_server_stopped_mid_trial_resumes_after_the_last_recorded_trial(tmp_pa
     """stop() in a drive, then --resume; a real SIGKILL of the server process is
     tests/sim/test_faults.py::test_a_killed_server_resumed_with_resume_loses_and_duplicates_nothing.
     """
+
     async def first_run() -> str:
         server = await serve([context(trials_per_block=1, clock_speed=FAST)], data_dir=tmp_path)
         async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:

@@ -249,7 +249,7 @@ def test_schemas_are_draft_2020_12_and_one_per_message() -> None:
     ],
 )
 def test_the_handshake_rule_without_a_socket(version: str, token: str, code: str | None) -> None:
-    from study.server.app import check_hello
+    from study.server.handshake import check_hello
 
     refusal = check_hello(Hello(version, "app", "dev", token), token="secret")
     assert (refusal[0].value if refusal else None) == code

@@ -1,0 +1,457 @@
+"""One participant's live session: the state machine, its recorder and its headset link.
+
+:class:`SessionRuntime` applies each transition's records (in a worker thread,
+under the session's lock) before it sends the transition's messages, holds the
+session when the disk is full (:class:`DiskFull`), answers heartbeats without
+the lock, and keeps who may take the session over (:class:`TakeoverRequest`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import errno
+import logging
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+from aiohttp import web
+
+from study.server.codec import (
+    Heartbeat,
+    Hello,
+    encode,
+)
+from study.server.controls import ALLOW_TAKEOVER, CONTROL_ACTIONS, ControlAction
+from study.server.hub import SessionHub
+from study.server.records import (
+    EndTrial,
+    EventRecord,
+    FinishSession,
+    Record,
+    Recorder,
+    apply_record,
+)
+from study.server.session import (
+    Received,
+    Session,
+    SessionState,
+    Transition,
+    describe,
+    transition,
+)
+
+log = logging.getLogger("study.server")
+
+
+TAKEOVER_APPROVAL_S = 300.0
+"""How long an approval waits for the refused device's next hello (protocol section 2)."""
+
+
+@dataclass(frozen=True)
+class TakeoverRequest:
+    """A device refused ``device_busy`` while another headset had the session."""
+
+    device_id: str
+    connected_device_id: str | None
+    t: float
+
+
+DISK_FULL_REASON = (
+    "the recording disk is full; the experimenter frees space and resumes, nothing recorded is lost"
+)
+"""The ``paused`` reason (``reason_code`` ``disk_full``) while records cannot be written."""
+
+
+def is_disk_full(error: BaseException) -> bool:
+    """Whether a failed write failed for want of space (``ENOSPC``, or a quota)."""
+    return isinstance(error, OSError) and error.errno in (errno.ENOSPC, errno.EDQUOT)
+
+
+@dataclass
+class DiskFull:
+    """A transition whose records could not all be written for want of space.
+
+    ``written`` records of it are on disk; the rest are written, and its
+    messages sent, when the experimenter resumes and there is room.
+    """
+
+    result: Transition
+    written: int
+    error: str
+    since: float
+
+
+class SessionRuntime:
+    """One participant's live session: the state machine, its recorder and its headset link.
+
+    Parameters
+    ----------
+    session
+        The sans-I/O session (context and state).
+    recorder
+        Where records go (None: nothing is recorded, for tests and benchmarks).
+    hub
+        Where console events go.
+    clock
+        The session clock in seconds (the recorder's, so it runs on across a resume).
+    on_finish
+        Called once with ``"completed"`` or ``"aborted"`` when the session ends
+        (e.g. to update the order ledger).
+    """
+
+    def __init__(
+        self,
+        session: Session,
+        *,
+        recorder: Recorder | None,
+        hub: SessionHub,
+        clock: Callable[[], float] | None = None,
+        on_finish: Callable[[str], None] | None = None,
+    ) -> None:
+        self.session = session
+        self.recorder = recorder
+        self.hub = hub
+        self.participant = session.ctx.plan.participant
+        origin = time.monotonic()
+        self.clock = clock or (lambda: time.monotonic() - origin)
+        self.on_finish = on_finish
+        self.lock = asyncio.Lock()
+        self._link_writes: set[asyncio.Task[None]] = set()
+        self.durable_state = session.state
+        self.disk_full: DiskFull | None = None
+        """Set while the session is held because its records could not be written."""
+        """The state as of the last transition whose records are on disk (what ``ack`` may say)."""
+        self.connection: web.WebSocketResponse | None = None
+        self.connection_id: str | None = None
+        self.device_id: str | None = None
+        self.finished: str | None = None
+        self.completed_trials = 0
+        self.step_ms: float | None = None
+        self.done_event = asyncio.Event()
+        self.participant_source: str | None = None  # e.g. "next in the order ledger"
+        self.takeover_request: TakeoverRequest | None = None
+        self.takeover_allowed: tuple[str, float] | None = None
+        """The device the experimenter allowed to take over, and until when (monotonic s)."""
+
+    @property
+    def session_id(self) -> str:
+        return self.session.ctx.session_id
+
+    async def begin(self) -> None:
+        """Enter the first unfinished plan item (records the trial shown, if any)."""
+        async with self.lock:
+            await self._commit(self.session.start(self.clock()), send=False)
+
+    def record_link(self, link: Mapping[str, Any], t: float) -> None:
+        """Log a headset link or drop (``kind = connection``) behind the writes before it.
+
+        Written under the session's lock like every record, but without holding up the
+        handshake (its heartbeats are answered at once); :meth:`links_written` waits for it.
+        """
+        task = asyncio.create_task(self.record_event("server", "connection", dict(link), t))
+        self._link_writes.add(task)
+        task.add_done_callback(self._link_writes.discard)
+
+    async def links_written(self) -> None:
+        """Return once every link or drop logged so far is written."""
+        await asyncio.gather(*self._link_writes)
+
+    async def heartbeat(self, message: Heartbeat) -> None:
+        """Answer a heartbeat at once, without the lock: a trial being written does not delay it.
+
+        The answer is computed from :attr:`durable_state`, so its ``ack`` never covers an
+        event whose records are still being written.
+        """
+        t = self.clock()
+        await self._announce(transition(self.session.ctx, self.durable_state, Received(message, t)))
+
+    async def receive(self, message: Any, received_at: float) -> Transition:
+        async with self.lock:
+            if self.disk_full is not None:
+                # Held: nothing is applied (the headset keeps its unacknowledged events).
+                held = Transition(self.session.state, (self._disk_full_message(),))
+                await self._announce(held)
+                return held
+            before = self.session.state
+            result = self.session.receive(message, self.clock())
+            await self._commit_or_roll_back(result, before)
+            if result.messages and result.messages[0]["type"] == "step":
+                self.step_ms = (time.perf_counter() - received_at) * 1e3
+            return result
+
+    async def control(self, action: str, reason: str | None, note: str | None) -> dict[str, Any]:
+        if action == ALLOW_TAKEOVER:
+            return await self.allow_takeover()
+        try:
+            parsed = ControlAction(action)
+        except ValueError:
+            return {
+                "ok": False,
+                "code": "unknown_action",
+                "reason": f"unknown action {action!r}; use one of {list(CONTROL_ACTIONS)}",
+            }
+        async with self.lock:
+            if self.disk_full is not None:
+                if not await self._write_held():
+                    return {
+                        "ok": False,
+                        "code": "disk_full",
+                        "reason": f"the recording disk is still full ({self.disk_full.error}); "
+                        "free space on it, then resume",
+                    }
+                if parsed is ControlAction.RESUME and self.session.state.phase.value != "paused":
+                    return {"ok": True, "code": None, "reason": None}
+            before = self.session.state
+            result = self.session.control(parsed, self.clock(), reason=reason, note=note)
+            try:
+                await self._commit_or_roll_back(result, before)
+            except Exception as exc:
+                log.exception("%s: control %s failed", self.participant, action)
+                return {"ok": False, "code": "internal_error", "reason": f"not applied: {exc}"}
+            if self.disk_full is not None and self.disk_full.result is result:
+                return {"ok": False, "code": "disk_full", "reason": DISK_FULL_REASON}
+        if result.refusal is not None:
+            return {"ok": False, "code": result.refusal.code, "reason": result.refusal.reason}
+        return {"ok": True, "code": None, "reason": None}
+
+    async def allow_takeover(self) -> dict[str, Any]:
+        """The experimenter allows the device last refused ``device_busy`` to take over."""
+        request = self.takeover_request
+        if request is None:
+            return {
+                "ok": False,
+                "code": "no_takeover_request",
+                "reason": "no other headset has asked for this session; nothing to allow",
+            }
+        self.takeover_allowed = (request.device_id, time.monotonic() + TAKEOVER_APPROVAL_S)
+        self.takeover_request = None
+        await self.log_takeover(
+            "takeover_allowed",
+            {"device_id": request.device_id, "connected_device_id": request.connected_device_id},
+            f"takeover by headset {request.device_id} allowed in the console: its next "
+            f"connection takes the session over from {request.connected_device_id}",
+            source="console",
+        )
+        return {"ok": True, "code": None, "reason": None}
+
+    def admits(self, device_id: str) -> bool:
+        """Whether a hello from ``device_id`` may have the session now (protocol section 2).
+
+        Yes when no headset is connected, when it is the connected device, or when the
+        experimenter allowed this device's takeover (the approval is used up).
+        """
+        connected = self.connection is not None and not self.connection.closed
+        if not connected or device_id == self.device_id:
+            return True
+        allowed = self.takeover_allowed
+        if allowed is not None and allowed[0] == device_id and time.monotonic() <= allowed[1]:
+            self.takeover_allowed = None
+            return True
+        return False
+
+    async def log_takeover(
+        self, kind: str, payload: dict[str, Any], message: str, *, source: str = "server"
+    ) -> None:
+        """A takeover, its refusal or approval: in the event log and on the console."""
+        t = self.clock()
+        self.hub.publish({"kind": "takeover", "event": kind, "participant": self.participant,
+                          "t": t, **payload})  # fmt: skip
+        self.hub.publish({"kind": "log", "participant": self.participant, "t": t,
+                          "level": "warning", "message": message})  # fmt: skip
+        await self.record_event(source, kind, payload, t)
+
+    async def record_event(self, source: str, kind: str, payload: dict[str, Any], t: float) -> None:
+        """One entry in the session's event log (under the lock, off the event loop)."""
+        async with self.lock:  # finished is read under it: the session may end while waiting
+            if self.recorder is None or self.finished is not None:
+                return
+            await asyncio.to_thread(self.recorder.log_event, source, kind, payload, t=t)
+
+    async def note_hello(self, hello: Hello, connection_id: str, *, resumed: bool) -> None:
+        """Record who connected: the event log's ``hello`` and ``session.json``'s ``headsets``."""
+        client = None if hello.client is None else {
+            "mode": hello.client.mode, "user_agent": hello.client.user_agent
+        }  # fmt: skip
+        headset = {
+            "device_id": hello.device_id,
+            "app_version": hello.app_version,
+            "protocol_version": hello.protocol_version,
+            "client": client,
+        }
+        await self.record_event(
+            "headset", "hello", {**headset, "connection_id": connection_id, "resumed": resumed},
+            self.clock(),
+        )  # fmt: skip
+        note = getattr(self.recorder, "note_headset", None)
+        if note is not None and self.finished is None:
+            async with self.lock:
+                await asyncio.to_thread(note, headset)
+
+    async def _commit_or_roll_back(self, result: Transition, before: SessionState) -> None:
+        """Commit, or if the records cannot be written put the session back where it was.
+
+        The event then counts as not received (its seq too): the headset may send it again,
+        and records already written are not written twice (the recorder's keys).
+        """
+        progress = [0]
+        try:
+            await self._write(result, progress)
+        except Exception as exc:
+            self.session.state = before
+            if not is_disk_full(exc):
+                raise
+            await self._hold_for_disk(DiskFull(result, progress[0], str(exc), self.clock()))
+            return
+        self.durable_state = result.state
+        await self._announce(result)
+
+    def _disk_full_message(self) -> dict[str, Any]:
+        return {
+            "type": "paused",
+            "ack": self.durable_state.last_seq,
+            "reason": DISK_FULL_REASON,
+            "reason_code": "disk_full",
+        }
+
+    async def _hold_for_disk(self, held: DiskFull) -> None:
+        """Pause for a full disk: the headset is sent ``paused`` (``disk_full``) and the
+        console an alert; the transition waits, unacknowledged, for :meth:`_write_held`."""
+        self.disk_full = held
+        log.error(
+            "%s: the recording disk is full (%s); session paused", self.participant, held.error
+        )
+        where = describe(self.session.ctx, self.session.state)
+        alert = (
+            f"RECORDING DISK FULL ({held.error}): the session is paused and nothing "
+            "acknowledged is lost; free space on the data disk, then press Resume"
+        )
+        notices = (
+            {"kind": "log", "level": "error", "message": alert, "code": "disk_full"},
+            {
+                **where,
+                "kind": "phase",
+                "phase": "paused",
+                "reason": DISK_FULL_REASON,
+                "reason_code": "disk_full",
+            },
+        )
+        await self._announce(
+            Transition(self.session.state, (self._disk_full_message(),), notices=notices)
+        )
+
+    async def _write_held(self) -> bool:
+        """Write the rest of the held transition and send its messages; False if still full."""
+        held = self.disk_full
+        assert held is not None
+        progress = [held.written]
+        try:
+            await self._write(held.result, progress)
+        except Exception as exc:
+            held.written = progress[0]
+            held.error = str(exc)
+            log.error("%s: still cannot write (%s)", self.participant, exc)
+            return False
+        self.disk_full = None
+        self.session.state = self.durable_state = held.result.state
+        t = self.clock()
+        note = EventRecord(
+            "server", "disk_full", {"since": held.since, "until": t, "error": held.error}, t=t
+        )
+        with contextlib.suppress(Exception):  # the record of the pause itself is best effort
+            await self._write(Transition(held.result.state, records=(note,)))
+        resumed = {
+            "kind": "log",
+            "level": "info",
+            "message": "recording disk has room again; the session goes on",
+        }
+        phase = {"kind": "phase", **describe(self.session.ctx, self.session.state)}
+        await self._announce(replace(held.result, notices=(*held.result.notices, resumed, phase)))
+        return True
+
+    async def _commit(self, result: Transition, *, send: bool = True) -> None:
+        """Records first (durable), then console notices, then the headset's messages."""
+        await self._write(result)
+        self.durable_state = result.state
+        await self._announce(result, send=send)
+
+    async def _write(self, result: Transition, progress: list[int] | None = None) -> None:
+        """Apply the transition's records in a worker thread, from ``progress[0]`` on;
+        ``progress[0]`` counts those written (so a failed write resumes where it stopped)."""
+        if result.records:
+            if self.recorder is not None and self.finished is None:
+                await asyncio.to_thread(self._apply, result.records, progress or [0])
+            for record in result.records:
+                if isinstance(record, FinishSession):
+                    self._finished(record.status)
+                elif isinstance(record, EndTrial) and record.outcome["status"] == "completed":
+                    self.completed_trials += 1
+
+    def _apply(self, records: Sequence[Record], progress: list[int]) -> None:
+        assert self.recorder is not None
+        protocol = self.session.ctx.protocol
+        for index in range(progress[0], len(records)):
+            apply_record(self.recorder, records[index], protocol)
+            progress[0] = index + 1
+
+    async def _announce(self, result: Transition, *, send: bool = True) -> None:
+        """Notices and messages; a link that breaks now loses nothing (``ready`` resyncs)."""
+        t = self.clock()
+        for notice in result.notices:
+            self.hub.publish({**notice, "participant": self.participant, "t": t})
+        connection = self.connection
+        if not send or connection is None or connection.closed:
+            return
+        try:
+            for message in result.messages:
+                await connection.send_str(encode(message))
+        except (ConnectionError, RuntimeError) as exc:
+            log.info(
+                "%s: link lost while sending (%s); the headset resyncs on reconnect",
+                self.participant,
+                exc,
+            )
+
+    def _finished(self, status: str) -> None:
+        if self.finished is None:
+            self.finished = status
+            self.done_event.set()
+            if self.on_finish is not None:
+                self.on_finish(status)
+
+    def snapshot(self) -> dict[str, Any]:
+        state = self.session.state
+        return {
+            "participant": self.participant,
+            "session_id": self.session_id,
+            **describe(self.session.ctx, state),
+            "paused_from": state.paused_from.value if state.paused_from else None,
+            "consent": state.consent_confirmed,
+            "consent_required": self.session.ctx.require_consent,
+            "items": len(self.session.ctx.plan.items),
+            "last_seq": state.last_seq,
+            "connected": self.connection is not None and not self.connection.closed,
+            "connection_id": self.connection_id,
+            "device_id": self.device_id,
+            "completed_trials": self.completed_trials,
+            "step_ms": self.step_ms,
+            "finished": self.finished,
+            "block_order": list(self.session.ctx.plan.block_order),
+            "data_path": str(getattr(self.recorder, "folder", "")) or None,
+            "participant_source": self.participant_source,
+            "takeover_request": None
+            if self.takeover_request is None
+            else {
+                "device_id": self.takeover_request.device_id,
+                "connected_device_id": self.takeover_request.connected_device_id,
+                "t": self.takeover_request.t,
+            },
+            "disk_full": self.disk_full is not None,
+            **(
+                {"phase": "paused", "paused_from": state.phase.value}
+                if self.disk_full is not None
+                else {}
+            ),
+        }
