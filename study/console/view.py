@@ -370,9 +370,7 @@ def _merge_server_session(
     ):
         if server.get(key) is not None:
             session.setdefault(key, server[key])
-    if "order" in server:
-        session.setdefault("order", server["order"])
-    elif "block_order" in server:
+    if "block_order" in server:  # the plan outline's order, when no session event was folded
         session.setdefault(
             "order",
             [{"block": i + 1, "condition": c} for i, c in enumerate(server["block_order"])],
