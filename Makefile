@@ -5,7 +5,7 @@ STAMP   := $(VENV)/.installed-stamp
 NODE_STAMP := node_modules/.installed-stamp
 SYSPY   ?= python3
 
-.PHONY: demo test lint bench clean browser
+.PHONY: demo test test-fast lint bench clean browser
 
 $(STAMP): pyproject.toml constraints.txt
 	$(SYSPY) -m venv $(VENV)
@@ -18,6 +18,27 @@ demo: $(STAMP)
 test: $(STAMP) browser $(NODE_STAMP)
 	$(PYTHON) -m pytest -q
 	node --test tests/client/js/
+
+# The fast tier: the pure-function tests (no server, no subprocess, no browser),
+# under a minute here (CONTRIBUTING.md); a new test file joins it by being listed.
+FAST_TESTS := tests/nav tests/test_protocol.py tests/test_scoring.py tests/test_data_root.py \
+	tests/test_cli_wording.py tests/test_demo.py \
+	tests/packaging/test_requirements.py tests/packaging/test_shipped_links.py \
+	tests/design/test_orders.py tests/design/test_balance.py tests/design/test_ledger.py \
+	tests/design/test_scenario_file.py \
+	tests/analysis/test_anova.py tests/analysis/test_questionnaire.py tests/analysis/test_ranking.py \
+	tests/analysis/test_robustness.py tests/analysis/test_schema.py tests/analysis/test_tables.py \
+	tests/server/test_codec.py tests/server/test_session.py tests/server/test_session_rules.py \
+	tests/server/test_plan.py tests/server/test_inputs_check.py \
+	tests/sim/test_headset_core.py tests/sim/test_participant.py \
+	tests/xai/test_attribution.py tests/xai/test_live.py tests/xai/test_methods.py \
+	tests/xai/test_sampling.py tests/xai/test_stability.py tests/xai/test_figures.py \
+	tests/policy/test_config.py
+
+FAST_DESELECT := tests/xai/test_attribution.py::test_package_names_load_lazily_and_cli_imports_stay_light
+
+test-fast: $(STAMP)
+	$(PYTHON) -m pytest -q -m "not slow and not network" $(FAST_TESTS) --deselect $(FAST_DESELECT)
 
 # Front-end packages pinned in package-lock.json: three.js and the font are
 # vendored under study/client/static/vendor/ (a test checks them against these);
