@@ -1,24 +1,20 @@
 """The in-process hub the experimenter's console uses: live events, control and a snapshot.
 
-The console (``study.console``) calls exactly three things:
+The console (``study.console``, its ``ConsoleHub``) calls:
 
 - ``hub.subscribe()`` -> an :class:`asyncio.Queue` of JSON-able event dicts;
-  ``hub.unsubscribe(queue)`` when the console disconnects. Each event has
-  ``kind`` (``phase``, ``step``, ``ranking``, ``questionnaire``, ``form``,
-  ``rejected``, ``control``, ``connection``, ``takeover``, ``log``), ``participant``, ``t``
-  (session clock, s) and the fields listed in ``docs/server.md``.
-- ``await hub.control(action, reason=None, note=None, participant=None)`` with
-  ``action`` one of consent, pause, resume, repeat, skip, abort, note, allow_takeover
-  (protocol 1.3: the headset refused ``device_busy`` may take the session over) -> a dict
+  ``hub.unsubscribe(queue)`` when the console stops. Each event has ``kind``,
+  ``participant``, ``t`` (session clock, s) and the fields of its kind's schema
+  in ``protocols/schemas/console/events/`` (docs/server.md lists them).
+- ``await hub.control(action, reason=None, note=None, participant=None)``,
+  ``action`` one of :data:`study.server.controls.CONTROL_ACTIONS` -> a dict
   ``{"ok": bool, "code": str | None, "reason": str | None}``.
+- ``await hub.setup(action, study=None, participant=None, reason=None)``,
+  ``action`` one of :data:`study.server.controls.SETUP_ACTIONS`: the same reply
+  plus ``proposal``; ``no_lobby`` when the server has no Before-the-session card.
 - ``hub.snapshot()`` -> the current state of every session, for a console
   that has just connected (with ``lobby`` when sessions are started from the
   console, see :mod:`study.server.lobby`).
-
-A server started without a participant also answers
-``await hub.setup(action, study=..., participant=...)``, ``action`` one of
-``propose`` (what starting would do) and ``start``, with the same reply plus
-``proposal``.
 
 A subscriber that does not keep up loses its oldest events (its queue is
 bounded), so a stuck console never slows the headsets down.
