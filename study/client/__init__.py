@@ -8,11 +8,11 @@ origin (see docs/participant-client.md). :func:`add_client_routes` mounts it at
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from aiohttp import web
 
-STATIC_DIR = Path(__file__).resolve().parent / "static"
+from study.shipped import package_file
+
+STATIC_DIR = package_file(__name__, "static")
 """The page's files: ``index.html``, the JavaScript modules, CSS and ``vendor/``."""
 
 CLIENT_PATH = "/client/"

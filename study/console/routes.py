@@ -18,7 +18,6 @@ import logging
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Protocol
 
 from aiohttp import WSMsgType, web
@@ -36,8 +35,9 @@ from study.console.view import ConsoleView
 from study.errors import StudyError
 from study.recording.durable import json_safe
 from study.server.hosts import is_loopback
+from study.shipped import package_file
 
-STATIC_DIR = Path(__file__).resolve().parent / "static"
+STATIC_DIR = package_file(__package__, "static")
 """The page's HTML, CSS and JavaScript, shipped in the package (no build step)."""
 
 CONSOLE_SOCKET_PATH = "/ws/console"

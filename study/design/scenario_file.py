@@ -22,12 +22,12 @@ from typing import Any, Literal
 from study.design.errors import ScenarioFileError
 from study.errors import SceneError
 from study.nav.geometry import Pose, Scene
-from study.shipped import SCENARIOS_FILE
+from study.shipped import SCENARIOS_FILE, package_file
 from study.xai.stability import ScenarioStability
 
 SCHEMA_NAME = "xvr.scenarios"
 SCHEMA_VERSION = 1
-SCHEMA_PATH = Path(__file__).with_name("scenarios.schema.json")
+SCHEMA_PATH = package_file(__package__, "scenarios.schema.json")
 DEFAULT_SCENARIOS_PATH = SCENARIOS_FILE
 
 Kind = Literal["study", "training"]

@@ -25,8 +25,9 @@ from typing import Any, Literal, NoReturn
 from study.config import build, content_hash, read_yaml_mapping
 from study.errors import ProtocolError
 from study.nav.worlds import WorldDistribution
+from study.shipped import package_file
 
-DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent / "td3.yaml"
+DEFAULT_CONFIG_PATH = package_file(__package__, "td3.yaml")
 
 
 @dataclass(frozen=True)

@@ -39,12 +39,12 @@ from numpy.typing import NDArray
 
 from study.nav.geometry import Pose
 from study.server.errors import UnsupportedSchemaError
-from study.shipped import HEADSET_SCHEMAS
+from study.shipped import SCHEMAS
 
 PROTOCOL_VERSION: Final = "1.3.0"
 """The protocol this server speaks (semver); see the handshake's version rule."""
 
-SCHEMAS_DIR: Final = HEADSET_SCHEMAS
+SCHEMAS_DIR: Final = SCHEMAS
 MAX_FRAME_BYTES: Final = 65_536
 """Largest frame the protocol allows; larger frames get ``frame_too_large``."""
 

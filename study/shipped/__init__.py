@@ -17,13 +17,14 @@ from pathlib import Path
 from study.errors import StudyError
 
 
-def shipped_path(*parts: str) -> Path:
-    """The file-system path of a shipped file or folder, e.g. ``shipped_path("policy")``.
+def package_file(package: str, *parts: str) -> Path:
+    """The file-system path of a file or folder shipped in ``package``, e.g. ``catalog.yaml``.
 
-    The loaders (YAML, JSON, ``torch.load``) take paths, so a package imported
-    from a zip archive, whose files have none, is refused with what to do.
+    Every package file is found this way. The loaders (YAML, JSON,
+    ``torch.load``, the web server's static routes) take paths, so a package
+    imported from a zip archive, whose files have none, is refused with what to do.
     """
-    resource = files(__name__).joinpath(*parts)
+    resource = files(package).joinpath(*parts)
     if not isinstance(resource, Path):
         raise StudyError(
             f"the shipped file {'/'.join(parts)} is inside an archive ({resource}); "
@@ -32,11 +33,16 @@ def shipped_path(*parts: str) -> Path:
     return resource
 
 
+def shipped_path(*parts: str) -> Path:
+    """A file or folder of this package, e.g. ``shipped_path("policy")``."""
+    return package_file(__name__, *parts)
+
+
 STUDY_PROTOCOL: Path = shipped_path("protocols", "study.yaml")
 """The study protocol (``protocols/study.yaml``)."""
 
-HEADSET_SCHEMAS: Path = shipped_path("protocols", "schemas")
-"""The headset protocol's JSON Schemas, ``headset/`` and ``server/`` (``protocols/schemas/``)."""
+SCHEMAS: Path = shipped_path("protocols", "schemas")
+"""The JSON Schemas of the wire formats: ``headset/``, ``server/``, ``console/``."""
 
 POLICY_DIR: Path = shipped_path("policy")
 """The trained policy, ``actor.pt`` and ``policy.json`` (``data/policy/``)."""

@@ -41,8 +41,9 @@ from study.config import build, read_yaml_mapping
 from study.errors import ProtocolError
 from study.nav.geometry import Pose, Scene
 from study.protocol import DemographicField, FreeformQuestion, QuestionItem, Questionnaire
+from study.shipped import package_file
 
-DEFAULT_MODEL_PATH = Path(__file__).with_name("participant.yaml")
+DEFAULT_MODEL_PATH = package_file(__package__, "participant.yaml")
 MODEL_SCHEMA_VERSION = 1
 
 FloatArray = NDArray[np.float64]

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import sys
+import zipfile
 from pathlib import Path
 
 import pytest
 
 from study import shipped
 from study.design import DEFAULT_SCENARIOS_PATH
+from study.errors import StudyError
 from study.policy.files import DEFAULT_POLICY_DIR
 from study.protocol import DEFAULT_PROTOCOL_PATH
 from study.server.codec import SCHEMAS_DIR
@@ -19,7 +22,7 @@ REPO = Path(__file__).resolve().parents[2]
     ("shipped_path", "repository_path"),
     [
         (shipped.STUDY_PROTOCOL, "protocols/study.yaml"),
-        (shipped.HEADSET_SCHEMAS, "protocols/schemas"),
+        (shipped.SCHEMAS, "protocols/schemas"),
         (shipped.POLICY_DIR, "data/policy"),
         (shipped.SCENARIOS_FILE, "data/design/scenarios.json"),
     ],
@@ -38,6 +41,19 @@ def test_the_shipped_package_holds_only_links_and_its_module() -> None:
 
 def test_every_loader_defaults_to_the_shipped_files() -> None:
     assert DEFAULT_PROTOCOL_PATH == shipped.STUDY_PROTOCOL
-    assert SCHEMAS_DIR == shipped.HEADSET_SCHEMAS
+    assert SCHEMAS_DIR == shipped.SCHEMAS
     assert DEFAULT_POLICY_DIR == shipped.POLICY_DIR
     assert DEFAULT_SCENARIOS_PATH == shipped.SCENARIOS_FILE
+
+
+def test_a_package_imported_from_a_zip_is_refused_with_what_to_do(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    archive = tmp_path / "zipped.zip"
+    with zipfile.ZipFile(archive, "w") as zipped:
+        zipped.writestr("zipped_package/__init__.py", "")
+        zipped.writestr("zipped_package/settings.yaml", "a: 1\n")
+    monkeypatch.syspath_prepend(str(archive))
+    with pytest.raises(StudyError, match=r"inside an archive .* install xvr with pip"):
+        shipped.package_file("zipped_package", "settings.yaml")
+    monkeypatch.delitem(sys.modules, "zipped_package")
