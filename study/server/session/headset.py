@@ -44,6 +44,7 @@ from study.server.session.core import enter
 from study.server.session.messages import (
     current_trial,
     describe,
+    drive_message,
     halt_message,
     planned_item,
     pose_dict,
@@ -83,37 +84,31 @@ def _on_instructions_done(
     return enter(ctx, state, state.item + 1, t)
 
 
-def check_trial(
-    state_trial: tuple[PlannedTrial, TrialProgress], trial_id: str, attempt: int
-) -> ProtocolViolation | None:
-    planned, progress = state_trial
-    if trial_id != planned.trial_id or attempt != progress.attempt:
+def _addressed_trial(
+    ctx: SessionContext, state: SessionState, message: APress | StateReport | RankingAnswer
+) -> tuple[PlannedTrial, TrialProgress] | ProtocolViolation:
+    """The trial in progress, or ``wrong_trial`` when the event names another trial or attempt."""
+    planned, progress = current_trial(ctx, state)
+    if message.trial_id != planned.trial_id or message.attempt != progress.attempt:
         return ProtocolViolation(
             ErrorCode.WRONG_TRIAL,
-            f"event for trial {trial_id} attempt {attempt}, but the current trial is "
-            f"{planned.trial_id} attempt {progress.attempt}",
+            f"event for trial {message.trial_id} attempt {message.attempt}, but the current "
+            f"trial is {planned.trial_id} attempt {progress.attempt}",
         )
-    return None
+    return planned, progress
 
 
 def _on_a_press(
     ctx: SessionContext, state: SessionState, message: APress, t: float
 ) -> HandlerResult:
-    current = current_trial(ctx, state)
-    wrong = check_trial(current, message.trial_id, message.attempt)
-    if wrong:
-        return wrong
+    current = _addressed_trial(ctx, state, message)
+    if isinstance(current, ProtocolViolation):
+        return current
     planned, progress = current
     progress = replace(progress, t_start=t)
     new_state = replace(state, phase=Phase.DRIVING, trial=progress)
-    drive = {
-        "type": "drive",
-        "trial_id": planned.trial_id,
-        "attempt": progress.attempt,
-        "next_step": 0,
-        "pose": pose_dict(progress.pose),
-    }
     where = describe(ctx, new_state)
+    drive = drive_message(planned, progress)
     return new_state, Effects((drive,), (TrialTime("t_start", t),), ({"kind": "phase", **where},))
 
 
@@ -122,19 +117,18 @@ def _on_a_press_again(
 ) -> HandlerResult:
     """A second A press in the same attempt (a double press, or a headset re-entering the
     trial after a reconnect) changes nothing: it is logged and answered with a plain ack."""
-    wrong = check_trial(current_trial(ctx, state), message.trial_id, message.attempt)
-    if wrong:
-        return wrong
+    current = _addressed_trial(ctx, state, message)
+    if isinstance(current, ProtocolViolation):
+        return current
     return state, Effects(({"type": "ack"},))
 
 
 def _on_state(
     ctx: SessionContext, state: SessionState, message: StateReport, t: float
 ) -> HandlerResult:
-    current = current_trial(ctx, state)
-    wrong = check_trial(current, message.trial_id, message.attempt)
-    if wrong:
-        return wrong
+    current = _addressed_trial(ctx, state, message)
+    if isinstance(current, ProtocolViolation):
+        return current
     planned, progress = current
     if message.step != progress.next_step:
         return ProtocolViolation(
@@ -247,10 +241,9 @@ def _on_state(
 def _on_ranking(
     ctx: SessionContext, state: SessionState, message: RankingAnswer, t: float
 ) -> HandlerResult:
-    current = current_trial(ctx, state)
-    wrong = check_trial(current, message.trial_id, message.attempt)
-    if wrong:
-        return wrong
+    current = _addressed_trial(ctx, state, message)
+    if isinstance(current, ProtocolViolation):
+        return current
     planned, progress = current
     ids = planned.object_ids
     unknown = [o for o in message.ranking if o not in ids]

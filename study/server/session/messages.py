@@ -122,19 +122,22 @@ def phase_messages(ctx: SessionContext, state: SessionState) -> tuple[Message, .
         )
     planned_trial, progress = current_trial(ctx, state)
     messages: list[Message] = [trial_message(ctx, planned_trial, progress.attempt)]
-    ids = {"trial_id": planned_trial.trial_id, "attempt": progress.attempt}
     if phase is Phase.DRIVING:
-        messages.append(
-            {
-                "type": "drive",
-                **ids,
-                "next_step": progress.next_step,
-                "pose": pose_dict(progress.pose),
-            }
-        )
+        messages.append(drive_message(planned_trial, progress))
     elif phase is Phase.RANKING:
         messages.append(halt_message(ctx, planned_trial, progress.attempt, progress.pose))
     return tuple(messages)
+
+
+def drive_message(planned: PlannedTrial, progress: TrialProgress) -> Message:
+    """``drive``: the headset drives from ``progress.pose``, next reporting ``next_step``."""
+    return {
+        "type": "drive",
+        "trial_id": planned.trial_id,
+        "attempt": progress.attempt,
+        "next_step": progress.next_step,
+        "pose": pose_dict(progress.pose),
+    }
 
 
 def trial_message(ctx: SessionContext, planned: PlannedTrial, attempt: int) -> Message:
