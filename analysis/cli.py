@@ -76,7 +76,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "--scenarios",
         type=Path,
         default=None,
-        help="scenario set for the example scenes (default data/design/scenarios.json)",
+        help="scenario set for the example scenes (default: the shipped set)",
     )
     parser.add_argument("--no-report", action="store_true", help="skip report.pdf")
     parser.add_argument("--quiet", action="store_true", help="no progress display")

@@ -30,7 +30,9 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     generate.add_argument(
         "--out", type=Path, default=None, help="output folder (default: DATA_ROOT/design)"
     )
-    generate.add_argument("--policy", type=Path, default=None, help="policy folder (data/policy)")
+    generate.add_argument(
+        "--policy", type=Path, default=None, help="policy folder (default: the shipped policy)"
+    )
     generate.add_argument("--protocol", type=Path, default=None, help="study protocol YAML")
     generate.add_argument("--min-gap", type=float, default=None, help="smallest importance gap")
     generate.add_argument("--fov", type=float, default=None, help="observer field of view, deg")

@@ -53,9 +53,11 @@ def add_parser(subparsers: Any) -> None:
     parser.add_argument(
         "--data-dir", type=Path, default=None, help="recorded data (default: DATA_ROOT/raw)"
     )
-    parser.add_argument("--policy", type=Path, default=None, help="policy folder (data/policy)")
     parser.add_argument(
-        "--scenarios", type=Path, default=None, help="scenario file (data/design/scenarios.json)"
+        "--policy", type=Path, default=None, help="policy folder (default: the shipped policy)"
+    )
+    parser.add_argument(
+        "--scenarios", type=Path, default=None, help="scenario file (default: the shipped set)"
     )
     parser.add_argument(
         "--protocol", type=Path, default=DEFAULT_PROTOCOL_PATH, help="study protocol YAML"
@@ -114,8 +116,8 @@ def run(args: argparse.Namespace) -> int:
     # The first line comes before the imports and the loading: seconds on a busy machine.
     print(
         f"xvr serve: starting; loading the server, the protocol ({args.protocol}), the scenario "
-        f"set ({args.scenarios or 'data/design/scenarios.json'}) and the policy "
-        f"({args.policy or 'data/policy'}, with torch)",
+        f"set ({args.scenarios or 'shipped'}) and the policy "
+        f"({args.policy or 'shipped'}, with torch)",
         flush=True,
     )
     from dataclasses import replace

@@ -48,7 +48,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         type=Path,
         default=None,
         metavar="FILE",
-        help="scenario file for --scenarios (default data/design/scenarios.json)",
+        help="scenario file for --scenarios (default: the shipped set)",
     )
     figures.add_argument("--episodes", type=int, default=500, help="random drives (default 500)")
     figures.add_argument(
@@ -74,7 +74,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         type=Path,
         default=None,
         metavar="FILE",
-        help="scenario file (default data/design/scenarios.json)",
+        help="scenario file (default: the shipped set)",
     )
     stability.add_argument(
         "--position-cm", type=float, default=1.0, help="position step of the grid (default 1 cm)"
@@ -118,7 +118,9 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
 
 def _add_policy_options(parser: argparse.ArgumentParser) -> None:
     policy = parser.add_mutually_exclusive_group()
-    policy.add_argument("--policy", type=Path, default=None, help="policy folder (data/policy)")
+    policy.add_argument(
+        "--policy", type=Path, default=None, help="policy folder (default: the shipped policy)"
+    )
     policy.add_argument(
         "--random-actor",
         action="store_true",
