@@ -28,7 +28,8 @@ from packaging.utils import canonicalize_name
 import study
 from study.protocol import load_protocol
 
-pytestmark = pytest.mark.slow
+# Two real commands on a busy machine can pass pytest's 300 s default; each has its own timeout.
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(1200)]
 
 REPO = Path(__file__).resolve().parents[2]
 DISTRIBUTION = "immersive-xai-study"
