@@ -81,32 +81,22 @@ def box(
 
 
 def arrow(
-    ax: Axes,
-    start: tuple[float, float],
-    end: tuple[float, float],
-    label: str = "",
-    *,
-    both: bool = False,
-    offset: tuple[float, float] = (0.0, 1.1),
-    color: str = "#333333",
-    size: float = 7.8,
+    ax: Axes, start: tuple[float, float], end: tuple[float, float], *, both: bool = False
 ) -> None:
+    """An arrow from ``start`` to ``end`` (both ways with ``both``)."""
     ax.annotate(
         "",
         xy=end,
         xytext=start,
         arrowprops={
             "arrowstyle": "<|-|>" if both else "-|>",
-            "color": color,
+            "color": "#333333",
             "lw": 1.6,
             "shrinkA": 0,
             "shrinkB": 0,
             "mutation_scale": 14,
         },
     )
-    if label:
-        mid = ((start[0] + end[0]) / 2 + offset[0], (start[1] + end[1]) / 2 + offset[1])
-        ax.text(*mid, label, fontsize=size, ha="center", va="bottom", color=color, style="italic")
 
 
 def data_flow() -> plt.Figure:
@@ -212,11 +202,9 @@ def data_flow() -> plt.Figure:
     for (x, w, *_), (next_x, *_) in itertools.pairwise(stages):
         arrow(ax, (x + w + 0.4, mid), (next_x - 0.4, mid))
 
-    # shipped artefacts
-    box(
-        ax, 1, 4, 16, 15,
-        "Shipped (study.shipped)",
-        [
+    # below: what is shipped, what talks to the session, and the commands
+    below = [
+        (1, 16, 15, "Shipped (study.shipped)", FILES, FILES_EDGE, [
             "protocols/",
             " study.yaml",
             " headset-protocol.md",
@@ -226,17 +214,8 @@ def data_flow() -> plt.Figure:
             "data/policy/ (TD3 actor)",
             "data/design/",
             " scenarios.json",
-        ],
-        face=FILES,
-        edge=FILES_EDGE,
-        title_size=11,
-        size=9.2,
-    )  # fmt: skip
-    # the headset side
-    box(
-        ax, 20.5, 4, 19, 15,
-        "Participant's headset",
-        [
+        ]),
+        (20.5, 19, 15, "Participant's headset", OUTSIDE, OUTSIDE_EDGE, [
             "study.client: the WebXR page",
             " (Quest 3 Browser, desktop)",
             " static/js/app.js, link.js,",
@@ -247,47 +226,15 @@ def data_flow() -> plt.Figure:
             " and a simulated participant",
             " (xvr simulate, demo,",
             " headset-sim)",
-        ],
-        face=OUTSIDE,
-        edge=OUTSIDE_EDGE,
-        title_size=11,
-        size=9.2,
-    )  # fmt: skip
-    arrow(ax, (36, 19.6), (45, 26.1), both=True)
-    ax.text(
-        37.8,
-        22.6,
-        "headset protocol:\nJSON over /ws/headset\n(server/endpoint.py)",
-        fontsize=8.8,
-        ha="right",
-        va="center",
-        style="italic",
-    )
-    # the console
-    box(
-        ax, 46, 4, 24, 12,
-        "Experimenter console (study.console)",
-        [
+        ]),
+        (46, 24, 12, "Experimenter console (study.console)", OUTSIDE, OUTSIDE_EDGE, [
             "a view on the server: imports",
             " study.server, never the reverse",
             "routes.py (/, /ws/console),",
             " view.py, static/console.js",
             "wire format: schemas/console/",
-        ],
-        face=OUTSIDE,
-        edge=OUTSIDE_EDGE,
-        title_size=11,
-        size=9.2,
-    )  # fmt: skip
-    arrow(ax, (57, 16.6), (57, 26.1), both=True)
-    ax.text(
-        57.8, 21.6, "events, controls\n(server/hub.py)", fontsize=8.8, va="center", style="italic"
-    )
-    # commands
-    box(
-        ax, 74, 4, 27, 15,
-        "Commands (the outer ring)",
-        [
+        ]),
+        (74, 27, 15, "Commands (the outer ring)", "#eeeeee", "#666666", [
             "study/cli.py: xvr and its COMMANDS",
             "*/cli.py, *_cli.py: one subcommand",
             " each (design, policy, xai, serve,",
@@ -297,13 +244,19 @@ def data_flow() -> plt.Figure:
             "they assemble the packages:",
             " xvr serve mounts the console",
             " on the server",
-        ],
-        face="#eeeeee",
-        edge="#666666",
-        dashed=True,
-        title_size=11,
-        size=9.2,
-    )  # fmt: skip
+        ]),
+    ]  # fmt: skip
+    for x, w, h, title, face, edge, lines in below:
+        box(ax, x, 4, w, h, title, lines, face=face, edge=edge, dashed=face == "#eeeeee",
+            title_size=11, size=9.2)  # fmt: skip
+    links = [
+        ((36, 19.6), (45, 26.1), (37.8, 22.6), "right",
+         "headset protocol:\nJSON over /ws/headset\n(server/endpoint.py)"),
+        ((57, 16.6), (57, 26.1), (57.8, 21.6), "left", "events, controls\n(server/hub.py)"),
+    ]  # fmt: skip
+    for start, end, at, align, label in links:
+        arrow(ax, start, end, both=True)
+        ax.text(*at, label, fontsize=8.8, ha=align, va="center", style="italic")
     ax.text(
         1,
         1.6,
