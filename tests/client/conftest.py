@@ -8,6 +8,7 @@ and is injected into each emulated-Quest page, never served.
 from __future__ import annotations
 
 import shutil
+from dataclasses import replace
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -53,26 +54,61 @@ def open_quest(client_browser: Any, artifacts: Path) -> Iterator[Callable[..., Q
     """Open the client page in a new tab: an emulated Quest 3 (``xr=True``) or a desktop."""
     pages: list[Any] = []
 
-    def open_page(url: str, *, xr: bool = True) -> Quest:
+    def open_page(
+        url: str, *, xr: bool = True, display: dict[str, int] | None = None, shots: bool = True
+    ) -> Quest:
+        """``display``: the emulated headset's (or desktop window's) size in CSS pixels."""
         page = client_browser.new_page()
+        page.set_viewport_size(display or VIEWPORT)
         page.set_default_timeout(120_000)
         if xr:
             page.add_init_script(iwer_init_script())
         pages.append(page)
         page.goto(url)
-        return Quest(page, xr=xr, screenshots=artifacts)
+        return Quest(page, xr=xr, screenshots=artifacts if shots else None)
 
     yield open_page
     for page in pages:
         page.close()
 
 
-def make_study(tmp_path: Path, trials_per_block: int, clock_speed: float) -> ClientStudy:
-    """A server for one participant with a short synthetic study (or the shipped one at 12)."""
-    from tests.fixtures import reduced_protocol, synthetic_inputs
+def shipped_excerpt(folder: Path, trials_per_block: int) -> Any:
+    """The shipped study cut short: its first ``trials_per_block`` scenarios of each set.
 
-    inputs = synthetic_inputs(reduced_protocol(tmp_path, trials_per_block), study="clienttest")
+    The shipped scenarios, observer poses and policy, so every object is visible from the
+    observer (the scenario file guarantees it, synthetic scenes do not) and the robot
+    drives as in the study; the protocol is the shipped one with fewer trials per block.
+    """
+    from study.protocol import load_protocol
+    from study.server.launch import load_inputs
+    from tests.fixtures import reduced_protocol
+
+    shipped = load_inputs("clienttest")
+    protocol = load_protocol(reduced_protocol(folder, trials_per_block))
+    by_set: dict[int, list[Any]] = {}
+    for scenario in shipped.scenario_set.study:
+        by_set.setdefault(scenario.set_index, []).append(scenario)
+    kept = tuple(s for k in sorted(by_set) for s in by_set[k][:trials_per_block])
+    scenario_set = replace(shipped.scenario_set, study=kept, protocol_hash=protocol.content_hash)
+    return replace(shipped, protocol=protocol, scenario_set=scenario_set)
+
+
+def make_study(tmp_path: Path, trials_per_block: int, clock_speed: float) -> ClientStudy:
+    """A server for one participant with the shipped study cut to ``trials_per_block``."""
+    inputs = shipped_excerpt(tmp_path, trials_per_block)
     return ClientStudy(LoopThread(), inputs, tmp_path / "raw", "clienttest", clock_speed)
+
+
+@pytest.fixture
+def shipped_study(tmp_path: Path) -> Iterator[ClientStudy]:
+    """The shipped study (its protocol, scenario file and policy), the robot at 10x, started."""
+    study = ClientStudy(LoopThread(), None, tmp_path / "raw", "clienttest", clock_speed=10.0)
+    study.start()
+    try:
+        yield study
+    finally:
+        study.stop()
+        study.loop_thread.close()
 
 
 @pytest.fixture

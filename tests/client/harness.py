@@ -290,18 +290,19 @@ class Quest:
     def look_towards(
         self, kind: str, target_id: str
     ) -> tuple[dict[str, float], tuple[float, float]]:
-        """Desktop: drag the view (as a participant looks around) until the target is on screen.
+        """Desktop: drag the view (as a participant looks around) until a click hits the target.
 
         The desktop view spans 100 degrees; an object further to the side is brought in by
-        dragging toward it (the app turns 0.004 rad per pixel dragged); returns the point
-        and the drag, which the caller undoes after the click so that the next target is
-        sought from the observer's view (never behind the camera).
+        dragging toward it (the app turns 0.004 rad per pixel dragged). An object on screen
+        but under a panel (the panels turn with the view) comes out when the view turns
+        aside. Returns the point and the total drag, which the caller undoes after the
+        click so that the next target is sought from the observer's view.
         """
         call = f"screenPoint({json.dumps(kind)}, {json.dumps(target_id)})"
         size = self.page.viewport_size
         margin = 20
         total_x = total_y = 0.0
-        for _ in range(4):
+        for attempt in range(8):
             point = self.hooks(call)
             assert point is not None, f"{kind} {target_id} not pointable in phase {self.phase}"
             dx = (
@@ -315,10 +316,13 @@ class Quest:
                 else (-100.0 if point["y"] > size["height"] - margin else 100.0)
             )
             if dx == 0.0 and dy == 0.0:
-                return dict(point), (total_x, total_y)
+                hit = self.hooks(f"pickAt({point['x']}, {point['y']})")
+                if hit and hit["kind"] == kind and hit["id"] == target_id:
+                    return dict(point), (total_x, total_y)
+                dx = 170.0 if attempt % 2 == 0 else -340.0  # covered: look aside, then the other way
             self.drag_view(dx, dy)
             total_x, total_y = total_x + dx, total_y + dy
-        raise AssertionError(f"{kind} {target_id} stayed off screen: {self.hooks(call)}")
+        raise AssertionError(f"a click never reached {kind} {target_id}: {self.diagnosis()}")
 
     def press_a(self) -> None:
         if self.xr:
@@ -454,8 +458,12 @@ def play_until(
             answer_questionnaire(quest, played, rng)
 
 
-def check_recorded(folder: Path, played: Played) -> None:
-    """Every ranking and answer the test gave is recorded exactly once, as given."""
+def check_recorded(folder: Path, played: Played, *, mode: str = "xr", ended: bool = True) -> None:
+    """Every ranking and answer the test gave is recorded exactly once, as given.
+
+    ``ended``: the session is over (``session.json`` says completed); a test that stopped
+    partway checks what was given so far. ``mode``: the client mode the session records.
+    """
     trials = read_table(folder, "trials").to_pylist()
     completed = {
         (t["phase"], t["trial_index"], t["attempt"]): t for t in trials if t["ranking"] is not None
@@ -488,4 +496,8 @@ def check_recorded(folder: Path, played: Played) -> None:
     assert {r["question"]: r["answer"] for r in freeform} == played.freeform
     assert len(freeform) == len(played.freeform)
     session = json.loads((folder / "session.json").read_text())
-    assert session["status"] == "completed"
+    if ended:
+        assert session["status"] == "completed"
+    modes = {(h.get("client") or {}).get("mode") for h in session["headsets"]}
+    assert modes == {mode}, session["headsets"]
+    assert all(h["client"]["user_agent"] for h in session["headsets"]), session["headsets"]

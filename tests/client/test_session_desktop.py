@@ -1,26 +1,21 @@
 """A participant in desktop mode (no XR) plays a short session by mouse against the real server.
 
+The shipped study cut to one trial per block (training, 4 trials, 4 questionnaires, the
+forms), the robot at 10x. The harness looks around by dragging as a participant would: to
+an object outside the 100 degree view, or aside when a panel covers it.
+
 The recorded data must hold every ranking and answer the test clicked, exactly once.
 """
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 
 import pytest
 
 from tests.client.harness import ClientStudy, Quest, check_recorded, play_until
 
-pytestmark = [
-    pytest.mark.network,
-    pytest.mark.slow,
-    pytest.mark.skipif(
-        os.environ.get("XVR_CLIENT_E2E") != "1",
-        reason="opt-in (XVR_CLIENT_E2E=1) until it is reliably green: under load a click in "
-        "the second ranking was not registered (see docs/participant-client.md, Tests)",
-    ),
-]
+pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.timeout(900)]
 
 
 def start_desktop_session(study: ClientStudy, open_quest: Callable[..., Quest]) -> Quest:
@@ -45,5 +40,6 @@ def test_short_session_by_mouse_in_desktop_mode(
     assert any(label.startswith("T") for label, _ in played.rankings), played.rankings
     assert any(label.startswith("B") for label, _ in played.rankings), played.rankings
     assert played.questionnaires, "no questionnaire was answered"
-    check_recorded(short_study.data_dir / "clienttest" / "P001", played)
+    short_study.stop()
+    check_recorded(short_study.data_dir / "clienttest" / "P001", played, mode="desktop")
     assert quest.hooks("xrFrames") == 0

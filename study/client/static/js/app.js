@@ -26,6 +26,7 @@ const hooks = {
   lastRefusal: null,
   log: [],
   targets: () => targets(),
+  pickAt: (x, y) => pickAt(x, y),
   screenPoint: (kind, id) => screenPoint(kind, id),
   stats: () => ({
     frameWorkMs: frameWork.summary(),
@@ -831,10 +832,12 @@ async function enterVR() {
   session.addEventListener('end', () => {
     logEvent('xr session ended');
     hooks.inXR = false;
+    applyLook();
     refreshPage();
   });
   await renderer.xr.setSession(session);
   hooks.inXR = true;
+  applyLook(); // the panels stand in the reference space again
   refreshPanels();
 }
 
@@ -843,6 +846,10 @@ let drag = null;
 const look = { yaw: 0, pitch: -0.12 };
 function applyLook() {
   camera.rotation.set(look.pitch, look.yaw, 0);
+  // Desktop: the panels turn with the view (a screen has no lectern to look past), so an
+  // object behind the trial bar comes out from under it when the participant looks aside.
+  hud.rotation.y = hooks.inXR ? 0 : look.yaw;
+  hud.updateMatrixWorld(true);
 }
 function setUpDesktop() {
   const el = renderer.domElement;
@@ -901,8 +908,13 @@ function setPointer(clientX, clientY) {
 }
 
 function clickAt(x, y) {
+  activate(pickAt(x, y));
+}
+
+/** What a click at (x, y) CSS pixels would point at: {kind, id} or null. */
+function pickAt(x, y) {
   setPointer(x, y);
-  activate(pick());
+  return pick();
 }
 
 function hoverAt(x, y) {
