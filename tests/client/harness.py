@@ -160,7 +160,8 @@ class Quest:
             log = self.page.evaluate("() => (window.__xvr?.log ?? []).slice(-15)")
             state = self.page.evaluate(
                 "() => { const x = window.__xvr; return x && {phase: x.phase, inXR: x.inXR, "
-                "xrFrames: x.xrFrames, lastError: x.lastError}; }"
+                "xrFrames: x.xrFrames, lastError: x.lastError, trial: x.trial, "
+                "rankingSoFar: x.rankingSoFar, targets: x.targets()}; }"
             )
         except Exception as error:  # the page itself is gone
             log, state = [], f"page unreadable: {error}"

@@ -328,8 +328,10 @@ export class TrialScene {
 
   /**
    * Where a pointer at `origin` (three world) should aim to hit object `id`: the first of
-   * a few points on it (centre, top, inset corners) that no other object hides, else its
-   * centre. In three world coordinates.
+   * a few points on it (centre, top, inset corners) that no other object hides, then the
+   * vertices of its parts (pulled a little toward each part's centre, so that the ray
+   * meets a face, not an edge), else its centre. In three world coordinates. Test hook
+   * only (`__xvr.targets()`), never in the frame loop.
    */
   objectAim(id, origin = null, raycaster = null) {
     const entry = this.objects.get(id);
@@ -340,13 +342,28 @@ export class TrialScene {
     const w = o.shape === 'circle' ? o.length * 0.25 : o.width * 0.3;
     const local = [[0, 0.6 * h, 0], [0, 0.9 * h, 0], [0, 0.3 * h, 0], [l, 0.8 * h, w], [-l, 0.8 * h, w], [l, 0.8 * h, -w], [-l, 0.8 * h, -w], [l, 0.4 * h, 0], [-l, 0.4 * h, 0], [0, 0.4 * h, w], [0, 0.4 * h, -w]];
     const points = local.map(([x, y, z]) => entry.holder.localToWorld(new THREE.Vector3(x, y, z)));
-    if (origin && raycaster) {
-      const pickables = this.pickables();
-      for (const p of points) {
-        const direction = p.clone().sub(origin).normalize();
-        raycaster.set(origin, direction);
-        const hit = raycaster.intersectObjects(pickables, false)[0];
-        if (hit && hit.object.userData.id === id) return hit.point.clone();
+    if (!origin || !raycaster) return points[0];
+    const pickables = this.pickables();
+    const visible = (p) => {
+      raycaster.set(origin, p.clone().sub(origin).normalize());
+      const hit = raycaster.intersectObjects(pickables, false)[0];
+      return hit && hit.object.userData.id === id ? hit.point.clone() : null;
+    };
+    for (const p of points) {
+      const hit = visible(p);
+      if (hit) return hit;
+    }
+    const centre = new THREE.Vector3();
+    const vertex = new THREE.Vector3();
+    for (const part of partsOf(entry.model)) {
+      const position = part.geometry.attributes.position;
+      part.geometry.computeBoundingBox();
+      part.geometry.boundingBox.getCenter(centre);
+      const stride = Math.max(1, Math.floor(position.count / 64));
+      for (let i = 0; i < position.count; i += stride) {
+        vertex.fromBufferAttribute(position, i).lerp(centre, 0.15);
+        const hit = visible(part.localToWorld(vertex.clone()));
+        if (hit) return hit;
       }
     }
     return points[0];
@@ -354,7 +371,7 @@ export class TrialScene {
 
   pickables() {
     const list = [];
-    for (const { model } of this.objects.values()) model.traverse((child) => child.isMesh && list.push(child));
+    for (const { model } of this.objects.values()) list.push(...partsOf(model));
     return list;
   }
 
@@ -364,6 +381,12 @@ export class TrialScene {
       if (child.geometry) child.geometry.dispose();
     });
   }
+}
+
+function partsOf(model) {
+  const parts = [];
+  model.traverse((child) => child.isMesh && parts.push(child));
+  return parts;
 }
 
 function makeRobot() {
