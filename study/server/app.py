@@ -163,12 +163,14 @@ class StudyServer:
         for runtime in self.runtimes:
             if runtime.connection is not None and not runtime.connection.closed:
                 await runtime.connection.close(code=1001, message=b"server shutting down")
+        if self._runner is not None:
+            # every handler ends here, logging its drop: the recorders stay open for it
+            await self._runner.cleanup()
+            self._runner = None
+        for runtime in self.runtimes:
             await runtime.links_written()
             async with runtime.lock:
                 if runtime.recorder is not None and runtime.finished is None:
                     await asyncio.to_thread(runtime.recorder.close)
-        if self._runner is not None:
-            await self._runner.cleanup()
-            self._runner = None
         while self.on_stop:
             self.on_stop.pop()()

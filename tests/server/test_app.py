@@ -347,6 +347,24 @@ def test_a_server_stopped_mid_trial_resumes_after_the_last_recorded_trial(tmp_pa
     assert set(trials[trials["status"] == "completed"]["trial_index"]) == {1, 2, 3, 4}
 
 
+def test_stopping_with_a_headset_connected_logs_its_drop_before_closing(tmp_path: Path) -> None:
+    """The drop that the stop itself causes is recorded (once), not lost to a closed recorder."""
+
+    async def scenario() -> None:
+        server = await serve([context(trials_per_block=1, clock_speed=FAST)], data_dir=tmp_path)
+        async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
+            await ws.send_str(hello())
+            await receive(ws)
+            await ws.send_str(json.dumps({"type": "ready"}))
+            await receive(ws)
+            await server.stop()
+
+    run(scenario())
+    events = read_table(tmp_path / "test" / "P001", "events").to_pylist()
+    links = [json.loads(e["payload"]) for e in events if e["kind"] == "connection"]
+    assert [link["connected"] for link in links] == [True, False], links
+
+
 def test_a_silent_headset_times_out_and_can_come_back() -> None:
     async def scenario() -> None:
         server = await serve([context(trials_per_block=1, clock_speed=FAST)], timeout_s=0.3)
