@@ -62,3 +62,13 @@ def test_serve_says_what_it_loads_before_the_wait(
     first = captured.out.splitlines()[0]
     assert first.startswith("xvr serve: starting; loading the server, the protocol")  # says so
     assert "the policy" in first and "no-policy" in first
+
+
+@pytest.mark.parametrize("bad", ["0", "-3", "inf", "nan"])
+def test_simulate_refuses_a_clock_speed_that_is_no_clock_before_writing(
+    bad: str, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["simulate", "--study", "pilot", "--participants", "1", "--clock-speed", bad]) == 2
+    assert "--clock-speed" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

@@ -38,6 +38,12 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     simulate.add_argument("--policy", type=Path, help="policy folder (default: shipped)")
     _common_options(simulate, default_speed=math.inf, default_seed=DEFAULT_SIMULATION_SEED)
     simulate.add_argument(
+        "--clock-speed",
+        type=float,
+        help="the server's clock, as xvr serve --clock-speed: the holds the headsets wait out "
+        "last hold_s / K (default 1, the study's own; recorded in each session)",
+    )
+    simulate.add_argument(
         "--workers",
         type=int,
         default=1,
@@ -116,6 +122,7 @@ def run_headset_sim(args: argparse.Namespace) -> int:
 
 def run_simulate(args: argparse.Namespace) -> int:
     from study.design.ledger import study_name_problem
+    from study.server.launch import check_clock_speed
     from study.sim.errors import SimulationError
     from study.sim.study import SimulationSettings, simulate_study
 
@@ -133,6 +140,7 @@ def run_simulate(args: argparse.Namespace) -> int:
         seed=args.seed,
         model=args.model,
         drop_rate=args.drop_rate,
+        clock_speed=None if args.clock_speed is None else check_clock_speed(args.clock_speed),
     )
     report = simulate_study(settings, progress=True, workers=args.workers)
     print(report.summary())

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import email.parser
 import hashlib
+import json
 import os
 import shutil
 import subprocess
@@ -27,6 +28,7 @@ from packaging.utils import canonicalize_name
 
 import study
 from study.protocol import load_protocol
+from study.recording.reader import read_table
 
 # Two real commands on a busy machine can pass pytest's 300 s default; each has its own timeout.
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(1200)]
@@ -193,7 +195,8 @@ def test_simulate_and_analyze_from_an_empty_folder_write_only_under_its_data_roo
 ) -> None:
     package = installed.site_packages / "study"
     before = package_files(package)
-    installed.xvr("simulate", "--study", "pilot", "--participants", "2")
+    # --clock-speed 20: the virtual headsets wait out 50 ms holds, not the 1 s of the study
+    installed.xvr("simulate", "--study", "pilot", "--participants", "2", "--clock-speed", "20")
     installed.xvr("analyze", "data/raw/pilot")
     assert sorted(p.name for p in installed.lab.iterdir()) == ["data"]
     data = installed.lab / "data"
@@ -201,6 +204,9 @@ def test_simulate_and_analyze_from_an_empty_folder_write_only_under_its_data_roo
         "P001",
         "P002",
     ]
+    events = read_table(data / "raw" / "pilot" / "P001", "events").to_pylist()
+    clocks = [json.loads(e["payload"]) for e in events if e["kind"] == "clock_speed"]
+    assert clocks and all(c == {"clock_speed": 20.0} for c in clocks), clocks
     report = data / "reports" / "pilot"
     assert (report / "report.pdf").stat().st_size > 0 and (report / "results.md").is_file()
     assert package_files(package) == before  # nothing written into the installed package
