@@ -8,8 +8,8 @@ and is injected into each emulated-Quest page, never served.
 from __future__ import annotations
 
 import shutil
-from dataclasses import replace
 from collections.abc import Callable, Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 

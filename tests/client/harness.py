@@ -320,7 +320,7 @@ class Quest:
                 hit = self.hooks(f"pickAt({point['x']}, {point['y']})")
                 if hit and hit["kind"] == kind and hit["id"] == target_id:
                     return dict(point), (total_x, total_y)
-                dx = 170.0 if attempt % 2 == 0 else -340.0  # covered: look aside, then the other way
+                dx = 170.0 if attempt % 2 == 0 else -340.0  # covered: look aside, then back
             self.drag_view(dx, dy)
             total_x, total_y = total_x + dx, total_y + dy
         raise AssertionError(f"a click never reached {kind} {target_id}: {self.diagnosis()}")
