@@ -185,7 +185,7 @@ class Quest:
                 f"arg => {{ const x = window.__xvr; return Boolean(x && ({expression})); }}",
                 arg=arg,
                 timeout=timeout_ms,
-                polling=50,
+                polling=20,  # ms: each wait ends within a frame or so of its condition
             )
         except Exception as error:
             if "Timeout" not in type(error).__name__:
