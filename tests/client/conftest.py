@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import shutil
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -93,31 +94,31 @@ def shipped_excerpt(folder: Path, trials_per_block: int) -> Any:
     return replace(shipped, protocol=protocol, scenario_set=scenario_set)
 
 
-def make_study(tmp_path: Path, trials_per_block: int, clock_speed: float) -> ClientStudy:
-    """A server for one participant with the shipped study cut to ``trials_per_block``."""
-    inputs = shipped_excerpt(tmp_path, trials_per_block)
-    return ClientStudy(LoopThread(), inputs, tmp_path / "raw", "clienttest", clock_speed)
+@contextmanager
+def serving(
+    tmp_path: Path, trials_per_block: int | None, clock_speed: float
+) -> Iterator[ClientStudy]:
+    """A started server for one participant, stopped at the end: the shipped study, or
+    with ``trials_per_block`` the shipped study cut to that many scenarios per set."""
+    inputs = None if trials_per_block is None else shipped_excerpt(tmp_path, trials_per_block)
+    study = ClientStudy(LoopThread(), inputs, tmp_path / "raw", "clienttest", clock_speed)
+    study.start()
+    try:
+        yield study
+    finally:
+        study.stop()
+        study.loop_thread.close()
 
 
 @pytest.fixture
 def shipped_study(tmp_path: Path) -> Iterator[ClientStudy]:
-    """The shipped study (its protocol, scenario file and policy), the robot at 10x, started."""
-    study = ClientStudy(LoopThread(), None, tmp_path / "raw", "clienttest", clock_speed=10.0)
-    study.start()
-    try:
+    """The shipped study (its protocol, scenario file and policy), the robot at 10x."""
+    with serving(tmp_path, None, clock_speed=10.0) as study:
         yield study
-    finally:
-        study.stop()
-        study.loop_thread.close()
 
 
 @pytest.fixture
 def short_study(tmp_path: Path) -> Iterator[ClientStudy]:
-    """Training and one trial per block, the robot at 10x (a short protocol), started."""
-    study = make_study(tmp_path, trials_per_block=1, clock_speed=10.0)
-    study.start()
-    try:
+    """Training and one trial per block, the robot at 10x."""
+    with serving(tmp_path, 1, clock_speed=10.0) as study:
         yield study
-    finally:
-        study.stop()
-        study.loop_thread.close()

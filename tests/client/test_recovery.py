@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.client.conftest import make_study
+from tests.client.conftest import serving
 from tests.client.harness import ClientStudy, Played, Quest, check_recorded, play_until
 
 pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.timeout(900)]
@@ -25,13 +25,8 @@ pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.timeout(900)]
 
 @pytest.fixture
 def study(tmp_path: Path) -> Iterator[ClientStudy]:
-    study = make_study(tmp_path, trials_per_block=2, clock_speed=2.0)
-    study.start()
-    try:
+    with serving(tmp_path, 2, clock_speed=2.0) as study:
         yield study
-    finally:
-        study.stop()
-        study.loop_thread.close()
 
 
 def drive_into(quest: Quest, played: Played, trial_id: str) -> None:
