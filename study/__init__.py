@@ -1,8 +1,7 @@
 """Study runner for immersive-explainability VR user studies.
 
-Packages: ``study.nav`` (the 2-D lidar navigation world), ``study.protocol``
-(the study as data), and, as they land, the policy, attribution, design,
-server, recording and simulation packages.
+The packages, what each holds and which may import which: ARCHITECTURE.md at
+the top of the repository (the import rule is ``tests/test_layers.py``'s table).
 """
 
 __version__ = "0.1.0"

@@ -48,3 +48,23 @@ def test_every_example_matches_its_schema(message: dict[str, object]) -> None:
     schemas = load_schemas()
     schema = schemas["headset"].get(str(message["type"])) or schemas["server"][str(message["type"])]
     jsonschema.validate(_with_placeholders_expanded(message), schema)
+
+
+def test_the_document_the_server_and_both_headset_apps_speak_one_version() -> None:
+    """The version is written in four places on purpose (each client states what it speaks,
+    as an app built elsewhere would); a bump that misses one of them fails here."""
+    from study.client import STATIC_DIR
+    from study.server.codec import PROTOCOL_VERSION
+    from study.sim import headset
+
+    documented = re.match(r"# Headset protocol, version (\S+)\n", DOC.read_text(encoding="utf-8"))
+    link_js = (STATIC_DIR / "js" / "link.js").read_text(encoding="utf-8")
+    web_app = re.search(r"export const PROTOCOL_VERSION = '([^']+)';", link_js)
+    assert documented is not None and web_app is not None
+    versions = {
+        "headset-protocol.md": documented.group(1),
+        "study.server.codec": PROTOCOL_VERSION,
+        "study.sim.headset": headset.PROTOCOL_VERSION,
+        "study/client/static/js/link.js": web_app.group(1),
+    }
+    assert len(set(versions.values())) == 1, versions

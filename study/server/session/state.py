@@ -29,11 +29,11 @@ from study.server.records import (
 )
 
 CONSENT_PENDING = "waiting for the experimenter to confirm consent"
+"""The ``paused`` reason a session is held with until consent is confirmed (SPEC 8 step 1)."""
 
 
 PAUSE_CODES = ("consent", "experimenter", "disk_full", "takeover")
 """``paused.reason_code`` values (protocol 1.3.0): why the session is held."""
-"""The ``paused`` reason a session is held with until consent is confirmed (SPEC 8 step 1)."""
 
 
 Message = dict[str, Any]
