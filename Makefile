@@ -15,8 +15,10 @@ $(STAMP): pyproject.toml constraints.txt
 demo: $(STAMP)
 	$(VENV)/bin/xvr demo
 
+# Two workers for the two cores; each test file stays on one worker (--dist loadfile),
+# so a file's module-scoped browser is one. 575 s instead of 842 s here (CONTRIBUTING.md).
 test: $(STAMP) browser $(NODE_STAMP)
-	$(PYTHON) -m pytest -q
+	$(PYTHON) -m pytest -q -n 2 --dist loadfile
 	node --test tests/client/js/
 
 # The fast tier: the pure-function tests (no server, no subprocess, no browser),
