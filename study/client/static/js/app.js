@@ -918,8 +918,7 @@ function pickAt(x, y) {
 }
 
 function hoverAt(x, y) {
-  setPointer(x, y);
-  const target = pick();
+  const target = pickAt(x, y);
   const id = target?.kind === 'button' ? target.id : null;
   big.setHover(big.hitMeshes.has(id) ? id : null);
   bar.setHover(bar.hitMeshes.has(id) ? id : null);
