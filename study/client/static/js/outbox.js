@@ -56,6 +56,20 @@ export class Outbox {
     );
   }
 
+  /**
+   * Take back an event the server could not read (its seq was not used up): later events
+   * move down one seq. Returns the events to send again (those after it).
+   */
+  withdraw(seq) {
+    const index = this.events.findIndex((e) => e.seq === seq);
+    if (index < 0) return [];
+    this.events.splice(index, 1);
+    const later = this.events.slice(index);
+    for (const e of later) e.seq -= 1;
+    this.nextSeq -= 1;
+    return later.slice();
+  }
+
   /** Forget an event the server rejected (its ack covers it anyway) or the session ended. */
   reset() {
     this.sessionId = null;
