@@ -26,6 +26,7 @@ test: $(STAMP) browser $(NODE_STAMP)
 FAST_TESTS := tests/nav tests/test_protocol.py tests/test_scoring.py tests/test_data_root.py \
 	tests/test_cli_wording.py tests/test_demo.py \
 	tests/packaging/test_requirements.py tests/packaging/test_shipped_links.py \
+	tests/packaging/test_stands_alone.py \
 	tests/design/test_orders.py tests/design/test_balance.py tests/design/test_ledger.py \
 	tests/design/test_scenario_file.py \
 	tests/analysis/test_anova.py tests/analysis/test_questionnaire.py tests/analysis/test_ranking.py \

@@ -98,7 +98,7 @@ def partial_eta_squared_ci(
         return float("nan"), float("nan")
 
     def cdf(noncentrality: float) -> float:
-        # scipy's ncf is wrong at exactly nc = 0 (issue 11); the central F is exact there
+        # scipy's ncf is wrong at exactly nc = 0 (it returns -0.95); the central F is exact there
         if noncentrality == 0.0:
             return float(stats.f.cdf(f, df1, df2))
         return float(stats.ncf.cdf(f, df1, df2, noncentrality))

@@ -690,7 +690,7 @@ def _ground_truth_notes(trials: pd.DataFrame, steps: pa.Table) -> list[str]:
     if (~same).any():
         notes.append(
             f"{int((~same).sum())} trial(s) have a recorded ground truth that differs from the "
-            "importance of their last recorded step (SPEC 6); tau uses the recorded one"
+            "importance of their last recorded step; tau uses the recorded one"
         )
     if (~found).any():
         notes.append(f"{int((~found).sum())} analysed trial(s) have no recorded steps")

@@ -14,7 +14,7 @@ exactly these means and covariance and takes lambda = F df1). Power is
 ``P(F > F_crit(1 - alpha; 1, N - 1) | lambda)``, computed as the two-sided
 noncentral t probability ``P(|T| > t_crit | delta = sqrt(lambda))`` (F(1, df)
 is T squared): scipy's ``ncf.sf`` returns -0.95 at exactly ``lambda = 0``
-(issue 11), the noncentral t form is right there (power = alpha).
+(scipy 1.16), the noncentral t form is right there (power = alpha).
 
 :func:`required_n` finds the smallest N exactly (power rises with N for a
 nonzero effect); :func:`smallest_n` only looks along a grid of N.

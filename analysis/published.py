@@ -1,4 +1,4 @@
-"""The paper's published values (SPEC 10 and its Tables I and II), for comparison only.
+"""The paper's published values (its Experimental Evaluation, Tables I and II), for comparison only.
 
 :func:`comparison` lines them up with a study's results; nothing in the
 analysis depends on them.

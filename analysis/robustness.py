@@ -1,4 +1,4 @@
-"""The analyses a reviewer asks for beside the paper's rmANOVAs (issue 11, section 3).
+"""The analyses a reviewer asks for beside the paper's rmANOVAs (docs/analysis.md).
 
 Pure functions on the cell and trial frames of :mod:`analysis.pipeline`:
 

@@ -2,7 +2,7 @@
 
 The headset protocol's 3-second rule makes a headset reconnect when the
 server sends nothing for 3 s; a server that answers no heartbeat while it
-writes a trial breaks it (issue 10 item 8). This runs, for about a minute:
+writes a trial breaks it. This runs, for about a minute:
 
 - the real study server (``start_study_server``: shipped protocol, policy and
   scenario set, a real recorder writing to a fresh folder under ``data/reports/``,

@@ -1,4 +1,4 @@
-# The study of de Heuvel et al., "Immersive Explainability" (see ../shared/SPEC.md).
+# The study of de Heuvel et al., "Immersive Explainability" (README.md).
 # Everything the study fixes is here as data; study.protocol.load_protocol validates it.
 # Units: metres, radians, seconds.
 schema_version: 1

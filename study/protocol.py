@@ -75,7 +75,7 @@ AttributionMethod = Literal["vanilla_gradient", "smoothgrad", "integrated_gradie
 
 @dataclass(frozen=True)
 class AttributionSettings:
-    """Which attribution the XAI outlines and the ground truth use (SPEC 5; docs/xai.md).
+    """Which attribution the XAI outlines and the ground truth use (docs/xai.md).
 
     ``vanilla_gradient`` is the paper's. ``smoothgrad`` averages the gradient
     over ``samples`` states with Gaussian noise of SD ``noise_sd`` (state

@@ -1,4 +1,4 @@
-"""The trial score (SPEC 6): Kendall's tau-b of a ranking against the ground truth.
+"""The trial score (docs/xai.md): Kendall's tau-b of a ranking against the ground truth.
 
 One definition for the live session, the simulated participants, the XAI
 stability checks and the analysis: :func:`kendall_tau_b` works on every row of

@@ -1,4 +1,4 @@
-"""The command line's wording (issue 10 items 14, 18, 20): every option says what it is, every
+"""The command line's wording: every option says what it is, every
 command that takes a study checks its name, and xvr serve says what it loads before it waits."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The trial score against scipy (SPEC 6): one trial and whole tables of trials."""
+"""The trial score against scipy (docs/xai.md): one trial and whole tables of trials."""
 
 from __future__ import annotations
 

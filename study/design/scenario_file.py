@@ -7,7 +7,7 @@ the expected ground truth at its halt state. Its layout is versioned
 (:data:`SCHEMA_VERSION`), described by the JSON Schema
 ``study/design/scenarios.schema.json`` and documented in ``docs/design.md``.
 
-Coordinates are world 2-D (SPEC 1): metres, radians counter-clockwise from +x.
+Coordinates are world 2-D (docs/navigation.md): metres, radians counter-clockwise from +x.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ class Expected:
         Poses ``p_0 .. p_T``: the start and the pose after each of the ``T`` policy steps.
     halt_step
         Index ``t`` of the last policy step (``T - 1``); its state, at pose
-        ``path[t]``, is the ground-truth state (SPEC 6).
+        ``path[t]``, is the ground-truth state (docs/xai.md).
     importance
         Per-object importance at the halt state, aligned with the scene's obstacles.
     ranking

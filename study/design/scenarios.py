@@ -11,7 +11,7 @@ passes every check (the first failing check is counted as the reason):
    30 steps) in :class:`study.nav.World`, never collides; ``stalled``: it
    ends at least ``min_drive_distance`` from the start (the robot visibly drives).
 4. ``constant ranking`` / ``several objects at zero`` / ``importance gap``: at
-   the halt state (the state of the last policy step, SPEC 6) the expected
+   the halt state (the state of the last policy step before the halt) the expected
    importance (:class:`study.xai.Explainer`) is not constant, at most one
    object scores 0, and neighbouring importances of the ranking differ by at
    least ``min_importance_gap``.

@@ -1,4 +1,4 @@
-"""The reward of SPEC section 3, term by term.
+"""The paper's reward, term by term (docs/navigation.md).
 
 ============================  =====================================================
 term                          value

@@ -1,4 +1,4 @@
-"""From a lidar scan and a goal to the policy's state (SPEC section 2).
+"""From a lidar scan and a goal to the policy's state (docs/navigation.md).
 
 ``s = [L (sectors), G (2)]``: ``L_k`` is the minimum distance in sector ``k``
 divided by the range, sector 0 centred on the heading; ``G = (min(d, cap) / cap,

@@ -47,7 +47,7 @@ class ActionSettings:
 
 @dataclass(frozen=True)
 class RewardSettings:
-    """Reward terms of SPEC section 3."""
+    """Reward terms of the paper (docs/navigation.md)."""
 
     goal: float
     collision: float

@@ -3,7 +3,7 @@
 SB3's TD3 actor is ``mu = Sequential(Linear, ReLU, ..., Linear, Tanh)`` on the
 flat observation. :class:`ActorNetwork` holds the same layers (same
 ``state_dict`` keys as ``model.actor.mu``) and exposes the pre-tanh
-activation ``z`` that the attribution differentiates (SPEC 5).
+activation ``z`` that the attribution differentiates (docs/xai.md).
 
 A shipped policy is a folder with ``actor.pt`` (the state dict) and
 ``policy.json`` (metadata: architecture, config, seed, versions, evaluation

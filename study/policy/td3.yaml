@@ -1,4 +1,4 @@
-# Training configuration of the TD3 navigation policy (SPEC 4), read by
+# Training configuration of the TD3 navigation policy (docs/policy.md), read by
 # `xvr policy train`. Loaded by study.policy.config.load_training_config; see
 # docs/policy.md for why each value is what it is.
 

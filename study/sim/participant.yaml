@@ -1,6 +1,6 @@
 # Simulated participants (study.sim.participant): every parameter as data.
 # Calibrated with `python -m study.sim.calibrate` so that a 24-participant simulated
-# study shows the paper's pattern (SPEC 10); docs/simulation.md tells how.
+# study shows the paper's pattern (analysis/published.py); docs/simulation.md tells how.
 schema_version: 1
 
 ranking:
@@ -34,7 +34,7 @@ questionnaire:
   careless_fraction: 0.08   # share of participants who straight-line now and then
   careless_rate: 0.5        # chance a careless participant straight-lines one questionnaire
 
-# Demographics (SPEC 10's sample): integer fields as rounded normals clipped to the
+# Demographics (the paper's sample): integer fields as rounded normals clipped to the
 # field's range, choice fields by probability; a field not listed is drawn uniformly.
 demographics:
   integers:

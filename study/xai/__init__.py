@@ -1,4 +1,4 @@
-"""The explanation pipeline: Vanilla-Gradient attributions projected onto scene objects (SPEC 5).
+"""The explanation pipeline: Vanilla-Gradient attributions onto scene objects (docs/xai.md).
 
 Pure functions in :mod:`study.xai.attribution` (the reference, torch
 autograd), the fast live path in :mod:`study.xai.live`, figures in

@@ -1,4 +1,4 @@
-"""Vanilla-Gradient attributions, their normalisation and their mapping onto objects (SPEC 5, 6).
+"""Vanilla-Gradient attributions, their normalisation and their mapping onto objects (docs/xai.md).
 
 The four steps of the paper's explanation pipeline, each a pure function:
 
@@ -10,7 +10,7 @@ The four steps of the paper's explanation pipeline, each a pure function:
    full lidar scan (modes ``argmin`` and ``sector``).
 4. :func:`ground_truth`: importance to a ranking with ties made explicit.
 
-State layout (SPEC 2): ``s = [L (15), G (2)]``; ``g[..., :15]`` is the lidar
+State layout (docs/navigation.md): ``s = [L (15), G (2)]``; ``g[..., :15]`` is the lidar
 part that is projected, ``g[..., 15:]`` the goal part, kept for Fig. 5.
 
 >>> import numpy as np
@@ -60,7 +60,7 @@ Real = TypeVar("Real", float, NDArray[np.floating])
 def affine_from_unit(a: Number, low: float, high: float) -> Number:
     """Map a network action component in [-1, 1] to [low, high]: ``low + (a + 1) / 2 (high - low)``.
 
-    Works on floats, numpy arrays and torch tensors alike (SPEC 2: the
+    Works on floats, numpy arrays and torch tensors alike (the
     network acts in [-1, 1]^2 and is mapped affinely to (v, omega)).
     """
     return low + (a + 1.0) / 2.0 * (high - low)
@@ -309,7 +309,7 @@ def _check_mapping_inputs(
 
 @dataclass(frozen=True)
 class GroundTruth:
-    """The ground-truth ranking of a trial's objects (SPEC 6).
+    """The ground-truth ranking of a trial's objects (docs/xai.md).
 
     Attributes
     ----------
@@ -327,7 +327,7 @@ class GroundTruth:
         important group first, each in ``object_ids`` order.
     constant
         All objects are equally important: no ranking exists and the trial's
-        score is NaN (SPEC 6).
+        score is NaN (reported, never imputed).
     """
 
     object_ids: tuple[str, ...]
@@ -395,7 +395,7 @@ def ground_truth(importance: ArrayLike, object_ids: tuple[str, ...] | list[str])
     )
 
 
-# --- attribution methods beyond Vanilla Gradient (issue 11; docs/xai.md) ----------------------
+# --- attribution methods beyond Vanilla Gradient (docs/xai.md) --------------------------------
 
 METHODS: tuple[AttributionMethod, ...] = typing.get_args(AttributionMethod)
 

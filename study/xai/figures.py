@@ -72,7 +72,7 @@ class ExamplePanel:
     """One example scene: the robot at ``pose`` in ``scene`` with its sector scores ``g_star``.
 
     ``importance`` (per obstacle, in the scene's obstacle order) is drawn as
-    the outline width, as the headset does (SPEC 5); omit it for the paper's look.
+    the outline width, as the headset does; omit it for the paper's look.
     """
 
     scene: Scene

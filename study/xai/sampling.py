@@ -28,7 +28,7 @@ if TYPE_CHECKING:  # torch is imported only where a policy runs, not by the anal
     from study.xai.live import Explainer
 
 STUDY_LIKE_WORLDS = WorldDistribution(facing_goal_fraction=1.0)
-"""Random worlds whose robot starts facing the goal, as in the study's scenarios (SPEC 7)."""
+"""Random worlds whose robot starts facing the goal, as in the study's scenarios."""
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """How robust a ground truth is: its ranking under small moves of the halt and start poses.
 
-The ground truth (SPEC 6) is the object importance at one state, the last
+The ground truth (docs/xai.md) is the object importance at one state, the last
 policy step before the halt. The actor is a ReLU network, so its input
 gradient is piecewise constant and can jump when the state moves a little.
 This module measures that per scenario:

@@ -119,7 +119,7 @@ def test_show_writes_a_contact_sheet(
     assert main(["design", "show", "--scenarios", str(design / "scenarios.json"),
                  "--out", str(out), "--png"]) == 0
     assert out.read_bytes().startswith(b"%PDF")
-    progress = capsys.readouterr().err  # page by page, not a silent wait (issue 10.18)
+    progress = capsys.readouterr().err  # page by page, not a silent wait
     assert "10 scenarios" in progress and "5/5" in progress and "page" in progress
     assert sorted(p.name for p in tmp_path.glob("sheet-*.png")) == [
         f"sheet-{i}.png" for i in range(1, 6)

@@ -1,5 +1,5 @@
-"""``xvr design`` ledger commands: study names, participant spellings, wording (issue 10 items
-11, 14, 18, 20), as the command line runs them."""
+"""``xvr design`` ledger commands: study names, participant spellings, wording,
+as the command line runs them."""
 
 from __future__ import annotations
 

@@ -80,7 +80,7 @@ def test_drives_replay_without_collision_and_ground_truth_matches(
 def test_every_ground_truth_keeps_its_ranking_under_every_move_of_the_halt_grid(
     shipped: ScenarioSet, policy: LoadedPolicy
 ) -> None:
-    """Issue 11's goal, rechecked by torch autograd: 26 moves of +-1 cm, +-1 deg per halt pose."""
+    """The gate's goal, rechecked by torch autograd: 26 moves of +-1 cm, +-1 deg per halt pose."""
     step, turn = 0.01, math.radians(1.0)
     grid = [o for o in itertools.product((-1, 0, 1), repeat=3) if o != (0, 0, 0)]
     assert shipped.settings["min_halt_stability"] == 1.0

@@ -1,4 +1,4 @@
-"""Lidar and clearance against hand-computed cases (SPEC 1-2)."""
+"""Lidar and clearance against hand-computed cases (docs/navigation.md)."""
 
 from __future__ import annotations
 

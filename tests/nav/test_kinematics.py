@@ -1,4 +1,4 @@
-"""Action mapping and unicycle integration (SPEC 2)."""
+"""Action mapping and unicycle integration (docs/navigation.md)."""
 
 from __future__ import annotations
 

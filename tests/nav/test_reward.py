@@ -1,4 +1,4 @@
-"""Each reward term of SPEC 3 on constructed transitions."""
+"""Each reward term of the paper on constructed transitions."""
 
 from __future__ import annotations
 

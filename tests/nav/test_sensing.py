@@ -1,4 +1,4 @@
-"""Sector pooling, goal polar form and the 17-value state (SPEC 2)."""
+"""Sector pooling, goal polar form and the 17-value state (docs/navigation.md)."""
 
 from __future__ import annotations
 

@@ -36,7 +36,7 @@ from study.server.session import Phase, Session, SessionContext
 from tests.server.helpers import ScriptedHeadset, context
 
 FRAMES = 100_000
-"""Frames per test run, nearly all mutants (issue 10 item 6: at least 100 000)."""
+"""Frames per test run, nearly all mutants (at least 100 000)."""
 
 SEED = 2026
 MUTANTS_PER_STATE = 10

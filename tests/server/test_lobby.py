@@ -68,7 +68,7 @@ def test_admission_names_why_a_participant_cannot_start(
 def test_the_proposal_is_the_ledgers_next_and_an_interrupted_session_is_resumed() -> None:
     ledger = ledger_of(("assign", 1), ("complete", 1), ("assign", 2))
     recorded = {1: "completed", 2: "in_progress"}
-    # After a crash the interrupted P002 comes first, not the next new participant (issue 10.11).
+    # After a crash the interrupted P002 comes first, not the next new participant.
     first = candidate("s", ledger, None, recorded.get)
     assert (first.number, first.source, first.resume) == (2, INTERRUPTED, True)
     assert first.problem is None
@@ -205,7 +205,7 @@ def test_an_interrupted_session_is_resumed_from_the_console(tmp_path: Path, inpu
         await server.stop()  # a crash: the session stays in progress
         server = await lobby_server(tmp_path, inputs)
         proposal = server.hub.snapshot()["lobby"]["proposal"]
-        # The interrupted P001 is proposed first, with how far it got (issue 10.11) ...
+        # The interrupted P001 is proposed first, with how far it got ...
         assert (proposal["participant"], proposal["resume"]) == ("P001", True)
         assert proposal["source"] == INTERRUPTED and proposal["problem"] is None
         total = inputs.protocol.design.training_trials + len(inputs.protocol.conditions)

@@ -1,4 +1,4 @@
-"""One live process owns a study, across processes; a taken port is named (issue 10 items 1, 13).
+"""One live process owns a study, across processes; a taken port is named.
 
 The holder is a real second process (``tests/server/hold_study.py``); the
 refusals are ``xvr serve`` itself as a process. Nothing here sleeps to prove

@@ -1,4 +1,4 @@
-"""The attribution pipeline against finite differences, captum and hand-built scans (SPEC 5, 6)."""
+"""The attribution pipeline against finite differences, captum and hand-built scans."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ LIMITS = default_nav_settings().action
 
 
 def velocity_outputs(actions: torch.Tensor) -> torch.Tensor:
-    """(v, omega) in physical units from network actions (SPEC 2)."""
+    """(v, omega) in physical units from network actions (docs/navigation.md)."""
     v = LIMITS.v_min + (actions[:, 0] + 1) / 2 * (LIMITS.v_max - LIMITS.v_min)
     omega = LIMITS.omega_min + (actions[:, 1] + 1) / 2 * (LIMITS.omega_max - LIMITS.omega_min)
     return torch.stack([v, omega], dim=1)
@@ -103,7 +103,7 @@ def test_normalised_map_is_the_same_for_every_output_where_not_saturated(
 
 
 def test_saturated_tanh_gives_no_map_but_pre_tanh_still_does() -> None:
-    # Why SPEC 5 differentiates z_v: a float32 tanh saturates to an exactly zero gradient.
+    # Why g* differentiates z_v: a float32 tanh saturates to an exactly zero gradient.
     actor = random_actor()
     with torch.no_grad():
         actor.mu[-2].bias[0] = 50.0
@@ -239,7 +239,7 @@ def test_nothing_hit_gives_zeros() -> None:
 
 
 def reference_importance(g_star, distances, hits, n_objects, mode):
-    """SPEC 5 written out as loops, independent of the vectorised implementation."""
+    """The paper's Eq. 1-2 written out as loops, independent of the vectorised implementation."""
     importance = [0.0] * n_objects
     width = RAYS // SECTORS
     for k in range(SECTORS):

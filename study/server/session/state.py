@@ -29,7 +29,7 @@ from study.server.records import (
 )
 
 CONSENT_PENDING = "waiting for the experimenter to confirm consent"
-"""The ``paused`` reason a session is held with until consent is confirmed (SPEC 8 step 1)."""
+"""The ``paused`` reason a session is held with until consent is confirmed (docs/server.md)."""
 
 
 PAUSE_CODES = ("consent", "experimenter", "disk_full", "takeover")

@@ -186,7 +186,7 @@ export class Lidar {
 }
 
 /**
- * Ray indices of each sector (SPEC 2): sector k holds rays w k - w/2 .. w k + w/2 - 1
+ * Ray indices of each sector (docs/navigation.md): sector k holds rays w k - w/2 .. w k + w/2 - 1
  * (mod rays), w = rays / sectors, so sector 0 is centred on the heading. Int32Array of
  * sectors * w entries, sector-major.
  */
