@@ -3,11 +3,13 @@
 Modules, in pipeline order:
 
 - :mod:`analysis.loading`: read every participant folder of a study, validated.
+- :mod:`analysis.checks`: integrity checks of the event log and the timestamps.
 - :mod:`analysis.exclusions`: the explicit, configurable exclusion policy.
 - :mod:`analysis.ranking`: Kendall's tau-b per trial and the ranking cells.
 - :mod:`analysis.questionnaire`: reverse coding, SIPA, Cronbach's alpha, attention checks.
 - :mod:`analysis.anova`: two-way repeated-measures ANOVA with partial eta squared.
 - :mod:`analysis.demographics`: the sample description and the freeform answers.
+- :mod:`analysis.robustness`: Holm, simple effects, CIs, the mixed model, Wilcoxon.
 - :mod:`analysis.pipeline`: the statistics above as one pure function, ``analyse``.
 - :mod:`analysis.tables`, :mod:`analysis.apa`, :mod:`analysis.figures`,
   :mod:`analysis.report`, :mod:`analysis.outputs`: CSV/LaTeX/Markdown tables, APA
@@ -16,4 +18,5 @@ Modules, in pipeline order:
 - :mod:`analysis.cli`, :mod:`analysis.power_cli`: ``xvr analyze`` and ``xvr power``.
 - :mod:`analysis.power`: analytic and Monte-Carlo power of the 2x2 within design.
 - :mod:`analysis.synthetic`: a synthetic study with a known effect, for tests and benchmarks.
+- :mod:`analysis.errors`: the errors, each saying what to do.
 """

@@ -316,7 +316,7 @@ class ProgressBar(BaseCallback):
 
 @dataclass(frozen=True)
 class TrainingRun:
-    """What a finished training run produced (the files are written by :func:`write_run`)."""
+    """What a finished training run produced (:func:`train_and_ship` writes its files)."""
 
     config: TrainingConfig
     model: TD3

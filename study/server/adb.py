@@ -2,7 +2,7 @@
 
 ``adb reverse tcp:PORT tcp:PORT`` makes the headset's ``localhost:PORT``
 reach this computer's. The mapping lives as long as the USB link, so
-:func:`keep_reversed` watches ``adb devices`` and applies it to every headset
+:class:`AdbReverser` watches ``adb devices`` and applies it to every headset
 that is (or later gets) attached and authorised, and says in words what is
 wrong otherwise: adb missing, no headset attached, USB debugging not allowed.
 

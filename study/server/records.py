@@ -93,7 +93,7 @@ Record = (
 
 
 class Recorder(TypingProtocol):
-    """The recorder methods the server uses (``study.recording.SessionRecorder``'s)."""
+    """The recorder methods the server uses (``study.recording.writer.SessionRecorder``'s)."""
 
     def begin_trial(self, keys: Mapping[str, Any], *, t: float | None = None) -> bool: ...
     def mark_trial_time(self, name: str, t: float) -> None: ...

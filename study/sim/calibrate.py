@@ -1,8 +1,9 @@
 """Calibrating the simulated participants offline: a study's numbers in-process, no sockets.
 
-:func:`study_material` takes the trials from the scenario file (each
-scenario's expected drive and ground truth under the shipped policy) or, when
-there is none yet, rolls random five-object scenes out with a policy.
+:func:`default_material` takes the trials from the scenario file
+(:func:`material_from_scenarios`: each scenario's expected drive and ground
+truth under the shipped policy) or, when there is none yet, rolls random
+five-object scenes out with a policy (:func:`material_from_rollouts`).
 :func:`simulate_numbers` runs N simulated participants through the
 counterbalanced design on that material (the same :class:`TrialView` and
 participant functions the virtual headset uses) and returns per-participant
@@ -40,7 +41,7 @@ from study.sim.participant import (
 )
 
 TARGETS = {"tau_xai": 0.52, "tau_no_xai": 0.42}
-"""The paper's ranking means (SPEC 10) the calibration aims at."""
+"""The paper's ranking means (``analysis.published``) the calibration aims at."""
 
 
 @dataclass(frozen=True)
@@ -250,7 +251,7 @@ def simulate_numbers(
 
 
 def summarise(cells: pd.DataFrame) -> dict[str, float]:
-    """The paper's comparison numbers from per-participant cells (SPEC 10)."""
+    """The paper's comparison numbers from per-participant cells (as in ``analysis.published``)."""
     by_xai = cells.groupby(["participant", "xai"])["tau"].mean().unstack()
     summary = {
         "tau_xai": float(by_xai[True].mean()),

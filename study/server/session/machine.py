@@ -10,10 +10,12 @@ messages.
 
 The phases follow the participant's plan (:mod:`study.server.plan`)::
 
-    demographics -> instructions -> (trial_ready -> driving -> ranking) x 2 training
+    consent -> demographics -> instructions -> (trial_ready -> driving -> ranking) x 2 training
     -> 4 x ((trial_ready -> driving -> ranking) x 12 -> questionnaire) -> freeform -> done
 
-with ``paused`` and ``aborted`` reachable by the experimenter. An event that
+where ``consent`` waits for the experimenter's confirmation (no headset event
+is applied before it), and ``paused`` and ``aborted`` are reachable by the
+experimenter. An event that
 does not belong to the current phase is answered with a ``wrong_state`` error
 naming the phase, logged, and not applied.
 
