@@ -13,7 +13,7 @@ functions or under ``if TYPE_CHECKING``: a lazy import is still a dependency.
 from __future__ import annotations
 
 import ast
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -205,6 +205,69 @@ def test_the_table_has_no_cycle_and_names_only_known_units() -> None:
 
     for unit in MAY_IMPORT:
         visit(unit, ())
+
+
+def source_module(name: str) -> str | None:
+    """The module of the source tree ``name`` is or lies in (``study.x.f`` -> ``study.x``)."""
+    parts = name.split(".")
+    while parts:
+        path = ROOT.joinpath(*parts)
+        if path.with_suffix(".py").exists() or (path / "__init__.py").exists():
+            return ".".join(parts)
+        parts.pop()
+    return None
+
+
+def import_graph(imports: Iterable[Import]) -> dict[str, set[str]]:
+    """Module -> the modules of the source tree it imports (itself left out)."""
+    graph: dict[str, set[str]] = {}
+    for found in imports:
+        target = source_module(found.imported)
+        graph.setdefault(found.module, set())
+        if target is not None and target != found.module:
+            graph[found.module].add(target)
+    return graph
+
+
+def find_cycle(graph: Mapping[str, Iterable[str]]) -> list[str] | None:
+    """One import cycle of ``graph`` as ``[a, b, ..., a]``, or None (depth-first, no recursion)."""
+    done: set[str] = set()
+    for root in sorted(graph):
+        if root in done:
+            continue
+        path = [root]
+        stack = [iter(sorted(graph.get(root, ())))]
+        while stack:
+            below = next(stack[-1], None)
+            if below is None:
+                stack.pop()
+                done.add(path.pop())
+            elif below in path:
+                return [*path[path.index(below) :], below]
+            elif below not in done:
+                path.append(below)
+                stack.append(iter(sorted(graph.get(below, ()))))
+    return None
+
+
+def test_no_module_import_cycle() -> None:
+    """No two modules of ``study`` or ``analysis`` import each other, even through others.
+
+    Function-local and ``TYPE_CHECKING`` imports count: a cycle hidden in a function
+    still means neither module can be read, tested or moved without the other.
+    """
+    cycle = find_cycle(import_graph(all_imports()))
+    assert cycle is None, "import cycle: " + " -> ".join(cycle or ())
+
+
+def test_a_cycle_is_found_through_a_function_local_import() -> None:
+    source_a = "from study.server.hub import SessionHub\n"
+    source_b = "def f():\n    from study.server.app import StudyServer\n"
+    graph = import_graph(
+        [*imports_in(source_a, "study.server.app"), *imports_in(source_b, "study.server.hub")]
+    )
+    assert find_cycle(graph) == ["study.server.app", "study.server.hub", "study.server.app"]
+    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": set()}) is None
 
 
 def test_every_unit_of_the_source_has_a_row() -> None:

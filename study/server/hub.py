@@ -25,14 +25,11 @@ from __future__ import annotations
 import asyncio
 import contextlib
 from collections.abc import Awaitable, Mapping
-from typing import TYPE_CHECKING, Any
+from typing import Any
 from typing import Protocol as TypingProtocol
 
 from study.errors import StudyError
 from study.server.controls import SETUP_ACTIONS
-
-if TYPE_CHECKING:
-    from study.server.lobby import SessionLobby
 
 QUEUE_SIZE = 2000
 
@@ -49,6 +46,28 @@ class ControlledSession(TypingProtocol):
     ) -> Awaitable[dict[str, Any]]: ...
 
 
+class Lobby(TypingProtocol):
+    """What the hub needs of the Before-the-session card (``study.server.lobby.SessionLobby``)."""
+
+    async def start(
+        self,
+        study: object,
+        participant: object,
+        *,
+        resume: bool | None = None,
+        source: str | None = None,
+        by: str = "console",
+    ) -> dict[str, Any]: ...
+
+    async def abort_interrupted(
+        self, study: object, participant: object, reason: object
+    ) -> dict[str, Any]: ...
+
+    def propose(self, study: object, participant: object = None) -> dict[str, Any]: ...
+
+    def describe(self) -> dict[str, Any]: ...
+
+
 class SessionHub:
     """Fan-out of session events to console subscribers, and the console's way back in."""
 
@@ -57,7 +76,7 @@ class SessionHub:
         self._sessions: dict[str, ControlledSession] = {}
         self._queues: list[asyncio.Queue[dict[str, Any]]] = []
         self.server_info: dict[str, Any] = {}
-        self.lobby: SessionLobby | None = None  # when sessions are started from the console
+        self.lobby: Lobby | None = None  # when sessions are started from the console
 
     def add_session(self, session: ControlledSession) -> None:
         self._sessions[session.participant] = session

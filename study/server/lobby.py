@@ -35,12 +35,12 @@ from study.participants import participant_label
 from study.recording.reader import read_table
 from study.recording.resume import FINAL_TRIAL_STATUSES
 from study.recording.schema import SESSION_FILE, SchemaError, participant_dir, read_session
+from study.server.opening import StudyInputs, note_start, open_runtime, parse_participant, plan_for
 from study.server.ownership import StudyLock, busy_message, live_holder
 
 if TYPE_CHECKING:
     from study.server.app import StudyServer
     from study.server.hub import SessionHub
-    from study.server.launch import StudyInputs
 
 FROM_LEDGER = "next in the order ledger"
 ENTERED = "entered by the experimenter"
@@ -270,8 +270,6 @@ class SessionLobby:
 
     def progress(self, study: str, number: int) -> Progress:
         """How far the recorded session of ``number`` got: trials done of the plan's total."""
-        from study.server.launch import plan_for
-
         outline = plan_for(replace(self.inputs, study=study), number).outline()
         total = len(outline["training"]) + sum(len(b["scenarios"]) for b in outline["order"])
         label = participant_label(number)
@@ -306,7 +304,6 @@ class SessionLobby:
         Returns the card's new proposal.
         """
         from study.recording.writer import SessionRecorder
-        from study.server.launch import parse_participant
 
         if self.server is None:
             raise LobbyError("the server is not listening yet; try again in a moment")
@@ -363,7 +360,6 @@ class SessionLobby:
 
         ``resume``: as in :func:`candidate` (None: resume an interrupted session).
         """
-        from study.server.launch import parse_participant, plan_for
 
         name = check_study_name(study)
         number = None
@@ -430,7 +426,6 @@ class SessionLobby:
         or when the participant cannot be started (:func:`admission_problem`).
         """
         from study.recording.folders import set_aside_aborted
-        from study.server.launch import note_start, open_runtime
 
         if self.server is None:
             raise LobbyError("the server is not listening yet; try again in a moment")
