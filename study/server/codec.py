@@ -7,7 +7,7 @@ module validates against those very files. Nothing here touches a socket.
 >>> codec = Codec(rays=4, range_m=6.0)
 >>> codec.decode('{"type": "instructions_done", "seq": 2}')
 InstructionsDone(seq=2)
->>> codec.decode('{"type": "heartbeat", "t": NaN}').code
+>>> codec.decode('{"type": "heartbeat", "t": NaN}').code.value
 'non_finite_number'
 
 Three things keep :meth:`Codec.decode` fast enough for 24 headsets at 10 Hz:
@@ -21,449 +21,90 @@ by a walk that leaves the bulk arrays to NumPy.
 
 from __future__ import annotations
 
-import copy
 import json
 import math
 import re
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, fields
-from enum import StrEnum
-from functools import cache
-from pathlib import Path
+from dataclasses import fields
 from typing import Any, Final
 
-import fastjsonschema
 import jsonschema
 import numpy as np
-from numpy.typing import NDArray
 
-from study.nav.geometry import Pose
-from study.server.errors import UnsupportedSchemaError
-from study.shipped import SCHEMAS
-
-PROTOCOL_VERSION: Final = "1.3.0"
-"""The protocol this server speaks (semver); see the handshake's version rule."""
-
-SCHEMAS_DIR: Final = SCHEMAS
-MAX_FRAME_BYTES: Final = 65_536
-"""Largest frame the protocol allows; larger frames get ``frame_too_large``."""
-
-TRANSPORT_LIMIT_BYTES: Final = 1_048_576
-"""Frames above this are not read at all: the WebSocket is closed with 1009."""
-
-MAX_NESTING: Final = 16
-"""Deepest nesting of arrays and objects in a frame (messages need 2); deeper: ``too_deep``."""
-
-BULK_ARRAYS: Final[Mapping[str, tuple[str, ...]]] = {"state": ("distances", "hit_ids")}
-"""Per message type, the long arrays whose items are checked vectorised."""
-
-
-class ErrorCode(StrEnum):
-    """Codes of ``error`` messages (protocol section 8)."""
-
-    MALFORMED_JSON = "malformed_json"
-    NON_FINITE_NUMBER = "non_finite_number"
-    FRAME_TOO_LARGE = "frame_too_large"
-    SCHEMA_VIOLATION = "schema_violation"
-    WRONG_LENGTH = "wrong_length"
-    OUT_OF_RANGE = "out_of_range"
-    UNKNOWN_OBJECT = "unknown_object"
-    INVALID_RANKING = "invalid_ranking"
-    INVALID_ANSWER = "invalid_answer"
-    GOAL_MISMATCH = "goal_mismatch"
-    WRONG_STATE = "wrong_state"
-    WRONG_TRIAL = "wrong_trial"
-    WRONG_STEP = "wrong_step"
-    OUT_OF_ORDER = "out_of_order"
-    SEQ_CONFLICT = "seq_conflict"  # since 1.3.0: a resent seq with other content
-    POSE_MISMATCH = "pose_mismatch"  # since 1.3.0
-    LIDAR_MISMATCH = "lidar_mismatch"  # since 1.3.0
-    TOO_EARLY = "too_early"  # since 1.3.0: a ranking before the hold is over
-    ALREADY_CONNECTED = "already_connected"
-    TOO_DEEP = "too_deep"  # since 1.3.0: arrays/objects nested deeper than MAX_NESTING
-    INVALID_TEXT = "invalid_text"  # since 1.3.0: a string with a lone UTF-16 surrogate
-    INTERNAL_ERROR = "internal_error"
-
-
-class RefusalCode(StrEnum):
-    """Codes of ``refused`` messages, with the WebSocket close code each closes with."""
-
-    BAD_TOKEN = "bad_token"
-    VERSION_MISMATCH = "version_mismatch"
-    HELLO_REQUIRED = "hello_required"
-    NO_SESSION = "no_session"
-    REPLACED = "replaced"
-    TIMEOUT = "timeout"
-    NOT_STARTED = "not_started"  # since 1.2.0: no session yet; connect again
-    DEVICE_BUSY = "device_busy"  # since 1.3.0: another device has the session
-
-    @property
-    def close_code(self) -> int:
-        return 4001 + list(RefusalCode).index(self)
-
-
-@dataclass(frozen=True)
-class ProtocolViolation:
-    """A frame or event the server does not apply: ``code`` and a reason that says what to fix.
-
-    ``seq`` is the offending event's sequence number when the frame had a
-    readable one, ``message_type`` its ``type`` when known.
-    """
-
-    code: ErrorCode
-    reason: str
-    seq: int | None = None
-    message_type: str | None = None
-
-
-@dataclass(frozen=True)
-class Hello:
-    protocol_version: str
-    app_version: str
-    device_id: str
-    token: str
-    session_id: str | None = None
-    participant: str | None = None
-    client: ClientInfo | None = None
-
-
-@dataclass(frozen=True)
-class ClientInfo:
-    """What runs the session (``hello.client``, since 1.3.0): ``mode`` and ``user_agent``."""
-
-    mode: str
-    user_agent: str
-
-
-@dataclass(frozen=True)
-class Ready:
-    pass
-
-
-@dataclass(frozen=True)
-class Heartbeat:
-    t: float
-    rtt_ms: float | None = None  # the headset's last measured heartbeat round trip
-
-
-@dataclass(frozen=True)
-class DemographicsAnswers:
-    seq: int
-    answers: Mapping[str, int | str]
-
-
-@dataclass(frozen=True)
-class InstructionsDone:
-    seq: int
-
-
-@dataclass(frozen=True)
-class APress:
-    seq: int
-    trial_id: str
-    attempt: int
-
-
-@dataclass(frozen=True)
-class StateReport:
-    """One policy step's sensing: ``distances`` (R,) in metres, ``hit_ids`` per ray (None: none)."""
-
-    seq: int
-    trial_id: str
-    attempt: int
-    step: int
-    t: float
-    pose: Pose
-    goal: tuple[float, float]
-    distances: NDArray[np.float64]
-    hit_ids: tuple[str | None, ...]
-
-
-@dataclass(frozen=True)
-class RankingAnswer:
-    seq: int
-    trial_id: str
-    attempt: int
-    ranking: tuple[str, ...]
-    revisions: int
-    response_time_s: float
-
-
-@dataclass(frozen=True)
-class QuestionnaireAnswers:
-    seq: int
-    block: int
-    answers: Mapping[str, int]
-
-
-@dataclass(frozen=True)
-class FreeformAnswers:
-    seq: int
-    answers: Mapping[str, str]
-
-
-ClientMessage = (
-    Hello
-    | Ready
-    | Heartbeat
-    | DemographicsAnswers
-    | InstructionsDone
-    | APress
-    | StateReport
-    | RankingAnswer
-    | QuestionnaireAnswers
-    | FreeformAnswers
+from study.server.messages import (
+    MAX_FRAME_BYTES,
+    MAX_NESTING,
+    MESSAGE_TYPES,
+    MESSAGES,
+    PROTOCOL_VERSION,
+    TRANSPORT_LIMIT_BYTES,
+    APress,
+    ClientEvent,
+    ClientInfo,
+    ClientMessage,
+    DemographicsAnswers,
+    ErrorCode,
+    FreeformAnswers,
+    Heartbeat,
+    Hello,
+    InstructionsDone,
+    ProtocolViolation,
+    QuestionnaireAnswers,
+    RankingAnswer,
+    Ready,
+    RefusalCode,
+    StateReport,
+    announced_protocol_version,
+    message_type,
 )
-ClientEvent = (
-    DemographicsAnswers
-    | InstructionsDone
-    | APress
-    | StateReport
-    | RankingAnswer
-    | QuestionnaireAnswers
-    | FreeformAnswers
+from study.server.schema_checks import (
+    ANNOTATIONS,
+    BULK_ARRAYS,
+    SCHEMAS_DIR,
+    SHARED_KEYWORDS,
+    Check,
+    checkers,
+    fast_check,
+    load_schemas,
+    server_validator,
 )
-"""Client messages that carry a ``seq`` and are recorded at most once."""
 
-
-def _integral(value: Any) -> Any:
-    """An integral JSON number (``30.0``) as the int it is (protocol 1.3.0); others unchanged."""
-    return int(value) if type(value) is float and value.is_integer() else value
-
-
-def _pose(d: Mapping[str, Any]) -> Pose:
-    return Pose(float(d["x"]), float(d["y"]), float(d["yaw"]))
-
-
-_MESSAGES: Final[Mapping[str, tuple[type, Callable[[dict[str, Any]], ClientMessage]]]] = {
-    "hello": (
-        Hello,
-        lambda m: Hello(
-            m["protocol_version"],
-            m["app_version"],
-            m["device_id"],
-            m["token"],
-            m.get("session_id"),
-            m.get("participant"),
-            ClientInfo(m["client"]["mode"], m["client"]["user_agent"]) if "client" in m else None,
-        ),
-    ),
-    "ready": (Ready, lambda m: Ready()),
-    "heartbeat": (
-        Heartbeat,
-        lambda m: Heartbeat(float(m["t"]), None if m.get("rtt_ms") is None else float(m["rtt_ms"])),
-    ),
-    "demographics": (
-        DemographicsAnswers,
-        lambda m: DemographicsAnswers(
-            int(m["seq"]), {k: _integral(v) for k, v in m["answers"].items()}
-        ),
-    ),
-    "instructions_done": (InstructionsDone, lambda m: InstructionsDone(int(m["seq"]))),
-    "a_press": (APress, lambda m: APress(int(m["seq"]), m["trial_id"], int(m["attempt"]))),
-    "state": (
-        StateReport,
-        lambda m: StateReport(
-            int(m["seq"]),
-            m["trial_id"],
-            int(m["attempt"]),
-            int(m["step"]),
-            float(m["t"]),
-            _pose(m["pose"]),
-            (float(m["goal"]["x"]), float(m["goal"]["y"])),
-            np.asarray(m["distances"], dtype=np.float64),
-            tuple(m["hit_ids"]),
-        ),
-    ),
-    "ranking": (
-        RankingAnswer,
-        lambda m: RankingAnswer(
-            int(m["seq"]),
-            m["trial_id"],
-            int(m["attempt"]),
-            tuple(m["ranking"]),
-            int(m["revisions"]),
-            float(m["response_time_s"]),
-        ),
-    ),
-    "questionnaire": (
-        QuestionnaireAnswers,
-        lambda m: QuestionnaireAnswers(
-            int(m["seq"]), int(m["block"]), {k: int(v) for k, v in m["answers"].items()}
-        ),
-    ),
-    "freeform": (FreeformAnswers, lambda m: FreeformAnswers(int(m["seq"]), m["answers"])),
-}
-"""Every headset message type: its class, and how a validated frame becomes one."""
-
-MESSAGE_TYPES: Final[Mapping[type, str]] = {cls: name for name, (cls, _) in _MESSAGES.items()}
-"""A decoded message's class -> its wire ``type`` (the codec's table read the other way)."""
-
-
-def message_type(message: ClientMessage) -> str:
-    """The wire ``type`` of a decoded message (``"state"`` for a :class:`StateReport`)."""
-    return MESSAGE_TYPES[type(message)]
-
-
-def announced_protocol_version(text: str | bytes) -> str | None:
-    """The ``protocol_version`` a frame that failed to decode as ``hello`` announces, if any.
-
-    Lets the handshake judge the version before the schema (a newer minor's
-    hello may carry fields this server does not know).
-    """
-    try:
-        frame = json.loads(text)
-    except (ValueError, RecursionError):
-        return None
-    if not isinstance(frame, dict) or frame.get("type") != "hello":
-        return None
-    version = frame.get("protocol_version")
-    return version if isinstance(version, str) else None
-
-
-Check = Callable[[Any], bool]
-"""A yes/no validity check of one message against its schema."""
-
-SHARED_KEYWORDS: Final = frozenset(
-    {
-        "type", "const", "enum", "minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum",
-        "minLength", "maxLength", "pattern", "minItems", "maxItems", "items", "properties",
-        "required", "additionalProperties", "propertyNames", "anyOf",
-    }
-)  # fmt: skip
-"""Keywords that mean the same in draft 7 (fastjsonschema's newest) and in draft 2020-12
-(the schema files', ``jsonschema``'s), ``items`` as one schema for every item."""
-
-ANNOTATIONS: Final = frozenset({"$schema", "$id", "title", "description"})
-
-
-def _subschemas(keyword: str, value: Any) -> list[tuple[str, Any]]:
-    """The schemas inside one keyword's value, each with its path below the keyword's schema."""
-    if keyword == "properties":
-        return [(f"properties.{name}", sub) for name, sub in value.items()]
-    if keyword == "anyOf":
-        return [(f"anyOf[{i}]", sub) for i, sub in enumerate(value)]
-    if keyword in ("items", "propertyNames", "additionalProperties"):
-        return [(keyword, value)]
-    return []
-
-
-def _refuse_unshared_keywords(schema: Any, where: str) -> None:
-    """Raise :class:`UnsupportedSchemaError` for a keyword outside :data:`SHARED_KEYWORDS`.
-
-    fastjsonschema would read a draft 2020-12 keyword it does not know (say
-    ``dependentRequired``) as no rule at all, so the fast check would pass what
-    ``jsonschema`` refuses: a schema change must not weaken the check unseen.
-    """
-    if isinstance(schema, bool):
-        return
-    for keyword, value in schema.items():
-        if keyword in ANNOTATIONS:
-            continue
-        if keyword not in SHARED_KEYWORDS or (keyword == "items" and isinstance(value, list)):
-            raise UnsupportedSchemaError(
-                f"{where or '<schema>'}: keyword {keyword!r} is not among those draft 7 and "
-                f"draft 2020-12 read alike ({sorted(SHARED_KEYWORDS)}); the codec's fast check "
-                "cannot take it"
-            )
-        for path, sub in _subschemas(keyword, value):
-            _refuse_unshared_keywords(sub, f"{where}.{path}".lstrip("."))
-
-
-def fast_check(schema: Mapping[str, Any]) -> Check:
-    """A quick yes/no check of ``schema`` (fastjsonschema); ``jsonschema`` stays the authority.
-
-    Defaults are not filled in and formats not asserted, as ``jsonschema`` does.
-    """
-    _refuse_unshared_keywords(schema, "")
-    validate = fastjsonschema.compile(dict(schema), use_default=False, use_formats=False)
-    invalid = fastjsonschema.JsonSchemaValueException
-
-    def check(instance: Any) -> bool:
-        try:
-            validate(instance)
-        except invalid:
-            return False
-        return True
-
-    return check
-
-
-@dataclass(frozen=True)
-class _Checker:
-    """A message type's validator, with the bulk arrays' items split off."""
-
-    validator: jsonschema.protocols.Validator
-    fast: Check
-    bulk: Mapping[str, Callable[[list[Any]], str | None]]
-
-
-@cache
-def load_schemas(
-    folder: Path = SCHEMAS_DIR, directions: tuple[str, ...] = ("headset", "server")
-) -> Mapping[str, Mapping[str, dict[str, Any]]]:
-    """Every schema file, checked: ``{"headset": {type: schema}, "server": {type: schema}}``.
-
-    ``folder`` and ``directions`` name another set laid out the same way (the
-    console's wire format: ``schemas/console``, ``("events", "requests")``).
-    """
-    schemas: dict[str, dict[str, dict[str, Any]]] = {}
-    for direction in directions:
-        schemas[direction] = {}
-        for path in sorted((folder / direction).glob("*.json")):
-            schema = json.loads(path.read_text(encoding="utf-8"))
-            jsonschema.Draft202012Validator.check_schema(schema)
-            schemas[direction][path.stem] = schema
-    return schemas
-
-
-@cache
-def server_validator(message_type: str) -> jsonschema.protocols.Validator:
-    """The validator of one server -> headset message type (tests check every outgoing one)."""
-    return jsonschema.Draft202012Validator(load_schemas()["server"][message_type])
-
-
-def _checkers() -> dict[str, _Checker]:
-    checkers = {}
-    for message_type, schema in load_schemas()["headset"].items():
-        reduced = copy.deepcopy(schema)
-        bulk = {}
-        for name in BULK_ARRAYS.get(message_type, ()):
-            bulk[name] = _item_checker(name, reduced["properties"][name].pop("items"))
-        checkers[message_type] = _Checker(
-            jsonschema.Draft202012Validator(reduced), fast_check(reduced), bulk
-        )
-    assert set(checkers) == set(_MESSAGES), "every schema file needs a builder and back"
-    return checkers
-
-
-_NUMBER_TYPES = frozenset({int, float})
-_ID_TYPES = frozenset({str, type(None)})
-
-
-def _item_checker(name: str, items: Mapping[str, Any]) -> Callable[[list[Any]], str | None]:
-    """A vectorised check of an array's items for the few item schemas bulk arrays use."""
-    kind = items.get("type")
-    assert set(items) <= {"type", "minimum"}, f"bulk item keyword not supported: {items}"
-    if kind == "number":
-        minimum = items.get("minimum", -math.inf)
-
-        def numbers(values: list[Any]) -> str | None:
-            if not set(map(type, values)) <= _NUMBER_TYPES:
-                return f"{name} must hold numbers only"
-            if values and min(values) < minimum:
-                return f"{name} must be >= {minimum}, got {min(values)}"
-            return None
-
-        return numbers
-    assert kind == ["string", "null"], f"bulk item type not supported: {kind}"
-
-    def strings(values: list[Any]) -> str | None:
-        if not set(map(type, values)) <= _ID_TYPES:
-            return f"{name} must hold strings or null only"
-        return None
-
-    return strings
+__all__ = [
+    "ANNOTATIONS",
+    "BULK_ARRAYS",
+    "INT64_RANGE",
+    "MAX_FRAME_BYTES",
+    "MAX_NESTING",
+    "MESSAGE_TYPES",
+    "PROTOCOL_VERSION",
+    "SCHEMAS_DIR",
+    "SHARED_KEYWORDS",
+    "TRANSPORT_LIMIT_BYTES",
+    "APress",
+    "Check",
+    "ClientEvent",
+    "ClientInfo",
+    "ClientMessage",
+    "Codec",
+    "DemographicsAnswers",
+    "ErrorCode",
+    "FreeformAnswers",
+    "Heartbeat",
+    "Hello",
+    "InstructionsDone",
+    "ProtocolViolation",
+    "QuestionnaireAnswers",
+    "RankingAnswer",
+    "Ready",
+    "RefusalCode",
+    "StateReport",
+    "announced_protocol_version",
+    "encode",
+    "fast_check",
+    "load_schemas",
+    "message_type",
+    "server_validator",
+]
 
 
 class _NonFiniteError(ValueError):
@@ -604,7 +245,7 @@ class Codec:
         self.rays = rays
         self.range_m = range_m
         self.max_frame_bytes = max_frame_bytes
-        self._checkers = _checkers()
+        self._checkers = checkers()
 
     def decode(self, frame: str | bytes) -> ClientMessage | ProtocolViolation:
         """One frame -> a message, or the first :class:`ProtocolViolation` found in it."""
@@ -679,7 +320,7 @@ class Codec:
             if wrong_item:
                 return violation(ErrorCode.SCHEMA_VIOLATION, wrong_item)
         try:
-            message = _MESSAGES[message_type][1](data)
+            message = MESSAGES[message_type][1](data)
         except OverflowError:
             return violation(ErrorCode.NON_FINITE_NUMBER, "a number is too large for float64")
         too_big = _beyond_int64(message)
