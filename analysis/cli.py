@@ -26,10 +26,11 @@ STAGES = ("load", "analyse", "tables", "figures", "report")
 def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = subparsers.add_parser(
         "analyze",
+        aliases=["analyse"],
         help="analyse a recorded study: tables, figures, results.md, report.pdf",
-        description="Analyse every participant folder of DATA_DIR (data/raw/<study>).",
+        description="Analyse every participant folder of DATA_DIR (DATA_ROOT/raw/<study>).",
     )
-    parser.add_argument("data_dir", type=Path, metavar="DATA_DIR", help="data/raw/<study>")
+    parser.add_argument("data_dir", type=Path, metavar="DATA_DIR", help="DATA_ROOT/raw/<study>")
     parser.add_argument(
         "--out", type=Path, default=None, help="output folder (default DATA_ROOT/reports/<study>)"
     )
@@ -37,7 +38,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "--protocol",
         type=Path,
         default=None,
-        help="study protocol YAML (default protocols/study.yaml)",
+        help="study protocol YAML (default: the shipped one)",
     )
     parser.add_argument("--policy", type=Path, default=None, help="exclusion policy YAML")
     parser.add_argument(

@@ -37,7 +37,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         type=Path,
         nargs="?",
         metavar="DATA_DIR",
-        help="estimate effect sizes from this recorded study (data/raw/<study>)",
+        help="estimate effect sizes from this recorded study (DATA_ROOT/raw/<study>)",
     )
     parser.add_argument("--dv", choices=DVS, default="tau", help="dependent variable (default tau)")
     parser.add_argument(

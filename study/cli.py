@@ -6,19 +6,24 @@ returning an exit code). Every module is imported to build the parser, so
 command modules import heavy libraries (torch, matplotlib) inside ``func``.
 
 A :class:`~study.errors.StudyError` ends the command with exit code 2 and its
-message as the one-line reason. ``--data-root DIR`` sets ``XVR_DATA_ROOT`` for
+message as the one-line reason. Every parser is a :class:`CommandParser`: a
+mistake is reported with the usage of the (sub)command it was made in and a
+"did you mean" for a near miss, options are never abbreviated, and each
+option's help ends with its default once. ``--data-root DIR`` sets ``XVR_DATA_ROOT`` for
 the command and every process it starts (:mod:`study.data_root`).
 """
 
 from __future__ import annotations
 
 import argparse
+import difflib
 import importlib
 import os
 import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from study import __version__, data_root
 from study.errors import StudyError
@@ -36,8 +41,88 @@ COMMANDS: tuple[str, ...] = (
 """Modules that each contribute one ``xvr`` subcommand (in ``--help`` order)."""
 
 
+class DefaultOnceFormatter(argparse.HelpFormatter):
+    """Help that shows an option's default once: appended unless the text already says it.
+
+    Options without a value worth showing (None, a flag's False) get nothing appended;
+    their help says in words what happens without them.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "default" in text.lower() or action.default in (None, False, [], argparse.SUPPRESS):
+            return text
+        if action.option_strings or action.nargs in (argparse.OPTIONAL, argparse.ZERO_OR_MORE):
+            return f"{text} (default: %(default)s)"
+        return text
+
+
+class CommandSubParsers(argparse._SubParsersAction[argparse.ArgumentParser]):
+    """Subcommands whose unknown arguments are refused by the subcommand itself, with its usage.
+
+    argparse leaves them to the top-level parser, which prints ``xvr``'s usage for a
+    mistake made in ``xvr design assign``.
+    """
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: str | Sequence[Any] | None,
+        option_string: str | None = None,
+    ) -> None:
+        super().__call__(parser, namespace, values, option_string)
+        unknown = vars(namespace).pop(argparse._UNRECOGNIZED_ARGS_ATTR, None)
+        if unknown:
+            assert isinstance(values, list)
+            subparser = self._name_parser_map[values[0]]
+            subparser.error(unrecognized(subparser, unknown))
+
+
+class CommandParser(argparse.ArgumentParser):
+    """The parser of ``xvr`` and, through ``add_subparsers``, of each of its subcommands."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("allow_abbrev", False)  # --prot is not silently --protocol
+        kwargs.setdefault("formatter_class", DefaultOnceFormatter)
+        super().__init__(*args, **kwargs)
+        self.register("action", "parsers", CommandSubParsers)
+
+    def _check_value(self, action: argparse.Action, value: Any) -> None:
+        try:
+            super()._check_value(action, value)
+        except argparse.ArgumentError as exc:
+            choices = [str(c) for c in action.choices or ()]
+            near = difflib.get_close_matches(str(value), choices, n=1)
+            if not near:
+                raise
+            message = f"{exc.message}; did you mean {near[0]!r}?"
+            raise argparse.ArgumentError(action, message) from None
+
+    def parse_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> argparse.Namespace:
+        parsed, unknown = self.parse_known_args(args, namespace)
+        if unknown:
+            self.error(unrecognized(self, unknown))
+        return parsed
+
+
+def unrecognized(parser: argparse.ArgumentParser, unknown: Sequence[str]) -> str:
+    """``unrecognized arguments: ...``, with the nearest option of ``parser`` for a typo."""
+    message = f"unrecognized arguments: {' '.join(unknown)}"
+    options = [o for a in parser._actions for o in a.option_strings]
+    for word in (w.split("=", 1)[0] for w in unknown if w.startswith("--")):
+        near = [o for o in options if o.startswith(word)] or difflib.get_close_matches(
+            word, options, n=1
+        )
+        if near:
+            return f"{message}; did you mean {' or '.join(near)}?"
+    return message
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = CommandParser(
         prog="xvr",
         description="Run, record and analyse immersive-explainability VR user studies.",
     )

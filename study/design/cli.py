@@ -16,7 +16,6 @@ from study.design.scenario_file import DEFAULT_SCENARIOS_PATH
 
 SCENARIOS_FILE = "scenarios.json"
 ORDERS_FILE = "orders.csv"
-DEFAULTS_SHOWN = argparse.ArgumentDefaultsHelpFormatter
 
 
 def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -33,7 +32,9 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     generate.add_argument(
         "--policy", type=Path, default=None, help="policy folder (default: the shipped policy)"
     )
-    generate.add_argument("--protocol", type=Path, default=None, help="study protocol YAML")
+    generate.add_argument(
+        "--protocol", type=Path, default=None, help="study protocol YAML (default: the shipped one)"
+    )
     generate.add_argument("--min-gap", type=float, default=None, help="smallest importance gap")
     generate.add_argument("--fov", type=float, default=None, help="observer field of view, deg")
     generate.add_argument("--max-attempts", type=int, default=None, help="candidate budget")
@@ -58,7 +59,10 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
 
     show = commands.add_parser("show", help="contact-sheet PDF of every scenario")
     show.add_argument(
-        "--scenarios", type=Path, default=DEFAULT_SCENARIOS_PATH, help="scenario file to draw"
+        "--scenarios",
+        type=Path,
+        default=DEFAULT_SCENARIOS_PATH,
+        help="scenario file to draw (default: the shipped set)",
     )
     show.add_argument(
         "--out",
@@ -75,12 +79,17 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "--participants", type=int, default=24, help="how many participants' rows to write"
     )
     orders.add_argument(
-        "--scenarios", type=Path, default=DEFAULT_SCENARIOS_PATH, help="scenario file"
+        "--scenarios",
+        type=Path,
+        default=DEFAULT_SCENARIOS_PATH,
+        help="scenario file (default: the shipped set)",
     )
     orders.add_argument(
         "--study-seed", default=None, help="trial-shuffle seed (default: the scenario file's seed)"
     )
-    orders.add_argument("--protocol", type=Path, default=None, help="study protocol YAML")
+    orders.add_argument(
+        "--protocol", type=Path, default=None, help="study protocol YAML (default: the shipped one)"
+    )
     orders.add_argument(
         "--out", type=Path, default=None, help="CSV file (default: DATA_ROOT/design/orders.csv)"
     )
@@ -93,7 +102,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         ("abort", "record that a participant's session was aborted (frees its number)"),
         ("ledger", "show the order ledger"),
     ):
-        sub = commands.add_parser(name, help=text, formatter_class=DEFAULTS_SHOWN)
+        sub = commands.add_parser(name, help=text)
         sub.add_argument(
             "--study",
             default=None,
@@ -104,13 +113,13 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
             "--ledger",
             type=Path,
             default=None,
-            help="ledger file (default: data/ledger/STUDY.jsonl)",
+            help="ledger file (default: DATA_ROOT/ledger/STUDY.jsonl)",
         )
         sub.add_argument(
             "--protocol",
             type=Path,
             default=None,
-            help="study protocol YAML (default: protocols/study.yaml)",
+            help="study protocol YAML (default: the shipped one)",
         )
         if name == "assign":
             sub.add_argument(

@@ -29,7 +29,12 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     commands = parser.add_subparsers(dest="policy_command", metavar="ACTION", required=True)
 
     train = commands.add_parser("train", help="train TD3 and write a policy folder")
-    train.add_argument("--config", type=Path, default=DEFAULT_CONFIG_PATH, help="training YAML")
+    train.add_argument(
+        "--config",
+        type=Path,
+        default=DEFAULT_CONFIG_PATH,
+        help="training YAML (default: the shipped td3.yaml)",
+    )
     train.add_argument(
         "--out", type=Path, default=None, help="policy folder (default: DATA_ROOT/policy)"
     )
@@ -46,7 +51,12 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     train.set_defaults(func=run_train)
 
     evaluate = commands.add_parser("evaluate", help="evaluate a policy on held-out worlds")
-    evaluate.add_argument("--policy", type=Path, default=DEFAULT_POLICY_DIR, help="policy folder")
+    evaluate.add_argument(
+        "--policy",
+        type=Path,
+        default=DEFAULT_POLICY_DIR,
+        help="policy folder (default: the shipped policy)",
+    )
     evaluate.add_argument(
         "--config",
         type=Path,

@@ -24,7 +24,7 @@ def add_parser(subparsers: Any) -> None:
         "serve",
         help="run a participant's session: the headset connects over WebSocket",
         description=(
-            "Serve participants' sessions to the Quest 3 app (protocols/headset-protocol.md) "
+            "Serve participants' sessions to the Quest 3 app (the headset protocol) "
             "and the experimenter console. Without --participant the console chooses the "
             "study and participant (the next one of the order ledger is proposed) and starts "
             "the session. Binds 127.0.0.1 unless --host says otherwise; every headset must "
@@ -60,7 +60,10 @@ def add_parser(subparsers: Any) -> None:
         "--scenarios", type=Path, default=None, help="scenario file (default: the shipped set)"
     )
     parser.add_argument(
-        "--protocol", type=Path, default=DEFAULT_PROTOCOL_PATH, help="study protocol YAML"
+        "--protocol",
+        type=Path,
+        default=DEFAULT_PROTOCOL_PATH,
+        help="study protocol YAML (default: the shipped one)",
     )
     parser.add_argument(
         "--token", default=None, help="pairing token to use (default: a new one, printed)"

@@ -72,7 +72,7 @@ def _common_options(
         help="seed of the simulated participants (default %(default)s)",
     )
     parser.add_argument(
-        "--model", type=Path, help="participant model YAML (default study/sim/participant.yaml)"
+        "--model", type=Path, help="participant model YAML (default: the shipped participant.yaml)"
     )
     parser.add_argument(
         "--drop-rate",
