@@ -57,7 +57,7 @@ class DefaultOnceFormatter(argparse.HelpFormatter):
         return text
 
 
-class CommandSubParsers(argparse._SubParsersAction[argparse.ArgumentParser]):
+class CommandSubParsers(argparse._SubParsersAction):
     """Subcommands whose unknown arguments are refused by the subcommand itself, with its usage.
 
     argparse leaves them to the top-level parser, which prints ``xvr``'s usage for a
