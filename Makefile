@@ -41,7 +41,7 @@ FAST_TESTS := tests/nav tests/test_protocol.py tests/test_scoring.py tests/test_
 FAST_DESELECT := tests/xai/test_attribution.py::test_package_names_load_lazily_and_cli_imports_stay_light
 
 test-fast: $(STAMP)
-	$(PYTHON) -m pytest -q -m "not slow and not network" $(FAST_TESTS) --deselect $(FAST_DESELECT)
+	$(PYTHON) -m pytest -q -m "not slow and not network" $(FAST_TESTS) study analysis --deselect $(FAST_DESELECT)
 
 # Front-end packages pinned in package-lock.json: three.js and the font are
 # vendored under study/client/static/vendor/ (a test checks them against these);

@@ -44,7 +44,7 @@ def wilson_interval(count: int, total: int, confidence: float = 0.95) -> tuple[f
     at 0 or ``total`` successes.
 
     >>> [round(x, 4) for x in wilson_interval(475, 500)]
-    [0.9274, 0.9661]
+    [0.9272, 0.9659]
     """
     if total < 1 or not 0 <= count <= total:
         raise ValueError(f"need 0 <= count <= total and total >= 1, got {count}/{total}")
