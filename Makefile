@@ -17,7 +17,8 @@ demo: $(STAMP)
 
 # Two workers for the two cores; each test file stays on one worker (--dist loadfile),
 # so a file's module-scoped browser is one. 575 s instead of 842 s here (CONTRIBUTING.md).
-test: $(STAMP) browser $(NODE_STAMP)
+# Lint first (make lint): a lint error fails make test, and so CI, like a failing test.
+test: lint browser $(NODE_STAMP)
 	$(PYTHON) -m pytest -q -n 2 --dist loadfile
 	node --test tests/client/js/
 
@@ -45,7 +46,8 @@ test-fast: $(STAMP)
 
 # Front-end packages pinned in package-lock.json: three.js and the font are
 # vendored under study/client/static/vendor/ (a test checks them against these);
-# iwer, the emulated Quest 3 of the client's browser tests, is test-only.
+# iwer, the emulated Quest 3 of the client's browser tests, and eslint (make lint)
+# are development-only.
 $(NODE_STAMP): package.json package-lock.json
 	npm ci --no-audit --no-fund --loglevel=error
 	touch $(NODE_STAMP)
@@ -57,9 +59,12 @@ browser:
 	  echo "installing Debian's chromium for the console's browser tests"; \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium fonts-dejavu-core >/dev/null; }
 
-lint: $(STAMP)
-	$(VENV)/bin/ruff check study analysis tests benchmarks
+# ruff and mypy for Python, eslint (pinned in package-lock.json, eslint.config.mjs) for
+# the pages' JavaScript, the JavaScript tests and the client benchmark.
+lint: $(STAMP) $(NODE_STAMP)
+	$(VENV)/bin/ruff check study analysis tests benchmarks docs
 	$(VENV)/bin/mypy
+	node_modules/.bin/eslint .
 
 # Benchmark files are bench_*.py so that make test never collects them.
 bench: $(STAMP)

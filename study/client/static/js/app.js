@@ -1008,7 +1008,7 @@ async function main() {
       document.getElementById('status').textContent = `Could not enter VR: ${error}`;
     });
   });
-  let saved = null;
+  let saved;
   try {
     saved = JSON.parse(localStorage.getItem(STORE_KEY) ?? 'null');
   } catch {

@@ -14,9 +14,6 @@ export const LIKERT_MIN_SHOW_MS = 600;
 /** Server messages that end the trial screen (a trial is only shown between them). */
 const OUTSIDE_TRIALS = new Set(['demographics_form', 'instructions', 'questionnaire_form', 'freeform_form', 'done', 'aborted']);
 
-/** The phases the session can be in as the server's last command set it. */
-const COMMAND_PHASES = { demographics_form: 'demographics', freeform_form: 'freeform', instructions: 'instructions', questionnaire_form: 'questionnaire', paused: 'paused', done: 'done', aborted: 'aborted' };
-
 /** The link statuses that replace the session's screen by their own. */
 const LINK_PHASES = { refused: 'refused', busy: 'refused', waiting: 'waiting', reconnecting: 'reconnecting', connecting: 'connecting', idle: 'connecting' };
 
