@@ -16,27 +16,32 @@ function el(tag, attrs = {}, ...children) {
 /** Demographics: integer fields (a 1-7 row of choices when the range is short) and choices. */
 export function showDemographics(container, form, onSubmit) {
   container.replaceChildren();
-  const f = el('form', { class: 'form', id: 'demographics-form', novalidate: '' });
-  f.append(el('h1', { text: 'About you' }), el('p', { class: 'muted', text: 'Your answers are recorded under your participant number only.' }));
+  const f = el('form', { class: 'form', id: 'demographics-form', novalidate: '', 'aria-labelledby': 'demographics-title' });
+  f.append(el('h1', { id: 'demographics-title', text: 'About you' }), el('p', { class: 'muted', text: 'Your answers are recorded under your participant number only.' }));
   for (const field of form.fields) {
     const row = el('div', { class: 'field' });
-    row.append(el('label', { class: 'label', for: `demo-${field.id}`, text: field.label ?? field.id }));
+    const name = field.label ?? field.id;
+    const grouped = field.type === 'choice' || (field.type === 'integer' && field.max - field.min <= 9);
+    // A group is named by its question (aria-labelledby; a <label for> cannot name a div).
+    const labelId = `demo-${field.id}-label`;
+    row.append(grouped ? el('p', { class: 'label', id: labelId, text: name }) : el('label', { class: 'label', id: labelId, for: `demo-${field.id}`, text: name }));
     if (field.type === 'choice') {
-      const group = el('div', { class: 'choices', id: `demo-${field.id}`, role: 'radiogroup' });
+      const group = el('div', { class: 'choices', id: `demo-${field.id}`, role: 'radiogroup', 'aria-labelledby': labelId, 'aria-required': 'true' });
       for (const choice of field.choices) {
         const input = el('input', { type: 'radio', name: field.id, value: choice, id: `demo-${field.id}-${slug(choice)}` });
         group.append(el('label', { class: 'choice' }, input, document.createTextNode(choice)));
       }
       row.append(group);
     } else if (field.type === 'integer' && field.max - field.min <= 9) {
-      const group = el('div', { class: 'choices scale', id: `demo-${field.id}`, role: 'radiogroup' });
+      const group = el('div', { class: 'choices scale', id: `demo-${field.id}`, role: 'radiogroup', 'aria-labelledby': labelId, 'aria-required': 'true' });
       for (let v = field.min; v <= field.max; v += 1) {
-        const input = el('input', { type: 'radio', name: field.id, value: String(v), id: `demo-${field.id}-${v}` });
+        // each point says its question, so a screen reader reads more than "radio 4"
+        const input = el('input', { type: 'radio', name: field.id, value: String(v), id: `demo-${field.id}-${v}`, 'aria-label': `${v} of ${field.max}, ${name}` });
         group.append(el('label', { class: 'choice' }, input, document.createTextNode(String(v))));
       }
       row.append(group);
     } else {
-      row.append(el('input', { type: 'number', inputmode: 'numeric', id: `demo-${field.id}`, name: field.id, min: String(field.min ?? ''), max: String(field.max ?? ''), step: '1' }));
+      row.append(el('input', { type: 'number', inputmode: 'numeric', id: `demo-${field.id}`, name: field.id, min: String(field.min ?? ''), max: String(field.max ?? ''), step: '1', 'aria-required': 'true' }));
     }
     f.append(row);
   }
@@ -74,8 +79,8 @@ export function showDemographics(container, form, onSubmit) {
 /** Freeform: one text area per question; an empty answer is allowed (the participant may decline). */
 export function showFreeform(container, form, onSubmit) {
   container.replaceChildren();
-  const f = el('form', { class: 'form', id: 'freeform-form' });
-  f.append(el('h1', { text: 'Last questions' }), el('p', { class: 'muted', text: 'Answer in your own words. You may leave a box empty.' }));
+  const f = el('form', { class: 'form', id: 'freeform-form', 'aria-labelledby': 'freeform-title' });
+  f.append(el('h1', { id: 'freeform-title', text: 'Last questions' }), el('p', { class: 'muted', text: 'Answer in your own words. You may leave a box empty.' }));
   for (const q of form.questions) {
     const row = el('div', { class: 'field' });
     row.append(el('label', { class: 'label', for: `ff-${q.id}`, text: q.text }));
