@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import errno
 import importlib
 import os
+import signal
 import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -193,7 +195,39 @@ def main(argv: Sequence[str] | None = None) -> int:
         end_progress_bars()
         print(f"xvr {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader stopped reading (`xvr design ledger | head -1`): not an error worth a
+        # traceback. Later writes, and the flush at exit, go nowhere instead of failing again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
+    except OSError as exc:
+        reason = file_system_reason(exc)
+        if reason is None:
+            raise
+        end_progress_bars()
+        print(f"xvr {args.command}: error: {reason}", file=sys.stderr)
+        return 2
     return code
+
+
+FILE_SYSTEM_ADVICE = {
+    errno.ENOSPC: "the disk is full: free some space (or pass --data-root DIR on another disk) "
+    "and run the command again",
+    errno.EDQUOT: "the disk quota is used up: free some space (or pass --data-root DIR "
+    "elsewhere) and run the command again",
+    errno.EROFS: "the file system is read-only: pass --data-root DIR on a writable disk",
+    errno.EACCES: "permission denied: pass --data-root DIR in a folder you may write",
+}
+"""What to do about the file-system errors a lab meets at start (a full disk, a read-only stick)."""
+
+
+def file_system_reason(exc: OSError) -> str | None:
+    """The one-line reason for a file-system error :data:`FILE_SYSTEM_ADVICE` knows, or None."""
+    advice = FILE_SYSTEM_ADVICE.get(exc.errno or 0)
+    if advice is None:
+        return None
+    where = f" ({exc.filename})" if exc.filename else ""
+    return f"{exc.strerror or 'cannot write'}{where}; {advice}"
 
 
 @contextmanager

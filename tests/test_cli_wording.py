@@ -171,3 +171,38 @@ def test_help_names_no_path_an_installed_user_lacks() -> None:
         if package in text.replace("\n", ""):
             found.append(f"{parser.prog}: {package}")
     assert found == []
+
+
+@pytest.mark.parametrize("port", ["70000", "-5", "http"])
+def test_a_port_out_of_range_is_refused_as_it_is_parsed(
+    port: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as refused:  # as it is parsed: before the loading, the imports
+        main(["serve", "--port", port])
+    assert refused.value.code == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""  # not even "xvr serve: starting; loading ..."
+    last = captured.err.strip().splitlines()[-1]
+    assert last.startswith(f"xvr serve: error: argument --port: {port!r} is not a port")
+    assert "0 for any free port" in last
+
+
+def test_a_full_disk_at_start_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import errno
+    import os
+
+    from study.server.ownership import StudyLock
+
+    def full(lock: StudyLock) -> None:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(lock.path))
+
+    monkeypatch.setattr(StudyLock, "_write", full)  # the first write of xvr serve
+    code = main([
+        "serve", "--study", "full", "--port", "0", "--data-dir", str(tmp_path / "raw"),
+        "--ledger", str(tmp_path / "l.jsonl"),
+    ])  # fmt: skip
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and line.startswith("xvr serve: error: No space left on device (")
+    assert ".xvr-serve.lock" in line and "the disk is full: free some space" in line

@@ -16,7 +16,8 @@ by replaying the trail (:func:`replay`); nothing is ever rewritten. Rules:
 - Only a participant in progress can be completed or aborted; an abort needs a reason.
 
 Every append is flushed and fsynced under an exclusive ``flock``, so two
-consoles cannot hand out one number twice and a crash loses at most the line
+consoles cannot hand out one number twice; a refused action is refused before the
+file (or its folder) is created and a crash loses at most the line
 being written (a torn last line is reported, never silently dropped).
 """
 
@@ -235,6 +236,7 @@ class Ledger:
 
     def assign(self, participant: int, *, force: bool = False, reason: str | None = None) -> int:
         """Assign a chosen participant number (an error if taken, unless forced with a reason)."""
+        check_assign(self.state(), participant, force=force, reason=reason)  # no file if refused
         with self._locked() as handle:
             check_assign(replay(self._parse(handle)), participant, force=force, reason=reason)
             event = LedgerEvent(self.clock(), "assign", participant, reason, force)
@@ -250,6 +252,7 @@ class Ledger:
         self._finish(participant, "abort", reason)
 
     def _finish(self, participant: int, action: Action, reason: str | None) -> None:
+        check_finish(self.state(), participant, action, reason)  # a refusal creates no file
         with self._locked() as handle:
             check_finish(replay(self._parse(handle)), participant, action, reason)
             self._append(handle, LedgerEvent(self.clock(), action, participant, reason))

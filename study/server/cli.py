@@ -46,7 +46,9 @@ def add_parser(subparsers: Any) -> None:
     parser.add_argument(
         "--host", default="127.0.0.1", help="address to bind (0.0.0.0: lab network)"
     )
-    parser.add_argument("--port", type=int, default=8765, help="port (0: any free port)")
+    parser.add_argument(
+        "--port", type=port_number, default=8765, help="port, 1-65535 (0: any free port)"
+    )
     parser.add_argument(
         "--resume", action="store_true", help="continue a recorded session after its last trial"
     )
@@ -112,6 +114,19 @@ def add_parser(subparsers: Any) -> None:
         "pilots (recorded in session.json; default: 1, a real study)",
     )
     parser.set_defaults(func=run)
+
+
+def port_number(text: str) -> int:
+    """``--port``, checked as it is parsed: before the slow imports and the loading."""
+    try:
+        port = int(text)
+    except ValueError:
+        port = -1
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a port: use a whole number from 1 to 65535, or 0 for any free port"
+        )
+    return port
 
 
 def run(args: argparse.Namespace) -> int:
@@ -255,6 +270,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"xvr serve: study {study}, participant {runtime.participant}", flush=True)
             print(f"  block order: {', '.join(runtime.session.ctx.plan.block_order)}", flush=True)
         print_addresses(server, args.host, certificate, adb=args.adb)
+        # A second xvr serve of this study names this console, as printed, in its refusal.
+        lock.update(port=server.port or 0, console=console_address(server, args.host))
         stop = asyncio.Event()
         loop = asyncio.get_running_loop()
         loop.add_signal_handler(signal.SIGTERM, stop.set)
@@ -337,14 +354,19 @@ def print_addresses(
             )
     if is_loopback(bound_host) and not adb:
         say("  (loopback only: this computer's browser, or the headset over USB with --adb)")
-    everywhere = binds_every_interface(bound_host) or bound_host in LOOPBACK_NAMES
-    local = "127.0.0.1" if everywhere else bound_host
-    guard = "" if is_loopback(bound_host) else f"?token={server.token}"
-    say(f"experimenter console: {server.origin_for(local)}/{guard}")
+    say(f"experimenter console: {console_address(server, bound_host)}")
     if not is_loopback(bound_host):
         say("(the headset must be on the same network and present this token)")
     if any(r.session.state.phase is Phase.CONSENT for r in server.runtimes):
         say("the session waits until you confirm consent in the console")
+
+
+def console_address(server: StudyServer, bound_host: str) -> str:
+    """The console's address as this computer opens it: scheme, host, port and token."""
+    everywhere = binds_every_interface(bound_host) or bound_host in LOOPBACK_NAMES
+    local = "127.0.0.1" if everywhere else bound_host
+    guard = "" if is_loopback(bound_host) else f"?token={server.token}"
+    return f"{server.origin_for(local)}/{guard}"
 
 
 def raise_usage(message: str) -> None:

@@ -6,7 +6,11 @@ starts with a data folder) takes an exclusive ``fcntl.flock`` on
 and keeps the file open until it stops. The file holds who owns it, as JSON::
 
     {"pid": 4242, "machine": "lab-pc", "host": "0.0.0.0", "port": 8765,
-     "study": "immersive-xai", "started": "2026-12-17T09:00:00+00:00"}
+     "study": "immersive-xai", "started": "2026-12-17T09:00:00+00:00",
+     "console": "https://127.0.0.1:8765/?token=..."}
+
+``console`` is the console's address as the owner printed it (scheme and token
+included, so the file is readable by its owner only), once the server listens.
 
 A second server of the same study (another terminal, another console start)
 finds the lock taken and refuses, naming that holder. The kernel drops the
@@ -49,6 +53,7 @@ class Holder:
     host: str | None = None
     port: int | None = None
     started: str | None = None
+    console: str | None = None
 
     def describe(self) -> str:
         """``pid 4242 on lab-pc, listening on 127.0.0.1:8765, since ...`` (what is known)."""
@@ -69,11 +74,12 @@ def lock_path(data_dir: str | Path, study: str) -> Path:
 
 def busy_message(holder: Holder) -> str:
     """The refusal of a second server: who holds the study and what to do."""
-    console = (
-        f" (its console: http://{_console_host(holder.host)}:{holder.port}/)"
-        if holder.port is not None
-        else ""
-    )
+    if holder.console is not None:
+        console = f" (its console: {holder.console})"
+    elif holder.port is not None:
+        console = f" (its console: port {holder.port} of {_console_host(holder.host)})"
+    else:
+        console = ""
     stop = f"kill {holder.pid}" if holder.pid is not None else "stop it"
     return (
         f"study {holder.study} is already served by another xvr serve: {holder.describe()}; "
@@ -101,7 +107,7 @@ class StudyLock:
         """Take the study's lock or raise :class:`StudyBusyError` naming its holder."""
         path = lock_path(data_dir, study)
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)  # not inherited by exec'd children
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)  # not inherited by exec'd children
         for attempt in range(PROBE_RETRIES + 1):
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -123,6 +129,7 @@ class StudyLock:
             started=datetime.now(UTC).isoformat(timespec="seconds"),
         )
         lock = cls(path, fd, holder)
+        os.fchmod(fd, 0o600)  # it will hold the console's token; an older file was 0o644
         lock._write()
         return lock
 
@@ -130,9 +137,10 @@ class StudyLock:
     def held(self) -> bool:
         return self._fd is not None
 
-    def update(self, *, port: int) -> None:
-        """Record the bound port once the server listens (``--port 0`` is known only then)."""
-        self.holder = replace(self.holder, port=port)
+    def update(self, *, port: int, console: str | None = None) -> None:
+        """Record the bound port once the server listens (``--port 0`` is known only then),
+        and the console's address as printed (None: keep the one recorded)."""
+        self.holder = replace(self.holder, port=port, console=console or self.holder.console)
         self._write()
 
     def release(self) -> None:
@@ -176,6 +184,7 @@ def read_holder(path: Path, study: str) -> Holder:
         host=text("host"),
         port=whole("port"),
         started=text("started"),
+        console=text("console"),
     )
 
 

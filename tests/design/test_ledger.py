@@ -174,3 +174,11 @@ def test_default_location_is_the_data_roots_ledger_folder(monkeypatch: pytest.Mo
     assert default_ledger_path("immersive-xai") == Path("data/ledger/immersive-xai.jsonl")
     monkeypatch.setenv("XVR_DATA_ROOT", "/srv/lab")
     assert default_ledger_path("immersive-xai") == Path("/srv/lab/ledger/immersive-xai.jsonl")
+
+
+def test_a_refused_action_creates_neither_file_nor_folder(ledger: Ledger) -> None:
+    with pytest.raises(LedgerError, match="cannot complete participant 1"):
+        ledger.mark_completed(1)
+    with pytest.raises(LedgerError, match="needs a reason"):
+        ledger.assign(2, force=True)
+    assert not ledger.path.parent.exists()

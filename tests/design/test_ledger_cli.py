@@ -89,3 +89,34 @@ def test_every_ledger_option_says_what_it_is() -> None:
         for action in sub._actions:
             if action.dest != "help":
                 assert action.help, f"xvr design {name} {action.option_strings or action.dest}"
+
+
+def test_a_refused_complete_or_assign_leaves_no_ledger_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "ledger" / "l.jsonl"
+    for action in (["complete", "3"], ["abort", "3", "--reason", "x"],
+                   ["assign", "--participant", "3", "--force"]):  # fmt: skip
+        code, _, err = run(["design", *action, "--ledger", str(path)], capsys)
+        assert code == 2 and err.count("\n") == 1, (action, err)
+    assert not path.parent.exists()
+
+
+def test_a_reader_that_stops_early_gets_no_traceback(tmp_path: Path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    path = tmp_path / "l.jsonl"
+    events = [LedgerEvent("t", "assign", p) for p in range(1, 2000)]
+    path.write_text("".join(json.dumps(e.__dict__) + "\n" for e in events))
+    repository = Path(__file__).resolve().parents[2]
+    process = subprocess.Popen(
+        [sys.executable, "-m", "study.cli", "design", "ledger", "--ledger", str(path)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=repository,
+        env={**os.environ, "PYTHONPATH": str(repository)},
+    )  # fmt: skip
+    assert process.stdout is not None and process.stderr is not None
+    process.stdout.close()  # as `| head -1` does once it has its line: before xvr writes
+    err = process.stderr.read().decode()
+    assert process.wait(timeout=120) == 141 and err == ""  # 128 + SIGPIPE, as a C tool ends
