@@ -3,28 +3,40 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 from urllib.parse import urlsplit
 
 import pytest
 
+from study.client import IMMUTABLE
 from tests.client.harness import ClientStudy, Quest
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
+
+# What the page's Resource Timing saw: bytes over the wire per file, 0 from the cache.
+RESOURCES = """() => performance.getEntriesByType('resource').map((r) => ({
+  url: r.name, transfer: r.transferSize, body: r.encodedBodySize, size: r.decodedBodySize,
+}))"""
 
 
 def test_page_makes_no_request_outside_its_origin(
     short_study: ClientStudy, open_quest: Callable[..., Quest]
 ) -> None:
     requests: list[str] = []
-    weight: dict[str, int] = {}
+    responses: dict[str, dict[str, Any]] = {}
     quest = open_quest("about:blank")
     quest.page.on("request", lambda request: requests.append(request.url))
 
-    def sized(response: object) -> None:
-        body = response.body()  # type: ignore[attr-defined]
-        weight[response.url] = len(body)  # type: ignore[attr-defined]
+    def record(request: Any) -> None:
+        response = request.response()
+        responses[request.url] = {
+            "wire": request.sizes()["responseBodySize"],
+            "size": len(response.body()),
+            "encoding": response.headers.get("content-encoding"),
+            "cache": response.headers.get("cache-control"),
+        }
 
-    quest.page.on("requestfinished", lambda request: sized(request.response()))
+    quest.page.on("requestfinished", record)
     quest.page.goto(short_study.page_url())
     quest.wait_phase("paused")  # connected: the session waits for consent
     quest.page.wait_for_load_state("networkidle")
@@ -35,8 +47,25 @@ def test_page_makes_no_request_outside_its_origin(
     ]  # fmt: skip
     assert outside == []
     assert any(url.endswith("three.module.js") for url in requests)
-    total = sum(weight.values())
-    print(f"page weight: {total} bytes in {len(weight)} responses")
-    for url, size in sorted(weight.items(), key=lambda item: -item[1]):
-        print(f"  {size:>9} {urlsplit(url).path}")
-    assert total > 0
+    wire = sum(r["wire"] for r in responses.values())
+    size = sum(r["size"] for r in responses.values())
+    print(f"page weight: {wire} bytes over the wire ({size} decoded) in {len(responses)} responses")
+    for url, r in sorted(responses.items(), key=lambda item: -item[1]["wire"]):
+        print(f"  {r['wire']:>9} {r['size']:>9} {r['encoding'] or '-':>5} {urlsplit(url).path}")
+    vendored = {url: r for url, r in responses.items() if "/client/vendor/" in url}
+    assert len(vendored) == 4, sorted(vendored)  # three.module, three.core, two fonts
+    for url, r in vendored.items():
+        assert r["cache"] == IMMUTABLE, url
+        if url.endswith(".js"):
+            assert r["encoding"] == "gzip" and r["wire"] < r["size"] / 4, (url, r)
+    assert wire < 700_000
+
+    # a second visit takes every vendored file from the browser's cache
+    quest.page.remove_listener("requestfinished", record)
+    quest.page.goto(short_study.page_url())
+    quest.wait_phase("paused")
+    quest.page.wait_for_function(
+        f"() => ({RESOURCES})().filter((r) => r.url.includes('/client/vendor/')).length >= 4"
+    )
+    again = [r for r in quest.page.evaluate(RESOURCES) if "/client/vendor/" in r["url"]]
+    assert len(again) == 4 and all(r["transfer"] == 0 for r in again), again

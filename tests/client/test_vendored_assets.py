@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gzip
 import json
 from pathlib import Path
 
@@ -42,4 +43,14 @@ def test_vendored_file_matches_the_locked_package(vendored: str) -> None:
     assert installed_version == _locked_version(package), "node_modules is stale: run `npm ci`"
     assert (VENDOR / vendored).read_bytes() == (installed / inner).read_bytes(), (
         f"{vendored} differs from {package}@{installed_version}/{inner}: copy it again"
+    )
+
+
+@pytest.mark.parametrize("script", sorted(p.name for p in (VENDOR / "three").glob("*.js")))
+def test_each_vendored_script_has_its_compressed_copy(script: str) -> None:
+    # served to gzip clients in place of the script (study/client/__init__.py)
+    path = VENDOR / "three" / script
+    packed = path.with_name(script + ".gz")
+    assert packed.is_file() and gzip.decompress(packed.read_bytes()) == path.read_bytes(), (
+        f"{packed} is missing or stale: run `gzip -9 -n -k -f {path.relative_to(ROOT)}`"
     )

@@ -3,17 +3,24 @@
 // canvas with buttons; each button is also an invisible mesh the pointer rays can hit.
 import * as THREE from 'three';
 
-const FONT_URLS = {
-  400: new URL('../vendor/fonts/inter-latin-400-normal.woff2', import.meta.url).href,
-  600: new URL('../vendor/fonts/inter-latin-600-normal.woff2', import.meta.url).href,
-};
+// The page's import map says where the vendored fonts are ("xvr-fonts/": the folder under
+// its content-hashed name, cached for good); without one, the plain folder beside js/.
+const FONT_FILES = { 400: 'inter-latin-400-normal.woff2', 600: 'inter-latin-600-normal.woff2' };
 export const FONT = 'Inter, system-ui, sans-serif';
 
-/** Load Inter from our own origin before any canvas text is drawn. */
+function fontUrl(file) {
+  try {
+    return import.meta.resolve(`xvr-fonts/${file}`);
+  } catch {
+    return new URL(`../vendor/fonts/${file}`, import.meta.url).href;
+  }
+}
+
+/** Load Inter from our own origin before any text is drawn (the 2-D page's too). */
 export async function loadFonts() {
   if (typeof FontFace === 'undefined') return;
-  const faces = Object.entries(FONT_URLS).map(
-    ([weight, url]) => new FontFace('Inter', `url(${url})`, { weight: String(weight) }),
+  const faces = Object.entries(FONT_FILES).map(
+    ([weight, file]) => new FontFace('Inter', `url(${fontUrl(file)})`, { weight: String(weight) }),
   );
   await Promise.all(
     faces.map((face) =>
