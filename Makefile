@@ -16,33 +16,17 @@ demo: $(STAMP)
 	$(VENV)/bin/xvr demo
 
 # Two workers for the two cores; each test file stays on one worker (--dist loadfile),
-# so a file's module-scoped browser is one. 575 s instead of 842 s here (CONTRIBUTING.md).
+# so a file's module-scoped browser is one (timings: benchmarks/README.md).
 # Lint first (make lint): a lint error fails make test, and so CI, like a failing test.
 test: lint browser $(NODE_STAMP)
 	$(PYTHON) -m pytest -q -n 2 --dist loadfile
 	node --test tests/client/js/
 
-# The fast tier: the pure-function tests (no server, no subprocess, no browser),
-# under a minute here (CONTRIBUTING.md); a new test file joins it by being listed.
-FAST_TESTS := tests/nav tests/test_protocol.py tests/test_scoring.py tests/test_data_root.py \
-	tests/test_cli_wording.py tests/test_demo.py \
-	tests/packaging/test_requirements.py tests/packaging/test_shipped_links.py \
-	tests/packaging/test_stands_alone.py \
-	tests/design/test_orders.py tests/design/test_balance.py tests/design/test_ledger.py \
-	tests/design/test_scenario_file.py \
-	tests/analysis/test_anova.py tests/analysis/test_questionnaire.py tests/analysis/test_ranking.py \
-	tests/analysis/test_robustness.py tests/analysis/test_schema.py tests/analysis/test_tables.py \
-	tests/server/test_codec.py tests/server/test_session.py tests/server/test_session_rules.py \
-	tests/server/test_plan.py tests/server/test_inputs_check.py \
-	tests/sim/test_headset_core.py tests/sim/test_participant.py \
-	tests/xai/test_attribution.py tests/xai/test_live.py tests/xai/test_methods.py \
-	tests/xai/test_sampling.py tests/xai/test_stability.py tests/xai/test_figures.py \
-	tests/policy/test_config.py
-
-FAST_DESELECT := tests/xai/test_attribution.py::test_package_names_load_lazily_and_cli_imports_stay_light
-
+# The fast tier: every test and doctest not marked slow, network or subprocess
+# (markers in pyproject.toml): no server, no other program, nothing long. A new test is
+# in it unless it carries one of those markers.
 test-fast: $(STAMP)
-	$(PYTHON) -m pytest -q -m "not slow and not network" $(FAST_TESTS) study analysis --deselect $(FAST_DESELECT)
+	$(PYTHON) -m pytest -q -m "not slow and not network and not subprocess" tests study analysis
 
 # Front-end packages pinned in package-lock.json: three.js and the font are
 # vendored under study/client/static/vendor/ (a test checks them against these);

@@ -74,6 +74,7 @@ def test_one_run_with_a_resume_is_not_flagged() -> None:
     assert event_log_problems(log) == {}
 
 
+@pytest.mark.slow
 def test_analyze_refuses_a_folder_with_two_interleaved_runs(
     study_copy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -138,6 +139,7 @@ def test_step_times_must_not_run_backwards_within_an_attempt() -> None:
     assert found["detail"].tolist() == ["1 step(s), first at step 1"]
 
 
+@pytest.mark.slow
 def test_analyze_reports_negative_response_times_in_notes_csv_and_console(
     study_copy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -30,6 +30,7 @@ def _rewrite_trials(study: Path, participant: str, change) -> None:  # type: ign
     pq.write_table(change(pq.read_table(path)), path)
 
 
+@pytest.mark.slow
 def test_known_xai_effect_is_found(synthetic_study: Path) -> None:
     results = analyse(load_study(synthetic_study), PROTOCOL, ExclusionPolicy())
     table = results.ranking_anova.table.set_index("effect")
@@ -43,6 +44,7 @@ def test_known_xai_effect_is_found(synthetic_study: Path) -> None:
     assert results.notes == ()
 
 
+@pytest.mark.slow
 def test_rule_based_exclusions_are_counted(synthetic_study: Path) -> None:
     data = load_study(synthetic_study)
     results = analyse(data, PROTOCOL, ExclusionPolicy())
@@ -59,6 +61,7 @@ def test_rule_based_exclusions_are_counted(synthetic_study: Path) -> None:
     )
 
 
+@pytest.mark.slow
 def test_participant_missing_a_condition_is_reported_and_left_out(study_copy: Path) -> None:
     def drop_block(table: pa.Table) -> pa.Table:
         return table.filter(pc.invert(pc.equal(table["condition"], "Lidar")))
@@ -74,6 +77,7 @@ def test_participant_missing_a_condition_is_reported_and_left_out(study_copy: Pa
         analyse(load_study(study_copy), PROTOCOL, ExclusionPolicy(incomplete_participants="error"))
 
 
+@pytest.mark.slow
 def test_manual_exclusion_from_a_policy_file(synthetic_study: Path, tmp_path: Path) -> None:
     policy_file = tmp_path / "policy.yaml"
     policy_file.write_text(
@@ -96,6 +100,7 @@ def test_malformed_policy_names_the_key(tmp_path: Path) -> None:
         load_policy(policy_file)
 
 
+@pytest.mark.slow
 def test_recorded_tau_that_differs_is_noted(study_copy: Path) -> None:
     def corrupt(table: pa.Table) -> pa.Table:
         i = table.column_names.index("tau")
@@ -167,6 +172,7 @@ def test_an_item_answered_twice_in_a_block_is_an_error(study_copy: Path) -> None
         analyse(load_study(study_copy), PROTOCOL, ExclusionPolicy())
 
 
+@pytest.mark.slow
 def test_ground_truth_that_differs_from_the_last_step_is_noted(study_copy: Path) -> None:
     def shuffle_truth(table: pa.Table) -> pa.Table:
         values = table["importance"].to_pylist()
@@ -181,6 +187,7 @@ def test_ground_truth_that_differs_from_the_last_step_is_noted(study_copy: Path)
     assert any(n.startswith("1 trial(s) have a recorded ground truth") for n in results.notes)
 
 
+@pytest.mark.slow
 def test_attention_check_policy_reports_or_drops_failing_blocks(tmp_path: Path) -> None:
     from analysis.exclusions import AttentionCheck
     from analysis.synthetic import SyntheticEffects, write_synthetic_study
@@ -223,6 +230,7 @@ def test_attention_check_policy_reports_or_drops_failing_blocks(tmp_path: Path) 
                 assert row[f"N_{a}"] == n and row[f"N_{b}"] == theirs.n
 
 
+@pytest.mark.slow
 def test_cells_with_too_few_scored_trials_count_as_missing(synthetic_study: Path) -> None:
     data = load_study(synthetic_study)
     results = analyse(data, PROTOCOL, ExclusionPolicy(min_trials_per_cell=12))
@@ -242,6 +250,7 @@ def test_impossible_policy_values_are_refused(tmp_path: Path) -> None:
         load_policy(policy_file)
 
 
+@pytest.mark.slow
 def test_a_session_that_did_not_complete_is_named_in_the_notes(study_copy: Path) -> None:
     import json
 
@@ -273,6 +282,7 @@ def _pilot(tmp_path: Path, n: int, conditions: tuple[str, ...]) -> Path:
     return study
 
 
+@pytest.mark.slow
 def test_a_pilot_with_two_of_four_conditions_gets_everything_but_the_anova(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -304,6 +314,7 @@ def test_a_pilot_with_two_of_four_conditions_gets_everything_but_the_anova(
     assert (out / "report.pdf").stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_participants_whose_data_lack_a_level_are_not_taken_for_complete(tmp_path: Path) -> None:
     """Before: with every participant missing the Lidar blocks, the data had one Lidar level
     only and 3 participants counted as having every condition."""
@@ -315,6 +326,7 @@ def test_participants_whose_data_lack_a_level_are_not_taken_for_complete(tmp_pat
     assert results.ranking_by_condition.set_index("condition").at["XAI", "n"] == 3
 
 
+@pytest.mark.slow
 def test_alpha_uses_every_block_of_the_analysed_participants_and_per_condition(
     synthetic_study: Path,
 ) -> None:

@@ -81,6 +81,7 @@ def test_smallest_n_and_bad_inputs() -> None:
         EffectSizes.from_summary([0, 0, 0, 0], sd=0.0, r=0.5)
 
 
+@pytest.mark.slow
 def test_power_command_writes_table_and_curve(tmp_path: Path) -> None:
     out = tmp_path / "power"
     args = [
@@ -115,6 +116,7 @@ def test_power_command_without_effect_sizes_exits_2(capsys: pytest.CaptureFixtur
     assert "give DATA_DIR" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_power_from_a_recorded_study(synthetic_study: Path, tmp_path: Path) -> None:
     out = tmp_path / "p"
     assert (
@@ -188,6 +190,7 @@ def test_required_n_is_the_exact_smallest_n(dz: float) -> None:
     assert solver.power(effect_size=abs(dz), nobs=n - 1, alpha=0.05) < 0.8
 
 
+@pytest.mark.slow
 def test_power_command_says_the_exact_n_beside_the_grid(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -63,6 +63,7 @@ def test_apa_formatting() -> None:
 
 
 @pytest.mark.skipif(shutil.which("pdflatex") is None, reason="needs TeX (pdflatex) installed")
+@pytest.mark.subprocess
 def test_the_latex_tables_compile_in_a_document(tmp_path: Path) -> None:
     """Where TeX is installed: both tables typeset with booktabs and multirow, no error."""
     one = to_latex(table_one(_result([0.0007, 0.657, 0.346])))

@@ -37,6 +37,7 @@ def fails(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
     return capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_generate_writes_the_file_with_the_policy_hash(design: Path, policy: Path) -> None:
     data = json.loads((design / "scenarios.json").read_text())
     recorded = json.loads((policy / "policy.json").read_text())["content_hash"]
@@ -44,6 +45,7 @@ def test_generate_writes_the_file_with_the_policy_hash(design: Path, policy: Pat
     assert data["seed"] == 5 and len(data["scenarios"]) == 10
 
 
+@pytest.mark.slow
 def test_generate_refuses_to_overwrite_without_force(
     design: Path, policy: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -54,6 +56,7 @@ def test_generate_refuses_to_overwrite_without_force(
     assert (design / "scenarios.json").read_bytes() == before
 
 
+@pytest.mark.slow
 def test_generate_force_overwrites(tmp_path: Path, policy: Path) -> None:
     argv = ["design", "generate", "--seed", "6", "--out", str(tmp_path), "--policy", str(policy),
             "--study-count", "4"]
@@ -74,6 +77,7 @@ def test_missing_policy(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_impossible_constraint(
     tmp_path: Path, policy: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -89,6 +93,7 @@ def test_out_must_be_a_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert "is a file" in fails(["design", "generate", "--seed", "1", "--out", str(file)], capsys)
 
 
+@pytest.mark.slow
 def test_orders_writes_one_row_per_participant_and_block(design: Path, tmp_path: Path) -> None:
     out = tmp_path / "orders.csv"
     argv = ["design", "orders", "--participants", "24", "--scenarios",
@@ -103,6 +108,7 @@ def test_orders_writes_one_row_per_participant_and_block(design: Path, tmp_path:
     assert main(argv) == 2
 
 
+@pytest.mark.slow
 def test_orders_with_a_bad_study_seed(
     design: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

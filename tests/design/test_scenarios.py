@@ -60,6 +60,7 @@ def all_scenarios(s: ScenarioSet) -> tuple:
     return (*s.training, *s.study)
 
 
+@pytest.mark.slow
 def test_counts_ids_and_sets(generated: ScenarioSet) -> None:
     assert [s.id for s in generated.study] == [f"S{i:02d}" for i in range(1, 9)]
     assert [s.id for s in generated.training] == ["T1", "T2"]
@@ -67,6 +68,7 @@ def test_counts_ids_and_sets(generated: ScenarioSet) -> None:
     assert all(s.set_index is None for s in generated.training)
 
 
+@pytest.mark.slow
 def test_each_scenario_has_five_catalog_obstacles_o1_to_o5(generated: ScenarioSet) -> None:
     catalog = default_catalog()
     for s in all_scenarios(generated):
@@ -77,6 +79,7 @@ def test_each_scenario_has_five_catalog_obstacles_o1_to_o5(generated: ScenarioSe
             assert o.height == pytest.approx(o.length / furniture.length * furniture.height)
 
 
+@pytest.mark.slow
 def test_layouts_do_not_overlap_and_start_goal_are_clear(generated: ScenarioSet) -> None:
     radius = default_nav_settings().robot.radius_m
     for s in all_scenarios(generated):
@@ -90,6 +93,7 @@ def test_layouts_do_not_overlap_and_start_goal_are_clear(generated: ScenarioSet)
         assert clearance(s.scene.arrays, *goal) >= radius + SETTINGS.goal_margin
 
 
+@pytest.mark.slow
 def test_robot_starts_facing_a_goal_out_of_reach(generated: ScenarioSet) -> None:
     for s in all_scenarios(generated):
         start, goal = s.scene.start, s.scene.goal
@@ -98,6 +102,7 @@ def test_robot_starts_facing_a_goal_out_of_reach(generated: ScenarioSet) -> None
         assert math.dist((start.x, start.y), goal) <= SETTINGS.max_goal_distance
 
 
+@pytest.mark.slow
 def test_torch_replay_of_the_drive_never_collides_and_matches_the_path(
     generated: ScenarioSet, actor: ActorNetwork
 ) -> None:
@@ -123,6 +128,7 @@ def test_torch_replay_of_the_drive_never_collides_and_matches_the_path(
         )
 
 
+@pytest.mark.slow
 def test_expected_importance_matches_torch_autograd_at_the_halt_state(
     generated: ScenarioSet, actor: ActorNetwork
 ) -> None:
@@ -137,6 +143,7 @@ def test_expected_importance_matches_torch_autograd_at_the_halt_state(
         np.testing.assert_allclose(s.expected.importance, importance, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_rankings_are_not_degenerate_and_gaps_reported(generated: ScenarioSet) -> None:
     for s in all_scenarios(generated):
         values = np.array(s.expected.importance)
@@ -164,6 +171,7 @@ def moved(pose: Pose, forward: float, left: float, turn: float) -> Pose:
     return Pose(pose.x + c * forward - s * left, pose.y + s * forward + c * left, pose.yaw + turn)
 
 
+@pytest.mark.slow
 def test_every_kept_ground_truth_survives_every_move_of_the_halt_grid(
     generated: ScenarioSet, actor: ActorNetwork
 ) -> None:
@@ -184,6 +192,7 @@ def test_every_kept_ground_truth_survives_every_move_of_the_halt_grid(
     assert generated.settings["rejections"]["unstable halt"] > 0
 
 
+@pytest.mark.slow
 def test_the_start_figure_is_the_share_of_redrives_keeping_the_ranking(
     generated: ScenarioSet, actor: ActorNetwork
 ) -> None:
@@ -204,6 +213,7 @@ def test_the_start_figure_is_the_share_of_redrives_keeping_the_ranking(
         assert s.stability.start.ranking_kept == pytest.approx(kept / 6), s.id
 
 
+@pytest.mark.slow
 def test_the_gate_off_keeps_unstable_ground_truths_and_records_them() -> None:
     ungated = small_set(min_halt_stability=0.0)
     assert "unstable halt" not in ungated.settings["rejections"]
@@ -211,6 +221,7 @@ def test_the_gate_off_keeps_unstable_ground_truths_and_records_them() -> None:
     assert len(kept) == 10 and min(kept) < 1.0
 
 
+@pytest.mark.slow
 def test_observer_stands_clear_and_sees_every_object(generated: ScenarioSet) -> None:
     half = math.radians(SETTINGS.fov_deg / 2)
     for s in all_scenarios(generated):
@@ -233,6 +244,7 @@ def test_observer_stands_clear_and_sees_every_object(generated: ScenarioSet) -> 
         assert set(hits[hits >= 0].tolist()) == {0, 1, 2, 3, 4}, s.id
 
 
+@pytest.mark.slow
 def test_generation_is_deterministic_and_seeded(generated: ScenarioSet) -> None:
     again = small_set()
     assert again == generated
@@ -241,6 +253,7 @@ def test_generation_is_deterministic_and_seeded(generated: ScenarioSet) -> None:
     assert other.study[0].scene != generated.study[0].scene
 
 
+@pytest.mark.slow
 def test_settings_policy_and_rejections_are_recorded(generated: ScenarioSet, actor) -> None:
     assert generated.policy_hash == state_dict_hash(actor.mu.state_dict())
     assert generated.protocol_hash == PROTOCOL.content_hash
@@ -249,6 +262,7 @@ def test_settings_policy_and_rejections_are_recorded(generated: ScenarioSet, act
     assert generated.settings["attempts"] == rejected + 10
 
 
+@pytest.mark.slow
 def test_scenarios_are_unique(generated: ScenarioSet) -> None:
     layouts = {tuple((o.x, o.y) for o in s.scene.obstacles) for s in all_scenarios(generated)}
     assert len(layouts) == 10

@@ -6,6 +6,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 ALLOWED_OUTSIDE_NAV = {"study", "study.errors", "study.config"}
 """The package root, the error hierarchy and the YAML loader (nav's own ``catalog.yaml``)."""
 
@@ -18,6 +20,7 @@ print(json.dumps(sorted(name for name in sys.modules if name.split(".")[0] == "s
 """
 
 
+@pytest.mark.subprocess
 def test_importing_every_nav_module_loads_nothing_of_the_study_above_it() -> None:
     result = subprocess.run(
         [sys.executable, "-c", LIST_STUDY_MODULES], capture_output=True, text=True, check=True

@@ -31,7 +31,7 @@ from study.protocol import load_protocol
 from study.recording.reader import read_table
 
 # Two real commands on a busy machine can pass pytest's 300 s default; each has its own timeout.
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(1200)]
+pytestmark = [pytest.mark.slow, pytest.mark.subprocess, pytest.mark.timeout(1200)]
 
 REPO = Path(__file__).resolve().parents[2]
 DISTRIBUTION = "immersive-xai-study"

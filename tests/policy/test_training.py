@@ -26,6 +26,7 @@ from study.policy.training import (
 from tests.policy.conftest import tiny_config
 
 
+@pytest.mark.slow
 def test_one_seed_gives_identical_actors_and_another_seed_does_not(
     tiny: TrainingConfig,
 ) -> None:
@@ -81,6 +82,7 @@ def test_smoke_run_ships_a_loadable_policy(tmp_path: Path) -> None:
     assert actions.shape == (32, 2) and np.all(np.abs(actions) <= 1.0)
 
 
+@pytest.mark.slow
 def test_curriculum_reaches_the_wrapped_env(tiny: TrainingConfig) -> None:
     stage = CurriculumStage(from_step=200, min_goal_distance=1.0, max_goal_distance=1.2)
     config = dataclasses.replace(tiny, curriculum=(stage,))
@@ -93,6 +95,7 @@ def test_curriculum_reaches_the_wrapped_env(tiny: TrainingConfig) -> None:
     env.close()
 
 
+@pytest.mark.slow
 def test_stop_request_ships_the_best_actor_labelled_as_stopped(
     tmp_path: Path, tiny: TrainingConfig
 ) -> None:
@@ -107,6 +110,8 @@ def test_stop_request_ships_the_best_actor_labelled_as_stopped(
     assert not (tmp_path / "policy.partial").exists()
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_a_second_run_into_the_same_folder_is_refused_while_the_first_runs(
     tmp_path: Path, tiny: TrainingConfig
 ) -> None:

@@ -104,6 +104,7 @@ def test_missing_adb_says_how_to_install_it(
 
 
 @pytest.mark.slow
+@pytest.mark.subprocess
 def test_serve_adb_without_adb_exits_with_the_reason(tmp_path: Path) -> None:
     env = {**os.environ, "PATH": str(tmp_path)}  # no adb anywhere
     result = subprocess.run(
@@ -143,6 +144,7 @@ def serve_until_console_line(tmp_path: Path, env: dict[str, str], *extra: str) -
 
 @pytest.mark.slow
 @pytest.mark.network
+@pytest.mark.subprocess
 def test_serve_https_adb_prints_the_page_and_reuses_the_kept_certificate(tmp_path: Path) -> None:
     from study.server.certificate import ensure_certificate, local_names
 

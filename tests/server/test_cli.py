@@ -19,7 +19,7 @@ from study.policy.network import ActorNetwork, save_policy
 from study.recording.reader import read_table
 from study.server.session import CONSENT_PENDING
 
-pytestmark = [pytest.mark.network, pytest.mark.slow]
+pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.subprocess]
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -32,7 +32,7 @@ from study.server.session import Session
 from tests.server.helpers import TOKEN, ScriptedHeadset, context, hello
 from tests.server.test_app import FAST, receive, run
 
-pytestmark = pytest.mark.network
+pytestmark = [pytest.mark.network, pytest.mark.subprocess]
 
 
 @pytest.fixture

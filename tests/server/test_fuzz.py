@@ -285,6 +285,7 @@ def fuzz_session(ctx: SessionContext, codec: Codec, root: Path, rng: random.Rand
     return run
 
 
+@pytest.mark.slow
 def test_no_frame_reaches_internal_error_and_the_session_still_plays(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

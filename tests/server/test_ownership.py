@@ -23,7 +23,7 @@ import pytest
 from study.server.errors import StudyBusyError
 from study.server.ownership import LOCK_FILE, StudyLock, live_holder
 
-pytestmark = [pytest.mark.network, pytest.mark.slow]
+pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.subprocess]
 
 REPO = Path(__file__).resolve().parents[2]
 HOLDER = Path(__file__).with_name("hold_study.py")

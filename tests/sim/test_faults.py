@@ -22,7 +22,7 @@ from tests.fixtures import reduced_protocol, synthetic_inputs
 
 REPO = Path(__file__).resolve().parents[2]
 
-pytestmark = [pytest.mark.network, pytest.mark.slow]
+pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.subprocess]
 
 
 def test_fifty_dropped_connections_lose_and_duplicate_nothing(tmp_path: Path) -> None:

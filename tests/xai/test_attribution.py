@@ -367,6 +367,7 @@ def test_ground_truth_rejects_bad_input() -> None:
         ground_truth([0.1, np.nan], ["o1", "o2"])
 
 
+@pytest.mark.subprocess
 def test_package_names_load_lazily_and_cli_imports_stay_light():
     import subprocess
     import sys

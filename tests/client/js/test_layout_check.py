@@ -27,7 +27,10 @@ SCRIPT = Path(__file__).with_name("placements.mjs")
 EYES = (1.5, 1.6, 1.75)
 ROBOT_RADIUS = 0.25
 ROBOT_HEIGHT = 0.4
-pytestmark = pytest.mark.skipif(NODE is None, reason="needs node (Debian: apt-get install nodejs)")
+pytestmark = [
+    pytest.mark.subprocess,
+    pytest.mark.skipif(NODE is None, reason="needs node (Debian: apt-get install nodejs)"),
+]
 
 
 def _scenarios() -> list[dict[str, Any]]:

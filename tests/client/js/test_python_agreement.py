@@ -24,7 +24,10 @@ from study.nav.kinematics import unicycle_step
 
 NODE = shutil.which("node")
 SCRIPT = Path(__file__).with_name("agreement.mjs")
-pytestmark = pytest.mark.skipif(NODE is None, reason="needs node (Debian: apt-get install nodejs)")
+pytestmark = [
+    pytest.mark.subprocess,
+    pytest.mark.skipif(NODE is None, reason="needs node (Debian: apt-get install nodejs)"),
+]
 
 
 def _fixtures(seed: int = 13, scenes: int = 12, poses: int = 25) -> list[dict]:
