@@ -19,16 +19,12 @@ from scipy.stats import rankdata
 from study.design import DEFAULT_SCENARIOS_PATH, ScenarioSet, load_scenarios, participant_plan
 from study.nav.geometry import Pose
 from study.nav.world import World
-from study.policy.network import DEFAULT_POLICY_DIR, LoadedPolicy, load_policy
+from study.policy.network import LoadedPolicy, load_policy
 from study.protocol import default_nav_settings, load_protocol
 from study.xai import Explainer, object_importance, postprocess, vanilla_gradient
 
 ORDERS_PATH = DEFAULT_SCENARIOS_PATH.parent / "orders.csv"
 PROTOCOL = load_protocol()
-
-pytestmark = pytest.mark.skipif(
-    not DEFAULT_SCENARIOS_PATH.is_file(), reason="no shipped data/design/scenarios.json yet"
-)
 
 
 @pytest.fixture(scope="module")
@@ -38,8 +34,6 @@ def shipped() -> ScenarioSet:
 
 @pytest.fixture(scope="module")
 def policy() -> LoadedPolicy:
-    if not (DEFAULT_POLICY_DIR / "policy.json").is_file():
-        pytest.skip("no shipped policy in data/policy yet")
     return load_policy()
 
 
@@ -57,6 +51,7 @@ def test_counts_sets_and_ids(shipped: ScenarioSet) -> None:
     assert len({s.id for s in (*shipped.study, *shipped.training)}) == 50
 
 
+@pytest.mark.slow
 def test_drives_replay_without_collision_and_ground_truth_matches(
     shipped: ScenarioSet, policy: LoadedPolicy
 ) -> None:
@@ -118,7 +113,6 @@ def test_sets_are_balanced_for_difficulty(shipped: ScenarioSet) -> None:
         assert entry["kruskal_p"] > 0.5, name
 
 
-@pytest.mark.skipif(not ORDERS_PATH.is_file(), reason="no shipped orders.csv yet")
 def test_orders_csv_is_the_plan_of_the_shipped_scenarios(shipped: ScenarioSet) -> None:
     rows = list(csv.DictReader(ORDERS_PATH.open(encoding="utf-8")))
     assert len(rows) == 96

@@ -11,7 +11,6 @@ import torch
 from study.errors import PolicyError
 from study.policy.network import (
     ACTOR_FILE,
-    DEFAULT_POLICY_DIR,
     METADATA_FILE,
     ActorNetwork,
     load_policy,
@@ -26,6 +25,7 @@ def random_actor(seed: int = 0) -> ActorNetwork:
     return ActorNetwork(17, 2, (256, 128, 64))
 
 
+@pytest.mark.slow
 def test_round_trip_keeps_parameters_and_metadata(tmp_path: Path) -> None:
     actor = random_actor()
     digest = save_policy(tmp_path, actor.mu.state_dict(), {"architecture": ARCHITECTURE, "seed": 3})
@@ -65,7 +65,6 @@ def test_wrong_architecture_is_a_policy_error(tmp_path: Path) -> None:
         load_policy(tmp_path)
 
 
-@pytest.mark.skipif(not (DEFAULT_POLICY_DIR / ACTOR_FILE).is_file(), reason="no policy shipped yet")
 def test_shipped_policy_loads_and_acts_in_range() -> None:
     policy = load_policy()
     assert policy.metadata["architecture"] == ARCHITECTURE

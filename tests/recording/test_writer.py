@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime as dt
 import json
 import signal
 import subprocess
@@ -158,10 +159,17 @@ def test_a_resume_knows_whether_consent_was_confirmed(tmp_path: Path) -> None:
 
 def test_the_session_clock_continues_across_a_resume(tmp_path: Path) -> None:
     recorder = open_new(tmp_path)
-    time.sleep(0.05)
+    assert recorder.now() < 60
     recorder.close()
+    # The session started a minute before the crash (its recorded start, not a wait here).
+    session_file = recorder.folder / "session.json"
+    session = json.loads(session_file.read_text())
+    started = dt.datetime.fromisoformat(session["started_at"].replace("Z", "+00:00"))
+    earlier = started - dt.timedelta(seconds=60)
+    session["started_at"] = earlier.isoformat().replace("+00:00", "Z")
+    session_file.write_text(json.dumps(session))
     resumed = SessionRecorder.open(tmp_path, "demo", "P001", resume=True)
-    assert resumed.now() >= 0.05
+    assert 60 <= resumed.now() < 3600
     resumed.close()
 
 
@@ -223,6 +231,7 @@ def test_out_of_scale_questionnaire_answers_are_refused(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.subprocess
 def test_a_killed_writer_leaves_every_finished_trial_readable(tmp_path: Path) -> None:
     """SIGKILL a recording subprocess at random moments and mid-write; what it finished stays."""
     script = Path(__file__).with_name("crash_writer.py")
@@ -350,6 +359,8 @@ def test_end_trial_fills_in_the_logged_times_the_outcome_leaves_null(tmp_path: P
     assert (row["t_shown"], row["t_start"], row["t_drive_end"]) == (1.0, 2.0, None)
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_a_session_imports_nothing_after_the_recorder_opens(tmp_path: Path) -> None:
     """An import mid-session holds the interpreter lock (pyarrow loads pandas on its first
     parquet write: seconds under load), so the server's event loop, heartbeats included,

@@ -116,6 +116,7 @@ async def lobby_server(tmp_path: Path, inputs: Any) -> Any:
     )
 
 
+@pytest.mark.network
 def test_the_console_chooses_starts_and_after_an_abort_starts_the_next(
     tmp_path: Path, inputs: Any
 ) -> None:
@@ -137,7 +138,8 @@ def test_the_console_chooses_starts_and_after_an_abort_starts_the_next(
         assert early["type"] == "refused" and early["code"] == "not_started"
         assert "console" in early["reason"]
         wait = asyncio.ensure_future(server.wait_done())
-        await asyncio.sleep(0.05)
+        for _ in range(10):  # let the waiter run up to what it waits on, with no clock
+            await asyncio.sleep(0)
         assert not wait.done()  # no session yet is not "every session is done"
 
         other = await hub.setup("propose", study="pilot", participant="p5")
@@ -195,6 +197,7 @@ def session_starts(folder: Path) -> list[tuple[str, dict[str, Any]]]:
     return [(e["source"], json.loads(e["payload"])) for e in events if e["kind"] == "session_start"]
 
 
+@pytest.mark.network
 def test_an_interrupted_session_is_resumed_from_the_console(tmp_path: Path, inputs: Any) -> None:
     ledger_dir = tmp_path / "ledger"
 
@@ -226,6 +229,7 @@ def test_an_interrupted_session_is_resumed_from_the_console(tmp_path: Path, inpu
     ]
 
 
+@pytest.mark.network
 def test_the_command_line_starts_through_the_same_sequence_with_resume_stated(
     tmp_path: Path, inputs: Any
 ) -> None:
@@ -259,6 +263,7 @@ def test_the_command_line_starts_through_the_same_sequence_with_resume_stated(
     assert [e.action for e in ledger.events()] == ["assign"]  # a resume assigns nothing
 
 
+@pytest.mark.network
 def test_an_interrupted_session_given_up_frees_its_number(tmp_path: Path, inputs: Any) -> None:
     ledger_file = tmp_path / "ledger" / "lobby.jsonl"
 
@@ -303,6 +308,7 @@ def test_an_interrupted_session_given_up_frees_its_number(tmp_path: Path, inputs
     assert controls == [{"action": "abort", "reason": "participant left", "interrupted": True}]
 
 
+@pytest.mark.network
 def test_a_second_server_of_the_study_is_refused_until_the_first_stops(
     tmp_path: Path, inputs: Any
 ) -> None:
@@ -330,6 +336,7 @@ def test_a_second_server_of_the_study_is_refused_until_the_first_stops(
     run(scenario())
 
 
+@pytest.mark.network
 def test_a_server_started_with_its_sessions_has_no_lobby(tmp_path: Path, inputs: Any) -> None:
     from study.server.launch import start_study_server
 
@@ -344,6 +351,8 @@ def test_a_server_started_with_its_sessions_has_no_lobby(tmp_path: Path, inputs:
     run(scenario())
 
 
+@pytest.mark.slow
+@pytest.mark.network
 def test_after_a_completed_session_the_next_participant_is_started(
     tmp_path: Path, inputs: Any
 ) -> None:

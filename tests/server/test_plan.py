@@ -17,12 +17,10 @@ from study.server.plan import (
 
 @pytest.fixture(scope="module")
 def scenario_set() -> ScenarioSet:
-    if not DEFAULT_SCENARIOS_PATH.is_file():
-        pytest.skip("no shipped scenario file")
     return load_scenarios(DEFAULT_SCENARIOS_PATH)
 
 
-def test_a_participant_walks_the_procedure_of_spec_8(scenario_set: ScenarioSet) -> None:
+def test_a_participant_walks_the_whole_session_procedure(scenario_set: ScenarioSet) -> None:
     protocol = load_protocol()
     design = participant_plan(7, scenario_set, scenario_set.seed)
     by_id = {s.id: s for s in (*scenario_set.training, *scenario_set.study)}

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import logging
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +14,7 @@ import pytest
 from study.recording.reader import read_table
 from study.server.launch import StudyInputs, confirm_consent, start_study_server
 from study.sim.headset import HeadsetStats
+from study.sim.headset import log as headset_log
 from study.sim.study import FleetSpec, dataset_problems, run_fleet
 
 pytestmark = pytest.mark.network
@@ -24,6 +28,26 @@ async def until_ok(hub: Any, action: str, reason: str) -> dict[str, Any]:
             return answer
         await asyncio.sleep(0.01)
     raise AssertionError(f"{action} was never accepted: {answer}")
+
+
+@contextlib.contextmanager
+def headset_told(words: str) -> Iterator[asyncio.Event]:
+    """An event set once the in-process virtual headset logs ``words`` (what it was told)."""
+    told = asyncio.Event()
+
+    class Listener(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            if words in record.getMessage():
+                told.set()
+
+    listener, level = Listener(), headset_log.level
+    headset_log.addHandler(listener)
+    headset_log.setLevel(logging.INFO)
+    try:
+        yield told
+    finally:
+        headset_log.removeHandler(listener)
+        headset_log.setLevel(level)
 
 
 def test_pause_resume_repeat_and_skip_keep_the_dataset_whole(
@@ -47,8 +71,9 @@ def test_pause_resume_repeat_and_skip_keep_the_dataset_whole(
         try:
             while len(list((folder / "trials").glob("*.parquet"))) < 3:
                 await asyncio.sleep(0.01)
-            await until_ok(server.hub, "pause", "adjusting the strap")
-            await asyncio.sleep(0.3)
+            with headset_told("paused by the server") as paused:
+                await until_ok(server.hub, "pause", "adjusting the strap")
+                await asyncio.wait_for(paused.wait(), timeout=30)
             await until_ok(server.hub, "resume", "strap fixed")
             await until_ok(server.hub, "repeat", "participant looked away")
             await until_ok(server.hub, "skip", "scene did not load")

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 import torch
 
-from study.errors import PolicyError
 from study.policy.network import ActorNetwork, load_policy
 
 
@@ -21,10 +20,7 @@ def actor(request: pytest.FixtureRequest) -> ActorNetwork:
     """Each test runs on the seeded random actor and on the shipped policy's actor."""
     if request.param == "random":
         return random_actor()
-    try:
-        return load_policy().actor
-    except PolicyError as exc:
-        pytest.skip(f"no shipped policy in data/policy/ yet ({exc})")
+    return load_policy().actor
 
 
 def random_states(n: int, seed: int = 1) -> np.ndarray:

@@ -10,6 +10,7 @@ import pytest
 from study.cli import main
 
 
+@pytest.mark.slow
 def test_figures_command_writes_figures_arrays_and_summary(tmp_path: Path) -> None:
     out = tmp_path / "xai"
     code = main(
@@ -32,11 +33,8 @@ def test_figures_command_reports_bad_input_in_one_line(tmp_path: Path, capsys) -
     assert "not found" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_figures_command_drives_the_study_scenarios(tmp_path: Path) -> None:
-    from study.design import DEFAULT_SCENARIOS_PATH
-
-    if not DEFAULT_SCENARIOS_PATH.is_file():
-        pytest.skip(f"no scenario file at {DEFAULT_SCENARIOS_PATH} yet")
     out = tmp_path / "xai"
     code = main(
         ["xai", "figures", "--random-actor", "--scenarios", "--steps", "2", "--examples", "1",
@@ -47,11 +45,8 @@ def test_figures_command_drives_the_study_scenarios(tmp_path: Path) -> None:
     assert summary["drives"] == 48 and summary["worlds"].startswith("study scenarios")
 
 
+@pytest.mark.slow
 def test_stability_command_writes_table_summary_and_plot(tmp_path: Path, capsys) -> None:
-    from study.design import DEFAULT_SCENARIOS_PATH
-
-    if not DEFAULT_SCENARIOS_PATH.is_file():
-        pytest.skip(f"no scenario file at {DEFAULT_SCENARIOS_PATH} yet")
     out = tmp_path / "stability"
     code = main(
         ["xai", "stability", "--random-actor", "--only", "T1", "S01", "--out", str(out)]
@@ -78,11 +73,8 @@ def test_stability_command_refuses_bad_grids_and_unknown_ids(capsys) -> None:
     assert "no scenario ['S99']" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_methods_command_compares_the_three_methods(tmp_path: Path) -> None:
-    from study.design import DEFAULT_SCENARIOS_PATH
-
-    if not DEFAULT_SCENARIOS_PATH.is_file():
-        pytest.skip(f"no scenario file at {DEFAULT_SCENARIOS_PATH} yet")
     out = tmp_path / "methods"
     assert main(["xai", "methods", "--random-actor", "--only", "T1", "--out", str(out)]) == 0
     report = json.loads((out / "methods.json").read_text())
