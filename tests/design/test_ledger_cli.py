@@ -102,6 +102,7 @@ def test_a_refused_complete_or_assign_leaves_no_ledger_file(
     assert not path.parent.exists()
 
 
+@pytest.mark.subprocess
 def test_a_reader_that_stops_early_gets_no_traceback(tmp_path: Path) -> None:
     import os
     import subprocess
