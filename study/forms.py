@@ -15,10 +15,26 @@ True
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any
+from typing import Any, Final
 
 from study.protocol import DemographicField, FreeformQuestion, Questionnaire
+
+MAX_ANSWER_BYTES: Final = 8_000
+"""The longest freeform answer (headset protocol, section 5): bytes of its text in the frame.
+
+Counted as :func:`answer_bytes` does, so a CJK character counts 3 and a line break 2.
+Every question at this length still fits a frame of the codec's ``MAX_FRAME_BYTES``."""
+
+
+def answer_bytes(text: str) -> int:
+    """Bytes ``text`` takes inside a JSON frame: UTF-8, escapes counted, quotes not.
+
+    >>> answer_bytes("abc"), answer_bytes("\\u4e2d\\u6587"), answer_bytes("a\\nb")
+    (3, 6, 4)
+    """
+    return len(json.dumps(text, ensure_ascii=False).encode("utf-8")) - 2
 
 
 def _coverage_problem(
@@ -86,4 +102,10 @@ def freeform_problem(
     for q in questions:
         if not isinstance(answers[q.id], str):
             return f"{q.id} must be a text, got {answers[q.id]!r}"
+        size = answer_bytes(answers[q.id])
+        if size > MAX_ANSWER_BYTES:
+            return (
+                f"the answer to {q.id} is {size} bytes long; "
+                f"shorten it to at most {MAX_ANSWER_BYTES} bytes"
+            )
     return None

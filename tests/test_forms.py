@@ -59,3 +59,34 @@ def test_freeform_answers_are_texts() -> None:
     assert freeform_problem(answers, PROTOCOL.freeform) == (
         f"{PROTOCOL.freeform[0].id} must be a text, got 3"
     )
+
+
+LONGEST = {
+    "ascii": "a" * 8_000,
+    "cjk": "\u4e2d" * 2_666 + "ab",  # 3 bytes each in UTF-8
+    "line breaks": "a\n" * 2_666 + "ab",  # a line break is 2 bytes in the frame
+}
+
+
+@pytest.mark.parametrize("text", LONGEST.values(), ids=LONGEST.keys())
+def test_a_freeform_answer_is_limited_in_bytes_and_every_one_at_the_limit_fits_a_frame(
+    text: str,
+) -> None:
+    import json
+
+    from study.forms import MAX_ANSWER_BYTES, answer_bytes
+    from study.server.codec import MAX_FRAME_BYTES, Codec, ProtocolViolation
+
+    assert answer_bytes(text) == MAX_ANSWER_BYTES
+    answers = {q.id: text for q in PROTOCOL.freeform}
+    assert freeform_problem(answers, PROTOCOL.freeform) is None
+    frame = json.dumps({"type": "freeform", "seq": 190, "answers": answers}, ensure_ascii=False)
+    assert len(frame.encode("utf-8")) <= MAX_FRAME_BYTES
+    decoded = Codec(rays=360, range_m=6.0).decode(frame)
+    assert not isinstance(decoded, ProtocolViolation), decoded
+    longer = {**answers, PROTOCOL.freeform[0].id: text + "x"}
+    problem = freeform_problem(longer, PROTOCOL.freeform)
+    assert problem == (
+        f"the answer to {PROTOCOL.freeform[0].id} is 8001 bytes long; "
+        "shorten it to at most 8000 bytes"
+    )

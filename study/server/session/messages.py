@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from study.forms import MAX_ANSWER_BYTES
 from study.nav.geometry import Pose
 from study.server.plan import FormItem, PlannedQuestionnaire, PlannedTrial
 from study.server.session.state import (
@@ -118,6 +119,7 @@ def phase_messages(ctx: SessionContext, state: SessionState) -> tuple[Message, .
             {
                 "type": "freeform_form",
                 "questions": [{"id": f.id, "text": f.text} for f in protocol.freeform],
+                "max_answer_bytes": MAX_ANSWER_BYTES,
             },
         )
     planned_trial, progress = current_trial(ctx, state)
