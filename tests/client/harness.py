@@ -391,16 +391,27 @@ def rank_trial(quest: Quest, played: Played, rng: random.Random) -> dict[str, An
 
 
 def answer_questionnaire(quest: Quest, played: Played, rng: random.Random) -> None:
-    """Answer each item as its panel comes (one item at a time), noting the answers."""
+    """Answer each item as its panel comes (one item at a time), send them, note the answers.
+
+    An item's scale can be pressed once it has stood a moment (the app's guard against a
+    double press); until then it offers no target, so the wait below covers it.
+    """
     answers: dict[str, int] = {}
     unanswered = (
         "x.targets().filter(t => t.id.startsWith('likert-'))"
         ".map(t => t.id.split('-')[1]).filter(item => !arg.includes(item))"
     )
+    send = "x.targets().some(t => t.id === 'send')"
     while True:
-        quest.wait_until(f"x.phase !== 'questionnaire' || {unanswered}.length > 0", list(answers))
+        quest.wait_until(
+            f"x.phase !== 'questionnaire' || {unanswered}.length > 0 || {send}", list(answers)
+        )
         if quest.phase != "questionnaire":
             break
+        if quest.has_target("button", "send"):  # the last screen: send, or go back
+            quest.point_and_pull("button", "send")
+            quest.wait_until(f"x.phase !== 'questionnaire' || !({send})")
+            continue
         item = quest.page.evaluate(
             f"arg => {{ const x = window.__xvr; return {unanswered}[0]; }}", list(answers)
         )

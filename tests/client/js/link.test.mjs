@@ -1,11 +1,12 @@
 // node --test tests/client/js/: the socket logic (study/client/static/js/link.js) against a
-// fake WebSocket and a manual clock: handshake, resend, ready, refusals, silence.
+// fake WebSocket and a manual clock, with the core answering (core.js): handshake, resend,
+// ready, refusals, silence.
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import { Link, PROTOCOL_VERSION, FALLBACK_PROTOCOL_VERSION } from '../../../study/client/static/js/link.js';
-import { Outbox } from '../../../study/client/static/js/outbox.js';
+import { HeadsetCore } from '../../../study/client/static/js/core.js';
 
-function harness(outbox = new Outbox()) {
+function harness(core = new HeadsetCore()) {
   const sockets = [];
   const timers = [];
   let now = 0;
@@ -39,7 +40,7 @@ function harness(outbox = new Outbox()) {
     deviceId: 'web-1',
     mode: 'desktop',
     userAgent: 'node',
-    outbox,
+    sessionId: () => core.sessionId,
     WebSocket: FakeSocket,
     now: () => now,
     setTimeout: (f, ms) => timers.push({ f, at: now + ms }) - 1,
@@ -48,9 +49,13 @@ function harness(outbox = new Outbox()) {
     },
     setInterval: () => 0,
     clearInterval: () => {},
-    onMessage: (m) => messages.push(m),
+    onMessage: (m) => {
+      messages.push(m);
+      for (const frame of core.receive(m, now).frames) link.send(frame);
+    },
     onStatus: (s) => statuses.push(s.status),
   });
+  const event = (message) => link.send(core.emit(message));
   const advance = (ms) => {
     now += ms;
     for (const t of timers) {
@@ -61,7 +66,7 @@ function harness(outbox = new Outbox()) {
       }
     }
   };
-  return { link, sockets, statuses, messages, advance, outbox };
+  return { link, sockets, statuses, messages, advance, core, event };
 }
 
 const WELCOME = { type: 'welcome', ack: 0, session_id: 's1', resumed: false, heartbeat_s: 1.0 };
@@ -86,8 +91,8 @@ test('after a drop the app says hello with the session and resends what is unack
   h.link.start();
   h.sockets[0].open();
   h.sockets[0].serve(WELCOME);
-  h.link.sendEvent({ type: 'demographics', answers: {} });
-  h.link.sendEvent({ type: 'instructions_done' });
+  h.event({ type: 'demographics', answers: {} });
+  h.event({ type: 'instructions_done' });
   h.sockets[0].serve({ type: 'ack', ack: 1 });
   h.sockets[0].close();
   assert.equal(h.link.status, 'reconnecting');
@@ -97,7 +102,7 @@ test('after a drop the app says hello with the session and resends what is unack
   assert.equal(h.sockets[1].sent[0].session_id, 's1');
   h.sockets[1].serve({ ...WELCOME, ack: 1, resumed: true });
   assert.deepEqual(h.sockets[1].sent.slice(1).map((f) => [f.type, f.seq]), [['instructions_done', 2], ['ready', undefined]]);
-  assert.equal(h.link.sendEvent({ type: 'a_press', trial_id: 'T1', attempt: 1 }).seq, 3);
+  assert.equal(h.core.emit({ type: 'a_press', trial_id: 'T1', attempt: 1 }).seq, 3);
 });
 
 test('not_started is retried every 2 s; bad_token is final', () => {
@@ -178,4 +183,24 @@ test('a stall of the page itself is not taken for a silent server', () => {
   h.advance(500);
   h.link.beat();
   assert.equal(h.link.status, 'connected');
+});
+
+test('the back-off and the silence rule are the ones the welcome says', () => {
+  const h = harness();
+  h.link.start();
+  h.sockets[0].open();
+  h.sockets[0].serve({ ...WELCOME, reconnect_delays_s: [0.2, 0.4], server_silence_s: 1.5 });
+  h.advance(1400);
+  h.link.beat();
+  assert.equal(h.link.status, 'connected');
+  h.advance(200); // 1.6 s without a frame: lost, by the welcome's 1.5 s
+  h.link.beat();
+  assert.equal(h.link.status, 'reconnecting');
+  h.advance(200);
+  assert.equal(h.sockets.length, 2);
+  h.sockets[1].close();
+  h.advance(399);
+  assert.equal(h.sockets.length, 2);
+  h.advance(1);
+  assert.equal(h.sockets.length, 3);
 });

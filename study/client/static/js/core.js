@@ -27,7 +27,8 @@ export class HeadsetCore {
    */
   constructor({ mode = 'desktop', saved = null } = {}) {
     this.mode = mode;
-    this.outbox = new Outbox(saved?.outbox ?? null);
+    // (a page of an earlier version stored the outbox alone)
+    this.outbox = new Outbox(saved?.outbox ?? (Array.isArray(saved?.events) ? saved : null));
     this.progress = saved?.progress ?? {}; // questionnaire answers given, by study/participant/block
     this.welcome = null;
     this.clockSpeed = 1.0;
@@ -158,8 +159,8 @@ export class HeadsetCore {
   }
 
   loadTrial(message) {
-    const rays = this.welcome?.lidar_rays ?? 360;
-    const range = this.welcome?.lidar_range_m ?? 6.0;
+    const rays = this.welcome.lidar_rays;
+    const range = this.welcome.lidar_range_m;
     const steps = message.drive_steps;
     const path = [];
     for (let i = 0; i <= steps; i += 1) path.push({ x: 0, y: 0, yaw: 0 });
@@ -228,7 +229,7 @@ export class HeadsetCore {
     if (!t) return;
     const k = message.step;
     if (k !== t.known || k >= t.steps) return; // the reply to a resent state
-    if (k === t.sentStep) this.roundTripMs = now - t.sentAt;
+    if (k === t.sentStep) this.roundTripMs = now - t.sentAt; // reported once, by result()
     unicycleStep(t.path[k], message.velocity.v, message.velocity.omega, t.dt, t.path[k + 1]);
     t.known = k + 1;
     if (t.message.visualisation.xai && message.importance) {
@@ -287,7 +288,7 @@ export class HeadsetCore {
     if (t && t.rankingEvent && message.reply_to === t.rankingEvent.seq) {
       if (message.code === 'too_early') {
         // The hold is measured from the server's halt: send a new ranking once it is over.
-        t.resendRankingAt = now + (1000 * (t.holdS ?? 1)) / this.clockSpeed;
+        t.resendRankingAt = now + (1000 * t.holdS) / this.clockSpeed;
       } else if (message.code !== 'seq_conflict') {
         t.rankingSent = false;
         t.notice = `Not accepted: ${message.reason}`;
@@ -409,7 +410,7 @@ export class HeadsetCore {
       q.answers[item.id] = value;
       this.progress[this.progressKey(q.form.block)] = { ...q.answers };
       this.showItem(q, q.index + 1, now);
-    } else if (target.id === 'back' && q.index > 0) {
+    } else if ((target.id === 'back' || (target.kind === 'key' && target.id === 'b')) && q.index > 0) {
       this.showItem(q, q.index - 1, now);
     } else if ((target.id === 'confirm' || target.id === 'send') && q.index >= items.length) {
       q.sent = true;
@@ -535,7 +536,9 @@ export class HeadsetCore {
   }
 
   result(frames, now) {
-    return { frames, view: this.view(now) };
+    const roundTripMs = this.roundTripMs ?? null;
+    this.roundTripMs = null;
+    return { frames, view: this.view(now), roundTripMs };
   }
 
   /** A read-only snapshot of what the screens show (frozen at its top level). */
@@ -555,6 +558,7 @@ export class HeadsetCore {
       pause: this.pause,
       endReason: this.endReason,
       trainingTrials: this.instructions?.training_trials ?? null,
+      robotRadiusM: this.welcome?.robot_radius_m ?? null, // (a 1.3 server sends none)
       instructionsSent: this.instructionsSent || this.outbox.pending('instructions_done'),
       trial: t && t.shown ? t : null,
       questionnaire: q && (phase === 'questionnaire' || behind === 'questionnaire') ? Object.freeze({ ...q, item: q.form.items[q.index] ?? null, total: q.form.items.length, armed: q.armedAt === null || now >= q.armedAt, acked: q.sent && !this.outbox.pending('questionnaire', { block: q.form.block }) }) : null,

@@ -1,6 +1,7 @@
 // The 2-D pages (demographics, freeform): ordinary HTML forms, so the Quest Browser's
-// system keyboard works. `showForm` fills `container` and calls `onSubmit(answers)` once
-// every field is valid; it names what is missing otherwise.
+// system keyboard works. `showDemographics` and `showFreeform` fill `container` and call
+// `onSubmit(answers)` once every field is valid; they name what is missing otherwise.
+import { answerBytes } from './answers.js';
 
 function el(tag, attrs = {}, ...children) {
   const node = document.createElement(tag);
@@ -76,25 +77,57 @@ export function showDemographics(container, form, onSubmit) {
   container.append(f);
 }
 
-/** Freeform: one text area per question; an empty answer is allowed (the participant may decline). */
+/**
+ * Freeform: one text area per question; an empty answer is allowed (the participant may
+ * decline). Each box counts its answer against the protocol's limit (`max_answer_bytes`
+ * of the form: bytes, so a CJK character counts 3) and the form is not sent while one is over.
+ */
 export function showFreeform(container, form, onSubmit) {
   container.replaceChildren();
-  const f = el('form', { class: 'form', id: 'freeform-form', 'aria-labelledby': 'freeform-title' });
+  const limit = Number.isInteger(form.max_answer_bytes) ? form.max_answer_bytes : null;
+  const f = el('form', { class: 'form', id: 'freeform-form', novalidate: '', 'aria-labelledby': 'freeform-title' });
   f.append(el('h1', { id: 'freeform-title', text: 'Last questions' }), el('p', { class: 'muted', text: 'Answer in your own words. You may leave a box empty.' }));
+  const counters = [];
   for (const q of form.questions) {
     const row = el('div', { class: 'field' });
     row.append(el('label', { class: 'label', for: `ff-${q.id}`, text: q.text }));
-    row.append(el('textarea', { id: `ff-${q.id}`, name: q.id, rows: '4' }));
+    const box = el('textarea', { id: `ff-${q.id}`, name: q.id, rows: '4', 'aria-describedby': `ff-${q.id}-count` });
+    row.append(box);
+    if (limit !== null) {
+      const counter = el('p', { class: 'counter muted', id: `ff-${q.id}-count`, 'aria-live': 'polite' });
+      const count = () => {
+        const used = answerBytes(box.value);
+        counter.textContent = used > limit ? `${used} of ${limit} bytes: too long by ${used - limit}` : `${used} of ${limit} bytes`;
+        counter.classList.toggle('over', used > limit);
+        return used <= limit;
+      };
+      box.addEventListener('input', count);
+      count();
+      counters.push(count);
+      row.append(counter);
+    }
     f.append(row);
   }
-  f.append(el('button', { type: 'submit', class: 'primary', id: 'freeform-submit', text: 'Send answers' }));
+  const problem = el('p', { class: 'problem', id: 'form-problem', role: 'alert' });
+  f.append(problem, el('button', { type: 'submit', class: 'primary', id: 'freeform-submit', text: 'Send answers' }));
   f.addEventListener('submit', (event) => {
     event.preventDefault();
+    if (!counters.map((count) => count()).every(Boolean)) {
+      problem.textContent = 'An answer is too long: please shorten it (the counter under each box says by how much).';
+      return;
+    }
+    problem.textContent = '';
     const answers = {};
     for (const q of form.questions) answers[q.id] = f.querySelector(`#ff-${CSS.escape(q.id)}`).value;
     onSubmit(answers);
   });
   container.append(f);
+}
+
+/** Show why the server did not take the form's answers (empty: nothing to show). */
+export function showFormProblem(container, text) {
+  const problem = container.querySelector('#form-problem');
+  if (problem && text) problem.textContent = text;
 }
 
 function slug(text) {

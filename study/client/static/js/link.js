@@ -1,12 +1,15 @@
-// The socket to /ws/headset: handshake, outbox resend, heartbeats with their round trip,
-// silence detection and reconnect with back-off (protocol sections 2-4). No DOM: the
-// WebSocket class, the clock and the timers are passed in, so node can test it.
+// The socket to /ws/headset: hello, heartbeats with their round trip, silence detection and
+// reconnect with back-off (protocol sections 2-4). What to send after a welcome (the
+// outbox's resend, then ready) is the core's answer to it (core.js). No DOM: the WebSocket
+// class, the clock and the timers are passed in, so node can test it.
 
 export const PROTOCOL_VERSION = '1.3.0';
 export const FALLBACK_PROTOCOL_VERSION = '1.2.0';
 export const APP_VERSION = 'xvr-web-0.1.0';
-export const RECONNECT_DELAYS_S = [0.5, 1.0, 2.0];
-export const SERVER_SILENCE_S = 3.0;
+// The server says its back-off and silence rule in the welcome (since 1.4.0); these are
+// the protocol's values for the first connection and for a 1.3 server, which sends neither.
+export const DEFAULT_RECONNECT_DELAYS_S = [0.5, 1.0, 2.0];
+export const DEFAULT_SERVER_SILENCE_S = 3.0;
 export const NOT_STARTED_RETRY_S = 2.0;
 
 /** Refusals after which the app connects again by itself (the others are final). */
@@ -26,13 +29,12 @@ export const REFUSAL_WORDS = {
 
 export class Link {
   /**
-   * options: url, token, deviceId, mode, userAgent, outbox, WebSocket (class),
-   * now() (ms, monotonic), setTimeout/clearTimeout/setInterval/clearInterval,
-   * onMessage(message), onStatus({status, refusal}), onSent(frameObject).
+   * options: url, token, deviceId, mode, userAgent, sessionId() (the last welcome's, or
+   * null), WebSocket (class), now() (ms, monotonic), setTimeout/clearTimeout/setInterval/
+   * clearInterval, onMessage(message), onStatus({status, refusal}).
    */
   constructor(options) {
     this.o = options;
-    this.outbox = options.outbox;
     this.ws = null;
     this.status = 'idle';
     this.failures = 0;
@@ -65,7 +67,7 @@ export class Link {
       app_version: APP_VERSION,
       device_id: this.o.deviceId,
       token: this.o.token,
-      session_id: this.outbox.sessionId,
+      session_id: this.o.sessionId(),
       participant: null,
     };
     if (this.version !== FALLBACK_PROTOCOL_VERSION) {
@@ -124,15 +126,11 @@ export class Link {
       this.failures = 0;
       this.welcome = message;
       this.heartbeatS = Number(message.heartbeat_s) || 1.0;
-      const resend = this.outbox.welcome(message);
-      this.o.onMessage(message);
-      for (const event of resend) this.sendRaw(event);
-      this.sendRaw({ type: 'ready' });
       this.setStatus('connected');
+      this.o.onMessage(message); // the app sends the core's answer: the resent events, ready
       this.startBeats();
       return;
     }
-    if (Number.isInteger(message.ack)) this.outbox.acknowledge(message.ack);
     if (message.type === 'heartbeat_ack') {
       const sentAt = this.pendingBeats.get(message.t);
       if (sentAt !== undefined) {
@@ -143,17 +141,15 @@ export class Link {
     this.o.onMessage(message);
   }
 
-  /** Send an event: emitted into the outbox (seq), sent now if the link is up. */
-  sendEvent(message) {
-    const event = this.outbox.emit(message);
-    if (this.status === 'connected') this.sendRaw(event);
-    return event;
+  /** Send a frame if the link is up (an event that is not sent waits in the core's outbox). */
+  send(frame) {
+    if (this.status !== 'connected') return false;
+    return this.sendRaw(frame);
   }
 
   sendRaw(frame) {
     if (!this.ws || this.ws.readyState !== 1) return false;
     this.ws.send(JSON.stringify(frame));
-    if (this.o.onSent) this.o.onSent(frame);
     return true;
   }
 
@@ -163,15 +159,27 @@ export class Link {
     this.nextBeatAt = 0;
   }
 
+  /** Back-off between reconnects (s): the welcome's, else the protocol's. */
+  get reconnectDelaysS() {
+    const delays = this.welcome?.reconnect_delays_s;
+    return Array.isArray(delays) && delays.length ? delays : DEFAULT_RECONNECT_DELAYS_S;
+  }
+
+  /** Seconds without a server frame that count as a lost connection: the welcome's, else 3. */
+  get serverSilenceS() {
+    return Number(this.welcome?.server_silence_s) > 0 ? Number(this.welcome.server_silence_s) : DEFAULT_SERVER_SILENCE_S;
+  }
+
   beat() {
     const now = this.o.now();
+    const silenceMs = this.serverSilenceS * 1000;
     // A page whose own thread stalled (a long frame, a screenshot, a busy CPU) has not
     // been listening: frames may wait in the socket. Count silence from its return.
-    if (this.lastBeatCall !== undefined && now - this.lastBeatCall > (SERVER_SILENCE_S * 1000) / 2) {
-      this.lastFrameAt = Math.max(this.lastFrameAt, now - (SERVER_SILENCE_S * 1000) / 2);
+    if (this.lastBeatCall !== undefined && now - this.lastBeatCall > silenceMs / 2) {
+      this.lastFrameAt = Math.max(this.lastFrameAt, now - silenceMs / 2);
     }
     this.lastBeatCall = now;
-    if (this.ws && now - this.lastFrameAt > SERVER_SILENCE_S * 1000) {
+    if (this.ws && now - this.lastFrameAt > silenceMs) {
       // 3 s without a frame from the server: the connection is lost (protocol section 3).
       const ws = this.ws;
       this.closed(ws);
@@ -215,7 +223,8 @@ export class Link {
   }
 
   scheduleReconnect() {
-    const delay = RECONNECT_DELAYS_S[Math.min(this.failures, RECONNECT_DELAYS_S.length - 1)];
+    const delays = this.reconnectDelaysS;
+    const delay = delays[Math.min(this.failures, delays.length - 1)];
     this.failures += 1;
     this.setStatus(this.welcome ? 'reconnecting' : 'connecting');
     this.retryTimer = this.o.setTimeout(() => this.connect(), delay * 1000);

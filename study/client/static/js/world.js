@@ -4,6 +4,7 @@
 import * as THREE from 'three';
 import { labelTexture } from './text.js';
 
+/** The robot's radius when the server does not say it (welcome.robot_radius_m, since 1.4.0). */
 export const ROBOT_RADIUS = 0.25;
 export const LIDAR_HEIGHT = 0.42;
 const OUTLINE_MIN_M = 0.015;
@@ -194,7 +195,7 @@ class OutlineBand {
 
 /** Everything of one trial's scenario, under `root` (the world frame). */
 export class TrialScene {
-  constructor(root, scenario, rays = 360, rangeM = 6.0) {
+  constructor(root, scenario, rays = 360, rangeM = 6.0, robotRadiusM = ROBOT_RADIUS) {
     this.group = new THREE.Group();
     root.add(this.group);
     this.rays = rays;
@@ -227,7 +228,7 @@ export class TrialScene {
     this.goal.add(torus);
     toThree(scenario.goal.x, scenario.goal.y, 0, this.goal.position);
     this.group.add(this.goal);
-    this.robot = makeRobot();
+    this.robot = makeRobot(robotRadiusM);
     this.group.add(this.robot);
     // robot -> goal line (2 vertices, updated in place)
     this.goalLinePositions = new Float32Array(6);
@@ -389,16 +390,16 @@ function partsOf(model) {
   return parts;
 }
 
-function makeRobot() {
+function makeRobot(radius) {
   const robot = new THREE.Group();
-  const body = cylinder(ROBOT_RADIUS, ROBOT_RADIUS, 0.3, material(0xe5e7eb, { roughness: 0.4 }), 0.18, 40);
+  const body = cylinder(radius, radius, 0.3, material(0xe5e7eb, { roughness: 0.4 }), 0.18, 40);
   robot.add(body);
-  const bumper = cylinder(ROBOT_RADIUS * 1.02, ROBOT_RADIUS * 1.02, 0.05, material(0x374151), 0.06, 40);
+  const bumper = cylinder(radius * 1.02, radius * 1.02, 0.05, material(0x374151), 0.06, 40);
   robot.add(bumper);
   // heading marker: a blue wedge on top pointing along the robot's +x (its heading)
   const marker = new THREE.Mesh(new THREE.ConeGeometry(0.07, 0.2, 16), material(0x2563eb, { emissive: 0x1d4ed8, emissiveIntensity: 0.5 }));
   marker.rotation.z = -Math.PI / 2;
-  marker.position.set(ROBOT_RADIUS * 0.55, 0.35, 0);
+  marker.position.set(radius * 0.55, 0.35, 0);
   robot.add(marker);
   const puck = cylinder(0.07, 0.07, 0.06, material(0x111827, { roughness: 0.3 }), LIDAR_HEIGHT - 0.03, 24);
   robot.add(puck);
