@@ -5,7 +5,7 @@ import { REFUSAL_WORDS } from '../link.js';
 const FORMS = new Set(['demographics', 'freeform']);
 
 /** The big panel in VR while a typed form waits on the 2-D page. */
-export function formNotice(view) {
+export function formNotice() {
   return { big: { kicker: 'Please take off the headset', title: 'A short form on the screen', body: 'The next questions need typing. They are on the page in the browser; afterwards, enter VR again.' } };
 }
 
