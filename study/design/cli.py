@@ -132,6 +132,14 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
                 action="store_true",
                 help="assign --participant even if in progress or completed (needs --reason)",
             )
+            sub.add_argument(
+                "--skip-interrupted",
+                default=None,
+                metavar="REASON",
+                help="hand out the next number although a number is still in progress (an "
+                "interrupted session), for the reason given, recorded in the audit trail "
+                "(default: refused until it is resumed or aborted)",
+            )
         if name in ("complete", "abort"):
             sub.add_argument("participant", help="participant, e.g. P007 or 7")
         if name in ("assign", "abort"):
@@ -293,7 +301,9 @@ def run_ledger(args: argparse.Namespace) -> int:
 
     protocol = load_protocol(args.protocol or DEFAULT_PROTOCOL_PATH)
     conditions = tuple(c.name for c in protocol.conditions)
-    ledger = Ledger(args.ledger or default_ledger_path(ledger_study(args, protocol.name)))
+    study = ledger_study(args, protocol.name)
+    order_count = len(block_orders(len(conditions)))
+    ledger = Ledger(args.ledger or default_ledger_path(study), order_count=order_count)
     action = args.ledger_action
     given = getattr(args, "participant", None)
     participant = 0 if given is None else parse_participant_number(given)
@@ -301,8 +311,12 @@ def run_ledger(args: argparse.Namespace) -> int:
         if given is None:
             if args.force:
                 raise DesignError("--force applies to --participant N only")
-            participant = ledger.assign_next()
+            participant = ledger.assign_next(study=study, skip_interrupted=args.skip_interrupted)
         else:
+            if args.skip_interrupted is not None:
+                raise DesignError(
+                    "--skip-interrupted applies to the next number only, not --participant N"
+                )
             participant = ledger.assign(participant, force=args.force, reason=args.reason)
         order = " > ".join(block_order(participant, conditions))
         print(f"participant {participant}: block order {order} (ledger {ledger.path})")
@@ -326,7 +340,6 @@ def run_ledger(args: argparse.Namespace) -> int:
                 f"  {p:4d}  {record.status.value:<12} assigned {record.assignments}x, "
                 f"completed {record.completions}x, aborted {record.aborts}x"
             )
-        order_count = len(block_orders(len(conditions)))
         for index, holders in uncovered_orders(state, order_count):
             held = (
                 f"participant {', '.join(map(str, holders))} is still in progress: resume it "

@@ -8,9 +8,16 @@ The ledger is an append-only audit trail, one JSON object per line::
 with ``action`` one of ``assign``, ``complete``, ``abort``. Its state is derived
 by replaying the trail (:func:`replay`); nothing is ever rewritten. Rules:
 
-- :meth:`Ledger.assign_next` hands out the smallest participant number that
-  is neither completed nor in progress, so only completed sessions use up an
-  order and an aborted session frees its number for the next person.
+- :meth:`Ledger.assign_next` hands out a number that is neither completed nor
+  in progress, so only completed sessions use up an order and an aborted
+  session frees its number for the next person: the smallest one whose block
+  order has the fewest completed sessions (:meth:`LedgerState.next_participant`).
+  A number left in progress by a crash thus has its order run by the first
+  number of that order handed out later, not skipped: 24 completed sessions
+  always cover the 24 orders.
+- While a number is in progress (an interrupted session), the next number is
+  handed out only when asked to skip it with a reason, recorded in the trail
+  (:func:`check_next`): the interrupted session is resumed or aborted first.
 - Assigning a participant who is in progress or completed is an error unless
   forced with a reason (recorded in the trail).
 - Only a participant in progress can be completed or aborted; an abort needs a reason.
@@ -37,6 +44,7 @@ from typing import IO, Literal
 
 from study import data_root
 from study.design.errors import LedgerError
+from study.participants import participant_label
 
 STUDY_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
 """A study name is a folder name: letters, digits, ``_`` and ``-``, at most 64."""
@@ -79,6 +87,9 @@ class LedgerState:
     """The ledger's state: a record per participant number that appears in the trail."""
 
     records: dict[int, ParticipantRecord]
+    order_count: int = 1
+    """How many counterbalanced block orders the study has; participant ``p`` runs order
+    ``(p - 1) mod order_count``. 1: no orders known, the smallest free number is next."""
 
     def status(self, participant: int) -> Status:
         record = self.records.get(participant)
@@ -93,14 +104,28 @@ class LedgerState:
         return tuple(sorted(p for p, r in self.records.items() if r.status is Status.IN_PROGRESS))
 
     def next_participant(self) -> int:
-        """The smallest participant number that is neither completed nor in progress."""
-        p = 1
+        """The free number (neither completed nor in progress) that runs the block order with
+        the fewest completed sessions; the smallest such number.
+
+        With nothing in progress that is the smallest free number. With number 5 of 24
+        orders left in progress by a crash and 1-4 and 6-24 completed, it is 29: order 4
+        again, not number 25's order 0 a second time.
+        """
+        runs = [0] * self.order_count
+        for p in self.completed:
+            runs[(p - 1) % self.order_count] += 1
+        fewest = min(runs)
+        orders = [order for order in range(self.order_count) if runs[order] == fewest]
+        return min(self._first_free(order + 1) for order in orders)
+
+    def _first_free(self, p: int) -> int:
+        """The smallest free number from ``p`` on that runs ``p``'s block order."""
         while self.status(p) is not Status.FREE:
-            p += 1
+            p += self.order_count
         return p
 
 
-def replay(events: Iterable[LedgerEvent]) -> LedgerState:
+def replay(events: Iterable[LedgerEvent], *, order_count: int = 1) -> LedgerState:
     """Derive the state from the trail; the last event decides, a completion is never undone.
 
     A participant is in progress after an ``assign`` until its ``complete`` or
@@ -120,7 +145,7 @@ def replay(events: Iterable[LedgerEvent]) -> LedgerState:
         else:
             status = Status.COMPLETED if completions else Status.FREE
         records[p] = ParticipantRecord(status, assignments, completions, aborts)
-    return LedgerState(records)
+    return LedgerState(records, order_count)
 
 
 def check_assign(state: LedgerState, participant: int, *, force: bool, reason: str | None) -> None:
@@ -135,6 +160,50 @@ def check_assign(state: LedgerState, participant: int, *, force: bool, reason: s
             f"if this is intended (e.g. re-running lost data) force it with a reason: "
             f"--force --reason TEXT"
         )
+
+
+SKIP_OPTION = "--skip-interrupted REASON"
+"""How the command line asks to hand out the next number while one is in progress."""
+
+
+def in_progress_problem(state: LedgerState, study: str, skip: str = SKIP_OPTION) -> str | None:
+    """Why the next number is not handed out now (numbers left in progress), or None.
+
+    Names each interrupted participant and how to resume or abort it, and ``skip``.
+    """
+    waiting = state.in_progress
+    if not waiting:
+        return None
+    first = waiting[0]
+    names = ", ".join(participant_label(p) for p in waiting)
+    verb = "is" if len(waiting) == 1 else "are"
+    return (
+        f"{names} {verb} still in progress in the order ledger of {study} (an interrupted "
+        f"session): resume it (xvr serve --study {study} --participant {first} --resume, or "
+        f"Resume in the console) or abort it (Abort in the console, or xvr design abort {first} "
+        f"--study {study} --reason TEXT), so its block order is run; to hand out the next "
+        f"number anyway, pass {skip}"
+    )
+
+
+def check_next(state: LedgerState, study: str, skip_interrupted: str | None) -> None:
+    """Raise :class:`LedgerError` unless the next number may be handed out now.
+
+    ``skip_interrupted``: the reason to hand it out although a number is in progress.
+    """
+    if skip_interrupted is not None and not skip_interrupted.strip():
+        raise LedgerError("--skip-interrupted needs a reason for the audit trail")
+    problem = in_progress_problem(state, study)
+    if problem is not None and skip_interrupted is None:
+        raise LedgerError(problem)
+
+
+def skip_note(state: LedgerState, skip_interrupted: str | None) -> str | None:
+    """The reason recorded with a number handed out past the numbers in progress, or None."""
+    if skip_interrupted is None or not state.in_progress:
+        return None
+    skipped = ", ".join(participant_label(p) for p in state.in_progress)
+    return f"skipped the interrupted {skipped}: {skip_interrupted.strip()}"
 
 
 def check_finish(state: LedgerState, participant: int, action: Action, reason: str | None) -> None:
@@ -213,9 +282,12 @@ class Ledger:
         Returns the ISO-8601 time stamped on each event (UTC now by default).
     """
 
-    def __init__(self, path: str | Path, *, clock: Callable[[], str] = _now) -> None:
+    def __init__(
+        self, path: str | Path, *, clock: Callable[[], str] = _now, order_count: int = 1
+    ) -> None:
         self.path = Path(path)
         self.clock = clock
+        self.order_count = order_count
 
     def events(self) -> list[LedgerEvent]:
         """The trail as recorded (empty if the file does not exist yet)."""
@@ -225,20 +297,32 @@ class Ledger:
             return list(self._parse(handle))
 
     def state(self) -> LedgerState:
-        return replay(self.events())
+        return replay(self.events(), order_count=self.order_count)
 
-    def assign_next(self) -> int:
-        """Assign and return the next free participant number."""
+    def assign_next(self, *, study: str = "", skip_interrupted: str | None = None) -> int:
+        """Assign and return the next participant number (:meth:`LedgerState.next_participant`).
+
+        Refused while a number is in progress, unless ``skip_interrupted`` gives the reason
+        (recorded with the assignment); ``study`` names the study in the refusal.
+        """
+        name = study or self.path.stem
+        check_next(self.state(), name, skip_interrupted)  # a refusal creates no file
         with self._locked() as handle:
-            participant = replay(self._parse(handle)).next_participant()
-            self._append(handle, LedgerEvent(self.clock(), "assign", participant))
+            state = replay(self._parse(handle), order_count=self.order_count)
+            check_next(state, name, skip_interrupted)
+            participant = state.next_participant()
+            event = LedgerEvent(
+                self.clock(), "assign", participant, skip_note(state, skip_interrupted)
+            )
+            self._append(handle, event)
         return participant
 
     def assign(self, participant: int, *, force: bool = False, reason: str | None = None) -> int:
         """Assign a chosen participant number (an error if taken, unless forced with a reason)."""
         check_assign(self.state(), participant, force=force, reason=reason)  # no file if refused
         with self._locked() as handle:
-            check_assign(replay(self._parse(handle)), participant, force=force, reason=reason)
+            state = replay(self._parse(handle), order_count=self.order_count)
+            check_assign(state, participant, force=force, reason=reason)
             event = LedgerEvent(self.clock(), "assign", participant, reason, force)
             self._append(handle, event)
         return participant
@@ -254,7 +338,8 @@ class Ledger:
     def _finish(self, participant: int, action: Action, reason: str | None) -> None:
         check_finish(self.state(), participant, action, reason)  # a refusal creates no file
         with self._locked() as handle:
-            check_finish(replay(self._parse(handle)), participant, action, reason)
+            state = replay(self._parse(handle), order_count=self.order_count)
+            check_finish(state, participant, action, reason)
             self._append(handle, LedgerEvent(self.clock(), action, participant, reason))
 
     @contextmanager

@@ -53,6 +53,14 @@ def add_parser(subparsers: Any) -> None:
         "--resume", action="store_true", help="continue a recorded session after its last trial"
     )
     parser.add_argument(
+        "--skip-interrupted",
+        default=None,
+        metavar="REASON",
+        help="with --participant next: start the next number although a session is still in "
+        "progress (interrupted), for the reason given, recorded in the ledger and the session "
+        "(default: refused until it is resumed or aborted, as the console proposes)",
+    )
+    parser.add_argument(
         "--data-dir", type=Path, default=None, help="recorded data (default: DATA_ROOT/raw)"
     )
     parser.add_argument(
@@ -142,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
 
     from study.console import add_console_routes
     from study.design import Ledger, default_ledger_path
+    from study.design.ledger import check_next, skip_note
     from study.protocol import load_protocol
     from study.server.adb import find_adb
     from study.server.launch import (
@@ -151,20 +160,19 @@ def run(args: argparse.Namespace) -> int:
         parse_participant,
         start_lobby_server,
     )
-    from study.server.lobby import candidate, check_study_name, recorded_status
+    from study.server.lobby import candidate, check_study_name, order_count, recorded_status
     from study.server.ownership import StudyLock
 
     logging.basicConfig(
         level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
     )
-    study = check_study_name(
-        load_protocol(args.protocol).name if args.study is None else args.study
-    )
+    protocol = load_protocol(args.protocol)
+    study = check_study_name(protocol.name if args.study is None else args.study)
 
     def ledger_path(name: str) -> Path:
         return Path(args.ledger) if args.ledger and name == study else default_ledger_path(name)
 
-    ledger = Ledger(ledger_path(study))
+    ledger = Ledger(ledger_path(study), order_count=order_count(protocol))
     inputs_from = {
         "protocol_path": args.protocol,
         "scenarios_path": args.scenarios,
@@ -186,16 +194,23 @@ def run(args: argparse.Namespace) -> int:
     }
     if args.participant is None and args.resume:
         raise_usage("--resume needs --participant: say whose session to continue")
+    from_ledger = args.participant is not None and args.participant.strip().lower() == "next"
+    if args.skip_interrupted is not None and not from_ledger:
+        raise_usage("--skip-interrupted applies to --participant next only")
     # Before anything is read or loaded: the port, and the study's owner (one process at a time).
     check_port(args.host, args.port, args.data_dir)
     lock = StudyLock.acquire(args.data_dir, study, host=args.host, port=args.port)
     participant: int | None = None
-    from_ledger = args.participant is not None and args.participant.strip().lower() == "next"
     source = (
         "next in the order ledger (--participant next)"
         if from_ledger
         else "--participant on the command line"
     )
+    skipped = None
+    if from_ledger:  # the console's rule: an interrupted session is resumed or aborted first
+        check_next(ledger.state(), study, args.skip_interrupted)
+        skipped = skip_note(ledger.state(), args.skip_interrupted)
+        source += "" if skipped is None else f"; {skipped}"
     if args.participant is not None:
         participant = (
             ledger.state().next_participant()
@@ -237,7 +252,12 @@ def run(args: argparse.Namespace) -> int:
         try:
             if participant is not None:
                 started = await lobby.start(
-                    study, str(participant), resume=args.resume, source=source, by="server"
+                    study,
+                    str(participant),
+                    resume=args.resume,
+                    source=source,
+                    by="server",
+                    ledger_reason=skipped,
                 )
         except BaseException:
             await server.stop()

@@ -57,6 +57,7 @@ class Lobby(TypingProtocol):
         resume: bool | None = None,
         source: str | None = None,
         by: str = "console",
+        ledger_reason: str | None = None,
     ) -> dict[str, Any]: ...
 
     async def abort_interrupted(

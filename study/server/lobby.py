@@ -30,6 +30,7 @@ from study.design.ledger import (
     default_ledger_path,
     study_name_problem,
 )
+from study.design.orders import block_orders
 from study.errors import StudyError
 from study.participants import participant_label
 from study.recording.reader import read_table
@@ -39,6 +40,7 @@ from study.server.opening import StudyInputs, note_start, open_runtime, parse_pa
 from study.server.ownership import StudyLock, busy_message, live_holder
 
 if TYPE_CHECKING:
+    from study.protocol import Protocol
     from study.server.app import StudyServer
     from study.server.hub import SessionHub
 
@@ -188,6 +190,11 @@ def candidate(
     )
 
 
+def order_count(protocol: Protocol) -> int:
+    """How many counterbalanced block orders ``protocol``'s conditions have (24 for four)."""
+    return len(block_orders(len(protocol.conditions)))
+
+
 def recorded_status(data_dir: Path, study: str, number: int) -> str | None:
     """The status in a participant's ``session.json``; None when nothing is recorded."""
     folder = participant_dir(data_dir, study, participant_label(number))
@@ -241,6 +248,10 @@ class SessionLobby:
         """The studies this server owns (:mod:`study.server.ownership`), held until it stops."""
         self._starting = asyncio.Lock()
 
+    def ledger(self, study: str) -> Ledger:
+        """The order ledger of ``study``, handing out numbers by this protocol's block orders."""
+        return Ledger(self.ledger_path(study), order_count=order_count(self.inputs.protocol))
+
     def own(self, study: str) -> StudyLock:
         """This server's lock of ``study``, taken now if not yet held (StudyBusyError if taken)."""
         lock = self.locks.get(study)
@@ -290,7 +301,7 @@ class SessionLobby:
     def interrupted(self, study: str) -> list[dict[str, Any]]:
         """Every number of ``study`` in progress in the ledger (interrupted ones first), with
         how far it got: none may stay in progress, or its block order goes unrun."""
-        ledger = Ledger(self.ledger_path(study)).state()
+        ledger = self.ledger(study).state()
         found = [self.progress(study, n) for n in ledger.in_progress]
         return [asdict(p) for p in sorted(found, key=lambda p: (not p.resumable, p.number))]
 
@@ -319,7 +330,7 @@ class SessionLobby:
             running = self.server.running()
             if running is not None:
                 raise LobbyError(f"the session of {running.participant} is running; end it first")
-            ledger = Ledger(self.ledger_path(name))
+            ledger = self.ledger(name)
             label = participant_label(number)
             if ledger.state().status(number) is not Status.IN_PROGRESS:
                 raise LobbyError(f"{label} of {name} is not in progress: nothing to abort")
@@ -370,7 +381,7 @@ class SessionLobby:
                 raise LobbyError(str(exc)) from None
         proposal = candidate(
             name,
-            Ledger(self.ledger_path(name)).state(),
+            self.ledger(name).state(),
             number,
             lambda n: recorded_status(self.data_dir, name, n),
             resume=resume,
@@ -410,6 +421,7 @@ class SessionLobby:
         resume: bool | None = None,
         source: str | None = None,
         by: str = "console",
+        ledger_reason: str | None = None,
     ) -> dict[str, Any]:
         """Open and start the session; returns its proposal (``moved_aside``: where an
         aborted recording of the number went, or None).
@@ -422,8 +434,10 @@ class SessionLobby:
         ``--resume`` given or not (a session it does not fit is refused);
         ``source`` replaces the proposal's description of where the participant
         came from; ``by`` is who started it (``console``, or ``server`` for the
-        command line). Refused (:class:`LobbyError`) while another session runs,
-        or when the participant cannot be started (:func:`admission_problem`).
+        command line); ``ledger_reason`` is recorded with the number's assignment in the
+        ledger (why it was handed out past an interrupted one). Refused (:class:`LobbyError`)
+        while another session runs, or when the participant cannot be started
+        (:func:`admission_problem`).
         """
         from study.recording.folders import set_aside_aborted
 
@@ -443,7 +457,7 @@ class SessionLobby:
                 proposal["source"] = source
             name, number, resume = proposal["study"], proposal["number"], proposal["resume"]
             self.own(name)
-            ledger = Ledger(self.ledger_path(name))
+            ledger = self.ledger(name)
             moved = None if resume else set_aside_aborted(Path(proposal["data_path"]))
             proposal["moved_aside"] = None if moved is None else str(moved)
             runtime = open_runtime(
@@ -455,7 +469,7 @@ class SessionLobby:
                 on_finish=ledger_updater(ledger),
             )
             if not resume:
-                ledger.assign(number)
+                ledger.assign(number, reason=ledger_reason)
             note_start(runtime, proposal["source"], by=by, resumed=resume)
             self.hub.study = name
             # Announced before the session's first events, so consoles fold it from scratch.

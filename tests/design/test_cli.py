@@ -136,7 +136,7 @@ def test_ledger_commands(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     ledger = ["--ledger", str(tmp_path / "l.jsonl")]
     assert main(["design", "assign", *ledger]) == 0
     assert "participant 1: block order None > XAI > Lidar > XAI+Lidar" in capsys.readouterr().out
-    assert main(["design", "assign", *ledger]) == 0
+    assert main(["design", "assign", "--skip-interrupted", "two rooms", *ledger]) == 0
     assert main(["design", "abort", "1", *ledger]) == 2
     assert "abort needs a reason" in capsys.readouterr().err
     assert main(["design", "abort", "1", "--reason", "sick", *ledger]) == 0

@@ -5,12 +5,21 @@ from __future__ import annotations
 import json
 import os
 import threading
+from collections import Counter
 from pathlib import Path
 
 import pytest
 
 from study.design.errors import LedgerError
-from study.design.ledger import Ledger, LedgerEvent, Status, default_ledger_path, replay
+from study.design.ledger import (
+    Ledger,
+    LedgerEvent,
+    LedgerState,
+    Status,
+    default_ledger_path,
+    replay,
+    uncovered_orders,
+)
 
 
 @pytest.fixture
@@ -18,29 +27,33 @@ def ledger(tmp_path: Path) -> Ledger:
     return Ledger(tmp_path / "ledger" / "study.jsonl", clock=lambda: "2026-12-13T09:00:00+00:00")
 
 
+PARALLEL = "two sessions at once, in two rooms"
+"""The reason to hand out a number while another is in progress (not interrupted: running)."""
+
+
 def lines(ledger: Ledger) -> list[dict]:
     return [json.loads(line) for line in ledger.path.read_text().splitlines()]
 
 
 def test_assign_next_hands_out_numbers_in_turn(ledger: Ledger) -> None:
-    assert [ledger.assign_next() for _ in range(3)] == [1, 2, 3]
+    assert [ledger.assign_next(skip_interrupted=PARALLEL) for _ in range(3)] == [1, 2, 3]
     assert ledger.state().in_progress == (1, 2, 3)
 
 
 def test_an_aborted_session_frees_its_number(ledger: Ledger) -> None:
     for _ in range(3):
-        ledger.assign_next()
+        ledger.assign_next(skip_interrupted=PARALLEL)
     ledger.mark_completed(1)
     ledger.mark_aborted(2, "headset battery died")
-    assert ledger.assign_next() == 2
-    assert ledger.assign_next() == 4
+    assert ledger.assign_next(skip_interrupted=PARALLEL) == 2
+    assert ledger.assign_next(skip_interrupted=PARALLEL) == 4
     state = ledger.state()
     assert state.completed == (1,) and state.in_progress == (2, 3, 4)
     assert state.records[2].assignments == 2 and state.records[2].aborts == 1
 
 
 def test_only_completed_sessions_use_up_orders(ledger: Ledger) -> None:
-    assert [ledger.assign_next() for _ in range(24)] == list(range(1, 25))
+    assert [ledger.assign_next(skip_interrupted=PARALLEL) for _ in range(24)] == list(range(1, 25))
     for p in range(1, 25):
         if p % 2:
             ledger.mark_completed(p)
@@ -145,10 +158,14 @@ def test_appends_are_fsynced(ledger: Ledger, monkeypatch: pytest.MonkeyPatch) ->
     assert len(synced) == 2
 
 
+def next_of(ledger: Ledger) -> int:
+    return ledger.assign_next(skip_interrupted=PARALLEL)
+
+
 def test_concurrent_consoles_never_share_a_number(ledger: Ledger) -> None:
     results: list[int] = []
     threads = [
-        threading.Thread(target=lambda: results.append(Ledger(ledger.path).assign_next()))
+        threading.Thread(target=lambda: results.append(next_of(Ledger(ledger.path))))
         for _ in range(8)
     ]
     for thread in threads:
@@ -182,3 +199,69 @@ def test_a_refused_action_creates_neither_file_nor_folder(ledger: Ledger) -> Non
     with pytest.raises(LedgerError, match="needs a reason"):
         ledger.assign(2, force=True)
     assert not ledger.path.parent.exists()
+
+
+def test_the_next_number_waits_for_an_interrupted_one_unless_skipped_with_a_reason(
+    tmp_path: Path,
+) -> None:
+    ledger = Ledger(tmp_path / "day1.jsonl", order_count=24)
+    assert ledger.assign_next() == 1  # P001's session then crashes: in progress
+    with pytest.raises(LedgerError) as refused:
+        ledger.assign_next(study="day1")
+    message = str(refused.value)
+    assert message.startswith("P001 is still in progress in the order ledger of day1")
+    assert "xvr serve --study day1 --participant 1 --resume" in message  # how to resume it
+    assert "xvr design abort 1 --study day1 --reason TEXT" in message  # how to abort it
+    assert "--skip-interrupted REASON" in message
+    with pytest.raises(LedgerError, match="needs a reason"):
+        ledger.assign_next(skip_interrupted=" ")
+    assert [e.action for e in ledger.events()] == ["assign"]  # refusals write nothing
+    assert ledger.assign_next(skip_interrupted="P001 comes back after lunch") == 2
+    assert ledger.events()[-1].reason == "skipped the interrupted P001: P001 comes back after lunch"
+
+
+def completed_orders(state: LedgerState) -> Counter[int]:
+    return Counter((p - 1) % 24 for p in state.completed)
+
+
+def test_a_crashed_number_left_in_progress_has_its_order_run_by_a_later_number(
+    tmp_path: Path,
+) -> None:
+    # The lab day of the order-ledger check: 24 completed sessions wanted; P005 crashes and
+    # is never resumed or aborted, so every later number is handed out past it.
+    ledger = Ledger(tmp_path / "day.jsonl", order_count=24)
+    handed_out = []
+    while len(ledger.state().completed) < 24:
+        skip = "P005 crashed; resumed later if they return" if ledger.state().in_progress else None
+        number = ledger.assign_next(skip_interrupted=skip)
+        handed_out.append(number)
+        if number != 5:
+            ledger.mark_completed(number)
+    state = ledger.state()
+    # Before: 25 came after 24, and its order 0 ran twice while order 4 never ran.
+    assert handed_out == [*range(1, 25), 29]
+    assert completed_orders(state) == Counter(range(24))  # each of the 24 orders once
+    assert uncovered_orders(state, 24) == [] and state.in_progress == (5,)
+    assert state.next_participant() == 25  # the second round starts where it would
+
+
+def test_a_crashed_number_given_up_is_the_next_one_handed_out(tmp_path: Path) -> None:
+    ledger = Ledger(tmp_path / "day.jsonl", order_count=24)
+    for _ in range(4):
+        ledger.mark_completed(ledger.assign_next())
+    assert ledger.assign_next() == 5  # and crashes
+    ledger.mark_aborted(5, "participant left after the crash")
+    assert ledger.assign_next() == 5  # its order, before number 6's
+
+
+def test_the_next_number_runs_the_order_with_the_fewest_completed_sessions() -> None:
+    def done(*numbers: int) -> list[LedgerEvent]:
+        return [LedgerEvent("t", a, p) for p in numbers for a in ("assign", "complete")]
+
+    assert replay(done(1, 2, 3), order_count=24).next_participant() == 4
+    assert replay(done(*range(1, 25)), order_count=24).next_participant() == 25
+    # 1-23 and 25 completed, 24 free (aborted): 24 runs the one order not yet run.
+    aborted = [LedgerEvent("t", "assign", 24), LedgerEvent("t", "abort", 24, "x")]
+    assert replay([*done(*range(1, 24), 25), *aborted], order_count=24).next_participant() == 24
+    # Without orders (order_count 1) it is the smallest free number, as before.
+    assert replay(done(2, 3)).next_participant() == 1

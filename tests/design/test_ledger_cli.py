@@ -121,3 +121,20 @@ def test_a_reader_that_stops_early_gets_no_traceback(tmp_path: Path) -> None:
     process.stdout.close()  # as `| head -1` does once it has its line: before xvr writes
     err = process.stderr.read().decode()
     assert process.wait(timeout=120) == 141 and err == ""  # 128 + SIGPIPE, as a C tool ends
+
+
+def test_assign_is_refused_while_a_participant_is_interrupted_unless_skipped(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ledger = ["--ledger", str(tmp_path / "l.jsonl"), "--study", "day1"]
+    assert run(["design", "assign", *ledger], capsys)[0] == 0  # P001, then interrupted
+    code, _, err = run(["design", "assign", *ledger], capsys)
+    assert code == 2 and "P001 is still in progress in the order ledger of day1" in err
+    assert "--participant 1 --resume" in err and "xvr design abort 1" in err
+    code, out, _ = run(["design", "assign", "--skip-interrupted", "returns later", *ledger], capsys)
+    assert code == 0 and out.startswith("participant 2: block order")
+    skipped = Ledger(tmp_path / "l.jsonl").events()[-1]
+    assert skipped.reason == "skipped the interrupted P001: returns later"
+    code, _, err = run(["design", "assign", "--participant", "5", "--skip-interrupted", "x",
+                        *ledger], capsys)  # fmt: skip
+    assert code == 2 and "--skip-interrupted applies to the next number only" in err
