@@ -32,7 +32,14 @@ from study.server.codec import (
     announced_protocol_version,
     encode,
 )
-from study.server.handshake import NOT_STARTED_REASON, ServerConfig, check_hello, version_problem
+from study.server.handshake import (
+    NOT_STARTED_REASON,
+    RECONNECT_DELAYS_S,
+    SERVER_SILENCE_S,
+    ServerConfig,
+    check_hello,
+    version_problem,
+)
 from study.server.hub import SessionHub
 from study.server.runtime import SessionRuntime, TakeoverRequest
 
@@ -231,6 +238,9 @@ class HeadsetEndpoint:
                     "timeout_s": self.config.timeout_s,
                     "max_frame_bytes": self.config.max_frame_bytes,
                     "clock_speed": ctx.clock_speed,
+                    "reconnect_delays_s": list(RECONNECT_DELAYS_S),
+                    "server_silence_s": SERVER_SILENCE_S,
+                    "robot_radius_m": protocol.nav.robot.radius_m,
                 }
             )
         )

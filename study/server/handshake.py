@@ -8,6 +8,7 @@ from __future__ import annotations
 import secrets
 import ssl
 from dataclasses import dataclass
+from typing import Final
 
 from study.server.codec import (
     MAX_FRAME_BYTES,
@@ -15,6 +16,14 @@ from study.server.codec import (
     Hello,
     RefusalCode,
 )
+
+RECONNECT_DELAYS_S: Final = (0.5, 1.0, 2.0)
+"""The headset's back-off between reconnects, then every last one (protocol section 4).
+
+Told in every ``welcome`` (``reconnect_delays_s``), so no headset app copies it."""
+
+SERVER_SILENCE_S: Final = 3.0
+"""Seconds without a frame from the server after which a headset reconnects (section 3)."""
 
 NOT_STARTED_REASON = (
     "no session has started yet: the experimenter starts it in the console "

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from study.nav.geometry import Pose
 
-PROTOCOL_VERSION: Final = "1.3.0"
+PROTOCOL_VERSION: Final = "1.4.0"
 """The protocol this server speaks (semver); see the handshake's version rule."""
 
 MAX_FRAME_BYTES: Final = 65_536

@@ -43,10 +43,11 @@ from study.protocol import (
     Protocol,
     load_protocol,
 )
+from study.server.handshake import RECONNECT_DELAYS_S
 from study.sim.errors import HeadsetRefusedError
 from study.sim.participant import SimulatedParticipant, TrialView
 
-PROTOCOL_VERSION = "1.3.0"
+PROTOCOL_VERSION = "1.4.0"
 APP_VERSION = "xvr-sim-0.1.0"
 CLIENT = {"mode": "sim", "user_agent": f"{APP_VERSION} (study.sim.headset, Python)"}
 """``hello.client`` of the virtual headset (recorded by the server)."""
@@ -142,6 +143,8 @@ class HeadsetCore:
         self.settings = settings or self.protocol.nav
         self.session_id: str | None = None
         self.clock_speed = 1.0  # welcome.clock_speed: the hold lasts hold_s / clock_speed
+        # welcome.reconnect_delays_s (a 1.3 server sends none: the protocol's back-off)
+        self.reconnect_delays_s: tuple[float, ...] = RECONNECT_DELAYS_S
         self.next_seq = 1
         self.acked = 0
         self.unacked: list[dict[str, Any]] = []
@@ -210,6 +213,9 @@ class HeadsetCore:
         self.last_refusal = None
         ack = int(message["ack"])
         self.clock_speed = float(message.get("clock_speed", 1.0))
+        delays = message.get("reconnect_delays_s")
+        if delays:
+            self.reconnect_delays_s = tuple(float(d) for d in delays)
         if not message["resumed"]:
             # Not this outbox's session (a new one, or a restarted server): the held events
             # are gone, and numbering goes on from ack + 1 (protocol 1.3.0, section 4).
@@ -451,10 +457,6 @@ class HeadsetOptions:
     max_reconnect_s: float = 60.0
 
 
-RECONNECT_DELAYS_S = (0.5, 1.0, 2.0)
-"""Back-off between reconnects (protocol section 4); then every 2 s."""
-
-
 async def run_headset(core: HeadsetCore, options: HeadsetOptions) -> HeadsetStats:
     """Play the session to its end (``done`` or ``aborted``), reconnecting after every drop."""
     import aiohttp
@@ -483,7 +485,8 @@ async def run_headset(core: HeadsetCore, options: HeadsetOptions) -> HeadsetStat
                     f"no connection to {options.url} for {options.max_reconnect_s:.0f} s; "
                     "is the server running?"
                 )
-            delay = RECONNECT_DELAYS_S[min(failures, len(RECONNECT_DELAYS_S) - 1)]
+            delays = core.reconnect_delays_s
+            delay = delays[min(failures, len(delays) - 1)]
             failures += 1
             # Waiting for the experimenter to start the session is not sped up.
             waiting = core.last_refusal in WAITING_REFUSALS

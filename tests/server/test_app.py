@@ -90,6 +90,10 @@ def test_a_session_runs_and_is_recorded_over_a_real_socket(tmp_path: Path) -> No
             await ws.send_str(hello())
             welcome = await receive(ws)
             assert welcome["type"] == "welcome" and welcome["participant"] == "P001"
+            # what the server decides reaches the headset, which copies none of it
+            assert welcome["reconnect_delays_s"] == [0.5, 1.0, 2.0]
+            assert welcome["server_silence_s"] == 3.0
+            assert welcome["robot_radius_m"] == ctx.protocol.nav.robot.radius_m
             await ws.send_str(json.dumps({"type": "ready"}))
             seen = await drive(ws, ScriptedHeadset(clock_speed=FAST))
             assert [m for m in seen if m["type"] == "error"] == []

@@ -201,3 +201,10 @@ def test_heartbeats_report_the_last_measured_round_trip() -> None:
     assert 4.0 <= second["rtt_ms"] < 1000.0
     check_schema(first)
     check_schema(second)
+
+
+def test_the_back_off_is_the_one_the_welcome_says() -> None:
+    core = make_core()
+    assert core.reconnect_delays_s == (0.5, 1.0, 2.0)  # a 1.3 server says none
+    core.handle({**welcome(), "reconnect_delays_s": [0.25, 4.0]})
+    assert core.reconnect_delays_s == (0.25, 4.0)

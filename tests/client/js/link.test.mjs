@@ -204,3 +204,16 @@ test('the back-off and the silence rule are the ones the welcome says', () => {
   h.advance(1);
   assert.equal(h.sockets.length, 3);
 });
+
+test('a 1.3 server that refuses the version is greeted as 1.3, with the client field', () => {
+  const h = harness();
+  h.link.start();
+  h.sockets[0].open();
+  assert.equal(h.sockets[0].sent[0].protocol_version, '1.4.0');
+  h.sockets[0].serve({ type: 'refused', code: 'version_mismatch', reason: 'the headset speaks protocol 1.4.0, this server 1.3.0' });
+  h.sockets[0].close();
+  h.advance(0);
+  h.sockets[1].open();
+  assert.equal(h.sockets[1].sent[0].protocol_version, '1.3.0');
+  assert.deepEqual(h.sockets[1].sent[0].client, { mode: 'desktop', user_agent: 'node' });
+});

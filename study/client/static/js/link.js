@@ -3,8 +3,10 @@
 // outbox's resend, then ready) is the core's answer to it (core.js). No DOM: the WebSocket
 // class, the clock and the timers are passed in, so node can test it.
 
-export const PROTOCOL_VERSION = '1.3.0';
-export const FALLBACK_PROTOCOL_VERSION = '1.2.0';
+export const PROTOCOL_VERSION = '1.4.0';
+/** The older protocols the app greets an older server with, newest first (1.2: no `client`). */
+export const OLDER_PROTOCOL_VERSIONS = ['1.3.0', '1.2.0'];
+export const FALLBACK_PROTOCOL_VERSION = OLDER_PROTOCOL_VERSIONS.at(-1);
 export const APP_VERSION = 'xvr-web-0.1.0';
 // The server says its back-off and silence rule in the welcome (since 1.4.0); these are
 // the protocol's values for the first connection and for a 1.3 server, which sends neither.
@@ -110,12 +112,14 @@ export class Link {
     }
     if (message.type === 'refused') {
       this.refusal = message;
-      const olderServer =
-        message.code === 'version_mismatch' ||
-        (message.code === 'hello_required' && /'client'/.test(String(message.reason)));
-      if (olderServer && this.version !== FALLBACK_PROTOCOL_VERSION) {
-        // a 1.2 server (no `client` field, no clock_speed): greet it as a 1.2 app once
-        this.version = FALLBACK_PROTOCOL_VERSION;
+      // An older server: greet it once more in the next older protocol (a 1.3 server
+      // refuses 1.4; a 1.2 server refuses the `client` field, or 1.3 itself).
+      let older = null;
+      const chain = [PROTOCOL_VERSION, ...OLDER_PROTOCOL_VERSIONS];
+      if (message.code === 'version_mismatch') older = chain[chain.indexOf(this.version) + 1] ?? null;
+      else if (message.code === 'hello_required' && /'client'/.test(String(message.reason)) && this.version !== FALLBACK_PROTOCOL_VERSION) older = FALLBACK_PROTOCOL_VERSION;
+      if (older) {
+        this.version = older;
         this.refusal = { ...message, retry: true };
       }
       this.o.onMessage(message);
