@@ -35,6 +35,7 @@ from study.nav.sensing import pooled_ray_index
 from study.server.controls import (
     CONTROL_ACTIONS,
     MAX_TEXT_CHARS,
+    NEEDS_DEVICE,
     NEEDS_NOTE,
     NEEDS_REASON,
     SETUP_ACTIONS,
@@ -53,6 +54,8 @@ class ControlRequest:
     reason: str | None = None
     note: str | None = None
     request_id: int | str | None = None
+    device_id: str | None = None
+    """The headset ``allow_takeover`` allows (the ``device_id`` of its takeover request)."""
 
 
 @dataclass(frozen=True)
@@ -114,7 +117,12 @@ def _control_request(message: Mapping[str, Any]) -> ControlRequest:
         raise ControlRequestError(f"'{action}' needs a reason; it is recorded in the event log")
     if action in NEEDS_NOTE and note is None:
         raise ControlRequestError("'note' needs the note's text")
-    return ControlRequest(action, reason, note, _request_id(message))
+    device_id = _optional_text(message, "device_id")
+    if action in NEEDS_DEVICE and device_id is None:
+        raise ControlRequestError(
+            f"'{action}' needs device_id: the headset to allow, as its takeover request names it"
+        )
+    return ControlRequest(action, reason, note, _request_id(message), device_id)
 
 
 def _setup_request(message: Mapping[str, Any]) -> SetupRequest:

@@ -62,6 +62,7 @@ class ConsoleHub(Protocol):
         reason: str | None = None,
         note: str | None = None,
         participant: str | None = None,
+        device_id: str | None = None,
     ) -> dict[str, Any]: ...
 
     async def setup(
@@ -261,6 +262,7 @@ class _ConsoleSocket:
                     reason=request.reason,
                     note=request.note,
                     participant=console.participant,
+                    device_id=request.device_id,
                 )
         except StudyError as exc:
             log.info("console %d: request refused: %s", console_id, exc)

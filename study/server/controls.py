@@ -27,8 +27,8 @@ class ControlAction(StrEnum):
 
 
 ALLOW_TAKEOVER: Final = "allow_takeover"
-"""Not a session action: the server lets the device last refused ``device_busy`` take the
-session over (headset protocol 1.3)."""
+"""Not a session action: the server lets the device named in the request's ``device_id``
+(one refused ``device_busy``) take the session over (headset protocol section 2)."""
 
 CONTROL_ACTIONS: Final[tuple[str, ...]] = (*(a.value for a in ControlAction), ALLOW_TAKEOVER)
 """Every action a console may send in a ``control`` request."""
@@ -41,6 +41,10 @@ ENDS_ATTEMPT: Final = frozenset({ControlAction.REPEAT, ControlAction.SKIP, Contr
 
 NEEDS_NOTE: Final = frozenset({ControlAction.NOTE})
 """Actions refused without the note's text."""
+
+NEEDS_DEVICE: Final = frozenset({ALLOW_TAKEOVER})
+"""Actions refused without ``device_id``: the headset the experimenter picked (one that asked
+for the session), so an approval never goes to whoever knocked last."""
 
 SETUP_ACTIONS: Final[tuple[str, ...]] = ("propose", "start", "abort")
 """What a console may ask before a session (``hub.setup``): what starting would do, start,
@@ -59,6 +63,7 @@ def control_vocabulary() -> dict[str, Any]:
         "actions": list(CONTROL_ACTIONS),
         "needs_reason": sorted(a.value for a in NEEDS_REASON),
         "needs_note": sorted(a.value for a in NEEDS_NOTE),
+        "needs_device": sorted(NEEDS_DEVICE),
         "ends_attempt": sorted(a.value for a in ENDS_ATTEMPT),
         "setup_actions": list(SETUP_ACTIONS),
         "setup_needs_reason": sorted(SETUP_NEEDS_REASON),

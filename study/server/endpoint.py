@@ -1,9 +1,10 @@
 """The ``/ws/headset`` handler: the handshake, then frames in and messages out.
 
-:class:`HeadsetEndpoint` picks the session a ``hello`` belongs to, refuses what
-the handshake rules refuse (:mod:`study.server.handshake`), takes over a
-session from the same device, reads frames (heartbeats answered at once, the
-rest queued in order for one worker) and logs every line with its connection id.
+:class:`HeadsetEndpoint` does the I/O of the handshake: it reads the first frame,
+hands it to :func:`study.server.handshake.accept` (which decides, sans I/O, the
+welcome or the refusal), sends what that says and hands the link to the session;
+then it reads frames (heartbeats answered at once, the rest queued in order for
+one worker) and logs every line with its connection id.
 """
 
 from __future__ import annotations
@@ -13,35 +14,26 @@ import contextlib
 import itertools
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from aiohttp import WSMsgType, web
 
-from study import __version__
 from study.server.codec import (
-    PROTOCOL_VERSION,
     TRANSPORT_LIMIT_BYTES,
     ClientMessage,
     Codec,
     ErrorCode,
     Heartbeat,
-    Hello,
     ProtocolViolation,
     RefusalCode,
     announced_protocol_version,
     encode,
 )
-from study.server.handshake import (
-    NOT_STARTED_REASON,
-    RECONNECT_DELAYS_S,
-    SERVER_SILENCE_S,
-    ServerConfig,
-    check_hello,
-    version_problem,
-)
+from study.server.handshake import Accepted, Refusal, ServerConfig, accept, read_hello
 from study.server.hub import SessionHub
-from study.server.runtime import SessionRuntime, TakeoverRequest
+from study.server.messages import Refused
+from study.server.runtime import SessionRuntime
 
 log = logging.getLogger("study.server")
 
@@ -67,6 +59,7 @@ class HeadsetEndpoint:
         hub: SessionHub,
         *,
         sessions_from_console: bool = False,
+        now: Callable[[], float] = time.monotonic,
     ):
         self.hub = hub
         self.sessions_from_console = sessions_from_console
@@ -75,39 +68,20 @@ class HeadsetEndpoint:
         self.config = config
         self.codec = codec
         self._ids = itertools.count(1)
+        self.now = now
+        """The handshake's clock (s): the grace window after a drop and the console's Allow."""
 
     def add(self, runtime: SessionRuntime) -> None:
         """Serve one more session (started from the console's Before-the-session card)."""
         self.runtimes[runtime.participant] = runtime
         self.by_session_id[runtime.session_id] = runtime
 
-    def _pick(self, hello: Hello) -> SessionRuntime | tuple[RefusalCode, str]:
-        free = [r for r in self.runtimes.values() if r.connection is None and r.finished is None]
-        known = self.by_session_id.get(hello.session_id or "")
-        running = any(r.finished is None for r in self.runtimes.values())
-        if not self.runtimes or (self.sessions_from_console and known is None and not running):
-            return RefusalCode.NOT_STARTED, NOT_STARTED_REASON
-        # A headset that kept a finished session's id goes on to the next session, if any.
-        if known is not None and (known.finished is None or not free):
-            return known
-        if hello.participant:
-            runtime = self.runtimes.get(hello.participant)
-            if runtime is None:
-                return RefusalCode.NO_SESSION, (
-                    f"participant {hello.participant!r} is not served here; "
-                    f"this server runs {sorted(self.runtimes)}"
-                )
-            return runtime
-        if len(self.runtimes) == 1:
-            return next(iter(self.runtimes.values()))
-        if not free:
-            return RefusalCode.NO_SESSION, "every session here has a headset or is done"
-        return free[0]
-
     async def handle(self, request: web.Request) -> web.WebSocketResponse:
         # No permessage-deflate: states are small, the LAN is fast, and deflate costs CPU per frame.
+        # aiohttp closes a frame of max_msg_size bytes or more; the protocol closes only above
+        # TRANSPORT_LIMIT_BYTES (a frame of exactly 1 MiB is answered frame_too_large).
         ws = web.WebSocketResponse(
-            max_msg_size=TRANSPORT_LIMIT_BYTES, autoping=True, compress=False
+            max_msg_size=TRANSPORT_LIMIT_BYTES + 1, autoping=True, compress=False
         )
         await ws.prepare(request)
         connection_id = f"c{next(self._ids)}"
@@ -121,6 +95,7 @@ class HeadsetEndpoint:
         finally:
             if runtime.connection is ws:
                 runtime.connection = None
+                runtime.dropped_at = self.now()
                 self._publish_connection(runtime, connected=False)
             clog.info("disconnected (close code %s)", ws.close_code)
         return ws
@@ -129,14 +104,13 @@ class HeadsetEndpoint:
         self,
         ws: web.WebSocketResponse,
         clog: ConnectionLog,
-        code: RefusalCode,
-        reason: str,
+        refusal: Refusal,
         *,
         level: int = logging.WARNING,
     ) -> None:
-        clog.log(level, "refused: %s (%s)", code.value, reason)
-        await ws.send_str(encode({"type": "refused", "code": code.value, "reason": reason}))
-        await ws.close(code=code.close_code, message=code.value.encode())
+        clog.log(level, "refused: %s (%s)", refusal.code.value, refusal.reason)
+        await ws.send_str(encode(refusal.message.wire()))
+        await ws.close(code=refusal.code.close_code, message=refusal.code.value.encode())
 
     async def _handshake(
         self,
@@ -147,7 +121,8 @@ class HeadsetEndpoint:
         try:
             frame = await ws.receive(timeout=self.config.timeout_s)
         except TimeoutError:
-            await self._refuse(ws, clog, RefusalCode.TIMEOUT, "no hello within the timeout")
+            refusal = Refusal(RefusalCode.TIMEOUT, "no hello within the timeout")
+            await self._refuse(ws, clog, refusal)
             return None
         if frame.type is not WSMsgType.TEXT:
             if frame.type in (
@@ -157,138 +132,81 @@ class HeadsetEndpoint:
                 WSMsgType.ERROR,
             ):
                 return None
-            await self._refuse(
-                ws, clog, RefusalCode.HELLO_REQUIRED, "the first frame must be a text hello"
-            )
+            refusal = Refusal(RefusalCode.HELLO_REQUIRED, "the first frame must be a text hello")
+            await self._refuse(ws, clog, refusal)
             return None
-        hello = self.codec.decode(frame.data)
-        if not isinstance(hello, Hello):
-            # The version is judged before the schema: a newer minor's hello may
-            # carry fields this server does not know.
-            announced = announced_protocol_version(frame.data)
-            mismatch = version_problem(announced) if announced is not None else None
-            if mismatch is not None and mismatch[0] is RefusalCode.VERSION_MISMATCH:
-                await self._refuse(ws, clog, *mismatch)
-                return None
-            why = (
-                hello.reason
-                if isinstance(hello, ProtocolViolation)
-                else f"got {type(hello).__name__}"
-            )
-            await self._refuse(
-                ws, clog, RefusalCode.HELLO_REQUIRED, f"the first frame must be hello ({why})"
-            )
+        hello = read_hello(self.codec.decode(frame.data), announced_protocol_version(frame.data))
+        if isinstance(hello, Refusal):
+            await self._refuse(ws, clog, hello)
             return None
-        refusal = check_hello(hello, token=self.config.token)
-        if refusal is not None:
-            await self._refuse(ws, clog, *refusal)
-            return None
-        picked = self._pick(hello)
-        if isinstance(picked, tuple):
-            early = picked[0] is RefusalCode.NOT_STARTED  # expected: the console shows it waiting
+        decision = accept(
+            hello,
+            [r.link() for r in self.runtimes.values()],
+            self.config,
+            connection_id=connection_id,
+            now=self.now(),
+            waiting_for_console=self.sessions_from_console,
+        )
+        if isinstance(decision, Refusal):
+            early = decision.code is RefusalCode.NOT_STARTED  # expected: the console shows it
             if early:
                 self.hub.publish(
                     {"kind": "headset_waiting", "participant": None, "device_id": hello.device_id}
                 )
-            await self._refuse(ws, clog, *picked, level=logging.INFO if early else logging.WARNING)
+            knocked = self.runtimes.get(decision.participant or "")
+            if decision.knock is not None and knocked is not None:
+                await knocked.note_knock(decision.knock)
+            await self._refuse(ws, clog, decision, level=logging.INFO if early else logging.WARNING)
             return None
-        runtime = picked
-        previous_device = runtime.device_id
-        connected = runtime.connection is not None and not runtime.connection.closed
-        if not runtime.admits(hello.device_id):
-            await self._refuse_busy(ws, clog, runtime, hello.device_id)
-            return None
-        resumed = hello.session_id == runtime.session_id
-        old, old_id = runtime.connection, runtime.connection_id
-        runtime.connection, runtime.connection_id, runtime.device_id = (
-            ws,
-            connection_id,
-            hello.device_id,
-        )
+        runtime = self.runtimes[decision.participant]
+        old, old_id = self._hand_over(runtime, ws, connection_id, decision)
         if old is not None and not old.closed:
             clog.info("replaces connection %s of %s", old_id, runtime.participant)
-            replaced = {
-                "type": "refused",
-                "code": "replaced",
-                "reason": "a newer connection took over this session",
-            }
+            replaced = Refused(RefusalCode.REPLACED, "a newer connection took over this session")
             with contextlib.suppress(ConnectionError, RuntimeError):
-                await old.send_str(encode(replaced))
+                await old.send_str(encode(replaced.wire()))
                 await old.close(code=RefusalCode.REPLACED.close_code, message=b"replaced")
-        ctx = runtime.session.ctx
-        protocol = ctx.protocol
-        await ws.send_str(
-            encode(
-                {
-                    "type": "welcome",
-                    "ack": runtime.session.state.last_seq,
-                    "session_id": runtime.session_id,
-                    "resumed": resumed,
-                    "protocol_version": PROTOCOL_VERSION,
-                    "server_version": __version__,
-                    "study": ctx.plan.study,
-                    "participant": runtime.participant,
-                    "connection_id": connection_id,
-                    "policy_hz": protocol.timing.policy_hz,
-                    "drive_steps": protocol.timing.drive_steps,
-                    "hold_s": protocol.timing.hold_s,
-                    "lidar_rays": protocol.lidar.rays,
-                    "lidar_range_m": protocol.lidar.range_m,
-                    "heartbeat_s": self.config.heartbeat_s,
-                    "timeout_s": self.config.timeout_s,
-                    "max_frame_bytes": self.config.max_frame_bytes,
-                    "clock_speed": ctx.clock_speed,
-                    "reconnect_delays_s": list(RECONNECT_DELAYS_S),
-                    "server_silence_s": SERVER_SILENCE_S,
-                    "robot_radius_m": protocol.nav.robot.radius_m,
-                }
-            )
-        )
+        await ws.send_str(encode(decision.welcome.wire()))
         clog.info(
             "hello from %s (app %s): participant %s, %s",
             hello.device_id,
             hello.app_version,
             runtime.participant,
-            "resumed" if resumed else "new link",
+            "resumed" if decision.resumed else "new link",
         )
-        self._publish_connection(runtime, connected=True, resumed=resumed)
-        if previous_device is not None and previous_device != hello.device_id:
-            how = "allowed in the console" if connected else "no headset was connected"
+        self._publish_connection(runtime, connected=True, resumed=decision.resumed)
+        if decision.previous_device is not None:
+            how = "allowed in the console" if decision.allowed else "with the session's secret"
             await runtime.log_takeover(
                 "takeover",
                 {
                     "device_id": hello.device_id,
-                    "previous_device_id": previous_device,
-                    "allowed_by": "console" if connected else None,
+                    "previous_device_id": decision.previous_device,
+                    "allowed_by": "console" if decision.allowed else None,
                     "connection_id": connection_id,
                 },
-                f"headset {hello.device_id} took the session over from {previous_device} ({how})",
+                f"headset {hello.device_id} took the session over from "
+                f"{decision.previous_device} ({how})",
             )
-        await runtime.note_hello(hello, connection_id, resumed=resumed)
+        await runtime.note_hello(hello, connection_id, resumed=decision.resumed)
         return runtime
 
-    async def _refuse_busy(
-        self,
-        ws: web.WebSocketResponse,
-        clog: ConnectionLog,
+    @staticmethod
+    def _hand_over(
         runtime: SessionRuntime,
-        device_id: str,
-    ) -> None:
-        """``device_busy``: another headset has the session; the console may allow it."""
-        connected_device = runtime.device_id
-        runtime.takeover_request = TakeoverRequest(device_id, connected_device, runtime.clock())
-        reason = (
-            f"headset {connected_device} is connected to the session of {runtime.participant}; "
-            "the experimenter can allow this headset to take it over in the console "
-            "(then connect again)"
-        )
-        await runtime.log_takeover(
-            "takeover_refused",
-            {"device_id": device_id, "connected_device_id": connected_device},
-            f"headset {device_id} asked to take the session over from {connected_device}: "
-            "refused (device_busy) until you press Allow",
-        )
-        await self._refuse(ws, clog, RefusalCode.DEVICE_BUSY, reason)
+        ws: web.WebSocketResponse,
+        connection_id: str,
+        decision: Accepted,
+    ) -> tuple[web.WebSocketResponse | None, str | None]:
+        """Give the session to the welcomed connection (no await between the decision and
+        this, so two hellos cannot both be welcomed); returns the connection it replaces."""
+        old, old_id = runtime.connection, runtime.connection_id
+        runtime.connection, runtime.connection_id = ws, connection_id
+        runtime.device_id, runtime.secret = decision.device_id, decision.secret
+        runtime.dropped_at = None
+        if decision.allowed:
+            runtime.approval = None  # an approval is used once
+        return old, old_id
 
     def _publish_connection(
         self, runtime: SessionRuntime, *, connected: bool, resumed: bool = False
@@ -324,9 +242,8 @@ class HeadsetEndpoint:
                 try:
                     frame = await ws.receive(timeout=self.config.timeout_s)
                 except TimeoutError:
-                    await self._refuse(
-                        ws, clog, RefusalCode.TIMEOUT, f"no frame for {self.config.timeout_s} s"
-                    )
+                    silent = f"no frame for {self.config.timeout_s} s"
+                    await self._refuse(ws, clog, Refusal(RefusalCode.TIMEOUT, silent))
                     return
                 received_at = time.perf_counter()
                 if frame.type is WSMsgType.TEXT:

@@ -6,8 +6,9 @@ The console (``study.console``, its ``ConsoleHub``) calls:
   ``hub.unsubscribe(queue)`` when the console stops. Each event has ``kind``,
   ``participant``, ``t`` (session clock, s) and the fields of its kind's schema
   in ``protocols/schemas/console/events/`` (docs/server.md lists them).
-- ``await hub.control(action, reason=None, note=None, participant=None)``,
-  ``action`` one of :data:`study.server.controls.CONTROL_ACTIONS` -> a dict
+- ``await hub.control(action, reason=None, note=None, participant=None, device_id=None)``,
+  ``action`` one of :data:`study.server.controls.CONTROL_ACTIONS` (``allow_takeover``
+  names the headset in ``device_id``) -> a dict
   ``{"ok": bool, "code": str | None, "reason": str | None}``.
 - ``await hub.setup(action, study=None, participant=None, reason=None)``,
   ``action`` one of :data:`study.server.controls.SETUP_ACTIONS`: the same reply
@@ -42,7 +43,7 @@ class ControlledSession(TypingProtocol):
     def snapshot(self) -> dict[str, Any]: ...
 
     def control(
-        self, action: str, reason: str | None, note: str | None
+        self, action: str, reason: str | None, note: str | None, device_id: str | None = None
     ) -> Awaitable[dict[str, Any]]: ...
 
 
@@ -109,8 +110,12 @@ class SessionHub:
         reason: str | None = None,
         note: str | None = None,
         participant: str | None = None,
+        device_id: str | None = None,
     ) -> dict[str, Any]:
-        """Apply an experimenter action to a session (the only one, or ``participant``'s)."""
+        """Apply an experimenter action to a session (the only one, or ``participant``'s).
+
+        ``device_id`` names the headset ``allow_takeover`` allows (one that asked).
+        """
         if participant is None:
             if len(self._sessions) != 1:
                 return {
@@ -127,7 +132,7 @@ class SessionHub:
                 "code": "unknown_participant",
                 "reason": f"no session of {participant!r}; sessions: {sorted(self._sessions)}",
             }
-        return await session.control(action, reason, note)
+        return await session.control(action, reason, note, device_id)
 
     async def setup(
         self,

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from enum import StrEnum
 from typing import Any, Final
 
@@ -100,6 +100,8 @@ class Hello:
     session_id: str | None = None
     participant: str | None = None
     client: ClientInfo | None = None
+    session_secret: str | None = field(default=None, repr=False)
+    """Since 1.4.0: the secret of the last ``welcome`` of ``session_id`` (None: none yet)."""
 
 
 @dataclass(frozen=True)
@@ -221,6 +223,7 @@ MESSAGES: Final[Mapping[str, tuple[type, Callable[[dict[str, Any]], ClientMessag
             m.get("session_id"),
             m.get("participant"),
             ClientInfo(m["client"]["mode"], m["client"]["user_agent"]) if "client" in m else None,
+            m.get("session_secret"),
         ),
     ),
     "ready": (Ready, lambda m: Ready()),
@@ -294,3 +297,57 @@ def announced_protocol_version(text: str | bytes) -> str | None:
         return None
     version = frame.get("protocol_version")
     return version if isinstance(version, str) else None
+
+
+# -- server -> headset ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Welcome:
+    """``welcome``: the handshake accepted (protocol section 2); :meth:`wire` is the frame."""
+
+    ack: int
+    session_id: str
+    resumed: bool
+    protocol_version: str
+    server_version: str
+    study: str
+    participant: str
+    connection_id: str
+    policy_hz: float
+    drive_steps: int
+    hold_s: float
+    lidar_rays: int
+    lidar_range_m: float
+    heartbeat_s: float
+    timeout_s: float
+    max_frame_bytes: int
+    clock_speed: float
+    reconnect_delays_s: tuple[float, ...]
+    """Since 1.4.0: the headset's back-off between reconnects, then every last one."""
+    server_silence_s: float
+    """Since 1.4.0: seconds without a frame from the server after which a headset reconnects."""
+    robot_radius_m: float
+    """Since 1.4.0: the robot's radius, for drawing it."""
+    session_secret: str = field(repr=False)
+    """Since 1.4.0: the headset's proof that it holds the session; required on reconnect."""
+
+    def wire(self) -> dict[str, Any]:
+        wire = {"type": "welcome", **asdict(self)}
+        wire["reconnect_delays_s"] = list(self.reconnect_delays_s)
+        return wire
+
+
+@dataclass(frozen=True)
+class Refused:
+    """``refused``: the handshake refused, or an older connection replaced; then the close."""
+
+    code: RefusalCode
+    reason: str
+
+    def wire(self) -> dict[str, Any]:
+        return {"type": "refused", "code": self.code.value, "reason": self.reason}
+
+
+ServerHandshakeMessage = Welcome | Refused
+"""The typed messages of the handshake (the session's own commands are built per phase)."""

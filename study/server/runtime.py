@@ -3,7 +3,9 @@
 :class:`SessionRuntime` applies each transition's records (in a worker thread,
 under the session's lock) before it sends the transition's messages, holds the
 session when the disk is full (:class:`DiskFull`), answers heartbeats without
-the lock, and keeps who may take the session over (:class:`TakeoverRequest`).
+the lock, and keeps what the handshake needs of its link (:meth:`SessionRuntime.link`:
+who has it, its secret, the console's Allow) and who asked to take it over
+(:class:`TakeoverRequest`).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from study.server.codec import (
     encode,
 )
 from study.server.controls import ALLOW_TAKEOVER, CONTROL_ACTIONS, ControlAction
+from study.server.handshake import TAKEOVER_APPROVAL_S, Approval, SessionLink, SessionTiming
 from study.server.hub import SessionHub
 from study.server.records import (
     EndTrial,
@@ -35,6 +38,7 @@ from study.server.records import (
     apply_record,
 )
 from study.server.session import (
+    REJECTIONS_LOGGED_PER_CODE,
     Received,
     Session,
     SessionState,
@@ -46,8 +50,14 @@ from study.server.session import (
 log = logging.getLogger("study.server")
 
 
-TAKEOVER_APPROVAL_S = 300.0
-"""How long an approval waits for the refused device's next hello (protocol section 2)."""
+DEVICE_BUSY = "device_busy"
+
+KNOCKS_LOGGED = REJECTIONS_LOGGED_PER_CODE
+"""Refused takeover requests logged one by one; further ones are only counted (the session's
+``device_busy`` count in ``rejected_counts``), as for rejected frames."""
+
+PENDING_REQUESTS = 20
+"""Takeover requests kept for the console's Allow (the latest devices that asked)."""
 
 
 @dataclass(frozen=True)
@@ -132,8 +142,13 @@ class SessionRuntime:
         self.step_ms: float | None = None
         self.done_event = asyncio.Event()
         self.participant_source: str | None = None  # e.g. "next in the order ledger"
-        self.takeover_request: TakeoverRequest | None = None
-        self.takeover_allowed: tuple[str, float] | None = None
+        self.secret: str | None = None
+        """The session secret of the headset that has the session (never shown elsewhere)."""
+        self.dropped_at: float | None = None
+        """When the headset's link last dropped (monotonic s), while it is down."""
+        self.takeover_requests: dict[str, TakeoverRequest] = {}
+        """Devices refused ``device_busy`` that the console may allow, oldest first."""
+        self.approval: Approval | None = None
         """The device the experimenter allowed to take over, and until when (monotonic s)."""
 
     @property
@@ -182,9 +197,11 @@ class SessionRuntime:
                 self.step_ms = (time.perf_counter() - received_at) * 1e3
             return result
 
-    async def control(self, action: str, reason: str | None, note: str | None) -> dict[str, Any]:
+    async def control(
+        self, action: str, reason: str | None, note: str | None, device_id: str | None = None
+    ) -> dict[str, Any]:
         if action == ALLOW_TAKEOVER:
-            return await self.allow_takeover()
+            return await self.allow_takeover(device_id)
         try:
             parsed = ControlAction(action)
         except ValueError:
@@ -217,17 +234,51 @@ class SessionRuntime:
             return {"ok": False, "code": result.refusal.code, "reason": result.refusal.reason}
         return {"ok": True, "code": None, "reason": None}
 
-    async def allow_takeover(self) -> dict[str, Any]:
-        """The experimenter allows the device last refused ``device_busy`` to take over."""
-        request = self.takeover_request
+    @property
+    def takeover_request(self) -> TakeoverRequest | None:
+        """The latest device refused ``device_busy`` and not yet allowed, if any."""
+        return next(reversed(self.takeover_requests.values()), None)
+
+    def link(self) -> SessionLink:
+        """What the handshake needs of this session now (:func:`study.server.handshake.accept`)."""
+        protocol = self.session.ctx.protocol
+        return SessionLink(
+            participant=self.participant,
+            session_id=self.session_id,
+            ack=self.session.state.last_seq,
+            timing=SessionTiming(
+                study=self.session.ctx.plan.study,
+                policy_hz=protocol.timing.policy_hz,
+                drive_steps=protocol.timing.drive_steps,
+                hold_s=protocol.timing.hold_s,
+                lidar_rays=protocol.lidar.rays,
+                lidar_range_m=protocol.lidar.range_m,
+                clock_speed=self.session.ctx.clock_speed,
+                robot_radius_m=protocol.nav.robot.radius_m,
+            ),
+            finished=self.finished is not None,
+            connected=self.connection is not None and not self.connection.closed,
+            device_id=self.device_id,
+            secret=self.secret,
+            dropped_at=self.dropped_at,
+            approval=self.approval,
+        )
+
+    async def allow_takeover(self, device_id: str | None) -> dict[str, Any]:
+        """The experimenter allows ``device_id``, a device refused ``device_busy``, to take the
+        session over: its next hello within :data:`TAKEOVER_APPROVAL_S` is welcomed."""
+        asked = list(self.takeover_requests)
+        request = self.takeover_requests.get(device_id or "")
         if request is None:
-            return {
-                "ok": False,
-                "code": "no_takeover_request",
-                "reason": "no other headset has asked for this session; nothing to allow",
-            }
-        self.takeover_allowed = (request.device_id, time.monotonic() + TAKEOVER_APPROVAL_S)
-        self.takeover_request = None
+            if not asked:
+                why = "no other headset has asked for this session; nothing to allow"
+            elif device_id is None:
+                why = f"say which headset to allow (device_id), one of {asked}"
+            else:
+                why = f"headset {device_id!r} has not asked for this session; these did: {asked}"
+            return {"ok": False, "code": "no_takeover_request", "reason": why}
+        self.approval = Approval(request.device_id, time.monotonic() + TAKEOVER_APPROVAL_S)
+        self.takeover_requests.clear()
         await self.log_takeover(
             "takeover_allowed",
             {"device_id": request.device_id, "connected_device_id": request.connected_device_id},
@@ -237,20 +288,35 @@ class SessionRuntime:
         )
         return {"ok": True, "code": None, "reason": None}
 
-    def admits(self, device_id: str) -> bool:
-        """Whether a hello from ``device_id`` may have the session now (protocol section 2).
-
-        Yes when no headset is connected, when it is the connected device, or when the
-        experimenter allowed this device's takeover (the approval is used up).
-        """
-        connected = self.connection is not None and not self.connection.closed
-        if not connected or device_id == self.device_id:
-            return True
-        allowed = self.takeover_allowed
-        if allowed is not None and allowed[0] == device_id and time.monotonic() <= allowed[1]:
-            self.takeover_allowed = None
-            return True
-        return False
+    async def note_knock(self, device_id: str) -> None:
+        """A device refused ``device_busy``: the console may allow it. Counted with the
+        session's rejections (``device_busy``); the first :data:`KNOCKS_LOGGED` are also
+        logged one by one, later ones only counted (``rejected_counts``)."""
+        request = TakeoverRequest(device_id, self.device_id, self.clock())
+        self.takeover_requests.pop(device_id, None)
+        self.takeover_requests[device_id] = request
+        while len(self.takeover_requests) > PENDING_REQUESTS:
+            del self.takeover_requests[next(iter(self.takeover_requests))]
+        async with self.lock:
+            state = self.session.state
+            knocks = state.rejected.get(DEVICE_BUSY, 0) + 1
+            self.session.state = replace(state, rejected={**state.rejected, DEVICE_BUSY: knocks})
+        payload = {"device_id": device_id, "connected_device_id": request.connected_device_id}
+        if knocks > KNOCKS_LOGGED:
+            event = {"kind": "takeover", "event": "takeover_refused", **payload}
+            self.hub.publish({**event, "participant": self.participant, "t": request.t})
+            return
+        await self.log_takeover(
+            "takeover_refused",
+            payload,
+            f"headset {device_id} asked to take the session over from "
+            f"{request.connected_device_id}: refused (device_busy) until you press Allow"
+            + (
+                f"; after {knocks} such requests, further ones are counted"
+                if knocks == KNOCKS_LOGGED
+                else ""
+            ),
+        )
 
     async def log_takeover(
         self, kind: str, payload: dict[str, Any], message: str, *, source: str = "server"

@@ -142,6 +142,7 @@ class HeadsetCore:
         self.protocol = protocol or load_protocol()
         self.settings = settings or self.protocol.nav
         self.session_id: str | None = None
+        self.session_secret: str | None = None  # welcome.session_secret, sent in every hello
         self.clock_speed = 1.0  # welcome.clock_speed: the hold lasts hold_s / clock_speed
         # welcome.reconnect_delays_s (a 1.3 server sends none: the protocol's back-off)
         self.reconnect_delays_s: tuple[float, ...] = RECONNECT_DELAYS_S
@@ -171,6 +172,7 @@ class HeadsetCore:
             "device_id": f"sim-{self.participant.participant:03d}",
             "token": token,
             "session_id": self.session_id,
+            "session_secret": self.session_secret,
             "participant": participant_id,
             "client": dict(CLIENT),
         }
@@ -224,6 +226,7 @@ class HeadsetCore:
         # After any welcome the next seq is ack + 1 (resent events keep theirs: ack + 1, ...).
         self.next_seq = ack + 1 + sum(1 for e in self.unacked if e["seq"] > ack)
         self.session_id = message["session_id"]
+        self.session_secret = message.get("session_secret")
         self._acknowledge(ack)
         resend = [Send(dict(e), event=False) for e in self.unacked]
         self.stats.resent += len(resend)

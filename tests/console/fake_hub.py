@@ -140,6 +140,7 @@ class FakeHub:
         reason: str | None = None,
         note: str | None = None,
         participant: str | None = None,
+        device_id: str | None = None,
     ) -> dict[str, Any]:
         """Like the server's hub: applied (a ``control`` event) or refused with its reason."""
         if participant not in (None, self.participant):

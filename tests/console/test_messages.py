@@ -160,7 +160,8 @@ def required_fields(action: str) -> dict[str, str]:
     """What the vocabulary says ``action`` needs, filled in."""
     vocabulary = control_vocabulary()
     fields = {"reason": "why"} if action in vocabulary["needs_reason"] else {}
-    return fields | ({"note": "text"} if action in vocabulary["needs_note"] else {})
+    fields |= {"note": "text"} if action in vocabulary["needs_note"] else {}
+    return fields | ({"device_id": "quest-b"} if action in vocabulary["needs_device"] else {})
 
 
 @pytest.mark.parametrize("action", CONTROL_ACTIONS)
@@ -170,6 +171,14 @@ def test_the_console_accepts_exactly_the_servers_vocabulary(action: str) -> None
     if required_fields(action):
         with pytest.raises(ControlRequestError, match="needs"):
             parse_control(frame(action=action))
+
+
+def test_allow_names_the_device_the_experimenter_picked() -> None:
+    """An Allow without a device would go to whoever knocked last: refused, saying why."""
+    allowed = parse_control(frame(action="allow_takeover", device_id="quest-b"))
+    assert allowed.device_id == "quest-b"
+    with pytest.raises(ControlRequestError, match="'allow_takeover' needs device_id"):
+        parse_control(frame(action="allow_takeover"))
 
 
 def test_the_vocabulary_the_page_receives_is_the_servers() -> None:

@@ -210,7 +210,7 @@ class TwoSessionHub(FakeHub):
 
     async def control(  # type: ignore[override]
         self, action: str, reason: str | None = None, note: str | None = None,
-        participant: str | None = None,
+        participant: str | None = None, device_id: str | None = None,
     ) -> dict[str, Any]:  # fmt: skip
         self.controls.append((action, reason, participant))
         return {"ok": True, "code": None, "reason": None}

@@ -175,7 +175,7 @@ def test_every_frame_of_a_scripted_session_matches_the_wire_format(tmp_path: Pat
                     await stranger.send_str(hello(device_id="quest-b", token=server.token))
                     await stranger.receive(timeout=30)  # refused device_busy
                 await console.until(lambda f: f["kind"] == "takeover", "the takeover request")
-                await console.applied("allow_takeover")
+                await console.applied("allow_takeover", device_id="quest-b")
                 await asyncio.wait_for(headset, timeout=180)
                 await console.until(lambda f: f.get("phase") == "done", "the end")
                 late = Console(await client.ws_connect(url))  # its snapshot holds it all

@@ -16,7 +16,7 @@ from study.recording.folders import example_info
 from study.recording.reader import read_table
 from study.recording.writer import SessionRecorder
 from study.server.app import StudyServer
-from study.server.codec import Codec
+from study.server.codec import TRANSPORT_LIMIT_BYTES, Codec
 from study.server.handshake import ServerConfig
 from study.server.hub import SessionHub
 from study.server.launch import resume_progress
@@ -202,6 +202,27 @@ def test_a_frame_beyond_the_transport_limit_closes_only_that_link() -> None:
     run(scenario())
 
 
+def test_a_frame_of_exactly_the_transport_limit_is_answered_and_the_link_stays() -> None:
+    """1 MiB is the limit, not beyond it: ``frame_too_large``; one byte more closes (1009)."""
+
+    async def scenario() -> None:
+        server = await serve([context(trials_per_block=1, clock_speed=FAST)])
+        async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
+            await ws.send_str(hello())
+            await receive(ws)
+            await ws.send_str("x" * TRANSPORT_LIMIT_BYTES)
+            error = await receive(ws)
+            assert error["type"] == "error" and error["code"] == "frame_too_large"
+            await ws.send_str(json.dumps({"type": "ready"}))
+            assert (await receive(ws))["type"] == "demographics_form"  # the link is still open
+            await ws.send_str("x" * (TRANSPORT_LIMIT_BYTES + 1))
+            await ws.receive(timeout=10)
+            assert ws.close_code == 1009
+        await server.stop()
+
+    run(scenario())
+
+
 def test_reconnect_mid_drive_resumes_and_records_each_step_once(tmp_path: Path) -> None:
     async def scenario() -> None:
         ctx = context(trials_per_block=1, clock_speed=FAST)
@@ -252,7 +273,9 @@ def test_a_newer_connection_takes_over_the_session() -> None:
             await old.send_str(hello())
             welcome = await receive(old)
             new = await client.ws_connect(server.url)
-            await new.send_str(hello(session_id=welcome["session_id"]))
+            await new.send_str(
+                hello(session_id=welcome["session_id"], session_secret=welcome["session_secret"])
+            )
             assert (await receive(new))["resumed"] is True
             replaced = await receive(old)
             assert replaced == {

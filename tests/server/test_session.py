@@ -339,6 +339,21 @@ def test_skip_and_abort(ctx: SessionContext, codec: Codec) -> None:
     assert after.refusal is not None and "'aborted'" in after.refusal.reason
 
 
+def test_the_abort_reason_stays_with_the_experimenter(ctx: SessionContext, codec: Codec) -> None:
+    """The headset gets a neutral text; the experimenter's reason is in the event log."""
+    session, headset = fresh(ctx)
+    _advance_to(session, codec, headset, "trial")
+    reason = "UX test: abort from console"
+    aborted = session.control("abort", 3.0, reason=reason)
+    [message] = [m for m in aborted.messages if m["type"] == "aborted"]
+    assert "UX test" not in message["reason"] and "experimenter" in message["reason"]
+    [logged] = [r for r in aborted.records if isinstance(r, EventRecord) and r.kind == "control"]
+    assert logged.payload["reason"] == reason
+    assert session.state.abort_reason == reason  # the ledger and the console keep it too
+    [again] = session.receive(codec.decode('{"type": "ready"}'), 4.0).messages
+    assert again == {**message, "ack": again["ack"]}  # a reconnect gets the same neutral text
+
+
 def test_control_in_the_wrong_state_names_it(ctx: SessionContext) -> None:
     session = Session(ctx)
     session.start(0.0)

@@ -889,6 +889,11 @@
       extra.note = withNote();
       if (!extra.note) return;
     }
+    if (needs("needs_device", action)) {
+      // Allow names the headset the experimenter sees asking, not whoever knocked last.
+      extra.device_id = state.takeoverRequest ? state.takeoverRequest.device_id : null;
+      if (!extra.device_id) return;
+    }
     send(action, extra);
   }
 

@@ -13,6 +13,7 @@ from study.forms import MAX_ANSWER_BYTES
 from study.nav.geometry import Pose
 from study.server.plan import FormItem, PlannedQuestionnaire, PlannedTrial
 from study.server.session.state import (
+    ABORTED_TEXT,
     CONSENT_PENDING,
     Message,
     Phase,
@@ -79,7 +80,7 @@ def phase_messages(ctx: SessionContext, state: SessionState) -> tuple[Message, .
     if phase is Phase.DONE:
         return ({"type": "done"},)
     if phase is Phase.ABORTED:
-        return ({"type": "aborted", "reason": state.abort_reason or "aborted"},)
+        return ({"type": "aborted", "reason": ABORTED_TEXT},)
     if phase is Phase.DEMOGRAPHICS:
         fields = []
         for f in protocol.demographics:

@@ -31,6 +31,10 @@ from study.server.records import (
 CONSENT_PENDING = "waiting for the experimenter to confirm consent"
 """The ``paused`` reason a session is held with until consent is confirmed (docs/server.md)."""
 
+ABORTED_TEXT = "the experimenter has ended the session; thank you for taking part"
+"""The ``aborted`` reason every headset is sent: the experimenter's own reason (which may
+name the participant's state or a test) stays in the event log and the console."""
+
 
 PAUSE_CODES = ("consent", "experimenter", "disk_full", "takeover")
 """``paused.reason_code`` values (protocol 1.3.0): why the session is held."""

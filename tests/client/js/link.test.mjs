@@ -69,7 +69,9 @@ function harness(core = new HeadsetCore()) {
   return { link, sockets, statuses, messages, advance, core, event };
 }
 
-const WELCOME = { type: 'welcome', ack: 0, session_id: 's1', resumed: false, heartbeat_s: 1.0 };
+const WELCOME = {
+  type: 'welcome', ack: 0, session_id: 's1', resumed: false, heartbeat_s: 1.0, session_secret: 'secret-of-s1',
+};
 
 test('hello carries token, device, mode and the last session; welcome is followed by ready', () => {
   const h = harness();
@@ -80,6 +82,7 @@ test('hello carries token, device, mode and the last session; welcome is followe
   assert.equal(hello.protocol_version, PROTOCOL_VERSION);
   assert.equal(hello.token, 'T');
   assert.equal(hello.session_id, null);
+  assert.equal(hello.session_secret, null);
   assert.deepEqual(hello.client, { mode: 'desktop', user_agent: 'node' });
   h.sockets[0].serve(WELCOME);
   assert.deepEqual(h.sockets[0].sent[1], { type: 'ready' });
@@ -100,6 +103,7 @@ test('after a drop the app says hello with the session and resends what is unack
   assert.equal(h.sockets.length, 2);
   h.sockets[1].open();
   assert.equal(h.sockets[1].sent[0].session_id, 's1');
+  assert.equal(h.sockets[1].sent[0].session_secret, 'secret-of-s1'); // proves it is this headset
   h.sockets[1].serve({ ...WELCOME, ack: 1, resumed: true });
   assert.deepEqual(h.sockets[1].sent.slice(1).map((f) => [f.type, f.seq]), [['instructions_done', 2], ['ready', undefined]]);
   assert.equal(h.core.emit({ type: 'a_press', trial_id: 'T1', attempt: 1 }).seq, 3);

@@ -25,9 +25,11 @@ test('a resumed welcome resends seq > ack in order and numbers on after them', (
 
 test('a fresh welcome discards the old outbox and numbers from ack + 1', () => {
   const box = new Outbox({ sessionId: 'old', acked: 5, nextSeq: 8, events: [{ type: 'x', seq: 6 }, { type: 'y', seq: 7 }] });
-  const resend = box.welcome({ ack: 0, resumed: false, session_id: 'new' });
+  const resend = box.welcome({ ack: 0, resumed: false, session_id: 'new', session_secret: 'k' });
   assert.deepEqual(resend, []);
   assert.equal(box.sessionId, 'new');
+  assert.equal(box.sessionSecret, 'k');
+  assert.equal(new Outbox(JSON.parse(JSON.stringify(box))).sessionSecret, 'k'); // kept on reload
   assert.equal(box.emit({ type: 'a' }).seq, 1);
   // a restarted server that continues a recorded session: numbering follows its ack
   const again = box.welcome({ ack: 41, resumed: false, session_id: 'newer' });

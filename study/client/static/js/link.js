@@ -75,6 +75,8 @@ export class Link {
     if (this.version !== FALLBACK_PROTOCOL_VERSION) {
       hello.client = { mode: this.o.mode, user_agent: String(this.o.userAgent).slice(0, 256) };
     }
+    // since 1.4.0; an older server would refuse the field
+    if (this.version === PROTOCOL_VERSION) hello.session_secret = this.o.sessionSecret?.() ?? null;
     return hello;
   }
 

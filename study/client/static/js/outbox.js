@@ -5,6 +5,9 @@
 export class Outbox {
   constructor(saved = null) {
     this.sessionId = saved?.sessionId ?? null;
+    // The session secret of the last welcome (protocol 1.4.0): sent in every hello for the
+    // session, the headset's proof that it has it. Kept here and nowhere shown.
+    this.sessionSecret = saved?.sessionSecret ?? null;
     this.acked = saved?.acked ?? 0;
     this.nextSeq = saved?.nextSeq ?? this.acked + 1;
     this.events = Array.isArray(saved?.events) ? saved.events.slice() : [];
@@ -45,6 +48,7 @@ export class Outbox {
       this.events = [];
     }
     this.sessionId = message.session_id;
+    this.sessionSecret = message.session_secret ?? null;
     this.nextSeq = ack + 1 + this.events.length;
     return this.events.slice();
   }
@@ -73,13 +77,20 @@ export class Outbox {
   /** Forget an event the server rejected (its ack covers it anyway) or the session ended. */
   reset() {
     this.sessionId = null;
+    this.sessionSecret = null;
     this.acked = 0;
     this.nextSeq = 1;
     this.events = [];
   }
 
   toJSON() {
-    return { sessionId: this.sessionId, acked: this.acked, nextSeq: this.nextSeq, events: this.events };
+    return {
+      sessionId: this.sessionId,
+      sessionSecret: this.sessionSecret,
+      acked: this.acked,
+      nextSeq: this.nextSeq,
+      events: this.events,
+    };
   }
 }
 
