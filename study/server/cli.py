@@ -17,6 +17,7 @@ from study.server.hosts import LOOPBACK_NAMES, binds_every_interface, is_loopbac
 if TYPE_CHECKING:
     from study.server.app import StudyServer
     from study.server.certificate import ServerCertificate
+    from study.server.pairing import KeptToken
 
 
 def add_parser(subparsers: Any) -> None:
@@ -76,7 +77,16 @@ def add_parser(subparsers: Any) -> None:
         help="study protocol YAML (default: the shipped one)",
     )
     parser.add_argument(
-        "--token", default=None, help="pairing token to use (default: a new one, printed)"
+        "--token",
+        default=None,
+        help="pairing token for this run, at least 12 characters (default: the study's own "
+        "token, kept in --cert-dir as STUDY.token and reused on every start)",
+    )
+    parser.add_argument(
+        "--new-token",
+        action="store_true",
+        help="make a new pairing token for the study and keep it (every headset must then "
+        "be paired again)",
     )
     parser.add_argument(
         "--study-seed",
@@ -185,11 +195,12 @@ def run(args: argparse.Namespace) -> int:
             "there; drop --host or use --host 0.0.0.0"
         )
     adb = find_adb() if args.adb else None
+    token = pairing_token(args, study)
     certificate = serving_certificate(args)
     network = {
         "host": args.host,
         "port": args.port,
-        "token": args.token,
+        "token": token.token,
         "ssl_context": None if certificate is None else certificate.ssl_context(),
     }
     if args.participant is None and args.resume:
@@ -292,6 +303,10 @@ def run(args: argparse.Namespace) -> int:
         print_addresses(server, args.host, certificate, adb=args.adb)
         # A second xvr serve of this study names this console, as printed, in its refusal.
         lock.update(port=server.port or 0, console=console_address(server, args.host))
+        if token.path is not None:
+            made = "a new one, " if token.created else ""
+            say(f"  pairing token kept in {token.path} ({made}reused at every start; "
+                "--new-token makes a new one)")  # fmt: skip
         stop = asyncio.Event()
         loop = asyncio.get_running_loop()
         loop.add_signal_handler(signal.SIGTERM, stop.set)
@@ -314,6 +329,21 @@ def run(args: argparse.Namespace) -> int:
         return 0
 
     return asyncio.run(serve())
+
+
+def pairing_token(args: argparse.Namespace, study: str) -> KeptToken:
+    """``--token`` if given (checked), else the study's kept token (``--new-token``: a new one)."""
+    from study.server.handshake import token_problem
+    from study.server.pairing import KeptToken, kept_token
+
+    if args.token is not None:
+        if args.new_token:
+            raise_usage("--token and --new-token exclude each other; give one")
+        problem = token_problem(args.token)
+        if problem is not None:
+            raise_usage(problem)
+        return KeptToken(args.token, None, created=False)
+    return kept_token(args.cert_dir or data_root.certificates(), study, rotate=args.new_token)
 
 
 def serving_certificate(args: argparse.Namespace) -> ServerCertificate | None:

@@ -120,7 +120,7 @@ def test_serve_adb_without_adb_exits_with_the_reason(tmp_path: Path) -> None:
 def serve_until_console_line(tmp_path: Path, env: dict[str, str], *extra: str) -> list[str]:
     """Start ``xvr serve`` (console chooses the participant), read its start-up lines, stop it."""
     command = [
-        sys.executable, "-m", "study.cli", "serve", "--port", "0", "--token", "adb-token",
+        sys.executable, "-m", "study.cli", "serve", "--port", "0", "--token", "adb-pairing-token",
         "--data-dir", str(tmp_path / "raw"), "--ledger", str(tmp_path / "ledger.jsonl"),
         "--cert-dir", str(tmp_path / "certs"), *extra,
     ]  # fmt: skip
@@ -154,7 +154,7 @@ def test_serve_https_adb_prints_the_page_and_reuses_the_kept_certificate(tmp_pat
     env = {**os.environ, "PATH": f"{tmp_path}{os.pathsep}{os.environ['PATH']}"}
     lines = serve_until_console_line(tmp_path, env, "--https", "--adb")
     page = next(line for line in lines if line.startswith("participant page"))
-    assert "https://localhost:" in page and page.endswith("/client/?token=adb-token")
+    assert "https://localhost:" in page and page.endswith("/client/?token=adb-pairing-token")
     port = page.split("localhost:")[1].split("/")[0]
     assert f"-s 2G0YC1ZF8B0123 reverse tcp:{port} tcp:{port}" in adb.calls()
     # The headset's "Proceed" and a native app's pin still hold after the restart.

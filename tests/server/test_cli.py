@@ -30,7 +30,7 @@ def serve(tmp_path: Path, *extra: str, participant: str | None = "4") -> subproc
     command = [
         sys.executable, "-m", "study.cli", "serve", "--study", "clitest", *chosen, "--port", "0",
         "--data-dir", str(tmp_path / "raw"), "--policy", str(tmp_path / "policy"),
-        "--ledger", str(tmp_path / "ledger.jsonl"), "--token", "cli-token", *extra,
+        "--ledger", str(tmp_path / "ledger.jsonl"), "--token", "cli-pairing-token", *extra,
     ]  # fmt: skip
     return subprocess.Popen(
         command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
@@ -53,7 +53,7 @@ async def hello_and_first_command(url: str) -> tuple[dict[str, object], dict[str
         await ws.send_str(
             json.dumps(
                 {"type": "hello", "protocol_version": "1.0.0", "app_version": "t",
-                 "device_id": "cli", "token": "cli-token"}
+                 "device_id": "cli", "token": "cli-pairing-token"}
             )
         )  # fmt: skip
         welcome = json.loads((await ws.receive(timeout=30)).data)
