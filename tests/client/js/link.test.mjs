@@ -41,6 +41,7 @@ function harness(core = new HeadsetCore()) {
     mode: 'desktop',
     userAgent: 'node',
     sessionId: () => core.sessionId,
+    sessionSecret: () => core.outbox.sessionSecret,
     WebSocket: FakeSocket,
     now: () => now,
     setTimeout: (f, ms) => timers.push({ f, at: now + ms }) - 1,

@@ -309,6 +309,7 @@ async function main() {
     mode,
     userAgent: navigator.userAgent,
     sessionId: () => core.sessionId,
+    sessionSecret: () => core.outbox.sessionSecret,
     WebSocket,
     now: () => performance.now(),
     setTimeout: (f, ms) => setTimeout(f, ms),

@@ -31,8 +31,8 @@ export const REFUSAL_WORDS = {
 
 export class Link {
   /**
-   * options: url, token, deviceId, mode, userAgent, sessionId() (the last welcome's, or
-   * null), WebSocket (class), now() (ms, monotonic), setTimeout/clearTimeout/setInterval/
+   * options: url, token, deviceId, mode, userAgent, sessionId() and sessionSecret() (the
+   * last welcome's, or null), WebSocket (class), now() (ms, monotonic), setTimeout/clearTimeout/setInterval/
    * clearInterval, onMessage(message), onStatus({status, refusal}).
    */
   constructor(options) {
