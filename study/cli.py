@@ -35,7 +35,7 @@ COMMANDS: tuple[str, ...] = (
     "study.policy.cli",
     "study.design.cli",
     "study.xai.cli",
-    "study.server.cli",
+    "study.serve_cli",
     "study.sim.cli",
     "analysis.cli",
     "analysis.power_cli",

@@ -43,9 +43,9 @@ MAY_IMPORT: dict[str, frozenset[str]] = {
     | {"study.nav", "study.participants", "study.policy", "study.protocol", "study.xai"},
     "study.recording": BASE | {"study.forms", "study.participants", "study.protocol"},
     "study.client": BASE,
+    # The server imports no page: xvr serve (study.serve_cli) mounts the console and the client.
     "study.server": BASE
     | {
-        "study.client",
         "study.design",
         "study.forms",
         "study.nav",
@@ -272,7 +272,7 @@ def test_a_cycle_is_found_through_a_function_local_import() -> None:
 
 def test_every_unit_of_the_source_has_a_row() -> None:
     units = {unit_of(module_name(p)) for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")}
-    commands = {"study.cli", "study.demo"}
+    commands = {unit for unit in units if is_command(unit)}  # study.cli, study.serve_cli ...
     assert units - commands <= set(MAY_IMPORT), sorted(units - commands - set(MAY_IMPORT))
 
 
@@ -290,7 +290,8 @@ def test_every_unit_of_the_source_has_a_row() -> None:
         ("study.recording.writer", "from analysis.tables import x", "may not import analysis"),
         ("study.server.app", "from ..console import routes", "may not import study.console"),
         ("study.server.app", "from study import console", "may not import study.console"),
-        ("study.server.launch", "from study.server.cli import add_parser", "command module"),
+        ("study.server.launch", "from study.serve_cli import add_parser", "command module"),
+        ("study.server.app", "from study.client import add_client_routes", "may not import"),
     ],
 )
 def test_a_forbidden_import_is_found(module: str, source: str, why: str) -> None:
@@ -303,7 +304,8 @@ def test_a_forbidden_import_is_found(module: str, source: str, why: str) -> None
     ("module", "source"),
     [
         ("study.console.routes", "from study.server.hub import SessionHub"),
-        ("study.server.cli", "from study.console import add_console_routes"),
+        ("study.serve_cli", "from study.console import add_console_routes"),
+        ("study.serve_cli", "from study.client import add_client_routes"),
         ("analysis.report", "from study.recording.reader import load"),
         ("study.server.session", "from study.server.controls import ControlAction"),
     ],

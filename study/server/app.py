@@ -1,9 +1,11 @@
 """The thin asyncio server: aiohttp WebSockets around the sans-I/O codec and session.
 
 ``/ws/headset`` speaks ``protocols/headset-protocol.md``. The experimenter
-console is a view on the server's hub: whoever assembles a server passes its
-routes (``StudyServer(..., console=study.console.add_console_routes)``), so
-this package never imports the console. Everything the study decides happens in
+console is a view on the server's hub and the participant's page a set of
+static files: whoever assembles a server passes their routes
+(``StudyServer(..., console=study.console.add_console_routes,
+client=study.client.add_client_routes)``, as ``xvr serve`` does in
+:mod:`study.serve_cli`), so this package imports neither. Everything the study decides happens in
 :mod:`study.server.session`; this module assembles the aiohttp application
 and runs it (:class:`StudyServer`); the live session is
 :mod:`study.server.runtime`, the socket handler :mod:`study.server.endpoint`,
@@ -19,7 +21,6 @@ from typing import Protocol as TypingProtocol
 
 from aiohttp import web
 
-from study.client import add_client_routes
 from study.protocol import Protocol
 from study.server.codec import Codec
 from study.server.endpoint import HeadsetEndpoint
@@ -44,20 +45,26 @@ class ConsoleRoutes(TypingProtocol):
     def __call__(self, app: web.Application, hub: SessionHub, *, token: str | None) -> None: ...
 
 
+PageRoutes = Callable[[web.Application], None]
+"""Mounts a page on the server's app: :func:`study.client.add_client_routes` (``/client/``)."""
+
+
 def build_app(
     endpoint: HeadsetEndpoint,
     hub: SessionHub,
     config: ServerConfig,
     console: ConsoleRoutes | None = None,
+    client: PageRoutes | None = None,
 ) -> web.Application:
-    """The aiohttp application: ``/ws/headset``, the participant app (``/client/``), the console."""
+    """The aiohttp application: ``/ws/headset``, and the console and participant page given."""
     app = web.Application()
     app[HUB_KEY] = hub
     app.router.add_get("/ws/headset", endpoint.handle)
     if console is not None:
         # Beyond loopback the console, like the headset, needs the pairing token.
         console(app, hub, token=None if is_loopback(config.host) else config.token)
-    add_client_routes(app)
+    if client is not None:
+        client(app)
     return app
 
 
@@ -77,6 +84,7 @@ class StudyServer:
         protocol: Protocol | None = None,
         sessions_from_console: bool = False,
         console: ConsoleRoutes | None = None,
+        client: PageRoutes | None = None,
     ) -> None:
         if protocol is None:
             if not runtimes:
@@ -93,7 +101,7 @@ class StudyServer:
         self.endpoint = HeadsetEndpoint(
             self.runtimes, config, codec, hub, sessions_from_console=sessions_from_console
         )
-        self.app = build_app(self.endpoint, hub, config, console)
+        self.app = build_app(self.endpoint, hub, config, console, client)
         self._runner: web.AppRunner | None = None
         self.port: int | None = None
         self._session_added = asyncio.Event()

@@ -20,7 +20,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from study.protocol import DEFAULT_PROTOCOL_PATH
-from study.server.app import ConsoleRoutes, StudyServer
+from study.server.app import ConsoleRoutes, PageRoutes, StudyServer
 from study.server.controls import ControlAction
 from study.server.errors import PortInUseError, ServeError
 from study.server.handshake import ServerConfig, new_token
@@ -83,11 +83,13 @@ async def start_study_server(
     study_lock: StudyLock | None = None,
     clock_speed: float | None = None,
     console: ConsoleRoutes | None = None,
+    client: PageRoutes | None = None,
 ) -> StudyServer:
     """Open one session per participant, start listening, return the running server.
 
-    ``console`` mounts the experimenter console (``study.console.add_console_routes``;
-    ``xvr serve`` passes it, a server without one has no console page).
+    ``console`` mounts the experimenter console (``study.console.add_console_routes``),
+    ``client`` the participant's page (``study.client.add_client_routes``); ``xvr serve``
+    passes both, a server without them serves the headset socket only.
 
     ``clock_speed`` (default: the inputs', 1.0) is ``xvr serve --clock-speed``.
 
@@ -129,7 +131,9 @@ async def start_study_server(
         config = ServerConfig(
             token or new_token(), host, port, heartbeat_s, timeout_s, ssl_context=ssl_context
         )
-        server = StudyServer(runtimes, hub, config, protocol=inputs.protocol, console=console)
+        server = StudyServer(
+            runtimes, hub, config, protocol=inputs.protocol, console=console, client=client
+        )
         await listen(server, data_dir, lock)
     except BaseException:
         if lock is not None:
@@ -175,6 +179,7 @@ async def start_lobby_server(
     ssl_context: ssl.SSLContext | None = None,
     study_lock: StudyLock | None = None,
     console: ConsoleRoutes | None = None,
+    client: PageRoutes | None = None,
 ) -> StudyServer:
     """Listen with no session: the experimenter chooses and starts one in ``console``.
 
@@ -200,7 +205,13 @@ async def start_lobby_server(
             token or new_token(), host, port, heartbeat_s, timeout_s, ssl_context=ssl_context
         )
         server = StudyServer(
-            [], hub, config, protocol=inputs.protocol, sessions_from_console=True, console=console
+            [],
+            hub,
+            config,
+            protocol=inputs.protocol,
+            sessions_from_console=True,
+            console=console,
+            client=client,
         )
         lobby.server = server
         lobby.locks[inputs.study] = lock

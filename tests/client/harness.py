@@ -59,6 +59,7 @@ class ClientStudy:
 
     def start(self, *, resume: bool = False) -> None:
         """Start (or, after :meth:`stop`, restart on the same port) the server."""
+        from study.client import add_client_routes
         from study.console import add_console_routes
         from study.server.launch import start_study_server
 
@@ -67,6 +68,7 @@ class ClientStudy:
                 self.study, [1], data_dir=self.data_dir, inputs=self.inputs, resume=resume,
                 port=self.port, token=self.token, clock_speed=self.clock_speed,
                 console=add_console_routes,
+                client=add_client_routes,
             )
         )  # fmt: skip
         self.port = int(self.server.port)

@@ -12,10 +12,11 @@ from typing import Any
 import aiohttp
 import pytest
 
+from study.client import add_client_routes
 from study.recording.folders import example_info
 from study.recording.reader import read_table
 from study.recording.writer import SessionRecorder
-from study.server.app import StudyServer
+from study.server.app import PageRoutes, StudyServer
 from study.server.codec import TRANSPORT_LIMIT_BYTES, Codec
 from study.server.handshake import ServerConfig
 from study.server.hub import SessionHub
@@ -35,7 +36,12 @@ def run(coroutine: Awaitable[Any]) -> Any:
 
 
 async def serve(
-    ctxs: list[SessionContext], *, data_dir: Path | None = None, resume: bool = False, **config: Any
+    ctxs: list[SessionContext],
+    *,
+    data_dir: Path | None = None,
+    resume: bool = False,
+    client: PageRoutes | None = None,
+    **config: Any,
 ) -> StudyServer:
     hub = SessionHub("test")
     runtimes = []
@@ -51,7 +57,7 @@ async def serve(
         runtime = SessionRuntime(session, recorder=recorder, hub=hub)
         hub.add_session(runtime)
         runtimes.append(runtime)
-    server = StudyServer(runtimes, hub, ServerConfig(token=TOKEN, port=0, **config))
+    server = StudyServer(runtimes, hub, ServerConfig(token=TOKEN, port=0, **config), client=client)
     await server.start()
     return server
 
@@ -542,7 +548,8 @@ def test_the_server_declines_compression() -> None:
 
 def test_the_participant_app_is_served_beside_the_socket_and_revalidated() -> None:
     async def scenario() -> None:
-        server = await serve([context(trials_per_block=1, clock_speed=FAST)])
+        ctx = context(trials_per_block=1, clock_speed=FAST)
+        server = await serve([ctx], client=add_client_routes)
         base = server.url.replace("ws://", "http://").removesuffix("/ws/headset")
         async with aiohttp.ClientSession() as client:
             async with client.get(f"{base}/client/?token={TOKEN}") as page:

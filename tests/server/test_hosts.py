@@ -8,7 +8,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from study.server.cli import print_addresses, serving_certificate
+from study.serve_cli import print_addresses, serving_certificate
 from study.server.hosts import binds_every_interface, is_loopback
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from study.server.cli import pairing_token
+from study.serve_cli import pairing_token
 from study.server.errors import ServeError
 from study.server.pairing import kept_token, token_path
 

@@ -1,4 +1,9 @@
-"""``xvr serve``: run one participant's session for the Quest 3 headset (and the console)."""
+"""``xvr serve``: run one participant's session for the Quest 3 headset (and the console).
+
+The command composes the server (:mod:`study.server`) with its two pages, the
+experimenter's console (:mod:`study.console`) and the participant's page
+(:mod:`study.client`): the server package imports neither.
+"""
 
 from __future__ import annotations
 
@@ -158,6 +163,7 @@ def run(args: argparse.Namespace) -> int:
     )
     from dataclasses import replace
 
+    from study.client import add_client_routes
     from study.console import add_console_routes
     from study.design import Ledger, default_ledger_path
     from study.design.ledger import check_next, skip_note
@@ -256,6 +262,7 @@ def run(args: argparse.Namespace) -> int:
             ledger_path=ledger_path,
             study_lock=lock,
             console=add_console_routes,
+            client=add_client_routes,
             **network,
         )
         lobby = server.hub.lobby
