@@ -21,9 +21,21 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     headset = subparsers.add_parser(
         "headset-sim", help="a virtual Quest headset with a simulated participant"
     )
-    headset.add_argument("--url", required=True, help="the server's ws://HOST:PORT/ws/headset")
+    headset.add_argument(
+        "--url",
+        required=True,
+        help="the headset socket xvr serve printed: ws://HOST:PORT/ws/headset, or wss:// "
+        "when it serves --https",
+    )
     headset.add_argument("--token", required=True, help="the pairing token xvr serve printed")
     headset.add_argument("--participant", help="ask for this participant's session (P003, p3 or 3)")
+    headset.add_argument(
+        "--cafile",
+        type=Path,
+        default=None,
+        help="the certificate to trust for wss:// (a copy of the server's DATA_ROOT/certs/"
+        "server.crt; default: the study's own from this data root, if there)",
+    )
     _common_options(headset)
     headset.set_defaults(func=run_headset_sim)
 
@@ -88,12 +100,16 @@ def run_headset_sim(args: argparse.Namespace) -> int:
     from study.participants import parse_participant_number, participant_label
     from study.sim.errors import SimulationError
     from study.sim.headset import HeadsetCore, HeadsetOptions, run_headset
+    from study.sim.link import client_ssl_context
     from study.sim.participant import DEFAULT_MODEL_PATH, SimulatedParticipant, load_model
 
     if not args.url.startswith(("ws://", "wss://")):
         raise SimulationError(
-            f"--url {args.url!r} must start with ws:// (e.g. ws://127.0.0.1:8765/ws/headset)"
+            f"--url {args.url!r} must start with ws:// or wss:// (the headset socket xvr serve "
+            "printed, e.g. ws://127.0.0.1:8765/ws/headset)"
         )
+    if args.cafile is not None and not args.cafile.is_file():
+        raise SimulationError(f"--cafile {args.cafile}: no such file; copy the server's server.crt")
     if args.speed <= 0 or not 0 <= args.drop_rate < 1:
         raise SimulationError("--speed must be positive and --drop-rate in [0, 1)")
     # Spelled as everywhere (P003, p3, 3); the hello asks for the recorded label.
@@ -108,6 +124,7 @@ def run_headset_sim(args: argparse.Namespace) -> int:
         speed=args.speed,
         drop_rate=args.drop_rate,
         drop_seed=args.seed,
+        ssl=client_ssl_context(args.cafile) if args.url.startswith("wss://") else None,
     )
     logging.basicConfig(format="headset-sim: %(message)s")
     logging.getLogger("study.sim.headset").setLevel(logging.INFO)  # e.g. waiting for consent

@@ -2,6 +2,7 @@
 
 - :class:`SimulationError`: base class.
 - :class:`HeadsetRefusedError`: the server refused the virtual headset for good.
+- :class:`HeadsetConnectionError`: the virtual headset cannot reach the server.
 """
 
 from __future__ import annotations
@@ -19,3 +20,8 @@ class HeadsetRefusedError(SimulationError):
     def __init__(self, code: str, reason: str) -> None:
         self.code = code
         super().__init__(f"the server refused the virtual headset ({code}): {reason}")
+
+
+class HeadsetConnectionError(SimulationError, ConnectionError):
+    """The virtual headset cannot reach the server: a cause no retry mends (an untrusted
+    certificate, ws:// to a TLS server), or failures for longer than it waits."""

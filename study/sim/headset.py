@@ -26,6 +26,7 @@ import asyncio
 import json
 import logging
 import math
+import ssl
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -44,7 +45,7 @@ from study.protocol import (
     load_protocol,
 )
 from study.server.handshake import RECONNECT_DELAYS_S
-from study.sim.errors import HeadsetRefusedError
+from study.sim.errors import HeadsetConnectionError, HeadsetRefusedError
 from study.sim.participant import SimulatedParticipant, TrialView
 
 PROTOCOL_VERSION = "1.4.0"
@@ -155,6 +156,11 @@ class HeadsetCore:
         self.last_refusal: str | None = None
         self.stats = HeadsetStats(participant=participant.participant)
 
+    @property
+    def device_id(self) -> str:
+        """The headset's name in its ``hello`` and in every log line: ``sim-003``."""
+        return f"sim-{self.participant.participant:03d}"
+
     # -- events and acknowledgements -------------------------------------------------------
 
     def emit(self, message: Mapping[str, Any]) -> dict[str, Any]:
@@ -169,7 +175,7 @@ class HeadsetCore:
             "type": "hello",
             "protocol_version": PROTOCOL_VERSION,
             "app_version": APP_VERSION,
-            "device_id": f"sim-{self.participant.participant:03d}",
+            "device_id": self.device_id,
             "token": token,
             "session_id": self.session_id,
             "session_secret": self.session_secret,
@@ -205,7 +211,7 @@ class HeadsetCore:
         kind = message.get("type")
         handler = getattr(self, f"_on_{kind}", None)
         if handler is None:
-            log.warning("virtual headset: unexpected message %r", kind)
+            log.warning("virtual headset %s: unexpected message %r", self.device_id, kind)
             return []
         sends: list[Send] = handler(message)
         return sends
@@ -236,7 +242,7 @@ class HeadsetCore:
         if message.get("code") in RECONNECTABLE_REFUSALS:
             code, reason = message.get("code"), message.get("reason")
             self.last_refusal = str(code)
-            log.info("virtual headset: refused (%s): %s", code, reason)
+            log.info("virtual headset %s: refused (%s): %s", self.device_id, code, reason)
             return []  # the server closes this connection; the runner reconnects
         raise HeadsetRefusedError(message.get("code", "?"), message.get("reason", ""))
 
@@ -249,7 +255,12 @@ class HeadsetCore:
 
     def _on_error(self, message: Mapping[str, Any]) -> list[Send]:
         self.stats.errors.append(dict(message))
-        log.warning("virtual headset: server error %s: %s", message["code"], message["reason"])
+        log.warning(
+            "virtual headset %s: server error %s: %s",
+            self.device_id,
+            message["code"],
+            message["reason"],
+        )
         trial = self.trial
         if message["code"] == "too_early" and trial is not None and trial.ranking is not None:
             # The early ranking used up its seq: send it again, as a new event, after the hold.
@@ -373,7 +384,11 @@ class HeadsetCore:
         return [Send({"type": "freeform", "answers": answers}, PARTICIPANT_DELAYS_S["freeform"])]
 
     def _on_paused(self, message: Mapping[str, Any]) -> list[Send]:
-        log.info("virtual headset: paused by the server: %s", message.get("reason") or "no reason")
+        log.info(
+            "virtual headset %s: paused by the server: %s",
+            self.device_id,
+            message.get("reason") or "no reason",
+        )
         return []
 
     def _on_done(self, message: Mapping[str, Any]) -> list[Send]:
@@ -394,7 +409,10 @@ class HeadsetCore:
         key = (message["trial_id"], int(message["attempt"]))
         if self.trial is None or self.trial.key != key:
             log.warning(
-                "virtual headset: %s for trial %s, which is not loaded", message["type"], key
+                "virtual headset %s: %s for trial %s, which is not loaded",
+                self.device_id,
+                message["type"],
+                key,
             )
             return None
         return self.trial
@@ -446,7 +464,11 @@ class HeadsetOptions:
 
     ``speed`` divides every participant delay (``math.inf``: no waiting);
     ``drop_rate`` is the chance, after each message received, that the
-    headset drops its connection abruptly (fault injection).
+    headset drops its connection abruptly (fault injection). ``ssl`` verifies a
+    ``wss://`` server (None: the system's trusted authorities;
+    :func:`study.sim.link.client_ssl_context` adds the study's own certificate).
+    ``max_reconnect_s``: how long connections may keep failing before the
+    headset gives up, naming the last cause.
     """
 
     url: str
@@ -458,35 +480,50 @@ class HeadsetOptions:
     heartbeat_s: float = 1.0
     server_silence_s: float = 3.0
     max_reconnect_s: float = 60.0
+    ssl: ssl.SSLContext | None = None
 
 
 async def run_headset(core: HeadsetCore, options: HeadsetOptions) -> HeadsetStats:
     """Play the session to its end (``done`` or ``aborted``), reconnecting after every drop."""
     import aiohttp
 
+    from study.sim.link import lasting_failure
+
     rng = np.random.default_rng(options.drop_seed)
-    failures = 0
+    failures = attempts = 0
     lost_since: float | None = None
+    last: BaseException | str = "the server closed the connection"
     # Back-off waits shrink with the speed-up, but never below 1/20 of the protocol's.
     pace = max(1.0, min(options.speed, 20.0))
     async with aiohttp.ClientSession() as http:
         while core.finished is None:
+            connected = False
             try:
-                async with http.ws_connect(options.url, autoping=True) as ws:
-                    lost_since, welcomes = None, core.welcomes
+                attempts += 1
+                async with http.ws_connect(
+                    options.url, autoping=True, ssl=True if options.ssl is None else options.ssl
+                ) as ws:
+                    connected, lost_since, welcomes = True, None, core.welcomes
+                    attempts = 0
                     core.stats.connections += 1
                     await _play(ws, core, options, rng)
                     if core.welcomes > welcomes:
                         failures = 0
             except (aiohttp.ClientError, ConnectionError, TimeoutError) as exc:
-                log.info("virtual headset %s: connection lost (%s)", options.participant_id, exc)
+                if not connected:
+                    cause = await lasting_failure(options.url, exc)
+                    if cause is not None:
+                        raise HeadsetConnectionError(cause) from exc
+                verb = "connection lost" if connected else "cannot connect"
+                log.info("virtual headset %s: %s (%s)", core.device_id, verb, exc)
+                last = exc
             if core.finished is not None:
                 break
             lost_since = lost_since or time.monotonic()
             if time.monotonic() - lost_since > options.max_reconnect_s:
-                raise ConnectionError(
-                    f"no connection to {options.url} for {options.max_reconnect_s:.0f} s; "
-                    "is the server running?"
+                raise HeadsetConnectionError(
+                    f"no connection to {options.url} for {options.max_reconnect_s:.0f} s "
+                    f"({attempts} attempts; the last: {last}); is xvr serve running there?"
                 )
             delays = core.reconnect_delays_s
             delay = delays[min(failures, len(delays) - 1)]
