@@ -46,7 +46,7 @@ def step_event(step: int = 0) -> dict[str, Any]:
     return {
         "kind": "step", "participant": "P001", "t": 12.5 + step * 0.1,
         "trial_id": "B1-T01", "attempt": 1, "step": step,
-        "pose": {"x": scene.start.x, "y": scene.start.y, "yaw": scene.start.yaw},
+        "pose": scene.start.as_dict(),
         "velocity": {"v": 0.4, "omega": -0.1},
         "g_star": rng.random(15).tolist(),
         "importance": dict(zip(scene.obstacle_ids, rng.random(5).tolist(), strict=True)),

@@ -9,14 +9,13 @@ the numbers do not depend on whether ``data/policy`` exists.
 from __future__ import annotations
 
 import pytest
-import torch
 
 from study.design.orders import participant_plan
 from study.design.scenario_file import ScenarioSet
 from study.design.scenarios import generate_scenarios
 from study.nav.world import World
 from study.nav.worlds import random_scene
-from study.policy.network import ActorNetwork
+from study.policy.network import ActorNetwork, random_actor
 from study.protocol import default_nav_settings, load_protocol
 from study.xai import Explainer
 
@@ -25,8 +24,7 @@ PROTOCOL = load_protocol()
 
 @pytest.fixture(scope="module")
 def actor() -> ActorNetwork:
-    torch.manual_seed(0)
-    return ActorNetwork(17, 2, (256, 128, 64)).eval()
+    return random_actor(0)
 
 
 def test_policy_drive_30_steps(benchmark, actor: ActorNetwork) -> None:

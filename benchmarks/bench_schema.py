@@ -102,7 +102,7 @@ def state_frames(count: int) -> list[str]:
                     "attempt": 1,
                     "step": step % 30,
                     "t": 0.1 * (step % 30),
-                    "pose": {"x": pose.x, "y": pose.y, "yaw": pose.yaw},
+                    "pose": pose.as_dict(),
                     "goal": {"x": scene.goal[0], "y": scene.goal[1]},
                     "distances": scan.distances.tolist(),
                     "hit_ids": scan.hit_ids(scene),

@@ -33,7 +33,7 @@ from captum.attr import Saliency
 
 from study.errors import PolicyError
 from study.nav import World, random_scene
-from study.policy.network import DEFAULT_POLICY_DIR, ActorNetwork, load_policy
+from study.policy.network import DEFAULT_POLICY_DIR, ActorNetwork, load_policy, random_actor
 from study.protocol import default_nav_settings
 from study.xai import Explainer
 
@@ -71,8 +71,7 @@ def load_actor(folder: Path) -> tuple[ActorNetwork, str]:
         loaded = load_policy(folder)
         return loaded.actor, f"shipped policy {loaded.content_hash[:19]}"
     except PolicyError:
-        torch.manual_seed(0)
-        return ActorNetwork(17, 2, (256, 128, 64)).eval(), "seeded random actor (no policy shipped)"
+        return random_actor(0), "seeded random actor (no policy shipped)"
 
 
 def captum_saliency(actor: ActorNetwork) -> Callable[[torch.Tensor], torch.Tensor]:

@@ -13,6 +13,7 @@ server, the recorder and the virtual headsets at full or reduced size.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -72,9 +73,8 @@ def synthetic_inputs(
 
     ``clock_speed`` is the served sessions' (``xvr serve --clock-speed``).
     """
-    import torch
 
-    from study.policy.network import ActorNetwork
+    from study.policy.network import random_actor
     from study.xai.live import Explainer
 
     protocol = load_protocol(protocol_path)
@@ -91,8 +91,7 @@ def synthetic_inputs(
         protocol_hash=protocol.content_hash, fov_deg=90.0,
     )  # fmt: skip
     settings = protocol.nav
-    torch.manual_seed(seed)
-    actor = ActorNetwork(settings.state_size, 2, (256, 128, 64))
+    actor = random_actor(seed, state_size=settings.state_size)
     return StudyInputs(
         study=study,
         protocol=protocol,
@@ -104,3 +103,17 @@ def synthetic_inputs(
         study_seed=seed,
         clock_speed=clock_speed,
     )
+
+
+def random_policy(folder: Path, seed: int = 0, **metadata: Any) -> Path:
+    """A policy folder holding the seeded random actor of the paper's shape, and ``metadata``."""
+    from study.policy.network import ACTION_SIZE, random_actor, save_policy
+
+    actor = random_actor(seed)
+    architecture = {
+        "state_size": actor.state_size,
+        "action_size": ACTION_SIZE,
+        "net_arch": list(actor.net_arch),
+    }
+    save_policy(folder, actor.mu.state_dict(), {"architecture": architecture, **metadata})
+    return folder

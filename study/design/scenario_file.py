@@ -146,10 +146,6 @@ class ScenarioSet:
         raise KeyError(f"no scenario {scenario_id!r}")
 
 
-def pose_dict(pose: Pose) -> dict[str, float]:
-    return {"x": pose.x, "y": pose.y, "yaw": pose.yaw}
-
-
 def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     """The JSON form of one scenario (the scene's keys plus observer, expected, difficulty)."""
     scene = scenario.scene.to_dict()
@@ -162,10 +158,10 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         "start": scene["start"],
         "goal": scene["goal"],
         "obstacles": scene["obstacles"],
-        "observer": pose_dict(scenario.observer),
+        "observer": scenario.observer.as_dict(),
         "expected": {
             "halt_step": expected.halt_step,
-            "halt_pose": pose_dict(expected.halt_pose),
+            "halt_pose": expected.halt_pose.as_dict(),
             "importance": dict(zip(ids, expected.importance, strict=True)),
             "ranking": list(expected.ranking),
             "ranks": dict(zip(ids, expected.ranks, strict=True)),

@@ -50,6 +50,7 @@ from study.nav.world import World
 from study.nav.worlds import WorldDistribution, random_scene
 from study.protocol import Protocol
 from study.xai import AttributionError, Explainer, ground_truth
+from study.xai.rollout import rollout
 from study.xai.stability import PerturbationGrid, ScenarioStability, halt_stability, start_stability
 
 OBSERVER_SAMPLES = 24
@@ -181,11 +182,11 @@ def layout_problem(scene: Scene, settings: GenerationSettings, nav: NavSettings)
 
 def drive(world: World, explainer: Explainer, steps: int) -> Drive:
     """Drive the policy from the start for ``steps`` policy steps, stopping at a collision."""
-    pose = world.scene.start
-    path = [pose]
-    nearest = clearance(world.scene.arrays, pose.x, pose.y)
-    for _ in range(steps):
-        pose = world.move(pose, explainer.act(world.state(pose)))
+    start = world.scene.start
+    path = [start]
+    nearest = clearance(world.scene.arrays, start.x, start.y)
+    for step in rollout(explainer, world, steps):
+        pose = step.next_pose
         path.append(pose)
         nearest = min(nearest, clearance(world.scene.arrays, pose.x, pose.y))
         if world.collides(pose):

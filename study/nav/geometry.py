@@ -34,6 +34,10 @@ class Pose:
     y: float
     yaw: float
 
+    def as_dict(self) -> dict[str, float]:
+        """``{"x", "y", "yaw"}``: as the headset protocol and the scenario file write a pose."""
+        return {"x": self.x, "y": self.y, "yaw": self.yaw}
+
 
 @dataclass(frozen=True)
 class Obstacle:
@@ -92,7 +96,7 @@ class Scene:
         """A JSON-ready description (the scenario file's ``scene`` part)."""
         return {
             "id": self.id,
-            "start": {"x": self.start.x, "y": self.start.y, "yaw": self.start.yaw},
+            "start": self.start.as_dict(),
             "goal": {"x": self.goal[0], "y": self.goal[1]},
             "obstacles": [
                 {

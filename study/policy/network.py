@@ -17,7 +17,7 @@ import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import torch
 from torch import nn
@@ -29,9 +29,11 @@ __all__ = [
     "ACTOR_FILE",
     "DEFAULT_POLICY_DIR",
     "METADATA_FILE",
+    "PAPER_NET_ARCH",
     "ActorNetwork",
     "LoadedPolicy",
     "load_policy",
+    "random_actor",
     "save_policy",
     "state_dict_hash",
 ]
@@ -59,6 +61,32 @@ class ActorNetwork(nn.Module):
     def forward(self, states: torch.Tensor) -> torch.Tensor:
         """Network actions in [-1, 1] (SB3 convention)."""
         return self.mu(states)
+
+
+PAPER_NET_ARCH: Final = (256, 128, 64)
+"""The paper's hidden layers of the actor and both critics (``td3.yaml``'s ``net_arch``)."""
+
+STATE_SIZE: Final = 17
+"""15 pooled lidar sectors and the goal's distance and bearing (docs/navigation.md)."""
+
+ACTION_SIZE: Final = 2
+"""Linear and angular velocity."""
+
+
+def random_actor(seed: int = 0, *, state_size: int = STATE_SIZE) -> ActorNetwork:
+    """An untrained actor of the paper's shape, its weights drawn from ``seed``.
+
+    The stand-in for the policy where none is given (``--random-actor``, the
+    calibration without a scenario file, tests and benchmarks). Torch's global
+    random state is left as it was; the weights are those of
+    ``torch.manual_seed(seed)`` followed by ``ActorNetwork(...)``.
+
+    >>> bool(torch.equal(random_actor(3).mu[0].weight, random_actor(3).mu[0].weight))
+    True
+    """
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        return ActorNetwork(state_size, ACTION_SIZE, PAPER_NET_ARCH).eval()
 
 
 @dataclass(frozen=True)

@@ -91,38 +91,33 @@ def material_from_rollouts(
     count: int, *, seed: int, protocol: Protocol | None = None, policy_dir: Path | None = None
 ) -> list[TrialMaterial]:
     """``count`` random five-object scenes driven by the policy (a seeded random actor if none)."""
-    import torch
-
     from study.nav.worlds import random_scene
-    from study.policy.network import ActorNetwork, load_policy
+    from study.policy.network import load_policy, random_actor
     from study.xai.live import Explainer
+    from study.xai.rollout import rollout
 
     protocol = protocol or load_protocol()
     settings = protocol.nav
     if policy_dir is not None and (policy_dir / "actor.pt").is_file():
         actor = load_policy(policy_dir).actor
     else:
-        torch.manual_seed(seed)
-        actor = ActorNetwork(settings.state_size, 2, (256, 128, 64))
+        actor = random_actor(seed, state_size=settings.state_size)
     explainer = Explainer(actor, settings, protocol.attribution)
     rng = np.random.default_rng(seed)
     material = []
     for i in range(count):
         scene = random_scene(rng, n_obstacles=protocol.design.objects_per_scenario)
         world = World(scene, settings)
-        pose, path = scene.start, [scene.start]
-        for _ in range(protocol.timing.drive_steps):
-            scan = world.scan(pose)
-            step = explainer.explain(world.state(pose, scan), scan.distances, scan.hit_index, 5)
-            pose = world.move(pose, step.action)
-            path.append(pose)
+        steps = list(rollout(explainer, world, protocol.timing.drive_steps, explain=True))
+        last = steps[-1]
+        assert last.explanation is not None and last.scan is not None
         material.append(
             TrialMaterial(
                 f"r{i:03d}",
                 scene,
-                tuple(path),
-                tuple(float(v) for v in step.importance),
-                tuple(int(v) for v in scan.hit_index),
+                (scene.start, *(s.next_pose for s in steps)),
+                tuple(float(v) for v in last.explanation.importance),
+                tuple(int(v) for v in last.scan.hit_index),
             )
         )
     return material

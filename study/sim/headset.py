@@ -427,7 +427,7 @@ class HeadsetCore:
             **trial.ids(),
             "step": trial.next_step,
             "t": round(trial.next_step * trial.dt, 6),
-            "pose": {"x": pose.x, "y": pose.y, "yaw": pose.yaw},
+            "pose": pose.as_dict(),
             "goal": {"x": goal[0], "y": goal[1]},
             "distances": np.round(scan.distances, 5).tolist(),
             "hit_ids": scan.hit_ids(trial.world.scene),

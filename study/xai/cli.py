@@ -35,7 +35,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "figures", help="attribution distribution and example scenes from policy drives"
     )
     figures.add_argument(
-        "--out", type=Path, default=None, help="output folder (default: DATA_ROOT/reports/xai)"
+        "--out", type=Path, default=None, help="output folder (default: reports/xai)"
     )
     _add_policy_options(figures)
     figures.add_argument(
@@ -66,7 +66,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "--out",
         type=Path,
         default=None,
-        help="output folder (default: DATA_ROOT/reports/xai/stability)",
+        help="output folder (default: reports/xai/stability)",
     )
     _add_policy_options(stability)
     stability.add_argument(
@@ -104,7 +104,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "--out",
         type=Path,
         default=None,
-        help="output folder (default: DATA_ROOT/reports/xai/methods)",
+        help="output folder (default: reports/xai/methods)",
     )
     _add_policy_options(methods)
     methods.add_argument(
@@ -130,13 +130,10 @@ def _add_policy_options(parser: argparse.ArgumentParser) -> None:
 
 def _load_actor(args: argparse.Namespace, seed: int = 0) -> tuple[Any, str]:
     """The actor and its name: a seeded random one, or the policy folder's (shipped by default)."""
-    import torch
-
-    from study.policy.network import DEFAULT_POLICY_DIR, ActorNetwork, load_policy
+    from study.policy.network import DEFAULT_POLICY_DIR, load_policy, random_actor
 
     if args.random_actor:
-        torch.manual_seed(seed)
-        return ActorNetwork(17, 2, (256, 128, 64)).eval(), "random (untrained)"
+        return random_actor(seed), "random (untrained)"
     loaded = load_policy(args.policy or DEFAULT_POLICY_DIR)
     return loaded.actor, loaded.content_hash
 

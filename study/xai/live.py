@@ -7,11 +7,9 @@ float32 matrix products on weights copied once into numpy. Tests check the
 result against torch autograd (:func:`~study.xai.attribution.vanilla_gradient`)
 and captum.
 
->>> import torch
 >>> from study.nav import World, random_scene
->>> from study.policy.network import ActorNetwork
->>> _ = torch.manual_seed(0)
->>> explainer = Explainer(ActorNetwork(17, 2, (256, 128, 64)))
+>>> from study.policy.network import random_actor
+>>> explainer = Explainer(random_actor(seed=0))
 >>> scene = random_scene(np.random.default_rng(1), n_obstacles=5)
 >>> world = World(scene, explainer.settings)
 >>> scan = world.scan(scene.start)

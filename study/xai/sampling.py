@@ -23,6 +23,7 @@ from study.nav.settings import NavSettings
 from study.nav.world import World
 from study.nav.worlds import WorldDistribution, random_scene
 from study.xai.errors import AttributionError
+from study.xai.rollout import rollout
 
 if TYPE_CHECKING:  # torch is imported only where a policy runs, not by the analysis
     from study.xai.live import Explainer
@@ -101,18 +102,14 @@ def drive(
     (start included) and one sample row per explained state.
     """
     world = World(scene, settings or explainer.settings)
-    n_objects = len(scene.obstacles)
-    pose = scene.start
-    poses = [pose]
+    poses = [scene.start]
     rows: list[tuple[NDArray[np.float32], ...]] = []
-    for _ in range(steps):
-        scan = world.scan(pose)
-        state = world.state(pose, scan)
-        step = explainer.explain(state, scan.distances, scan.hit_index, n_objects)
-        rows.append((state, step.g, step.g_star, np.asarray(step.degenerate), step.importance))
-        pose = world.move(pose, step.action)
-        poses.append(pose)
-        if world.collides(pose) or world.reached_goal(pose):
+    for step in rollout(explainer, world, steps, explain=True):
+        e = step.explanation
+        assert e is not None
+        rows.append((step.state, e.g, e.g_star, np.asarray(e.degenerate), e.importance))
+        poses.append(step.next_pose)
+        if world.collides(step.next_pose) or world.reached_goal(step.next_pose):
             break
     states, g, g_star, degenerate, importance = (
         np.stack(column) for column in zip(*rows, strict=True)

@@ -42,6 +42,7 @@ from study.nav.geometry import Pose, Scene
 from study.nav.world import World
 from study.scoring import ranking_tau, ranking_taus
 from study.xai.errors import AttributionError
+from study.xai.rollout import rollout
 
 if TYPE_CHECKING:  # torch is imported only where a policy runs
     from study.xai.live import Explainer
@@ -195,10 +196,7 @@ def importance_at(explainer: Explainer, world: World, poses: Sequence[Pose]) -> 
 
 def drive_path(explainer: Explainer, world: World, start: Pose, steps: int) -> list[Pose]:
     """Poses ``p_0 .. p_steps`` of the policy's drive from ``start`` (no early stop)."""
-    path = [start]
-    for _ in range(steps):
-        path.append(world.move(path[-1], explainer.act(world.state(path[-1]))))
-    return path
+    return [start, *(step.next_pose for step in rollout(explainer, world, steps, start=start))]
 
 
 def halt_stability(

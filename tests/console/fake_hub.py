@@ -369,7 +369,7 @@ class ScriptedSession:
                     "trial_id": trial,
                     "attempt": attempt,
                     "step": step,
-                    "pose": {"x": pose.x, "y": pose.y, "yaw": pose.yaw},
+                    "pose": pose.as_dict(),
                     "velocity": {"v": 0.15 * 10.0, "omega": 0.3},
                     "distances": [round(d, 3) for d in scan.distances.tolist()],
                     "hit_ids": scan.hit_ids(scene),

@@ -7,20 +7,15 @@ import json
 from pathlib import Path
 
 import pytest
-import torch
 
 from study.cli import main
-from study.policy.network import ActorNetwork, save_policy
-
-ARCH = {"state_size": 17, "action_size": 2, "net_arch": [256, 128, 64]}
+from tests.fixtures import random_policy
 
 
 @pytest.fixture(scope="module")
 def policy(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("policy")
-    torch.manual_seed(0)
-    save_policy(folder, ActorNetwork(17, 2, (256, 128, 64)).mu.state_dict(), {"architecture": ARCH})
-    return folder
+    return random_policy(folder)
 
 
 @pytest.fixture(scope="module")

@@ -21,17 +21,12 @@ from study.design.scenarios import GenerationSettings, generate_scenarios
 from study.nav.catalog import default_catalog
 from study.nav.geometry import Pose, cast_rays, clearance
 from study.nav.world import World
-from study.policy.network import ActorNetwork, state_dict_hash
+from study.policy.network import ActorNetwork, random_actor, state_dict_hash
 from study.protocol import default_nav_settings, load_protocol
 from study.xai import object_importance, postprocess, vanilla_gradient
 
 PROTOCOL = load_protocol()
 SETTINGS = GenerationSettings()
-
-
-def random_actor(seed: int = 0) -> ActorNetwork:
-    torch.manual_seed(seed)
-    return ActorNetwork(17, 2, (256, 128, 64)).eval()
 
 
 def small_set(seed: int = 3, actor_seed: int = 0, **overrides: object) -> ScenarioSet:

@@ -6,25 +6,17 @@ import json
 from pathlib import Path
 
 import pytest
-import torch
 
 from study.cli import main
 from study.policy.config import load_training_config
-from study.policy.network import ActorNetwork, save_policy
-
-ARCHITECTURE = {"state_size": 17, "action_size": 2, "net_arch": [256, 128, 64]}
+from tests.fixtures import random_policy
 
 
 @pytest.fixture
 def policy_folder(tmp_path: Path) -> Path:
-    torch.manual_seed(0)
-    actor = ActorNetwork(17, 2, (256, 128, 64))
-    folder = tmp_path / "policy"
     config = load_training_config().as_dict()
     config["max_episode_steps"] = 40  # a random actor mostly times out: keep episodes short
-    metadata = {"architecture": ARCHITECTURE, "config": config}
-    save_policy(folder, actor.mu.state_dict(), metadata)
-    return folder
+    return random_policy(tmp_path / "policy", config=config)
 
 
 def test_evaluate_writes_counts_and_intervals(policy_folder: Path, tmp_path: Path) -> None:

@@ -11,6 +11,7 @@ import yaml
 from study.errors import ProtocolError
 from study.nav.worlds import WorldDistribution
 from study.policy.config import DEFAULT_CONFIG_PATH, load_training_config
+from study.policy.network import PAPER_NET_ARCH
 
 
 def write_variant(tmp_path: Path, change: dict) -> Path:
@@ -28,7 +29,7 @@ def write_variant(tmp_path: Path, change: dict) -> Path:
 
 def test_shipped_config_holds_the_spec_values() -> None:
     config = load_training_config()
-    assert config.td3.net_arch == (256, 128, 64)
+    assert config.td3.net_arch == PAPER_NET_ARCH
     assert config.total_timesteps == 500_000
     assert config.td3.action_noise.kind == "normal" and config.td3.action_noise.sigma > 0
     assert config.evaluation.test_episodes >= 500

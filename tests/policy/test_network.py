@@ -12,17 +12,13 @@ from study.errors import PolicyError
 from study.policy.network import (
     ACTOR_FILE,
     METADATA_FILE,
-    ActorNetwork,
+    PAPER_NET_ARCH,
     load_policy,
+    random_actor,
     save_policy,
 )
 
-ARCHITECTURE = {"state_size": 17, "action_size": 2, "net_arch": [256, 128, 64]}
-
-
-def random_actor(seed: int = 0) -> ActorNetwork:
-    torch.manual_seed(seed)
-    return ActorNetwork(17, 2, (256, 128, 64))
+ARCHITECTURE = {"state_size": 17, "action_size": 2, "net_arch": list(PAPER_NET_ARCH)}
 
 
 @pytest.mark.slow
@@ -68,7 +64,7 @@ def test_wrong_architecture_is_a_policy_error(tmp_path: Path) -> None:
 def test_shipped_policy_loads_and_acts_in_range() -> None:
     policy = load_policy()
     assert policy.metadata["architecture"] == ARCHITECTURE
-    assert policy.metadata["config"]["td3"]["net_arch"] == [256, 128, 64]
+    assert policy.metadata["config"]["td3"]["net_arch"] == list(PAPER_NET_ARCH)
     assert {"held_out", "held_out_facing_goal"} <= set(policy.metadata["evaluation"])
     torch.manual_seed(0)
     states = torch.rand(1000, 17)

@@ -13,7 +13,7 @@ import torch
 
 from study.errors import PolicyError
 from study.policy.config import CurriculumStage, TrainingConfig
-from study.policy.network import load_policy
+from study.policy.network import PAPER_NET_ARCH, load_policy
 from study.policy.training import (
     TRAINING_LOG_COLUMNS,
     Curriculum,
@@ -58,7 +58,7 @@ def test_smoke_run_ships_a_loadable_policy(tmp_path: Path) -> None:
     assert loaded.content_hash == metadata["content_hash"]
     stored = json.loads((out / "policy.json").read_text())
     assert stored["total_timesteps"] == 2000 and stored["seed"] == config.seed
-    assert stored["config"]["td3"]["net_arch"] == [256, 128, 64]
+    assert stored["config"]["td3"]["net_arch"] == list(PAPER_NET_ARCH)
     assert set(stored["versions"]) >= {"stable_baselines3", "torch"}
     assert stored["evaluation"]["held_out"]["episodes"] == 4
     assert stored["evaluation"]["held_out_facing_goal"]["worlds"]["facing_goal_fraction"] == 1.0

@@ -8,14 +8,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import torch
 
 from study.design.orders import BlockPlan, ParticipantPlan
 from study.nav import World, random_scene
 from study.nav.geometry import Pose, Scene
 from study.nav.kinematics import unicycle_step
 from study.nav.settings import NavSettings
-from study.policy.network import ActorNetwork
+from study.policy.network import random_actor
 from study.protocol import Protocol, default_nav_settings, load_protocol
 from study.server.plan import SessionPlan, build_plan
 from study.server.session import Session, SessionContext
@@ -80,8 +79,7 @@ def small_plan(
 
 
 def seeded_explainer(seed: int = 0) -> Explainer:
-    torch.manual_seed(seed)
-    return Explainer(ActorNetwork(17, 2, (256, 128, 64)))
+    return Explainer(random_actor(seed))
 
 
 def context(
@@ -153,7 +151,7 @@ class ScriptedHeadset:
                 "attempt": self.trial["attempt"],
                 "step": self.step,
                 "t": self.step * self.settings.dt,
-                "pose": {"x": self.pose.x, "y": self.pose.y, "yaw": self.pose.yaw},
+                "pose": self.pose.as_dict(),
                 "goal": {"x": scene.goal[0], "y": scene.goal[1]},
                 "distances": scan.distances.tolist(),
                 "hit_ids": scan.hit_ids(scene),

@@ -13,11 +13,10 @@ from typing import Any
 
 import aiohttp
 import pytest
-import torch
 
-from study.policy.network import ActorNetwork, save_policy
 from study.recording.reader import read_table
 from study.server.session import CONSENT_PENDING
+from tests.fixtures import random_policy
 
 pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.subprocess]
 
@@ -67,10 +66,7 @@ def stop(process: subprocess.Popen[str]) -> int:
 
 
 def test_serve_refuses_to_overwrite_and_resumes(tmp_path: Path) -> None:
-    torch.manual_seed(0)
-    architecture = {"state_size": 17, "action_size": 2, "net_arch": [256, 128, 64]}
-    actor = ActorNetwork(17, 2, (256, 128, 64))
-    save_policy(tmp_path / "policy", actor.mu.state_dict(), {"architecture": architecture})
+    random_policy(tmp_path / "policy")
 
     first = serve(tmp_path)
     url = headset_url(first)
@@ -125,10 +121,7 @@ async def start_in_console(url: str) -> tuple[dict[str, object], dict[str, objec
 
 
 def test_serve_without_a_participant_lets_the_console_choose(tmp_path: Path) -> None:
-    torch.manual_seed(0)
-    architecture = {"state_size": 17, "action_size": 2, "net_arch": [256, 128, 64]}
-    actor = ActorNetwork(17, 2, (256, 128, 64))
-    save_policy(tmp_path / "policy", actor.mu.state_dict(), {"architecture": architecture})
+    random_policy(tmp_path / "policy")
 
     process = serve(tmp_path, participant=None)
     url = headset_url(process)

@@ -8,9 +8,8 @@ import sys
 from pathlib import Path
 
 import pytest
-import torch
 
-from study.policy.network import ActorNetwork, save_policy
+from tests.fixtures import random_policy
 from tests.server.test_cli import serve, stop
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
@@ -29,10 +28,7 @@ def printed(process: subprocess.Popen[str], pattern: str) -> str:
 
 
 def test_a_second_server_names_the_first_ones_console_as_it_printed_it(tmp_path: Path) -> None:
-    torch.manual_seed(0)
-    architecture = {"state_size": 17, "action_size": 2, "net_arch": [256, 128, 64]}
-    actor = ActorNetwork(17, 2, (256, 128, 64))
-    save_policy(tmp_path / "policy", actor.mu.state_dict(), {"architecture": architecture})
+    random_policy(tmp_path / "policy")
     https = ["--https", "--cert-dir", str(tmp_path / "certs")]
     first = serve(tmp_path, *https, participant=None)
     try:

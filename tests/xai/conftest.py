@@ -4,15 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
-from study.policy.network import ActorNetwork, load_policy
-
-
-def random_actor(seed: int = 0) -> ActorNetwork:
-    """A seeded, untrained ActorNetwork(17, 2, (256, 128, 64))."""
-    torch.manual_seed(seed)
-    return ActorNetwork(17, 2, (256, 128, 64)).eval()
+from study.policy.network import ActorNetwork, load_policy, random_actor
 
 
 @pytest.fixture(params=["random", "shipped"])

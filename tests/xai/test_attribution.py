@@ -12,7 +12,7 @@ from scipy.stats import kendalltau
 
 from study.nav import NO_HIT, World, random_scene
 from study.nav.sensing import sector_ray_index
-from study.policy.network import ActorNetwork
+from study.policy.network import ActorNetwork, random_actor
 from study.protocol import default_nav_settings
 from study.xai import (
     AttributionError,
@@ -22,7 +22,7 @@ from study.xai import (
     vanilla_gradient,
 )
 from study.xai.attribution import MAPPING_CHUNK, MAPPING_MODES
-from tests.xai.conftest import random_actor, random_states
+from tests.xai.conftest import random_states
 
 LIMITS = default_nav_settings().action
 

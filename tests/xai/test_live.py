@@ -11,7 +11,7 @@ from torch import nn
 
 from study.nav import World, random_scene
 from study.nav.kinematics import to_velocity
-from study.policy.network import ActorNetwork
+from study.policy.network import ActorNetwork, random_actor
 from study.protocol import default_nav_settings
 from study.xai import (
     AttributionError,
@@ -21,7 +21,7 @@ from study.xai import (
     vanilla_gradient,
 )
 from study.xai.live import BATCH_CHUNK
-from tests.xai.conftest import random_actor, random_states
+from tests.xai.conftest import random_states
 
 
 def test_analytic_gradient_equals_torch_autograd(actor: ActorNetwork) -> None:

@@ -11,7 +11,7 @@ from captum.attr import IntegratedGradients, NoiseTunnel, Saliency
 
 from study.errors import ProtocolError
 from study.nav import World, random_scene
-from study.policy.network import ActorNetwork
+from study.policy.network import ActorNetwork, random_actor
 from study.protocol import (
     DEFAULT_PROTOCOL_PATH,
     AttributionSettings,
@@ -20,7 +20,7 @@ from study.protocol import (
 )
 from study.xai import Explainer, object_importance, postprocess
 from study.xai.attribution import ig_baseline, method_attribution, smoothgrad_noise
-from tests.xai.conftest import random_actor, random_states
+from tests.xai.conftest import random_states
 
 SMOOTHGRAD = AttributionSettings(method="smoothgrad", noise_sd=0.1, samples=12, seed=3)
 INTEGRATED = AttributionSettings(method="integrated_gradients", steps=24)

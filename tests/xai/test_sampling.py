@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from study.nav import World, random_scene
+from study.policy.network import random_actor
 from study.protocol import default_nav_settings
 from study.xai import AttributionError, Explainer
 from study.xai.sampling import drive, in_robot_frame, rollout_attributions, study_like_scene
-from tests.xai.conftest import random_actor
 
 
 def test_robot_frame_keeps_what_the_robot_senses() -> None:

@@ -6,9 +6,11 @@ A handler returns the new state and its effects, or the
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import replace
+from typing import TypeVar
 
 import numpy as np
 
@@ -47,7 +49,6 @@ from study.server.session.messages import (
     drive_message,
     halt_message,
     planned_item,
-    pose_dict,
 )
 from study.server.session.state import (
     Effects,
@@ -70,12 +71,11 @@ def _on_demographics(
     problem = demographics_problem(answers, ctx.protocol.demographics)
     if problem is not None:
         return ProtocolViolation(ErrorCode.INVALID_ANSWER, problem)
-    new_state, effects = enter(ctx, state, state.item + 1, t)
     record = Effects(
         records=(DemographicsRecord(dict(answers)),),
         notices=({"kind": "form", "form": "demographics"},),
     )
-    return new_state, record + effects
+    return _then_next_item(ctx, state, t, record)
 
 
 def _on_instructions_done(
@@ -84,27 +84,51 @@ def _on_instructions_done(
     return enter(ctx, state, state.item + 1, t)
 
 
-def _addressed_trial(
-    ctx: SessionContext, state: SessionState, message: APress | StateReport | RankingAnswer
-) -> tuple[PlannedTrial, TrialProgress] | ProtocolViolation:
-    """The trial in progress, or ``wrong_trial`` when the event names another trial or attempt."""
-    planned, progress = current_trial(ctx, state)
-    if message.trial_id != planned.trial_id or message.attempt != progress.attempt:
-        return ProtocolViolation(
-            ErrorCode.WRONG_TRIAL,
-            f"event for trial {message.trial_id} attempt {message.attempt}, but the current "
-            f"trial is {planned.trial_id} attempt {progress.attempt}",
-        )
-    return planned, progress
+TrialEvent = TypeVar("TrialEvent", APress, StateReport, RankingAnswer)
+TrialHandler = Callable[
+    [SessionContext, SessionState, TrialEvent, float, PlannedTrial, TrialProgress], HandlerResult
+]
 
 
-def _on_a_press(
-    ctx: SessionContext, state: SessionState, message: APress, t: float
+def _of_the_current_trial(
+    handler: TrialHandler[TrialEvent],
+) -> Callable[[SessionContext, SessionState, TrialEvent, float], HandlerResult]:
+    """The prologue of every trial event's handler, written once: the event must name the
+    trial and attempt in progress (else ``wrong_trial``); the handler gets both."""
+
+    @functools.wraps(handler)
+    def addressed(
+        ctx: SessionContext, state: SessionState, message: TrialEvent, t: float
+    ) -> HandlerResult:
+        planned, progress = current_trial(ctx, state)
+        if message.trial_id != planned.trial_id or message.attempt != progress.attempt:
+            return ProtocolViolation(
+                ErrorCode.WRONG_TRIAL,
+                f"event for trial {message.trial_id} attempt {message.attempt}, but the current "
+                f"trial is {planned.trial_id} attempt {progress.attempt}",
+            )
+        return handler(ctx, state, message, t, planned, progress)
+
+    return addressed
+
+
+def _then_next_item(
+    ctx: SessionContext, state: SessionState, t: float, done: Effects
 ) -> HandlerResult:
-    current = _addressed_trial(ctx, state, message)
-    if isinstance(current, ProtocolViolation):
-        return current
-    planned, progress = current
+    """The epilogue of a handler that finishes a plan item: its effects, then the next item's."""
+    new_state, effects = enter(ctx, state, state.item + 1, t)
+    return new_state, done + effects
+
+
+@_of_the_current_trial
+def _on_a_press(
+    ctx: SessionContext,
+    state: SessionState,
+    message: APress,
+    t: float,
+    planned: PlannedTrial,
+    progress: TrialProgress,
+) -> HandlerResult:
     progress = replace(progress, t_start=t)
     new_state = replace(state, phase=Phase.DRIVING, trial=progress)
     where = describe(ctx, new_state)
@@ -112,24 +136,29 @@ def _on_a_press(
     return new_state, Effects((drive,), (TrialTime("t_start", t),), ({"kind": "phase", **where},))
 
 
+@_of_the_current_trial
 def _on_a_press_again(
-    ctx: SessionContext, state: SessionState, message: APress, t: float
+    ctx: SessionContext,
+    state: SessionState,
+    message: APress,
+    t: float,
+    planned: PlannedTrial,
+    progress: TrialProgress,
 ) -> HandlerResult:
     """A second A press in the same attempt (a double press, or a headset re-entering the
     trial after a reconnect) changes nothing: it is logged and answered with a plain ack."""
-    current = _addressed_trial(ctx, state, message)
-    if isinstance(current, ProtocolViolation):
-        return current
     return state, Effects(({"type": "ack"},))
 
 
+@_of_the_current_trial
 def _on_state(
-    ctx: SessionContext, state: SessionState, message: StateReport, t: float
+    ctx: SessionContext,
+    state: SessionState,
+    message: StateReport,
+    t: float,
+    planned: PlannedTrial,
+    progress: TrialProgress,
 ) -> HandlerResult:
-    current = _addressed_trial(ctx, state, message)
-    if isinstance(current, ProtocolViolation):
-        return current
-    planned, progress = current
     if message.step != progress.next_step:
         return ProtocolViolation(
             ErrorCode.WRONG_STEP,
@@ -198,7 +227,7 @@ def _on_state(
         "trial_id": planned.trial_id,
         "attempt": progress.attempt,
         "step": message.step,
-        "pose": pose_dict(message.pose),
+        "pose": message.pose.as_dict(),
         "velocity": {"v": v, "omega": omega},
         "g_star": row["g_star"],
         "importance": importance_map,
@@ -238,13 +267,15 @@ def _on_state(
     return new_state, Effects(replies, records, notices)
 
 
+@_of_the_current_trial
 def _on_ranking(
-    ctx: SessionContext, state: SessionState, message: RankingAnswer, t: float
+    ctx: SessionContext,
+    state: SessionState,
+    message: RankingAnswer,
+    t: float,
+    planned: PlannedTrial,
+    progress: TrialProgress,
 ) -> HandlerResult:
-    current = _addressed_trial(ctx, state, message)
-    if isinstance(current, ProtocolViolation):
-        return current
-    planned, progress = current
     ids = planned.object_ids
     unknown = [o for o in message.ranking if o not in ids]
     if unknown:
@@ -304,8 +335,7 @@ def _on_ranking(
         records=(EndTrial(outcome, progress.steps), EventRecord("server", "ranking", detail, t=t)),
         notices=(notice,),
     )
-    new_state, effects = enter(ctx, state, state.item + 1, t)
-    return new_state, ended + effects
+    return _then_next_item(ctx, state, t, ended)
 
 
 def _on_questionnaire(
@@ -333,8 +363,7 @@ def _on_questionnaire(
             {"kind": "questionnaire", "block": planned.block, "answers": dict(message.answers)},
         ),
     )
-    new_state, effects = enter(ctx, state, state.item + 1, t)
-    return new_state, recorded + effects
+    return _then_next_item(ctx, state, t, recorded)
 
 
 def _on_freeform(
@@ -347,8 +376,7 @@ def _on_freeform(
         records=(FreeformRecord(dict(message.answers), t),),
         notices=({"kind": "form", "form": "freeform"},),
     )
-    new_state, effects = enter(ctx, state, state.item + 1, t)
-    return new_state, recorded + effects
+    return _then_next_item(ctx, state, t, recorded)
 
 
 HANDLERS: Mapping[tuple[Phase, type], Callable[..., HandlerResult]] = {

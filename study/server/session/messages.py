@@ -139,7 +139,7 @@ def drive_message(planned: PlannedTrial, progress: TrialProgress) -> Message:
         "trial_id": planned.trial_id,
         "attempt": progress.attempt,
         "next_step": progress.next_step,
-        "pose": pose_dict(progress.pose),
+        "pose": progress.pose.as_dict(),
     }
 
 
@@ -162,7 +162,7 @@ def trial_message(ctx: SessionContext, planned: PlannedTrial, attempt: int) -> M
         "hold_s": timing.hold_s,
         "scenario": {
             "id": scenario.id,
-            "observer": pose_dict(scenario.observer),
+            "observer": scenario.observer.as_dict(),
             "start": scene["start"],
             "goal": scene["goal"],
             "obstacles": scene["obstacles"],
@@ -176,13 +176,9 @@ def halt_message(ctx: SessionContext, planned: PlannedTrial, attempt: int, pose:
         "trial_id": planned.trial_id,
         "attempt": attempt,
         "hold_s": ctx.protocol.timing.hold_s,
-        "pose": pose_dict(pose),
+        "pose": pose.as_dict(),
         "object_ids": list(planned.object_ids),
     }
-
-
-def pose_dict(pose: Pose) -> dict[str, float]:
-    return {"x": pose.x, "y": pose.y, "yaw": pose.yaw}
 
 
 def trial_keys(planned: PlannedTrial, attempt: int) -> dict[str, Any]:
