@@ -42,7 +42,10 @@ def test_log_one_event(benchmark, recorder) -> None:  # type: ignore[no-untyped-
 def test_simulated_participant_ranks_a_trial(benchmark) -> None:  # type: ignore[no-untyped-def]
     scene = random_scene(np.random.default_rng(0), n_obstacles=5)
     view = TrialView.of(
-        scene, [scene.start] * 31, outline_widths=[0.9, 0.1, 0.4, 0.0, 0.2], hit_index=[0, 1, -1]
+        scene,
+        [scene.start] * 31,
+        outline_widths=[0.9, 0.1, 0.4, 0.0, 0.2],
+        halt_hit_index=[0, 1, -1],
     )
     person = SimulatedParticipant.create(load_model(), seed=0, participant=1)
     index = itertools.count()

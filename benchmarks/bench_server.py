@@ -37,9 +37,12 @@ import numpy as np
 from study.design.orders import BlockPlan, ParticipantPlan
 from study.nav import World, random_scene
 from study.nav.geometry import Pose, Scene
+from study.nav.kinematics import unicycle_step
 from study.protocol import default_nav_settings, load_protocol
 
 TOKEN = "bench"
+CLOCK_SPEED = 1000.0
+"""The session clock's speed: the 1 s hold after a halt lasts 1 ms, so only steps are timed."""
 
 
 @dataclass(frozen=True)
@@ -57,17 +60,14 @@ def _scenario() -> _Scenario:
 
 def make_sessions(count: int) -> list[Any]:
     """``count`` sans-I/O sessions, 2 + 4 x 12 trials each, sharing one seeded random actor."""
-    import torch
-
-    from study.policy.network import ActorNetwork
+    from study.policy.network import random_actor
     from study.server.plan import build_plan
     from study.server.session import Session, SessionContext
     from study.xai import Explainer
 
     protocol = load_protocol()
     settings = protocol.nav
-    torch.manual_seed(0)
-    explainer = Explainer(ActorNetwork(17, 2, (256, 128, 64)), settings)
+    explainer = Explainer(random_actor(0), settings)
     scenario = _scenario()
     per_block = ("bench",) * protocol.design.trials_per_block
     blocks = tuple(
@@ -78,7 +78,13 @@ def make_sessions(count: int) -> list[Any]:
         design = ParticipantPlan(p, 0, 0, ("bench", "bench"), blocks)
         plan = build_plan(protocol, design, {"bench": scenario}, study="bench")
         ctx = SessionContext(
-            protocol, plan, explainer, settings, f"bench/P{p:03d}", require_consent=False
+            protocol,
+            plan,
+            explainer,
+            settings,
+            f"bench/P{p:03d}",
+            require_consent=False,
+            clock_speed=CLOCK_SPEED,
         )
         sessions.append(Session(ctx))
     return sessions
@@ -138,24 +144,42 @@ def _serve_in_process(count: int, requests: Any, results: Any) -> None:
 
 
 class BenchHeadset:
-    """A headset streaming a fixed state (the scan does not move: the cost is the server's)."""
+    """A headset that drives the robot as a real one does: it integrates each ``step``'s
+    velocity and casts the lidar at the new pose (the server checks both), outside the
+    timed round trip."""
 
     def __init__(self, participant: int) -> None:
         self.participant = participant
         self.seq = 0
         self.step = 0
-        scenario = _scenario()
-        world = World(scenario.scene, default_nav_settings())
-        scan = world.scan(scenario.scene.start)
-        start = scenario.scene.start
-        body = {
-            "pose": {"x": start.x, "y": start.y, "yaw": start.yaw},
-            "goal": {"x": scenario.scene.goal[0], "y": scenario.scene.goal[1]},
-            "distances": [round(d, 4) for d in scan.distances.tolist()],
-            "hit_ids": scan.hit_ids(scenario.scene),
-        }
-        self._tail = json.dumps(body)[1:]
+        self.settings = default_nav_settings()
+        self.scene = _scenario().scene
+        self.world = World(self.scene, self.settings)
+        self.pose = self.scene.start
+        self._tail = self._state_tail()
         self.ws: aiohttp.ClientWebSocketResponse | None = None
+
+    def _state_tail(self) -> str:
+        """The part of a ``state`` frame after its ids: pose, goal and the scan at the pose."""
+        scan = self.world.scan(self.pose)
+        body = {
+            "pose": self.pose.as_dict(),
+            "goal": {"x": self.scene.goal[0], "y": self.scene.goal[1]},
+            "distances": scan.distances.tolist(),
+            "hit_ids": scan.hit_ids(self.scene),
+        }
+        return json.dumps(body)[1:]
+
+    def follow(self, step: dict[str, Any]) -> None:
+        """Move the robot by a ``step`` reply's velocity; the next state reports the new pose."""
+        velocity = step["velocity"]
+        self.pose = unicycle_step(self.pose, velocity["v"], velocity["omega"], self.settings.dt)
+        self._tail = self._state_tail()
+
+    def restart(self) -> None:
+        """A new attempt starts at the scenario's start."""
+        self.pose, self.step = self.scene.start, 0
+        self._tail = self._state_tail()
 
     async def connect(self, client: aiohttp.ClientSession, url: str) -> None:
         self.ws = await client.ws_connect(url, max_msg_size=0)
@@ -217,6 +241,8 @@ class BenchHeadset:
         self.step += 1
         if self.step == 30:
             await self._next_trial()
+        else:
+            self.follow(json.loads(reply.data))
         return elapsed
 
     async def _next_trial(self) -> None:
@@ -224,6 +250,7 @@ class BenchHeadset:
         assert self.ws is not None
         halt = await self.ws.receive_json()
         assert halt["type"] == "halt", halt
+        await asyncio.sleep(halt["hold_s"] / CLOCK_SPEED)  # the session's (sped-up) hold
         ranking = {"ranking": halt["object_ids"], "revisions": 0, "response_time_s": 1.0}
         await self._event({"type": "ranking", **ranking})
         message = await self.ws.receive_json()
@@ -234,7 +261,8 @@ class BenchHeadset:
             await self.ws.send_str(json.dumps({**body, "answers": answers}))
             message = await self.ws.receive_json()
         assert message["type"] == "trial", message
-        self.trial_id, self.attempt, self.step = message["trial_id"], message["attempt"], 0
+        self.trial_id, self.attempt = message["trial_id"], message["attempt"]
+        self.restart()
         await self._event({"type": "a_press"})
         await self.ws.receive_json()
 
@@ -392,15 +420,18 @@ def test_state_sans_io(benchmark: Any) -> None:
             headset.attempt += 1
             press = {"type": "a_press", "seq": headset.seq, "trial_id": "T1"}
             session.receive(codec.decode(json.dumps({**press, "attempt": headset.attempt})), 0.0)
-            headset.step = 0
+            headset.restart()
         headset.seq += 1
         frame = (
             f'{{"type": "state", "seq": {headset.seq}, "trial_id": "T1", '
             f'"attempt": {headset.attempt}, "step": {headset.step}, "t": 0.0, ' + headset._tail
         )
-        for message in session.receive(codec.decode(frame), 0.0).messages:
+        messages = session.receive(codec.decode(frame), 0.0).messages
+        for message in messages:
             encode(message)
+        assert messages[0]["type"] == "step", messages[0]
         headset.step += 1
+        headset.follow(messages[0])
 
     benchmark.pedantic(one_state, rounds=2000, warmup_rounds=50)
 

@@ -33,11 +33,11 @@ def sb3_defaults(config: TrainingConfig) -> TrainingConfig:
 
 
 @pytest.mark.parametrize("variant", ["sb3_defaults", "shipped"])
-def test_training_steps_per_second(benchmark, variant: str) -> None:
+def test_training_steps_per_second(benchmark, variant: str, bench_smoke: bool) -> None:
     config = load_training_config()
     if variant == "sb3_defaults":
         config = sb3_defaults(config)
-    warmup = 2000
+    warmup, steps = (200, 50) if bench_smoke else (2000, STEPS)
     config = dataclasses.replace(
         config, td3=dataclasses.replace(config.td3, learning_starts=warmup)
     )
@@ -47,11 +47,12 @@ def test_training_steps_per_second(benchmark, variant: str) -> None:
     model.learn(total_timesteps=warmup)
 
     def measured_segment() -> None:
-        model.learn(total_timesteps=STEPS, reset_num_timesteps=False)
+        model.learn(total_timesteps=steps, reset_num_timesteps=False)
 
     benchmark.pedantic(measured_segment, rounds=1, iterations=1)
-    seconds = benchmark.stats.stats.mean
-    benchmark.extra_info["steps_per_s"] = STEPS / seconds
-    benchmark.extra_info["full_run_minutes"] = config.total_timesteps / (STEPS / seconds) / 60
+    if benchmark.stats is not None:  # None under --benchmark-disable: nothing was timed
+        seconds = benchmark.stats.stats.mean
+        benchmark.extra_info["steps_per_s"] = steps / seconds
+        benchmark.extra_info["full_run_minutes"] = config.total_timesteps / (steps / seconds) / 60
     env.close()
-    assert model.num_timesteps >= warmup + STEPS
+    assert model.num_timesteps >= warmup + steps
