@@ -55,4 +55,4 @@ bench: $(STAMP)
 	$(PYTHON) -m pytest -q benchmarks -o python_files='bench_*.py' --benchmark-enable --benchmark-only
 
 clean:
-	rm -rf $(VENV) node_modules data/reports/demo .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) node_modules reports/demo .pytest_cache .mypy_cache .ruff_cache

@@ -32,7 +32,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     parser.add_argument("data_dir", type=Path, metavar="DATA_DIR", help="DATA_ROOT/raw/<study>")
     parser.add_argument(
-        "--out", type=Path, default=None, help="output folder (default DATA_ROOT/reports/<study>)"
+        "--out", type=Path, default=None, help="output folder (default reports/<study>)"
     )
     parser.add_argument(
         "--protocol",

@@ -79,7 +79,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     parser.add_argument("--seed", type=int, default=0, help="Monte-Carlo random seed (default: 0)")
     parser.add_argument(
-        "--out", type=Path, default=None, help="output folder (default: DATA_ROOT/reports/power)"
+        "--out", type=Path, default=None, help="output folder (default: reports/power)"
     )
     parser.add_argument("--quiet", action="store_true", help="no progress display")
     parser.set_defaults(func=run)

@@ -5,7 +5,7 @@ server sends nothing for 3 s; a server that answers no heartbeat while it
 writes a trial breaks it. This runs, for about a minute:
 
 - the real study server (``start_study_server``: shipped protocol, policy and
-  scenario set, a real recorder writing to a fresh folder under ``data/reports/``,
+  scenario set, a real recorder writing to a fresh folder under ``reports/``,
   the same disk as ``data/raw``) in its own process, which notes when each
   transition's records were being written;
 - one virtual headset (``study.sim.headset``, speed unlimited) playing the
@@ -140,8 +140,8 @@ def main() -> None:
     parser.add_argument("--dump", help="write the raw times (monotonic seconds) to this JSON file")
     args = parser.parse_args()
     context = multiprocessing.get_context("spawn")
-    (REPO / "data" / "reports").mkdir(parents=True, exist_ok=True)
-    data_dir = tempfile.mkdtemp(prefix="bench-heartbeat-", dir=REPO / "data" / "reports")
+    (REPO / "reports").mkdir(parents=True, exist_ok=True)
+    data_dir = tempfile.mkdtemp(prefix="bench-heartbeat-", dir=REPO / "reports")
     stop = context.Event()
     burners = [context.Process(target=_burn, args=(stop,)) for _ in range(args.burners)]
     requests, results = context.Queue(), context.Queue()

@@ -140,7 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="DIR",
         help="the folder everything xvr writes goes under: raw/, ledger/, certs/, reports/ "
-        f"(default: ${data_root.ENVIRONMENT_VARIABLE}, else ./data)",
+        f"(default: ${data_root.ENVIRONMENT_VARIABLE}, else ./data with ./reports beside it)",
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for module_name in COMMANDS:

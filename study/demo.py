@@ -5,8 +5,8 @@
    policy and scenario set;
 2. ``xvr analyze``: the paper's tables, figures, results and report from it.
 
-Everything goes to ``reports/demo/`` under the data root, ``data/reports/demo/`` by
-default (``raw/demo/`` the recorded data, the rest the analysis). The folder is
+Everything goes to ``reports/demo/`` (``DIR/reports/demo/`` with ``--data-root DIR``):
+``raw/demo/`` the recorded data, the rest the analysis. The folder is
 the demo's own: a rerun replaces the previous demo's output, and refuses to
 touch a folder it did not make.
 """
@@ -29,7 +29,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "demo", help="simulate a 24-participant study and analyse it (no headset needed)"
     )
     parser.add_argument(
-        "--out", type=Path, default=None, help="output folder (default: DATA_ROOT/reports/demo)"
+        "--out", type=Path, default=None, help="output folder (default: reports/demo)"
     )
     parser.add_argument("--participants", type=int, default=24, help="simulated participants")
     parser.add_argument(

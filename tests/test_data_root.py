@@ -18,14 +18,14 @@ def no_data_root_variable(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv(data_root.ENVIRONMENT_VARIABLE, raising=False)
 
 
-def test_the_default_root_is_data_in_the_working_directory() -> None:
+def test_the_default_root_is_data_in_the_working_directory_with_reports_beside_it() -> None:
     assert data_root.root() == Path("data")
     folders = [data_root.raw(), data_root.ledgers(), data_root.certificates(), data_root.reports()]
     assert folders == [
         Path("data/raw"),
         Path("data/ledger"),
         Path("data/certs"),
-        Path("data/reports"),
+        Path("reports"),
     ]
     assert [data_root.policy(), data_root.design()] == [Path("data/policy"), Path("data/design")]
 
@@ -37,6 +37,7 @@ def test_the_environment_variable_moves_every_folder(monkeypatch: pytest.MonkeyP
     assert data_root.reports() == Path("/srv/lab-data/reports")
     monkeypatch.setenv(data_root.ENVIRONMENT_VARIABLE, "  ")
     assert data_root.root() == Path("data")  # blank is unset
+    assert data_root.reports() == Path("reports")
 
 
 def test_the_ledger_follows_the_working_directory_never_the_package(

@@ -68,7 +68,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "--out",
         type=Path,
         default=None,
-        help="PDF (default: DATA_ROOT/reports/design/scenarios.pdf)",
+        help="PDF (default: reports/design/scenarios.pdf)",
     )
     show.add_argument("--png", action="store_true", help="also write one PNG per page")
     show.add_argument("--force", action="store_true", help="overwrite an existing PDF")

@@ -190,7 +190,7 @@ def test_version_from_an_empty_folder(installed: Installed) -> None:
     assert list(installed.lab.iterdir()) == []  # --version writes nothing
 
 
-def test_simulate_and_analyze_from_an_empty_folder_write_only_under_its_data_root(
+def test_simulate_and_analyze_from_an_empty_folder_write_only_its_data_and_reports(
     installed: Installed,
 ) -> None:
     package = installed.site_packages / "study"
@@ -198,7 +198,8 @@ def test_simulate_and_analyze_from_an_empty_folder_write_only_under_its_data_roo
     # --clock-speed 20: the virtual headsets wait out 50 ms holds, not the 1 s of the study
     installed.xvr("simulate", "--study", "pilot", "--participants", "2", "--clock-speed", "20")
     installed.xvr("analyze", "data/raw/pilot")
-    assert sorted(p.name for p in installed.lab.iterdir()) == ["data"]
+    # the recorded data under data/, the report in reports/ beside it (study/data_root.py)
+    assert sorted(p.name for p in installed.lab.iterdir()) == ["data", "reports"]
     data = installed.lab / "data"
     assert sorted(p.name for p in (data / "raw" / "pilot").iterdir() if p.is_dir()) == [
         "P001",
@@ -207,7 +208,7 @@ def test_simulate_and_analyze_from_an_empty_folder_write_only_under_its_data_roo
     events = read_table(data / "raw" / "pilot" / "P001", "events").to_pylist()
     clocks = [json.loads(e["payload"]) for e in events if e["kind"] == "clock_speed"]
     assert clocks and all(c == {"clock_speed": 20.0} for c in clocks), clocks
-    report = data / "reports" / "pilot"
+    report = installed.lab / "reports" / "pilot"
     assert (report / "report.pdf").stat().st_size > 0 and (report / "results.md").is_file()
     assert package_files(package) == before  # nothing written into the installed package
 
