@@ -18,7 +18,8 @@ import logging
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
+from typing import Protocol as TypingProtocol
 
 from aiohttp import WSMsgType, web
 
@@ -49,7 +50,7 @@ log = logging.getLogger("study.console")
 _console_ids = itertools.count(1)
 
 
-class ConsoleHub(Protocol):
+class ConsoleHub(TypingProtocol):
     """What the console needs of the server's session hub (:class:`study.server.hub.SessionHub`)."""
 
     def subscribe(self) -> asyncio.Queue[dict[str, Any]]: ...

@@ -151,7 +151,10 @@ class DemographicsModel:
 
 
 @dataclass(frozen=True)
-class FreeformAnswers:
+class FreeformPool:
+    """The answers a simulated participant draws from for one freeform question
+    (not the headset protocol's ``FreeformAnswers`` message)."""
+
     question: str
     answers: tuple[str, ...]
 
@@ -164,7 +167,7 @@ class ParticipantModel:
     ranking: RankingModel
     questionnaire: QuestionnaireModel
     demographics: DemographicsModel
-    freeform: tuple[FreeformAnswers, ...]
+    freeform: tuple[FreeformPool, ...]
     fallback: tuple[str, ...]
 
 
@@ -337,8 +340,9 @@ def draw_traits(model: ParticipantModel, rng: np.random.Generator) -> Traits:
 
 
 @dataclass(frozen=True)
-class RankingAnswer:
-    """A confirmed ranking with how it came about."""
+class SimulatedRanking:
+    """A simulated participant's confirmed ranking with how it came about (what the virtual
+    headset sends as the protocol's ``RankingAnswer``)."""
 
     ranking: tuple[str, ...]
     revisions: int
@@ -347,7 +351,7 @@ class RankingAnswer:
 
 def rank_objects(
     model: RankingModel, traits: Traits, view: TrialView, rng: np.random.Generator
-) -> RankingAnswer:
+) -> SimulatedRanking:
     """Rank the objects most important first from the cues the view offers."""
     cues = scene_cues(view)
     signal = sum(getattr(traits.heuristics, name) * zscore(v) for name, v in cues.items())
@@ -361,7 +365,7 @@ def rank_objects(
     revisions = int(rng.random() < model.revision_rate)
     timing = model.response_time_s
     response = max(timing.min, float(rng.normal(timing.mean, timing.sd)))
-    return RankingAnswer(tuple(view.object_ids[i] for i in order), revisions, response)
+    return SimulatedRanking(tuple(view.object_ids[i] for i in order), revisions, response)
 
 
 def answer_questionnaire(
@@ -443,7 +447,9 @@ class SimulatedParticipant:
         traits = draw_traits(model, rng_for(seed, participant, "traits"))
         return cls(model, seed, participant, traits)
 
-    def rank(self, view: TrialView, *, phase: str, trial_index: int, attempt: int) -> RankingAnswer:
+    def rank(
+        self, view: TrialView, *, phase: str, trial_index: int, attempt: int
+    ) -> SimulatedRanking:
         rng = rng_for(self.seed, self.participant, "ranking", phase, trial_index, attempt)
         return rank_objects(self.model.ranking, self.traits, view, rng)
 
