@@ -36,6 +36,7 @@ from study.console.routes import encode
 from study.console.view import ConsoleView
 from study.nav import World, random_scene
 from study.protocol import default_nav_settings
+from study.server.hub import EventFanOut
 
 
 def step_event(step: int = 0) -> dict[str, Any]:
@@ -66,29 +67,14 @@ def test_encode_one_step(benchmark: Any) -> None:
     assert json.loads(text)["step"] == 0
 
 
-class BenchHub:
-    """The least a hub does: queues per subscriber, an empty snapshot, no controls."""
-
-    def __init__(self) -> None:
-        self.queues: list[asyncio.Queue[dict[str, Any]]] = []
-
-    def subscribe(self) -> asyncio.Queue[dict[str, Any]]:
-        queue: asyncio.Queue[dict[str, Any]] = asyncio.Queue()
-        self.queues.append(queue)
-        return queue
-
-    def unsubscribe(self, queue: asyncio.Queue[dict[str, Any]]) -> None:
-        self.queues.remove(queue)
+class BenchHub(EventFanOut):
+    """The least a hub does: the hub's fan-out, an empty snapshot, no controls."""
 
     def snapshot(self) -> dict[str, Any]:
         return {"study": "bench", "server": {}, "sessions": [{"participant": "P001"}]}
 
     async def control(self, action: str, reason: str | None = None, note: str | None = None) -> Any:
         return {"ok": True}
-
-    def publish(self, event: dict[str, Any]) -> None:
-        for queue in self.queues:
-            queue.put_nowait(event)
 
 
 async def live_delays(consoles: int, events: int, rate_hz: float) -> list[float]:

@@ -35,6 +35,41 @@ from study.server.controls import SETUP_ACTIONS
 QUEUE_SIZE = 2000
 
 
+class EventFanOut:
+    """Hands each published event to every subscriber's own bounded queue.
+
+    The one fan-out of console events (the hub, the console tests' fake hub and
+    the console benchmark's all use it): ``publish`` never blocks; a subscriber
+    that does not keep up loses its oldest event.
+    """
+
+    def __init__(self, size: int = QUEUE_SIZE) -> None:
+        self._size = size
+        self._queues: list[asyncio.Queue[dict[str, Any]]] = []
+
+    @property
+    def queues(self) -> tuple[asyncio.Queue[dict[str, Any]], ...]:
+        """The current subscribers' queues."""
+        return tuple(self._queues)
+
+    def subscribe(self) -> asyncio.Queue[dict[str, Any]]:
+        queue: asyncio.Queue[dict[str, Any]] = asyncio.Queue(self._size)
+        self._queues.append(queue)
+        return queue
+
+    def unsubscribe(self, queue: asyncio.Queue[dict[str, Any]]) -> None:
+        with contextlib.suppress(ValueError):
+            self._queues.remove(queue)
+
+    def publish(self, event: Mapping[str, Any]) -> None:
+        """Hand one event to every subscriber (never blocks)."""
+        for queue in self._queues:
+            if queue.full():
+                with contextlib.suppress(asyncio.QueueEmpty):
+                    queue.get_nowait()
+            queue.put_nowait(dict(event))
+
+
 class ControlledSession(TypingProtocol):
     """What the hub needs of a running session (:class:`study.server.runtime.SessionRuntime`)."""
 
@@ -70,13 +105,13 @@ class Lobby(TypingProtocol):
     def describe(self) -> dict[str, Any]: ...
 
 
-class SessionHub:
+class SessionHub(EventFanOut):
     """Fan-out of session events to console subscribers, and the console's way back in."""
 
     def __init__(self, study: str) -> None:
+        super().__init__()
         self.study = study
         self._sessions: dict[str, ControlledSession] = {}
-        self._queues: list[asyncio.Queue[dict[str, Any]]] = []
         self.server_info: dict[str, Any] = {}
         self.lobby: Lobby | None = None  # when sessions are started from the console
 
@@ -86,23 +121,6 @@ class SessionHub:
     @property
     def participants(self) -> tuple[str, ...]:
         return tuple(self._sessions)
-
-    def subscribe(self) -> asyncio.Queue[dict[str, Any]]:
-        queue: asyncio.Queue[dict[str, Any]] = asyncio.Queue(QUEUE_SIZE)
-        self._queues.append(queue)
-        return queue
-
-    def unsubscribe(self, queue: asyncio.Queue[dict[str, Any]]) -> None:
-        with contextlib.suppress(ValueError):
-            self._queues.remove(queue)
-
-    def publish(self, event: Mapping[str, Any]) -> None:
-        """Hand one event to every subscriber (never blocks)."""
-        for queue in self._queues:
-            if queue.full():
-                with contextlib.suppress(asyncio.QueueEmpty):
-                    queue.get_nowait()
-            queue.put_nowait(dict(event))
 
     async def control(
         self,

@@ -29,6 +29,7 @@ from scipy.stats import kendalltau
 
 from study.nav import Pose, Scene, World
 from study.protocol import default_nav_settings
+from study.server.hub import EventFanOut
 from study.server.plan import trial_id
 from study.xai.attribution import object_importance
 from tests.console.wire_schemas import check_event
@@ -96,18 +97,20 @@ class FakeHub:
     """The console-facing side of a session hub, in memory."""
 
     participant: str = PARTICIPANT
-    queues: list[asyncio.Queue[dict[str, Any]]] = field(default_factory=list)
+    fan_out: EventFanOut = field(default_factory=EventFanOut)
     controls: list[tuple[str, str | None, str | None]] = field(default_factory=list)
     session: ScriptedSession | None = None
     clock_zero: float = field(default_factory=time.monotonic)
 
+    @property
+    def queues(self) -> tuple[asyncio.Queue[dict[str, Any]], ...]:
+        return self.fan_out.queues
+
     def subscribe(self) -> asyncio.Queue[dict[str, Any]]:
-        queue: asyncio.Queue[dict[str, Any]] = asyncio.Queue()
-        self.queues.append(queue)
-        return queue
+        return self.fan_out.subscribe()
 
     def unsubscribe(self, queue: asyncio.Queue[dict[str, Any]]) -> None:
-        self.queues.remove(queue)
+        self.fan_out.unsubscribe(queue)
 
     def snapshot(self) -> dict[str, Any]:
         """Like the server's: the participant's session described (data folder, where it is)."""
@@ -167,8 +170,7 @@ class FakeHub:
         # Like the server's hub: every event names its participant and carries the session clock.
         event = {"participant": self.participant, "t": time.monotonic() - self.clock_zero, **event}
         check_event(event)
-        for queue in self.queues:
-            queue.put_nowait(event)
+        self.fan_out.publish(event)
 
 
 CONDITIONS = (
