@@ -114,7 +114,7 @@ async def _play(url: str, token: str, heartbeat_s: float) -> tuple[list[tuple[fl
             beats.append((sent, time.monotonic() - sent))
             return super()._on_heartbeat_ack(message)
 
-    person = SimulatedParticipant.create(load_model(DEFAULT_MODEL_PATH), seed=1, participant=1)
+    person = SimulatedParticipant.create(load_model(DEFAULT_MODEL_PATH), seed=1, number=1)
     options = HeadsetOptions(
         url=url, token=token, participant_id="P001", speed=math.inf, heartbeat_s=heartbeat_s
     )

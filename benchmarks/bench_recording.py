@@ -47,14 +47,14 @@ def test_simulated_participant_ranks_a_trial(benchmark) -> None:  # type: ignore
         outline_widths=[0.9, 0.1, 0.4, 0.0, 0.2],
         halt_hit_index=[0, 1, -1],
     )
-    person = SimulatedParticipant.create(load_model(), seed=0, participant=1)
+    person = SimulatedParticipant.create(load_model(), seed=0, number=1)
     index = itertools.count()
     benchmark(lambda: person.rank(view, phase="study", trial_index=next(index), attempt=1))
 
 
 def test_virtual_headset_state_frame(benchmark) -> None:  # type: ignore[no-untyped-def]
     """One state: lidar cast of 360 rays in the 5-object scene and the JSON frame."""
-    core = HeadsetCore(SimulatedParticipant.create(load_model(), seed=0, participant=1))
+    core = HeadsetCore(SimulatedParticipant.create(load_model(), seed=0, number=1))
     core.handle(welcome())
     core.handle(trial_message())
     assert core.trial is not None

@@ -213,7 +213,7 @@ def simulate_numbers(
     sipa_items = next(s.items for s in questionnaire.scales if s.name == "SIPA")
     rows = []
     for p in range(1, participants + 1):
-        person = SimulatedParticipant.create(model, seed=seed, participant=p)
+        person = SimulatedParticipant.create(model, seed=seed, number=p)
         trial_index = 0
         for block in schedule(p):
             condition = block.condition

@@ -115,7 +115,7 @@ def run_headset_sim(args: argparse.Namespace) -> int:
     # Spelled as everywhere (P003, p3, 3); the hello asks for the recorded label.
     number = None if args.participant is None else parse_participant_number(args.participant)
     model = load_model(args.model or DEFAULT_MODEL_PATH)
-    person = SimulatedParticipant.create(model, seed=args.seed, participant=number or 1)
+    person = SimulatedParticipant.create(model, seed=args.seed, number=number or 1)
     core = HeadsetCore(person)
     options = HeadsetOptions(
         url=args.url,

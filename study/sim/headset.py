@@ -119,7 +119,8 @@ class _Trial:
 class HeadsetStats:
     """What a run of the virtual headset saw, for reports and tests."""
 
-    participant: int = 0
+    number: int = 0
+    """The participant number of the simulated participant."""
     connections: int = 0
     drops: int = 0
     resent: int = 0
@@ -139,7 +140,7 @@ class HeadsetCore:
         protocol: Protocol | None = None,
         settings: NavSettings | None = None,
     ) -> None:
-        self.participant = participant
+        self.person = participant
         self.protocol = protocol or load_protocol()
         self.settings = settings or self.protocol.nav
         self.session_id: str | None = None
@@ -154,12 +155,12 @@ class HeadsetCore:
         self.finished: str | None = None
         self.welcomes = 0  # connections that got past the handshake
         self.last_refusal: str | None = None
-        self.stats = HeadsetStats(participant=participant.participant)
+        self.stats = HeadsetStats(number=participant.number)
 
     @property
     def device_id(self) -> str:
         """The headset's name in its ``hello`` and in every log line: ``sim-003``."""
-        return f"sim-{self.participant.participant:03d}"
+        return f"sim-{self.person.number:03d}"
 
     # -- events and acknowledgements -------------------------------------------------------
 
@@ -271,7 +272,7 @@ class HeadsetCore:
         if self._pending("demographics"):
             return []
         fields = [_field(f) for f in message["fields"]]
-        answers = self.participant.demographics(fields)
+        answers = self.person.demographics(fields)
         return [
             Send({"type": "demographics", "answers": answers}, PARTICIPANT_DELAYS_S["demographics"])
         ]
@@ -346,7 +347,7 @@ class HeadsetCore:
             halt_hit_index=scan.hit_index,
             lidar=bool(shown["lidar"]),
         )
-        answer = self.participant.rank(
+        answer = self.person.rank(
             view,
             phase=trial.message["phase"],
             trial_index=int(trial.message["trial_index"]),
@@ -369,7 +370,7 @@ class HeadsetCore:
         if self._pending("questionnaire", block=block):
             return []
         condition = self.protocol.condition(message["condition"])
-        answers = self.participant.questionnaire(
+        answers = self.person.questionnaire(
             self.protocol.questionnaire, block=block, xai=condition.xai, lidar=condition.lidar
         )
         asked = [item["id"] for item in message["items"]]
@@ -380,7 +381,7 @@ class HeadsetCore:
         if self._pending("freeform"):
             return []
         questions = [FreeformQuestion(q["id"], q["text"]) for q in message["questions"]]
-        answers = self.participant.freeform(questions)
+        answers = self.person.freeform(questions)
         return [Send({"type": "freeform", "answers": answers}, PARTICIPANT_DELAYS_S["freeform"])]
 
     def _on_paused(self, message: Mapping[str, Any]) -> list[Send]:

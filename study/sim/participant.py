@@ -20,8 +20,8 @@ careless now and then. Every draw comes from a generator seeded by
 order of events or on reconnects. Parameters are data: ``participant.yaml``.
 
 >>> model = load_model()
->>> person = SimulatedParticipant.create(model, seed=7, participant=3)
->>> person == SimulatedParticipant.create(model, seed=7, participant=3)
+>>> person = SimulatedParticipant.create(model, seed=7, number=3)
+>>> person == SimulatedParticipant.create(model, seed=7, number=3)
 True
 """
 
@@ -195,9 +195,9 @@ def visualisation_of(xai: bool, lidar: bool) -> Visualisation:
     return "xai" if xai else "lidar" if lidar else "none"
 
 
-def rng_for(seed: int, participant: int, *labels: str | int) -> np.random.Generator:
-    """A generator for one draw, seeded by the study seed, participant and labels."""
-    words = [int(seed), int(participant)]
+def rng_for(seed: int, number: int, *labels: str | int) -> np.random.Generator:
+    """A generator for one draw, seeded by the study seed, participant number and labels."""
+    words = [int(seed), int(number)]
     words += [zlib.crc32(str(label).encode()) for label in labels]
     return np.random.default_rng(np.random.SeedSequence(words))
 
@@ -437,32 +437,31 @@ class SimulatedParticipant:
 
     model: ParticipantModel
     seed: int
-    participant: int
+    number: int
+    """The participant number (``P003`` is 3)."""
     traits: Traits
 
     @classmethod
-    def create(
-        cls, model: ParticipantModel, *, seed: int, participant: int
-    ) -> SimulatedParticipant:
-        traits = draw_traits(model, rng_for(seed, participant, "traits"))
-        return cls(model, seed, participant, traits)
+    def create(cls, model: ParticipantModel, *, seed: int, number: int) -> SimulatedParticipant:
+        traits = draw_traits(model, rng_for(seed, number, "traits"))
+        return cls(model, seed, number, traits)
 
     def rank(
         self, view: TrialView, *, phase: str, trial_index: int, attempt: int
     ) -> SimulatedRanking:
-        rng = rng_for(self.seed, self.participant, "ranking", phase, trial_index, attempt)
+        rng = rng_for(self.seed, self.number, "ranking", phase, trial_index, attempt)
         return rank_objects(self.model.ranking, self.traits, view, rng)
 
     def questionnaire(
         self, questionnaire: Questionnaire, *, block: int, xai: bool, lidar: bool
     ) -> dict[str, int]:
-        rng = rng_for(self.seed, self.participant, "questionnaire", block)
+        rng = rng_for(self.seed, self.number, "questionnaire", block)
         kind = visualisation_of(xai, lidar)
         return answer_questionnaire(self.model.questionnaire, self.traits, questionnaire, kind, rng)
 
     def demographics(self, fields: Sequence[DemographicField]) -> dict[str, int | str]:
-        rng = rng_for(self.seed, self.participant, "demographics")
+        rng = rng_for(self.seed, self.number, "demographics")
         return answer_demographics(self.model.demographics, fields, rng)
 
     def freeform(self, questions: Sequence[FreeformQuestion]) -> dict[str, str]:
-        return answer_freeform(self.model, questions, rng_for(self.seed, self.participant, "ff"))
+        return answer_freeform(self.model, questions, rng_for(self.seed, self.number, "ff"))

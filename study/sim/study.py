@@ -151,7 +151,7 @@ async def run_fleet(spec: FleetSpec) -> list[HeadsetStats]:
     model = load_model(spec.model_path or DEFAULT_MODEL_PATH)
     runs = []
     for p in spec.participants:
-        person = SimulatedParticipant.create(model, seed=spec.seed, participant=p)
+        person = SimulatedParticipant.create(model, seed=spec.seed, number=p)
         options = HeadsetOptions(
             url=spec.url,
             token=spec.token,
@@ -237,7 +237,7 @@ async def simulate_async(
     problems = {
         label: dataset_problems(settings.out / label, plan) for label, plan in plans.items()
     }
-    stats.sort(key=lambda h: h.participant)
+    stats.sort(key=lambda h: h.number)
     return SimulationReport(settings.out, elapsed, stats, problems)
 
 

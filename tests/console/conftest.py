@@ -220,7 +220,7 @@ class LiveStudy:
         from study.sim.headset import HeadsetCore, HeadsetOptions, run_headset
         from study.sim.participant import SimulatedParticipant, load_model
 
-        person = SimulatedParticipant.create(load_model(), seed=0, participant=1)
+        person = SimulatedParticipant.create(load_model(), seed=0, number=1)
         core = HeadsetCore(person, protocol=self.inputs.protocol, settings=self.inputs.settings)
         options = HeadsetOptions(
             url=self.server.url,

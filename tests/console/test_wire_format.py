@@ -126,7 +126,7 @@ def start_headset(server: Any, inputs: Any, *, speed: float, drop_rate: float) -
     from study.sim.headset import HeadsetCore, HeadsetOptions, run_headset
     from study.sim.participant import SimulatedParticipant, load_model
 
-    person = SimulatedParticipant.create(load_model(), seed=0, participant=1)
+    person = SimulatedParticipant.create(load_model(), seed=0, number=1)
     core = HeadsetCore(person, protocol=inputs.protocol, settings=inputs.settings)
     options = HeadsetOptions(
         url=server.url,

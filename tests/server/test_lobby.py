@@ -363,7 +363,7 @@ def test_after_a_completed_session_the_next_participant_is_started(
 
     async def scenario() -> None:
         server = await lobby_server(tmp_path, inputs)
-        person = SimulatedParticipant.create(load_model(), seed=0, participant=1)
+        person = SimulatedParticipant.create(load_model(), seed=0, number=1)
         core = HeadsetCore(person, protocol=inputs.protocol, settings=inputs.settings)
         options = HeadsetOptions(url=server.url, token=TOKEN, speed=1e6)
         headset = asyncio.ensure_future(run_headset(core, options))  # early: it waits

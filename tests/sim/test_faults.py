@@ -67,7 +67,7 @@ def test_a_killed_server_resumed_with_resume_loses_and_duplicates_nothing(tmp_pa
     async def run() -> HeadsetStats:
         server = start_server(tmp_path, protocol, port, resume=False)
         core = HeadsetCore(
-            SimulatedParticipant.create(load_model(), seed=0, participant=1),
+            SimulatedParticipant.create(load_model(), seed=0, number=1),
             protocol=load_protocol(protocol),
         )
         options = HeadsetOptions(

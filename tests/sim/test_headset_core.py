@@ -36,7 +36,7 @@ def sent(core: HeadsetCore, sends: list[Send]) -> list[dict[str, Any]]:
 
 
 def make_core() -> HeadsetCore:
-    person = SimulatedParticipant.create(load_model(), seed=1, participant=7)
+    person = SimulatedParticipant.create(load_model(), seed=1, number=7)
     return HeadsetCore(person, protocol=PROTOCOL)
 
 

@@ -55,7 +55,7 @@ def matches(frame: dict[str, Any], expected: dict[str, Any]) -> bool:
 
 @pytest.mark.parametrize("script", load_scripts(), ids=lambda s: s["name"])
 def test_the_virtual_headset_plays_the_shared_script(script: dict[str, Any]) -> None:
-    person = SimulatedParticipant.create(load_model(), seed=1, participant=7)
+    person = SimulatedParticipant.create(load_model(), seed=1, number=7)
     core = HeadsetCore(person, protocol=load_protocol())
     held: list[Send] = []
     for index, step in enumerate(script["steps"], start=1):

@@ -49,9 +49,9 @@ def test_answers_are_a_pure_function_of_seed_participant_and_trial(
     material: list[TrialMaterial],
 ) -> None:
     view = material[0].view(xai=True, lidar=True)
-    first = SimulatedParticipant.create(MODEL, seed=5, participant=2)
-    again = SimulatedParticipant.create(MODEL, seed=5, participant=2)
-    other = SimulatedParticipant.create(MODEL, seed=5, participant=3)
+    first = SimulatedParticipant.create(MODEL, seed=5, number=2)
+    again = SimulatedParticipant.create(MODEL, seed=5, number=2)
+    other = SimulatedParticipant.create(MODEL, seed=5, number=3)
     assert first.rank(view, phase="study", trial_index=4, attempt=1) == again.rank(
         view, phase="study", trial_index=4, attempt=1
     )
@@ -66,7 +66,7 @@ def test_answers_are_a_pure_function_of_seed_participant_and_trial(
 def test_without_xai_the_ranking_does_not_depend_on_the_ground_truth(
     material: list[TrialMaterial],
 ) -> None:
-    person = SimulatedParticipant.create(MODEL, seed=1, participant=1)
+    person = SimulatedParticipant.create(MODEL, seed=1, number=1)
     trial = material[1]
     shuffled = dataclasses.replace(trial, importance=tuple(np.roll(trial.importance, 2)))
     for lidar in (False, True):
@@ -110,7 +110,7 @@ def test_an_object_hidden_from_the_robot_is_ranked_lower() -> None:
 
 def test_reverse_coded_items_are_answered_consistently() -> None:
     model = questionnaire_model(item_sd=0.0, careless_fraction=0.0)
-    person = SimulatedParticipant.create(model, seed=0, participant=4)
+    person = SimulatedParticipant.create(model, seed=0, number=4)
     answers = person.questionnaire(PROTOCOL.questionnaire, block=1, xai=True, lidar=False)
     assert answers["Q2"] == 8 - answers["Q1"]
     assert answers["Q4"] == 8 - answers["Q3"]
@@ -120,7 +120,7 @@ def test_reverse_coded_items_are_answered_consistently() -> None:
 
 def test_a_careless_responder_straight_lines_and_fails_the_attention_check() -> None:
     model = questionnaire_model(careless_fraction=1.0, careless_rate=1.0)
-    person = SimulatedParticipant.create(model, seed=0, participant=4)
+    person = SimulatedParticipant.create(model, seed=0, number=4)
     answers = person.questionnaire(PROTOCOL.questionnaire, block=2, xai=False, lidar=False)
     assert len(set(answers.values())) == 1
     assert answers["Q2"] != 8 - answers["Q1"] or answers["Q1"] == 4
@@ -128,7 +128,7 @@ def test_a_careless_responder_straight_lines_and_fails_the_attention_check() -> 
 
 def test_demographics_and_freeform_fit_the_protocol_forms() -> None:
     for participant in range(1, 30):
-        person = SimulatedParticipant.create(MODEL, seed=9, participant=participant)
+        person = SimulatedParticipant.create(MODEL, seed=9, number=participant)
         answers = person.demographics(PROTOCOL.demographics)
         for field in PROTOCOL.demographics:
             value = answers[field.id]

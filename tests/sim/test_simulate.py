@@ -88,7 +88,7 @@ def test_the_headsets_participant_ranked_exactly_what_the_recording_shows(
     assert asyncio.run(simulate_async(settings, inputs=small_study, workers=0)).complete
     folder = tmp_path / "simtest" / "P001"
     steps = read_table(folder, "steps").to_pylist()
-    person = SimulatedParticipant.create(load_model(), seed=5, participant=1)
+    person = SimulatedParticipant.create(load_model(), seed=5, number=1)
     dt = 1.0 / small_study.protocol.timing.policy_hz
     trials = read_table(folder, "trials").to_pylist()
     for trial in trials:
