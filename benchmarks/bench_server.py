@@ -148,8 +148,8 @@ class BenchHeadset:
     velocity and casts the lidar at the new pose (the server checks both), outside the
     timed round trip."""
 
-    def __init__(self, participant: int) -> None:
-        self.participant = participant
+    def __init__(self, number: int) -> None:
+        self.number = number
         self.seq = 0
         self.step = 0
         self.settings = default_nav_settings()
@@ -188,9 +188,9 @@ class BenchHeadset:
             "type": "hello",
             "protocol_version": "1.0.0",
             "app_version": "bench",
-            "device_id": f"bench-{self.participant}",
+            "device_id": f"bench-{self.number}",
             "token": TOKEN,
-            "participant": f"P{self.participant:03d}",
+            "participant": f"P{self.number:03d}",
         }
         await self.ws.send_str(json.dumps(hello))
         await self.ws.receive_json()

@@ -169,13 +169,15 @@ def test_a_server_that_never_answers_ends_the_headset_with_the_cause(
     with socket.socket() as closed:  # a port nobody listens on
         closed.bind(("127.0.0.1", 0))
         port = closed.getsockname()[1]
-    person = SimulatedParticipant.create(load_model(DEFAULT_MODEL_PATH), seed=0, participant=3)
+    person = SimulatedParticipant.create(load_model(DEFAULT_MODEL_PATH), seed=0, number=3)
     options = HeadsetOptions(
         url=f"ws://127.0.0.1:{port}/ws/headset", token="t", speed=20.0, max_reconnect_s=0.5
     )
-    with caplog.at_level(logging.INFO, logger="study.sim.headset"):
-        with pytest.raises(HeadsetConnectionError) as gave_up:
-            asyncio.run(run_headset(HeadsetCore(person), options))
+    with (
+        caplog.at_level(logging.INFO, logger="study.sim.headset"),
+        pytest.raises(HeadsetConnectionError) as gave_up,
+    ):
+        asyncio.run(run_headset(HeadsetCore(person), options))
     message = str(gave_up.value)
     assert f"no connection to ws://127.0.0.1:{port}/ws/headset for 0 s (" in message
     assert "attempts; the last: Cannot connect to host" in message
