@@ -13,9 +13,13 @@ function lerpPose(a, b, f, out) {
 }
 
 export class TrialView {
-  /** root: the world group; onLoad(scenario): places the observer for a new trial. */
-  constructor(root, rankTextures, onLoad) {
+  /**
+   * root: the world group; onLoad(scenario): places the observer for a new trial;
+   * eyeHeight(): the participant's eye height now (m), for the outlines' minimum width.
+   */
+  constructor(root, rankTextures, onLoad, eyeHeight = () => 1.6) {
     this.root = root;
+    this.eyeHeight = eyeHeight;
     this.rankTextures = rankTextures;
     this.onLoad = onLoad;
     this.key = null;
@@ -60,7 +64,7 @@ export class TrialView {
     if (this.scene) this.scene.dispose();
     const rays = t.distances.length;
     const range = t.lidar.range;
-    this.scene = new TrialScene(this.root, t.message.scenario, rays, range, view.robotRadiusM ?? undefined);
+    this.scene = new TrialScene(this.root, t.message.scenario, rays, range, { robotRadiusM: view.robotRadiusM ?? undefined, eyeHeight: this.eyeHeight() });
     this.lidar = new Lidar(t.message.scenario.obstacles, rays, range);
     this.distances = new Float64Array(rays);
     this.hits = new Int32Array(rays);

@@ -11,6 +11,41 @@ const OUTLINE_MIN_M = 0.015;
 const OUTLINE_MAX_M = 0.16;
 const CIRCLE_SEGMENTS = 48;
 
+/**
+ * The look of the visualisations (which of them a trial shows is the protocol's
+ * `visualisation` flags). Free rays are a faint blue that fades along the ray, so the
+ * fan does not wash out the furniture behind it; a ray that hits is red and stronger;
+ * the robot -> goal line is dashed in the goal's green, a colour no ray has.
+ */
+export const LOOK = Object.freeze({
+  freeRay: [0.35, 0.62, 0.98],
+  freeRayAlpha: [0.32, 0.06], // at the robot, at the ray's end
+  hitRay: [0.93, 0.16, 0.16],
+  hitRayAlpha: [0.8, 0.8],
+  goal: 0x22c55e,
+  goalLine: 0x15803d,
+  outline: 0xf59e0b,
+  highlight: 0x38bdf8, // the object a controller points at
+  // the narrowest an outline band may look from the observer's eye (about 4 px on a
+  // Quest 3's 25 pixels per degree): a thin far band is widened to this
+  minBandDeg: 0.15,
+  // what is hidden behind furniture (a stop sign, a rank label) still shows, this faint
+  occludedOpacity: 0.35,
+});
+
+/**
+ * Outline band width (m) for an importance in [0, 1] on an object `distance` m (on the
+ * floor) from an eye `eyeHeight` m above it: linear in the importance from 1.5 cm to 16 cm,
+ * and never narrower on screen than LOOK.minBandDeg (a band on the floor is seen
+ * foreshortened, by eyeHeight / (distance^2 + eyeHeight^2) radians per metre). 0 hides it.
+ */
+export function outlineWidth(importance, distance, eyeHeight) {
+  if (!(importance > 0)) return 0;
+  const width = OUTLINE_MIN_M + (OUTLINE_MAX_M - OUTLINE_MIN_M) * Math.min(1, importance);
+  const minimum = ((LOOK.minBandDeg * Math.PI) / 180) * ((distance * distance + eyeHeight * eyeHeight) / eyeHeight);
+  return Math.max(width, minimum);
+}
+
 /** World 2-D point -> three.js position (y up, world y along three -z). */
 export function toThree(x, y, height = 0, out = new THREE.Vector3()) {
   return out.set(x, height, -y);
@@ -195,15 +230,17 @@ class OutlineBand {
 
 /** Everything of one trial's scenario, under `root` (the world frame). */
 export class TrialScene {
-  constructor(root, scenario, rays = 360, rangeM = 6.0, robotRadiusM = ROBOT_RADIUS) {
+  constructor(root, scenario, rays = 360, rangeM = 6.0, { robotRadiusM = ROBOT_RADIUS, eyeHeight = 1.6, stopTexture = null } = {}) {
     this.group = new THREE.Group();
+    this.eyeHeight = eyeHeight;
+    this.observer = scenario.observer;
     root.add(this.group);
     this.rays = rays;
     this.range = rangeM;
     this.objects = new Map();
     this.outlines = new Map();
     this.labels = new Map();
-    const outlineMaterial = new THREE.MeshBasicMaterial({ color: 0xf59e0b, side: THREE.DoubleSide, depthWrite: false, polygonOffset: true, polygonOffsetFactor: -2 });
+    const outlineMaterial = new THREE.MeshBasicMaterial({ color: LOOK.outline, side: THREE.DoubleSide, depthWrite: false, polygonOffset: true, polygonOffsetFactor: -2 });
     for (const o of scenario.obstacles) {
       const holder = new THREE.Group();
       toThree(o.x, o.y, 0, holder.position);
@@ -213,16 +250,18 @@ export class TrialScene {
         child.userData = { kind: 'object', id: o.id };
       });
       holder.add(model);
+      const highlight = highlightBox(o);
+      holder.add(highlight);
       const band = new OutlineBand(o, outlineMaterial);
       band.mesh.position.y = 0.012;
       holder.add(band.mesh);
       this.group.add(holder);
-      this.objects.set(o.id, { holder, model, obstacle: o });
+      this.objects.set(o.id, { holder, model, obstacle: o, highlight });
       this.outlines.set(o.id, band);
     }
     // goal: a green torus lying on the floor, with a soft pillar of light above it
     this.goal = new THREE.Group();
-    const torus = new THREE.Mesh(new THREE.TorusGeometry(0.3, 0.05, 16, 48), material(0x22c55e, { emissive: 0x0f5f2a, emissiveIntensity: 0.6 }));
+    const torus = new THREE.Mesh(new THREE.TorusGeometry(0.3, 0.05, 16, 48), material(LOOK.goal, { emissive: 0x0f5f2a, emissiveIntensity: 0.6 }));
     torus.rotation.x = Math.PI / 2;
     torus.position.y = 0.06;
     this.goal.add(torus);
@@ -230,31 +269,33 @@ export class TrialScene {
     this.group.add(this.goal);
     this.robot = makeRobot(robotRadiusM);
     this.group.add(this.robot);
-    // robot -> goal line (2 vertices, updated in place)
+    // robot -> goal line (2 vertices and their dash distances, updated in place)
     this.goalLinePositions = new Float32Array(6);
+    this.goalLineDistances = new Float32Array(2);
     const goalLine = new THREE.BufferGeometry();
     goalLine.setAttribute('position', new THREE.BufferAttribute(this.goalLinePositions, 3));
-    this.goalLine = new THREE.Line(goalLine, new THREE.LineBasicMaterial({ color: 0x22c55e }));
+    goalLine.setAttribute('lineDistance', new THREE.BufferAttribute(this.goalLineDistances, 1));
+    this.goalLine = new THREE.Line(goalLine, new THREE.LineDashedMaterial({ color: LOOK.goalLine, dashSize: 0.12, gapSize: 0.06 }));
+    this.goalLine.frustumCulled = false;
     this.goalLinePositions[3] = scenario.goal.x;
     this.goalLinePositions[4] = 0.05;
     this.goalLinePositions[5] = -scenario.goal.y;
+    this.goal2d = scenario.goal;
     this.group.add(this.goalLine);
-    // lidar: one LineSegments, 2 vertices per ray, positions and colours in place
+    // lidar: one LineSegments, 2 vertices per ray, positions and RGBA colours in place
     this.rayPositions = new Float32Array(rays * 6);
-    this.rayColors = new Float32Array(rays * 6);
+    this.rayColors = new Float32Array(rays * 8);
     const rayGeometry = new THREE.BufferGeometry();
     rayGeometry.setAttribute('position', new THREE.BufferAttribute(this.rayPositions, 3).setUsage(THREE.DynamicDrawUsage));
-    rayGeometry.setAttribute('color', new THREE.BufferAttribute(this.rayColors, 3).setUsage(THREE.DynamicDrawUsage));
-    this.rayLines = new THREE.LineSegments(rayGeometry, new THREE.LineBasicMaterial({ vertexColors: true, transparent: true, opacity: 0.75 }));
+    rayGeometry.setAttribute('color', new THREE.BufferAttribute(this.rayColors, 4).setUsage(THREE.DynamicDrawUsage));
+    this.rayLines = new THREE.LineSegments(rayGeometry, new THREE.LineBasicMaterial({ vertexColors: true, transparent: true, depthWrite: false }));
     this.rayLines.frustumCulled = false;
     this.rayLines.visible = false;
     this.group.add(this.rayLines);
     this.rayStep = (2 * Math.PI) / rays;
-    // stop sign above the robot
-    this.stop = new THREE.Sprite(new THREE.SpriteMaterial({ map: labelTexture('STOP', { bg: '#dc2626', fg: '#ffffff', shape: 'octagon' }), depthTest: false }));
-    this.stop.scale.set(0.45, 0.45, 1);
+    // stop sign above the robot: behind furniture it shows faint (occluded), not on top
+    this.stop = depthAwareSign(stopTexture ?? labelTexture('STOP', { bg: '#dc2626', fg: '#ffffff', shape: 'octagon' }), 0.45);
     this.stop.visible = false;
-    this.stop.renderOrder = 5;
     this.group.add(this.stop);
   }
 
@@ -265,14 +306,21 @@ export class TrialScene {
     this.goalLinePositions[0] = pose.x;
     this.goalLinePositions[1] = 0.05;
     this.goalLinePositions[2] = -pose.y;
+    // dashes run from the goal, so they stand still on the floor while the robot moves
+    this.goalLineDistances[0] = Math.hypot(this.goal2d.x - pose.x, this.goal2d.y - pose.y);
     this.goalLine.geometry.attributes.position.needsUpdate = true;
+    this.goalLine.geometry.attributes.lineDistance.needsUpdate = true;
     toThree(pose.x, pose.y, 1.25, this.stop.position);
   }
 
-  /** Rewrite the ray segments from a cast at `pose`: green free, red on a hit. */
+  /** Rewrite the ray segments from a cast at `pose`: faint blue fading out when free, red on a hit. */
   updateRays(pose, distances, hits) {
     const p = this.rayPositions;
     const c = this.rayColors;
+    const [fr, fg, fb] = LOOK.freeRay;
+    const [hr, hg, hb] = LOOK.hitRay;
+    const [freeNear, freeFar] = LOOK.freeRayAlpha;
+    const [hitNear, hitFar] = LOOK.hitRayAlpha;
     const x0 = pose.x;
     const z0 = -pose.y;
     for (let i = 0; i < this.rays; i += 1) {
@@ -286,15 +334,18 @@ export class TrialScene {
       p[j + 4] = LIDAR_HEIGHT;
       p[j + 5] = z0 - d * Math.sin(a);
       const hit = hits[i] >= 0;
-      const r = hit ? 0.94 : 0.13;
-      const g = hit ? 0.2 : 0.77;
-      const b = hit ? 0.2 : 0.37;
-      c[j] = r;
-      c[j + 1] = g;
-      c[j + 2] = b;
-      c[j + 3] = r;
-      c[j + 4] = g;
-      c[j + 5] = b;
+      const r = hit ? hr : fr;
+      const g = hit ? hg : fg;
+      const b = hit ? hb : fb;
+      const k = 8 * i;
+      c[k] = r;
+      c[k + 1] = g;
+      c[k + 2] = b;
+      c[k + 3] = hit ? hitNear : freeNear;
+      c[k + 4] = r;
+      c[k + 5] = g;
+      c[k + 6] = b;
+      c[k + 7] = hit ? hitFar : freeFar;
     }
     this.rayLines.geometry.attributes.position.needsUpdate = true;
     this.rayLines.geometry.attributes.color.needsUpdate = true;
@@ -304,8 +355,16 @@ export class TrialScene {
   setImportance(importance) {
     for (const [id, band] of this.outlines) {
       const value = importance ? importance[id] ?? 0 : 0;
-      band.setWidth(value > 0 ? OUTLINE_MIN_M + (OUTLINE_MAX_M - OUTLINE_MIN_M) * Math.min(1, value) : 0);
+      const o = this.objects.get(id).obstacle;
+      band.setWidth(outlineWidth(value, Math.hypot(o.x - this.observer.x, o.y - this.observer.y), this.eyeHeight));
     }
+  }
+
+  /** Outline the object a controller points at (null: none); no allocation. */
+  setHighlight(id) {
+    if (this.highlighted === id) return;
+    this.highlighted = id;
+    for (const [objectId, entry] of this.objects) entry.highlight.visible = objectId === id;
   }
 
   /** Rank labels above the ranked objects (1 = most important). */
@@ -314,13 +373,14 @@ export class TrialScene {
       sprite.visible = false;
       this.labels.delete(id);
       this.group.remove(sprite);
+      sprite.traverse((child) => child.material?.dispose());
     }
     ranking.forEach((id, i) => {
       const entry = this.objects.get(id);
       if (!entry) return;
-      const sprite = new THREE.Sprite(new THREE.SpriteMaterial({ map: textures[i], depthTest: false }));
-      sprite.scale.set(0.32, 0.32, 1);
-      sprite.renderOrder = 6;
+      // the label stands 0.3 m above the object on a leader line down to it; behind other
+      // furniture both show faint, so a label reads as belonging to the hidden object
+      const sprite = depthAwareSign(textures[i], 0.32, 0.3);
       toThree(entry.obstacle.x, entry.obstacle.y, entry.obstacle.height + 0.3, sprite.position);
       this.group.add(sprite);
       this.labels.set(id, sprite);
@@ -382,6 +442,49 @@ export class TrialScene {
       if (child.geometry) child.geometry.dispose();
     });
   }
+}
+
+/**
+ * A sign that faces the viewer (`size` m), drawn twice: depth-tested where it is in view,
+ * and underneath a faint copy that shows through furniture (LOOK.occludedOpacity), so a
+ * hidden sign reads as behind the furniture, not painted on it. With `leader` (m), a line
+ * from the sign's bottom down to what it labels, drawn the same two ways.
+ */
+export function depthAwareSign(texture, size, leader = 0) {
+  const group = new THREE.Group();
+  const front = new THREE.Sprite(new THREE.SpriteMaterial({ map: texture, depthTest: true, depthWrite: false, alphaTest: 0.5 }));
+  const ghost = new THREE.Sprite(new THREE.SpriteMaterial({ map: texture, depthTest: false, depthWrite: false, transparent: true, opacity: LOOK.occludedOpacity }));
+  for (const sprite of [ghost, front]) {
+    sprite.scale.set(size, size, 1);
+    group.add(sprite);
+  }
+  ghost.renderOrder = 5;
+  front.renderOrder = 6;
+  front.userData.role = 'front';
+  ghost.userData.role = 'occluded';
+  if (leader > 0) {
+    const points = [new THREE.Vector3(0, -size / 2, 0), new THREE.Vector3(0, -leader, 0)];
+    const line = new THREE.Line(new THREE.BufferGeometry().setFromPoints(points), new THREE.LineBasicMaterial({ color: 0xffffff }));
+    const faint = new THREE.Line(line.geometry, new THREE.LineBasicMaterial({ color: 0xffffff, depthTest: false, transparent: true, opacity: LOOK.occludedOpacity }));
+    faint.renderOrder = 5;
+    line.userData.role = 'leader';
+    faint.userData.role = 'occluded leader';
+    group.add(faint, line);
+  }
+  return group;
+}
+
+/** The edges of a box around an object (pointed-at highlight), hidden until set. */
+function highlightBox(o) {
+  const pad = 0.04;
+  const length = o.length + 2 * pad;
+  const width = (o.shape === 'circle' ? o.length : o.width) + 2 * pad;
+  const edges = new THREE.EdgesGeometry(new THREE.BoxGeometry(length, o.height + pad, width));
+  const box = new THREE.LineSegments(edges, new THREE.LineBasicMaterial({ color: LOOK.highlight, transparent: true, opacity: 0.95 }));
+  box.position.y = (o.height + pad) / 2;
+  box.visible = false;
+  box.userData.role = 'highlight';
+  return box;
 }
 
 function partsOf(model) {
