@@ -59,6 +59,7 @@ def test_page_makes_no_request_outside_its_origin(
         if url.endswith(".js"):
             assert r["encoding"] == "gzip" and r["wire"] < r["size"] / 4, (url, r)
     assert wire < 700_000
+    first_frame = _first_frame_ms(quest)
 
     # a second visit takes every vendored file from the browser's cache
     quest.page.remove_listener("requestfinished", record)
@@ -69,3 +70,13 @@ def test_page_makes_no_request_outside_its_origin(
     )
     again = [r for r in quest.page.evaluate(RESOURCES) if "/client/vendor/" in r["url"]]
     assert len(again) == 4 and all(r["transfer"] == 0 for r in again), again
+    cached = _first_frame_ms(quest)
+    print(f"first frame: {first_frame:.0f} ms after navigation, {cached:.0f} ms from the cache")
+
+
+def _first_frame_ms(quest: Quest) -> float:
+    """When the app drew its first frame (its performance mark), ms after the navigation."""
+    quest.page.wait_for_function("() => performance.getEntriesByName('xvr-first-frame').length")
+    return float(
+        quest.page.evaluate("() => performance.getEntriesByName('xvr-first-frame')[0].startTime")
+    )

@@ -14,6 +14,7 @@ import { TrialView } from './trialview.js';
 import { animates, screenFor } from './screens/index.js';
 import { pageFor } from './screens/page.js';
 import { dotsFrame } from './screens/dots.js';
+import { Controls, announce, pressables } from './access.js';
 
 const params = new URLSearchParams(location.search);
 const TOKEN = params.get('token') ?? '';
@@ -22,6 +23,7 @@ const DOTS_MS = 600;
 
 const stage = createStage(document.getElementById('scene'));
 const frameWork = new Samples(8192);
+const pointingWork = new Samples(8192);
 const stepRoundTrip = new Samples(4096);
 const log = [];
 let core = null;
@@ -38,6 +40,10 @@ let lastDotsAt = 0;
 let xrFrames = 0;
 let lastError = null;
 let formShown = null;
+let controls = null; // desktop: the scene's pressables as buttons (access.js)
+let pointing = []; // XR: what each controller points at, this frame
+let barPlacedFor = null; // the trial (and XR or not) the trial bar was placed for
+let firstFrame = true;
 
 function logEvent(text) {
   log.push(`${(performance.now() / 1000).toFixed(3)} ${text}`);
@@ -93,6 +99,26 @@ function draw() {
     if (spec) panel.draw(spec);
   }
   drawPage();
+  drawAccess();
+}
+
+// Desktop: the live region says what the panel says; the toolbar lists what can be pressed.
+function drawAccess() {
+  if (!controls) return;
+  const desktop = view.mode === 'desktop';
+  controls.container.hidden = !desktop;
+  const spec = shown.bar ?? shown.big;
+  announce(document.getElementById('announce'), desktop && spec ? [spec.kicker, spec.title, spec.body].filter(Boolean).join('. ') : '');
+  const t = view.trial;
+  const ranking = t && view.phase === 'ranking' && !t.rankingSent ? t.ranking : null;
+  controls.update(desktop ? pressables([shown.big, shown.bar], t ? t.message.scenario.obstacles : [], ranking) : []);
+}
+
+/** Outline what is pointed at: a panel button drawn hovered, an object in the ranking boxed. */
+function showPointed(target) {
+  const button = target?.kind === 'button' ? target.id : null;
+  for (const panel of [stage.big, stage.bar]) panel.setHover(panel.hitMeshes.has(button) ? button : null);
+  trialView.scene?.setHighlight(target?.kind === 'object' && view.phase === 'ranking' ? target.id : null);
 }
 
 // The 2-D page: status and Enter VR (xr mode), forms (both modes).
@@ -137,8 +163,19 @@ function keyTarget(key) {
   return KEYS[key] ? { kind: 'key', id: KEYS[key] } : null;
 }
 
+/** What a press can change; a press that changed it (or sent something) was registered. */
+function progress(v) {
+  const t = v?.trial;
+  const q = v?.questionnaire;
+  return [v?.phase, v?.instructionsSent, t?.ranking?.length, t?.revisions, t?.rankingSent, q?.index, q?.sent, JSON.stringify(q?.answers ?? null)].join('|');
+}
+
+/** Hand a press to the core; true when it registered (the controller then pulses). */
 function press(target, downAt) {
-  apply(core.press(target, performance.now(), downAt));
+  const before = progress(view);
+  const result = core.press(target, performance.now(), downAt);
+  apply(result);
+  return result.frames.length > 0 || progress(view) !== before;
 }
 
 // -- the frame loop ---------------------------------------------------------------------
@@ -159,18 +196,31 @@ function drawFrame(xrFrame) {
   if (xrFrame) {
     xrFrames += 1;
     input.pollControllers();
+    const started = performance.now();
+    pointing = input.pointControllers({ x: stage.root.position.x, z: stage.root.position.z });
+    showPointed(pointing.find((p) => p.target)?.target ?? null);
+    pointingWork.add(performance.now() - started);
   }
   const moving = view.trial && (view.phase === 'driving' || view.phase === 'hold');
   const start = performance.now();
   apply(core.tick(now));
   trialView.update(view, now, shown.scene);
   if (moving) frameWork.add(performance.now() - start);
+  const placeKey = view.trial ? `${view.trial.key}|${stage.inXR}` : null;
+  if (placeKey && placeKey !== barPlacedFor && trialView.scene) {
+    barPlacedFor = placeKey; // once per trial, and again on entering or leaving VR
+    stage.placeBar(view.trial.message.scenario);
+  }
   if (now - lastDotsAt > DOTS_MS && animates(view)) {
     lastDotsAt = now;
     dots += 1;
     draw();
   }
   stage.renderer.render(stage.scene, stage.camera);
+  if (firstFrame) {
+    firstFrame = false;
+    performance.mark('xvr-first-frame'); // the page weight's time to first frame (test_page.py)
+  }
 }
 
 // -- the link ---------------------------------------------------------------------------
@@ -252,10 +302,13 @@ window.__xvr = {
   get lastRefusal() { return view?.refusal ?? null; },
   get log() { return log; },
   get link() { return link; },
+  get pointing() { return pointing; },
+  get barPlacement() { return stage.barPlacement; },
+  get highlighted() { return trialView?.scene?.highlighted ?? null; },
   targets: () => targets(),
   pickAt: (x, y) => input.pickAt(x, y),
   screenPoint: (kind, id) => screenPoint(kind, id),
-  stats: () => ({ frameWorkMs: frameWork.summary(), stepRoundTripMs: stepRoundTrip.summary(), rttMs: link ? link.lastRttMs : null }),
+  stats: () => ({ frameWorkMs: frameWork.summary(), pointingMs: pointingWork.summary(), stepRoundTripMs: stepRoundTrip.summary(), rttMs: link ? link.lastRttMs : null }),
 };
 
 // -- start ------------------------------------------------------------------------------
@@ -292,9 +345,13 @@ async function main() {
   const mode = await decideMode();
   document.body.dataset.mode = mode;
   core = new HeadsetCore({ mode, saved: savedState() });
-  trialView = new TrialView(stage.root, [1, 2, 3, 4, 5, 6, 7, 8, 9].map((n) => labelTexture(String(n))), (scenario) => stage.placeObserver(scenario.observer));
+  trialView = new TrialView(stage.root, [1, 2, 3, 4, 5, 6, 7, 8, 9].map((n) => labelTexture(String(n))), (scenario) => stage.placeObserver(scenario.observer), () => stage.eyeHeight());
   stage.applyLook();
-  input = setUpInput(stage, { pick, press, keyTarget });
+  input = setUpInput(stage, { pick, pickables, press, keyTarget });
+  controls = new Controls(document.getElementById('controls'), {
+    press: (target) => press(target, performance.now()),
+    focus: (target) => showPointed(target),
+  });
   document.getElementById('enter-vr').addEventListener('click', () => {
     enterVR().catch((error) => {
       lastError = { code: 'xr', reason: String(error) };

@@ -3,15 +3,18 @@
 // keys. Each press becomes a target for the core, with when it went down: a pointing press
 // counts on its release, at what the ray points at then.
 import * as THREE from 'three';
+import { Pointer, pulse } from './pointer.js';
 
 const A_BUTTON = 4; // A (right) or X (left)
 const B_BUTTON = 5; // B (right) or Y (left)
 
 /**
  * stage: stage.js; pick(raycaster): what a ray points at ({kind, id} or null);
- * press(target, downAt): hand a press to the app; keyTarget(key): the target of a key.
+ * pickables(): what can be pointed at now (meshes); press(target, downAt): hand a press to
+ * the app, true when it did something (then the controller pulses); keyTarget(key): the
+ * target of a key.
  */
-export function setUpInput(stage, { pick, press, keyTarget, now = () => performance.now() }) {
+export function setUpInput(stage, { pick, pickables, press, keyTarget, now = () => performance.now() }) {
   const { renderer, camera, look } = stage;
   const raycaster = new THREE.Raycaster();
   const pointer = new THREE.Vector2();
@@ -19,16 +22,12 @@ export function setUpInput(stage, { pick, press, keyTarget, now = () => performa
 
   for (let i = 0; i < 2; i += 1) {
     const controller = renderer.xr.getController(i);
-    const ray = new THREE.Line(
-      new THREE.BufferGeometry().setFromPoints([new THREE.Vector3(0, 0, 0), new THREE.Vector3(0, 0, -4)]),
-      new THREE.LineBasicMaterial({ color: 0x93c5fd }),
-    );
-    controller.add(ray);
+    const pointer = new Pointer(controller);
     const handle = new THREE.Mesh(new THREE.CylinderGeometry(0.018, 0.024, 0.12, 16), new THREE.MeshStandardMaterial({ color: 0x374151 }));
     handle.rotation.x = Math.PI / 2;
     handle.position.z = 0.05;
     controller.add(handle);
-    const entry = { controller, source: null, downAt: [], selectAt: null };
+    const entry = { controller, pointer, source: null, downAt: [], selectAt: null, pulses: 0 };
     controller.addEventListener('connected', (event) => {
       entry.source = event.data;
     });
@@ -41,7 +40,7 @@ export function setUpInput(stage, { pick, press, keyTarget, now = () => performa
     controller.addEventListener('selectend', () => {
       const downAt = entry.selectAt ?? now();
       entry.selectAt = null;
-      press(aimed(controller), downAt);
+      if (press(aimed(controller), downAt)) buzz(entry);
     });
     stage.scene.add(controller);
     controllers.push(entry);
@@ -51,6 +50,23 @@ export function setUpInput(stage, { pick, press, keyTarget, now = () => performa
     controller.updateMatrixWorld(true);
     raycaster.setFromXRController(controller);
     return pick(raycaster);
+  }
+
+  function buzz(entry) {
+    if (pulse(entry.source)) entry.pulses += 1;
+  }
+
+  /**
+   * Each XR frame: each connected controller's ray points at what can be pressed now
+   * (room: {x, z}, the centre of the room the rays end in); returns [{hand, target, length}].
+   */
+  function pointControllers(room) {
+    const list = pickables();
+    return controllers.map((entry) => {
+      entry.pointer.ray.visible = Boolean(entry.source);
+      const target = entry.source ? entry.pointer.update(raycaster, list, room) : null;
+      return { hand: entry.source?.handedness ?? null, target, length: entry.pointer.length, pulses: entry.pulses };
+    });
   }
 
   /** Each XR frame: A and B count when they go down. */
@@ -64,8 +80,7 @@ export function setUpInput(stage, { pick, press, keyTarget, now = () => performa
         const wasDown = entry.downAt[index] !== undefined;
         if (down && !wasDown) {
           entry.downAt[index] = t;
-          if (index === A_BUTTON) press({ kind: 'key', id: 'a' }, t);
-          if (index === B_BUTTON) press({ kind: 'key', id: 'b' }, t);
+          if (press({ kind: 'key', id: index === A_BUTTON ? 'a' : 'b' }, t)) buzz(entry);
         } else if (!down && wasDown) {
           delete entry.downAt[index];
         }
@@ -115,7 +130,9 @@ export function setUpInput(stage, { pick, press, keyTarget, now = () => performa
     drag = null;
   });
   const keysDown = new Map();
-  const typing = (e) => e.target instanceof HTMLInputElement || e.target instanceof HTMLTextAreaElement || e.target instanceof HTMLSelectElement;
+  // Keys are the scene's shortcuts only when no control has the focus: on a form field, a
+  // radio or a button (the 2-D page, the desktop toolbar) Space and Enter are the control's.
+  const typing = (e) => e.target instanceof Element && e.target.closest('input, textarea, select, button, #page, #controls') !== null;
   window.addEventListener('keydown', (e) => {
     if (typing(e) || !keyTarget(e.key)) return;
     e.preventDefault();
@@ -129,5 +146,5 @@ export function setUpInput(stage, { pick, press, keyTarget, now = () => performa
   });
   window.addEventListener('resize', () => stage.resize());
 
-  return { pollControllers, pickAt };
+  return { pollControllers, pointControllers, pickAt };
 }

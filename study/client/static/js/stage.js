@@ -3,11 +3,16 @@
 import * as THREE from 'three';
 import { Panel } from './text.js';
 import { buildRoom, toThree } from './world.js';
+import { TRIAL_BAR, placeTrialBar } from './layout.js';
 
 const EYE_HEIGHT_M = 1.6;
 // Desktop view: a 100 degree horizontal field of view, wider than the 90 degrees the
 // scenarios place every object and the robot's path in (scenario file observer_fov_deg).
 const DESKTOP_HFOV_DEG = 100;
+// On a screen the panels turn with the view, so the bar must sit inside it: within 20
+// degrees of the middle (the bar is 53 degrees wide), never at the side as in VR.
+const DESKTOP_BAR = { ...TRIAL_BAR, azimuthLimitDeg: 20 };
+const DESKTOP_PITCH = -0.12; // rad: the desktop view looks a little down, at the scene
 
 function verticalFov(aspect) {
   return (2 * Math.atan(Math.tan((DESKTOP_HFOV_DEG * Math.PI) / 360) / aspect) * 180) / Math.PI;
@@ -47,7 +52,7 @@ export function createStage(host) {
   bar.group.visible = false;
 
   const scratch = new THREE.Vector3();
-  const look = { yaw: 0, pitch: -0.12 };
+  const look = { yaw: 0, pitch: DESKTOP_PITCH };
   const stage = {
     renderer, scene, camera, root, hud, big, bar, look, inXR: false,
     /** The world pose of the observer as three: position (x, 0, -y), yaw -> rotation yaw - pi/2. */
@@ -58,6 +63,31 @@ export function createStage(host) {
       root.position.set(-scratch.x, 0, -scratch.z);
       root.updateMatrixWorld(true);
     },
+    /**
+     * Put the trial bar where it covers nothing of `scenario` from the eye (layout.js); on
+     * a desktop, tilt the view down as far as the bar's lower edge needs.
+     */
+    placeBar(scenario) {
+      const eyeHeight = stage.eyeHeight();
+      const placed = placeTrialBar(scenario, eyeHeight, stage.inXR ? TRIAL_BAR : DESKTOP_BAR);
+      bar.group.position.set(placed.position.x, placed.position.y, placed.position.z);
+      bar.group.rotation.set(placed.rotation.x, placed.rotation.y, 0, placed.rotation.order);
+      stage.barPlacement = { azimuthDeg: placed.azimuthDeg, elevationDeg: placed.elevationDeg, clear: placed.clear, covered: placed.covered, eyeHeight };
+      if (!stage.inXR) {
+        const lowerEdgeDeg = placed.elevationDeg - (Math.atan(placed.height / 2 / placed.distance) * 180) / Math.PI;
+        look.pitch = Math.min(DESKTOP_PITCH, ((lowerEdgeDeg + camera.fov / 2 - 2) * Math.PI) / 180);
+        stage.applyLook();
+      }
+    },
+    /** The eye's height above the floor (m): the headset's in VR, 1.6 m on a desktop. */
+    eyeHeight() {
+      if (!renderer.xr.isPresenting) return EYE_HEIGHT_M;
+      const head = renderer.xr.getCamera();
+      head.updateMatrixWorld(true);
+      const y = head.matrixWorld.elements[13];
+      return y > 0.5 && y < 2.5 ? y : EYE_HEIGHT_M; // not tracked yet: a standing adult
+    },
+    barPlacement: null,
     /** Desktop: the camera and the panels turn with the view (a screen has no lectern to look past). */
     applyLook() {
       camera.rotation.set(look.pitch, look.yaw, 0);
