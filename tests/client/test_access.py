@@ -65,7 +65,8 @@ def test_desktop_mode_by_keyboard_alone(
     quest = _desktop(short_study, open_quest)
     quest.wait_phase("demographics")
     keyboard = quest.page.keyboard
-    quest.page.locator("#demographics-form").wait_for()
+    form = quest.page.locator("#demographics-form")
+    form.wait_for()
     # the form: Tab from field to field; a number is typed, a group's first choice taken
     for _ in range(20):
         keyboard.press("Tab")
@@ -80,8 +81,9 @@ def test_desktop_mode_by_keyboard_alone(
             keyboard.press("Space")
     assert focused["id"] == "demographics-submit", focused
     keyboard.press("Enter")
-    quest.wait_until("x.phase !== 'demographics' || document.getElementById('form-problem')?.textContent")
-    assert quest.page.locator("#form-problem").text_content() == "", quest.page.locator("#demographics-form").aria_snapshot()
+    problem = "document.getElementById('form-problem')?.textContent"
+    quest.wait_until(f"x.phase !== 'demographics' || {problem}")
+    assert not quest.page.evaluate(f"() => {problem}"), form.aria_snapshot()
     quest.wait_phase("instructions")
     # the scene's panels: a toolbar of real buttons, reached with Tab
     _tab_to(quest, "Continue")
