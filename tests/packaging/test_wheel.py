@@ -136,7 +136,8 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> Installed:
     link_distributions(runtime_distributions(requirements), work / "dependencies")
     (site_packages / "dependencies.pth").write_text(f"{work / 'dependencies'}\n")
     install = [*pip, "--python", str(venv / "bin" / "python"), "install", "--no-index"]
-    constraints = ["-c", str(REPO / "constraints.txt"), "--find-links", str(work / "dist")]
+    shutil.copy(REPO / "constraints.txt", work / "dist")  # beside the wheel, as the README says
+    constraints = ["-c", str(work / "dist" / "constraints.txt"), "--find-links", str(work / "dist")]
     subprocess.run([*install, *constraints, DISTRIBUTION], check=True, timeout=300)
 
     lab = work / "lab"
