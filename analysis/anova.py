@@ -38,6 +38,11 @@ from analysis.errors import AnalysisError, DataError, TooFewParticipantsError
 COLUMNS = ["effect", "df1", "df2", "F", "p", "np2", "np2_ci90_low", "np2_ci90_high"]
 EFFECT_CI_LEVEL = 0.90
 """Partial eta squared gets a 90 % CI: it matches the one-sided F test at alpha = .05."""
+MIN_COMPLETE_PARTICIPANTS = 2
+"""An rmANOVA needs this many participants with every cell (``xvr analyze`` and ``xvr power``)."""
+MAX_NONCENTRALITY = 1e10
+"""The largest noncentrality the ηp² interval searches: scipy's noncentral F is NaN beyond
+about 10^11."""
 STATSMODELS_MAX_N = 100
 LEVELS = {False: "absent", True: "present"}
 
@@ -92,7 +97,9 @@ def partial_eta_squared_ci(
 
     The bounds of the noncentrality lambda solve ``P(F <= f | lambda) = (1 +- level) / 2``
     and map to ``lambda / (lambda + df1 + df2 + 1)``, as R's ``effectsize::F_to_eta2``
-    and MBESS do. A bound whose equation has no solution above 0 is 0.
+    and MBESS do. A bound whose equation has no solution above 0 is 0; one beyond
+    :data:`MAX_NONCENTRALITY` (an F of 10^14 from two participants whose differences are
+    equal) is reported at that cap, an ηp² that prints as 1.00.
     """
     if not np.isfinite(f):
         return float("nan"), float("nan")
@@ -106,9 +113,11 @@ def partial_eta_squared_ci(
     def bound(target: float) -> float:
         if cdf(0.0) <= target:
             return 0.0
-        high = max(10.0, 4.0 * f * df1)
+        high = min(max(10.0, 4.0 * f * df1), MAX_NONCENTRALITY)
         while cdf(high) > target:
-            high *= 2.0
+            if high >= MAX_NONCENTRALITY:
+                return MAX_NONCENTRALITY
+            high = min(2.0 * high, MAX_NONCENTRALITY)
         return float(optimize.brentq(lambda nc: cdf(nc) - target, 0.0, high, xtol=1e-12))
 
     tail = (1.0 - level) / 2.0
@@ -184,14 +193,14 @@ def rm_anova_two_way(
         cells, dv=dv, subject=subject, within=within, expected=expected, levels=levels
     )
     n = complete[subject].nunique()
-    if n < 2:
+    if n < MIN_COMPLETE_PARTICIPANTS:
         lacking = "; ".join(
             f"{p} lacks {m}" for p, m in incomplete[["participant", "missing_cells"]].to_numpy()
         )
         raise TooFewParticipantsError(
             f"{dv}: {n} participant(s) with every condition"
             + (f" ({lacking})" if lacking else "")
-            + "; the rmANOVA needs at least 2 complete participants",
+            + f"; the rmANOVA needs at least {MIN_COMPLETE_PARTICIPANTS} complete participants",
             n=n,
             incomplete=incomplete,
         )
@@ -283,5 +292,6 @@ def _statsmodels_check(
     """Largest |F(pingouin) - F(statsmodels AnovaRM)| over the effects."""
     from statsmodels.stats.anova import AnovaRM
 
-    fit = AnovaRM(data, dv, subject, within=list(within)).fit().anova_table
+    with np.errstate(divide="ignore", invalid="ignore"):  # no error variance: F is inf
+        fit = AnovaRM(data, dv, subject, within=list(within)).fit().anova_table
     return float(np.max(np.abs(fit["F Value"].to_numpy() - table["F"].to_numpy())))

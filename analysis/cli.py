@@ -165,11 +165,14 @@ def _scenario_lookup(path: Path | None) -> ScenarioLookup | None:
 
 
 def _summary(results: Results, out: Path, notes: list[str], *, skipped_report: bool) -> None:
+    from analysis.anova import MIN_COMPLETE_PARTICIPANTS
+
     ranking = results.ranking_anova
     ranking_text = (
         f"N = {ranking.n} in the ranking ANOVA (error df {ranking.table['df2'].iloc[0]})"
         if ranking.ran
-        else f"ranking ANOVA not run ({ranking.n} complete participant(s), needs 2)"
+        else f"ranking ANOVA not run ({ranking.n} complete participant(s), "
+        f"needs {MIN_COMPLETE_PARTICIPANTS})"
     )
     print(
         f"{results.study}: {results.n_loaded} participants loaded; {ranking_text}, "

@@ -205,9 +205,14 @@ def results_sentences(results: Results) -> dict[str, list[str]]:
     questionnaire = []
     alpha, (low, high) = results.alpha
     per_condition = results.alpha_by_condition
+    alpha_text = (
+        f"was {no_leading_zero(alpha, 2)} (95% CI {ci_text(low, high)})"
+        if np.isfinite(alpha)
+        else "was not computed: it needs at least 2 answered blocks"
+    )
     questionnaire.append(
         f"Cronbach's α of the SIPA items (after reverse coding, every block of the analysed "
-        f"participants) was {no_leading_zero(alpha, 2)} (95% CI {ci_text(low, high)})"
+        f"participants) {alpha_text}"
         + (
             "; per condition "
             + ", ".join(

@@ -16,7 +16,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from analysis.anova import AnovaResult, rm_anova_two_way
+from analysis.anova import MIN_COMPLETE_PARTICIPANTS, AnovaResult, rm_anova_two_way
 from analysis.apa import ALPHA
 from analysis.checks import event_log_problems, timestamp_violations, violation_notes
 from analysis.demographics import demographics_summary, freeform_answers
@@ -54,9 +54,13 @@ TAU_TOLERANCE = 1e-9
 BOUNDARY_WARNINGS = ("on the boundary", "Hessian matrix")
 """statsmodels' warnings when a variance component is estimated at 0; the results sentence
 says so, so they are not repeated as notes."""
+DEGENERATE_F = 1e10
+"""An F above this comes from an error variance that is 0 up to rounding (a pilot of two
+participants with the same contrast); the notes say so."""
 LEVELS = ((False, True), (False, True))
 """The design's levels of XAI and Lidar: a participant needs all four cells."""
 ATTEMPT_KEYS = ["participant", "phase", "trial_index", "attempt"]
+BLOCK = ["participant", "block"]
 
 
 @dataclass(frozen=True)
@@ -165,6 +169,13 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
     sipa_items = q.scales[0].items if q.scales else q.item_ids
     conditions = tuple(c.name for c in protocol.conditions)
     q_participants = sorted(set().union(*(a.participants for a in anovas))) or kept
+    q_scored = scored[scored["participant"].isin(q_participants)]
+    alpha = cronbach_alpha(q_scored, sipa_items)
+    if not np.isfinite(alpha[0]):
+        notes.append(
+            "Cronbach's α of SIPA not computed: it needs at least 2 answered questionnaire "
+            f"blocks; the analysed participants have {len(q_scored.groupby(BLOCK))}"
+        )
     steps = _analysed_steps(data.steps, trials)
     if steps is not None:
         notes += _ground_truth_notes(trials, steps)
@@ -197,7 +208,7 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
             ignore_index=True,
         ),
         items_by_condition=_items_by_condition(scored, q_participants, conditions),
-        alpha=cronbach_alpha(scored[scored["participant"].isin(q_participants)], sipa_items),
+        alpha=alpha,
         alpha_by_condition=_alpha_by_condition(
             scored[scored["participant"].isin(q_participants)], sipa_items, conditions
         ),
@@ -363,12 +374,24 @@ def _anova(
         )
         reason = (
             f"{exc.n} participant(s) with every condition ({lacking}); the rmANOVA needs at "
-            "least 2 complete participants"
+            f"least {MIN_COMPLETE_PARTICIPANTS} complete participants"
         )
         result = AnovaResult.not_run(
             dv, ("XAI", "Lidar"), exc.n, exc.incomplete, reason, tuple(cells["participant"])
         )
-        notes.append(f"{what} ANOVA not run: {reason}; everything else is computed")
+        lacks = "the trial-level mixed model" if dv == "tau" else "the attention-check sensitivity"
+        notes.append(
+            f"{what} ANOVA not run: {reason}; left out with it: its Holm-adjusted p, simple "
+            f"effects and {lacks}; everything else is computed"
+        )
+    table = result.table
+    degenerate = table[table["F"] > DEGENERATE_F]["effect"].tolist() if result.ran else []
+    if degenerate:
+        notes.append(
+            f"{what} ANOVA, {', '.join(degenerate)}: F is numerically infinite because every "
+            f"participant's contrast score is the same (no error variance, N = {result.n}); "
+            "its p and ηp² say nothing about an effect"
+        )
     if len(result.incomplete) and policy.incomplete_participants == "error":
         first = result.incomplete.iloc[0]
         raise PolicyError(

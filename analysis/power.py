@@ -14,10 +14,12 @@ exactly these means and covariance and takes lambda = F df1). Power is
 ``P(F > F_crit(1 - alpha; 1, N - 1) | lambda)``, computed as the two-sided
 noncentral t probability ``P(|T| > t_crit | delta = sqrt(lambda))`` (F(1, df)
 is T squared): scipy's ``ncf.sf`` returns -0.95 at exactly ``lambda = 0``
-(scipy 1.16), the noncentral t form is right there (power = alpha).
+(scipy 1.16), the noncentral t form is right there (power = alpha). Its lower
+tail is taken as ``P(T > t_crit | -delta)``: scipy's ``nct.cdf`` far out in that
+tail is NaN (at N = 34 for dz = 1.4), its ``sf`` is not.
 
 :func:`required_n` finds the smallest N exactly (power rises with N for a
-nonzero effect); :func:`smallest_n` only looks along a grid of N.
+nonzero effect) up to :data:`MAX_N`; :func:`smallest_n` only looks along a grid of N.
 
 The Monte-Carlo check draws participants from N(mu, Sigma) and counts
 significant rmANOVA F's computed the same contrast way (equal to
@@ -38,10 +40,18 @@ import pandas as pd
 from numpy.typing import NDArray
 from scipy import stats
 
+from analysis.anova import MIN_COMPLETE_PARTICIPANTS
 from analysis.errors import AnalysisError
 
 CELLS = ((False, False), (True, False), (False, True), (True, True))
 """(xai, lidar) of the four cells, in the order of ``EffectSizes.means``."""
+
+MAX_N = 1_000
+"""The largest N the exact search tries: beyond it a lab study is not planned, so the power
+is reported as not reached by this N."""
+MIN_CONTRAST_VARIANCE = 1e-12
+"""A contrast whose variance across participants is below this share of its squared mean
+(or exactly 0) has no standardised effect size."""
 
 CONTRASTS: dict[str, NDArray[np.float64]] = {
     "XAI": np.array([-1.0, 1.0, -1.0, 1.0]) / 2,
@@ -67,8 +77,10 @@ class EffectSizes:
     @classmethod
     def from_summary(cls, means: Sequence[float], *, sd: float, r: float) -> EffectSizes:
         """Means with a common SD and a common correlation between cells (Superpower's inputs)."""
-        if sd <= 0 or not -1 / 3 <= r <= 1:
-            raise AnalysisError(f"need sd > 0 and -1/3 <= r <= 1, got sd={sd}, r={r}")
+        if sd <= 0 or not -1 / 3 <= r < 1:
+            raise AnalysisError(
+                f"need sd > 0 and -1/3 <= r < 1 (at r = 1 no contrast varies), got sd={sd}, r={r}"
+            )
         covariance = sd**2 * (np.full((4, 4), r) + (1 - r) * np.eye(4))
         return cls(np.asarray(means, float), covariance, f"means {list(means)}, SD {sd}, r {r}")
 
@@ -77,9 +89,19 @@ class EffectSizes:
         """Estimate means and covariance from one value per participant x (xai, lidar) cell."""
         wide = cells.pivot_table(index="participant", columns=["xai", "lidar"], values=value)
         wide = wide.reindex(columns=pd.MultiIndex.from_tuples(CELLS)).dropna()
-        if len(wide) < 3:
-            raise AnalysisError(f"{source}: {len(wide)} complete participants; need at least 3")
+        if len(wide) < MIN_COMPLETE_PARTICIPANTS:
+            raise AnalysisError(
+                f"{source}: {len(wide)} participant(s) with every condition; power needs at "
+                f"least {MIN_COMPLETE_PARTICIPANTS}, as the rmANOVA does"
+            )
         data = wide.to_numpy(float)
+        for name, c in CONTRASTS.items():
+            scores = data @ c
+            if scores.var() <= MIN_CONTRAST_VARIANCE * max(scores.mean() ** 2, 1e-300):
+                raise AnalysisError(
+                    f"{source}: the {len(data)} participants' {name} contrasts are all "
+                    f"{scores.mean():.3g}, so its effect size dz (mean / SD) is undefined"
+                )
         return cls(data.mean(axis=0), np.cov(data, rowvar=False), f"{source} (N = {len(data)})")
 
     def dz(self) -> dict[str, float]:
@@ -108,10 +130,10 @@ def contrast_power(dz: float, n: int, alpha: float = 0.05) -> float:
     df = n - 1
     critical = stats.t.ppf(1 - alpha / 2, df)
     delta = np.sqrt(n) * abs(dz)
-    return float(stats.nct.sf(critical, df, delta) + stats.nct.cdf(-critical, df, delta))
+    return float(stats.nct.sf(critical, df, delta) + stats.nct.sf(critical, df, -delta))
 
 
-def required_n(dz: float, target: float, alpha: float = 0.05, max_n: int = 1_000_000) -> int | None:
+def required_n(dz: float, target: float, alpha: float = 0.05, max_n: int = MAX_N) -> int | None:
     """The smallest N (>= 2) whose power reaches ``target``; None if dz = 0 or beyond ``max_n``.
 
     Power increases with N for dz != 0, so a doubling search brackets N and a

@@ -110,7 +110,10 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     table.to_csv(out / "power.csv", index=False)
     on_grid = smallest_n(analytic, args.target)
-    needed = {name: required_n(dz, args.target, args.alpha) for name, dz in effects.dz().items()}
+    needed = {
+        name: required_n(dz, args.target, args.alpha, max_n=_search_limit(args))
+        for name, dz in effects.dz().items()
+    }
     (out / "power.md").write_text(
         _markdown(table, effects, needed, on_grid, args), encoding="utf-8"
     )
@@ -126,13 +129,21 @@ def _reach_text(exact: int | None, grid: int | None, dz: float, args: argparse.N
     """``power 0.80 reached at N = 13 (exact search; on the grid 10-60 step 10: N = 20)``."""
     low, high, step = args.n
     if exact is None:
-        why = "no effect, power stays at alpha" if dz == 0 else "beyond N = 1,000,000"
-        return f"power {args.target:.2f} is never reached ({why})"
+        if dz == 0:
+            return f"power {args.target:.2f} is never reached (no effect, power stays at alpha)"
+        return f"power {args.target:.2f} not reached by N = {_search_limit(args):,}"
     grid_text = f"N = {grid}" if grid else f"not reached by N = {high}"
     return (
         f"power {args.target:.2f} reached at N = {exact} (exact search; on the grid "
         f"{low}-{high} step {step}: {grid_text})"
     )
+
+
+def _search_limit(args: argparse.Namespace) -> int:
+    """The exact search's largest N: :data:`analysis.power.MAX_N`, or the grid's end beyond it."""
+    from analysis.power import MAX_N
+
+    return max(MAX_N, args.n[1])
 
 
 def _effect_sizes(args: argparse.Namespace) -> EffectSizes:
@@ -157,7 +168,13 @@ def _effect_sizes(args: argparse.Namespace) -> EffectSizes:
     cells = results.ranking_cells if args.dv == "tau" else results.questionnaire_cells
     if args.dv not in cells:
         raise AnalysisError(f"--dv {args.dv}: not a measure of this study")
-    return EffectSizes.from_cells(cells, args.dv, f"{args.dv} of {results.study}")
+    try:
+        return EffectSizes.from_cells(cells, args.dv, f"{args.dv} of {results.study}")
+    except AnalysisError as exc:
+        raise AnalysisError(
+            f"{exc}; give planned effect sizes instead: --means NONE XAI LIDAR BOTH --sd SD "
+            "(and --r R, default 0.5)"
+        ) from exc
 
 
 def _sim_model_power(args: argparse.Namespace, ns: list[int]) -> pd.DataFrame:
@@ -203,7 +220,9 @@ def _markdown(
     ]
     low, high, _ = args.n
     for name, dz in effects.dz().items():
-        exact = needed[name] or ("never: no effect" if dz == 0 else "beyond N = 1,000,000")
+        exact = needed[name] or (
+            "never: no effect" if dz == 0 else f"not reached by N = {_search_limit(args):,}"
+        )
         grid = on_grid[name] or f"not reached by N = {high}"
         lines.append(f"| {name} | {dz:.3f} | {exact} | {grid} |")
     lines += [

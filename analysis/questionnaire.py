@@ -20,6 +20,8 @@ import pandas as pd
 from study.protocol import Questionnaire
 
 BLOCK_KEYS = ["participant", "block", "condition", "xai", "lidar"]
+ALPHA_MIN_BLOCKS = 2
+"""Cronbach's alpha needs at least two answered blocks (rows) to have a variance."""
 
 
 def score_answers(answers: pd.DataFrame, questionnaire: Questionnaire) -> pd.DataFrame:
@@ -64,12 +66,17 @@ def cronbach_alpha(
 ) -> tuple[float, tuple[float, float]]:
     """Cronbach's alpha of ``items`` over all participant x block rows, with its 95 % CI.
 
-    Computed by :func:`pingouin.cronbach_alpha` on the scored (reverse-coded) answers.
+    Computed by :func:`pingouin.cronbach_alpha` on the scored (reverse-coded) answers;
+    NaN (with a NaN interval) below :data:`ALPHA_MIN_BLOCKS` blocks or 2 items, where alpha
+    is undefined (a study stopped during its first blocks).
     """
     import pingouin as pg
 
     wide = scored[scored["item"].isin(items)].pivot_table(
         index=["participant", "block"], columns="item", values="score", aggfunc="first"
-    )[list(items)]
+    )
+    if len(wide) < ALPHA_MIN_BLOCKS or len(items) < 2 or not set(items) <= set(wide.columns):
+        return float("nan"), (float("nan"), float("nan"))
+    wide = wide[list(items)]
     alpha, ci = pg.cronbach_alpha(data=wide.astype(float))
     return float(alpha), (float(ci[0]), float(ci[1]))

@@ -173,3 +173,13 @@ def test_an_expected_participant_without_any_row_is_reported() -> None:
     assert result.incomplete["participant"].tolist() == ["P004"]
     assert result.incomplete["n_missing"].tolist() == [4]
     assert result.n == 5
+
+
+def test_the_eta_squared_interval_of_a_numerically_infinite_f_is_finite() -> None:
+    """Before: two participants with the same contrast gave F = 5.7e14 and scipy's noncentral
+    F turned NaN in the interval's search (ValueError from brentq) in ``xvr analyze``."""
+    from analysis.anova import partial_eta_squared_ci
+
+    low, high = partial_eta_squared_ci(568636316587182.1, 1.0, 1.0)
+    assert 0.999 < low <= high <= 1.0
+    assert partial_eta_squared_ci(1.76, 1.0, 1.0) == pytest.approx((0.0, 0.78), abs=0.005)

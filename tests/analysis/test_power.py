@@ -200,3 +200,50 @@ def test_power_command_says_the_exact_n_beside_the_grid(
     out = capsys.readouterr().out
     assert "XAI: dz = 1.24; power 0.80 reached at N = 8 (exact search; on the grid" in out
     assert "10-60 step 10: N = 10)" in out
+
+
+def test_power_has_no_gaps_where_scipy_loses_the_lower_tail() -> None:
+    """Before: scipy's nct.cdf far in the lower tail is NaN, so the power of XAI on the demo
+    data (dz about 1.4) was NaN at N = 34, 36, 40, ... (empty cells, gaps in the curve)."""
+    ns = list(range(2, 301))
+    for dz in (0.05, 0.65, 1.4, 3.0, 6.0):
+        effects = EffectSizes.from_summary([0.0, dz * 0.1, 0.0, dz * 0.1], sd=0.1, r=0.5)
+        table = analytic_power(effects, ns)
+        assert table["power"].notna().all(), dz
+        assert table["power"].between(0.0, 1.0).all(), dz
+    reference = TTestPower().power(effect_size=0.65, nobs=150, alpha=0.05)
+    assert required_n(0.65, 0.8) is not None
+    from analysis.power import contrast_power
+
+    assert contrast_power(0.65, 150) == pytest.approx(reference, abs=1e-9)
+
+
+def test_power_beyond_the_largest_n_is_not_reached(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Before: a tiny Lidar effect printed "reached at N = 46678"."""
+    assert required_n(0.013, 0.8) is None
+    args = ["power", "--means", "0.42", "0.50", "0.4205", "0.5005", "--sd", "0.12"]
+    args += ["--simulations", "0", "--out", str(tmp_path), "--quiet"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "Lidar: dz = 0.01; power 0.80 not reached by N = 1,000\n" in out
+    assert "not reached by N = 1,000 |" in (tmp_path / "power.md").read_text(encoding="utf-8")
+    assert "nan" not in (tmp_path / "power.md").read_text(encoding="utf-8")
+
+
+def test_effect_sizes_need_two_complete_participants_and_a_varying_contrast() -> None:
+    rows = [
+        {"participant": p, "xai": x, "lidar": lidar, "tau": value}
+        for p, values in (("P001", (0.3, 0.5, 0.35, 0.6)), ("P002", (0.4, 0.5, 0.3, 0.7)))
+        for (x, lidar), value in zip(CELLS, values, strict=True)
+    ]
+    cells = pd.DataFrame(rows)
+    assert EffectSizes.from_cells(cells, "tau", "two").source == "two (N = 2)"
+    with pytest.raises(AnalysisError, match=r"1 participant.* needs at least 2"):
+        EffectSizes.from_cells(cells[cells["participant"] == "P001"], "tau", "one")
+    same = cells.assign(tau=cells["xai"].astype(float) + cells["lidar"] * 0.1)
+    with pytest.raises(AnalysisError, match="XAI contrasts are all 1"):
+        EffectSizes.from_cells(same, "tau", "same")
+    with pytest.raises(AnalysisError, match="r < 1"):
+        EffectSizes.from_summary([0, 1, 0, 1], sd=0.1, r=1.0)

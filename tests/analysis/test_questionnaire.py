@@ -72,3 +72,11 @@ def test_attention_check_flags_blocks_that_agree_with_reversed_items() -> None:
     assert failures[["participant", "block", "failed_pairs"]].values.tolist() == [["P002", 1, 2]]
     strict = attention_failures(scored, Q, AttentionCheck(min_failed_pairs=3))
     assert strict.empty
+
+
+def test_alpha_of_a_single_block_is_nan_not_an_error() -> None:
+    """Before: pingouin's assertion "At least two raters/subjects are required" stopped
+    ``xvr analyze`` on a study whose only participant stopped in block 2."""
+    scored = score_answers(_block("P001", 1, [5, 2, 6, 3, 5, 2, 4, 6]), Q)
+    alpha, (low, high) = cronbach_alpha(scored, SIPA)
+    assert np.isnan(alpha) and np.isnan(low) and np.isnan(high)
