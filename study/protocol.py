@@ -9,13 +9,15 @@
 Loading validates the file completely (unknown keys, types, missing items and
 the cross-references below) and raises one :class:`~study.errors.ProtocolError`
 naming the file, the key path and what is expected. Every loaded protocol
-carries :attr:`Protocol.content_hash`, which each recorded session stores.
+carries :attr:`Protocol.content_hash`, which each recorded session stores, and
+:attr:`Protocol.scenario_binding`, the hash of only what a scenario set depends on
+(editing a questionnaire item's wording changes the first, not the second).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from functools import cache
 from pathlib import Path
 from typing import Literal, NoReturn
@@ -207,6 +209,11 @@ class Protocol:
         )
 
     @property
+    def scenario_binding(self) -> str:
+        """The content hash of what a scenario set is made from (:func:`scenario_dependencies`)."""
+        return content_hash(scenario_dependencies(self))
+
+    @property
     def study_trials(self) -> int:
         """Analysed trials per participant (48 in the paper)."""
         return self.blocks * self.design.trials_per_block
@@ -219,6 +226,26 @@ class Protocol:
         raise KeyError(
             f"no condition {name!r}; the protocol has {[c.name for c in self.conditions]}"
         )
+
+
+def scenario_dependencies(protocol: Protocol) -> dict[str, object]:
+    """The parts of a protocol that ``xvr design generate`` reads to make a scenario set.
+
+    The navigation world (lidar, robot, goal, action limits, reward, policy rate), the
+    drive time (with the rate: the policy steps of each expected drive), the attribution
+    (the expected ground truth) and the design's counts (scenarios per block, training
+    trials, objects, and the number of conditions: one scenario set each). Not the
+    questionnaire, demographics, freeform questions, hold time, title or the
+    conditions' names and flags: no scenario depends on them. The policy is bound by its
+    own hash, which the scenario file records beside this one.
+    """
+    return {
+        "nav": asdict(protocol.nav),
+        "drive_s": protocol.timing.drive_s,
+        "attribution": asdict(protocol.attribution),
+        "design": asdict(protocol.design),
+        "conditions": protocol.blocks,
+    }
 
 
 def load_protocol(path: str | Path = DEFAULT_PROTOCOL_PATH) -> Protocol:

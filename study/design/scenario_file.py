@@ -7,6 +7,12 @@ the expected ground truth at its halt state. Its layout is versioned
 (:data:`SCHEMA_VERSION`), described by the JSON Schema
 ``study/design/scenarios.schema.json`` and documented in ``docs/design.md``.
 
+A file is bound to the protocol it was made for: from version 2 by
+``protocol_binding_hash``, the hash of only what its scenarios depend on
+(:func:`study.protocol.scenario_dependencies`), so rewording a questionnaire item
+keeps it; a version-1 file by ``protocol_content_hash``, the whole protocol's hash
+(:func:`protocol_mismatch` keeps that rule for it, :func:`bind_to` upgrades it).
+
 Coordinates are world 2-D (docs/navigation.md): metres, radians counter-clockwise from +x.
 """
 
@@ -14,7 +20,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import cache
 from pathlib import Path
 from typing import Any, Literal
@@ -22,11 +28,14 @@ from typing import Any, Literal
 from study.design.errors import ScenarioFileError
 from study.errors import SceneError
 from study.nav.geometry import Pose, Scene
+from study.protocol import Protocol
 from study.shipped import SCENARIOS_FILE, package_file
 from study.xai.stability import ScenarioStability
 
 SCHEMA_NAME = "xvr.scenarios"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+READABLE_VERSIONS = (1, 2)
+"""Version 1 has no ``protocol_binding_hash``: such a file is bound to the whole protocol."""
 SCHEMA_PATH = package_file(__package__, "scenarios.schema.json")
 DEFAULT_SCENARIOS_PATH = SCENARIOS_FILE
 
@@ -133,6 +142,9 @@ class ScenarioSet:
     fov_deg: float
     settings: dict[str, Any] = field(default_factory=dict, compare=False)
     balance: dict[str, Any] = field(default_factory=dict, compare=False)
+    protocol_binding: str | None = None
+    """:attr:`~study.protocol.Protocol.scenario_binding` of the protocol it was made for;
+    None for a version-1 file, which ``protocol_hash`` (the whole protocol's) binds."""
 
     @property
     def sets(self) -> tuple[tuple[str, ...], ...]:
@@ -174,11 +186,50 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     }
 
 
+def protocol_mismatch(scenarios: ScenarioSet, protocol: Protocol) -> str | None:
+    """How the file's binding disagrees with ``protocol`` (None: made for it)."""
+    if scenarios.protocol_binding is None:
+        if scenarios.protocol_hash == protocol.content_hash:
+            return None
+        return (
+            f"the file (version 1, bound to the whole protocol) records protocol hash "
+            f"{scenarios.protocol_hash}, this protocol's is {protocol.content_hash}"
+        )
+    if scenarios.protocol_binding == protocol.scenario_binding:
+        return None
+    return (
+        f"the file was made for other scenario settings (protocol binding hash "
+        f"{scenarios.protocol_binding}, this protocol's is {protocol.scenario_binding}): "
+        "the lidar, robot, goal, action, reward, policy rate, drive time, attribution or "
+        "design counts differ"
+    )
+
+
+def bind_to(scenarios: ScenarioSet, protocol: Protocol) -> ScenarioSet:
+    """A version-1 set with the binding of ``protocol``, the protocol it was made with.
+
+    Only the whole-protocol hash proves which protocol that was, so ``protocol`` must
+    have it; then the set's scenarios come from exactly its settings.
+    """
+    if scenarios.protocol_hash != protocol.content_hash:
+        raise ScenarioFileError(
+            f"the scenario set records protocol hash {scenarios.protocol_hash}, "
+            f"{protocol.source or 'this protocol'} has {protocol.content_hash}: bind it with "
+            "the protocol it was made with"
+        )
+    return replace(scenarios, protocol_binding=protocol.scenario_binding)
+
+
 def scenario_set_to_dict(scenarios: ScenarioSet) -> dict[str, Any]:
-    """The whole file's JSON form."""
+    """The whole file's JSON form (version 1 for a set that has no binding, as it was read)."""
+    binding = (
+        {}
+        if scenarios.protocol_binding is None
+        else {"protocol_binding_hash": scenarios.protocol_binding}
+    )
     return {
         "schema": SCHEMA_NAME,
-        "schema_version": SCHEMA_VERSION,
+        "schema_version": 1 if scenarios.protocol_binding is None else SCHEMA_VERSION,
         "frame": (
             "world 2-D: metres, radians counter-clockwise from +x; Unity: world x -> Unity x, "
             "world y -> Unity z, Unity yaw (deg, about +y) = 90 - degrees(yaw)"
@@ -186,6 +237,7 @@ def scenario_set_to_dict(scenarios: ScenarioSet) -> dict[str, Any]:
         "seed": scenarios.seed,
         "policy_content_hash": scenarios.policy_hash,
         "protocol_content_hash": scenarios.protocol_hash,
+        **binding,
         "observer_fov_deg": scenarios.fov_deg,
         "settings": scenarios.settings,
         "sets": [
@@ -226,10 +278,11 @@ def load_scenarios(path: str | Path = DEFAULT_SCENARIOS_PATH) -> ScenarioSet:
         data = json.loads(path.read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
         raise ScenarioFileError(f"{path}: not valid JSON ({exc})") from exc
-    if isinstance(data, dict) and data.get("schema_version") != SCHEMA_VERSION:
+    if isinstance(data, dict) and data.get("schema_version") not in READABLE_VERSIONS:
         raise ScenarioFileError(
             f"{path}: schema_version {data.get('schema_version')!r}; this software reads "
-            f"version {SCHEMA_VERSION}, regenerate the file with `xvr design generate`"
+            f"versions {', '.join(map(str, READABLE_VERSIONS))}, regenerate the file with "
+            "`xvr design generate`"
         )
     try:
         jsonschema.validate(data, _schema())
@@ -261,6 +314,7 @@ def load_scenarios(path: str | Path = DEFAULT_SCENARIOS_PATH) -> ScenarioSet:
         fov_deg=data["observer_fov_deg"],
         settings=data["settings"],
         balance=data["balance"],
+        protocol_binding=data.get("protocol_binding_hash"),
     )
 
 

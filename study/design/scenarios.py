@@ -420,6 +420,7 @@ def generate_scenarios(
             "rejections": dict(sorted(failures.items())),
         },
         balance=balance_report(records),
+        protocol_binding=protocol.scenario_binding,
     )
 
 

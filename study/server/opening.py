@@ -136,9 +136,11 @@ def scenario_mismatches(protocol: Protocol, scenario_set: Any) -> list[str]:
     """How a scenario set disagrees with the protocol it is served with (empty: it fits).
 
     The counts the file was built for (study scenarios, sets and their size,
-    training scenarios, objects per scenario) are compared first,
-    then the protocol content hash the file records.
+    training scenarios, objects per scenario) are compared first, then the file's
+    binding to the protocol (:func:`study.design.scenario_file.protocol_mismatch`).
     """
+    from study.design.scenario_file import protocol_mismatch
+
     design = protocol.design
     sets = scenario_set.sets
     scenarios = (*scenario_set.training, *scenario_set.study)
@@ -164,12 +166,8 @@ def scenario_mismatches(protocol: Protocol, scenario_set: Any) -> list[str]:
             f"the protocol's objects_per_scenario is {design.objects_per_scenario}, the file's "
             f"scenarios have {', '.join(map(str, objects))}"
         )
-    if scenario_set.protocol_hash != protocol.content_hash:
-        problems.append(
-            f"the file records protocol hash {scenario_set.protocol_hash}, this protocol's is "
-            f"{protocol.content_hash}"
-        )
-    return problems
+    binding = protocol_mismatch(scenario_set, protocol)
+    return [*problems, binding] if binding else problems
 
 
 def plan_for(inputs: StudyInputs, participant: int) -> SessionPlan:

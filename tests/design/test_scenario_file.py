@@ -7,14 +7,20 @@ from pathlib import Path
 
 import jsonschema
 import pytest
+import yaml
 
 from study.design.errors import ScenarioFileError
 from study.design.scenario_file import (
+    DEFAULT_SCENARIOS_PATH,
     SCHEMA_PATH,
+    bind_to,
     load_scenarios,
+    protocol_mismatch,
     scenario_set_to_dict,
     write_scenarios,
 )
+from study.protocol import DEFAULT_PROTOCOL_PATH, Protocol, load_protocol
+from study.server.launch import scenario_mismatches
 from tests.design.conftest import synthetic_set
 
 
@@ -63,8 +69,10 @@ def test_invalid_json(tmp_path: Path) -> None:
 
 
 def test_other_schema_version(written: Path) -> None:
-    edit(written, lambda d: d.update(schema_version=2))
-    with pytest.raises(ScenarioFileError, match="schema_version 2; this software reads version 1"):
+    edit(written, lambda d: d.update(schema_version=3))
+    with pytest.raises(
+        ScenarioFileError, match="schema_version 3; this software reads versions 1, 2"
+    ):
         load_scenarios(written)
 
 
@@ -132,3 +140,85 @@ def test_stability_round_trips_is_validated_and_shown_on_the_sheet(tmp_path: Pat
     draw_scenario(ax, stable.study[0], 90.0)
     assert "ranking kept: halt 26/26, start 4/6" in ax.get_title()
     plt.close(fig)
+
+
+def _reworded(folder: Path) -> Protocol:
+    """The shipped protocol with Q1 reworded: nothing a scenario depends on changes."""
+    data = yaml.safe_load(DEFAULT_PROTOCOL_PATH.read_text(encoding="utf-8"))
+    data["questionnaire"]["items"][0]["text"] = "The robot's choices made sense to me."
+    path = folder / "reworded.yaml"
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    return load_protocol(path)
+
+
+def test_rewording_a_question_keeps_the_shipped_scenarios(tmp_path: Path) -> None:
+    """Before: changing Q1's text made the shipped scenarios refuse ("not made for the
+    protocol"), since the file was bound to the whole protocol's hash."""
+    shipped, protocol = load_scenarios(), load_protocol()
+    reworded = _reworded(tmp_path)
+    assert reworded.content_hash != protocol.content_hash  # the session records the change
+    assert reworded.scenario_binding == protocol.scenario_binding
+    assert shipped.protocol_binding == protocol.scenario_binding
+    assert protocol_mismatch(shipped, reworded) is None
+    assert scenario_mismatches(reworded, shipped) == []
+
+
+@pytest.mark.parametrize(
+    ("section", "key", "value"),
+    [
+        ("lidar", "range_m", 4.0),
+        ("robot", "radius_m", 0.3),
+        ("goal", "reached_m", 0.4),
+        ("action", "v_max", 0.6),
+        ("timing", "drive_s", 4.0),
+        ("timing", "policy_hz", 5.0),
+        ("design", "training_trials", 3),
+        ("attribution", "method", "smoothgrad"),
+    ],
+)
+def test_what_the_scenarios_depend_on_is_bound(
+    tmp_path: Path, section: str, key: str, value: object
+) -> None:
+    data = yaml.safe_load(DEFAULT_PROTOCOL_PATH.read_text(encoding="utf-8"))
+    data.setdefault(section, {})[key] = value
+    path = tmp_path / "edited.yaml"
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    problem = protocol_mismatch(load_scenarios(), load_protocol(path))
+    assert problem is not None and "made for other scenario settings" in problem
+    unbound = dict(data, timing={**data["timing"], "hold_s": 9.0}, title="Another title")
+    path.write_text(yaml.safe_dump(unbound), encoding="utf-8")
+    assert load_protocol(path).scenario_binding != load_protocol().scenario_binding
+
+
+def test_a_version_1_file_loads_and_keeps_its_whole_protocol_binding(tmp_path: Path) -> None:
+    """The form every file had before the binding: no protocol_binding_hash, version 1."""
+    path = tmp_path / "scenarios.json"
+    data = json.loads(DEFAULT_SCENARIOS_PATH.read_text(encoding="utf-8"))
+    data["schema_version"] = 1
+    del data["protocol_binding_hash"]
+    path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+    old = load_scenarios(path)
+    assert old.protocol_binding is None
+    assert old.study == load_scenarios().study and old.training == load_scenarios().training
+    assert protocol_mismatch(old, load_protocol()) is None
+    problem = protocol_mismatch(old, _reworded(tmp_path))
+    assert problem is not None and "version 1, bound to the whole protocol" in problem
+    assert scenario_set_to_dict(old) == json.loads(path.read_text(encoding="utf-8"))
+    upgraded = bind_to(old, load_protocol())
+    assert upgraded.protocol_binding == load_protocol().scenario_binding
+    assert protocol_mismatch(upgraded, _reworded(tmp_path)) is None
+    with pytest.raises(ScenarioFileError, match="bind it with the protocol it was made with"):
+        bind_to(old, _reworded(tmp_path))
+    write_scenarios(upgraded, path)
+    assert json.loads(path.read_text(encoding="utf-8")) == json.loads(
+        DEFAULT_SCENARIOS_PATH.read_text(encoding="utf-8")
+    )
+
+
+def test_a_binding_hash_belongs_to_version_2_only(written: Path) -> None:
+    edit(written, lambda d: d.update(protocol_binding_hash="sha256:" + "1" * 64))
+    with pytest.raises(ScenarioFileError, match="should not be valid"):
+        load_scenarios(written)
+    edit(written, lambda d: (d.update(schema_version=2), d.pop("protocol_binding_hash")))
+    with pytest.raises(ScenarioFileError, match="'protocol_binding_hash' is a required"):
+        load_scenarios(written)

@@ -42,7 +42,10 @@ def test_made_with_the_shipped_policy_and_protocol(shipped: ScenarioSet, policy)
         "data/policy changed after the scenarios were generated; regenerate them "
         "(docs/design.md, 'Regenerating')"
     )
-    assert shipped.protocol_hash == PROTOCOL.content_hash
+    assert shipped.protocol_binding == PROTOCOL.scenario_binding, (
+        "the protocol's navigation, timing, attribution or design counts changed after the "
+        "scenarios were generated; regenerate them (docs/design.md, 'Regenerating')"
+    )
 
 
 def test_counts_sets_and_ids(shipped: ScenarioSet) -> None:

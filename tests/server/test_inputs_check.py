@@ -31,7 +31,7 @@ def test_counts_and_the_hash_that_disagree_are_each_named(tmp_path: Path) -> Non
     problems = scenario_mismatches(load_protocol(reduced_protocol(tmp_path, 10)), scenarios)
     assert "the protocol asks for 40 study scenarios, the file has 48" in problems
     assert "the protocol's trials_per_block is 10, the file's sets hold 12 scenarios" in problems
-    assert any(p.startswith("the file records protocol hash") for p in problems)
+    assert any(p.startswith("the file was made for other scenario settings") for p in problems)
     objects = scenario_mismatches(
         load_protocol(edited_protocol(tmp_path, objects_per_scenario=4)), scenarios
     )
