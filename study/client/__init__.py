@@ -10,11 +10,13 @@ its content (``/client/vendor/three-<hash>/three.module.js``), cached for a year
 never revalidated, and sent gzip-compressed from the ``.gz`` file beside each
 script; the page rewrites its references to those names when it is served. The
 page, the app's own modules and its style are revalidated on every load (a 304 when
-unchanged), so a headset never runs a stale mix of modules.
+unchanged), so a headset never runs a stale mix of modules; the modules and the style
+are gzip-compressed as they are served (once per file version, kept in memory).
 """
 
 from __future__ import annotations
 
+import gzip
 import hashlib
 from collections.abc import Mapping
 from pathlib import Path
@@ -36,6 +38,7 @@ COMPRESSED_SUFFIX = ".gz"
 """The precompressed copy beside a vendored script (aiohttp sends it to a gzip client)."""
 
 _VENDOR = "vendor/"
+_APP_TYPES = {".js": "text/javascript", ".css": "text/css"}
 
 
 def vendor_digest(folder: Path) -> str:
@@ -93,8 +96,44 @@ def add_client_routes(app: web.Application, static_dir: Path = STATIC_DIR) -> No
     app.router.add_get(CLIENT_PATH.rstrip("/"), _redirect)
     app.router.add_get(CLIENT_PATH, index)
     app.router.add_get(f"{CLIENT_PATH}{_VENDOR}{{folder}}/{{name}}", vendored)
+    app.router.add_get(CLIENT_PATH + "{name:(js/.+|client\\.css)}", _AppFiles(static_dir).handle)
     app.router.add_static(CLIENT_PATH, static_dir, append_version=False)
     app.on_response_prepare.append(_no_cache)
+
+
+class _AppFiles:
+    """The app's own modules and style: revalidated (ETag, 304) and gzip-compressed for a
+    client that accepts it, each file version compressed once."""
+
+    def __init__(self, static_dir: Path) -> None:
+        self.static_dir = static_dir.resolve()
+        self.cache: dict[Path, tuple[int, int, str, bytes, bytes]] = {}
+
+    async def handle(self, request: web.Request) -> web.Response:
+        path = (self.static_dir / request.match_info["name"]).resolve()
+        if (
+            not path.is_relative_to(self.static_dir)
+            or path.suffix not in _APP_TYPES
+            or not path.is_file()
+        ):
+            raise web.HTTPNotFound()
+        stat = path.stat()
+        cached = self.cache.get(path)
+        if cached is None or cached[:2] != (stat.st_mtime_ns, stat.st_size):
+            data = path.read_bytes()
+            etag = f'"{hashlib.sha256(data).hexdigest()[:16]}"'
+            cached = (stat.st_mtime_ns, stat.st_size, etag, data, gzip.compress(data, 6, mtime=0))
+            self.cache[path] = cached
+        etag, data, packed = cached[2:]
+        headers = {"Cache-Control": "no-cache", "ETag": etag, "Vary": "Accept-Encoding"}
+        if request.headers.get("If-None-Match") == etag:
+            return web.Response(status=304, headers=headers)
+        if "gzip" in request.headers.get("Accept-Encoding", ""):
+            headers["Content-Encoding"] = "gzip"
+            data = packed
+        return web.Response(
+            body=data, content_type=_APP_TYPES[path.suffix], charset="utf-8", headers=headers
+        )
 
 
 def _inside(path: Path, folder: Path | None) -> bool:

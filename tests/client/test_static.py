@@ -110,3 +110,33 @@ def test_the_hash_follows_the_content(tmp_path: Path) -> None:
     assert vendor_names(tmp_path)["lib"] == before  # the compressed copy is not content
     (tmp_path / "vendor" / "lib" / "a.js").write_text("export const a = 2;\n")
     assert vendor_names(tmp_path)["lib"] != before
+
+
+def test_the_app_files_are_sent_compressed_and_still_revalidated() -> None:
+    async def scenario(client: TestClient) -> None:
+        for url, file in (
+            ("/client/js/world.js", "js/world.js"),
+            ("/client/client.css", "client.css"),
+        ):
+            original = (STATIC_DIR / file).read_bytes()
+            packed = await client.get(
+                url, headers={"Accept-Encoding": "gzip"}, auto_decompress=False
+            )
+            assert packed.status == 200, url
+            assert packed.headers["Content-Encoding"] == "gzip", url
+            assert packed.headers["Cache-Control"] == "no-cache", url
+            body = await packed.read()
+            assert gzip.decompress(body) == original and len(body) < len(original) / 2, url
+            plain = await client.get(url, headers={"Accept-Encoding": "identity"})
+            assert "Content-Encoding" not in plain.headers and await plain.read() == original
+            assert plain.headers["ETag"] == packed.headers["ETag"]
+        module = await client.get("/client/js/app.js")
+        assert module.headers["Content-Type"].startswith("text/javascript")  # an ES module needs it
+        for url in (
+            "/client/js/../__init__.py",
+            "/client/js/nothing.js",
+            "/client/js/package.json",
+        ):
+            assert (await client.get(url)).status == 404, url
+
+    run(scenario)
