@@ -27,12 +27,18 @@ def main() -> None:
     parser.add_argument("--participants", type=int, default=24)
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--synthetic", action="store_true")
+    parser.add_argument(
+        "--clock-speed", type=float, default=None, help="as xvr simulate (default: the study's)"
+    )
     args = parser.parse_args()
     shipped = DEFAULT_SCENARIOS_PATH.is_file() and (DEFAULT_POLICY_DIR / "actor.pt").is_file()
     inputs = None if shipped and not args.synthetic else synthetic_inputs(study="demo")
     with tempfile.TemporaryDirectory() as folder:
         settings = SimulationSettings(
-            study="demo", participants=args.participants, out=Path(folder) / "demo"
+            study="demo",
+            participants=args.participants,
+            out=Path(folder) / "demo",
+            clock_speed=args.clock_speed,
         )
         started = time.perf_counter()
         report = asyncio.run(simulate_async(settings, inputs=inputs, workers=args.workers))

@@ -25,7 +25,7 @@ SCRIPTS: dict[str, tuple[str, ...]] = {
     "bench_heartbeat.py": ("--burners", "0", "--heartbeat-s", "0.5"),
     "bench_schema.py": ("--rounds", "1", "--frames", "10"),
     "bench_server.py": ("--states", "5", "--seconds", "0.5", "--headsets", "2"),
-    "bench_simulate.py": ("--participants", "1", "--synthetic"),
+    "bench_simulate.py": ("--participants", "1", "--synthetic", "--clock-speed", "50"),
     "bench_state_check.py": ("--states", "10"),
     "bench_xai.py": ("--repeats", "10", "--batch-repeats", "1"),
     "bench_xai_methods.py": ("--repeats", "5", "--batch-repeats", "1", "--rounds", "1"),

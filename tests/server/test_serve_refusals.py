@@ -12,7 +12,7 @@ import pytest
 from tests.fixtures import random_policy
 from tests.server.test_cli import serve, stop
 
-pytestmark = [pytest.mark.network, pytest.mark.slow]
+pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.subprocess]
 
 REPO = Path(__file__).resolve().parents[2]
 
