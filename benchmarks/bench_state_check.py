@@ -19,6 +19,7 @@ Results (machine, load, median, p99) go to ``benchmarks/README.md``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -75,10 +76,12 @@ def main() -> None:
     samples = collect_states(args.states)
     added, with_checks, without_checks = [], [], []
     worlds: dict[str, World] = {}
-    unchecked = {
-        "pose_problem": lambda expected, reported: None,
-        "lidar_problem": lambda world, pose, distances, hits: None,
-        "fingerprint": lambda message: b"",
+    unchecked = {  # where the session looks each check up
+        "study.server.session.headset": {
+            "pose_problem": lambda expected, reported: None,
+            "lidar_problem": lambda world, pose, distances, hits: None,
+        },
+        "study.server.session.machine": {"fingerprint": lambda message: b""},
     }
     for session, state in samples:
         progress = session.state.trial
@@ -99,7 +102,9 @@ def main() -> None:
         with_checks.append(time.perf_counter() - started)
         assert result.messages[0]["type"] == "step", result.messages[0]
         session.state = before
-        with mock.patch.multiple("study.server.session", **unchecked):  # type: ignore[arg-type]
+        with contextlib.ExitStack() as patches:
+            for module, stand_ins in unchecked.items():
+                patches.enter_context(mock.patch.multiple(module, **stand_ins))  # type: ignore[arg-type]
             started = time.perf_counter()
             session.receive(state, 100.0)
             without_checks.append(time.perf_counter() - started)
