@@ -32,7 +32,7 @@ from study.server.codec import (
 )
 from study.server.handshake import Accepted, Refusal, ServerConfig, accept, read_hello
 from study.server.hub import SessionHub
-from study.server.messages import Refused
+from study.server.messages import Refused, ServerError
 from study.server.runtime import SessionRuntime
 
 log = logging.getLogger("study.server")
@@ -296,19 +296,15 @@ class HeadsetEndpoint:
                     }
                 )
                 with contextlib.suppress(ConnectionError, RuntimeError):
-                    await ws.send_str(
-                        encode(
-                            {
-                                "type": "error",
-                                "ack": runtime.session.state.last_seq,
-                                "code": ErrorCode.INTERNAL_ERROR.value,
-                                "reason": "the server failed on this frame; "
-                                "it is logged and the session goes on",
-                                "state": runtime.session.state.phase.value,
-                                "reply_to": getattr(message, "seq", None),
-                            }
-                        )
+                    failed = ServerError(
+                        ack=runtime.session.state.last_seq,
+                        code=ErrorCode.INTERNAL_ERROR,
+                        reason="the server failed on this frame; "
+                        "it is logged and the session goes on",
+                        state=runtime.session.state.phase.value,
+                        reply_to=getattr(message, "seq", None),
                     )
+                    await ws.send_str(encode(failed.wire()))
                 continue
             if result.violation is not None and result.records:
                 # Past the session's per-code limit a rejection is only counted (no record).

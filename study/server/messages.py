@@ -350,4 +350,20 @@ class Refused:
 
 
 ServerHandshakeMessage = Welcome | Refused
-"""The typed messages of the handshake (the session's own commands are built per phase)."""
+"""The typed messages of the handshake (the session's phase commands are built per phase,
+by ``study.server.session.messages.phase_messages``)."""
+
+
+@dataclass(frozen=True)
+class ServerError:
+    """``error``: a frame or event not applied (protocol section 8); :meth:`wire` is the frame."""
+
+    ack: int
+    code: ErrorCode
+    reason: str
+    state: str
+    """The session's phase when the error happened."""
+    reply_to: int | None
+
+    def wire(self) -> dict[str, Any]:
+        return {"type": "error", **asdict(self), "code": self.code.value}

@@ -34,6 +34,8 @@ from study.server.messages import (
     InstructionsDone,
     ProtocolViolation,
     RefusalCode,
+    Refused,
+    ServerError,
 )
 from study.server.schema_checks import server_validator
 
@@ -165,3 +167,19 @@ def test_a_generated_token_never_begins_with_a_dash_and_short_tokens_are_refused
     short = token_problem("abc")
     assert short is not None and f"at least {MIN_TOKEN_CHARS}" in short and "3 characters" in short
     assert token_problem("-" + "a" * 15) is not None
+
+
+def test_the_typed_server_messages_are_what_the_schemas_say() -> None:
+    """Welcome, refused and error are typed like the headset's messages; each frame is valid."""
+    error = ServerError(4, ErrorCode.INTERNAL_ERROR, "the server failed", "driving", 5)
+    assert error.wire() == {
+        "type": "error",
+        "ack": 4,
+        "code": "internal_error",
+        "reason": "the server failed",
+        "state": "driving",
+        "reply_to": 5,
+    }
+    assert list(server_validator("error").iter_errors(error.wire())) == []
+    replaced = Refused(RefusalCode.REPLACED, "a newer connection took over this session")
+    assert list(server_validator("refused").iter_errors(replaced.wire())) == []

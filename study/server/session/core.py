@@ -15,6 +15,7 @@ from study.server.codec import (
     ProtocolViolation,
     StateReport,
 )
+from study.server.messages import ServerError
 from study.server.plan import PlannedQuestionnaire, PlannedTrial
 from study.server.records import (
     BeginTrial,
@@ -51,14 +52,9 @@ def reject(state: SessionState, violation: ProtocolViolation, t: float) -> Trans
     code = violation.code.value
     count = state.rejected.get(code, 0) + 1
     state = replace(state, rejected={**state.rejected, code: count})
-    error = {
-        "type": "error",
-        "ack": state.last_seq,
-        "code": violation.code.value,
-        "reason": violation.reason,
-        "state": state.phase.value,
-        "reply_to": violation.seq,
-    }
+    error = ServerError(
+        state.last_seq, violation.code, violation.reason, state.phase.value, violation.seq
+    ).wire()
     payload = {
         "code": violation.code.value,
         "reason": violation.reason,
