@@ -20,7 +20,7 @@ demo: $(STAMP)
 # Lint first (make lint): a lint error fails make test, and so CI, like a failing test.
 test: lint browser $(NODE_STAMP)
 	$(PYTHON) -m pytest -q -n 2 --dist loadfile
-	node --test tests/client/js/
+	node --test tests/client/js/ tests/console/js/
 
 # The fast tier: every test and doctest not marked slow, network or subprocess
 # (markers in pyproject.toml): no server, no other program, nothing long. A new test is

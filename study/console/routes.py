@@ -1,8 +1,9 @@
 """The console's aiohttp routes: the page at ``/``, its files under ``/console/``, ``/ws/console``.
 
-One subscriber (:class:`_Broadcaster`) takes every hub event, folds it into
-the :class:`~study.console.view.ConsoleView` and hands it to each connected
-console's queue; a console gets the view's snapshot first, then the events.
+One subscriber (:class:`_Broadcaster`) takes every hub event, keeps it in the
+:class:`~study.console.view.ConsoleView` (a resumed session's earlier runs first, rebuilt from
+its recording) and hands it to each connected console's queue; a console gets the view's
+snapshot first, then the events, and folds them (``static/fold.js``).
 The socket handler turns the console's control frames into
 ``await hub.control(...)`` calls. A console that disconnects only ends its own
 queue; the headset and the other consoles go on.
@@ -18,6 +19,7 @@ import logging
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 from typing import Protocol as TypingProtocol
 
@@ -32,6 +34,7 @@ from study.console.messages import (
     same_origin,
     token_matches,
 )
+from study.console.recorded import recorded_events
 from study.console.view import ConsoleView
 from study.errors import StudyError
 from study.recording.durable import json_safe
@@ -118,9 +121,9 @@ class _Console:
 
 
 class _Broadcaster:
-    """The console side's single hub subscriber: folds every event, then fans it out.
+    """The console side's single hub subscriber: keeps every event, then fans it out.
 
-    Folding and fanning out in one place keeps each console's snapshot and the
+    Keeping and fanning out in one place keeps each console's snapshot and the
     events that follow it consistent: nothing is missed or sent twice.
     """
 
@@ -144,7 +147,26 @@ class _Broadcaster:
     async def _pump(self) -> None:
         while True:
             event = await self.queue.get()
+            participant = event.get("participant")
+            if participant is not None and not self.view.knows(participant):
+                await self._restore(str(participant))
             self.publish(event)
+
+    async def _restore(self, participant: str) -> None:
+        """Before a session's first event of this server run: its earlier runs' events, from
+        its recording (a resumed session; nothing for a new one)."""
+        sessions = self.hub.snapshot().get("sessions", ())
+        folder = next(
+            (s.get("data_path") for s in sessions if s.get("participant") == participant), None
+        )
+        if not folder:
+            return
+        try:
+            events = await asyncio.to_thread(recorded_events, Path(folder), participant)
+        except Exception:  # a console that cannot read the recording still shows the live session
+            log.exception("console: could not read the recording of %s in %s", participant, folder)
+            return
+        self.view.restore(participant, events)
 
     def publish(self, event: dict[str, Any]) -> None:
         prepared = self.view.apply(event, time.time())

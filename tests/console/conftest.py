@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import os
 import shutil
 import threading
 from collections.abc import Callable, Coroutine, Iterator
@@ -49,6 +50,31 @@ RECORD_PHASES = """() => {
 }"""
 """Collects, in the page, each phase title and detail the moment it is drawn."""
 T = TypeVar("T")
+
+
+def machine_load() -> float:
+    """How many times busier than one process per core the machine is now (at least 1): the
+    last minute's load average per core."""
+    return max(1.0, os.getloadavg()[0] / (os.cpu_count() or 1))
+
+
+def scaled(seconds: float) -> float:
+    """A wait's deadline on this machine now: ``seconds`` (enough on an idle machine) times
+    :func:`machine_load`. Tests wait on a condition; the deadline only says when to give up."""
+    return seconds * machine_load()
+
+
+SESSION_TEST_LIMIT_S = 300
+"""pytest-timeout's limit (pyproject.toml) for one test on an idle machine."""
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The console's live-session tests get pytest-timeout's limit scaled to the machine's load
+    (at collection), like their waits: a whole session takes longer with both cores busy."""
+    here = Path(__file__).parent
+    for item in items:
+        if item.path.is_relative_to(here) and item.get_closest_marker("slow"):
+            item.add_marker(pytest.mark.timeout(scaled(SESSION_TEST_LIMIT_S)))
 
 
 class LoopThread:
@@ -185,7 +211,7 @@ def browser_context(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
 def page(browser_context: Any) -> Iterator[Any]:
     """A fresh tab; closed after the test."""
     tab = browser_context.new_page()
-    tab.set_default_timeout(60_000)  # condition waits: the limit only shows on failure
+    tab.set_default_timeout(scaled(60) * 1000)  # condition waits: the limit only shows on failure
     yield tab
     tab.close()
 

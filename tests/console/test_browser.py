@@ -100,7 +100,7 @@ def test_repeat_needs_a_reason_records_it_and_represents_the_trial(
     page.wait_for_function(
         "document.querySelector('#phase-title').textContent.startsWith('Block 1')"
     )
-    page.wait_for_function("window.consoleState.path.length > 6")
+    page.wait_for_function("window.consoleState.view.path.length > 6")
     page.click("#btn-pause")  # holds the trial, however slow the machine is
     page.wait_for_selector("#paused-banner:not([hidden])")
     page.screenshot(path=str(artifacts_dir / "console_live_view.png"), full_page=True)

@@ -20,7 +20,7 @@ import pytest
 from study.recording.reader import read_table
 from study.server.codec import ErrorCode, ProtocolViolation
 from study.server.plan import trial_id
-from tests.console.conftest import LiveStudy
+from tests.console.conftest import LiveStudy, scaled
 from tests.console.test_live_session import pause_in_a_trial, wait_for
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
@@ -105,9 +105,10 @@ def test_a_live_trial_fits_a_laptop_and_the_log_keeps_every_control_error_and_re
     page.click("#btn-resume")
 
     page.wait_for_function(
-        "document.querySelector('#phase-title').textContent === 'Session complete'", timeout=60_000
+        "document.querySelector('#phase-title').textContent === 'Session complete'",
+        timeout=scaled(60) * 1000,
     )
-    stats = headset.result(timeout=30)
+    stats = headset.result(timeout=scaled(30))
     assert stats.finished == "done" and stats.connections > 1, stats  # it did reconnect
     # After the end the headset goes; its last disconnect comes after the recording closed.
     wait_for(lambda: not study.session_snapshot()["connected"], what="the headset gone")

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from study.recording.reader import read_table
-from tests.console.conftest import RECORD_PHASES, LiveStudy
+from tests.console.conftest import RECORD_PHASES, LiveStudy, machine_load, scaled
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
@@ -28,9 +28,15 @@ SKIP_REASON = "scenario did not load on the headset"
 
 
 def wait_for(predicate: Any, timeout: float = 20.0, what: str = "condition") -> None:
-    deadline = time.monotonic() + timeout
+    """Wait until ``predicate()``; give up after ``timeout`` s on an idle machine, longer on a
+    busy one (:func:`~tests.console.conftest.scaled`)."""
+    limit = scaled(timeout)
+    deadline = time.monotonic() + limit
     while not predicate():
-        assert time.monotonic() < deadline, f"{what} not reached within {timeout} s"
+        assert time.monotonic() < deadline, (
+            f"{what} not reached within {limit:.0f} s ({timeout} s scaled to a load of "
+            f"{machine_load():.1f} per core)"
+        )
         time.sleep(0.02)
 
 
@@ -134,12 +140,12 @@ def test_a_live_session_seen_and_steered_from_the_console(
     page.wait_for_function(
         "document.querySelector('#control-feedback').textContent === 'skip applied'"
     )
-    page.wait_for_function("window.consoleState.path.length > 10")
+    page.wait_for_function("window.consoleState.view.path.length > 10")
     page.screenshot(path=str(artifacts_dir / "console_live_session.png"), full_page=True)
     page.locator("#scene-canvas").screenshot(path=str(artifacts_dir / "console_live_canvas.png"))
 
     watch("Session complete")
-    assert headset.result(timeout=30).finished == "done"
+    assert headset.result(timeout=scaled(30)).finished == "done"
     # The counter advanced through every phase in order.
     order = [
         "Demographics", "Training | trial 1 of 2", "Training | trial 2 of 2",

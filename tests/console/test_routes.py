@@ -55,7 +55,8 @@ def test_console_gets_the_snapshot_then_every_event() -> None:
         await asyncio.sleep(0.05)  # the console's broadcaster folds it in
         ws = await client.ws_connect(CONSOLE_SOCKET_PATH)
         snapshot = await receive(ws)
-        assert snapshot["kind"] == "snapshot" and snapshot["session"]["participant"] == "P007"
+        assert snapshot["kind"] == "snapshot" and snapshot["participant"] == "P007"
+        assert [e["kind"] for e in snapshot["events"]] == ["session"]
         hub.publish(
             {"kind": "ranking", "trial_id": "B1-T01", "attempt": 1, "ranking": ["o1", "o2"],
              "ground_truth": ["o1", "o2"], "importance": {"o1": 0.0, "o2": 0.0},
@@ -173,7 +174,7 @@ def test_several_consoles_follow_and_one_leaving_does_not_disturb_the_others() -
         for ws in consoles[1:]:
             assert (await receive(ws))["message"] == "second"
         late = await client.ws_connect(CONSOLE_SOCKET_PATH)
-        history = [entry["message"] for entry in (await receive(late))["log"]]
+        history = [entry["message"] for entry in (await receive(late))["events"]]
         assert history == ["first", "second"]
         for ws in (*consoles[1:], late):
             await ws.close()
@@ -226,7 +227,7 @@ def test_a_console_follows_one_participant_and_steers_only_that_session() -> Non
             snapshot = await receive(ws)
             assert snapshot["participant"] == "P002"
             assert snapshot["participants"] == ["P001", "P002"]
-            assert snapshot["phase"]["phase"] == "instructions"
+            assert snapshot["live"]["phase"] == "instructions"
             hub.publish({**log_line("for P001"), "participant": "P001"})
             hub.publish({**log_line("for P002"), "participant": "P002"})
             assert (await receive(ws))["message"] == "for P002"

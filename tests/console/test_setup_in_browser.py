@@ -16,7 +16,7 @@ import pytest
 
 from study.design.ledger import Ledger, Status
 from study.server.launch import plan_for
-from tests.console.conftest import LiveStudy
+from tests.console.conftest import LiveStudy, scaled
 from tests.console.test_live_session import wait_for
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
@@ -93,7 +93,7 @@ def test_the_participant_is_chosen_and_started_in_the_console(
     page.wait_for_function(
         "document.querySelector('#phase-title').textContent === 'Session aborted'"
     )
-    assert headset.result(timeout=20).errors == []
+    assert headset.result(timeout=scaled(20)).errors == []
     page.wait_for_selector("#setup-card:not([hidden])")
     page.wait_for_function(
         "document.querySelector('#setup-proposal').textContent.includes('recorded: aborted')"

@@ -180,7 +180,8 @@ def test_every_frame_of_a_scripted_session_matches_the_wire_format(tmp_path: Pat
                 await console.until(lambda f: f.get("phase") == "done", "the end")
                 late = Console(await client.ws_connect(url))  # its snapshot holds it all
                 snapshot = await late.until(lambda f: f["kind"] == "snapshot", "a late snapshot")
-                assert snapshot["rankings"] and snapshot["log"]
+                kept = {e["kind"] for e in snapshot["events"]}
+                assert {"session", "ranking", "control", "connection"} <= kept
                 await late.close()
             finally:
                 await console.close()
@@ -263,12 +264,8 @@ def test_the_scripts_cover_every_kind_and_the_vocabulary_matches_the_schemas() -
                 "participants": [],
                 "server": None,
                 "controls": {},
-                "session": {},
-                "headset": {"connected": False},
-                "phase": None,
-                "rankings": [{"kind": "ranking", "participant": "P1", "tau": 0.5}],
-                "log": [],
-                "progress": None,
+                "live": None,
+                "events": [{"kind": "ranking", "participant": "P1", "tau": 0.5}],
             },
             "snapshot",
         ),

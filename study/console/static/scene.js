@@ -2,9 +2,7 @@
 // grey obstacle footprints with ids and classes, robot disc with heading triangle and its path,
 // green goal, the 15 min-pooled lidar rays coloured by g*, outlines whose width is the object's
 // importance. Layers the participant's condition shows are drawn solid; hidden ones faint/dashed.
-"use strict";
-
-const SceneView = (() => {
+export const SceneView = (() => {
   const VIRIDIS = [
     [0.0, [68, 1, 84]], [0.25, [59, 82, 139]], [0.5, [33, 145, 140]],
     [0.75, [94, 201, 98]], [1.0, [253, 231, 37]],
