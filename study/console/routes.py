@@ -99,6 +99,7 @@ def add_console_routes(app: web.Application, hub: ConsoleHub, *, token: str | No
     broadcaster = _Broadcaster(hub)
     handler = _ConsoleSocket(hub, broadcaster, token)
     app.router.add_get("/", _index)
+    app.router.add_get("/favicon.ico", _favicon)
     app.router.add_get(CONSOLE_SOCKET_PATH, handler.handle)
     app.router.add_static("/console/", STATIC_DIR, append_version=False)
     app.on_startup.append(broadcaster.start)
@@ -109,6 +110,14 @@ def add_console_routes(app: web.Application, hub: ConsoleHub, *, token: str | No
 async def _index(request: web.Request) -> web.FileResponse:
     # The page holds no session data (that arrives over the token-checked socket).
     return web.FileResponse(STATIC_DIR / "index.html", headers={"Cache-Control": "no-cache"})
+
+
+async def _favicon(request: web.Request) -> web.FileResponse:
+    # An SVG: browsers take it as the tab's icon whatever the name (and log no 404).
+    return web.FileResponse(
+        STATIC_DIR / "favicon.svg",
+        headers={"Content-Type": "image/svg+xml", "Cache-Control": "max-age=86400"},
+    )
 
 
 @dataclass

@@ -321,12 +321,12 @@ class SessionRuntime:
     async def log_takeover(
         self, kind: str, payload: dict[str, Any], message: str, *, source: str = "server"
     ) -> None:
-        """A takeover, its refusal or approval: in the event log and on the console."""
+        """A takeover, its refusal or approval: in the event log and on the console (one event
+        with the ``message`` for the experimenter; the console folds a device's repeated
+        refusals into one line)."""
         t = self.clock()
         self.hub.publish({"kind": "takeover", "event": kind, "participant": self.participant,
-                          "t": t, **payload})  # fmt: skip
-        self.hub.publish({"kind": "log", "participant": self.participant, "t": t,
-                          "level": "warning", "message": message})  # fmt: skip
+                          "t": t, **payload, "message": message})  # fmt: skip
         await self.record_event(source, kind, payload, t)
 
     async def record_event(self, source: str, kind: str, payload: dict[str, Any], t: float) -> None:

@@ -42,9 +42,12 @@ def test_page_and_its_files_are_served() -> None:
     async def scenario(client: TestClient, hub: FakeHub) -> None:
         page = await client.get("/")
         assert page.status == 200 and "Experimenter console" in await page.text()
-        for name in ("console.js", "scene.js", "console.css"):
+        for name in ("console.js", "fold.js", "scene.js", "console.css"):
             response = await client.get(f"/console/{name}")
             assert response.status == 200, name
+        icon = await client.get("/favicon.ico")
+        assert icon.status == 200 and icon.headers["Content-Type"] == "image/svg+xml"
+        assert (await icon.text()).startswith("<svg")
 
     run(scenario)
 

@@ -26,6 +26,7 @@ import pytest
 from study.console import CONSOLE_SOCKET_PATH, add_console_routes
 from study.server.codec import ErrorCode, ProtocolViolation
 from study.server.controls import CONTROL_ACTIONS, MAX_TEXT_CHARS, SETUP_ACTIONS
+from study.server.session import REJECTIONS_LOGGED_PER_CODE
 from tests.console.wire_schemas import (
     CONSOLE_SCHEMAS,
     check_event,
@@ -166,7 +167,8 @@ def test_every_frame_of_a_scripted_session_matches_the_wire_format(tmp_path: Pat
                 await console.until(lambda f: f.get("phase") == "driving", "a drive")
                 await console.applied("pause")
                 violation = ProtocolViolation(ErrorCode.MALFORMED_JSON, "test: a garbled frame")
-                await server.runtimes[0].receive(violation, time.perf_counter())
+                for _ in range(REJECTIONS_LOGGED_PER_CODE):  # the last one: a log line
+                    await server.runtimes[0].receive(violation, time.perf_counter())
                 await console.applied("resume")
                 await console.applied("repeat", reason="participant looked away")
                 await console.applied("skip", reason="scene did not load")
