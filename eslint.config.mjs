@@ -13,17 +13,6 @@ export default [
     languageOptions: { ecmaVersion: 2022, sourceType: 'module', globals: globals.browser },
   },
   {
-    // The console's two classic scripts share the page's global scope: scene.js defines
-    // SceneView, console.js uses it.
-    files: ['study/console/static/*.js'],
-    languageOptions: { sourceType: 'script' },
-    rules: { 'no-unused-vars': ['error', { vars: 'local', argsIgnorePattern: '^_', caughtErrors: 'none' }] },
-  },
-  {
-    files: ['study/console/static/console.js'],
-    languageOptions: { globals: { ...globals.browser, SceneView: 'readonly' } },
-  },
-  {
     files: ['tests/**/*.mjs', 'benchmarks/**/*.mjs', 'eslint.config.mjs'],
     languageOptions: { ecmaVersion: 2022, sourceType: 'module', globals: globals.node },
   },
