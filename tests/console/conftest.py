@@ -241,8 +241,10 @@ class LiveStudy:
         return self.server.runtimes[0]
 
     def start_headset(self, speed: float, drop_rate: float = 0.0) -> concurrent.futures.Future[Any]:
-        """The virtual headset with a simulated participant, ``speed`` times real time;
-        ``drop_rate``: the chance it drops its link after a message (then it reconnects)."""
+        """The virtual headset with a simulated participant, ``speed`` times real time on an
+        idle machine and that divided by :func:`machine_load` on a busy one, so the page (which
+        draws every step) keeps pace with the session it is asked to steer; ``drop_rate``: the
+        chance it drops its link after a message (then it reconnects)."""
         from study.sim.headset import HeadsetCore, HeadsetOptions, run_headset
         from study.sim.participant import SimulatedParticipant, load_model
 
@@ -252,7 +254,7 @@ class LiveStudy:
             url=self.server.url,
             token=self.server.token,
             participant_id="P001",
-            speed=speed,
+            speed=speed / machine_load(),
             drop_rate=drop_rate,
             drop_seed=3,
         )

@@ -23,7 +23,7 @@ from study.protocol import load_protocol
 from study.recording.reader import read_table
 from study.sim.headset import HeadsetCore, HeadsetOptions, run_headset
 from study.sim.participant import SimulatedParticipant, load_model
-from tests.console.conftest import LoopThread, scaled
+from tests.console.conftest import LoopThread, machine_load, scaled
 from tests.fixtures import reduced_protocol
 from tests.sim.test_faults import free_port
 
@@ -62,7 +62,7 @@ def start_headset(loop: LoopThread, protocol: Path, port: int) -> Any:
         url=f"ws://127.0.0.1:{port}/ws/headset",
         token=TOKEN,
         participant_id="P001",
-        speed=80.0,
+        speed=80.0 / machine_load(),  # the page keeps pace on a busy machine too
         max_reconnect_s=scaled(120),
     )
     return loop.submit(run_headset(core, options))
