@@ -27,7 +27,7 @@ from tests.console.conftest import LoopThread, machine_load, scaled
 from tests.fixtures import reduced_protocol
 from tests.sim.test_faults import free_port
 
-pytestmark = [pytest.mark.network, pytest.mark.slow]
+pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.subprocess]
 
 REPO = Path(__file__).resolve().parents[2]
 TOKEN = "token-for-console-tests"
