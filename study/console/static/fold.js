@@ -188,7 +188,7 @@ function foldRanking(view, ev) {
 // line per device however often it knocks (the line counts the knocks).
 function foldTakeover(view, ev) {
   if (ev.event !== "takeover_refused") {
-    view.takeover = view.takeover.filter((k) => k.device_id !== ev.device_id);
+    view.takeover = []; // the server drops every request once one is allowed or taken over
     return pushLog(view, ev);
   }
   const known = view.takeover.find((k) => k.device_id === ev.device_id);

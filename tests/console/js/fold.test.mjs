@@ -192,7 +192,9 @@ test("a device that knocks again and again is one card and one log line with a c
   assert.equal(lines.length, 2);
   assert.match(lines[0], /quest-b asks to take over from quest-a \(12 times, last at /);
   foldEvent(view, at(41, "takeover", { event: "takeover_allowed", device_id: "quest-b" }));
-  assert.deepEqual(view.takeover.map((k) => k.device_id), ["quest-c"]);
+  assert.deepEqual(view.takeover, []); // the server drops every request once one is allowed
+  foldEvent(view, at(42, "takeover", { event: "takeover_refused", device_id: "quest-c", connected_device_id: "quest-a" }));
+  assert.deepEqual(view.takeover.map((k) => [k.device_id, k.knocks]), [["quest-c", 1]]);
   const late = foldSnapshot({ controls: CONTROLS, events: [], live: { participant: "P001", phase: "driving", connected: true,
     takeover_request: { device_id: "quest-d", connected_device_id: "quest-a", t: 3 } } });
   assert.deepEqual(late.takeover.map((k) => k.device_id), ["quest-d"]);
