@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from tests.console.conftest import RECORD_PHASES, ConsoleServer
+from tests.console.conftest import RECORD_PHASES, ConsoleServer, scaled
 from tests.console.fake_hub import ScriptedSession, session_outline
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
@@ -30,9 +30,10 @@ def start_session(console: ConsoleServer, **options: Any) -> ScriptedSession:
 
 
 def wait_until(predicate: Any, timeout: float = 10.0) -> None:
-    deadline = time.monotonic() + timeout
+    limit = scaled(timeout)  # the time needed on an idle machine, longer on a busy one
+    deadline = time.monotonic() + limit
     while not predicate():
-        assert time.monotonic() < deadline, "condition not reached in time"
+        assert time.monotonic() < deadline, f"condition not reached within {limit:.0f} s"
         time.sleep(0.02)
 
 
