@@ -296,7 +296,7 @@ def run_ledger(args: argparse.Namespace) -> int:
         uncovered_orders,
     )
     from study.design.orders import block_order, block_orders
-    from study.participants import parse_participant_number
+    from study.participants import parse_participant_number, participant_label
     from study.protocol import DEFAULT_PROTOCOL_PATH, load_protocol
 
     protocol = load_protocol(args.protocol or DEFAULT_PROTOCOL_PATH)
@@ -334,7 +334,10 @@ def run_ledger(args: argparse.Namespace) -> int:
             print(f"participant {participant}: aborted; the number is free again")
     else:
         state = ledger.state()
-        print(f"ledger {ledger.path}: next participant {state.next_participant()}")
+        waiting = ", ".join(participant_label(p) for p in state.in_progress)
+        verb = "is" if len(state.in_progress) == 1 else "are"
+        after = f" (once {waiting}, in progress, {verb} resumed or aborted)" if waiting else ""
+        print(f"ledger {ledger.path}: next participant {state.next_participant()}{after}")
         for p, record in sorted(state.records.items()):
             print(
                 f"  {p:4d}  {record.status.value:<12} assigned {record.assignments}x, "

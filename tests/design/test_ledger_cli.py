@@ -133,6 +133,8 @@ def test_assign_is_refused_while_a_participant_is_interrupted_unless_skipped(
     assert "--participant 1 --resume" in err and "xvr design abort 1" in err
     code, out, _ = run(["design", "assign", "--skip-interrupted", "returns later", *ledger], capsys)
     assert code == 0 and out.startswith("participant 2: block order")
+    code, out, _ = run(["design", "ledger", *ledger], capsys)
+    assert "next participant 3 (once P001, P002, in progress, are resumed or aborted)" in out
     skipped = Ledger(tmp_path / "l.jsonl").events()[-1]
     assert skipped.reason == "skipped the interrupted P001: returns later"
     code, _, err = run(["design", "assign", "--participant", "5", "--skip-interrupted", "x",
