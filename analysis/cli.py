@@ -1,7 +1,9 @@
 """``xvr analyze DATA_DIR --out reports/NAME``: the paper's tables, figures, results and report.
 
 Exclusions follow an :class:`~analysis.exclusions.ExclusionPolicy` from
-``--policy FILE.yaml`` with the flags below applied on top (docs/analysis.md).
+``--exclusions FILE.yaml`` with the flags below applied on top (docs/analysis.md).
+``--policy``, its old name, still works and prints a line saying the new one: in xvr
+"policy" is the robot's navigation policy.
 """
 
 from __future__ import annotations
@@ -40,7 +42,10 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         default=None,
         help="study protocol YAML (default: the shipped one)",
     )
-    parser.add_argument("--policy", type=Path, default=None, help="exclusion policy YAML")
+    parser.add_argument(
+        "--exclusions", type=Path, default=None, metavar="FILE", help="exclusion policy YAML"
+    )
+    parser.add_argument("--policy", type=Path, default=None, help=argparse.SUPPRESS)
     parser.add_argument(
         "--exclude",
         action="append",
@@ -87,14 +92,15 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from analysis.exclusions import ExclusionPolicy, load_policy, with_overrides
+    from analysis.exclusions import ExclusionPolicy, load_exclusion_policy, with_overrides
     from analysis.loading import load_study, study_folder
     from analysis.outputs import write_outputs
     from analysis.pipeline import analyse
     from study.protocol import DEFAULT_PROTOCOL_PATH, load_protocol
 
     protocol = load_protocol(args.protocol or DEFAULT_PROTOCOL_PATH)
-    policy = load_policy(args.policy) if args.policy else ExclusionPolicy()
+    exclusions = _exclusions_file(args.exclusions, args.policy)
+    policy = load_exclusion_policy(exclusions) if exclusions else ExclusionPolicy()
     policy = with_overrides(
         policy,
         exclude=tuple(args.exclude),
@@ -141,6 +147,24 @@ def run(args: argparse.Namespace) -> int:
     bar.close()
     _summary(results, out, [*protocol_note, *written.skipped], skipped_report=args.no_report)
     return 0
+
+
+def _exclusions_file(exclusions: Path | None, old_spelling: Path | None) -> Path | None:
+    """``--exclusions FILE``, or the same file under its old name ``--policy`` (with a note)."""
+    from analysis.errors import ExclusionPolicyError
+
+    if old_spelling is None:
+        return exclusions
+    if exclusions is not None:
+        raise ExclusionPolicyError(
+            "give the exclusion policy once: --exclusions FILE (--policy is its old name)"
+        )
+    print(
+        f"xvr analyze: --policy is now --exclusions; reading {old_spelling} as "
+        f"--exclusions {old_spelling} (the old name will go)",
+        file=sys.stderr,
+    )
+    return old_spelling
 
 
 def _scenario_lookup(path: Path | None) -> ScenarioLookup | None:

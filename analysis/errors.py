@@ -4,7 +4,8 @@
 - :class:`DataError`: recorded data cannot be analysed as it is (missing
   folders, malformed tables, inconsistent values); the message names the file,
   column or participant.
-- :class:`PolicyError`: an exclusion-policy file or option is malformed.
+- :class:`ExclusionPolicyError`: an exclusion-policy file or option is malformed (named
+  apart from the navigation policy, :mod:`study.policy`).
 - :class:`TooFewParticipantsError`: an rmANOVA has fewer than 2 complete
   participants (a pilot); carries ``n`` and the ``incomplete`` report.
 """
@@ -24,7 +25,7 @@ class DataError(AnalysisError):
     """Recorded data is missing, malformed or inconsistent; the message says where."""
 
 
-class PolicyError(AnalysisError):
+class ExclusionPolicyError(AnalysisError):
     """An exclusion policy is malformed or asks for something impossible."""
 
 

@@ -31,7 +31,7 @@ from typing import Literal
 
 import pandas as pd
 
-from analysis.errors import PolicyError
+from analysis.errors import ExclusionPolicyError
 from study.config import build, read_yaml_mapping
 from study.errors import ProtocolError
 from study.protocol import Questionnaire
@@ -66,24 +66,24 @@ class ExclusionPolicy:
 
     def __post_init__(self) -> None:
         if self.min_trials_per_cell < 1:
-            raise PolicyError(
+            raise ExclusionPolicyError(
                 f"min_trials_per_cell must be 1 or more, got {self.min_trials_per_cell}"
             )
         check = self.attention_check
         if check.max_pair_difference < 1 or check.min_failed_pairs < 1:
-            raise PolicyError(
+            raise ExclusionPolicyError(
                 "attention_check: max_pair_difference and min_failed_pairs must be >= 1"
             )
 
 
-def load_policy(path: str | Path) -> ExclusionPolicy:
+def load_exclusion_policy(path: str | Path) -> ExclusionPolicy:
     """Read an exclusion policy from YAML; mistakes name the file and key."""
     try:
         return build(ExclusionPolicy, read_yaml_mapping(Path(path)), file=str(path))
     except ProtocolError as exc:
-        raise PolicyError(str(exc)) from exc
-    except PolicyError as exc:
-        raise PolicyError(f"{path}: {exc}") from exc
+        raise ExclusionPolicyError(str(exc)) from exc
+    except ExclusionPolicyError as exc:
+        raise ExclusionPolicyError(f"{path}: {exc}") from exc
 
 
 def with_overrides(

@@ -20,7 +20,7 @@ from analysis.anova import MIN_COMPLETE_PARTICIPANTS, AnovaResult, rm_anova_two_
 from analysis.apa import ALPHA
 from analysis.checks import event_log_problems, timestamp_violations, violation_notes
 from analysis.demographics import demographics_summary, freeform_answers
-from analysis.errors import DataError, PolicyError, TooFewParticipantsError
+from analysis.errors import DataError, ExclusionPolicyError, TooFewParticipantsError
 from analysis.exclusions import (
     AttentionCheck,
     Exclusion,
@@ -130,7 +130,7 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
     manual = {m.participant: m.reason for m in policy.exclude_participants}
     unknown = sorted(set(manual) - set(data.participants))
     if unknown:
-        raise PolicyError(f"excluded participant(s) {unknown} are not in {data.folder}")
+        raise ExclusionPolicyError(f"excluded participant(s) {unknown} are not in {data.folder}")
     exclusions += [
         Exclusion("participant", p, f"excluded by the experimenter: {r}", 1)
         for p, r in manual.items()
@@ -292,7 +292,7 @@ def _analysed_trials(
     constant = done[done["tau"].isna()]
     if len(constant) and policy.constant_ground_truth == "error":
         row = constant.iloc[0]
-        raise PolicyError(
+        raise ExclusionPolicyError(
             f"participant {row['participant']} trial {row['trial_index']} has a constant ground "
             "truth (no tau); set constant_ground_truth: drop to leave such trials out"
         )
@@ -394,7 +394,7 @@ def _anova(
         )
     if len(result.incomplete) and policy.incomplete_participants == "error":
         first = result.incomplete.iloc[0]
-        raise PolicyError(
+        raise ExclusionPolicyError(
             f"{what}: participant {first['participant']} has no {dv} in condition(s) "
             f"{first['missing_cells']}; set incomplete_participants: exclude to leave them out"
         )

@@ -95,3 +95,29 @@ def test_an_error_starts_on_a_fresh_line_not_on_the_progress_bar(
     before, _, _ = err.partition("xvr analyze: error: ")
     assert "analyze" in before  # the bar was drawn ...
     assert before.endswith(("\n", "\r")), repr(before[-80:])  # ... and ended before the error
+
+
+@pytest.mark.slow
+def test_the_exclusion_policy_is_given_with_exclusions_and_its_old_name_still_works(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Before: only --policy, the name xvr's other commands use for the navigation policy."""
+    from analysis.synthetic import write_synthetic_study
+
+    study = write_synthetic_study(tmp_path / "raw", 3, seed=3)
+    rules = tmp_path / "exclusions.yaml"
+    rules.write_text(
+        "exclude_participants:\n  - {participant: P002, reason: headset crashed}\n",
+        encoding="utf-8",
+    )
+    for spelling, out in (("--exclusions", tmp_path / "new"), ("--policy", tmp_path / "old")):
+        args = ["analyze", str(study), spelling, str(rules), "--out", str(out), "--quiet"]
+        assert main([*args, "--no-report"]) == 0
+        excluded = pd.read_csv(out / "exclusions.csv")
+        assert "excluded by the experimenter: headset crashed" in set(excluded["reason"])
+        err = capsys.readouterr().err
+        renamed = f"xvr analyze: --policy is now --exclusions; reading {rules} as --exclusions"
+        assert (renamed in err) == (spelling == "--policy")
+    both = ["analyze", str(study), "--exclusions", str(rules), "--policy", str(rules), "--quiet"]
+    assert main(both) == 2
+    assert "give the exclusion policy once: --exclusions FILE" in capsys.readouterr().err

@@ -10,8 +10,8 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import pytest
 
-from analysis.errors import DataError, PolicyError
-from analysis.exclusions import ExclusionPolicy, ManualExclusion, load_policy
+from analysis.errors import DataError, ExclusionPolicyError
+from analysis.exclusions import ExclusionPolicy, ManualExclusion, load_exclusion_policy
 from analysis.loading import load_study
 from analysis.pipeline import analyse
 from study.protocol import load_protocol
@@ -73,7 +73,7 @@ def test_participant_missing_a_condition_is_reported_and_left_out(study_copy: Pa
     row = results.exclusions[results.exclusions["stage"] == "ranking ANOVA"]
     assert row["participant"].tolist() == ["P002"]
     assert "False/True" in row["reason"].iloc[0]
-    with pytest.raises(PolicyError, match="P002 has no tau"):
+    with pytest.raises(ExclusionPolicyError, match="P002 has no tau"):
         analyse(load_study(study_copy), PROTOCOL, ExclusionPolicy(incomplete_participants="error"))
 
 
@@ -85,7 +85,7 @@ def test_manual_exclusion_from_a_policy_file(synthetic_study: Path, tmp_path: Pa
         "attention_check: {action: exclude_block}\n",
         encoding="utf-8",
     )
-    policy = load_policy(policy_file)
+    policy = load_exclusion_policy(policy_file)
     assert policy.exclude_participants == (ManualExclusion("P004", "fell asleep"),)
     results = analyse(load_study(synthetic_study), PROTOCOL, policy)
     assert results.ranking_anova.n == N_PARTICIPANTS - 1
@@ -96,8 +96,8 @@ def test_manual_exclusion_from_a_policy_file(synthetic_study: Path, tmp_path: Pa
 def test_malformed_policy_names_the_key(tmp_path: Path) -> None:
     policy_file = tmp_path / "policy.yaml"
     policy_file.write_text("attention_check: {action: ignore}\n", encoding="utf-8")
-    with pytest.raises(PolicyError, match=r"attention_check\.action"):
-        load_policy(policy_file)
+    with pytest.raises(ExclusionPolicyError, match=r"attention_check\.action"):
+        load_exclusion_policy(policy_file)
 
 
 @pytest.mark.slow
@@ -246,8 +246,10 @@ def test_cells_with_too_few_scored_trials_count_as_missing(synthetic_study: Path
 def test_impossible_policy_values_are_refused(tmp_path: Path) -> None:
     policy_file = tmp_path / "policy.yaml"
     policy_file.write_text("min_trials_per_cell: 0\n", encoding="utf-8")
-    with pytest.raises(PolicyError, match=r"policy\.yaml: min_trials_per_cell must be 1 or more"):
-        load_policy(policy_file)
+    with pytest.raises(
+        ExclusionPolicyError, match=r"policy\.yaml: min_trials_per_cell must be 1 or more"
+    ):
+        load_exclusion_policy(policy_file)
 
 
 @pytest.mark.slow
