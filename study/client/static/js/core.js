@@ -14,6 +14,9 @@ export const LIKERT_MIN_SHOW_MS = 600;
 /** Server messages that end the trial screen (a trial is only shown between them). */
 const OUTSIDE_TRIALS = new Set(['demographics_form', 'instructions', 'questionnaire_form', 'freeform_form', 'done', 'aborted']);
 
+/** Server messages that change no screen by themselves. */
+const QUIET = new Set(['step', 'ack', 'heartbeat_ack']);
+
 /** The link statuses that replace the session's screen by their own. */
 const LINK_PHASES = { refused: 'refused', busy: 'refused', waiting: 'waiting', reconnecting: 'reconnecting', connecting: 'connecting', idle: 'connecting' };
 
@@ -61,12 +64,22 @@ export class HeadsetCore {
   /** A server message (decoded JSON). */
   receive(message, now) {
     const frames = [];
+    const answersBefore = this.answersWaiting();
     if (Number.isInteger(message.ack) && message.type !== 'welcome') this.outbox.acknowledge(message.ack);
     if (OUTSIDE_TRIALS.has(message.type) && this.trial) this.trial.shown = false;
     const handler = this[`on_${message.type}`];
     if (handler) handler.call(this, message, now, frames);
-    this.changed();
+    // A step moves the robot (the trial view reads it each frame), an ack or a heartbeat's
+    // answer changes no screen unless it acknowledges an answer the screens wait on.
+    if (!QUIET.has(message.type) || this.answersWaiting() !== answersBefore) this.changed();
     return this.result(frames, now);
+  }
+
+  /** How many events other than states wait for their ack (the screens show some of them). */
+  answersWaiting() {
+    let n = 0;
+    for (const event of this.outbox.events) if (event.type !== 'state') n += 1;
+    return n;
   }
 
   /** The link's status changed ('connecting', 'connected', 'reconnecting', 'waiting', 'busy', 'refused'). */
