@@ -25,6 +25,7 @@ from study import data_root
 from study.design.ledger import (
     STUDY_NAME,
     Ledger,
+    LedgerError,
     LedgerState,
     Status,
     default_ledger_path,
@@ -458,24 +459,43 @@ class SessionLobby:
             name, number, resume = proposal["study"], proposal["number"], proposal["resume"]
             self.own(name)
             ledger = self.ledger(name)
-            moved = None if resume else set_aside_aborted(Path(proposal["data_path"]))
-            proposal["moved_aside"] = None if moved is None else str(moved)
-            runtime = open_runtime(
-                replace(self.inputs, study=name),
-                number,
-                self.hub,
-                data_dir=self.data_dir,
-                resume=resume,
-                on_finish=ledger_updater(ledger),
-            )
             if not resume:
-                ledger.assign(number, reason=ledger_reason)
+                # Before any folder is made: of two servers sharing a data root (one ledger)
+                # with different data folders, the ledger's lock lets one take the number.
+                take_number(ledger, number, ledger_reason)
+            try:
+                moved = None if resume else set_aside_aborted(Path(proposal["data_path"]))
+                proposal["moved_aside"] = None if moved is None else str(moved)
+                runtime = open_runtime(
+                    replace(self.inputs, study=name),
+                    number,
+                    self.hub,
+                    data_dir=self.data_dir,
+                    resume=resume,
+                    on_finish=ledger_updater(ledger),
+                )
+            except BaseException as exc:
+                if not resume:
+                    ledger.mark_aborted(number, f"the session could not be opened: {exc}")
+                raise
             note_start(runtime, proposal["source"], by=by, resumed=resume)
             self.hub.study = name
             # Announced before the session's first events, so consoles fold it from scratch.
             self.hub.publish({"kind": "lobby", "participant": None, "started": runtime.participant})
             await self.server.add_session(runtime)
             return proposal
+
+
+def take_number(ledger: Ledger, number: int, reason: str | None) -> None:
+    """Assign ``number`` in the ledger, or :class:`LobbyError` if another server just took it."""
+    try:
+        ledger.assign(number, reason=reason)
+    except LedgerError as exc:
+        raise LobbyError(
+            f"{participant_label(number)} was taken in the order ledger {ledger.path} a moment "
+            f"ago, by another xvr serve of this data root ({exc}); nothing was recorded here: "
+            "start the next participant"
+        ) from None
 
 
 def ledger_updater(ledger: Ledger) -> Callable[[int, str, str | None], None]:

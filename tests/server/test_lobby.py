@@ -383,3 +383,33 @@ def test_after_a_completed_session_the_next_participant_is_started(
         await server.stop()
 
     run(scenario())
+
+
+def test_of_two_servers_starting_one_participant_at_once_the_loser_leaves_no_folder(
+    tmp_path: Path, inputs: Any
+) -> None:
+    """One data root (one ledger), two data folders: both propose P001 before either assigns."""
+
+    async def scenario() -> None:
+        ledger_dir = tmp_path / "ledger"
+        ledger_dir.mkdir()
+        servers = [
+            await start_lobby_server(
+                inputs, data_dir=tmp_path / name, ledger_dir=ledger_dir, token=TOKEN, port=0
+            )
+            for name in ("raw-a", "raw-b")
+        ]
+        winner, loser = (server.hub.lobby for server in servers)
+        stale = loser.propose("lobby", "P001")  # the loser checked before the winner assigned
+        await winner.start("lobby", "P001")
+        loser.propose = lambda *args, **kwargs: dict(stale)  # type: ignore[method-assign]
+        with pytest.raises(LobbyError, match="P001 was taken in the order ledger"):
+            await loser.start("lobby", "P001")
+        assert not (tmp_path / "raw-b" / "lobby" / "P001").exists()
+        assert servers[1].runtimes == []
+        state = Ledger(ledger_dir / "lobby.jsonl").state()
+        assert state.status(1) is Status.IN_PROGRESS  # the winner's, untouched
+        for server in servers:
+            await server.stop()
+
+    run(scenario())
