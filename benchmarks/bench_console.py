@@ -81,7 +81,7 @@ async def live_delays(consoles: int, events: int, rate_hz: float) -> list[float]
     """Publish ``events`` steps at ``rate_hz`` to ``consoles`` sockets; delays to receipt."""
     hub = BenchHub()
     app = web.Application()
-    add_console_routes(app, hub)
+    add_console_routes(app, hub, token="bench")
     runner = web.AppRunner(app)
     await runner.setup()
     site = web.TCPSite(runner, "127.0.0.1", 0)
@@ -91,7 +91,7 @@ async def live_delays(consoles: int, events: int, rate_hz: float) -> list[float]
     delays: list[float] = []
     async with ClientSession() as http:
         sockets = [
-            await http.ws_connect(f"http://127.0.0.1:{port}{CONSOLE_SOCKET_PATH}")
+            await http.ws_connect(f"http://127.0.0.1:{port}{CONSOLE_SOCKET_PATH}?token=bench")
             for _ in range(consoles)
         ]
         for ws in sockets:
@@ -131,7 +131,7 @@ def browser_catch_up(bursts: tuple[int, ...] = (300, 1000)) -> list[tuple[int, f
 
     async def start() -> web.AppRunner:
         app = web.Application()
-        add_console_routes(app, hub)
+        add_console_routes(app, hub, token="bench")
         runner = web.AppRunner(app)
         await runner.setup()
         await web.TCPSite(runner, "127.0.0.1", 0).start()

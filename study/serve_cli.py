@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from study import data_root
 from study.protocol import DEFAULT_PROTOCOL_PATH
-from study.server.hosts import LOOPBACK_NAMES, binds_every_interface, is_loopback
+from study.server.hosts import LOOPBACK_NAMES, binds_every_interface, is_loopback, local_names
 
 if TYPE_CHECKING:
     from study.server.app import StudyServer
@@ -169,6 +169,7 @@ def run(args: argparse.Namespace) -> int:
     from study.design.ledger import check_next, skip_note
     from study.protocol import load_protocol
     from study.server.adb import find_adb
+    from study.server.edge import raise_file_limit
     from study.server.launch import (
         check_clock_speed,
         check_port,
@@ -178,10 +179,18 @@ def run(args: argparse.Namespace) -> int:
     )
     from study.server.lobby import candidate, check_study_name, order_count, recorded_status
     from study.server.ownership import StudyLock
+    from study.server.pairing import kept_console_token
 
     logging.basicConfig(
         level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
     )
+    files = raise_file_limit()
+    if files.after != files.before:
+        print(
+            f"xvr serve: open-file limit raised from {files.before} to {files.after} "
+            "(room for many connections)",
+            flush=True,
+        )
     protocol = load_protocol(args.protocol)
     study = check_study_name(protocol.name if args.study is None else args.study)
 
@@ -256,6 +265,7 @@ def run(args: argparse.Namespace) -> int:
     async def serve() -> int:
         # One way in: the console's Start and --participant both go through SessionLobby.start.
         inputs = replace(load_inputs(study, **inputs_from), clock_speed=clock_speed)
+        console_token = kept_console_token(args.cert_dir or data_root.certificates())
         server = await start_lobby_server(
             inputs,
             data_dir=args.data_dir,
@@ -263,6 +273,7 @@ def run(args: argparse.Namespace) -> int:
             study_lock=lock,
             console=add_console_routes,
             client=add_client_routes,
+            console_token=console_token.token,
             **network,
         )
         lobby = server.hub.lobby
@@ -307,7 +318,7 @@ def run(args: argparse.Namespace) -> int:
             runtime = server.runtimes[0]
             print(f"xvr serve: study {study}, participant {runtime.participant}", flush=True)
             print(f"  block order: {', '.join(runtime.session.ctx.plan.block_order)}", flush=True)
-        print_addresses(server, args.host, certificate, adb=args.adb)
+        print_addresses(server, args.host, certificate, adb=args.adb, console_token=console_token)
         # A second xvr serve of this study names this console, as printed, in its refusal.
         lock.update(port=server.port or 0, console=console_address(server, args.host))
         if token.path is not None:
@@ -358,9 +369,19 @@ def serving_certificate(args: argparse.Namespace) -> ServerCertificate | None:
     use_https = args.https if args.https is not None else not is_loopback(args.host)
     if not use_https:
         return None
-    from study.server.certificate import ensure_certificate, local_names
+    from study.server.certificate import ensure_certificate
 
     return ensure_certificate(args.cert_dir or data_root.certificates(), local_names(args.host))
+
+
+PLAIN_HTTP_WARNING = (
+    "plain HTTP beyond loopback (--no-https): the pairing token, the console token and "
+    "everything the session sends cross the lab network in clear, readable by anyone on it;",
+    "and the Quest Browser will not start WebXR on an http:// page that is not localhost, "
+    "so the participant page cannot enter VR.",
+    "Drop --no-https (HTTPS is the default beyond loopback), or bind 127.0.0.1 and use --adb.",
+)
+"""What ``xvr serve --host ADDRESS --no-https`` prints, to stderr, after the addresses."""
 
 
 def say(line: str) -> None:
@@ -372,8 +393,6 @@ def lab_address(bound_host: str) -> str:
     if not binds_every_interface(bound_host):
         return bound_host
     import ipaddress
-
-    from study.server.certificate import local_names
 
     for name in local_names(bound_host):
         try:
@@ -391,8 +410,12 @@ def print_addresses(
     certificate: ServerCertificate | None = None,
     *,
     adb: bool = False,
+    console_token: KeptToken | None = None,
 ) -> None:
-    """Where the headset and the console connect, the pairing token and the certificate."""
+    """Where the headset and the console connect, the tokens and the certificate.
+
+    Plain HTTP beyond loopback is allowed but warned about, loudly.
+    """
     from study.client import CLIENT_PATH
     from study.server.session import Phase
 
@@ -412,18 +435,24 @@ def print_addresses(
     if is_loopback(bound_host) and not adb:
         say("  (loopback only: this computer's browser, or the headset over USB with --adb)")
     say(f"experimenter console: {console_address(server, bound_host)}")
+    say(
+        "  (the console token in it is asked once; the browser keeps it as a cookie"
+        + ("" if console_token is None else f"; kept in {console_token.path}")
+        + ")"
+    )
     if not is_loopback(bound_host):
-        say("(the headset must be on the same network and present this token)")
+        say("(the headset must be on the same network and present the pairing token)")
+        if certificate is None:
+            for line in PLAIN_HTTP_WARNING:
+                print(f"xvr serve: WARNING: {line}", file=sys.stderr, flush=True)
     if any(r.session.state.phase is Phase.CONSENT for r in server.runtimes):
         say("the session waits until you confirm consent in the console")
 
 
 def console_address(server: StudyServer, bound_host: str) -> str:
-    """The console's address as this computer opens it: scheme, host, port and token."""
+    """The console's address as this computer opens it: scheme, host, port and console token."""
     everywhere = binds_every_interface(bound_host) or bound_host in LOOPBACK_NAMES
-    local = "127.0.0.1" if everywhere else bound_host
-    guard = "" if is_loopback(bound_host) else f"?token={server.token}"
-    return f"{server.origin_for(local)}/{guard}"
+    return server.console_url("127.0.0.1" if everywhere else bound_host)
 
 
 def raise_usage(message: str) -> None:

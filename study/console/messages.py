@@ -214,10 +214,8 @@ def sector_rays(distances: list[float], sectors: int) -> list[list[float]]:
     return [[int(ray), float(scan[ray])] for ray in rays]
 
 
-def token_matches(expected: str | None, given: str | None) -> bool:
-    """Whether a console presented the session's token; ``expected=None`` means none is needed."""
-    if expected is None:
-        return True
+def token_matches(expected: str, given: str | None) -> bool:
+    """Whether a console presented the console token (constant time)."""
     return given is not None and hmac.compare_digest(expected.encode(), given.encode())
 
 
@@ -225,7 +223,7 @@ def same_origin(origin: str | None, host: str | None) -> bool:
     """Whether a browser's ``Origin`` header names the server it talks to.
 
     A request without an ``Origin`` (not from a browser page) passes; a page
-    served by another site is refused even on loopback, where no token is asked.
+    served by another site is refused, whatever token or cookie it carries.
     """
     if origin is None:
         return True

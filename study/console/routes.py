@@ -7,6 +7,13 @@ snapshot first, then the events, and folds them (``static/fold.js``).
 The socket handler turns the console's control frames into
 ``await hub.control(...)`` calls. A console that disconnects only ends its own
 queue; the headset and the other consoles go on.
+
+Every console presents the console token, on loopback too (the Jupyter model):
+``xvr serve`` prints the page's address with ``?token=``; that first page load
+sets an HTTP-only cookie and redirects to the address without the token, and
+from then on the browser's cookie is the proof (the socket also takes
+``?token=``, for scripts). The page and its files hold no session data and are
+served to anyone; the socket shows and changes nothing without the token.
 """
 
 from __future__ import annotations
@@ -38,7 +45,7 @@ from study.console.recorded import recorded_events
 from study.console.view import ConsoleView
 from study.errors import StudyError
 from study.recording.durable import json_safe
-from study.server.hosts import is_loopback
+from study.server.edge import settle
 from study.shipped import package_file
 
 STATIC_DIR = package_file(__package__, "static")
@@ -80,7 +87,7 @@ class ConsoleHub(TypingProtocol):
     def snapshot(self) -> dict[str, Any]: ...
 
 
-def add_console_routes(app: web.Application, hub: ConsoleHub, *, token: str | None = None) -> None:
+def add_console_routes(app: web.Application, hub: ConsoleHub, *, token: str) -> None:
     """Serve the experimenter console from ``app``, live from ``hub``.
 
     Parameters
@@ -92,24 +99,19 @@ def add_console_routes(app: web.Application, hub: ConsoleHub, *, token: str | No
         nothing published before the app starts, and unsubscribes when the
         app stops.
     token
-        The pairing token when the server is bound beyond loopback; a console
-        must then present it (``?token=`` on the page or the socket). ``None``
-        means no token, which the console accepts only on a loopback socket.
+        The console token every console must present (see the module's docstring).
     """
+    if not token:
+        raise ValueError("the console needs a token: every console must present it")
     broadcaster = _Broadcaster(hub)
     handler = _ConsoleSocket(hub, broadcaster, token)
-    app.router.add_get("/", _index)
+    app.router.add_get("/", handler.index)
     app.router.add_get("/favicon.ico", _favicon)
     app.router.add_get(CONSOLE_SOCKET_PATH, handler.handle)
     app.router.add_static("/console/", STATIC_DIR, append_version=False)
     app.on_startup.append(broadcaster.start)
     app.on_shutdown.append(broadcaster.close_consoles)
     app.on_cleanup.append(broadcaster.stop)
-
-
-async def _index(request: web.Request) -> web.FileResponse:
-    # The page holds no session data (that arrives over the token-checked socket).
-    return web.FileResponse(STATIC_DIR / "index.html", headers={"Cache-Control": "no-cache"})
 
 
 async def _favicon(request: web.Request) -> web.FileResponse:
@@ -225,10 +227,23 @@ def _drain(queue: asyncio.Queue[str]) -> None:
 class _ConsoleSocket:
     """One handler shared by every console connection."""
 
-    def __init__(self, hub: ConsoleHub, broadcaster: _Broadcaster, token: str | None) -> None:
+    def __init__(self, hub: ConsoleHub, broadcaster: _Broadcaster, token: str) -> None:
         self.hub = hub
         self.broadcaster = broadcaster
         self.token = token
+
+    async def index(self, request: web.Request) -> web.StreamResponse:
+        """The page; with the right ``?token=``, a cookie and a redirect to the address without it.
+
+        The page holds no session data (that arrives over the token-checked socket),
+        so it is served with or without a token.
+        """
+        if token_matches(self.token, request.query.get("token")):
+            kept = request.rel_url.without_query_params("token")
+            redirect = web.HTTPSeeOther(str(kept))
+            _set_cookie(redirect, request, self.token)
+            raise redirect
+        return web.FileResponse(STATIC_DIR / "index.html", headers={"Cache-Control": "no-cache"})
 
     async def handle(self, request: web.Request) -> web.StreamResponse:
         console_id = next(_console_ids)
@@ -237,12 +252,15 @@ class _ConsoleSocket:
             log.warning("console %d: refused a page from origin %s", console_id, origin)
             raise web.HTTPForbidden(text="the console only accepts pages this server served")
         ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=64 * 1024)
-        await ws.prepare(request)
         refusal = self._refusal(request)
+        if refusal is None and not _has_cookie(request, self.token):
+            _set_cookie(ws, request, self.token)  # typed into the login box: remembered
+        await ws.prepare(request)
         if refusal is not None:
             log.warning("console %d: refused: %s", console_id, refusal)
             await ws.close(code=UNAUTHORIZED_CLOSE_CODE, message=refusal.encode()[:120])
             return ws
+        settle(request)  # a console with the token: no longer counted against the idle caps
         console, snapshot = self.broadcaster.attach(request.query.get("participant") or None, ws)
         log.info(
             "console %d: connected from %s, following %s",
@@ -268,14 +286,12 @@ class _ConsoleSocket:
 
     def _refusal(self, request: web.Request) -> str | None:
         """Why this connection may see nothing, or ``None`` when it may."""
-        if self.token is None:
-            local = request.transport.get_extra_info("sockname") if request.transport else None
-            if local is None or is_loopback(str(local[0])):
-                return None
-            return "this server has no token but is bound beyond loopback; restart it with a token"
-        if token_matches(self.token, request.query.get("token")):
+        given = request.query.get("token")
+        if token_matches(self.token, given) or _has_cookie(request, self.token):
             return None
-        return "wrong or missing token"
+        if given:
+            return "wrong console token"
+        return "no console token"
 
     async def _apply(self, text: str, console: _Console, console_id: int) -> dict[str, Any]:
         request: ControlRequest | SetupRequest | None = None
@@ -326,6 +342,34 @@ class _ConsoleSocket:
             except ConnectionError:
                 log.info("console %d: gone while sending", console_id)
                 return
+
+
+COOKIE_MAX_AGE_S = 30 * 24 * 3600
+"""How long a browser remembers the console token (the token itself is kept across restarts)."""
+
+
+def cookie_name(request: web.Request) -> str:
+    """``xvr-console-PORT``: browsers share cookies between the ports of a host, servers do not."""
+    local = request.transport.get_extra_info("sockname") if request.transport else None
+    port = local[1] if local else request.url.port
+    return f"xvr-console-{port}"
+
+
+def _has_cookie(request: web.Request, token: str) -> bool:
+    given = request.cookies.get(cookie_name(request))
+    return given is not None and token_matches(token, given)
+
+
+def _set_cookie(response: web.StreamResponse, request: web.Request, token: str) -> None:
+    response.set_cookie(
+        cookie_name(request),
+        token,
+        max_age=COOKIE_MAX_AGE_S,
+        path="/",
+        httponly=True,
+        samesite="Strict",
+        secure=request.secure,
+    )
 
 
 def encode(frame: dict[str, Any]) -> str:

@@ -22,10 +22,11 @@ from typing import Protocol as TypingProtocol
 from aiohttp import web
 
 from study.protocol import Protocol
+from study.server import edge
 from study.server.codec import Codec
 from study.server.endpoint import HeadsetEndpoint
 from study.server.handshake import ServerConfig
-from study.server.hosts import binds_every_interface, is_loopback
+from study.server.hosts import binds_every_interface, local_names
 from study.server.hub import SessionHub
 from study.server.runtime import SessionRuntime
 
@@ -38,11 +39,11 @@ HUB_KEY: web.AppKey[SessionHub] = web.AppKey("hub", SessionHub)
 class ConsoleRoutes(TypingProtocol):
     """Mounts a console on the server's app, live from its hub.
 
-    :func:`study.console.add_console_routes` is one; ``token`` is the pairing
-    token the console must demand, ``None`` on loopback.
+    :func:`study.console.add_console_routes` is one; ``token`` is the console
+    token every console must present (:attr:`ServerConfig.console_token`).
     """
 
-    def __call__(self, app: web.Application, hub: SessionHub, *, token: str | None) -> None: ...
+    def __call__(self, app: web.Application, hub: SessionHub, *, token: str) -> None: ...
 
 
 PageRoutes = Callable[[web.Application], None]
@@ -56,13 +57,19 @@ def build_app(
     console: ConsoleRoutes | None = None,
     client: PageRoutes | None = None,
 ) -> web.Application:
-    """The aiohttp application: ``/ws/headset``, and the console and participant page given."""
-    app = web.Application()
+    """The aiohttp application: ``/ws/headset``, and the console and participant page given.
+
+    Every request's ``Host`` must name this server (:mod:`study.server.edge`).
+    """
+    checked = edge.host_check(
+        local_names(config.host), every_interface=binds_every_interface(config.host)
+    )
+    app = web.Application(middlewares=[checked])
     app[HUB_KEY] = hub
+    app[edge.GUARD_KEY] = edge.ConnectionGuard()
     app.router.add_get("/ws/headset", endpoint.handle)
     if console is not None:
-        # Beyond loopback the console, like the headset, needs the pairing token.
-        console(app, hub, token=None if is_loopback(config.host) else config.token)
+        console(app, hub, token=config.console_token)
     if client is not None:
         client(app)
     return app
@@ -107,12 +114,21 @@ class StudyServer:
         self._session_added = asyncio.Event()
         if self.runtimes:
             self._session_added.set()
+        self._undo_quiet_accept: Callable[[], None] | None = None
         self.on_stop: list[Callable[[], None]] = []
         """Called once the server has stopped (e.g. to free the study's lock)."""
 
     @property
     def token(self) -> str:
         return self.config.token
+
+    @property
+    def console_token(self) -> str:
+        return self.config.console_token
+
+    def console_url(self, host: str) -> str:
+        """The console page reached through ``host``, with the console token (a cookie after)."""
+        return f"{self.origin_for(host)}/?token={self.config.console_token}"
 
     @property
     def url(self) -> str:
@@ -133,11 +149,22 @@ class StudyServer:
         """Enter every session's first item, bind, and return the bound port (``port=0``: any)."""
         for runtime in self.runtimes:
             await runtime.begin()
-        self._runner = web.AppRunner(self.app, access_log=None, handle_signals=False)
-        await self._runner.setup()
-        site = web.TCPSite(
-            self._runner, self.config.host, self.config.port, ssl_context=self.config.ssl_context
+        self._runner = edge.GuardedRunner(
+            self.app,
+            access_log=None,
+            handle_signals=False,
+            keepalive_timeout=edge.REQUEST_HEAD_S,  # no request head in time: closed
+            logger=edge.RequestLog(logging.getLogger("aiohttp.server")),
         )
+        await self._runner.setup()
+        site = edge.GuardedSite(
+            self._runner,
+            self.config.host,
+            self.config.port,
+            ssl_context=self.config.ssl_context,
+            backlog=edge.BACKLOG,
+        )
+        self._undo_quiet_accept = edge.quiet_accept_failures(asyncio.get_running_loop())
         await site.start()
         self.port = int(self._runner.addresses[0][1])
         self.hub.server_info.update(
@@ -180,5 +207,8 @@ class StudyServer:
             async with runtime.lock:
                 if runtime.recorder is not None and runtime.finished is None:
                     await asyncio.to_thread(runtime.recorder.close)
+        if self._undo_quiet_accept is not None:
+            self._undo_quiet_accept()
+            self._undo_quiet_accept = None
         while self.on_stop:
             self.on_stop.pop()()

@@ -12,20 +12,18 @@ server says so: the headset must "Proceed" again and pinned apps take the
 new fingerprint.
 
 :func:`make_certificate`, :func:`fingerprint` and :func:`names_in` are pure;
-:func:`ensure_certificate` reads and writes the folder; :func:`local_names`
-asks the operating system for this computer's names and addresses.
+:func:`ensure_certificate` reads and writes the folder; the names to put in
+it are :func:`study.server.hosts.local_names`.
 """
 
 from __future__ import annotations
 
-import contextlib
 import datetime as dt
 import hashlib
 import ipaddress
 import os
-import socket
 import ssl
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,7 +33,7 @@ from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from study.errors import StudyError
-from study.server.hosts import LOOPBACK_NAMES, binds_every_interface
+from study.server.hosts import unique_names
 
 VALIDITY = dt.timedelta(days=825)
 """How long a certificate is valid (Apple platforms refuse a longer-lived TLS leaf)."""
@@ -129,10 +127,6 @@ def make_certificate(
     return cert.public_bytes(serialization.Encoding.PEM)
 
 
-def _unique(names: Iterable[str]) -> tuple[str, ...]:
-    return tuple(dict.fromkeys(n for n in names if n))
-
-
 def _load_key(path: Path) -> ec.EllipticCurvePrivateKey:
     key = serialization.load_pem_private_key(path.read_bytes(), password=None)
     if not isinstance(key, ec.EllipticCurvePrivateKey):
@@ -176,8 +170,8 @@ def ensure_certificate(
                     cert_path, key_path, fingerprint(old_pem), old_names,
                     old.not_valid_after_utc, created=False,
                 )  # fmt: skip
-            names = _unique((*old_names, *names)) if fresh else _unique(names)
-        pem = make_certificate(_unique(names), key, now)
+            names = unique_names((*old_names, *names)) if fresh else unique_names(names)
+        pem = make_certificate(unique_names(names), key, now)
         temporary = cert_path.with_suffix(".crt.part")
         temporary.write_bytes(pem)
         temporary.replace(cert_path)
@@ -191,25 +185,3 @@ def ensure_certificate(
         cert_path, key_path, fingerprint(pem), names_in(pem), cert.not_valid_after_utc,
         created=True, replaced=fingerprint(old_pem) if old_pem is not None else None,
     )  # fmt: skip
-
-
-def local_names(bound_host: str) -> tuple[str, ...]:
-    """This computer's host names and addresses a headset may use to reach ``bound_host``.
-
-    Bound to every interface: the host name (and its ``.local`` mDNS form), every
-    address the name resolves to, the address of the default route's interface,
-    and loopback; bound to one address: that address (or name) and loopback.
-    """
-    if not binds_every_interface(bound_host):
-        return _unique((bound_host, *LOOPBACK_NAMES))
-    hostname = socket.gethostname()
-    names = [hostname, f"{hostname.split('.')[0]}.local"]
-    with contextlib.suppress(OSError):
-        names.append(socket.getfqdn())
-        for *_, address in socket.getaddrinfo(hostname, None):
-            names.append(str(address[0]).split("%")[0])
-    with contextlib.suppress(OSError), socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        # Connecting a UDP socket sends nothing: it only picks the outgoing interface.
-        probe.connect(("10.254.254.254", 1))
-        names.append(probe.getsockname()[0])
-    return _unique((*names, *LOOPBACK_NAMES))

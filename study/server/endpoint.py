@@ -19,6 +19,7 @@ from typing import Any
 
 from aiohttp import WSMsgType, web
 
+from study.server import edge
 from study.server.codec import (
     TRANSPORT_LIMIT_BYTES,
     ClientMessage,
@@ -90,6 +91,7 @@ class HeadsetEndpoint:
         runtime = await self._handshake(ws, clog, connection_id)
         if runtime is None:
             return ws
+        edge.settle(request)  # a paired headset: no longer counted against the idle caps
         try:
             await self._serve(ws, runtime, clog)
         finally:

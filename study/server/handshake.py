@@ -16,7 +16,7 @@ from __future__ import annotations
 import secrets
 import ssl
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Final
 
 from study import __version__
@@ -74,6 +74,8 @@ class ServerConfig:
     max_frame_bytes: int = MAX_FRAME_BYTES
     ssl_context: ssl.SSLContext | None = None
     """TLS for page and socket (``xvr serve --https``): ``https://`` and ``wss://``."""
+    console_token: str = field(default_factory=lambda: new_token())
+    """What every experimenter console presents (a cookie after the first page load)."""
 
 
 def new_token() -> str:

@@ -84,6 +84,7 @@ async def start_study_server(
     clock_speed: float | None = None,
     console: ConsoleRoutes | None = None,
     client: PageRoutes | None = None,
+    console_token: str | None = None,
 ) -> StudyServer:
     """Open one session per participant, start listening, return the running server.
 
@@ -94,7 +95,8 @@ async def start_study_server(
     ``clock_speed`` (default: the inputs', 1.0) is ``xvr serve --clock-speed``.
 
     ``port=0`` binds any free port (read ``server.port``); ``token=None``
-    generates a pairing token (read ``server.token``). ``data_dir=None``
+    generates a pairing token (read ``server.token``), ``console_token=None`` a
+    console token (``server.console_token``, ``server.console_url(host)``). ``data_dir=None``
     records nothing; ``ssl_context`` (``study.server.certificate``) serves
     HTTPS and WSS. Raises a :class:`~study.errors.StudyError` (e.g. the
     recorder's ``ParticipantExistsError``) before binding if a session
@@ -128,8 +130,8 @@ async def start_study_server(
             open_runtime(inputs, p, hub, data_dir=data_dir, resume=resume, on_finish=on_finish)
             for p in numbers
         ]
-        config = ServerConfig(
-            token or new_token(), host, port, heartbeat_s, timeout_s, ssl_context=ssl_context
+        config = network_config(
+            token, host, port, heartbeat_s, timeout_s, ssl_context, console_token
         )
         server = StudyServer(
             runtimes, hub, config, protocol=inputs.protocol, console=console, client=client
@@ -140,6 +142,27 @@ async def start_study_server(
             lock.release()
         raise
     return server
+
+
+def network_config(
+    token: str | None,
+    host: str,
+    port: int,
+    heartbeat_s: float,
+    timeout_s: float,
+    ssl_context: ssl.SSLContext | None,
+    console_token: str | None,
+) -> ServerConfig:
+    """The server's network settings; a pairing or console token not given is made fresh."""
+    return ServerConfig(
+        token or new_token(),
+        host,
+        port,
+        heartbeat_s,
+        timeout_s,
+        ssl_context=ssl_context,
+        console_token=console_token or new_token(),
+    )
 
 
 def check_port(host: str, port: int, data_dir: str | Path | None) -> None:
@@ -180,6 +203,7 @@ async def start_lobby_server(
     study_lock: StudyLock | None = None,
     console: ConsoleRoutes | None = None,
     client: PageRoutes | None = None,
+    console_token: str | None = None,
 ) -> StudyServer:
     """Listen with no session: the experimenter chooses and starts one in ``console``.
 
@@ -201,8 +225,8 @@ async def start_lobby_server(
             ledger_path=ledger_path,
             ledger_dir=ledger_dir,
         )
-        config = ServerConfig(
-            token or new_token(), host, port, heartbeat_s, timeout_s, ssl_context=ssl_context
+        config = network_config(
+            token, host, port, heartbeat_s, timeout_s, ssl_context, console_token
         )
         server = StudyServer(
             [],

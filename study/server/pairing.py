@@ -3,7 +3,8 @@
 A headset is paired once (the token is in the page's address, or typed into a
 native app); a restarted ``xvr serve`` must not pair it again. So the token of
 a study lives in ``DATA_ROOT/certs/STUDY.token``, readable by its owner only,
-and every start reuses it; ``xvr serve --new-token`` replaces it.
+and every start reuses it; ``xvr serve --new-token`` replaces it. The console
+token (:func:`kept_console_token`) is kept the same way, one per data root.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ TOKEN_SUFFIX = ".token"
 
 @dataclass(frozen=True)
 class KeptToken:
-    """The study's pairing token, where it is kept, and whether this start made it."""
+    """A kept token (a study's pairing or the console token), where, and if this start made it."""
 
     token: str
     path: Path | None
@@ -41,14 +42,31 @@ def kept_token(folder: Path, study: str, *, rotate: bool = False) -> KeptToken:
     Raises :class:`ServeError` when the kept file holds no usable token (it names
     the file and ``--new-token``); a file others could read is made owner-only.
     """
-    path = token_path(folder, study)
+    remedy = "start with --new-token to make a new one (headsets must then be paired again)"
+    return _kept(token_path(folder, study), "pairing token", remedy, rotate=rotate)
+
+
+CONSOLE_TOKEN_FILE = "console-token"
+"""The console token's file in the certificate folder (no study's ``STUDY.token`` is it)."""
+
+
+def kept_console_token(folder: Path) -> KeptToken:
+    """The token every experimenter console presents, kept like a pairing token.
+
+    One per data root (``folder/console-token``), reused at every start so an
+    open console and its cookie survive a restart; delete the file to rotate it.
+    """
+    remedy = "delete it to make a new one (consoles then need the newly printed address)"
+    return _kept(Path(folder) / CONSOLE_TOKEN_FILE, "console token", remedy, rotate=False)
+
+
+def _kept(path: Path, what: str, remedy: str, *, rotate: bool) -> KeptToken:
     if not rotate and path.exists():
         token = path.read_text(encoding="utf-8").strip()
         problem = token_problem(token)
         if problem is not None:
             raise ServeError(
-                f"{path} holds no usable pairing token ({problem.removeprefix('--token ')}); "
-                "start with --new-token to make a new one (headsets must then be paired again)"
+                f"{path} holds no usable {what} ({problem.removeprefix('--token ')}); {remedy}"
             )
         if stat.S_IMODE(path.stat().st_mode) & 0o077:
             path.chmod(0o600)

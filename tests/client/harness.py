@@ -93,7 +93,7 @@ class ClientStudy:
         """One control through the console's socket, as the console's button sends it."""
 
         async def send() -> dict[str, Any]:
-            url = f"ws://127.0.0.1:{self.port}/ws/console"
+            url = f"ws://127.0.0.1:{self.port}/ws/console?token={self.server.console_token}"
             async with aiohttp.ClientSession() as client, client.ws_connect(url) as ws:
                 frame = {"kind": "control", "action": action, "note": note, "request_id": 1}
                 await ws.send_str(json.dumps(frame))

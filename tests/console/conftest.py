@@ -10,12 +10,14 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures
 import os
+import secrets
 import shutil
 import threading
 from collections.abc import Callable, Coroutine, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
+from urllib.parse import urlencode
 
 import pytest
 from aiohttp import web
@@ -143,21 +145,27 @@ def serve_in_thread(make_app: Callable[[], web.Application]) -> Iterator[Threade
 
 @dataclass
 class ConsoleServer:
-    """A console served from a :class:`FakeHub`."""
+    """A console served from a :class:`FakeHub`; every console presents ``token``."""
 
     server: ThreadedServer
     hub: FakeHub
-    token: str | None
+    token: str
 
     @property
     def url(self) -> str:
         return self.server.url
 
-    def page_url(self, token: str | None = None) -> str:
-        return f"{self.url}/" + (f"?token={token}" if token else "")
+    def page_url(self, *, with_token: bool = True, participant: str | None = None) -> str:
+        """The page's address, as ``xvr serve`` prints it (``with_token``) or bare."""
+        query = {"token": self.token} if with_token else {}
+        if participant is not None:
+            query["participant"] = participant
+        return f"{self.url}/" + (f"?{urlencode(query)}" if query else "")
 
 
-def start_console_server(token: str | None = None) -> Iterator[ConsoleServer]:
+def start_console_server() -> Iterator[ConsoleServer]:
+    # A fresh token per server: the module's browser keeps every cookie it was given.
+    token = secrets.token_urlsafe(12)
     hub = FakeHub()
 
     def make_app() -> web.Application:
@@ -171,14 +179,8 @@ def start_console_server(token: str | None = None) -> Iterator[ConsoleServer]:
 
 @pytest.fixture
 def console_server() -> Iterator[ConsoleServer]:
-    """A loopback console (no token) over a fresh FakeHub."""
+    """A loopback console over a fresh FakeHub (it asks for its token, as every console does)."""
     yield from start_console_server()
-
-
-@pytest.fixture
-def guarded_console_server() -> Iterator[ConsoleServer]:
-    """A console that demands a token, as when ``xvr serve`` is bound beyond loopback."""
-    yield from start_console_server(token="s3cret-pairing-token")
 
 
 @pytest.fixture(scope="module")
@@ -233,8 +235,13 @@ class LiveStudy:
     data_dir: Path
 
     @property
+    def origin(self) -> str:
+        return f"http://127.0.0.1:{self.server.port}"
+
+    @property
     def page_url(self) -> str:
-        return f"http://127.0.0.1:{self.server.port}/"
+        """The console's address as ``xvr serve`` prints it, with the console token."""
+        return str(self.server.console_url("127.0.0.1"))
 
     @property
     def runtime(self) -> Any:

@@ -28,6 +28,7 @@ async def serve(root: Path, protocol: Path, port: int, token: str, resume: bool)
         token=token,
         inputs=inputs,
         console=add_console_routes,
+        console_token=token,  # kept across the restart, as xvr serve keeps it
     )
     print("ready", flush=True)
     try:

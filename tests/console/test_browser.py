@@ -169,12 +169,12 @@ def test_a_late_console_sees_the_session_so_far(console_server: ConsoleServer, p
     assert page.inner_text("#ranking-tau") != "–"
 
 
-def test_a_guarded_console_shows_nothing_until_the_token_is_given(
-    guarded_console_server: ConsoleServer, page: Any
+def test_a_console_shows_nothing_until_the_token_is_given_then_keeps_it(
+    console_server: ConsoleServer, page: Any
 ) -> None:
-    console = guarded_console_server
+    console = console_server
     console.hub.publish(session_outline([], []))
-    page.goto(console.page_url())
+    page.goto(console.page_url(with_token=False))
     page.wait_for_selector("#login:not([hidden])")
     assert page.inner_text("#participant-id") == "participant –"
     page.fill("#login-token", "wrong")
@@ -187,7 +187,28 @@ def test_a_guarded_console_shows_nothing_until_the_token_is_given(
         "document.querySelector('#participant-id').textContent === 'participant P007'"
     )
     assert page.is_hidden("#login")
-    assert f"token={console.token}" in page.url
+    assert console.token not in page.url  # the browser keeps it as a cookie, not in the address
+    page.reload()
+    page.wait_for_function(
+        "document.querySelector('#participant-id').textContent === 'participant P007'"
+    )
+    assert page.is_hidden("#login")
+
+
+def test_the_printed_address_sets_a_cookie_and_drops_the_token(
+    console_server: ConsoleServer, page: Any
+) -> None:
+    console_server.hub.publish(session_outline([], []))
+    page.goto(console_server.page_url(participant="P007"))
+    page.wait_for_function(
+        "document.querySelector('#participant-id').textContent === 'participant P007'"
+    )
+    assert page.url == f"{console_server.url}/?participant=P007"
+    page.goto(console_server.page_url(with_token=False))  # the bare address: the cookie is enough
+    page.wait_for_function(
+        "document.querySelector('#participant-id').textContent === 'participant P007'"
+    )
+    assert page.is_hidden("#login")
 
 
 def test_consent_is_confirmed_once_and_late_consoles_know_it(
@@ -218,7 +239,7 @@ def test_a_console_can_switch_between_the_servers_sessions(
     hub = console_server.hub
     for participant in ("P001", "P002"):
         hub.publish({**session_outline([], []), "participant": participant})
-    page.goto(console_server.page_url() + "?participant=P002")
+    page.goto(console_server.page_url(participant="P002"))
     page.wait_for_function(
         "document.querySelector('#participant-id').textContent === 'participant P002'"
     )

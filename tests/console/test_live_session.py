@@ -211,14 +211,14 @@ def test_on_the_lab_network_the_console_needs_the_token(
     from study.recording.schema import read_session
 
     study = lab_network_study
-    page.goto(study.page_url)
+    page.goto(study.origin + "/")
     page.wait_for_selector("#login:not([hidden])")
     assert page.inner_text("#participant-id") == "participant –"
     assert page.inner_text("#fact-token") == "–"
 
     async def try_without_token() -> tuple[Any, Any]:
         async with ClientSession() as http:
-            ws = await http.ws_connect(study.page_url.replace("http", "ws") + "ws/console")
+            ws = await http.ws_connect(study.origin.replace("http", "ws") + "/ws/console")
             await ws.send_json({"kind": "control", "action": "abort", "reason": "not mine"})
             message = await ws.receive(timeout=5)
             return message.type, message.data
@@ -227,7 +227,7 @@ def test_on_the_lab_network_the_console_needs_the_token(
     assert (kind, code) == (WSMsgType.CLOSE, 4401)
     assert study.session_snapshot()["phase"] == "consent"
 
-    page.fill("#login-token", study.server.token)
+    page.fill("#login-token", study.server.console_token)
     page.click("#login-form button")
     page.wait_for_function(
         "document.querySelector('#participant-id').textContent === 'participant P001'"

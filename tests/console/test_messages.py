@@ -134,7 +134,6 @@ def test_console_event_adds_sector_rays_only_to_steps_with_a_scan() -> None:
 
 
 def test_token_matches_only_the_exact_token() -> None:
-    assert token_matches(None, None)
     assert token_matches("abc", "abc")
     assert not token_matches("abc", None)
     assert not token_matches("abc", "abd")

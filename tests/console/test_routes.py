@@ -16,12 +16,12 @@ from study.console.messages import UNAUTHORIZED_CLOSE_CODE
 from tests.console.fake_hub import FakeHub, ScriptedSession, log_line, session_outline
 
 pytestmark = pytest.mark.network
-TOKEN = "pairing-token-42"
+TOKEN = "console-token-42"
+SOCKET = f"{CONSOLE_SOCKET_PATH}?token={TOKEN}"
+"""The console socket with the console token, as a script opens it."""
 
 
-def run(
-    scenario: Callable[[TestClient, FakeHub], Awaitable[None]], *, token: str | None = None
-) -> None:
+def run(scenario: Callable[[TestClient, FakeHub], Awaitable[None]], *, token: str = TOKEN) -> None:
     async def main() -> None:
         hub = FakeHub()
         app = web.Application()
@@ -56,7 +56,7 @@ def test_console_gets_the_snapshot_then_every_event() -> None:
     async def scenario(client: TestClient, hub: FakeHub) -> None:
         hub.publish(session_outline([], []))
         await asyncio.sleep(0.05)  # the console's broadcaster folds it in
-        ws = await client.ws_connect(CONSOLE_SOCKET_PATH)
+        ws = await client.ws_connect(SOCKET)
         snapshot = await receive(ws)
         assert snapshot["kind"] == "snapshot" and snapshot["participant"] == "P007"
         assert [e["kind"] for e in snapshot["events"]] == ["session"]
@@ -74,7 +74,7 @@ def test_console_gets_the_snapshot_then_every_event() -> None:
 
 def test_controls_reach_the_hub_and_each_gets_a_reply() -> None:
     async def scenario(client: TestClient, hub: FakeHub) -> None:
-        ws = await client.ws_connect(CONSOLE_SOCKET_PATH)
+        ws = await client.ws_connect(SOCKET)
         await receive(ws)
         await ws.send_json(
             {"kind": "control", "action": "repeat", "reason": "sneezed", "request_id": 1}
@@ -103,7 +103,7 @@ def test_controls_reach_the_hub_and_each_gets_a_reply() -> None:
 def test_a_control_the_session_refuses_is_answered_with_the_sessions_reason() -> None:
     async def scenario(client: TestClient, hub: FakeHub) -> None:
         ScriptedSession(hub)  # waiting for consent: there is no trial to repeat
-        ws = await client.ws_connect(CONSOLE_SOCKET_PATH)
+        ws = await client.ws_connect(SOCKET)
         await receive(ws)
         await ws.send_json(
             {"kind": "control", "action": "repeat", "reason": "x", "request_id": "r"}
@@ -120,7 +120,7 @@ def test_a_control_the_session_refuses_is_answered_with_the_sessions_reason() ->
     run(scenario)
 
 
-@pytest.mark.parametrize("query", ["", "?token=", "?token=pairing-token-41"])
+@pytest.mark.parametrize("query", ["", "?token=", "?token=console-token-41"])
 def test_without_the_token_a_console_sees_nothing_and_changes_nothing(query: str) -> None:
     async def scenario(client: TestClient, hub: FakeHub) -> None:
         hub.publish(session_outline([], []))
@@ -130,10 +130,10 @@ def test_without_the_token_a_console_sees_nothing_and_changes_nothing(query: str
         assert message.type == WSMsgType.CLOSE and message.data == UNAUTHORIZED_CLOSE_CODE
         assert hub.controls == []
 
-    run(scenario, token=TOKEN)
+    run(scenario)
 
 
-def test_with_the_token_a_guarded_console_works() -> None:
+def test_with_the_token_a_console_works() -> None:
     async def scenario(client: TestClient, hub: FakeHub) -> None:
         ws = await client.ws_connect(f"{CONSOLE_SOCKET_PATH}?token={TOKEN}")
         assert (await receive(ws))["kind"] == "snapshot"
@@ -143,7 +143,47 @@ def test_with_the_token_a_guarded_console_works() -> None:
         assert hub.controls == [("pause", None, None)]
         await ws.close()
 
-    run(scenario, token=TOKEN)
+    run(scenario)
+
+
+def test_the_page_with_the_token_sets_a_cookie_and_drops_the_token_from_the_address() -> None:
+    async def scenario(client: TestClient, hub: FakeHub) -> None:
+        response = await client.get(f"/?token={TOKEN}&participant=P002", allow_redirects=False)
+        assert response.status == 303 and response.headers["Location"] == "/?participant=P002"
+        cookie = response.cookies[f"xvr-console-{client.port}"]
+        assert cookie.value == TOKEN and cookie["httponly"] and cookie["samesite"] == "Strict"
+        ws = await client.ws_connect(CONSOLE_SOCKET_PATH)  # the cookie jar sends it
+        assert (await receive(ws))["kind"] == "snapshot"
+        await ws.close()
+        wrong = await client.get("/?token=console-token-41", allow_redirects=False)
+        assert wrong.status == 200 and not wrong.cookies  # the page, which asks for the token
+
+    run(scenario)
+
+
+def test_a_cookie_for_another_port_or_token_opens_nothing() -> None:
+    async def scenario(client: TestClient, hub: FakeHub) -> None:
+        for name, value in ((f"xvr-console-{client.port + 1}", TOKEN),
+                            (f"xvr-console-{client.port}", "console-token-41")):  # fmt: skip
+            client.session.cookie_jar.clear()
+            client.session.cookie_jar.update_cookies({name: value})
+            ws = await client.ws_connect(CONSOLE_SOCKET_PATH)
+            message = await ws.receive(2.0)
+            assert message.type == WSMsgType.CLOSE and message.data == UNAUTHORIZED_CLOSE_CODE
+
+    run(scenario)
+
+
+def test_a_console_that_typed_the_token_is_given_the_cookie() -> None:
+    async def scenario(client: TestClient, hub: FakeHub) -> None:
+        ws = await client.ws_connect(SOCKET)
+        assert (await receive(ws))["kind"] == "snapshot"
+        await ws.close()
+        again = await client.ws_connect(CONSOLE_SOCKET_PATH)  # after a reload: no token
+        assert (await receive(again))["kind"] == "snapshot"
+        await again.close()
+
+    run(scenario)
 
 
 def test_a_page_from_another_origin_is_refused() -> None:
@@ -165,7 +205,7 @@ def test_a_page_from_another_origin_is_refused() -> None:
 
 def test_several_consoles_follow_and_one_leaving_does_not_disturb_the_others() -> None:
     async def scenario(client: TestClient, hub: FakeHub) -> None:
-        consoles = [await client.ws_connect(CONSOLE_SOCKET_PATH) for _ in range(3)]
+        consoles = [await client.ws_connect(SOCKET) for _ in range(3)]
         for ws in consoles:
             await receive(ws)
         assert len(hub.queues) == 1  # one hub subscription, whatever the number of consoles
@@ -176,7 +216,7 @@ def test_several_consoles_follow_and_one_leaving_does_not_disturb_the_others() -
         hub.publish(log_line("second"))
         for ws in consoles[1:]:
             assert (await receive(ws))["message"] == "second"
-        late = await client.ws_connect(CONSOLE_SOCKET_PATH)
+        late = await client.ws_connect(SOCKET)
         history = [entry["message"] for entry in (await receive(late))["events"]]
         assert history == ["first", "second"]
         for ws in (*consoles[1:], late):
@@ -191,7 +231,7 @@ def test_a_failing_hub_costs_the_console_nothing_but_that_control() -> None:
             raise ValueError("bug in the hub")
 
         hub.control = broken_control  # type: ignore[method-assign]
-        ws = await client.ws_connect(CONSOLE_SOCKET_PATH)
+        ws = await client.ws_connect(SOCKET)
         await receive(ws)
         await ws.send_json({"kind": "control", "action": "pause", "request_id": 9})
         reply = await receive(ws)
@@ -224,9 +264,9 @@ def test_a_console_follows_one_participant_and_steers_only_that_session() -> Non
     async def main() -> None:
         hub = TwoSessionHub()
         app = web.Application()
-        add_console_routes(app, hub)
+        add_console_routes(app, hub, token=TOKEN)
         async with TestClient(TestServer(app, host="127.0.0.1", port=0)) as client:
-            ws = await client.ws_connect(f"{CONSOLE_SOCKET_PATH}?participant=P002")
+            ws = await client.ws_connect(f"{SOCKET}&participant=P002")
             snapshot = await receive(ws)
             assert snapshot["participant"] == "P002"
             assert snapshot["participants"] == ["P001", "P002"]
@@ -237,7 +277,7 @@ def test_a_console_follows_one_participant_and_steers_only_that_session() -> Non
             await ws.send_json({"kind": "control", "action": "pause", "request_id": 1})
             assert (await receive(ws))["ok"] is True
             assert hub.controls == [("pause", None, "P002")]
-            default = await client.ws_connect(CONSOLE_SOCKET_PATH)
+            default = await client.ws_connect(SOCKET)
             assert (await receive(default))["participant"] == "P001"  # the server's first
             await ws.close()
             await default.close()

@@ -140,7 +140,7 @@ def test_the_bare_address_follows_the_live_session_of_the_day(
     )
     page.wait_for_selector("#btn-consent:not([hidden])")
     # An address that names a participant still shows that one.
-    page.goto(lobby_study.page_url + "?participant=P001")
+    page.goto(lobby_study.page_url + "&participant=P001")
     page.wait_for_function(
         "document.querySelector('#phase-title').textContent === 'Session aborted'"
     )
@@ -178,7 +178,7 @@ def test_after_a_crash_the_card_lists_the_interrupted_session_first_with_resume_
         done = call(completed_trials())
         outline = plan_for(lobby_study.inputs, 1).outline()
         total = len(outline["training"]) + sum(len(b["scenarios"]) for b in outline["order"])
-        page.goto(f"http://127.0.0.1:{restarted.port}/")
+        page.goto(restarted.console_url("127.0.0.1"))
         page.wait_for_selector("#setup-interrupted:not([hidden])")
         rows = page.locator("#setup-interrupted-list li")
         assert rows.count() == 1

@@ -152,7 +152,7 @@ def test_every_frame_of_a_scripted_session_matches_the_wire_format(tmp_path: Pat
             "wiretest", [1], data_dir=tmp_path / "raw", inputs=inputs, console=add_console_routes
         )
         published = server.hub.subscribe()
-        url = f"http://127.0.0.1:{server.port}{CONSOLE_SOCKET_PATH}"
+        url = f"http://127.0.0.1:{server.port}{CONSOLE_SOCKET_PATH}?token={server.console_token}"
         async with aiohttp.ClientSession() as client:
             console = Console(await client.ws_connect(url))
             try:
@@ -216,7 +216,7 @@ def test_every_frame_before_the_session_matches_the_wire_format(tmp_path: Path) 
             ledger_dir=tmp_path / "ledger",
             console=add_console_routes,
         )
-        url = f"http://127.0.0.1:{server.port}{CONSOLE_SOCKET_PATH}"
+        url = f"http://127.0.0.1:{server.port}{CONSOLE_SOCKET_PATH}?token={server.console_token}"
         async with aiohttp.ClientSession() as client:
             console = Console(await client.ws_connect(url))
             try:

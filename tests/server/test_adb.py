@@ -146,7 +146,8 @@ def serve_until_console_line(tmp_path: Path, env: dict[str, str], *extra: str) -
 @pytest.mark.network
 @pytest.mark.subprocess
 def test_serve_https_adb_prints_the_page_and_reuses_the_kept_certificate(tmp_path: Path) -> None:
-    from study.server.certificate import ensure_certificate, local_names
+    from study.server.certificate import ensure_certificate
+    from study.server.hosts import local_names
 
     kept = ensure_certificate(tmp_path / "certs", local_names("127.0.0.1"))  # an earlier run's
     adb = FakeAdb(tmp_path)

@@ -19,9 +19,9 @@ from study.server.certificate import (
     VALIDITY,
     CertificateError,
     ensure_certificate,
-    local_names,
     names_in,
 )
+from study.server.hosts import local_names
 
 NAMES = ("xvr-lab.local", "192.168.1.20", "localhost", "127.0.0.1", "::1")
 

@@ -29,7 +29,8 @@ def serve(tmp_path: Path, *extra: str, participant: str | None = "4") -> subproc
     command = [
         sys.executable, "-m", "study.cli", "serve", "--study", "clitest", *chosen, "--port", "0",
         "--data-dir", str(tmp_path / "raw"), "--policy", str(tmp_path / "policy"),
-        "--ledger", str(tmp_path / "ledger.jsonl"), "--token", "cli-pairing-token", *extra,
+        "--ledger", str(tmp_path / "ledger.jsonl"), "--token", "cli-pairing-token",
+        "--cert-dir", str(tmp_path / "certs"), *extra,
     ]  # fmt: skip
     return subprocess.Popen(
         command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
@@ -73,7 +74,7 @@ def test_serve_refuses_to_overwrite_and_resumes(tmp_path: Path) -> None:
     welcome, command = asyncio.run(hello_and_first_command(url))
     assert welcome["participant"] == "P004"
     # --participant starts through the console's own start sequence: its lobby runs P004.
-    assert asyncio.run(console_snapshot(url))["lobby"]["running"] == "P004"
+    assert asyncio.run(console_snapshot(url, tmp_path))["lobby"]["running"] == "P004"
     assert command == {
         "type": "paused",
         "ack": 0,
@@ -102,17 +103,22 @@ def test_serve_refuses_to_overwrite_and_resumes(tmp_path: Path) -> None:
     ]
 
 
-def console_url(headset: str) -> str:
-    return headset.replace("ws://", "http://").replace("/ws/headset", "/ws/console")
+def console_url(headset: str, tmp_path: Path) -> str:
+    """The console socket, with the console token ``xvr serve`` keeps in ``--cert-dir``."""
+    token = (tmp_path / "certs" / "console-token").read_text().strip()
+    socket = headset.replace("ws://", "http://").replace("/ws/headset", "/ws/console")
+    return f"{socket}?token={token}"
 
 
-async def console_snapshot(url: str) -> dict[str, Any]:
-    async with aiohttp.ClientSession() as client, client.ws_connect(console_url(url)) as ws:
+async def console_snapshot(url: str, tmp_path: Path) -> dict[str, Any]:
+    console = console_url(url, tmp_path)
+    async with aiohttp.ClientSession() as client, client.ws_connect(console) as ws:
         return dict(json.loads((await ws.receive(timeout=30)).data))
 
 
-async def start_in_console(url: str) -> tuple[dict[str, object], dict[str, object]]:
-    async with aiohttp.ClientSession() as client, client.ws_connect(console_url(url)) as ws:
+async def start_in_console(url: str, tmp_path: Path) -> tuple[dict[str, object], dict[str, object]]:
+    console = console_url(url, tmp_path)
+    async with aiohttp.ClientSession() as client, client.ws_connect(console) as ws:
         snapshot = json.loads((await ws.receive(timeout=30)).data)
         await ws.send_str(json.dumps({"kind": "setup", "action": "start", "study": "clitest"}))
         while (reply := json.loads((await ws.receive(timeout=30)).data))["kind"] != "setup_result":
@@ -125,7 +131,7 @@ def test_serve_without_a_participant_lets_the_console_choose(tmp_path: Path) -> 
 
     process = serve(tmp_path, participant=None)
     url = headset_url(process)
-    snapshot, reply = asyncio.run(start_in_console(url))
+    snapshot, reply = asyncio.run(start_in_console(url, tmp_path))
     assert snapshot["lobby"]["proposal"]["participant"] == "P001"  # type: ignore[index]
     assert reply["ok"] is True, reply
     welcome, command = asyncio.run(hello_and_first_command(url))

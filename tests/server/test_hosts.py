@@ -43,7 +43,7 @@ def test_a_loopback_address_beyond_127_0_0_1_gets_no_certificate(tmp_path: Path)
     assert not any(tmp_path.iterdir())
 
 
-def test_the_console_on_a_loopback_address_asks_no_token(
+def test_the_console_address_carries_the_console_token_on_loopback_too(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     server = SimpleNamespace(
@@ -51,12 +51,16 @@ def test_the_console_on_a_loopback_address_asks_no_token(
         runtimes=[],
         origin_for=lambda host: f"http://{host}:8765",
         url_for=lambda host: f"ws://{host}:8765/ws/headset",
+        console_url=lambda host: f"http://{host}:8765/?token=C0NSOLE",
     )
     print_addresses(server, "127.0.0.2")  # type: ignore[arg-type]
-    loopback = capsys.readouterr().out
-    assert "experimenter console: http://127.0.0.2:8765/\n" in loopback
-    assert "loopback only" in loopback and "same network" not in loopback
+    loopback = capsys.readouterr()
+    assert "experimenter console: http://127.0.0.2:8765/?token=C0NSOLE\n" in loopback.out
+    assert "loopback only" in loopback.out and "same network" not in loopback.out
+    assert "WARNING" not in loopback.err
     print_addresses(server, "0.0.0.0")  # type: ignore[arg-type]
-    lab = capsys.readouterr().out
-    assert "experimenter console: http://127.0.0.1:8765/?token=T0KEN" in lab
-    assert "same network" in lab
+    lab = capsys.readouterr()
+    assert "experimenter console: http://127.0.0.1:8765/?token=C0NSOLE\n" in lab.out
+    assert "same network" in lab.out
+    # Plain HTTP beyond loopback: the tokens go in clear and the Quest Browser refuses WebXR.
+    assert "in clear" in lab.err and "WebXR" in lab.err

@@ -126,8 +126,8 @@ function connect() {
     render("close");
     if (event.code === UNAUTHORIZED) {
       $("login-reason").textContent = event.reason
-        ? `The server refused this console: ${event.reason}. Enter the pairing token that xvr serve printed.`
-        : "Enter the pairing token that xvr serve printed.";
+        ? `The server refused this console: ${event.reason}. Enter the console token: the token= in the console address xvr serve printed.`
+        : "Enter the console token: the token= in the console address xvr serve printed.";
       $("login").hidden = false;
       return;
     }
@@ -146,10 +146,7 @@ function bindPage() {
   });
   $("login-form").addEventListener("submit", (e) => {
     e.preventDefault();
-    app.token = $("login-token").value.trim();
-    const url = new URL(location.href);
-    url.searchParams.set("token", app.token);
-    history.replaceState(null, "", url);
+    app.token = $("login-token").value.trim(); // the server answers with a cookie: kept, not shown
     $("login").hidden = true;
     connect();
   });
