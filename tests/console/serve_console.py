@@ -1,6 +1,7 @@
 """Run by the console's server-kill test: the real server with its console, in its own process.
 
-Usage: ``python -m tests.console.serve_console ROOT PROTOCOL PORT TOKEN [--resume]``; prints
+Usage: ``python -m tests.console.serve_console ROOT PROTOCOL PORT TOKEN [--resume]`` (TOKEN is
+both the pairing and the console token); prints
 ``ready`` once listening and serves until its standard input closes (or it is killed), so the
 console stays live after the session ends. Consent is the console's to confirm, as in
 ``xvr serve``.
