@@ -12,8 +12,10 @@ Modules, in pipeline order:
 - :mod:`analysis.robustness`: Holm, simple effects, CIs, the mixed model, Wilcoxon.
 - :mod:`analysis.pipeline`: the statistics above as one pure function, ``analyse``.
 - :mod:`analysis.tables`, :mod:`analysis.apa`, :mod:`analysis.figures`,
-  :mod:`analysis.report`, :mod:`analysis.outputs`: CSV/LaTeX/Markdown tables, APA
-  sentences, figures, report.pdf, and writing them all to ``OUT/``.
+  :mod:`analysis.report`: CSV/LaTeX/Markdown tables, APA numbers, figures, report.pdf.
+- :mod:`analysis.sentences`: the results paragraphs; :mod:`analysis.sections`: the
+  printed tables, ``results.md`` and the report's sections; :mod:`analysis.outputs`:
+  ``write_outputs``, writing them all to ``OUT/``.
 - :mod:`analysis.published`: the paper's published values, for comparison only.
 - :mod:`analysis.cli`, :mod:`analysis.power_cli`: ``xvr analyze`` and ``xvr power``.
 - :mod:`analysis.power`: analytic and Monte-Carlo power of the 2x2 within design.

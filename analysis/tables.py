@@ -19,6 +19,7 @@ for Table II, ``\\usepackage{multirow}``.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -189,3 +190,9 @@ def _latex_escape(text: str) -> str:
     for char, math in (("×", r"\times"), ("α", r"\alpha"), ("τ", r"\tau"), ("η", r"\eta")):
         text = text.replace(char, rf"\( {math} \)")
     return text.replace("²", r"\textsuperscript{2}")
+
+
+def rows_of(frame: pd.DataFrame, *columns: str) -> list[list[Any]]:
+    """The values of ``columns``, row by row, as plain Python objects."""
+    values: list[list[Any]] = frame[list(columns)].to_numpy().tolist()
+    return values

@@ -1,0 +1,410 @@
+"""The printed forms of :class:`~analysis.pipeline.Results`: ``results.md``, report sections.
+
+The frames both share (Tables I and II extended, reliability, simple effects, the mixed
+model's variance, the robustness tables with text cells) are built here once; the
+sentences come from :mod:`analysis.sentences`, writing the files is
+:func:`analysis.outputs.write_outputs`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from analysis import tables
+from analysis.apa import ci_text, format_p, no_leading_zero, number
+from analysis.pipeline import Results
+from analysis.published import comparison
+from analysis.report import Section
+from analysis.robustness import SIMPLE_EFFECT_COLUMNS
+from analysis.tables import rows_of
+
+REPORT_MAX_ROWS = 120
+"""Longer per-participant lists stay in their CSV files; the report points to them."""
+
+
+def extended_tables(results: Results) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Tables I and II with Holm's p (over each table's family) and the 90% CI of np2."""
+    labels = [m.label for m in results.measures]
+    return (
+        tables.extended(tables.table_one(results.ranking_anova, extra=True)),
+        tables.extended(tables.table_two(results.questionnaire_anovas, labels, extra=True)),
+    )
+
+
+def reliability_frame(results: Results) -> pd.DataFrame:
+    """Cronbach's alpha of SIPA over every analysed block, then within each condition."""
+    alpha, (low, high) = results.alpha
+    overall = pd.DataFrame(
+        [{"scale": "SIPA", "condition": "all", "alpha": alpha, "ci95_low": low, "ci95_high": high}]
+    )
+    per_condition = results.alpha_by_condition.assign(scale="SIPA")
+    return pd.concat([overall, per_condition], ignore_index=True)[
+        ["scale", "condition", "alpha", "ci95_low", "ci95_high", "n"]
+    ]
+
+
+def simple_effects_frame(results: Results) -> pd.DataFrame:
+    frames = [t.assign(measure=m) for m, t in results.simple_effects.items()]
+    if not frames:
+        return pd.DataFrame(columns=["measure", *SIMPLE_EFFECT_COLUMNS])
+    table = pd.concat(frames, ignore_index=True)
+    return table[["measure", *SIMPLE_EFFECT_COLUMNS]]
+
+
+def variance_frame(results: Results) -> pd.DataFrame:
+    assert results.mixed is not None
+    variance = results.mixed.variance
+    return variance.assign(share=variance["variance"] / variance["variance"].sum())
+
+
+def results_markdown(
+    results: Results,
+    sentences: dict[str, list[str]],
+    t1: pd.DataFrame,
+    t2: pd.DataFrame,
+    extended: tuple[pd.DataFrame, pd.DataFrame],
+    skipped: list[str],
+) -> str:
+    lines = [f"# Results: {results.study}", ""]
+    for heading, paragraphs in sentences.items():
+        lines += [f"## {heading}", "", *[p + "\n" for p in paragraphs]]
+    lines += [
+        "## Table I: ranking rmANOVA",
+        "",
+        tables.to_markdown(t1),
+        "## Table II: questionnaire rmANOVAs",
+        "",
+        tables.to_markdown(t2),
+        "## Tables I and II with Holm-adjusted p and the 90% CI of ηp²",
+        "",
+        "Holm over each table's family (Table I: 3 effects; Table II: 9).",
+        "",
+        tables.to_markdown(extended[0]),
+        tables.to_markdown(extended[1]),
+        "## Ranking descriptives (Kendall's τ per condition)",
+        "",
+        tables.descriptives_markdown(results.ranking_by_condition, "condition"),
+    ]
+    for _, title, frame in robustness_tables(results):
+        lines += [f"## {title}", "", frame_markdown(frame)]
+    lines += [
+        "## Exclusions",
+        "",
+        _exclusion_summary(results) + "\n",
+        "## Comparison with the paper's published values (for orientation only)",
+        "",
+        _comparison_markdown(comparison(results)),
+    ]
+    if results.notes or skipped:
+        lines += ["## Notes", "", *[f"- {n}" for n in (*results.notes, *skipped)], ""]
+    return "\n".join(lines)
+
+
+def robustness_tables(results: Results) -> list[tuple[str, str, pd.DataFrame]]:
+    """The added analyses as printable frames: (file stem, title, frame with text cells)."""
+    found = []
+    simple = simple_effects_frame(results)
+    if len(simple):
+        found.append(
+            (
+                "simple_effects",
+                "Simple effects (paired t, Holm over the four per measure)",
+                pd.DataFrame(
+                    {
+                        "measure": simple["measure"],
+                        "effect": simple["effect"] + " at " + simple["at"],
+                        "n": simple["n"].astype(int).astype(str),
+                        "Mdiff [95% CI]": [
+                            f"{m:.2f} {ci_text(lo, hi, bounded=False)}"
+                            for m, lo, hi in rows_of(
+                                simple, "mean_difference", "ci95_low", "ci95_high"
+                            )
+                        ],
+                        "t(df)": [f"{number(t)} ({int(d)})" for t, d in rows_of(simple, "t", "df")],
+                        "p": [format_p(v).removeprefix("= ") for v in simple["p"]],
+                        "p Holm": [format_p(v).removeprefix("= ") for v in simple["p_holm"]],
+                        "dz": simple["dz"].map(number),
+                    }
+                ),
+            )
+        )
+    sens = results.sensitivity
+    if len(sens):
+        a, b = results.sensitivity_actions
+        found.append(
+            (
+                "attention_sensitivity",
+                f"Sensitivity: attention check {a} vs {b}",
+                pd.DataFrame(
+                    {
+                        "measure": sens["measure"],
+                        "predictor": sens["predictor"],
+                        **{
+                            f"{action}: N, F, p": [
+                                f"{int(n)}, {f:.2f}, {format_p(p).removeprefix('= ')}"
+                                if np.isfinite(f)
+                                else f"{int(n)}, –, –"
+                                for n, f, p in rows_of(
+                                    sens, f"N_{action}", f"F_{action}", f"p_{action}"
+                                )
+                            ]
+                            for action in (a, b)
+                        },
+                    }
+                ),
+            )
+        )
+    if results.mixed is not None:
+        c = results.mixed.coefficients
+        found.append(
+            (
+                "mixed_model_coefficients",
+                "Mixed model: fixed effects (tau ~ XAI * Lidar, 0/1 coding)",
+                pd.DataFrame(
+                    {
+                        "term": c["term"],
+                        "b [95% CI]": [
+                            f"{b:.3f} {ci_text(lo, hi, 3, bounded=False)}"
+                            for b, lo, hi in rows_of(c, "estimate", "ci95_low", "ci95_high")
+                        ],
+                        "SE": c["SE"].map(lambda v: f"{v:.3f}"),
+                        "z": c["z"].map(lambda v: f"{v:.2f}"),
+                        "p": [format_p(v).removeprefix("= ") for v in c["p"]],
+                    }
+                ),
+            )
+        )
+        v = variance_frame(results)
+        found.append(
+            (
+                "mixed_model_variance",
+                "Mixed model: variance components",
+                pd.DataFrame(
+                    {
+                        "component": v["component"],
+                        "variance": v["variance"].map(lambda x: f"{x:.5f}"),
+                        "share": v["share"].map(lambda x: f"{x:.1%}"),
+                    }
+                ),
+            )
+        )
+    w = results.wilcoxon
+    if len(w):
+        found.append(
+            (
+                "wilcoxon_single_items",
+                "Wilcoxon signed-rank tests of the single items (Holm over three per item)",
+                pd.DataFrame(
+                    {
+                        "measure": w["measure"],
+                        "effect": w["effect"],
+                        "n (non-zero)": [
+                            f"{int(a)} ({int(b)})" for a, b in rows_of(w, "n", "n_nonzero")
+                        ],
+                        "W": w["W"].map(lambda x: f"{x:.1f}"),
+                        "p": [format_p(v).removeprefix("= ") for v in w["p"]],
+                        "p Holm": [format_p(v).removeprefix("= ") for v in w["p_holm"]],
+                        "r rb": w["rank_biserial"].map(lambda x: f"{x:.2f}"),
+                    }
+                ),
+            )
+        )
+    rel = reliability_frame(results)
+    found.append(
+        (
+            "reliability",
+            "Reliability: Cronbach's α of SIPA",
+            pd.DataFrame(
+                {
+                    "condition": rel["condition"],
+                    "α [95% CI]": [
+                        f"{no_leading_zero(a, 2)} {ci_text(lo, hi)}" if np.isfinite(a) else "–"
+                        for a, lo, hi in rows_of(rel, "alpha", "ci95_low", "ci95_high")
+                    ],
+                }
+            ),
+        )
+    )
+    return found
+
+
+def frame_markdown(frame: pd.DataFrame) -> str:
+    lines = ["| " + " | ".join(frame.columns) + " |", "|" + " --- |" * len(frame.columns)]
+    lines += [
+        "| " + " | ".join(str(v) for v in row) + " |" for row in rows_of(frame, *frame.columns)
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def _comparison_markdown(frame: pd.DataFrame) -> str:
+    lines = ["| quantity | published | this study |", "| --- | --- | --- |"]
+    lines += [f"| {q} | {p:.2f} | {number(s)} |" for q, p, s in rows_of(frame, *frame.columns)]
+    return "\n".join(lines) + "\n"
+
+
+def _exclusion_summary(results: Results) -> str:
+    e = results.exclusions
+    if e.empty:
+        return "Nothing was excluded."
+    summary = e.groupby(["stage", "reason"])["count"].agg(["sum", "size"]).reset_index()
+    return "\n".join(
+        f"- {stage}: {reason}: {int(total)} ({int(n)} participant(s))"
+        for stage, reason, total, n in rows_of(summary, "stage", "reason", "sum", "size")
+    )
+
+
+def report_sections(
+    results: Results,
+    sentences: dict[str, list[str]],
+    t1: pd.DataFrame,
+    t2: pd.DataFrame,
+    extended: tuple[pd.DataFrame, pd.DataFrame],
+    figure_paths: dict[str, list[Path]],
+    skipped: list[str],
+) -> list[Section]:
+    def anova_rows(table: pd.DataFrame) -> tuple[list[list[str]], list[bool]]:
+        grouped = "measure" in table
+        rows = [tables.column_heads(table)]
+        for i, (_, row) in enumerate(table.iterrows()):
+            first = not grouped or i == 0 or table["measure"].iloc[i - 1] != row["measure"]
+            rows.append(
+                ([str(row["measure"]) if first else ""] if grouped else [])
+                + tables.display_cells(row)
+            )
+        return rows, (table["p"] < tables.ALPHA).tolist()
+
+    def describe_rows(frame: pd.DataFrame, first: str) -> list[list[str]]:
+        return [[first, "M", "SD", "SE", "n", "95% CI"]] + [
+            [
+                str(r[first]),
+                number(r.M),
+                number(r.SD),
+                number(r.SE),
+                str(int(r.n)),
+                ci_text(r.ci95_low, r.ci95_high, bounded=False),
+            ]
+            for _, r in frame.iterrows()
+        ]
+
+    figure = {name: paths[0] for name, paths in figure_paths.items()}
+    captions = {
+        "ranking": "Object ranking performance per condition: Kendall's τ, M and SD.",
+        "survey": "Questionnaire items Q1-Q8, raw answers, M and SE per condition; "
+        "(r) reverse-coded.",
+        "attribution_distribution": "Attribution distribution over the recorded steps: (a) raw "
+        "gradients of the lidar (blue) and goal (red) state entries, log counts; (b) g*.",
+        "example_scenes": "Example scenes at the halt: robot facing right, min-pooled rays "
+        "coloured by g*.",
+    }
+    t1_rows, t1_bold = anova_rows(t1)
+    t2_rows, t2_bold = anova_rows(t2)
+    t1x_rows, t1x_bold = anova_rows(extended[0])
+    t2x_rows, t2x_bold = anova_rows(extended[1])
+    robustness_rows: tuple[tuple[str, list[list[str]], list[bool]], ...] = tuple(
+        (
+            title + ".",
+            [list(frame.columns), *[[str(v) for v in r] for r in rows_of(frame, *frame.columns)]],
+            [],
+        )
+        for _, title, frame in robustness_tables(results)
+    )
+    q_desc = results.questionnaire_by_condition.assign(
+        row=lambda f: f["measure"] + " / " + f["condition"].astype(str)
+    )
+    columns = ["stage", "participant", "reason", "count"]
+    exclusions: list[list[str]] = [columns] + [
+        [str(v) for v in row] for row in rows_of(results.exclusions, *columns)
+    ]
+    published_rows = [["quantity", "published", "this study"]] + [
+        [str(q), f"{p:.2f}", number(s)]
+        for q, p, s in rows_of(comparison(results), "quantity", "published", "this study")
+    ]
+    d = results.demographics
+    demo_rows = [["field", "statistic", "value"]] + [
+        [str(field), str(stat), number(value) if stat in ("M", "SD") else f"{int(value)}"]
+        for field, stat, value in rows_of(d, "field", "statistic", "value")
+    ]
+    sections = [
+        Section(
+            "Ranking",
+            tuple(sentences["Ranking"]),
+            (
+                ("Table I: rmANOVA of the ranking performance (Kendall's τ).", t1_rows, t1_bold),
+                (
+                    "Kendall's τ per condition.",
+                    describe_rows(results.ranking_by_condition, "condition"),
+                    [],
+                ),
+            ),
+            tuple((captions[k], figure[k]) for k in ("ranking",) if k in figure),
+        ),
+        Section(
+            "Questionnaire",
+            tuple(sentences["Questionnaire"]),
+            (
+                ("Table II: rmANOVAs of the post-block questionnaire.", t2_rows, t2_bold),
+                ("Questionnaire scores per condition.", describe_rows(q_desc, "row"), []),
+            ),
+            tuple((captions[k], figure[k]) for k in ("survey",) if k in figure),
+        ),
+        Section(
+            "Robustness",
+            tuple(sentences["Robustness"]),
+            (
+                (
+                    "Table I with Holm-adjusted p (over its 3 effects) and the 90% CI of ηp².",
+                    t1x_rows,
+                    t1x_bold,
+                ),
+                (
+                    "Table II with Holm-adjusted p (over its 9 effects) and the 90% CI of ηp².",
+                    t2x_rows,
+                    t2x_bold,
+                ),
+                *robustness_rows,
+            ),
+        ),
+        Section(
+            "Attributions",
+            (),
+            (),
+            tuple(
+                (captions[k], figure[k])
+                for k in ("attribution_distribution", "example_scenes")
+                if k in figure
+            ),
+        ),
+        Section(
+            "Sample",
+            (
+                *sentences["Sample"],
+                f"{len(results.freeform)} freeform answers are in freeform.csv for coding.",
+            ),
+            (("Demographics of the analysed participants.", demo_rows, []),),
+        ),
+        Section(
+            "Exclusions and notes",
+            (
+                _exclusion_summary(results).replace("\n", "; "),
+                *(
+                    [f"{len(exclusions) - 1} exclusion rows: see exclusions.csv."]
+                    if len(exclusions) > REPORT_MAX_ROWS
+                    else []
+                ),
+                *results.notes,
+                *skipped,
+            ),
+            (("Every exclusion.", exclusions, []),)
+            if 1 < len(exclusions) <= REPORT_MAX_ROWS
+            else (),
+        ),
+        Section(
+            "Comparison with the paper",
+            ("The paper's published values (de Heuvel et al.), for orientation only.",),
+            (("Published and this study's values.", published_rows, []),),
+        ),
+    ]
+    return sections

@@ -1,0 +1,272 @@
+"""The results paragraphs of ``results.md`` and the report, in APA style.
+
+:func:`results_sentences` turns :class:`~analysis.pipeline.Results` into the sentences of
+each section (ranking, questionnaire, robustness, sample); statistic symbols are Markdown
+italics (``*F*``), which :mod:`analysis.report` typesets.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from analysis.anova import AnovaResult
+from analysis.apa import ALPHA, apa_f, apa_m_sd, ci_text, format_p, no_leading_zero, number
+from analysis.pipeline import Results
+from analysis.robustness import holm
+from analysis.tables import rows_of
+
+BOUNDARY_SHARE = 1e-6
+"""A variance component below this share of the residual is reported as at its boundary."""
+
+
+def results_sentences(results: Results) -> dict[str, list[str]]:
+    """The results paragraphs (ranking, questionnaire, robustness, sample), APA style.
+
+    Statistic symbols are Markdown italics (``*F*``); the report typesets them.
+    """
+    ranking = results.ranking_anova
+    by_xai = {
+        level: (m, sd) for level, m, sd in rows_of(results.ranking_by_xai, "level", "M", "SD")
+    }
+    if ranking.ran:
+        text = [
+            f"*N* = {ranking.n} of {results.n_loaded} recorded participants entered the ranking "
+            "analysis. A two-way repeated-measures ANOVA (XAI × Lidar) on each participant's "
+            f"mean Kendall's τ per condition {_effects_clause(ranking)}."
+        ]
+    else:
+        text = [
+            f"The ranking rmANOVA was not run: {ranking.not_run_reason}. The descriptives below "
+            f"are of all {results.n_loaded} recorded participant(s)."
+        ]
+    text += _holm_sentence([("", ranking)], "Table I's three effects")
+    text += _qualifies_sentence("Kendall's τ", ranking, results.simple_effects.get("tau"))
+    if {True, False} <= set(by_xai):
+        text.append(
+            f"Participants ranked with XAI at {apa_m_sd(*by_xai[True])} "
+            f"and without XAI at {apa_m_sd(*by_xai[False])}."
+        )
+    by_condition = results.ranking_by_condition
+    text.append(
+        "Per condition (95% CI of *M*): "
+        + "; ".join(
+            f"{c} {apa_m_sd(m, sd)}, {ci_text(low, high, bounded=False)}"
+            for c, m, sd, low, high in rows_of(
+                by_condition.dropna(subset=["M"]), "condition", "M", "SD", "ci95_low", "ci95_high"
+            )
+        )
+        + "."
+    )
+    questionnaire = []
+    alpha, (low, high) = results.alpha
+    per_condition = results.alpha_by_condition
+    alpha_text = (
+        f"was {no_leading_zero(alpha, 2)} (95% CI {ci_text(low, high)})"
+        if np.isfinite(alpha)
+        else "was not computed: it needs at least 2 answered blocks"
+    )
+    questionnaire.append(
+        f"Cronbach's α of the SIPA items (after reverse coding, every block of the analysed "
+        f"participants) {alpha_text}"
+        + (
+            "; per condition "
+            + ", ".join(
+                f"{c} {no_leading_zero(a, 2)}"
+                for c, a in rows_of(per_condition.dropna(subset=["alpha"]), "condition", "alpha")
+            )
+            if len(per_condition.dropna(subset=["alpha"]))
+            else ""
+        )
+        + "."
+    )
+    for measure, anova in zip(results.measures, results.questionnaire_anovas, strict=True):
+        rows = results.questionnaire_by_condition
+        rows = rows[rows["measure"] == measure.label].dropna(subset=["M"])
+        described = "; ".join(
+            f"{c} {apa_m_sd(m, sd, 1)}, {ci_text(lo, hi, 1, bounded=False)}"
+            for c, m, sd, lo, hi in rows_of(rows, "condition", "M", "SD", "ci95_low", "ci95_high")
+        )
+        if anova.ran:
+            head = f"{measure.label} (*N* = {anova.n}): the rmANOVA {_effects_clause(anova)}."
+        else:
+            head = f"{measure.label}: the rmANOVA was not run: {anova.not_run_reason}."
+        questionnaire.append(f"{head} Per condition (95% CI of *M*): {described}.")
+        questionnaire += _qualifies_sentence(
+            measure.label, anova, results.simple_effects.get(measure.label)
+        )
+    questionnaire += _holm_sentence(
+        [(m.label, a) for m, a in zip(results.measures, results.questionnaire_anovas, strict=True)],
+        f"Table II's {3 * len(results.measures)} effects",
+    )
+    return {
+        "Ranking": text,
+        "Questionnaire": questionnaire,
+        "Robustness": _robustness_sentences(results),
+        "Sample": [_sample_sentence(results)],
+    }
+
+
+def _effects_clause(anova: AnovaResult) -> str:
+    parts = []
+    for effect, df1, df2, f, p, np2, low, high in rows_of(
+        anova.table, "effect", "df1", "df2", "F", "p", "np2", "np2_ci90_low", "np2_ci90_high"
+    ):
+        kind = "interaction" if "×" in effect else "main effect"
+        significant = "a significant" if p < ALPHA else "no significant"
+        statistics = apa_f(int(df1), int(df2), f, p, np2, (low, high))
+        parts.append(f"{significant} {kind} of {effect}, {statistics}")
+    listed = "; ".join(parts[:-1]) + "; and " + parts[-1] if len(parts) > 1 else parts[0]
+    return f"showed {listed}"
+
+
+def _holm_sentence(family: list[tuple[str, AnovaResult]], what: str) -> list[str]:
+    """Which effects stay significant after Holm's adjustment over the table's family."""
+    table = (
+        pd.concat(
+            [a.table.assign(measure=label) for label, a in family if a.ran], ignore_index=True
+        )
+        if any(a.ran for _, a in family)
+        else pd.DataFrame()
+    )
+    if table.empty:
+        return []
+    table = table.assign(p_holm=holm(table["p"]))
+    name = [f"{m}: {e}" if m else e for m, e in rows_of(table, "measure", "effect")]
+    table = table.assign(name=name)
+    survive = table[table["p_holm"] < ALPHA]
+    lost = table[(table["p"] < ALPHA) & (table["p_holm"] >= ALPHA)]
+    text = f"With Holm's adjustment over {what}, "
+    if survive.empty:
+        text += "no effect remains significant"
+    else:
+        text += "the effects that remain significant are " + "; ".join(
+            f"{n} (*p*Holm {format_p(p)})" for n, p in rows_of(survive, "name", "p_holm")
+        )
+    if len(lost):
+        text += "; no longer significant: " + "; ".join(
+            f"{n} (*p*Holm {format_p(p)})" for n, p in rows_of(lost, "name", "p_holm")
+        )
+    return [text + "."]
+
+
+def _qualifies_sentence(label: str, anova: AnovaResult, simple: pd.DataFrame | None) -> list[str]:
+    """A significant interaction qualifies the main effects; its simple effects, APA style."""
+    if simple is None or not anova.ran:
+        return []
+    effects = "; ".join(
+        f"{effect} with {at.replace(' present', '').replace(' absent', '')} "
+        f"{'present' if at.endswith('present') else 'absent'}: "
+        f"*M*diff = {md:.2f}, 95% CI {ci_text(low, high, bounded=False)}, "
+        f"*t*({int(df)}) = {number(t)}, *p* {format_p(p)} (*p*Holm {format_p(ph)}), "
+        f"*d*z = {number(dz)}"
+        for effect, at, md, low, high, df, t, p, ph, dz in rows_of(
+            simple,
+            "effect",
+            "at",
+            "mean_difference",
+            "ci95_low",
+            "ci95_high",
+            "df",
+            "t",
+            "p",
+            "p_holm",
+            "dz",
+        )
+    )
+    return [
+        f"The significant XAI × Lidar interaction on {label} qualifies the main effects: each "
+        f"factor's effect depends on the other. Simple effects (paired *t* tests, Holm over "
+        f"the four): {effects}."
+    ]
+
+
+def _robustness_sentences(results: Results) -> list[str]:
+    """The sensitivity to the attention check, the mixed model and the Wilcoxon tests."""
+    text = []
+    rule = results.attention_rule
+    text.append(
+        "Attention check (protocols/study.yaml, exclusion policy): a questionnaire block fails "
+        f"when in at least {rule.min_failed_pairs} of the pairs of a reverse-coded item with "
+        f"the other item of its subscale the two scored answers differ by "
+        f"{rule.max_pair_difference} or more; {len(results.attention)} block(s) failed."
+    )
+    sens = results.sensitivity
+    if len(sens):
+        analysed, other = results.sensitivity_actions
+        described = {"report": "every block kept", "exclude_block": "failing blocks excluded"}
+        described["exclude_participant"] = "failing participants excluded"
+        changed = sens[(sens[f"p_{analysed}"] < ALPHA) != (sens[f"p_{other}"] < ALPHA)]
+        verdict = (
+            "no effect changes significance"
+            if changed.empty
+            else "significance changes for "
+            + "; ".join(
+                f"{m}: {e} (*p* {format_p(a)} vs {format_p(b)})"
+                for m, e, a, b in rows_of(
+                    changed, "measure", "predictor", f"p_{analysed}", f"p_{other}"
+                )
+            )
+        )
+        text.append(
+            f"Sensitivity: every questionnaire rmANOVA as analysed ({described[analysed]}) and "
+            f"with {described[other]} (attention_sensitivity.csv): {verdict}. The ranking "
+            "ANOVA does not use the questionnaire and is the same under both."
+        )
+    mixed = results.mixed
+    if mixed is not None:
+        coefficients = "; ".join(
+            f"{term} *b* = {b:.3f}, *SE* = {se:.3f}, *z* = {z:.2f}, *p* {format_p(p)}"
+            for term, b, se, z, p in rows_of(
+                mixed.coefficients.iloc[1:], "term", "estimate", "SE", "z", "p"
+            )
+        )
+        participant = mixed.variance_of("participant")
+        scenario = mixed.variance_of("scenario")
+        residual = mixed.variance_of("residual")
+        ratio = (
+            f", {scenario / participant:.1f} times the participant variance"
+            if participant > BOUNDARY_SHARE * residual
+            else " (the participant variance is estimated at its boundary, 0)"
+        )
+        text.append(
+            f"Trial-level mixed model (robustness; statsmodels MixedLM, REML): τ ~ XAI × Lidar "
+            f"with a random intercept per participant and a variance component per scenario, "
+            f"{mixed.n_trials} trials of {mixed.n_participants} participants and "
+            f"{mixed.n_scenarios} scenarios (0/1 coding, so XAI and Lidar are simple effects "
+            f"at the other's absence): {coefficients}. Variance components: participant "
+            f"{participant:.4f}, scenario {scenario:.4f}{ratio}, residual "
+            f"{residual:.4f}."
+        )
+    if len(results.wilcoxon):
+        text.append(
+            "Ordinal robustness for the single Likert items (Wilcoxon signed-rank test of each "
+            "participant's contrast score, Holm over the three per item): "
+            + "; ".join(
+                f"{m} {e}: *W* = {w:.1f}, *p* {format_p(p)} (*p*Holm {format_p(ph)}), "
+                f"*r*rb = {r:.2f}"
+                for m, e, w, p, ph, r in rows_of(
+                    results.wilcoxon, "measure", "effect", "W", "p", "p_holm", "rank_biserial"
+                )
+            )
+            + "."
+        )
+    return text
+
+
+def _sample_sentence(results: Results) -> str:
+    d = results.demographics
+    n = int(d.loc[d["field"] == "participants", "value"].iloc[0])
+    parts = [f"*N* = {n} analysed participants"]
+    gender = d[(d["field"] == "gender") & (d["value"] > 0)]
+    if len(gender):
+        parts[0] += (
+            " (gender: "
+            + ", ".join(f"{s} {int(v)}" for s, v in rows_of(gender, "statistic", "value"))
+            + ")"
+        )
+    for field in d.loc[d["statistic"] == "M", "field"].unique():
+        rows = d[d["field"] == field].set_index("statistic")["value"]
+        label = d.loc[d["field"] == field, "label"].iloc[0]
+        parts.append(f"{label}: *M* = {number(rows['M'], 1)} (*SD* = {number(rows['SD'], 1)})")
+    return "; ".join(parts) + "."
