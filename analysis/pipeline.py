@@ -14,9 +14,17 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 import pyarrow as pa
-import pyarrow.compute as pc
 
 from analysis.anova import MIN_COMPLETE_PARTICIPANTS, AnovaResult, rm_anova_two_way
+from analysis.answers import (
+    Measure,
+    alpha_by_condition,
+    apply_attention,
+    items_by_condition,
+    questionnaire_cells,
+    questionnaire_measures,
+    scored_questionnaire,
+)
 from analysis.apa import ALPHA
 from analysis.checks import event_log_problems, timestamp_violations, violation_notes
 from analysis.demographics import demographics_summary, freeform_answers
@@ -31,12 +39,8 @@ from analysis.exclusions import (
 from analysis.loading import StudyData
 from analysis.questionnaire import (
     cronbach_alpha,
-    item_scores,
-    scale_items,
-    scale_scores,
-    score_answers,
 )
-from analysis.ranking import cell_means, ranks_from_rankings
+from analysis.ranking import cell_means
 from analysis.robustness import (
     MIXED_MODEL_MAX_TRIALS,
     MixedModelResult,
@@ -47,10 +51,15 @@ from analysis.robustness import (
     wide_cells,
     wilcoxon_contrasts,
 )
+from analysis.trials import (
+    analysed_steps,
+    analysed_trials,
+    ground_truth_notes,
+    kept_steps,
+    thin_cells_as_missing,
+)
 from study.protocol import Protocol, Questionnaire
-from study.scoring import ranking_taus
 
-TAU_TOLERANCE = 1e-9
 BOUNDARY_WARNINGS = ("on the boundary", "Hessian matrix")
 """statsmodels' warnings when a variance component is estimated at 0; the results sentence
 says so, so they are not repeated as notes."""
@@ -59,16 +68,7 @@ DEGENERATE_F = 1e10
 participants with the same contrast); the notes say so."""
 LEVELS = ((False, True), (False, True))
 """The design's levels of XAI and Lidar: a participant needs all four cells."""
-ATTEMPT_KEYS = ["participant", "phase", "trial_index", "attempt"]
 BLOCK = ["participant", "block"]
-
-
-@dataclass(frozen=True)
-class Measure:
-    """One rmANOVA dependent variable of Table II: its column and its label (``Q1-6: SIPA``)."""
-
-    column: str
-    label: str
 
 
 @dataclass(frozen=True)
@@ -108,21 +108,6 @@ class Results:
     attention_rule: AttentionCheck = field(default_factory=AttentionCheck)
 
 
-def questionnaire_measures(protocol: Protocol) -> tuple[Measure, ...]:
-    """Table II's rows: each scale (``Q1-6: SIPA``), then each item in no scale (``Q7: Trust``)."""
-    q = protocol.questionnaire
-    measures = [
-        Measure(s.name, f"{s.items[0]}-{s.items[-1].lstrip('Q')}: {s.name}") for s in q.scales
-    ]
-    in_scales = {i for s in q.scales for i in s.items}
-    measures += [
-        Measure(item.id, f"{item.id}: {item.construct.capitalize()}")
-        for item in q.items
-        if item.id not in in_scales
-    ]
-    return tuple(measures)
-
-
 def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Results:
     """Run the whole analysis of ``data`` under ``policy``."""
     exclusions: list[Exclusion] = []
@@ -141,25 +126,30 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
 
     _check_conditions("trials", data.trials, protocol)
     _check_conditions("questionnaire", data.questionnaire, protocol)
-    trials = _analysed_trials(
-        data.trials[data.trials["participant"].isin(kept)], policy, exclusions, notes
+    trials, dropped, trial_notes = analysed_trials(
+        data.trials[data.trials["participant"].isin(kept)], policy
     )
+    exclusions += dropped
+    notes += trial_notes
     timestamps = timestamp_violations(
-        data.trials[data.trials["participant"].isin(kept)], _kept_steps(data.steps, kept)
+        data.trials[data.trials["participant"].isin(kept)], kept_steps(data.steps, kept)
     )
     notes += violation_notes(timestamps)
-    cells = _thin_cells_as_missing(cell_means(trials), policy.min_trials_per_cell, exclusions)
+    cells, thin = thin_cells_as_missing(cell_means(trials), policy.min_trials_per_cell)
+    exclusions += thin
     names = {f"{c.xai}/{c.lidar}": c.name for c in protocol.conditions}
     ranking = _anova(cells, "tau", "ranking", policy, exclusions, kept, notes, names)
     analysed = list(ranking.participants) if ranking.ran else kept
     ranking_cells = cells[cells["participant"].isin(analysed)]
 
     q = protocol.questionnaire
-    scored_all = _scored_questionnaire(data.questionnaire, q, kept, notes)
+    scored_all, score_notes = scored_questionnaire(data.questionnaire, q, kept)
+    notes += score_notes
     attention = attention_failures(scored_all, q, policy.attention_check)
-    scored = _apply_attention(scored_all, attention, policy, exclusions)
+    scored, failed = apply_attention(scored_all, attention, policy)
+    exclusions += failed
     measures = questionnaire_measures(protocol)
-    q_cells = _questionnaire_cells(scored, protocol, measures)
+    q_cells = questionnaire_cells(scored, protocol, measures)
     anovas = tuple(
         _anova(
             q_cells, m.column, f"questionnaire {m.label}", policy, exclusions, kept, notes, names
@@ -176,9 +166,9 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
             "Cronbach's α of SIPA not computed: it needs at least 2 answered questionnaire "
             f"blocks; the analysed participants have {len(q_scored.groupby(BLOCK))}"
         )
-    steps = _analysed_steps(data.steps, trials)
+    steps = analysed_steps(data.steps, trials)
     if steps is not None:
-        notes += _ground_truth_notes(trials, steps)
+        notes += ground_truth_notes(trials, steps)
     q_analysed = q_cells[q_cells["participant"].isin(q_participants)]
     sensitivity, actions = _attention_sensitivity(
         scored_all, attention, protocol, measures, anovas, policy, kept
@@ -207,9 +197,9 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
             ],
             ignore_index=True,
         ),
-        items_by_condition=_items_by_condition(scored, q_participants, conditions),
+        items_by_condition=items_by_condition(scored, q_participants, conditions),
         alpha=alpha,
-        alpha_by_condition=_alpha_by_condition(
+        alpha_by_condition=alpha_by_condition(
             scored[scored["participant"].isin(q_participants)], sipa_items, conditions
         ),
         attention=attention,
@@ -253,92 +243,6 @@ def describe_by_factor(cells: pd.DataFrame, value: str, factor: str) -> pd.DataF
     per_participant = cells.groupby(["participant", factor], observed=True)[value].mean()
     table = per_participant.groupby(level=factor).agg(M="mean", SD="std", n="count").reset_index()
     return table.rename(columns={factor: "level"})
-
-
-def _analysed_trials(
-    trials: pd.DataFrame, policy: ExclusionPolicy, exclusions: list[Exclusion], notes: list[str]
-) -> pd.DataFrame:
-    """Study-phase, completed attempts with a recomputed ``tau``; every drop counted."""
-    for participant, count in (
-        trials[trials["phase"] != "study"].groupby("participant").size().items()
-    ):
-        exclusions.append(
-            Exclusion("trial", str(participant), "training trial (by rule)", int(count))
-        )
-    study = trials[trials["phase"] == "study"]
-    not_done = study[study["status"] != "completed"].groupby(["participant", "status"]).size()
-    for participant, status, count in not_done.reset_index().to_numpy().tolist():
-        exclusions.append(
-            Exclusion("trial", str(participant), f"attempt {status} (by rule)", int(count))
-        )
-    done = study[study["status"] == "completed"].copy()
-    duplicated = done.duplicated(["participant", "trial_index"], keep=False)
-    if duplicated.any():
-        first = done[duplicated].iloc[0]
-        raise DataError(
-            f"participant {first['participant']}: trial {first['trial_index']} has more than one "
-            "completed attempt; mark superseded attempts 'repeated'"
-        )
-    done["tau_recorded"] = done["tau"]
-    done["tau"] = _recompute_tau(done)
-    recorded = done["tau_recorded"].to_numpy(float)
-    both = np.isfinite(recorded) & np.isfinite(done["tau"].to_numpy(float))
-    differs = both & (np.abs(recorded - done["tau"].to_numpy(float)) > TAU_TOLERANCE)
-    if differs.any():
-        notes.append(
-            f"{int(differs.sum())} trial(s) have a recorded tau that differs from the "
-            "recomputed one; the recomputed tau is analysed"
-        )
-    constant = done[done["tau"].isna()]
-    if len(constant) and policy.constant_ground_truth == "error":
-        row = constant.iloc[0]
-        raise ExclusionPolicyError(
-            f"participant {row['participant']} trial {row['trial_index']} has a constant ground "
-            "truth (no tau); set constant_ground_truth: drop to leave such trials out"
-        )
-    for participant, count in constant.groupby("participant").size().items():
-        exclusions.append(
-            Exclusion(
-                "trial", str(participant), "constant ground truth: no tau (dropped)", int(count)
-            )
-        )
-    return done.reset_index(drop=True)
-
-
-def _thin_cells_as_missing(
-    cells: pd.DataFrame, min_trials: int, exclusions: list[Exclusion]
-) -> pd.DataFrame:
-    """Cells with fewer than ``min_trials`` scored trials get a missing tau (counted)."""
-    thin = cells["n_trials"] < min_trials
-    for participant, count in cells[thin].groupby("participant").size().items():
-        reason = f"cell(s) with fewer than {min_trials} scored trials"
-        exclusions.append(Exclusion("ranking", str(participant), reason, int(count)))
-    return cells.assign(tau=cells["tau"].where(~thin))
-
-
-def _recompute_tau(done: pd.DataFrame) -> np.ndarray:
-    if done.empty:
-        return np.array([], float)
-    widths = done["object_ids"].map(len)
-    lengths_ok = (done["ranking"].map(lambda r: r is not None and len(r)) == widths) & (
-        done["importance"].map(lambda r: r is not None and len(r)) == widths
-    )
-    if not lengths_ok.all() or widths.nunique() != 1:
-        row = done[~lengths_ok].iloc[0] if not lengths_ok.all() else done.iloc[0]
-        raise DataError(
-            f"participant {row['participant']} trial {row['trial_index']}: ranking and importance "
-            "must list every object of the trial, and every trial the same number of objects"
-        )
-    ids = np.stack(list(done["object_ids"]))
-    ranks = ranks_from_rankings(np.stack(list(done["ranking"])), ids)
-    bad = np.isnan(ranks).any(axis=1)
-    if bad.any():
-        row = done[bad].iloc[0]
-        raise DataError(
-            f"participant {row['participant']} trial {row['trial_index']}: ranking "
-            f"{list(row['ranking'])} is not a permutation of the objects {list(row['object_ids'])}"
-        )
-    return ranking_taus(ranks, np.stack(list(done["importance"])).astype(float))
 
 
 def _unfinished_session_notes(sessions: pd.DataFrame) -> list[str]:
@@ -437,29 +341,6 @@ def _refuse_mixed_runs(data: StudyData, kept: list[str]) -> None:
         )
 
 
-def _kept_steps(steps: pa.Table | None, kept: list[str]) -> pa.Table | None:
-    if steps is None:
-        return None
-    return steps.filter(pc.is_in(steps.column("participant"), value_set=pa.array(kept)))
-
-
-def _alpha_by_condition(
-    scored: pd.DataFrame, items: tuple[str, ...], conditions: tuple[str, ...]
-) -> pd.DataFrame:
-    """Cronbach's alpha of ``items`` within each condition (one block per participant)."""
-    rows = []
-    for condition in conditions:
-        block = scored[scored["condition"] == condition]
-        n = block["participant"].nunique()
-        alpha, (low, high) = (
-            cronbach_alpha(block, items) if n >= 3 else (float("nan"), (float("nan"),) * 2)
-        )
-        rows.append(
-            {"condition": condition, "alpha": alpha, "ci95_low": low, "ci95_high": high, "n": n}
-        )
-    return pd.DataFrame(rows)
-
-
 def _simple_effects(
     analyses: list[tuple[str, pd.DataFrame, AnovaResult]],
 ) -> dict[str, pd.DataFrame]:
@@ -505,8 +386,8 @@ def _attention_sensitivity(
     action = policy.attention_check.action
     other: Literal["report", "exclude_block"] = "exclude_block" if action == "report" else "report"
     other_policy = replace(policy, attention_check=replace(policy.attention_check, action=other))
-    other_cells = _questionnaire_cells(
-        _apply_attention(scored, attention, other_policy, []), protocol, measures
+    other_cells = questionnaire_cells(
+        apply_attention(scored, attention, other_policy)[0], protocol, measures
     )
     rows = []
     for measure, analysed in zip(measures, anovas, strict=True):
@@ -585,145 +466,6 @@ def _check_conditions(table: str, frame: pd.DataFrame, protocol: Protocol) -> No
             f"with xai={row['xai']}, lidar={row['lidar']}; the protocol says "
             f"xai={flags[row['condition']][0]}, lidar={flags[row['condition']][1]}"
         )
-
-
-def _scored_questionnaire(
-    answers: pd.DataFrame, questionnaire: Questionnaire, kept: list[str], notes: list[str]
-) -> pd.DataFrame:
-    answers = answers[answers["participant"].isin(kept)]
-    twice = answers.duplicated(["participant", "block", "item"], keep=False)
-    if twice.any():
-        row = answers[twice].iloc[0]
-        raise DataError(
-            f"questionnaire: participant {row['participant']} answered {row['item']} of block "
-            f"{row['block']} more than once; keep one answer per item and block"
-        )
-    unknown = sorted(set(answers["item"]) - set(questionnaire.item_ids))
-    if unknown:
-        raise DataError(
-            f"questionnaire: item(s) {unknown} are not in the protocol's "
-            f"{list(questionnaire.item_ids)}; analyse with the protocol used"
-        )
-    scale = questionnaire.scale
-    out_of_range = answers[(answers["answer"] < scale.min) | (answers["answer"] > scale.max)]
-    if len(out_of_range):
-        row = out_of_range.iloc[0]
-        raise DataError(
-            f"questionnaire: participant {row['participant']} block {row['block']} "
-            f"{row['item']} answer {row['answer']} is outside {scale.min}-{scale.max}"
-        )
-    scored = score_answers(answers.rename(columns={"score": "score_recorded"}), questionnaire)
-    differs = scored["score_recorded"] != scored["score"]
-    if differs.any():
-        notes.append(
-            f"{int(differs.sum())} questionnaire answer(s) have a recorded score that "
-            "differs from the protocol's reverse coding; the recomputed score is analysed"
-        )
-    return scored
-
-
-def _apply_attention(
-    scored: pd.DataFrame,
-    failures: pd.DataFrame,
-    policy: ExclusionPolicy,
-    exclusions: list[Exclusion],
-) -> pd.DataFrame:
-    action = policy.attention_check.action
-    for participant, blocks in failures.groupby("participant")["block"]:
-        verdict = {
-            "report": "kept",
-            "exclude_block": "block(s) dropped",
-            "exclude_participant": "all questionnaire answers dropped",
-        }[action]
-        exclusions.append(
-            Exclusion(
-                "questionnaire",
-                str(participant),
-                f"attention check failed in block(s) {sorted(blocks.tolist())}: {verdict}",
-                len(blocks),
-            )
-        )
-    if action == "exclude_block":
-        failed = pd.MultiIndex.from_frame(failures[["participant", "block"]])
-        keys = pd.MultiIndex.from_frame(scored[["participant", "block"]])
-        return scored[~keys.isin(failed)]
-    if action == "exclude_participant":
-        return scored[~scored["participant"].isin(failures["participant"])]
-    return scored
-
-
-def _questionnaire_cells(
-    scored: pd.DataFrame, protocol: Protocol, measures: tuple[Measure, ...]
-) -> pd.DataFrame:
-    keys = ["participant", "block", "condition", "xai", "lidar"]
-    q = protocol.questionnaire
-    frames = [
-        scale_scores(scored, scale_items(q, m.column), m.column)
-        if m.column in {s.name for s in q.scales}
-        else item_scores(scored, m.column, m.column)
-        for m in measures
-    ]
-    cells = frames[0]
-    for frame in frames[1:]:
-        cells = cells.merge(frame, on=keys, how="outer")
-    return cells
-
-
-def _items_by_condition(
-    scored: pd.DataFrame, participants: list[str], conditions: tuple[str, ...]
-) -> pd.DataFrame:
-    """Raw answers per item x condition: M, SD, SE, n across participants (the survey figure)."""
-    data = scored[scored["participant"].isin(participants)]
-    grouped = data.groupby(["item", "condition"], observed=True)["answer"]
-    table = grouped.agg(M="mean", SD="std", n="count").reset_index()
-    table["SE"] = table["SD"] / np.sqrt(table["n"])
-    table["condition"] = pd.Categorical(table["condition"], categories=list(conditions))
-    return table.sort_values(["item", "condition"]).reset_index(drop=True)
-
-
-def _analysed_steps(steps: pa.Table | None, trials: pd.DataFrame) -> pa.Table | None:
-    """The recorded steps of the analysed attempts only."""
-    if steps is None:
-        return None
-    analysed = _attempt_key([pa.array(trials[k]) for k in ATTEMPT_KEYS])
-    keep = pc.is_in(_attempt_key([steps.column(k) for k in ATTEMPT_KEYS]), value_set=analysed)
-    return steps.filter(keep)
-
-
-def _ground_truth_notes(trials: pd.DataFrame, steps: pa.Table) -> list[str]:
-    """Compare each trial's recorded ground truth with the importance of its last recorded step."""
-    if trials.empty or not steps.num_rows or "importance" not in steps.column_names:
-        return []
-    step_keys = _attempt_key([steps.column(k) for k in ATTEMPT_KEYS]).to_numpy(zero_copy_only=False)
-    frame = pd.DataFrame({"key": step_keys, "step": steps.column("step").to_numpy()})
-    last = frame.groupby("key", sort=False)["step"].idxmax()
-    halt = steps.column("importance").take(pa.array(last.to_numpy())).combine_chunks()
-    recorded = np.stack(list(trials["importance"])).astype(float)
-    flat = halt.flatten().to_numpy().astype(float)
-    if flat.size != len(halt) * recorded.shape[1]:
-        return ["the steps' importance lists do not match the trials' object counts"]
-    at_halt = flat.reshape(len(halt), recorded.shape[1])
-    trial_keys = _attempt_key([pa.array(trials[k]) for k in ATTEMPT_KEYS]).to_numpy(
-        zero_copy_only=False
-    )
-    position = pd.Index(last.index).get_indexer(trial_keys)
-    found = position >= 0
-    same = np.isclose(recorded[found], at_halt[position[found]], atol=1e-6).all(axis=1)
-    notes = []
-    if (~same).any():
-        notes.append(
-            f"{int((~same).sum())} trial(s) have a recorded ground truth that differs from the "
-            "importance of their last recorded step; tau uses the recorded one"
-        )
-    if (~found).any():
-        notes.append(f"{int((~found).sum())} analysed trial(s) have no recorded steps")
-    return notes
-
-
-def _attempt_key(columns: list[pa.Array | pa.ChunkedArray]) -> pa.Array | pa.ChunkedArray:
-    """One string per row identifying the attempt (vectorised in Arrow, no Python per row)."""
-    as_text = [pc.cast(c, pa.string()) for c in columns]
-    return pc.binary_join_element_wise(*as_text, "\x1f")
 
 
 __all__ = ["Measure", "Results", "analyse", "describe", "describe_by_factor"]
