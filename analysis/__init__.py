@@ -10,6 +10,8 @@ Modules, in pipeline order:
 - :mod:`analysis.anova`: two-way repeated-measures ANOVA with partial eta squared.
 - :mod:`analysis.demographics`: the sample description and the freeform answers.
 - :mod:`analysis.robustness`: Holm, simple effects, CIs, the mixed model, Wilcoxon.
+- :mod:`analysis.trials`, :mod:`analysis.answers`: the analysed trials and questionnaire
+  answers, each step returning what it drops and notes.
 - :mod:`analysis.pipeline`: the statistics above as one pure function, ``analyse``.
 - :mod:`analysis.tables`, :mod:`analysis.apa`, :mod:`analysis.figures`,
   :mod:`analysis.report`: CSV/LaTeX/Markdown tables, APA numbers, figures, report.pdf.
