@@ -47,6 +47,7 @@ browser:
 # the pages' JavaScript, the JavaScript tests and the client benchmark.
 lint: $(STAMP) $(NODE_STAMP)
 	$(VENV)/bin/ruff check study analysis tests benchmarks docs
+	$(VENV)/bin/ruff format --check study analysis tests benchmarks
 	$(VENV)/bin/mypy
 	node_modules/.bin/eslint .
 

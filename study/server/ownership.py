@@ -101,9 +101,7 @@ class StudyLock:
         self._fd: int | None = fd
 
     @classmethod
-    def acquire(
-        cls, data_dir: str | Path, study: str, *, host: str, port: int | None
-    ) -> StudyLock:
+    def acquire(cls, data_dir: str | Path, study: str, *, host: str, port: int | None) -> StudyLock:
         """Take the study's lock or raise :class:`StudyBusyError` naming its holder."""
         path = lock_path(data_dir, study)
         path.parent.mkdir(parents=True, exist_ok=True)

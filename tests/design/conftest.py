@@ -17,12 +17,22 @@ def synthetic_scenario(scenario_id: str, kind: str, set_index: int | None) -> Sc
     obstacle = Obstacle("o1", "box", "box", 2.0, 0.0, 0.0, 0.5, 0.5, 0.5)
     scene = Scene(start=Pose(0, 0, 0), goal=(4.0, 0.0), obstacles=(obstacle,), id=scenario_id)
     expected = Expected(
-        path=(Pose(0, 0, 0),), halt_step=0, importance=(1.0,), ranking=("o1",), ranks=(1.0,),
-        ties=0, min_gap=0.0,
+        path=(Pose(0, 0, 0),),
+        halt_step=0,
+        importance=(1.0,),
+        ranking=("o1",),
+        ranks=(1.0,),
+        ties=0,
+        min_gap=0.0,
     )
     return Scenario(
-        id=scenario_id, kind=kind, set_index=set_index, scene=scene,  # type: ignore[arg-type]
-        observer=Pose(-3, 0, 0), expected=expected, difficulty=Difficulty(0, 0, 0, 1, 0),
+        id=scenario_id,
+        kind=kind,
+        set_index=set_index,
+        scene=scene,  # type: ignore[arg-type]
+        observer=Pose(-3, 0, 0),
+        expected=expected,
+        difficulty=Difficulty(0, 0, 0, 1, 0),
     )
 
 

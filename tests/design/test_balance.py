@@ -82,8 +82,21 @@ def test_balance_table_lists_every_feature_with_its_set_means() -> None:
     ]
     report = balance_report(scenarios)
     lines = balance_table(report).splitlines()
-    assert lines[0].split() == ["feature", "set", "1", "set", "2", "set", "3", "set", "4",
-                                "max", "SMD", "KW", "p"]
+    assert lines[0].split() == [
+        "feature",
+        "set",
+        "1",
+        "set",
+        "2",
+        "set",
+        "3",
+        "set",
+        "4",
+        "max",
+        "SMD",
+        "KW",
+        "p",
+    ]
     for line, name in zip(lines[1:], FEATURES, strict=True):
         fields = line.split()
         assert fields[0] == name

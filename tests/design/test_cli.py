@@ -21,8 +21,20 @@ def policy(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def design(tmp_path_factory: pytest.TempPathFactory, policy: Path) -> Path:
     out = tmp_path_factory.mktemp("design")
-    code = main(["design", "generate", "--seed", "5", "--out", str(out), "--policy", str(policy),
-                 "--study-count", "8"])
+    code = main(
+        [
+            "design",
+            "generate",
+            "--seed",
+            "5",
+            "--out",
+            str(out),
+            "--policy",
+            str(policy),
+            "--study-count",
+            "8",
+        ]
+    )
     assert code == 0
     return out
 
@@ -45,16 +57,36 @@ def test_generate_refuses_to_overwrite_without_force(
     design: Path, policy: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     before = (design / "scenarios.json").read_bytes()
-    argv = ["design", "generate", "--seed", "6", "--out", str(design), "--policy", str(policy),
-            "--study-count", "4"]
+    argv = [
+        "design",
+        "generate",
+        "--seed",
+        "6",
+        "--out",
+        str(design),
+        "--policy",
+        str(policy),
+        "--study-count",
+        "4",
+    ]
     assert "exists; pass --force to overwrite it" in fails(argv, capsys)
     assert (design / "scenarios.json").read_bytes() == before
 
 
 @pytest.mark.slow
 def test_generate_force_overwrites(tmp_path: Path, policy: Path) -> None:
-    argv = ["design", "generate", "--seed", "6", "--out", str(tmp_path), "--policy", str(policy),
-            "--study-count", "4"]
+    argv = [
+        "design",
+        "generate",
+        "--seed",
+        "6",
+        "--out",
+        str(tmp_path),
+        "--policy",
+        str(policy),
+        "--study-count",
+        "4",
+    ]
     assert main(argv) == 0
     assert main([*argv, "--force"]) == 0
 
@@ -66,8 +98,19 @@ def test_non_integer_seed(seed: str, tmp_path: Path, capsys: pytest.CaptureFixtu
 
 
 def test_missing_policy(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    err = fails(["design", "generate", "--seed", "1", "--out", str(tmp_path / "o"),
-                 "--policy", str(tmp_path / "none")], capsys)
+    err = fails(
+        [
+            "design",
+            "generate",
+            "--seed",
+            "1",
+            "--out",
+            str(tmp_path / "o"),
+            "--policy",
+            str(tmp_path / "none"),
+        ],
+        capsys,
+    )
     assert "policy file" in err and "not found" in err
     assert not (tmp_path / "o").exists()
 
@@ -76,8 +119,21 @@ def test_missing_policy(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
 def test_impossible_constraint(
     tmp_path: Path, policy: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    err = fails(["design", "generate", "--seed", "1", "--out", str(tmp_path), "--policy",
-                 str(policy), "--min-gap", "0.5"], capsys)
+    err = fails(
+        [
+            "design",
+            "generate",
+            "--seed",
+            "1",
+            "--out",
+            str(tmp_path),
+            "--policy",
+            str(policy),
+            "--min-gap",
+            "0.5",
+        ],
+        capsys,
+    )
     assert "impossible generation settings" in err
     assert not (tmp_path / "scenarios.json").exists()
 
@@ -91,14 +147,27 @@ def test_out_must_be_a_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]
 @pytest.mark.slow
 def test_orders_writes_one_row_per_participant_and_block(design: Path, tmp_path: Path) -> None:
     out = tmp_path / "orders.csv"
-    argv = ["design", "orders", "--participants", "24", "--scenarios",
-            str(design / "scenarios.json"), "--out", str(out)]
+    argv = [
+        "design",
+        "orders",
+        "--participants",
+        "24",
+        "--scenarios",
+        str(design / "scenarios.json"),
+        "--out",
+        str(out),
+    ]
     assert main(argv) == 0
     rows = list(csv.DictReader(out.open()))
     assert len(rows) == 96
     assert {r["study_seed"] for r in rows} == {"5"}
     assert list(rows[0])[:6] == [
-        "participant", "order_index", "study_seed", "block_position", "condition", "scenario_set"
+        "participant",
+        "order_index",
+        "study_seed",
+        "block_position",
+        "condition",
+        "scenario_set",
     ]
     assert main(argv) == 2
 
@@ -107,8 +176,19 @@ def test_orders_writes_one_row_per_participant_and_block(design: Path, tmp_path:
 def test_orders_with_a_bad_study_seed(
     design: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    err = fails(["design", "orders", "--scenarios", str(design / "scenarios.json"),
-                 "--study-seed", "x", "--out", str(tmp_path / "o.csv")], capsys)
+    err = fails(
+        [
+            "design",
+            "orders",
+            "--scenarios",
+            str(design / "scenarios.json"),
+            "--study-seed",
+            "x",
+            "--out",
+            str(tmp_path / "o.csv"),
+        ],
+        capsys,
+    )
     assert "--study-seed must be a whole number" in err
 
 
@@ -117,8 +197,20 @@ def test_show_writes_a_contact_sheet(
     design: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "sheet.pdf"
-    assert main(["design", "show", "--scenarios", str(design / "scenarios.json"),
-                 "--out", str(out), "--png"]) == 0
+    assert (
+        main(
+            [
+                "design",
+                "show",
+                "--scenarios",
+                str(design / "scenarios.json"),
+                "--out",
+                str(out),
+                "--png",
+            ]
+        )
+        == 0
+    )
     assert out.read_bytes().startswith(b"%PDF")
     progress = capsys.readouterr().err  # page by page, not a silent wait
     assert "10 scenarios" in progress and "5/5" in progress and "page" in progress
@@ -138,8 +230,10 @@ def test_ledger_commands(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     assert main(["design", "complete", "2", *ledger]) == 0
     assert main(["design", "assign", "--participant", "2", *ledger]) == 2
     assert "already completed" in capsys.readouterr().err
-    assert main(["design", "assign", "--participant", "2", "--force", "--reason", "redo",
-                 *ledger]) == 0
+    assert (
+        main(["design", "assign", "--participant", "2", "--force", "--reason", "redo", *ledger])
+        == 0
+    )
     capsys.readouterr()
     assert main(["design", "ledger", *ledger]) == 0
     out = capsys.readouterr().out

@@ -91,7 +91,8 @@ def test_importance_must_name_the_obstacles(written: Path) -> None:
 def test_sets_list_must_agree_with_the_scenarios(written: Path) -> None:
     def move(d: dict) -> None:
         d["sets"][0]["scenarios"], d["sets"][1]["scenarios"] = (
-            d["sets"][1]["scenarios"], d["sets"][0]["scenarios"],
+            d["sets"][1]["scenarios"],
+            d["sets"][0]["scenarios"],
         )
 
     edit(written, move)

@@ -55,9 +55,7 @@ def served_tls(tmp_path: Path, small_study: StudyInputs) -> Iterator[Served]:
     yield from serving(tmp_path, small_study, certificate.ssl_context())
 
 
-def serving(
-    tmp_path: Path, small_study: StudyInputs, ssl_context: Any = None
-) -> Iterator[Served]:
+def serving(tmp_path: Path, small_study: StudyInputs, ssl_context: Any = None) -> Iterator[Served]:
     loop = asyncio.new_event_loop()
     thread = threading.Thread(target=loop.run_forever, daemon=True)
     thread.start()
