@@ -103,7 +103,8 @@ def _serve(code: str | None, data_dir: str, requests: Any, results: Any) -> None
 
 async def _play(url: str, token: str, heartbeat_s: float) -> tuple[list[tuple[float, float]], Any]:
     """Play the session; return (send time, round trip) of every heartbeat and the stats."""
-    from study.sim.headset import HeadsetCore, HeadsetOptions, run_headset
+    from study.sim.headset import HeadsetCore
+    from study.sim.link import HeadsetOptions, run_headset
     from study.sim.participant import DEFAULT_MODEL_PATH, SimulatedParticipant, load_model
 
     beats: list[tuple[float, float]] = []

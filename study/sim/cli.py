@@ -99,8 +99,8 @@ def run_headset_sim(args: argparse.Namespace) -> int:
 
     from study.participants import parse_participant_number, participant_label
     from study.sim.errors import SimulationError
-    from study.sim.headset import HeadsetCore, HeadsetOptions, run_headset
-    from study.sim.link import client_ssl_context
+    from study.sim.headset import HeadsetCore
+    from study.sim.link import HeadsetOptions, client_ssl_context, run_headset
     from study.sim.participant import DEFAULT_MODEL_PATH, SimulatedParticipant, load_model
 
     if not args.url.startswith(("ws://", "wss://")):

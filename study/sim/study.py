@@ -1,7 +1,7 @@
 """A whole simulated study: the real server in-process and N virtual headsets over loopback.
 
 :func:`simulate_study` starts :func:`study.server.launch.start_study_server`
-for participants 1..N, runs one :func:`~study.sim.headset.run_headset` per
+for participants 1..N, runs one :func:`~study.sim.link.run_headset` per
 participant concurrently on the same event loop (real sockets, real protocol,
 real recorder), waits until every session is done and then checks the
 recorded dataset against each participant's plan (:func:`dataset_problems`).
@@ -23,7 +23,8 @@ from study.recording.reader import read_table
 from study.recording.schema import read_session
 from study.server.plan import PlannedQuestionnaire, SessionPlan
 from study.sim.errors import SimulationError
-from study.sim.headset import HeadsetCore, HeadsetOptions, HeadsetStats, run_headset
+from study.sim.headset import HeadsetCore, HeadsetStats
+from study.sim.link import HeadsetOptions, run_headset
 from study.sim.participant import DEFAULT_MODEL_PATH, SimulatedParticipant, load_model
 
 SCRIPTED_CONSENT_NOTE = "simulated participant: consent confirmed by xvr simulate"

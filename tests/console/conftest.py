@@ -252,7 +252,8 @@ class LiveStudy:
         idle machine and that divided by :func:`machine_load` on a busy one, so the page (which
         draws every step) keeps pace with the session it is asked to steer; ``drop_rate``: the
         chance it drops its link after a message (then it reconnects)."""
-        from study.sim.headset import HeadsetCore, HeadsetOptions, run_headset
+        from study.sim.headset import HeadsetCore
+        from study.sim.link import HeadsetOptions, run_headset
         from study.sim.participant import SimulatedParticipant, load_model
 
         person = SimulatedParticipant.create(load_model(), seed=0, number=1)

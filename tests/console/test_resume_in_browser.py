@@ -21,7 +21,8 @@ import pytest
 
 from study.protocol import load_protocol
 from study.recording.reader import read_table
-from study.sim.headset import HeadsetCore, HeadsetOptions, run_headset
+from study.sim.headset import HeadsetCore
+from study.sim.link import HeadsetOptions, run_headset
 from study.sim.participant import SimulatedParticipant, load_model
 from tests.console.conftest import LoopThread, machine_load, scaled
 from tests.fixtures import reduced_protocol

@@ -124,7 +124,8 @@ def short_study(tmp_path: Path, study: str) -> Any:
 
 def start_headset(server: Any, inputs: Any, *, speed: float, drop_rate: float) -> asyncio.Task[Any]:
     """The virtual headset with a simulated participant, dropping its link now and then."""
-    from study.sim.headset import HeadsetCore, HeadsetOptions, run_headset
+    from study.sim.headset import HeadsetCore
+    from study.sim.link import HeadsetOptions, run_headset
     from study.sim.participant import SimulatedParticipant, load_model
 
     person = SimulatedParticipant.create(load_model(), seed=0, number=1)

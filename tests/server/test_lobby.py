@@ -356,7 +356,8 @@ def test_a_server_started_with_its_sessions_has_no_lobby(tmp_path: Path, inputs:
 def test_after_a_completed_session_the_next_participant_is_started(
     tmp_path: Path, inputs: Any
 ) -> None:
-    from study.sim.headset import HeadsetCore, HeadsetOptions, run_headset
+    from study.sim.headset import HeadsetCore
+    from study.sim.link import HeadsetOptions, run_headset
     from study.sim.participant import SimulatedParticipant, load_model
 
     ledger_dir = tmp_path / "ledger"

@@ -161,7 +161,8 @@ def test_a_server_that_never_answers_ends_the_headset_with_the_cause(
     import socket
 
     from study.sim.errors import HeadsetConnectionError
-    from study.sim.headset import HeadsetCore, HeadsetOptions, run_headset
+    from study.sim.headset import HeadsetCore
+    from study.sim.link import HeadsetOptions, run_headset
     from study.sim.participant import DEFAULT_MODEL_PATH, SimulatedParticipant, load_model
 
     with socket.socket() as closed:  # a port nobody listens on

@@ -15,7 +15,8 @@ from study.protocol import load_protocol
 from study.recording.reader import read_table
 from study.recording.schema import read_session
 from study.server.launch import plan_for
-from study.sim.headset import HeadsetCore, HeadsetOptions, HeadsetStats, run_headset
+from study.sim.headset import HeadsetCore, HeadsetStats
+from study.sim.link import HeadsetOptions, run_headset
 from study.sim.participant import SimulatedParticipant, load_model
 from study.sim.study import SimulationSettings, dataset_problems, simulate_async
 from tests.fixtures import reduced_protocol, synthetic_inputs
