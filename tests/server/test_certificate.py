@@ -9,6 +9,7 @@ import json
 import ssl
 import stat
 from pathlib import Path
+from urllib.parse import urlsplit
 
 import aiohttp
 import pytest
@@ -84,6 +85,7 @@ def test_local_names_bound_to_one_address_name_it_and_loopback() -> None:
 
 @pytest.mark.network
 def test_https_server_serves_page_and_wss_with_the_pinned_certificate(tmp_path: Path) -> None:
+    from study.client import add_client_routes
     from study.server.launch import start_study_server
     from tests.fixtures import reduced_protocol, synthetic_inputs
 
@@ -92,7 +94,12 @@ def test_https_server_serves_page_and_wss_with_the_pinned_certificate(tmp_path: 
 
     async def scenario() -> tuple[int, dict[str, object], str]:
         server = await start_study_server(
-            "tlstest", [1], data_dir=None, inputs=inputs, ssl_context=cert.ssl_context()
+            "tlstest",
+            [1],
+            data_dir=None,
+            inputs=inputs,
+            ssl_context=cert.ssl_context(),
+            client=add_client_routes,  # xvr serve mounts the participant page the same way
         )
         # The client trusts exactly this certificate (and checks the host name 127.0.0.1).
         trust = ssl.create_default_context(cafile=str(cert.cert_path))
@@ -102,9 +109,12 @@ def test_https_server_serves_page_and_wss_with_the_pinned_certificate(tmp_path: 
                 page_url = f"{server.origin_for('127.0.0.1')}/client/?token={server.token}"
                 async with client.get(page_url, ssl=trust) as page:
                     status = page.status
-                    peer = page.connection.transport.get_extra_info("ssl_object")  # type: ignore[union-attr]
-                    served = peer.getpeercert(binary_form=True)
                     assert "/client/js/app.js" in await page.text()  # the participant page
+                # The certificate served, read off a TLS connection that trusts only it.
+                address = urlsplit(server.origin_for("127.0.0.1"))
+                _, writer = await asyncio.open_connection(address.hostname, address.port, ssl=trust)
+                served = writer.get_extra_info("ssl_object").getpeercert(binary_form=True)
+                writer.close()
                 async with client.ws_connect(server.url, ssl=trust) as ws:
                     hello = {
                         "type": "hello", "protocol_version": "1.2.0", "app_version": "t",
