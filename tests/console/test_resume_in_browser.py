@@ -56,7 +56,7 @@ def stop_server(process: subprocess.Popen[str]) -> None:
 
 def start_headset(loop: LoopThread, protocol: Path, port: int) -> Any:
     core = HeadsetCore(
-        SimulatedParticipant.create(load_model(), seed=0, participant=1),
+        SimulatedParticipant.create(load_model(), seed=0, number=1),
         protocol=load_protocol(protocol),
     )
     options = HeadsetOptions(

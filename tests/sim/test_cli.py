@@ -49,7 +49,8 @@ def served(tmp_path: Path, small_study: StudyInputs) -> Iterator[Served]:
 @pytest.fixture
 def served_tls(tmp_path: Path, small_study: StudyInputs) -> Iterator[Served]:
     """Served over TLS, as xvr serve --https: the certificate in ``tmp_path/root/certs``."""
-    from study.server.certificate import ensure_certificate, local_names
+    from study.server.certificate import ensure_certificate
+    from study.server.hosts import local_names
 
     certificate = ensure_certificate(tmp_path / "root" / "certs", local_names("127.0.0.1"))
     yield from serving(tmp_path, small_study, certificate.ssl_context())
@@ -144,7 +145,7 @@ def test_headset_sim_says_when_it_should_use_wss_or_ws(
     served_tls: Served, served: Served, capsys: pytest.CaptureFixture[str],
     caplog: pytest.LogCaptureFixture,
 ) -> None:  # fmt: skip
-    with caplog.at_level(logging.INFO, logger="study.sim.headset"):
+    with caplog.at_level(logging.INFO, logger="study.sim.link"):
         plain = served_tls.url.replace("wss://", "ws://", 1)
         assert main(["headset-sim", "--url", plain, "--token", "t"]) == 2
     (line,) = capsys.readouterr().err.strip().splitlines()
@@ -173,7 +174,7 @@ def test_a_server_that_never_answers_ends_the_headset_with_the_cause(
         url=f"ws://127.0.0.1:{port}/ws/headset", token="t", speed=20.0, max_reconnect_s=0.5
     )
     with (
-        caplog.at_level(logging.INFO, logger="study.sim.headset"),
+        caplog.at_level(logging.INFO, logger="study.sim.link"),
         pytest.raises(HeadsetConnectionError) as gave_up,
     ):
         asyncio.run(run_headset(HeadsetCore(person), options))
