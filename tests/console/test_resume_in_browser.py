@@ -98,8 +98,21 @@ def picture(page: Any) -> dict[str, Any]:
 
 
 def without_interruption(shown: dict[str, Any]) -> dict[str, Any]:
-    """The picture without the count of aborted attempts."""
-    return {k: v for k, v in shown.items() if k != "aborted attempts"}
+    """The picture without what an interrupted attempt may change: the count of aborted
+    attempts, and every tau (the repeated attempt is a new attempt, which the simulated
+    participant ranks afresh); each run's taus are checked against its own recording."""
+    summary = {k: v for k, v in shown["summary"].items() if not k.startswith("mean τ")}
+    kept = {k: v for k, v in shown.items() if k not in ("aborted attempts", "tau", "ranking")}
+    return kept | {"summary": summary, "log": [line for line in shown["log"] if "τ" not in line]}
+
+
+def recorded_mean_taus(trials: list[dict[str, Any]]) -> dict[str, str]:
+    """Mean tau per condition of the completed study trials, as the console prints it."""
+    taus: dict[str, list[float]] = {}
+    for t in trials:
+        if t["phase"] == "study" and t["status"] == "completed" and t["tau"] is not None:
+            taus.setdefault(t["condition"], []).append(t["tau"])
+    return {c: f"{sum(v) / len(v):.3f}" for c, v in taus.items()}
 
 
 def run_session(tmp_path: Path, page: Any, *, crash: bool, artifacts: Path) -> dict[str, Any]:
@@ -150,6 +163,9 @@ def run_session(tmp_path: Path, page: Any, *, crash: bool, artifacts: Path) -> d
     trials = read_table(folder, "trials").to_pylist()
     aborted = sum(t["status"] in ("aborted", "repeated", "skipped") for t in trials)
     assert shown["aborted attempts"] == aborted  # the interrupted attempt is counted, once
+    means = recorded_mean_taus(trials)
+    assert len(means) == 4, means  # every condition has scored trials
+    assert {c: shown["summary"][f"mean τ {c}"] for c in means} == means  # the recorded taus
     return shown
 
 
