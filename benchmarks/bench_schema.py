@@ -3,7 +3,7 @@
 Ways to answer "is this ``state`` valid?" on the same frames (a real 360-ray
 scan of a five-object scene, about 5 KB):
 
-- ``fastjsonschema``: the codec's check (:func:`study.server.codec.fast_check`)
+- ``fastjsonschema``: the codec's check (:func:`study.sansio.codec.fast_check`)
   on the schema file less the two 360-entry arrays' items, which the codec
   checks with bulk rules; and on the whole schema (arrays' items too) to see
   whether it could take over the bulk rules; after ``json.loads``;
@@ -53,7 +53,7 @@ import numpy as np
 
 from study.nav import World, random_scene
 from study.protocol import default_nav_settings
-from study.server.codec import BULK_ARRAYS, Check, Codec, StateReport, fast_check, load_schemas
+from study.sansio.codec import BULK_ARRAYS, Check, Codec, StateReport, fast_check, load_schemas
 
 NonNegative = Annotated[float, msgspec.Meta(ge=0)]
 

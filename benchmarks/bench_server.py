@@ -61,8 +61,8 @@ def _scenario() -> _Scenario:
 def make_sessions(count: int) -> list[Any]:
     """``count`` sans-I/O sessions, 2 + 4 x 12 trials each, sharing one seeded random actor."""
     from study.policy.network import random_actor
-    from study.server.plan import build_plan
-    from study.server.session import Session, SessionContext
+    from study.sansio.plan import build_plan
+    from study.sansio.session import Session, SessionContext
     from study.xai import Explainer
 
     protocol = load_protocol()
@@ -96,8 +96,8 @@ async def start_server(count: int, *, server_times_ms: list[float] | None = None
     With ``server_times_ms``, each state's time inside the server (frame
     received -> step reply written) is appended to it.
     """
+    from study.sansio.handshake import ServerConfig
     from study.server.app import StudyServer
-    from study.server.handshake import ServerConfig
     from study.server.hub import SessionHub
     from study.server.runtime import SessionRuntime
 
@@ -397,8 +397,8 @@ def test_state_round_trip(benchmark: Any) -> None:
 def test_state_sans_io(benchmark: Any) -> None:
     """The server's own work per state, no sockets: decode, transition (policy, g*, importance),
     encode the step. A fresh attempt every 30 states keeps the trial's step list realistic."""
-    from study.server.codec import Codec, encode
-    from study.server.session import Phase
+    from study.sansio.codec import Codec, encode
+    from study.sansio.session import Phase
 
     (session,) = make_sessions(1)
     session.start(0.0)

@@ -1,7 +1,7 @@
 """What the protocol 1.3.0 checks add to the server's handling of one ``state``.
 
 The server now integrates the kinematics and casts the lidar at the reported
-pose for every state (``study.server.consistency``), and fingerprints every
+pose for every state (``study.sansio.consistency``), and fingerprints every
 event to tell a resend from another event under the same seq. This measures,
 on states a correct headset sends in real drives (the scripted headset of the
 server tests, through the real codec and session):
@@ -31,9 +31,9 @@ import numpy as np
 
 from study.nav.geometry import NO_HIT
 from study.nav.world import World
-from study.server.codec import Codec, StateReport
-from study.server.consistency import lidar_problem, pose_problem
-from study.server.session import Phase, Session, fingerprint
+from study.sansio.codec import Codec, StateReport
+from study.sansio.consistency import lidar_problem, pose_problem
+from study.sansio.session import Phase, Session, fingerprint
 from tests.server.helpers import ScriptedHeadset, context
 
 
@@ -77,11 +77,11 @@ def main() -> None:
     added, with_checks, without_checks = [], [], []
     worlds: dict[str, World] = {}
     unchecked = {  # where the session looks each check up
-        "study.server.session.headset": {
+        "study.sansio.session.headset": {
             "pose_problem": lambda expected, reported: None,
             "lidar_problem": lambda world, pose, distances, hits: None,
         },
-        "study.server.session.machine": {"fingerprint": lambda message: b""},
+        "study.sansio.session.machine": {"fingerprint": lambda message: b""},
     }
     for session, state in samples:
         progress = session.state.trial

@@ -154,7 +154,7 @@ def data_flow() -> plt.Figure:
             "-> ledger/<study>.jsonl",
         ]),
         (41, 20, "3 Session (live)", [
-            "study.server:",
+            "study.server on study.sansio:",
             "launch.load_inputs, plan_for",
             "lobby.SessionLobby.start:",
             " the one start sequence",
@@ -169,7 +169,7 @@ def data_flow() -> plt.Figure:
         ]),
         (64.5, 17, "4 Recording", [
             "study.recording:",
-            "server/records.py",
+            "sansio/records.py",
             " apply_record() ->",
             "writer.SessionRecorder",
             " fsynced, append-only,",

@@ -158,7 +158,7 @@ def version_lines() -> list[str]:
 
     from study.policy.files import DEFAULT_POLICY_DIR, METADATA_FILE
     from study.protocol import load_protocol
-    from study.server.codec import PROTOCOL_VERSION
+    from study.sansio.codec import PROTOCOL_VERSION
 
     protocol = load_protocol()
     policy = json.loads((DEFAULT_POLICY_DIR / METADATA_FILE).read_text(encoding="utf-8"))

@@ -351,7 +351,7 @@ def run(args: argparse.Namespace) -> int:
 
 def pairing_token(args: argparse.Namespace, study: str) -> KeptToken:
     """``--token`` if given (checked), else the study's kept token (``--new-token``: a new one)."""
-    from study.server.handshake import token_problem
+    from study.sansio.handshake import token_problem
     from study.server.pairing import KeptToken, kept_token
 
     if args.token is not None:
@@ -417,7 +417,7 @@ def print_addresses(
     Plain HTTP beyond loopback is allowed but warned about, loudly.
     """
     from study.client import CLIENT_PATH
-    from study.server.session import Phase
+    from study.sansio.session import Phase
 
     host = "localhost" if adb or is_loopback(bound_host) else lab_address(bound_host)
     origin = server.origin_for(host)

@@ -75,7 +75,7 @@ def test_a_freeform_answer_is_limited_in_bytes_and_every_one_at_the_limit_fits_a
     import json
 
     from study.forms import MAX_ANSWER_BYTES, answer_bytes
-    from study.server.codec import MAX_FRAME_BYTES, Codec, ProtocolViolation
+    from study.sansio.codec import MAX_FRAME_BYTES, Codec, ProtocolViolation
 
     assert answer_bytes(text) == MAX_ANSWER_BYTES
     answers = {q.id: text for q in PROTOCOL.freeform}

@@ -43,21 +43,31 @@ MAY_IMPORT: dict[str, frozenset[str]] = {
     | {"study.nav", "study.participants", "study.policy", "study.protocol", "study.xai"},
     "study.recording": BASE | {"study.forms", "study.participants", "study.protocol"},
     "study.client": BASE,
-    # The server imports no page: xvr serve (study.serve_cli) mounts the console and the client.
-    "study.server": BASE
+    # The study as it runs, sans I/O: the server runs it, it never imports the server.
+    "study.sansio": BASE
     | {
         "study.design",
         "study.forms",
         "study.nav",
         "study.participants",
+        "study.protocol",
+        "study.scoring",
+    },
+    # The server imports no page: xvr serve (study.serve_cli) mounts the console and the client.
+    "study.server": BASE
+    | {
+        "study.design",
+        "study.nav",
+        "study.participants",
         "study.policy",
         "study.protocol",
         "study.recording",
-        "study.scoring",
+        "study.sansio",
         "study.xai",
     },
     # The console is a view on the server: it may import the server, never the reverse.
-    "study.console": BASE | {"study.nav", "study.protocol", "study.recording", "study.server"},
+    "study.console": BASE
+    | {"study.nav", "study.protocol", "study.recording", "study.sansio", "study.server"},
     "study.sim": BASE
     | {
         "study.config",
@@ -67,6 +77,7 @@ MAY_IMPORT: dict[str, frozenset[str]] = {
         "study.policy",
         "study.protocol",
         "study.recording",
+        "study.sansio",
         "study.scoring",
         "study.server",
         "study.xai",
@@ -307,7 +318,7 @@ def test_a_forbidden_import_is_found(module: str, source: str, why: str) -> None
         ("study.serve_cli", "from study.console import add_console_routes"),
         ("study.serve_cli", "from study.client import add_client_routes"),
         ("analysis.report", "from study.recording.reader import load"),
-        ("study.server.session", "from study.server.controls import ControlAction"),
+        ("study.sansio.session", "from study.sansio.controls import ControlAction"),
     ],
 )
 def test_an_allowed_import_passes(module: str, source: str) -> None:

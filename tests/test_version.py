@@ -11,7 +11,7 @@ import study
 from study.cli import main
 from study.policy.network import load_policy
 from study.protocol import load_protocol
-from study.server.codec import PROTOCOL_VERSION
+from study.sansio.codec import PROTOCOL_VERSION
 
 REPO = Path(__file__).resolve().parents[1]
 

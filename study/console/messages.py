@@ -32,7 +32,7 @@ import numpy as np
 
 from study.console.errors import ControlRequestError
 from study.nav.sensing import pooled_ray_index
-from study.server.controls import (
+from study.sansio.controls import (
     CONTROL_ACTIONS,
     MAX_TEXT_CHARS,
     NEEDS_DEVICE,

@@ -24,7 +24,7 @@ from typing import Any
 from study.recording.durable import read_json_lines
 from study.recording.events import EVENTS_LOG
 from study.recording.reader import read_table
-from study.server.plan import trial_id
+from study.sansio.plan import trial_id
 
 RESUMED = ("recorder", "session_resumed")
 """The record a resume writes first: what follows it is this server run's, published live."""

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from study.console.messages import console_event
-from study.server.controls import control_vocabulary
+from study.sansio.controls import control_vocabulary
 
 MAX_SESSION_EVENTS = 50_000
 """Events kept per participant: a guard against a flood only. A whole session keeps about

@@ -6,10 +6,10 @@ static files: whoever assembles a server passes their routes
 (``StudyServer(..., console=study.console.add_console_routes,
 client=study.client.add_client_routes)``, as ``xvr serve`` does in
 :mod:`study.serve_cli`), so this package imports neither. Everything the study decides happens in
-:mod:`study.server.session`; this module assembles the aiohttp application
+:mod:`study.sansio.session`; this module assembles the aiohttp application
 and runs it (:class:`StudyServer`); the live session is
 :mod:`study.server.runtime`, the socket handler :mod:`study.server.endpoint`,
-the handshake rules :mod:`study.server.handshake`.
+the handshake rules :mod:`study.sansio.handshake`.
 """
 
 from __future__ import annotations
@@ -22,10 +22,10 @@ from typing import Protocol as TypingProtocol
 from aiohttp import web
 
 from study.protocol import Protocol
+from study.sansio.codec import Codec
+from study.sansio.handshake import ServerConfig
 from study.server import edge
-from study.server.codec import Codec
 from study.server.endpoint import HeadsetEndpoint
-from study.server.handshake import ServerConfig
 from study.server.hosts import binds_every_interface, local_names
 from study.server.hub import SessionHub
 from study.server.runtime import SessionRuntime

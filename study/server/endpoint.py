@@ -1,7 +1,7 @@
 """The ``/ws/headset`` handler: the handshake, then frames in and messages out.
 
 :class:`HeadsetEndpoint` does the I/O of the handshake: it reads the first frame,
-hands it to :func:`study.server.handshake.accept` (which decides, sans I/O, the
+hands it to :func:`study.sansio.handshake.accept` (which decides, sans I/O, the
 welcome or the refusal), sends what that says and hands the link to the session;
 then it reads frames (heartbeats answered at once, the rest queued in order for
 one worker) and logs every line with its connection id.
@@ -19,8 +19,7 @@ from typing import Any
 
 from aiohttp import WSMsgType, web
 
-from study.server import edge
-from study.server.codec import (
+from study.sansio.codec import (
     TRANSPORT_LIMIT_BYTES,
     ClientMessage,
     Codec,
@@ -31,9 +30,10 @@ from study.server.codec import (
     announced_protocol_version,
     encode,
 )
-from study.server.handshake import Accepted, Refusal, ServerConfig, accept, read_hello
+from study.sansio.handshake import Accepted, Refusal, ServerConfig, accept, read_hello
+from study.sansio.messages import Refused, ServerError
+from study.server import edge
 from study.server.hub import SessionHub
-from study.server.messages import Refused, ServerError
 from study.server.runtime import SessionRuntime
 
 log = logging.getLogger("study.server")

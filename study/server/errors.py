@@ -4,8 +4,6 @@
 - :class:`StudyBusyError`: another live process owns the study's data folder.
 - :class:`PortInUseError`: the port to listen on is taken.
 - :class:`InputsMismatchError`: the scenario file was made for another protocol.
-- :class:`UnsupportedSchemaError`: a headset schema uses a keyword the codec's fast check
-  cannot read alike (a developer's error in ``protocols/schemas/``, not a user's).
 """
 
 from __future__ import annotations
@@ -27,7 +25,3 @@ class PortInUseError(ServeError):
 
 class InputsMismatchError(ServeError):
     """The scenario file disagrees with the protocol (counts or content hash)."""
-
-
-class UnsupportedSchemaError(ValueError):
-    """A schema keyword the codec's fast check would not read as ``jsonschema`` does."""

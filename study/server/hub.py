@@ -7,11 +7,11 @@ The console (``study.console``, its ``ConsoleHub``) calls:
   ``participant``, ``t`` (session clock, s) and the fields of its kind's schema
   in ``protocols/schemas/console/events/`` (docs/server.md lists them).
 - ``await hub.control(action, reason=None, note=None, participant=None, device_id=None)``,
-  ``action`` one of :data:`study.server.controls.CONTROL_ACTIONS` (``allow_takeover``
+  ``action`` one of :data:`study.sansio.controls.CONTROL_ACTIONS` (``allow_takeover``
   names the headset in ``device_id``) -> a dict
   ``{"ok": bool, "code": str | None, "reason": str | None}``.
 - ``await hub.setup(action, study=None, participant=None, reason=None)``,
-  ``action`` one of :data:`study.server.controls.SETUP_ACTIONS`: the same reply
+  ``action`` one of :data:`study.sansio.controls.SETUP_ACTIONS`: the same reply
   plus ``proposal``; ``no_lobby`` when the server has no Before-the-session card.
 - ``hub.snapshot()`` -> the current state of every session, for a console
   that has just connected (with ``lobby`` when sessions are started from the
@@ -30,7 +30,7 @@ from typing import Any
 from typing import Protocol as TypingProtocol
 
 from study.errors import StudyError
-from study.server.controls import SETUP_ACTIONS
+from study.sansio.controls import SETUP_ACTIONS
 
 QUEUE_SIZE = 2000
 

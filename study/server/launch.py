@@ -20,10 +20,11 @@ from dataclasses import replace
 from pathlib import Path
 
 from study.protocol import DEFAULT_PROTOCOL_PATH
+from study.sansio.controls import ControlAction
+from study.sansio.handshake import ServerConfig, new_token
+from study.sansio.session import Phase
 from study.server.app import ConsoleRoutes, PageRoutes, StudyServer
-from study.server.controls import ControlAction
 from study.server.errors import PortInUseError, ServeError
-from study.server.handshake import ServerConfig, new_token
 from study.server.hub import SessionHub
 from study.server.lobby import SessionLobby
 from study.server.opening import (
@@ -39,7 +40,6 @@ from study.server.opening import (
     scenario_mismatches,
 )
 from study.server.ownership import StudyLock, port_in_use_message, port_is_free
-from study.server.session import Phase
 
 log = logging.getLogger("study.server")
 

@@ -22,18 +22,15 @@ from study.errors import StudyError
 from study.nav.settings import NavSettings
 from study.participants import parse_participant_number, participant_label
 from study.protocol import DEFAULT_PROTOCOL_PATH, Protocol, load_protocol
-from study.server.codec import PROTOCOL_VERSION
-from study.server.errors import InputsMismatchError, ServeError
-from study.server.hub import SessionHub
-from study.server.plan import (
+from study.sansio.codec import PROTOCOL_VERSION
+from study.sansio.plan import (
     FormItem,
     PlannedQuestionnaire,
     PlannedTrial,
     SessionPlan,
     build_plan,
 )
-from study.server.runtime import SessionRuntime
-from study.server.session import (
+from study.sansio.session import (
     ExplainerLike,
     Session,
     SessionContext,
@@ -41,6 +38,9 @@ from study.server.session import (
     initial_state,
     resumed_state,
 )
+from study.server.errors import InputsMismatchError, ServeError
+from study.server.hub import SessionHub
+from study.server.runtime import SessionRuntime
 
 log = logging.getLogger("study.server")
 

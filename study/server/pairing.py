@@ -15,8 +15,8 @@ import stat
 from dataclasses import dataclass
 from pathlib import Path
 
+from study.sansio.handshake import new_token, token_problem
 from study.server.errors import ServeError
-from study.server.handshake import new_token, token_problem
 
 TOKEN_SUFFIX = ".token"
 

@@ -21,15 +21,14 @@ from typing import Any
 
 from aiohttp import web
 
-from study.server.codec import (
+from study.sansio.codec import (
     Heartbeat,
     Hello,
     encode,
 )
-from study.server.controls import ALLOW_TAKEOVER, CONTROL_ACTIONS, ControlAction
-from study.server.handshake import TAKEOVER_APPROVAL_S, Approval, SessionLink, SessionTiming
-from study.server.hub import SessionHub
-from study.server.records import (
+from study.sansio.controls import ALLOW_TAKEOVER, CONTROL_ACTIONS, ControlAction
+from study.sansio.handshake import TAKEOVER_APPROVAL_S, Approval, SessionLink, SessionTiming
+from study.sansio.records import (
     EndTrial,
     EventRecord,
     FinishSession,
@@ -37,7 +36,7 @@ from study.server.records import (
     Recorder,
     apply_record,
 )
-from study.server.session import (
+from study.sansio.session import (
     REJECTIONS_LOGGED_PER_CODE,
     Received,
     Session,
@@ -46,6 +45,7 @@ from study.server.session import (
     describe,
     transition,
 )
+from study.server.hub import SessionHub
 
 log = logging.getLogger("study.server")
 
@@ -240,7 +240,7 @@ class SessionRuntime:
         return next(reversed(self.takeover_requests.values()), None)
 
     def link(self) -> SessionLink:
-        """What the handshake needs of this session now (:func:`study.server.handshake.accept`)."""
+        """What the handshake needs of this session now (:func:`study.sansio.handshake.accept`)."""
         protocol = self.session.ctx.protocol
         return SessionLink(
             participant=self.participant,

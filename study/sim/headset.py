@@ -40,7 +40,7 @@ from study.protocol import (
     Protocol,
     load_protocol,
 )
-from study.server.handshake import RECONNECT_DELAYS_S
+from study.sansio.handshake import RECONNECT_DELAYS_S
 from study.sim.errors import HeadsetRefusedError
 from study.sim.participant import SimulatedParticipant, TrialView
 

@@ -21,7 +21,7 @@ from study.participants import participant_label
 from study.recording.errors import ParticipantExistsError
 from study.recording.reader import read_table
 from study.recording.schema import read_session
-from study.server.plan import PlannedQuestionnaire, SessionPlan
+from study.sansio.plan import PlannedQuestionnaire, SessionPlan
 from study.sim.errors import SimulationError
 from study.sim.headset import HeadsetCore, HeadsetStats
 from study.sim.link import HeadsetOptions, run_headset

@@ -29,8 +29,8 @@ from scipy.stats import kendalltau
 
 from study.nav import Pose, Scene, World
 from study.protocol import default_nav_settings
+from study.sansio.plan import trial_id
 from study.server.hub import EventFanOut
-from study.server.plan import trial_id
 from study.xai.attribution import object_importance
 from tests.console.wire_schemas import check_event
 
@@ -73,7 +73,7 @@ def make_scene(index: int) -> Scene:
 
 
 def session_outline(order: list[dict[str, Any]], training: list[str]) -> dict[str, Any]:
-    """A ``session`` event as the server's ``study.server.session.outline`` writes it."""
+    """A ``session`` event as the server's ``study.sansio.session.outline`` writes it."""
     return {
         "kind": "session",
         "study": STUDY,

@@ -18,8 +18,8 @@ from typing import Any
 import pytest
 
 from study.recording.reader import read_table
-from study.server.codec import ErrorCode, ProtocolViolation
-from study.server.plan import trial_id
+from study.sansio.codec import ErrorCode, ProtocolViolation
+from study.sansio.plan import trial_id
 from tests.console.conftest import LiveStudy, scaled
 from tests.console.test_live_session import pause_in_a_trial, wait_for
 

@@ -24,7 +24,7 @@ from study.errors import StudyError
 from study.nav import World
 from study.nav.sensing import pool_sectors
 from study.protocol import default_nav_settings
-from study.server.controls import (
+from study.sansio.controls import (
     CONTROL_ACTIONS,
     MAX_TEXT_CHARS,
     NEEDS_REASON,
@@ -165,7 +165,7 @@ def required_fields(action: str) -> dict[str, str]:
 
 @pytest.mark.parametrize("action", CONTROL_ACTIONS)
 def test_the_console_accepts_exactly_the_servers_vocabulary(action: str) -> None:
-    """Every action of study.server.controls passes with what it needs, and fails without it."""
+    """Every action of study.sansio.controls passes with what it needs, and fails without it."""
     assert parse_control(frame(action=action, **required_fields(action))).action == action
     if required_fields(action):
         with pytest.raises(ControlRequestError, match="needs"):

@@ -24,9 +24,9 @@ import aiohttp
 import pytest
 
 from study.console import CONSOLE_SOCKET_PATH, add_console_routes
-from study.server.codec import ErrorCode, ProtocolViolation
-from study.server.controls import CONTROL_ACTIONS, MAX_TEXT_CHARS, SETUP_ACTIONS
-from study.server.session import REJECTIONS_LOGGED_PER_CODE
+from study.sansio.codec import ErrorCode, ProtocolViolation
+from study.sansio.controls import CONTROL_ACTIONS, MAX_TEXT_CHARS, SETUP_ACTIONS
+from study.sansio.session import REJECTIONS_LOGGED_PER_CODE
 from tests.console.wire_schemas import (
     CONSOLE_SCHEMAS,
     check_event,

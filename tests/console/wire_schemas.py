@@ -19,7 +19,7 @@ from typing import Any
 import jsonschema
 from referencing import Registry, Resource
 
-from study.server.codec import load_schemas
+from study.sansio.codec import load_schemas
 
 CONSOLE_SCHEMAS = Path(__file__).resolve().parents[2] / "protocols" / "schemas" / "console"
 

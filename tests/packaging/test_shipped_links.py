@@ -13,7 +13,7 @@ from study.design import DEFAULT_SCENARIOS_PATH
 from study.errors import StudyError
 from study.policy.files import DEFAULT_POLICY_DIR
 from study.protocol import DEFAULT_PROTOCOL_PATH
-from study.server.codec import SCHEMAS_DIR
+from study.sansio.codec import SCHEMAS_DIR
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -2,8 +2,8 @@ from __future__ import annotations
 
 import pytest
 
-from study.server.codec import Codec
-from study.server.session import SessionContext
+from study.sansio.codec import Codec
+from study.sansio.session import SessionContext
 from tests.server.helpers import context
 
 

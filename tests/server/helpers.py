@@ -16,8 +16,8 @@ from study.nav.kinematics import unicycle_step
 from study.nav.settings import NavSettings
 from study.policy.network import random_actor
 from study.protocol import Protocol, default_nav_settings, load_protocol
-from study.server.plan import SessionPlan, build_plan
-from study.server.session import Session, SessionContext
+from study.sansio.plan import SessionPlan, build_plan
+from study.sansio.session import Session, SessionContext
 from study.xai import Explainer
 
 TOKEN = "test-token-123"
@@ -238,7 +238,7 @@ def play(
     t0: float = 0.0,
 ) -> PlayLog:
     """Drive a sans-I/O session with the scripted headset from ``ready`` (no event loop)."""
-    from study.server.codec import server_validator
+    from study.sansio.codec import server_validator
 
     log = PlayLog()
     outbox = [json.dumps({"type": "ready"})]

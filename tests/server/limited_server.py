@@ -15,11 +15,11 @@ import resource
 import sys
 
 from study.console import add_console_routes
+from study.sansio.handshake import ServerConfig
+from study.sansio.session import Session
 from study.server.app import StudyServer
-from study.server.handshake import ServerConfig
 from study.server.hub import SessionHub
 from study.server.runtime import SessionRuntime
-from study.server.session import Session
 from tests.server.helpers import TOKEN, context
 
 

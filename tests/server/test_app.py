@@ -16,13 +16,13 @@ from study.client import add_client_routes
 from study.recording.folders import example_info
 from study.recording.reader import read_table
 from study.recording.writer import SessionRecorder
+from study.sansio.codec import TRANSPORT_LIMIT_BYTES, Codec
+from study.sansio.handshake import ServerConfig
+from study.sansio.session import Phase, Session, SessionContext
 from study.server.app import PageRoutes, StudyServer
-from study.server.codec import TRANSPORT_LIMIT_BYTES, Codec
-from study.server.handshake import ServerConfig
 from study.server.hub import SessionHub
 from study.server.launch import resume_progress
 from study.server.runtime import SessionRuntime
-from study.server.session import Phase, Session, SessionContext
 from tests.server.helpers import TOKEN, ScriptedHeadset, context, hello
 
 pytestmark = pytest.mark.network

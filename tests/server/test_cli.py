@@ -15,7 +15,7 @@ import aiohttp
 import pytest
 
 from study.recording.reader import read_table
-from study.server.session import CONSENT_PENDING
+from study.sansio.session import CONSENT_PENDING
 from tests.fixtures import random_policy
 
 pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.subprocess]

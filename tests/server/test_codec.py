@@ -10,7 +10,7 @@ import jsonschema
 import numpy as np
 import pytest
 
-from study.server.codec import (
+from study.sansio.codec import (
     MAX_FRAME_BYTES,
     MESSAGE_TYPES,
     PROTOCOL_VERSION,
@@ -25,7 +25,7 @@ from study.server.codec import (
     load_schemas,
     message_type,
 )
-from study.server.errors import UnsupportedSchemaError
+from study.sansio.schema_checks import UnsupportedSchemaError
 
 
 def state_body(**changes: Any) -> dict[str, Any]:
@@ -250,7 +250,7 @@ def test_schemas_are_draft_2020_12_and_one_per_message() -> None:
     ],
 )
 def test_the_handshake_rule_without_a_socket(version: str, token: str, code: str | None) -> None:
-    from study.server.handshake import check_hello
+    from study.sansio.handshake import check_hello
 
     refusal = check_hello(Hello(version, "app", "dev", token), token="secret")
     assert (refusal[0].value if refusal else None) == code

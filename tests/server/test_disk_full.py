@@ -24,11 +24,11 @@ from study.recording.durable import read_json_lines
 from study.recording.folders import example_info
 from study.recording.reader import read_table
 from study.recording.writer import SessionRecorder
+from study.sansio.handshake import ServerConfig
+from study.sansio.session import Session
 from study.server.app import StudyServer
-from study.server.handshake import ServerConfig
 from study.server.hub import SessionHub
 from study.server.runtime import SessionRuntime
-from study.server.session import Session
 from tests.server.helpers import TOKEN, ScriptedHeadset, context, hello
 from tests.server.test_app import FAST, receive, run
 

@@ -19,12 +19,12 @@ import pytest
 
 from study.client import add_client_routes
 from study.console import add_console_routes
+from study.sansio.handshake import ServerConfig
+from study.sansio.session import Session
 from study.server import edge
 from study.server.app import StudyServer
-from study.server.handshake import ServerConfig
 from study.server.hub import SessionHub
 from study.server.runtime import SessionRuntime
-from study.server.session import Session
 from tests.server.helpers import TOKEN, context, hello
 
 pytestmark = pytest.mark.network

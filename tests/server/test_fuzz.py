@@ -24,15 +24,15 @@ import pytest
 from study.recording.folders import example_info
 from study.recording.reader import read_table
 from study.recording.writer import SessionRecorder
-from study.server.codec import (
+from study.sansio.codec import (
     MAX_FRAME_BYTES,
     ClientEvent,
     Codec,
     ProtocolViolation,
     encode,
 )
-from study.server.records import apply_records
-from study.server.session import Phase, Session, SessionContext
+from study.sansio.records import apply_records
+from study.sansio.session import Phase, Session, SessionContext
 from tests.server.helpers import ScriptedHeadset, context
 
 FRAMES = 100_000

@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 
-from study.server.handshake import (
+from study.sansio.handshake import (
     DEVICE_BUSY_REASON,
     MIN_TOKEN_CHARS,
     SESSION_GRACE_S,
@@ -27,7 +27,7 @@ from study.server.handshake import (
     read_hello,
     token_problem,
 )
-from study.server.messages import (
+from study.sansio.messages import (
     PROTOCOL_VERSION,
     ErrorCode,
     Hello,
@@ -37,7 +37,7 @@ from study.server.messages import (
     Refused,
     ServerError,
 )
-from study.server.schema_checks import server_validator
+from study.sansio.schema_checks import server_validator
 
 TOKEN = "pairing-token-123"
 CONFIG = ServerConfig(token=TOKEN)

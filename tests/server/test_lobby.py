@@ -15,6 +15,7 @@ import pytest
 
 from study.design.ledger import Ledger, LedgerEvent, Status, replay
 from study.recording.reader import read_table
+from study.sansio.session import Phase
 from study.server.launch import plan_for, start_lobby_server
 from study.server.lobby import (
     ENTERED,
@@ -25,7 +26,6 @@ from study.server.lobby import (
     candidate,
     check_study_name,
 )
-from study.server.session import Phase
 from tests.fixtures import reduced_protocol, synthetic_inputs
 from tests.server.helpers import TOKEN, hello
 

@@ -6,7 +6,7 @@ import pytest
 
 from study.design import DEFAULT_SCENARIOS_PATH, ScenarioSet, load_scenarios, participant_plan
 from study.protocol import load_protocol
-from study.server.plan import (
+from study.sansio.plan import (
     FormItem,
     PlannedQuestionnaire,
     PlannedTrial,

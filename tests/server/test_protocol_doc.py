@@ -8,7 +8,7 @@ import re
 import jsonschema
 import pytest
 
-from study.server.codec import SCHEMAS_DIR, load_schemas
+from study.sansio.codec import SCHEMAS_DIR, load_schemas
 
 DOC = SCHEMAS_DIR.parent / "headset-protocol.md"
 
@@ -54,7 +54,7 @@ def test_the_document_the_server_and_both_headset_apps_speak_one_version() -> No
     """The version is written in four places on purpose (each client states what it speaks,
     as an app built elsewhere would); a bump that misses one of them fails here."""
     from study.client import STATIC_DIR
-    from study.server.codec import PROTOCOL_VERSION
+    from study.sansio.codec import PROTOCOL_VERSION
     from study.sim import headset
 
     documented = re.match(r"# Headset protocol, version (\S+)\n", DOC.read_text(encoding="utf-8"))
@@ -63,7 +63,7 @@ def test_the_document_the_server_and_both_headset_apps_speak_one_version() -> No
     assert documented is not None and web_app is not None
     versions = {
         "headset-protocol.md": documented.group(1),
-        "study.server.codec": PROTOCOL_VERSION,
+        "study.sansio.codec": PROTOCOL_VERSION,
         "study.sim.headset": headset.PROTOCOL_VERSION,
         "study/client/static/js/link.js": web_app.group(1),
     }

@@ -11,11 +11,10 @@ import pytest
 from study.recording.errors import RecordValidationError
 from study.recording.folders import example_info
 from study.recording.writer import SessionRecorder
-from study.scoring import ranking_tau
-from study.server.codec import Codec
-from study.server.controls import ControlAction
-from study.server.plan import PlannedTrial
-from study.server.records import (
+from study.sansio.codec import Codec
+from study.sansio.controls import ControlAction
+from study.sansio.plan import PlannedTrial
+from study.sansio.records import (
     BeginTrial,
     DemographicsRecord,
     EndTrial,
@@ -24,13 +23,14 @@ from study.server.records import (
     FreeformRecord,
     QuestionnaireRecord,
 )
-from study.server.session import (
+from study.sansio.session import (
     CONSENT_PENDING,
     Phase,
     Session,
     SessionContext,
     resumed_state,
 )
+from study.scoring import ranking_tau
 from tests.server.helpers import DEMOGRAPHICS, ScriptedHeadset, context, fresh, play
 
 
@@ -470,7 +470,7 @@ def test_a_trial_cut_short_by_a_crash_is_recorded_with_its_shown_and_start_times
     from study.recording.folders import example_info
     from study.recording.reader import read_table
     from study.recording.writer import SessionRecorder
-    from study.server.records import apply_records
+    from study.sansio.records import apply_records
 
     session, headset = fresh(ctx)
     recorder = SessionRecorder.open(tmp_path, "test", "P001", info=example_info())
@@ -490,7 +490,7 @@ def test_a_trial_cut_short_by_a_crash_is_recorded_with_its_shown_and_start_times
 def test_a_flood_of_rejected_frames_is_counted_not_logged_row_by_row(
     ctx: SessionContext, codec: Codec
 ) -> None:
-    from study.server.session import REJECTIONS_LOGGED_PER_CODE
+    from study.sansio.session import REJECTIONS_LOGGED_PER_CODE
 
     session, headset = fresh(ctx)
     log = play(session, codec, headset, until=until_type("trial"))

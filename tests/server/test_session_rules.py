@@ -14,9 +14,9 @@ from typing import Any
 import pytest
 
 from study.nav.geometry import Pose
-from study.server.codec import Codec
-from study.server.records import DemographicsRecord, EndTrial, QuestionnaireRecord
-from study.server.session import Phase, Session, SessionContext
+from study.sansio.codec import Codec
+from study.sansio.records import DemographicsRecord, EndTrial, QuestionnaireRecord
+from study.sansio.session import Phase, Session, SessionContext
 from tests.server.helpers import (
     DEMOGRAPHICS,
     QUESTIONNAIRE,

@@ -13,7 +13,7 @@ import pytest
 
 from study.nav.worlds import random_scene
 from study.protocol import load_protocol
-from study.server.codec import SCHEMAS_DIR
+from study.sansio.codec import SCHEMAS_DIR
 from study.sim.errors import HeadsetRefusedError
 from study.sim.headset import HeadsetCore, Send
 from study.sim.participant import SimulatedParticipant, load_model

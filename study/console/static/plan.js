@@ -1,5 +1,5 @@
 // The participant's plan as the console reads it: trial ids (the protocol's "T1" in training,
-// "B2-T07" in the study, study.server.plan.trial_id) and each trial's place in the session.
+// "B2-T07" in the study, study.sansio.plan.trial_id) and each trial's place in the session.
 
 /** The trial's number in its block ("B2-T07" -> 7, "T1" -> 1), or null. */
 export function trialNumber(trialId) {

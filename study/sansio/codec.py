@@ -31,7 +31,7 @@ from typing import Any, Final
 import jsonschema
 import numpy as np
 
-from study.server.messages import (
+from study.sansio.messages import (
     MAX_FRAME_BYTES,
     MAX_NESTING,
     MESSAGE_TYPES,
@@ -57,7 +57,7 @@ from study.server.messages import (
     announced_protocol_version,
     message_type,
 )
-from study.server.schema_checks import (
+from study.sansio.schema_checks import (
     ANNOTATIONS,
     BULK_ARRAYS,
     SCHEMAS_DIR,
@@ -236,7 +236,7 @@ class Codec:
         The protocol's frame limit.
 
     What needs the session (object ids, the current trial, sequence order,
-    the token) is checked by :mod:`study.server.session`.
+    the token) is checked by :mod:`study.sansio.session`.
     """
 
     def __init__(

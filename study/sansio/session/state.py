@@ -18,13 +18,13 @@ from study.nav.geometry import Pose
 from study.nav.settings import NavSettings
 from study.nav.world import World
 from study.protocol import Protocol
-from study.server.codec import (
+from study.sansio.codec import (
     ClientMessage,
     ProtocolViolation,
 )
-from study.server.controls import ControlAction
-from study.server.plan import SessionPlan
-from study.server.records import (
+from study.sansio.controls import ControlAction
+from study.sansio.plan import SessionPlan
+from study.sansio.records import (
     Record,
 )
 

@@ -8,15 +8,15 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from study.server.controls import NEEDS_REASON, ControlAction
-from study.server.records import (
+from study.sansio.controls import NEEDS_REASON, ControlAction
+from study.sansio.records import (
     EndTrial,
     EventRecord,
     FinishSession,
 )
-from study.server.session.core import enter, finish, report_rejections
-from study.server.session.messages import current_trial, describe, phase_messages
-from study.server.session.state import (
+from study.sansio.session.core import enter, finish, report_rejections
+from study.sansio.session.messages import current_trial, describe, phase_messages
+from study.sansio.session.state import (
     TRIAL_PHASES,
     Control,
     ControlRefusal,

@@ -4,11 +4,11 @@
 current :class:`SessionState` and one event (a decoded headset message or
 violation, or an experimenter :class:`Control`) and returns a
 :class:`Transition`: the new state, the messages to send to the headset, the
-records to write (:mod:`study.server.records`) and notices for the console.
+records to write (:mod:`study.sansio.records`) and notices for the console.
 Nothing is sent or written here; the server applies records before it sends
 messages.
 
-The phases follow the participant's plan (:mod:`study.server.plan`)::
+The phases follow the participant's plan (:mod:`study.sansio.plan`)::
 
     consent -> demographics -> instructions -> (trial_ready -> driving -> ranking) x 2 training
     -> 4 x ((trial_ready -> driving -> ranking) x 12 -> questionnaire) -> freeform -> done
@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from study.server.codec import (
+from study.sansio.codec import (
     ClientEvent,
     ClientMessage,
     ErrorCode,
@@ -47,16 +47,16 @@ from study.server.codec import (
     StateReport,
     message_type,
 )
-from study.server.controls import ControlAction
-from study.server.plan import PlannedTrial
-from study.server.records import (
+from study.sansio.controls import ControlAction
+from study.sansio.plan import PlannedTrial
+from study.sansio.records import (
     EventRecord,
 )
-from study.server.session.core import duplicate, enter, finish, reject, wrong_state
-from study.server.session.experimenter import control_transition
-from study.server.session.headset import HANDLERS
-from study.server.session.messages import describe, outline, phase_messages
-from study.server.session.state import (
+from study.sansio.session.core import duplicate, enter, finish, reject, wrong_state
+from study.sansio.session.experimenter import control_transition
+from study.sansio.session.headset import HANDLERS
+from study.sansio.session.messages import describe, outline, phase_messages
+from study.sansio.session.state import (
     Control,
     Effects,
     Phase,

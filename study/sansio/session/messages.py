@@ -11,8 +11,8 @@ from typing import Any
 
 from study.forms import MAX_ANSWER_BYTES
 from study.nav.geometry import Pose
-from study.server.plan import FormItem, PlannedQuestionnaire, PlannedTrial
-from study.server.session.state import (
+from study.sansio.plan import FormItem, PlannedQuestionnaire, PlannedTrial
+from study.sansio.session.state import (
     ABORTED_TEXT,
     CONSENT_PENDING,
     Message,

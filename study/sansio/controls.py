@@ -1,6 +1,6 @@
 """The experimenter's control vocabulary, written once: which actions exist, which need a reason.
 
-The session applies the actions (:mod:`study.server.session`), the server adds
+The session applies the actions (:mod:`study.sansio.session`), the server adds
 :data:`ALLOW_TAKEOVER` (:mod:`study.server.app`), the console checks a request
 against them before it calls the hub (:mod:`study.console.messages`), and the
 console page receives :func:`control_vocabulary` in its first ``snapshot``

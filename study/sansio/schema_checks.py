@@ -22,8 +22,7 @@ from typing import Any, Final
 import fastjsonschema
 import jsonschema
 
-from study.server.errors import UnsupportedSchemaError
-from study.server.messages import MESSAGES
+from study.sansio.messages import MESSAGES
 from study.shipped import SCHEMAS
 
 SCHEMAS_DIR: Final = SCHEMAS
@@ -46,6 +45,13 @@ SHARED_KEYWORDS: Final = frozenset(
 (the schema files', ``jsonschema``'s), ``items`` as one schema for every item."""
 
 ANNOTATIONS: Final = frozenset({"$schema", "$id", "title", "description"})
+
+
+class UnsupportedSchemaError(ValueError):
+    """A schema keyword the codec's fast check would not read as ``jsonschema`` does.
+
+    A developer's error in ``protocols/schemas/``, not a user's.
+    """
 
 
 def _subschemas(keyword: str, value: Any) -> list[tuple[str, Any]]:

@@ -3,8 +3,8 @@
 ``protocols/headset-protocol.md`` is the specification, the JSON Schemas in
 ``protocols/schemas/headset/`` the shapes; :data:`MESSAGES` says, per wire
 ``type``, which class a validated frame becomes and how. Decoding and checking
-a frame is :mod:`study.server.codec`; the schema checks it runs are
-:mod:`study.server.schema_checks`. Pure data, no I/O.
+a frame is :mod:`study.sansio.codec`; the schema checks it runs are
+:mod:`study.sansio.schema_checks`. Pure data, no I/O.
 """
 
 from __future__ import annotations
@@ -351,7 +351,7 @@ class Refused:
 
 ServerHandshakeMessage = Welcome | Refused
 """The typed messages of the handshake (the session's phase commands are built per phase,
-by ``study.server.session.messages.phase_messages``)."""
+by ``study.sansio.session.messages.phase_messages``)."""
 
 
 @dataclass(frozen=True)

@@ -1,12 +1,12 @@
-"""The session as a state machine (sans-I/O): see :mod:`study.server.session.machine`.
+"""The session as a state machine (sans-I/O): see :mod:`study.sansio.session.machine`.
 
 Modules: ``state`` (types), ``messages`` (what is sent), ``core`` (acks, errors, plan
 items), ``headset`` (the headset's events), ``experimenter`` (the console's actions),
 ``machine`` (:func:`transition`, :class:`Session`).
 """
 
-from study.server.session.core import REJECTIONS_LOGGED_PER_CODE
-from study.server.session.machine import (
+from study.sansio.session.core import REJECTIONS_LOGGED_PER_CODE
+from study.sansio.session.machine import (
     Session,
     fingerprint,
     initial_state,
@@ -14,8 +14,8 @@ from study.server.session.machine import (
     start,
     transition,
 )
-from study.server.session.messages import describe, outline, phase_messages
-from study.server.session.state import (
+from study.sansio.session.messages import describe, outline, phase_messages
+from study.sansio.session.state import (
     CONSENT_PENDING,
     EXPECTED,
     PAUSE_CODES,

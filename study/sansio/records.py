@@ -1,6 +1,6 @@
 """What the session asks to be recorded, and the one place that hands it to the recorder.
 
-The session state machine (:mod:`study.server.session`) returns these records
+The session state machine (:mod:`study.sansio.session`) returns these records
 with every transition; it never writes. :func:`apply_record` maps each to a
 call of :class:`study.recording.writer.SessionRecorder` (or anything with the
 same methods, e.g. an in-memory double in tests). The server applies a

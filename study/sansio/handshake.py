@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from typing import Final
 
 from study import __version__
-from study.server.messages import (
+from study.sansio.messages import (
     MAX_FRAME_BYTES,
     PROTOCOL_VERSION,
     ClientMessage,

@@ -9,22 +9,22 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from study.server.codec import (
+from study.sansio.codec import (
     ClientMessage,
     ErrorCode,
     ProtocolViolation,
     StateReport,
 )
-from study.server.messages import ServerError
-from study.server.plan import PlannedQuestionnaire, PlannedTrial
-from study.server.records import (
+from study.sansio.messages import ServerError
+from study.sansio.plan import PlannedQuestionnaire, PlannedTrial
+from study.sansio.records import (
     BeginTrial,
     EventRecord,
     FinishSession,
     Record,
 )
-from study.server.session.messages import describe, phase_messages, trial_keys, without_type
-from study.server.session.state import (
+from study.sansio.session.messages import describe, phase_messages, trial_keys, without_type
+from study.sansio.session.state import (
     EXPECTED,
     Effects,
     Message,

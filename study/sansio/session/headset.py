@@ -1,7 +1,7 @@
 """The headset's events: one handler per (phase, message type), in :data:`HANDLERS`.
 
 A handler returns the new state and its effects, or the
-:class:`~study.server.codec.ProtocolViolation` that refuses the event. Pure.
+:class:`~study.sansio.codec.ProtocolViolation` that refuses the event. Pure.
 """
 
 from __future__ import annotations
@@ -19,8 +19,7 @@ from study.nav.geometry import NO_HIT
 from study.nav.kinematics import unicycle_step
 from study.nav.sensing import make_state
 from study.nav.world import World
-from study.scoring import ranking_tau, ranks_of
-from study.server.codec import (
+from study.sansio.codec import (
     APress,
     DemographicsAnswers,
     ErrorCode,
@@ -31,9 +30,9 @@ from study.server.codec import (
     RankingAnswer,
     StateReport,
 )
-from study.server.consistency import lidar_problem, pose_problem
-from study.server.plan import PlannedQuestionnaire, PlannedTrial
-from study.server.records import (
+from study.sansio.consistency import lidar_problem, pose_problem
+from study.sansio.plan import PlannedQuestionnaire, PlannedTrial
+from study.sansio.records import (
     DemographicsRecord,
     EndTrial,
     EventRecord,
@@ -42,15 +41,15 @@ from study.server.records import (
     Record,
     TrialTime,
 )
-from study.server.session.core import enter
-from study.server.session.messages import (
+from study.sansio.session.core import enter
+from study.sansio.session.messages import (
     current_trial,
     describe,
     drive_message,
     halt_message,
     planned_item,
 )
-from study.server.session.state import (
+from study.sansio.session.state import (
     Effects,
     HandlerResult,
     Message,
@@ -59,6 +58,7 @@ from study.server.session.state import (
     SessionState,
     TrialProgress,
 )
+from study.scoring import ranking_tau, ranks_of
 
 GOAL_TOLERANCE_M = 0.01
 """How far a state's reported goal may be from the scenario's."""
