@@ -97,6 +97,14 @@ MAY_IMPORT: dict[str, frozenset[str]] = {
 }
 """Per unit, the units it may import (besides itself)."""
 
+SANS_IO = "study.sansio"
+SANS_IO_FORBIDDEN: frozenset[str] = frozenset(
+    {"aiohttp", "asyncio", "selectors", "socket", "subprocess", "threading", "time"}
+)
+"""What the sans-I/O core may not import, besides the server's adapters (its row above):
+the event loop, the network, threads, other programs and the clock. Times come in as
+arguments, frames as text, and what to send or record goes out as data."""
+
 
 @dataclass(frozen=True)
 class Import:
@@ -136,6 +144,13 @@ def submodule_or_self(module: str, name: str) -> str:
 
 def imports_in(source: str, module: str, *, is_package: bool = False) -> Iterator[Import]:
     """Every import of ``study``/``analysis`` modules in ``source`` (absolute or relative)."""
+    for found in every_import_in(source, module, is_package=is_package):
+        if found.imported.split(".")[0] in PACKAGES:
+            yield found
+
+
+def every_import_in(source: str, module: str, *, is_package: bool = False) -> Iterator[Import]:
+    """Every import in ``source``: of the source tree, the standard library or a package."""
     parts = module.split(".")
     package = parts if is_package else parts[:-1]
     for node in ast.walk(ast.parse(source)):
@@ -161,8 +176,7 @@ def imports_in(source: str, module: str, *, is_package: bool = False) -> Iterato
         ):
             names = [node.args[0].value]
         for name in names:
-            if name.split(".")[0] in PACKAGES:
-                yield Import(module, name, node.lineno)
+            yield Import(module, name, node.lineno)
 
 
 def all_imports() -> Iterator[Import]:
@@ -259,6 +273,46 @@ def find_cycle(graph: Mapping[str, Iterable[str]]) -> list[str] | None:
                 path.append(below)
                 stack.append(iter(sorted(graph.get(below, ()))))
     return None
+
+
+def sans_io_problem(found: Import) -> str | None:
+    """Why ``found`` breaks the sans-I/O core's promise, or ``None``."""
+    if unit_of(found.module) != SANS_IO:
+        return None
+    top = found.imported.split(".")[0]
+    if top in SANS_IO_FORBIDDEN:
+        return f"{SANS_IO} does no I/O: it may not import {top} (SANS_IO_FORBIDDEN)"
+    return forbidden(found) if top in PACKAGES else None
+
+
+def sans_io_imports() -> Iterator[Import]:
+    for path in sorted(ROOT.joinpath(*SANS_IO.split(".")).rglob("*.py")):
+        source = path.read_text(encoding="utf-8")
+        yield from every_import_in(source, module_name(path), is_package=path.name == "__init__.py")
+
+
+def test_the_sans_io_core_imports_no_event_loop_socket_clock_or_adapter() -> None:
+    found = list(sans_io_imports())
+    assert any(f.imported == "study.sansio.codec" for f in found)  # the scan sees the package
+    problems = [f"{f.module}:{f.line} {why}" for f in found if (why := sans_io_problem(f))]
+    assert not problems, "\n".join(problems)
+
+
+@pytest.mark.parametrize(
+    ("source", "why"),
+    [
+        ("import asyncio", "may not import asyncio"),
+        ("def f():\n    from aiohttp import web\n", "may not import aiohttp"),
+        ("import time", "may not import time"),
+        ("from socket import socket", "may not import socket"),
+        ("def f():\n    from study.server.hub import SessionHub\n", "may not import study.server"),
+        ("from study.server import runtime", "may not import study.server"),
+    ],
+)
+def test_an_io_import_in_the_sans_io_core_is_found(source: str, why: str) -> None:
+    module = "study.sansio.session.machine"
+    problems = [w for found in every_import_in(source, module) if (w := sans_io_problem(found))]
+    assert len(problems) == 1 and why in problems[0], problems
 
 
 def test_no_module_import_cycle() -> None:
