@@ -1,4 +1,9 @@
-"""The paper's ranking and survey figures, and saving figures as PDF and PNG.
+"""The condition figures (ranking, questionnaire, survey items) and saving figures.
+
+Every condition figure shows each participant's condition means as a thin grey line
+and the condition means with Cousineau-Morey 95% within-subject CIs
+(:func:`analysis.intervals.morey_ci`; the convention is :data:`WITHIN_CI`, stated once
+in the report); Likert axes spell their labelled answers out.
 
 The attribution distribution and example scenes are drawn by
 :mod:`study.xai.figures` (shared with the xai package's own figures); this
@@ -9,6 +14,7 @@ module feeds them recorded steps. Every function returns a matplotlib
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
@@ -19,8 +25,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import pyarrow as pa
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.layout_engine import ConstrainedLayoutEngine
+from matplotlib.lines import Line2D
 
+from analysis.intervals import morey_ci
 from study.protocol import LikertScale
 
 CONDITION_COLOURS = {
@@ -32,8 +42,26 @@ CONDITION_COLOURS = {
 PNG_DPI = 200
 
 
-def save_figure(fig: Figure, stem: Path) -> list[Path]:
-    """Write ``stem.pdf`` and ``stem.png``, close the figure, return both paths."""
+WITHIN_CI = (
+    "Points: condition means; error bars: 95% within-subject CIs (Cousineau-Morey: "
+    "each participant's overall level removed, Morey's J/(J - 1) correction over the "
+    "conditions); grey lines join each participant's own condition means."
+)
+"""The error-bar convention of every condition figure, stated once in the report."""
+MARK_COLOUR = "#b00020"
+"""The red of the SIMULATED DATA mark (the report's too)."""
+MARK_STRIP_INCHES = 0.25
+"""The height the mark's strip adds above a marked figure."""
+
+
+def save_figure(fig: Figure, stem: Path, *, mark: str | None = None) -> list[Path]:
+    """Write ``stem.pdf`` and ``stem.png``, close the figure, return both paths.
+
+    ``mark`` (``SIMULATED DATA``) is written in the figure's top right corner and, faint,
+    across the whole figure, so that no copy of the figure can pass for data of people.
+    """
+    if mark:
+        stamp(fig, mark)
     paths = [stem.with_suffix(".pdf"), stem.with_suffix(".png")]
     with plt.rc_context({"pdf.fonttype": 42}):
         fig.savefig(paths[0])
@@ -42,76 +70,132 @@ def save_figure(fig: Figure, stem: Path) -> list[Path]:
     return paths
 
 
-def ranking_figure(by_condition: pd.DataFrame) -> Figure:
-    """Bars of mean tau per condition with SD error bars (the paper's ranking figure).
+def stamp(fig: Figure, mark: str) -> None:
+    """``mark`` in a strip added above the figure, and faint across it."""
+    height = fig.get_figheight()
+    fig.set_figheight(height + MARK_STRIP_INCHES)
+    top = height / (height + MARK_STRIP_INCHES)
+    engine = fig.get_layout_engine()
+    if isinstance(engine, ConstrainedLayoutEngine):
+        engine.set(rect=(0.0, 0.0, 1.0, top))
+    else:
+        fig.subplots_adjust(top=top * fig.subplotpars.top)
+    strip = 1.0 - (1.0 - top) / 2
+    fig.text(0.5, strip, mark, ha="center", va="center", fontsize=9, fontweight="bold",
+             color=MARK_COLOUR)  # fmt: skip
+    fig.text(0.5, top / 2, mark, ha="center", va="center", fontsize=28, fontweight="bold",
+             color=MARK_COLOUR, alpha=0.1, rotation=20, zorder=0)  # fmt: skip
 
-    A condition without data (a pilot) keeps its place on the axis, marked "no data".
+
+def participant_means(
+    cells: pd.DataFrame, value: str, conditions: Sequence[str], index: str = "participant"
+) -> pd.DataFrame:
+    """One row per participant, one column per condition (in ``conditions`` order)."""
+    wide = cells.pivot_table(index=index, columns="condition", values=value, observed=False)
+    return wide.reindex(columns=list(conditions))
+
+
+def condition_panel(ax: Axes, wide: pd.DataFrame, offset: float = 0.0, width: float = 1.0) -> None:
+    """Each participant's condition means joined by a thin grey line, the condition means
+    as coloured points with Cousineau-Morey 95% within-subject CIs (complete participants).
+
+    ``offset`` and ``width`` place the conditions in ``[offset - width/2, offset + width/2]``
+    (several groups on one axis); a condition without data is marked "no data".
     """
-    fig, ax = plt.subplots(figsize=(4.2, 3.0), constrained_layout=True)
-    names = by_condition["condition"].tolist()
-    x = np.arange(len(names))
-    ax.set_xticks(x, names)
-    for position in x[by_condition["M"].isna().to_numpy()]:
-        ax.text(position, 0.05, "no data", ha="center", va="bottom", fontsize=8, color="0.3")
-    ax.bar(
-        x,
-        by_condition["M"].fillna(0.0),
-        yerr=by_condition["SD"],
-        capsize=4,
-        color=[CONDITION_COLOURS.get(n, "grey") for n in names],
-        edgecolor="black",
-        lw=0.6,
-    )
-    ax.set_ylabel("Kendall's τ (M, SD)")
+    names = list(wide.columns)
+    x = offset + (np.arange(len(names)) - (len(names) - 1) / 2) * width / max(len(names), 1)
+    values = wide.to_numpy(dtype=float)
+    for row in values:
+        ax.plot(x, row, color="0.55", lw=0.5, alpha=0.45, zorder=1)
+    complete = values[np.isfinite(values).all(axis=1)]
+    means, half = morey_ci(complete) if len(complete) else (np.nanmean(values, axis=0), None)
+    if half is None or not np.isfinite(half).any():
+        means = np.array([np.nanmean(c) if np.isfinite(c).any() else np.nan for c in values.T])
+    else:
+        ax.errorbar(x, means, yerr=half, fmt="none", ecolor="black", elinewidth=1.1,
+                    capsize=3, zorder=3)  # fmt: skip
+    colours = [CONDITION_COLOURS.get(n, "grey") for n in names]
+    ax.scatter(x, means, s=28, c=colours, edgecolors="black", linewidths=0.6, zorder=4)
+    for position, mean in zip(x, means, strict=True):
+        if not np.isfinite(mean):
+            ax.text(position, 0.5, "no data", ha="center", va="center", fontsize=7,
+                    color="0.3", rotation=90, transform=ax.get_xaxis_transform())  # fmt: skip
+
+
+def ranking_figure(cells: pd.DataFrame, conditions: Sequence[str]) -> Figure:
+    """Kendall's τ per condition: participants' lines, means with within-subject CIs."""
+    fig, ax = plt.subplots(figsize=(4.2, 3.2), constrained_layout=True)
+    wide = participant_means(cells, "tau", conditions)
+    condition_panel(ax, wide, width=len(conditions))
+    ax.set_xticks(np.arange(len(conditions)) - (len(conditions) - 1) / 2, list(conditions))
+    ax.set_ylabel("Kendall's τ (1 = ground truth)")
     ax.set_xlabel("condition")
     ax.axhline(0.0, color="black", lw=0.6)
-    lowest = (by_condition["M"] - by_condition["SD"].fillna(0.0)).min()
-    ax.set_ylim(min(-0.1, float(lowest) - 0.05 if np.isfinite(lowest) else -0.1), 1.0)
-    ax.set_title("Object ranking performance")
+    lowest = np.nanmin(wide.to_numpy(dtype=float)) if wide.notna().any().any() else 0.0
+    ax.set_ylim(max(-1.02, min(-0.1, float(lowest) - 0.05)), 1.02)
+    ax.set_title(f"Object ranking performance (N = {len(wide.dropna())})", fontsize=10)
+    return fig
+
+
+def questionnaire_figure(
+    cells: pd.DataFrame, measures: Sequence[tuple[str, str]], conditions: Sequence[str],
+    scale: LikertScale,
+) -> Figure:  # fmt: skip
+    """One panel per questionnaire measure (``(column, label)``): participants' lines,
+    condition means with within-subject CIs, on the Likert axis spelled out."""
+    fig, axes = plt.subplots(
+        1, len(measures), figsize=(2.6 * len(measures) + 1.2, 3.2), sharey=True,
+        constrained_layout=True, squeeze=False,
+    )  # fmt: skip
+    for ax, (column, label) in zip(axes[0], measures, strict=True):
+        wide = participant_means(cells, column, conditions)
+        condition_panel(ax, wide, width=len(conditions))
+        ax.set_xticks(
+            np.arange(len(conditions)) - (len(conditions) - 1) / 2, list(conditions),
+            rotation=30, ha="right", fontsize=8,
+        )  # fmt: skip
+        ax.set_title(f"{label} (N = {len(wide.dropna())})", fontsize=9)
+    likert_axis(axes[0][0], scale)
     return fig
 
 
 def survey_figure(
-    items: pd.DataFrame, scale: LikertScale, reverse_coded: tuple[str, ...]
+    answers: pd.DataFrame,
+    conditions: Sequence[str],
+    scale: LikertScale,
+    reverse_coded: tuple[str, ...],
 ) -> Figure:
-    """Mean raw answer per item and condition with SE error bars on the Likert axis."""
-    conditions = (
-        list(items["condition"].cat.categories)
-        if hasattr(items["condition"], "cat")
-        else sorted(items["condition"].unique())
+    """Raw answer per item and condition: participants' lines within each item, condition
+    means with within-subject CIs (over the conditions of that item), the Likert axis
+    spelled out."""
+    item_ids = sorted(answers["item"].unique(), key=lambda s: (len(s), s))
+    fig, ax = plt.subplots(figsize=(7.0, 3.4), constrained_layout=True)
+    for k, item in enumerate(item_ids):
+        rows = answers[answers["item"] == item]
+        condition_panel(ax, participant_means(rows, "answer", conditions), offset=k, width=0.8)
+    ax.set_xticks(
+        np.arange(len(item_ids)), [f"{i} (r)" if i in reverse_coded else i for i in item_ids]
     )
-    item_ids = sorted(items["item"].unique(), key=lambda s: (len(s), s))
-    fig, ax = plt.subplots(figsize=(7.0, 3.2), constrained_layout=True)
-    width = 0.8 / max(len(conditions), 1)
-    x = np.arange(len(item_ids))
-    for k, condition in enumerate(conditions):
-        rows = items[items["condition"] == condition].set_index("item").reindex(item_ids)
-        ax.bar(
-            x + (k - (len(conditions) - 1) / 2) * width,
-            rows["M"] - scale.min,
-            width,
-            bottom=scale.min,
-            yerr=rows["SE"],
-            capsize=2,
-            label=condition,
-            color=CONDITION_COLOURS.get(condition),
-            edgecolor="black",
-            lw=0.4,
-        )
-    ax.set_xticks(x, [f"{i} (r)" if i in reverse_coded else i for i in item_ids])
-    ax.set_ylim(scale.min, scale.max)
+    ax.set_xlim(-0.6, len(item_ids) - 0.4)
+    likert_axis(ax, scale)
+    handles = [
+        Line2D([], [], marker="o", ls="", color=CONDITION_COLOURS.get(c, "grey"),
+               markeredgecolor="black", label=c)
+        for c in conditions
+    ]  # fmt: skip
+    ax.legend(handles=handles, ncols=len(conditions), fontsize=7, loc="upper center",
+              bbox_to_anchor=(0.5, 1.13), frameon=False)  # fmt: skip
+    return fig
+
+
+def likert_axis(ax: Axes, scale: LikertScale) -> None:
+    """The answer axis from the scale's lowest to highest answer, its labelled answers
+    spelled out: ``1 = totally disagree`` ... ``7 = totally agree``."""
     labels = {label.value: label.text for label in scale.labels}
     ticks = list(range(scale.min, scale.max + 1))
-    ax.set_yticks(ticks, [f"{t} {_initials(labels[t])}" if t in labels else str(t) for t in ticks])
-    ax.set_ylabel("answer (M, SE)")
-    ax.legend(
-        ncols=len(conditions),
-        fontsize=7,
-        loc="upper center",
-        bbox_to_anchor=(0.5, 1.14),
-        frameon=False,
-    )
-    return fig
+    ax.set_yticks(ticks, [f"{t} = {labels[t].lower()}" if t in labels else str(t) for t in ticks])
+    ax.set_ylim(scale.min - 0.3, scale.max + 0.3)
+    ax.set_ylabel("answer")
 
 
 def step_vectors(steps: pa.Table, column: str) -> np.ndarray:
@@ -120,8 +204,3 @@ def step_vectors(steps: pa.Table, column: str) -> np.ndarray:
     if not len(values):
         return np.zeros((0, 0), np.float32)
     return values.flatten().to_numpy().reshape(len(values), -1)
-
-
-def _initials(text: str) -> str:
-    """``Totally disagree`` -> ``T.D.`` (the paper's axis labels)."""
-    return "".join(word[0].upper() + "." for word in text.split())

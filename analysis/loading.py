@@ -106,11 +106,14 @@ def load_study(
     for name, table in tables.items():
         _check_participants(name, table, {d.name for d in participants})
     frames = {name: tables[name].to_pandas() for name in FRAME_TABLES}
+    events = _read_events(participants)
+    hellos = events.loc[events["kind"] == "hello", "participant"].value_counts()
+    sessions["connections"] = sessions["participant"].map(hellos).fillna(0).astype(int)
     return StudyData(
         folder=folder,
         sessions=sessions,
         steps=tables.get("steps"),
-        events=_read_events(participants),
+        events=events,
         **frames,
     )
 
@@ -161,7 +164,20 @@ def _session_row(folder: Path, study: str) -> dict[str, object]:
         "scenario_set_hash": session["scenario_set_hash"],
         "started_at": session["started_at"],
         "ended_at": session["ended_at"],
+        "xvr_version": str(session["software"].get("xvr", "")),
+        "clients": client_modes(session),
+        "resumed_at": ", ".join(session.get("resumed_at") or []),
     }
+
+
+def client_modes(session: dict[str, object]) -> str:
+    """The client modes that ran a session (``sim``, ``xr``, ``desktop + xr``), from
+    ``session.json``'s ``headsets``; empty where none is recorded (a session recorded
+    before xvr noted its headsets, or by an app before headset protocol 1.3)."""
+    headsets = session.get("headsets") or []
+    assert isinstance(headsets, list)
+    modes = {h["client"]["mode"] for h in headsets if isinstance(h, dict) and h.get("client")}
+    return " + ".join(sorted(modes))
 
 
 def _read_table(name: str, participants: list[Path], columns: Sequence[str] | None) -> pa.Table:

@@ -13,20 +13,24 @@ Layout of ``OUT/`` (docs/analysis.md)::
     ranking_cells.csv, questionnaire_cells.csv, trial_scores.csv
     exclusions.csv, attention_checks.csv, demographics.csv, freeform.csv,
     comparison_with_paper.csv
-    figures/{ranking,survey,attribution_distribution,example_scenes}.{pdf,png}
+    figures/{ranking,questionnaire,survey,attribution_distribution,example_scenes}.{pdf,png}
 """
 
 from __future__ import annotations
 
+import datetime as dt
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pandas as pd
 
 from analysis import figures, tables
+from analysis.apa import number
 from analysis.pipeline import Results
+from analysis.provenance import simulated_label, simulated_notice
 from analysis.published import comparison
 from analysis.report import build_report
 from analysis.sections import (
@@ -65,8 +69,15 @@ def write_outputs(
     scenario_lookup: ScenarioLookup | None = None,
     report: bool = True,
     step: Callable[[str], None] = lambda _: None,
+    analysed_at: str | None = None,
 ) -> Written:
-    """Write every table, figure, ``results.md`` and (unless ``report=False``) ``report.pdf``."""
+    """Write every table, figure, ``results.md`` and (unless ``report=False``) ``report.pdf``.
+
+    A study a virtual headset ran any session of is marked ``SIMULATED DATA`` on every
+    figure, in ``results.md`` and on the report's pages; ``analysed_at`` is the date the
+    report prints (default: now, UTC).
+    """
+    mark = simulated_label(results.sessions)
     out.mkdir(parents=True, exist_ok=True)
     (out / "figures").mkdir(exist_ok=True)
     files: list[Path] = []
@@ -115,18 +126,22 @@ def write_outputs(
             path.write_text(text, encoding="utf-8")
             files.append(path)
     step("figures")
+    scale = protocol.questionnaire.scale
+    drawn = {
+        "ranking": figures.ranking_figure(results.ranking_cells, results.conditions),
+        "questionnaire": figures.questionnaire_figure(
+            results.questionnaire_cells,
+            [(m.column, m.label) for m in results.measures],
+            results.conditions,
+            scale,
+        ),
+        "survey": figures.survey_figure(
+            results.item_answers, results.conditions, scale, protocol.questionnaire.reverse_coded
+        ),
+    }
     figure_paths = {
-        "ranking": figures.save_figure(
-            figures.ranking_figure(results.ranking_by_condition), out / "figures" / "ranking"
-        ),
-        "survey": figures.save_figure(
-            figures.survey_figure(
-                results.items_by_condition,
-                protocol.questionnaire.scale,
-                protocol.questionnaire.reverse_coded,
-            ),
-            out / "figures" / "survey",
-        ),
+        name: figures.save_figure(fig, out / "figures" / name, mark=mark)
+        for name, fig in drawn.items()
     }
     g_star = np.zeros((0, protocol.lidar.sectors))
     if results.steps is not None and results.steps.num_rows:
@@ -136,13 +151,16 @@ def write_outputs(
         figure_paths["attribution_distribution"] = figures.save_figure(
             attribution_distribution_figure(g[:, :lidar], g[:, lidar:], g_star),
             out / "figures" / "attribution_distribution",
+            mark=mark,
         )
     else:
         skipped.append("attribution distribution: no recorded steps")
     panels, why_not = _example_panels(results, g_star, scenario_lookup)
     if panels:
         figure_paths["example_scenes"] = figures.save_figure(
-            example_scene_figure(panels, settings=protocol.nav), out / "figures" / "example_scenes"
+            example_scene_figure(panels, settings=protocol.nav),
+            out / "figures" / "example_scenes",
+            mark=mark,
         )
     else:
         skipped.append(f"example scenes: {why_not}")
@@ -156,8 +174,13 @@ def write_outputs(
     files.append(path)
     if report:
         step("report")
-        sections = report_sections(results, sentences, t1, t2, (t1x, t2x), figure_paths, skipped)
-        files.append(build_report(out / "report.pdf", f"Study {results.study}: results", sections))
+        when = analysed_at or dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+        sections = report_sections(
+            results, sentences, t1, t2, (t1x, t2x), figure_paths, skipped, analysed_at=when
+        )
+        title = f"Study {results.study}: results"
+        notice = simulated_notice(results.sessions)
+        files.append(build_report(out / "report.pdf", title, sections, mark=notice))
     return Written(tuple(files), tuple(skipped))
 
 
@@ -220,7 +243,9 @@ def _example_panels(
         pose = Pose(
             float(steps.at[last, "x"]), float(steps.at[last, "y"]), float(steps.at[last, "yaw"])
         )
-        title = f"{pick.participant} {pick.scenario_id} ({pick.condition}), τ = {pick.tau:.2f}"
+        tau = cast(float, pick.tau)
+        title = f"{pick.participant} {pick.scenario_id} ({pick.condition}), "
+        title += f"τ = {number(tau, bounded=True)}"
         halted = in_robot_frame(replace(scene, start=pose))
         panels.append(ExamplePanel(halted, halted.start, g_star[last], title))
     if not panels:

@@ -106,6 +106,13 @@ class Results:
     wilcoxon: pd.DataFrame = field(default_factory=pd.DataFrame)
     mixed: MixedModelResult | None = None
     attention_rule: AttentionCheck = field(default_factory=AttentionCheck)
+    likert_range: tuple[float, float] = (1.0, 7.0)
+    """The questionnaire scale's lowest and highest answer (CIs are clipped to it)."""
+    sessions: pd.DataFrame = field(default_factory=pd.DataFrame)
+    """Every loaded session (``StudyData.sessions``): who ran it, hashes, resumes."""
+    item_answers: pd.DataFrame = field(default_factory=pd.DataFrame)
+    """``participant``, ``condition``, ``item``, raw ``answer`` of the analysed
+    questionnaire blocks (the survey figure's participants)."""
 
 
 def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Results:
@@ -223,6 +230,9 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
         wilcoxon=_wilcoxon(q_analysed, q, measures, anovas),
         mixed=mixed,
         attention_rule=policy.attention_check,
+        likert_range=(float(q.scale.min), float(q.scale.max)),
+        sessions=data.sessions,
+        item_answers=q_scored[["participant", "condition", "item", "answer"]],
     )
 
 

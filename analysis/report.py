@@ -20,6 +20,7 @@ from reportlab.lib.styles import ParagraphStyle, getSampleStyleSheet
 from reportlab.lib.units import cm
 from reportlab.pdfbase import pdfmetrics
 from reportlab.pdfbase.ttfonts import TTFont
+from reportlab.pdfgen.canvas import Canvas
 from reportlab.platypus import (
     Flowable,
     KeepTogether,
@@ -31,6 +32,10 @@ from reportlab.platypus import (
 )
 
 FIGURE_WIDTH = 16 * cm
+MARK_COLOUR = colors.HexColor("#b00020")
+"""The red of the SIMULATED DATA banner and page header."""
+WRAP_CHARACTERS = 70
+"""A cell longer than this wraps (two-column tables)."""
 FONT = "DejaVuSans"
 """The report's font: matplotlib's DejaVu Sans (it has τ, η and ×), embedded as TrueType."""
 
@@ -71,8 +76,14 @@ class _FigureSlot(Flowable):
         self.slot.x, self.slot.y, self.slot.width, self.slot.height = x, y, self.width, self.height
 
 
-def build_report(path: Path, title: str, sections: list[Section]) -> Path:
-    """Typeset ``sections`` into ``path`` (a PDF) and return it."""
+def build_report(
+    path: Path, title: str, sections: list[Section], *, mark: str | None = None
+) -> Path:
+    """Typeset ``sections`` into ``path`` (a PDF) and return it.
+
+    ``mark`` (``SIMULATED DATA: ...``) is printed in red under the title, and its first
+    words (before a colon) at the top of every page.
+    """
     _register_fonts()
     styles = getSampleStyleSheet()
     for name in ("Title", "Heading2"):
@@ -84,6 +95,12 @@ def build_report(path: Path, title: str, sections: list[Section]) -> Path:
         "caption", parent=body, fontSize=8.5, textColor=colors.HexColor("#333333")
     )
     story: list[Flowable] = [Paragraph(_escape(title), styles["Title"])]
+    if mark:
+        banner = ParagraphStyle(
+            "mark", parent=body, fontName=f"{FONT}-Bold", fontSize=11, leading=14,
+            textColor=MARK_COLOUR, borderColor=MARK_COLOUR, borderWidth=1, borderPadding=6,
+        )  # fmt: skip
+        story += [Paragraph(_escape(mark), banner), Spacer(1, 12)]
     slots: list[_Slot] = []
     for section in sections:
         lead_in: list[Flowable] = [Paragraph(_escape(section.heading), styles["Heading2"])]
@@ -126,7 +143,17 @@ def build_report(path: Path, title: str, sections: list[Section]) -> Path:
         topMargin=2 * cm,
         bottomMargin=2 * cm,
     )
-    document.build(story)
+    header = mark.split(":")[0] if mark else None
+
+    def stamp_page(canvas: Canvas, _: object) -> None:
+        if header:
+            canvas.saveState()
+            canvas.setFont(f"{FONT}-Bold", 9)
+            canvas.setFillColor(MARK_COLOUR)
+            canvas.drawCentredString(A4[0] / 2, A4[1] - 1.2 * cm, header)
+            canvas.restoreState()
+
+    document.build(story, onFirstPage=stamp_page, onLaterPages=stamp_page)
     buffer.seek(0)
     writer = PdfWriter(clone_from=PdfReader(buffer))
     for slot in slots:
@@ -143,8 +170,17 @@ def build_report(path: Path, title: str, sections: list[Section]) -> Path:
 
 
 def _booktabs(rows: list[list[str]], bold: list[bool]) -> Table:
-    """A table with top, mid and bottom rules only (booktabs style)."""
-    table = Table(rows, hAlign="LEFT", repeatRows=1)
+    """A table with top, mid and bottom rules only (booktabs style).
+
+    A two-column table with a long cell (the provenance) wraps its second column.
+    """
+    cells: list[list[str | Paragraph]] = [list(row) for row in rows]
+    widths: list[float] | None = None
+    if len(rows[0]) == 2 and any(len(row[1]) > WRAP_CHARACTERS for row in rows):
+        wrapped = ParagraphStyle("cell", fontName=FONT, fontSize=8.5, leading=10.5)
+        cells = [[row[0], Paragraph(_escape(row[1]), wrapped)] for row in rows]
+        widths = [3.6 * cm, FIGURE_WIDTH + 1 * cm - 3.6 * cm]
+    table = Table(cells, hAlign="LEFT", repeatRows=1, colWidths=widths)
     style = [
         ("FONT", (0, 0), (-1, -1), FONT, 8.5),
         ("FONT", (0, 0), (-1, 0), f"{FONT}-Oblique", 8.5),

@@ -13,13 +13,23 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from analysis import tables
-from analysis.apa import ci_text, format_p, no_leading_zero, number
+from analysis import figures, tables
+from analysis.apa import (
+    DEMOGRAPHIC_DECIMALS,
+    MISSING,
+    TAU_LIMITS,
+    VARIANCE_DECIMALS,
+    ci_text,
+    number,
+    p_text,
+)
 from analysis.pipeline import Results
+from analysis.provenance import provenance_rows, simulated_notice
 from analysis.published import comparison
 from analysis.report import Section
 from analysis.robustness import SIMPLE_EFFECT_COLUMNS
 from analysis.tables import rows_of
+from study import __version__
 
 REPORT_MAX_ROWS = 120
 """Longer per-participant lists stay in their CSV files; the report points to them."""
@@ -69,6 +79,14 @@ def results_markdown(
     skipped: list[str],
 ) -> str:
     lines = [f"# Results: {results.study}", ""]
+    notice = simulated_notice(results.sessions)
+    if notice:
+        lines += [f"**{notice}**", ""]
+    lines += [
+        "## Provenance",
+        "",
+        frame_markdown(provenance_frame(results, analysed_at=None)),
+    ]
     for heading, paragraphs in sentences.items():
         lines += [f"## {heading}", "", *[p + "\n" for p in paragraphs]]
     lines += [
@@ -86,7 +104,9 @@ def results_markdown(
         tables.to_markdown(extended[1]),
         "## Ranking descriptives (Kendall's τ per condition)",
         "",
-        tables.descriptives_markdown(results.ranking_by_condition, "condition"),
+        tables.descriptives_markdown(
+            results.ranking_by_condition, "condition", bounded=True, limits=TAU_LIMITS
+        ),
     ]
     for _, title, frame in robustness_tables(results):
         lines += [f"## {title}", "", frame_markdown(frame)]
@@ -101,6 +121,12 @@ def results_markdown(
     if results.notes or skipped:
         lines += ["## Notes", "", *[f"- {n}" for n in (*results.notes, *skipped)], ""]
     return "\n".join(lines)
+
+
+def provenance_frame(results: Results, *, analysed_at: str | None) -> pd.DataFrame:
+    """What ran the sessions, with which files and when (:mod:`analysis.provenance`)."""
+    rows = provenance_rows(results.sessions, analysed_by=__version__, analysed_at=analysed_at)
+    return pd.DataFrame(rows, columns=["what", "value"])
 
 
 def robustness_tables(results: Results) -> list[tuple[str, str, pd.DataFrame]]:
@@ -118,14 +144,14 @@ def robustness_tables(results: Results) -> list[tuple[str, str, pd.DataFrame]]:
                         "effect": simple["effect"] + " at " + simple["at"],
                         "n": simple["n"].astype(int).astype(str),
                         "Mdiff [95% CI]": [
-                            f"{m:.2f} {ci_text(lo, hi, bounded=False)}"
+                            f"{number(m)} {ci_text(lo, hi)}"
                             for m, lo, hi in rows_of(
                                 simple, "mean_difference", "ci95_low", "ci95_high"
                             )
                         ],
                         "t(df)": [f"{number(t)} ({int(d)})" for t, d in rows_of(simple, "t", "df")],
-                        "p": [format_p(v).removeprefix("= ") for v in simple["p"]],
-                        "p Holm": [format_p(v).removeprefix("= ") for v in simple["p_holm"]],
+                        "p": simple["p"].map(p_text),
+                        "p Holm": simple["p_holm"].map(p_text),
                         "dz": simple["dz"].map(number),
                     }
                 ),
@@ -144,9 +170,9 @@ def robustness_tables(results: Results) -> list[tuple[str, str, pd.DataFrame]]:
                         "predictor": sens["predictor"],
                         **{
                             f"{action}: N, F, p": [
-                                f"{int(n)}, {f:.2f}, {format_p(p).removeprefix('= ')}"
+                                f"{int(n)}, {number(f)}, {p_text(p)}"
                                 if np.isfinite(f)
-                                else f"{int(n)}, –, –"
+                                else f"{int(n)}, {MISSING}, {MISSING}"
                                 for n, f, p in rows_of(
                                     sens, f"N_{action}", f"F_{action}", f"p_{action}"
                                 )
@@ -167,12 +193,12 @@ def robustness_tables(results: Results) -> list[tuple[str, str, pd.DataFrame]]:
                     {
                         "term": c["term"],
                         "b [95% CI]": [
-                            f"{b:.3f} {ci_text(lo, hi, 3, bounded=False)}"
+                            f"{number(b, 3)} {ci_text(lo, hi, 3)}"
                             for b, lo, hi in rows_of(c, "estimate", "ci95_low", "ci95_high")
                         ],
-                        "SE": c["SE"].map(lambda v: f"{v:.3f}"),
-                        "z": c["z"].map(lambda v: f"{v:.2f}"),
-                        "p": [format_p(v).removeprefix("= ") for v in c["p"]],
+                        "SE": c["SE"].map(lambda v: number(v, 3)),
+                        "z": c["z"].map(number),
+                        "p": c["p"].map(p_text),
                     }
                 ),
             )
@@ -185,8 +211,8 @@ def robustness_tables(results: Results) -> list[tuple[str, str, pd.DataFrame]]:
                 pd.DataFrame(
                     {
                         "component": v["component"],
-                        "variance": v["variance"].map(lambda x: f"{x:.5f}"),
-                        "share": v["share"].map(lambda x: f"{x:.1%}"),
+                        "variance": v["variance"].map(lambda x: number(x, VARIANCE_DECIMALS)),
+                        "share": v["share"].map(lambda x: f"{number(100 * x, 1)}%"),
                     }
                 ),
             )
@@ -204,10 +230,10 @@ def robustness_tables(results: Results) -> list[tuple[str, str, pd.DataFrame]]:
                         "n (non-zero)": [
                             f"{int(a)} ({int(b)})" for a, b in rows_of(w, "n", "n_nonzero")
                         ],
-                        "W": w["W"].map(lambda x: f"{x:.1f}"),
-                        "p": [format_p(v).removeprefix("= ") for v in w["p"]],
-                        "p Holm": [format_p(v).removeprefix("= ") for v in w["p_holm"]],
-                        "r rb": w["rank_biserial"].map(lambda x: f"{x:.2f}"),
+                        "W": w["W"].map(lambda x: number(x, 1)),
+                        "p": w["p"].map(p_text),
+                        "p Holm": w["p_holm"].map(p_text),
+                        "r rb": w["rank_biserial"].map(lambda x: number(x, bounded=True)),
                     }
                 ),
             )
@@ -221,7 +247,9 @@ def robustness_tables(results: Results) -> list[tuple[str, str, pd.DataFrame]]:
                 {
                     "condition": rel["condition"],
                     "α [95% CI]": [
-                        f"{no_leading_zero(a, 2)} {ci_text(lo, hi)}" if np.isfinite(a) else "–"
+                        f"{number(a, bounded=True)} {ci_text(lo, hi, bounded=True)}"
+                        if np.isfinite(a)
+                        else MISSING
                         for a, lo, hi in rows_of(rel, "alpha", "ci95_low", "ci95_high")
                     ],
                 }
@@ -241,8 +269,15 @@ def frame_markdown(frame: pd.DataFrame) -> str:
 
 def _comparison_markdown(frame: pd.DataFrame) -> str:
     lines = ["| quantity | published | this study |", "| --- | --- | --- |"]
-    lines += [f"| {q} | {p:.2f} | {number(s)} |" for q, p, s in rows_of(frame, *frame.columns)]
+    rows = rows_of(frame, *frame.columns)
+    lines += [f"| {' | '.join(_comparison_cells(*row))} |" for row in rows]
     return "\n".join(lines) + "\n"
+
+
+def _comparison_cells(quantity: str, published: float, study: float) -> list[str]:
+    """A row of the comparison with the paper; a mean τ has no leading zero."""
+    bounded = quantity.startswith("tau") and quantity.endswith(": M")
+    return [quantity, number(published, bounded=bounded), number(study, bounded=bounded)]
 
 
 def _exclusion_summary(results: Results) -> str:
@@ -264,7 +299,12 @@ def report_sections(
     extended: tuple[pd.DataFrame, pd.DataFrame],
     figure_paths: dict[str, list[Path]],
     skipped: list[str],
+    *,
+    analysed_at: str | None = None,
 ) -> list[Section]:
+    """The report's sections; the first says what ran the sessions (and, for a study of
+    virtual headsets, that its data are simulated), with which files and when."""
+
     def anova_rows(table: pd.DataFrame) -> tuple[list[list[str]], list[bool]]:
         grouped = "measure" in table
         rows = [tables.column_heads(table)]
@@ -276,24 +316,29 @@ def report_sections(
             )
         return rows, (table["p"] < tables.ALPHA).tolist()
 
-    def describe_rows(frame: pd.DataFrame, first: str) -> list[list[str]]:
+    def describe_rows(
+        frame: pd.DataFrame, first: str, bounded: bool, limits: tuple[float, float]
+    ) -> list[list[str]]:
         return [[first, "M", "SD", "SE", "n", "95% CI"]] + [
             [
                 str(r[first]),
-                number(r.M),
+                number(r.M, bounded=bounded),
                 number(r.SD),
                 number(r.SE),
                 str(int(r.n)),
-                ci_text(r.ci95_low, r.ci95_high, bounded=False),
+                ci_text(r.ci95_low, r.ci95_high, bounded=bounded, limits=limits),
             ]
             for _, r in frame.iterrows()
         ]
 
     figure = {name: paths[0] for name, paths in figure_paths.items()}
     captions = {
-        "ranking": "Object ranking performance per condition: Kendall's τ, M and SD.",
-        "survey": "Questionnaire items Q1-Q8, raw answers, M and SE per condition; "
-        "(r) reverse-coded.",
+        "ranking": "Object ranking performance per condition: Kendall's τ. " + figures.WITHIN_CI,
+        "questionnaire": "Questionnaire scores per condition (SIPA: the mean of Q1-Q6 after "
+        "reverse coding; Q7, Q8: single items), in the ranking figure's convention.",
+        "survey": "Questionnaire items Q1-Q8 per condition, raw answers ((r): reverse-coded, "
+        "shown as answered), in the ranking figure's convention; each item's CIs are over "
+        "its four conditions.",
         "attribution_distribution": "Attribution distribution over the recorded steps: (a) raw "
         "gradients of the lidar (blue) and goal (red) state entries, log counts; (b) g*.",
         "example_scenes": "Example scenes at the halt: robot facing right, min-pooled rays "
@@ -319,15 +364,31 @@ def report_sections(
         [str(v) for v in row] for row in rows_of(results.exclusions, *columns)
     ]
     published_rows = [["quantity", "published", "this study"]] + [
-        [str(q), f"{p:.2f}", number(s)]
+        _comparison_cells(q, p, s)
         for q, p, s in rows_of(comparison(results), "quantity", "published", "this study")
     ]
     d = results.demographics
     demo_rows = [["field", "statistic", "value"]] + [
-        [str(field), str(stat), number(value) if stat in ("M", "SD") else f"{int(value)}"]
+        [
+            str(field),
+            str(stat),
+            number(value, DEMOGRAPHIC_DECIMALS) if stat in ("M", "SD") else number(value, 0),
+        ]
         for field, stat, value in rows_of(d, "field", "statistic", "value")
     ]
+    provenance = provenance_frame(results, analysed_at=analysed_at)
     sections = [
+        Section(
+            "Provenance",
+            (),
+            (
+                (
+                    "What ran the sessions, with which files and when.",
+                    [["what", "value"], *[[str(v) for v in r] for r in provenance.to_numpy()]],
+                    [],
+                ),
+            ),
+        ),
         Section(
             "Ranking",
             tuple(sentences["Ranking"]),
@@ -335,7 +396,7 @@ def report_sections(
                 ("Table I: rmANOVA of the ranking performance (Kendall's τ).", t1_rows, t1_bold),
                 (
                     "Kendall's τ per condition.",
-                    describe_rows(results.ranking_by_condition, "condition"),
+                    describe_rows(results.ranking_by_condition, "condition", True, TAU_LIMITS),
                     [],
                 ),
             ),
@@ -346,9 +407,13 @@ def report_sections(
             tuple(sentences["Questionnaire"]),
             (
                 ("Table II: rmANOVAs of the post-block questionnaire.", t2_rows, t2_bold),
-                ("Questionnaire scores per condition.", describe_rows(q_desc, "row"), []),
+                (
+                    "Questionnaire scores per condition.",
+                    describe_rows(q_desc, "row", False, results.likert_range),
+                    [],
+                ),
             ),
-            tuple((captions[k], figure[k]) for k in ("survey",) if k in figure),
+            tuple((captions[k], figure[k]) for k in ("questionnaire", "survey") if k in figure),
         ),
         Section(
             "Robustness",

@@ -11,7 +11,19 @@ import numpy as np
 import pandas as pd
 
 from analysis.anova import AnovaResult
-from analysis.apa import ALPHA, apa_f, apa_m_sd, ci_text, format_p, no_leading_zero, number
+from analysis.apa import (
+    ALPHA,
+    DEMOGRAPHIC_DECIMALS,
+    TAU_LIMITS,
+    VARIANCE_DECIMALS,
+    apa_f,
+    apa_m_sd,
+    apa_p,
+    ci_text,
+    clipped,
+    format_p,
+    number,
+)
 from analysis.pipeline import Results
 from analysis.robustness import holm
 from analysis.tables import rows_of
@@ -44,25 +56,18 @@ def results_sentences(results: Results) -> dict[str, list[str]]:
     text += _qualifies_sentence("Kendall's τ", ranking, results.simple_effects.get("tau"))
     if {True, False} <= set(by_xai):
         text.append(
-            f"Participants ranked with XAI at {apa_m_sd(*by_xai[True])} "
-            f"and without XAI at {apa_m_sd(*by_xai[False])}."
+            f"Participants ranked with XAI at {apa_m_sd(*by_xai[True], bounded=True)} "
+            f"and without XAI at {apa_m_sd(*by_xai[False], bounded=True)}."
         )
-    by_condition = results.ranking_by_condition
     text.append(
         "Per condition (95% CI of *M*): "
-        + "; ".join(
-            f"{c} {apa_m_sd(m, sd)}, {ci_text(low, high, bounded=False)}"
-            for c, m, sd, low, high in rows_of(
-                by_condition.dropna(subset=["M"]), "condition", "M", "SD", "ci95_low", "ci95_high"
-            )
-        )
-        + "."
+        + _per_condition(results.ranking_by_condition, bounded=True, limits=TAU_LIMITS)
     )
     questionnaire = []
     alpha, (low, high) = results.alpha
     per_condition = results.alpha_by_condition
     alpha_text = (
-        f"was {no_leading_zero(alpha, 2)} (95% CI {ci_text(low, high)})"
+        f"was {number(alpha, bounded=True)} (95% CI {ci_text(low, high, bounded=True)})"
         if np.isfinite(alpha)
         else "was not computed: it needs at least 2 answered blocks"
     )
@@ -72,7 +77,7 @@ def results_sentences(results: Results) -> dict[str, list[str]]:
         + (
             "; per condition "
             + ", ".join(
-                f"{c} {no_leading_zero(a, 2)}"
+                f"{c} {number(a, bounded=True)}"
                 for c, a in rows_of(per_condition.dropna(subset=["alpha"]), "condition", "alpha")
             )
             if len(per_condition.dropna(subset=["alpha"]))
@@ -82,16 +87,14 @@ def results_sentences(results: Results) -> dict[str, list[str]]:
     )
     for measure, anova in zip(results.measures, results.questionnaire_anovas, strict=True):
         rows = results.questionnaire_by_condition
-        rows = rows[rows["measure"] == measure.label].dropna(subset=["M"])
-        described = "; ".join(
-            f"{c} {apa_m_sd(m, sd, 1)}, {ci_text(lo, hi, 1, bounded=False)}"
-            for c, m, sd, lo, hi in rows_of(rows, "condition", "M", "SD", "ci95_low", "ci95_high")
+        described = _per_condition(
+            rows[rows["measure"] == measure.label], limits=results.likert_range
         )
         if anova.ran:
             head = f"{measure.label} (*N* = {anova.n}): the rmANOVA {_effects_clause(anova)}."
         else:
             head = f"{measure.label}: the rmANOVA was not run: {anova.not_run_reason}."
-        questionnaire.append(f"{head} Per condition (95% CI of *M*): {described}.")
+        questionnaire.append(f"{head} Per condition (95% CI of *M*): {described}")
         questionnaire += _qualifies_sentence(
             measure.label, anova, results.simple_effects.get(measure.label)
         )
@@ -105,6 +108,25 @@ def results_sentences(results: Results) -> dict[str, list[str]]:
         "Robustness": _robustness_sentences(results),
         "Sample": [_sample_sentence(results)],
     }
+
+
+def _per_condition(
+    rows: pd.DataFrame, *, bounded: bool = False, limits: tuple[float, float] | None = None
+) -> str:
+    """``None *M* = 4.20, *SD* = 1.10, [3.70, 4.70]; ...`` ending with a full stop; a CI
+    clipped to the scale's ``limits`` says so."""
+    rows = rows.dropna(subset=["M"])
+    cells = rows_of(rows, "condition", "M", "SD", "ci95_low", "ci95_high")
+    text = "; ".join(
+        f"{c} {apa_m_sd(m, sd, bounded=bounded)}, "
+        f"{ci_text(low, high, bounded=bounded, limits=limits)}"
+        for c, m, sd, low, high in cells
+    )
+    cut = [c for c, _, _, low, high in cells if clipped(low, high, limits)[2]]
+    if cut and limits is not None:
+        bounds = f"{number(limits[0], 0)} to {number(limits[1], 0)}"
+        text += f" (the CI of {', '.join(cut)} is clipped to the scale's range, {bounds})"
+    return text + "."
 
 
 def _effects_clause(anova: AnovaResult) -> str:
@@ -157,8 +179,8 @@ def _qualifies_sentence(label: str, anova: AnovaResult, simple: pd.DataFrame | N
     effects = "; ".join(
         f"{effect} with {at.replace(' present', '').replace(' absent', '')} "
         f"{'present' if at.endswith('present') else 'absent'}: "
-        f"*M*diff = {md:.2f}, 95% CI {ci_text(low, high, bounded=False)}, "
-        f"*t*({int(df)}) = {number(t)}, *p* {format_p(p)} (*p*Holm {format_p(ph)}), "
+        f"*M*diff = {number(md)}, 95% CI {ci_text(low, high)}, "
+        f"*t*({int(df)}) = {number(t)}, {apa_p(p)} (*p*Holm {format_p(ph)}), "
         f"*d*z = {number(dz)}"
         for effect, at, md, low, high, df, t, p, ph, dz in rows_of(
             simple,
@@ -191,32 +213,12 @@ def _robustness_sentences(results: Results) -> list[str]:
         f"the other item of its subscale the two scored answers differ by "
         f"{rule.max_pair_difference} or more; {len(results.attention)} block(s) failed."
     )
-    sens = results.sensitivity
-    if len(sens):
-        analysed, other = results.sensitivity_actions
-        described = {"report": "every block kept", "exclude_block": "failing blocks excluded"}
-        described["exclude_participant"] = "failing participants excluded"
-        changed = sens[(sens[f"p_{analysed}"] < ALPHA) != (sens[f"p_{other}"] < ALPHA)]
-        verdict = (
-            "no effect changes significance"
-            if changed.empty
-            else "significance changes for "
-            + "; ".join(
-                f"{m}: {e} (*p* {format_p(a)} vs {format_p(b)})"
-                for m, e, a, b in rows_of(
-                    changed, "measure", "predictor", f"p_{analysed}", f"p_{other}"
-                )
-            )
-        )
-        text.append(
-            f"Sensitivity: every questionnaire rmANOVA as analysed ({described[analysed]}) and "
-            f"with {described[other]} (attention_sensitivity.csv): {verdict}. The ranking "
-            "ANOVA does not use the questionnaire and is the same under both."
-        )
+    if len(results.sensitivity):
+        text.append(sensitivity_sentence(results.sensitivity, results.sensitivity_actions))
     mixed = results.mixed
     if mixed is not None:
         coefficients = "; ".join(
-            f"{term} *b* = {b:.3f}, *SE* = {se:.3f}, *z* = {z:.2f}, *p* {format_p(p)}"
+            f"{term} *b* = {number(b, 3)}, *SE* = {number(se, 3)}, *z* = {number(z)}, {apa_p(p)}"
             for term, b, se, z, p in rows_of(
                 mixed.coefficients.iloc[1:], "term", "estimate", "SE", "z", "p"
             )
@@ -225,7 +227,7 @@ def _robustness_sentences(results: Results) -> list[str]:
         scenario = mixed.variance_of("scenario")
         residual = mixed.variance_of("residual")
         ratio = (
-            f", {scenario / participant:.1f} times the participant variance"
+            f", {number(scenario / participant, 1)} times the participant variance"
             if participant > BOUNDARY_SHARE * residual
             else " (the participant variance is estimated at its boundary, 0)"
         )
@@ -235,16 +237,17 @@ def _robustness_sentences(results: Results) -> list[str]:
             f"{mixed.n_trials} trials of {mixed.n_participants} participants and "
             f"{mixed.n_scenarios} scenarios (0/1 coding, so XAI and Lidar are simple effects "
             f"at the other's absence): {coefficients}. Variance components: participant "
-            f"{participant:.4f}, scenario {scenario:.4f}{ratio}, residual "
-            f"{residual:.4f}."
+            f"{number(participant, VARIANCE_DECIMALS)}, scenario "
+            f"{number(scenario, VARIANCE_DECIMALS)}{ratio}, residual "
+            f"{number(residual, VARIANCE_DECIMALS)}."
         )
     if len(results.wilcoxon):
         text.append(
             "Ordinal robustness for the single Likert items (Wilcoxon signed-rank test of each "
             "participant's contrast score, Holm over the three per item): "
             + "; ".join(
-                f"{m} {e}: *W* = {w:.1f}, *p* {format_p(p)} (*p*Holm {format_p(ph)}), "
-                f"*r*rb = {r:.2f}"
+                f"{m} {e}: *W* = {number(w, 1)}, {apa_p(p)} (*p*Holm {format_p(ph)}), "
+                f"*r*rb = {number(r, bounded=True)}"
                 for m, e, w, p, ph, r in rows_of(
                     results.wilcoxon, "measure", "effect", "W", "p", "p_holm", "rank_biserial"
                 )
@@ -252,6 +255,42 @@ def _robustness_sentences(results: Results) -> list[str]:
             + "."
         )
     return text
+
+
+def sensitivity_sentence(sensitivity: pd.DataFrame, actions: tuple[str, str]) -> str:
+    """Whether any questionnaire effect changes significance under the other attention action.
+
+    >>> frame = pd.DataFrame({"measure": ["Q7"], "predictor": ["XAI"],
+    ...                       "p_report": [0.12], "p_exclude_block": [0.042]})
+    >>> sentence = sensitivity_sentence(frame, ("report", "exclude_block"))
+    >>> sentence[sentence.index("(*p*") : sentence.index(").") + 1]
+    '(*p* = .120 with every block kept, *p* = .042 with failing blocks excluded)'
+    """
+    analysed, other = actions
+    described = {
+        "report": "every block kept",
+        "exclude_block": "failing blocks excluded",
+        "exclude_participant": "failing participants excluded",
+    }
+    changed = sensitivity[
+        (sensitivity[f"p_{analysed}"] < ALPHA) != (sensitivity[f"p_{other}"] < ALPHA)
+    ]
+    verdict = (
+        "no effect changes significance"
+        if changed.empty
+        else "significance changes for "
+        + "; ".join(
+            f"{m}: {e} ({apa_p(a)} with {described[analysed]}, {apa_p(b)} with {described[other]})"
+            for m, e, a, b in rows_of(
+                changed, "measure", "predictor", f"p_{analysed}", f"p_{other}"
+            )
+        )
+    )
+    return (
+        f"Sensitivity: every questionnaire rmANOVA as analysed ({described[analysed]}) and "
+        f"with {described[other]} (attention_sensitivity.csv): {verdict}. The ranking "
+        "ANOVA does not use the questionnaire and is the same under both."
+    )
 
 
 def _sample_sentence(results: Results) -> str:
@@ -268,5 +307,6 @@ def _sample_sentence(results: Results) -> str:
     for field in d.loc[d["statistic"] == "M", "field"].unique():
         rows = d[d["field"] == field].set_index("statistic")["value"]
         label = d.loc[d["field"] == field, "label"].iloc[0]
-        parts.append(f"{label}: *M* = {number(rows['M'], 1)} (*SD* = {number(rows['SD'], 1)})")
+        m, sd = number(rows["M"], DEMOGRAPHIC_DECIMALS), number(rows["SD"], DEMOGRAPHIC_DECIMALS)
+        parts.append(f"{label}: *M* = {m} (*SD* = {sd})")
     return "; ".join(parts) + "."

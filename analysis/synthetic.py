@@ -367,6 +367,15 @@ def _session(
         "started_at": "2026-01-01T09:00:00Z",
         "ended_at": "2026-01-01T09:45:00Z",
         "status": "completed",
+        "resumed_at": [],
+        "headsets": [
+            {
+                "device_id": "synthetic",
+                "app_version": "synthetic",
+                "protocol_version": "synthetic",
+                "client": {"mode": "sim", "user_agent": "analysis.synthetic (no server)"},
+            }
+        ],
     }
 
 

@@ -57,31 +57,30 @@ def extended(table: pd.DataFrame) -> pd.DataFrame:
     return adjusted[first + EXTENDED_COLUMNS]
 
 
-def _number(value: float, text: str) -> str:
-    return MISSING if not np.isfinite(value) else text
-
-
 def display_cells(row: pd.Series) -> list[str]:
-    """The printed cells of one row: predictor, df, df error, F (2 dp), p (APA), np2 (2 dp).
+    """The printed cells of one row: predictor, df, df error, F (2 dp), p (APA), ηp² (2 dp).
 
-    An extended row (:func:`extended`) also gets Holm's p and the 90% CI of np2.
+    An extended row (:func:`extended`) also gets Holm's p and the 90% CI of ηp².
     """
-    f, np2 = float(row["F"]), float(row["np2"])
     cells = [
         str(row["predictor"]),
-        _number(float(row["df"]), f"{row['df']:.0f}"),
-        _number(float(row["df_error"]), f"{row['df_error']:.0f}"),
-        _number(f, f"{f:.2f}"),
-        _number(float(row["p"]), p_text(float(row["p"]))),
-        _number(np2, f"{np2:.2f}"),
+        number(float(row["df"]), 0),
+        number(float(row["df_error"]), 0),
+        number(float(row["F"])),
+        _p_cell(float(row["p"])),
+        number(float(row["np2"]), bounded=True),
     ]
     if "p_holm" in row:
         low, high = float(row["np2_ci90_low"]), float(row["np2_ci90_high"])
         cells += [
-            _number(float(row["p_holm"]), p_text(float(row["p_holm"]))),
-            _number(low, ci_text(low, high, bounded=False)),
+            _p_cell(float(row["p_holm"])),
+            ci_text(low, high, bounded=True) if np.isfinite(low) else MISSING,
         ]
     return cells
+
+
+def _p_cell(p: float) -> str:
+    return p_text(p) if np.isfinite(p) else MISSING
 
 
 def column_heads(table: pd.DataFrame) -> list[str]:
@@ -147,8 +146,19 @@ def to_markdown(table: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def descriptives_markdown(table: pd.DataFrame, label: str, decimals: int = 2) -> str:
-    """A Markdown table of M, SD, n (and the 95% CI of M where the table has it) per row."""
+def descriptives_markdown(
+    table: pd.DataFrame,
+    label: str,
+    decimals: int = 2,
+    *,
+    bounded: bool = False,
+    limits: tuple[float, float] | None = None,
+) -> str:
+    """A Markdown table of M, SD, n (and the 95% CI of M where the table has it) per row.
+
+    ``bounded``: M and its CI cannot exceed 1 (a mean of τs), printed without a leading
+    zero; ``limits``: the scale's range, to which the CI is clipped.
+    """
     ci = "ci95_low" in table
     lines = [
         f"| {label} | *M* | *SD* | *n* |" + (" 95% CI |" if ci else ""),
@@ -157,11 +167,14 @@ def descriptives_markdown(table: pd.DataFrame, label: str, decimals: int = 2) ->
     key = table.columns[0]
     for _, row in table.iterrows():
         line = (
-            f"| {row[key]} | {number(row['M'], decimals)} | {number(row['SD'], decimals)} "
-            f"| {int(row['n'])} |"
+            f"| {row[key]} | {number(row['M'], decimals, bounded=bounded)} "
+            f"| {number(row['SD'], decimals)} | {int(row['n'])} |"
         )
         if ci:
-            line += f" {ci_text(row['ci95_low'], row['ci95_high'], decimals, bounded=False)} |"
+            interval = ci_text(
+                row["ci95_low"], row["ci95_high"], decimals, bounded=bounded, limits=limits
+            )
+            line += f" {interval} |"
         lines.append(line)
     return "\n".join(lines) + "\n"
 

@@ -21,7 +21,8 @@ def test_analyze_writes_tables_figures_results_and_report(
     for stem in ("table1_ranking_anova", "table2_questionnaire_anova"):
         for suffix in (".csv", ".tex", ".md"):
             assert (out / f"{stem}{suffix}").stat().st_size > 0
-    for figure in ("ranking", "survey", "attribution_distribution", "example_scenes"):
+    figures = ("ranking", "questionnaire", "survey", "attribution_distribution", "example_scenes")
+    for figure in figures:
         for suffix in (".pdf", ".png"):
             assert (out / "figures" / f"{figure}{suffix}").stat().st_size > 0
     latex = (out / "table1_ranking_anova.tex").read_text(encoding="utf-8")
@@ -53,6 +54,15 @@ def test_analyze_writes_tables_figures_results_and_report(
         assert (out / f"{stem}.md").read_text(encoding="utf-8").startswith("| ")
     assert "Holm" in text and "mixed model" in text and "Wilcoxon" in text
     assert "90% CI" in text and "95% CI" in text and "95 % CI" not in text
+    # a synthetic study is simulated: said on the first page, on every page, in results.md
+    pages = [page.extract_text() for page in PdfReader(out / "report.pdf").pages]
+    assert "SIMULATED DATA: all 8 sessions were run by virtual headsets" in pages[0]
+    assert all("SIMULATED DATA" in page for page in pages)
+    assert "**SIMULATED DATA: all 8 sessions" in results.splitlines()[2]
+    # provenance: the version, the hashes, the date, the resumed sessions; the convention
+    assert "protocol hash" in pages[0] and "resumed sessions" in pages[0]
+    assert "analysed by" in pages[0] and " UTC" in pages[0]
+    assert "Cousineau-Morey" in text
 
 
 def test_missing_folder_exits_2_with_one_line(

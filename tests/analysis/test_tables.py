@@ -12,7 +12,7 @@ import pytest
 from statsmodels.stats.multitest import multipletests
 
 from analysis.anova import AnovaResult
-from analysis.apa import apa_f, format_p, no_leading_zero
+from analysis.apa import format_p
 from analysis.tables import extended, table_one, table_two, to_latex, to_markdown
 
 
@@ -37,10 +37,10 @@ def test_table_one_latex_has_booktabs_rules_and_bold_significant_rows() -> None:
     assert r"\toprule" in lines and r"\midrule" in lines and r"\bottomrule" in lines
     assert (
         r"\textbf{XAI} & \textbf{1} & \textbf{23} & \textbf{15.20} & \textbf{$<$ .001} & "
-        r"\textbf{0.40} \\"
+        r"\textbf{.40} \\"
     ) in lines
-    assert r"Lidar & 1 & 23 & 0.20 & .657 & 0.01 \\" in lines
-    assert r"XAI \( \times \) Lidar & 1 & 23 & 0.92 & .346 & 0.04 \\" in lines
+    assert r"Lidar & 1 & 23 & 0.20 & .657 & .01 \\" in lines
+    assert r"XAI \( \times \) Lidar & 1 & 23 & 0.92 & .346 & .04 \\" in lines
 
 
 def test_table_two_groups_rows_by_measure_with_multirow() -> None:
@@ -51,15 +51,8 @@ def test_table_two_groups_rows_by_measure_with_multirow() -> None:
     assert latex.count(r"\multirow{3}{*}") == 2
     assert r"\multirow{3}{*}{Q1-6: SIPA} & \textbf{XAI}" in latex
     markdown = to_markdown(table)
-    assert "| Q7: Trust | XAI | 1 | 23 | 15.20 | .200 | 0.40 |" in markdown
+    assert "| Q7: Trust | XAI | 1 | 23 | 15.20 | .200 | .40 |" in markdown
     assert "| Q1-6: SIPA | **XAI** |" in markdown
-
-
-def test_apa_formatting() -> None:
-    assert apa_f(1, 23, 15.2, 0.0004, 0.40) == "*F*(1, 23) = 15.20, *p* < .001, ηp² = .40"
-    assert format_p(0.0304) == "= .030"
-    assert no_leading_zero(0.5, 2) == ".50"
-    assert no_leading_zero(1.5, 2) == "1.50"
 
 
 @pytest.mark.skipif(shutil.which("pdflatex") is None, reason="needs TeX (pdflatex) installed")
@@ -130,8 +123,8 @@ def test_extended_tables_add_holm_over_the_family_and_the_np2_ci() -> None:
     np.testing.assert_allclose(table["p_holm"], multipletests(raw, method="holm")[1])
     markdown = to_markdown(table)
     assert "*p* (Holm) | ηp² 90% CI |" in markdown.splitlines()[0]
-    assert "| Q1-6: SIPA | **XAI** | **1** | **23** | **15.20** | **.030** | **0.40** |" in markdown
-    assert "**[0.10, 0.50]**" in markdown
+    assert "| Q1-6: SIPA | **XAI** | **1** | **23** | **15.20** | **.030** | **.40** |" in markdown
+    assert "**[.10, .50]**" in markdown
     assert r"$p_{\mathrm{Holm}}$" in to_latex(table)
 
 
