@@ -30,6 +30,7 @@ from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 from matplotlib.lines import Line2D
 
+from analysis.apa import TAU_LIMITS
 from analysis.intervals import morey_ci
 from study.protocol import LikertScale
 
@@ -43,22 +44,28 @@ PNG_DPI = 200
 
 
 WITHIN_CI = (
-    "Points: condition means; error bars: 95% within-subject CIs (Cousineau-Morey: "
-    "each participant's overall level removed, Morey's J/(J - 1) correction over the "
-    "conditions); grey lines join each participant's own condition means."
+    "Coloured points: condition means; error bars: 95% within-subject CIs "
+    "(Cousineau-Morey: each participant's overall level removed, Morey's J/(J - 1) "
+    "correction over the conditions), over the participants with every condition, cut "
+    "where they reach past the end of the scale; small grey points joined by lines: each "
+    "participant's own condition means, spread a little sideways so that equal values "
+    "stay apart."
 )
 """The error-bar convention of every condition figure, stated once in the report."""
 MARK_COLOUR = "#b00020"
 """The red of the SIMULATED DATA mark (the report's too)."""
 MARK_STRIP_INCHES = 0.25
 """The height the mark's strip adds above a marked figure."""
+SPREAD = 0.25
+"""How far apart, as a share of the space between two conditions, the participants'
+points of one condition are spread (so that two equal answers do not hide each other)."""
 
 
 def save_figure(fig: Figure, stem: Path, *, mark: str | None = None) -> list[Path]:
     """Write ``stem.pdf`` and ``stem.png``, close the figure, return both paths.
 
-    ``mark`` (``SIMULATED DATA``) is written in the figure's top right corner and, faint,
-    across the whole figure, so that no copy of the figure can pass for data of people.
+    ``mark`` (``SIMULATED DATA``) is written in a strip above the figure and, faint,
+    across it, so that no copy of the figure can pass for data of people.
     """
     if mark:
         stamp(fig, mark)
@@ -95,25 +102,37 @@ def participant_means(
     return wide.reindex(columns=list(conditions))
 
 
-def condition_panel(ax: Axes, wide: pd.DataFrame, offset: float = 0.0, width: float = 1.0) -> None:
-    """Each participant's condition means joined by a thin grey line, the condition means
-    as coloured points with Cousineau-Morey 95% within-subject CIs (complete participants).
+def condition_panel(
+    ax: Axes,
+    wide: pd.DataFrame,
+    offset: float = 0.0,
+    width: float = 1.0,
+    limits: tuple[float, float] | None = None,
+) -> None:
+    """Each participant's condition means as small grey points joined by a thin line, the
+    condition means as coloured points with Cousineau-Morey 95% within-subject CIs
+    (complete participants), cut at the scale's ``limits``.
 
     ``offset`` and ``width`` place the conditions in ``[offset - width/2, offset + width/2]``
     (several groups on one axis); a condition without data is marked "no data".
     """
     names = list(wide.columns)
-    x = offset + (np.arange(len(names)) - (len(names) - 1) / 2) * width / max(len(names), 1)
+    step = width / max(len(names), 1)
+    x = offset + (np.arange(len(names)) - (len(names) - 1) / 2) * step
     values = wide.to_numpy(dtype=float)
-    for row in values:
-        ax.plot(x, row, color="0.55", lw=0.5, alpha=0.45, zorder=1)
+    spread = np.linspace(-SPREAD / 2, SPREAD / 2, len(values)) * step if len(values) > 1 else [0]
+    for row, dx in zip(values, spread, strict=True):
+        ax.plot(x + dx, row, color="0.55", lw=0.5, alpha=0.45, marker="o", ms=1.8, zorder=1)
+    # without a CI (fewer than 2 complete participants): the mean of whoever has the condition
+    means = np.array([np.nanmean(c) if np.isfinite(c).any() else np.nan for c in values.T])
     complete = values[np.isfinite(values).all(axis=1)]
-    means, half = morey_ci(complete) if len(complete) else (np.nanmean(values, axis=0), None)
-    if half is None or not np.isfinite(half).any():
-        means = np.array([np.nanmean(c) if np.isfinite(c).any() else np.nan for c in values.T])
-    else:
-        ax.errorbar(x, means, yerr=half, fmt="none", ecolor="black", elinewidth=1.1,
-                    capsize=3, zorder=3)  # fmt: skip
+    if len(complete) >= 2 and len(names) >= 2:
+        means, half = morey_ci(complete)  # the CI's centre: the complete participants' means
+        low, high = means - half, means + half
+        if limits is not None:
+            low, high = np.maximum(low, limits[0]), np.minimum(high, limits[1])
+        ax.errorbar(x, means, yerr=[means - low, high - means], fmt="none", ecolor="black",
+                    elinewidth=1.1, capsize=3, zorder=3)  # fmt: skip
     colours = [CONDITION_COLOURS.get(n, "grey") for n in names]
     ax.scatter(x, means, s=28, c=colours, edgecolors="black", linewidths=0.6, zorder=4)
     for position, mean in zip(x, means, strict=True):
@@ -126,7 +145,7 @@ def ranking_figure(cells: pd.DataFrame, conditions: Sequence[str]) -> Figure:
     """Kendall's τ per condition: participants' lines, means with within-subject CIs."""
     fig, ax = plt.subplots(figsize=(4.2, 3.2), constrained_layout=True)
     wide = participant_means(cells, "tau", conditions)
-    condition_panel(ax, wide, width=len(conditions))
+    condition_panel(ax, wide, width=len(conditions), limits=TAU_LIMITS)
     ax.set_xticks(np.arange(len(conditions)) - (len(conditions) - 1) / 2, list(conditions))
     ax.set_ylabel("Kendall's τ (1 = ground truth)")
     ax.set_xlabel("condition")
@@ -144,12 +163,12 @@ def questionnaire_figure(
     """One panel per questionnaire measure (``(column, label)``): participants' lines,
     condition means with within-subject CIs, on the Likert axis spelled out."""
     fig, axes = plt.subplots(
-        1, len(measures), figsize=(2.6 * len(measures) + 1.2, 3.2), sharey=True,
+        1, len(measures), figsize=(1.9 * len(measures) + 1.3, 3.0), sharey=True,
         constrained_layout=True, squeeze=False,
     )  # fmt: skip
     for ax, (column, label) in zip(axes[0], measures, strict=True):
         wide = participant_means(cells, column, conditions)
-        condition_panel(ax, wide, width=len(conditions))
+        condition_panel(ax, wide, width=len(conditions), limits=(scale.min, scale.max))
         ax.set_xticks(
             np.arange(len(conditions)) - (len(conditions) - 1) / 2, list(conditions),
             rotation=30, ha="right", fontsize=8,
@@ -172,7 +191,8 @@ def survey_figure(
     fig, ax = plt.subplots(figsize=(7.0, 3.4), constrained_layout=True)
     for k, item in enumerate(item_ids):
         rows = answers[answers["item"] == item]
-        condition_panel(ax, participant_means(rows, "answer", conditions), offset=k, width=0.8)
+        wide = participant_means(rows, "answer", conditions)
+        condition_panel(ax, wide, offset=k, width=0.8, limits=(scale.min, scale.max))
     ax.set_xticks(
         np.arange(len(item_ids)), [f"{i} (r)" if i in reverse_coded else i for i in item_ids]
     )

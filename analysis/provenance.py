@@ -62,9 +62,12 @@ def simulated_notice(sessions: pd.DataFrame) -> str | None:
     counts = client_counts(sessions)
     total = sum(counts.values())
     simulated = counts.pop(SIMULATED_MODE, 0)
+    by = CLIENT_NAMES[SIMULATED_MODE]
     if not counts:
-        return f"{SIMULATED_MARK}: all {total} sessions were run by {CLIENT_NAMES[SIMULATED_MODE]}."
-    parts = [f"{simulated} of the {total} sessions were run by {CLIENT_NAMES[SIMULATED_MODE]}"]
+        every = "the one session was" if total == 1 else f"all {total} sessions were"
+        return f"{SIMULATED_MARK}: {every} run by {by}."
+    were = "was" if simulated == 1 else "were"
+    parts = [f"{simulated} of the {total} sessions {were} run by {by}"]
     parts += [f"{n} by {_client_name(mode)}" for mode, n in counts.most_common()]
     return f"{SIMULATED_MARK}: " + "; ".join(parts) + "."
 
@@ -73,7 +76,7 @@ def clients_sentence(sessions: pd.DataFrame) -> str:
     """``24 sessions: 20 by the WebXR client in XR; 4 by ...``."""
     counts = client_counts(sessions)
     parts = [f"{n} by {_client_name(mode)}" for mode, n in counts.most_common()]
-    return f"{sum(counts.values())} sessions: " + "; ".join(parts)
+    return f"{_sessions(sum(counts.values()))}: " + "; ".join(parts)
 
 
 def provenance_rows(
@@ -136,10 +139,16 @@ def _tally(sessions: pd.DataFrame, column: str, prefix: str = "") -> str:
         return "not recorded"
     counts = Counter(str(v) for v in sessions[column].fillna(""))
     if len(counts) == 1:
-        return f"{prefix}{next(iter(counts))} (all {len(sessions)} sessions)"
+        every = "the one session" if len(sessions) == 1 else f"all {len(sessions)} sessions"
+        return f"{prefix}{next(iter(counts)) or 'not recorded'} ({every})"
     return "; ".join(
-        f"{prefix}{value or 'not recorded'} ({n} sessions)" for value, n in counts.most_common()
+        f"{prefix}{value or 'not recorded'} ({_sessions(n)})" for value, n in counts.most_common()
     )
+
+
+def _sessions(n: int) -> str:
+    """``1 session``, ``2 sessions``."""
+    return f"{n} session" + ("" if n == 1 else "s")
 
 
 def _client_name(mode: str) -> str:

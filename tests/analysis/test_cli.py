@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pandas as pd
@@ -63,6 +64,17 @@ def test_analyze_writes_tables_figures_results_and_report(
     assert "protocol hash" in pages[0] and "resumed sessions" in pages[0]
     assert "analysed by" in pages[0] and " UTC" in pages[0]
     assert "Cousineau-Morey" in text
+    for figure in figures:  # every figure, wherever it is copied to, says so too
+        assert (
+            "SIMULATED DATA" in PdfReader(out / "figures" / f"{figure}.pdf").pages[0].extract_text()
+        )
+    survey = PdfReader(out / "figures" / "survey.pdf").pages[0].extract_text()
+    assert "1 = totally disagree" in survey and "7 = totally agree" in survey
+    # APA: no leading zero on a bounded statistic, no 1.000, no -.00, no garbled comparison
+    for printed_form in (results, text):
+        assert not re.search(r"(ηp²|\*p\*|α) = -?0\.", printed_form)
+        assert "1.000" not in printed_form and "-.00" not in printed_form
+        assert "-0.00" not in printed_form and "vs =" not in printed_form
 
 
 def test_missing_folder_exits_2_with_one_line(

@@ -64,3 +64,26 @@ def test_a_marked_figure_carries_simulated_data_in_its_pdf(tmp_path: Path) -> No
     assert png.stat().st_size > 0
     unmarked, _ = save_figure(ranking_figure(_cells(), CONDITIONS), tmp_path / "u")
     assert "SIMULATED" not in PdfReader(unmarked).pages[0].extract_text()
+
+
+def test_a_ci_reaching_past_the_scale_is_cut_at_its_end_and_every_answer_is_a_point() -> None:
+    protocol = load_protocol()
+    top = [[5.0, 5.0, 6.0, 7.0], [4.0, 5.0, 5.0, 7.0], [5.0, 6.0, 6.0, 5.0], [6.0, 6.0, 7.0, 7.0]]
+    answers = pd.DataFrame(
+        [
+            {"participant": f"P00{p}", "condition": c, "item": "Q1", "answer": top[p][k]}
+            for p in range(4)
+            for k, c in enumerate(CONDITIONS)
+        ]
+    )
+    means, half = morey_ci(top)
+    assert (means + half)[3] > 7  # unclipped, the last condition's CI passes "totally agree"
+    ax = survey_figure(answers, CONDITIONS, protocol.questionnaire.scale, ()).axes[0]
+    (bars,) = [c for c in ax.containers if isinstance(c, ErrorbarContainer)]
+    segments = bars.lines[2][0].get_segments()
+    np.testing.assert_allclose([s[:, 1].max() for s in segments], np.minimum(means + half, 7))
+    np.testing.assert_allclose([s[:, 1].min() for s in segments], means - half)
+    participants = [line for line in ax.lines if line.get_color() == "0.55"]
+    assert len(participants) == 4 and all(line.get_marker() == "o" for line in participants)
+    x = np.array([line.get_xdata() for line in participants])
+    assert len({round(v, 6) for v in x[:, 0]}) == 4  # spread apart: equal answers do not hide

@@ -8,6 +8,7 @@ block) stopped both commands with a traceback, and two complete participants mad
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pandas as pd
@@ -18,6 +19,9 @@ import pytest
 
 from analysis.synthetic import write_synthetic_study
 from study.cli import main
+
+NAN = re.compile(r"\bnan\b")
+"""A NaN printed as text (the word, not the letters of "Provenance")."""
 
 pytestmark = pytest.mark.slow
 
@@ -80,7 +84,7 @@ def test_one_stopped_participant_gets_everything_that_needs_no_second_one(
     assert sorted(described["n"]) == [0, 0, 1, 1]
     results = (out / "results.md").read_text(encoding="utf-8")
     assert "was not computed: it needs at least 2 answered blocks" in results
-    assert "nan" not in results
+    assert not NAN.search(results)
     for figure in ("ranking", "survey", "attribution_distribution"):
         assert (out / "figures" / f"{figure}.png").stat().st_size > 0
     assert (out / "report.pdf").stat().st_size > 0
@@ -104,7 +108,7 @@ def test_one_complete_and_one_stopped_participant(
     assert "P002 lacks Lidar, XAI+Lidar" in printed.err or "P002 lacks" in printed.err
     reliability = pd.read_csv(out / "reliability.csv").set_index("condition")
     assert reliability.loc["all", "alpha"] == reliability.loc["all", "alpha"]  # 5 blocks: computed
-    assert "nan" not in (out / "results.md").read_text(encoding="utf-8")
+    assert not NAN.search((out / "results.md").read_text(encoding="utf-8"))
     for dv in ("tau", "SIPA"):
         args = ["power", str(study), "--dv", dv, "--out", str(tmp_path / "p"), "--quiet"]
         assert main(args) == 2
@@ -123,7 +127,7 @@ def test_two_complete_participants_get_every_statistic_and_a_power_estimate(
     assert "Warning" not in printed.err and "Traceback" not in printed.err
     table = pd.read_csv(out / "table2_questionnaire_anova_extended.csv")
     assert table[["np2_ci90_low", "np2_ci90_high"]].notna().all().all()
-    assert "nan" not in (out / "results.md").read_text(encoding="utf-8")
+    assert not NAN.search((out / "results.md").read_text(encoding="utf-8"))
     args = ["power", str(study), "--simulations", "0", "--out", str(tmp_path / "p"), "--quiet"]
     assert main(args) == 0
     assert "effect sizes: tau of immersive-xai (N = 2)" in capsys.readouterr().out

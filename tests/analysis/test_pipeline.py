@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pandas as pd
@@ -17,6 +18,9 @@ from analysis.pipeline import analyse
 from study.protocol import load_protocol
 
 from .conftest import N_PARTICIPANTS
+
+NAN = re.compile(r"\bnan\b")
+"""A NaN printed as text (the word, not the letters of "Provenance")."""
 
 PROTOCOL = load_protocol()
 
@@ -312,7 +316,7 @@ def test_a_pilot_with_two_of_four_conditions_gets_everything_but_the_anova(
         assert (out / "figures" / f"{figure}.png").stat().st_size > 0
     results = (out / "results.md").read_text(encoding="utf-8")
     assert "The ranking rmANOVA was not run: 0 participant(s) with every condition" in results
-    assert "nan" not in results
+    assert not NAN.search(results)
     assert (out / "report.pdf").stat().st_size > 0
 
 

@@ -72,7 +72,7 @@ def test_provenance_names_versions_hashes_dates_and_resumes() -> None:
     rows = dict(provenance_rows(sessions, analysed_by="9.9", analysed_at="2026-02-01"))
     assert rows["analysed by"] == "xvr 9.9, 2026-02-01"
     assert rows["recorded by"] == "xvr 0.1.0 (all 2 sessions)"
-    assert rows["protocol hash"] == "sha256:aa (1 sessions); sha256:bb (1 sessions)"
+    assert rows["protocol hash"] == "sha256:aa (1 session); sha256:bb (1 session)"
     assert rows["scenario set hash"] == "sha256:cc (all 2 sessions)"
     assert rows["recorded"] == "2026-01-01T09:00:00Z to 2026-01-02T10:00:00Z"
     assert rows["resumed sessions"] == "P002 (resumed 2026-01-01T09:30:00Z)"
