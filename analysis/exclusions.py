@@ -11,6 +11,11 @@ docs/analysis.md):
 - ``incomplete_participants``: a participant without a score in every
   condition cannot enter a repeated-measures ANOVA; ``exclude`` removes them
   from that analysis (listed), ``error`` stops;
+- ``not_seen_whole``: a completed trial whose drive or hold the participant did not see
+  whole (out of VR or the page hidden for part of it: ``seen_drive_fraction`` or
+  ``seen_hold_fraction`` below 1); ``exclude`` (the default) drops it (counted),
+  ``keep`` analyses it. A trial whose fractions are unknown (recorded before the
+  format had them, or by an app that reports no presence) counts as seen whole;
 - ``min_trials_per_cell``: a participant x condition mean of fewer scored
   trials counts as missing (default 1: any scored trial makes a cell);
 - ``attention_check``: a questionnaire block fails when, in at least
@@ -63,6 +68,7 @@ class ExclusionPolicy:
     incomplete_participants: Literal["exclude", "error"] = "exclude"
     min_trials_per_cell: int = 1
     attention_check: AttentionCheck = field(default_factory=AttentionCheck)
+    not_seen_whole: Literal["exclude", "keep"] = "exclude"
 
     def __post_init__(self) -> None:
         if self.min_trials_per_cell < 1:

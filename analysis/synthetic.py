@@ -192,6 +192,8 @@ def _trials_and_steps(
         "t_confirmed": pa.array(t0 + 6.0 + response, mask=~completed),
         "response_time_s": pa.array(response, mask=~completed),
         "revisions": rng.poisson(0.3, n),
+        "seen_drive_fraction": pa.nulls(n, pa.float64()),
+        "seen_hold_fraction": pa.nulls(n, pa.float64()),
     }
     scenario_ids = np.asarray(scenario, dtype=object)[rows].tolist()
     starts = np.array([names.starts.get(s, (0.0, 0.0, 0.0)) for s in scenario_ids])

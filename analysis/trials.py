@@ -42,6 +42,8 @@ def analysed_trials(
             Exclusion("trial", str(participant), f"attempt {status} (by rule)", int(count))
         )
     done = study[study["status"] == "completed"].copy()
+    done, unseen = _drop_not_seen_whole(done, policy)
+    exclusions += unseen
     duplicated = done.duplicated(["participant", "trial_index"], keep=False)
     if duplicated.any():
         first = done[duplicated].iloc[0]
@@ -73,6 +75,25 @@ def analysed_trials(
             )
         )
     return done.reset_index(drop=True), exclusions, notes
+
+
+def _drop_not_seen_whole(
+    done: pd.DataFrame, policy: ExclusionPolicy
+) -> tuple[pd.DataFrame, list[Exclusion]]:
+    """Completed trials whose drive or hold was not seen whole, dropped unless the policy keeps
+    them; an unknown fraction (null, or a frame without the column) counts as seen whole."""
+    if policy.not_seen_whole == "keep":
+        return done, []
+    partly = np.zeros(len(done), dtype=bool)
+    for column in ("seen_drive_fraction", "seen_hold_fraction"):
+        if column in done:
+            partly |= done[column].to_numpy(float, na_value=np.nan) < 1.0
+    reason = "drive or hold not seen whole: participant out of VR (dropped)"
+    exclusions = [
+        Exclusion("trial", str(participant), reason, int(count))
+        for participant, count in done[partly].groupby("participant").size().items()
+    ]
+    return done[~partly], exclusions
 
 
 def thin_cells_as_missing(

@@ -13,7 +13,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from study.recording.schema import schema, table_file, validate_table
+from study.recording.schema import schema, table_file, upgraded, validate_table
 
 
 def part_files(folder: Path, name: str) -> list[Path]:
@@ -26,7 +26,11 @@ def part_files(folder: Path, name: str) -> list[Path]:
 
 
 def read_table(folder: str | Path, name: str) -> pa.Table:
-    """Table ``name`` of a participant folder; every file is validated, an absent table is empty."""
+    """Table ``name`` of a participant folder; every file is validated, an absent table is empty.
+
+    Files of an earlier format version read in the current one (:func:`upgraded`): the
+    columns added since are null.
+    """
     files = part_files(Path(folder), name)
     if not files:
         return schema(name).empty_table()
@@ -34,5 +38,5 @@ def read_table(folder: str | Path, name: str) -> pa.Table:
     for path in files:
         table = pq.read_table(path)
         validate_table(name, table, source=str(path))
-        tables.append(table.select(schema(name).names).cast(schema(name)))
+        tables.append(upgraded(name, table))
     return pa.concat_tables(tables)

@@ -22,7 +22,7 @@ explains every column.
 ...     "text": ["What rules ...?"], "answer": ["It avoids boxes."], "t": [812.5]})
 >>> validate_table("freeform", table)
 >>> table.schema.metadata[VERSION_KEY]
-b'1'
+b'2'
 
 Per-object values (object ids, ranking, importance) and per-step vectors (state,
 g, g*) are ``list<>`` columns, not long one-row-per-object tables: every
@@ -45,8 +45,14 @@ import pyarrow.compute as pc
 from study.errors import StudyError
 from study.participants import PARTICIPANT_ID
 
-SCHEMA_VERSION: Final = 1
-"""Version of the recorded data format; raised only for incompatible changes."""
+SCHEMA_VERSION: Final = 2
+"""Version of the recorded data format this software writes; raised with every change of it.
+
+Version 2 added the trials' ``seen_drive_fraction`` and ``seen_hold_fraction``."""
+
+READABLE_VERSIONS: Final = (1, 2)
+"""Versions this software reads. A file of an earlier version lacks the columns added since
+(:attr:`Column.since`); they read as null (docs/data-format.md)."""
 
 VERSION_KEY: Final = b"xvr.schema_version"
 TABLE_KEY: Final = b"xvr.table"
@@ -77,6 +83,8 @@ class Column:
     description: str
     nullable: bool = False
     length: int | None = None
+    since: int = 1
+    """The format version that added the column (nullable then: older files read as null)."""
 
 
 STRING, INT, FLOAT, BOOL = pa.string(), pa.int64(), pa.float64(), pa.bool_()
@@ -153,6 +161,23 @@ TABLES: Final[Mapping[str, tuple[Column, ...]]] = {
         Column("t_confirmed", FLOAT, f"ranking confirmed, {_T}", nullable=True),
         Column("response_time_s", FLOAT, "t_confirmed - t_hold_end", nullable=True),
         Column("revisions", INT, "times the participant reset and redid the ranking"),
+        Column(
+            "seen_drive_fraction",
+            FLOAT,
+            "share of the drive's policy steps answered while the participant was present "
+            "(in VR, page visible), 0-1; null: not known (no presence reports, or recorded "
+            "before version 2)",
+            nullable=True,
+            since=2,
+        ),
+        Column(
+            "seen_hold_fraction",
+            FLOAT,
+            "share of the hold after the halt the participant was present for, 0-1; null: "
+            "not known (as seen_drive_fraction)",
+            nullable=True,
+            since=2,
+        ),
     ),
     "steps": (
         *TRIAL_KEYS,
@@ -288,12 +313,13 @@ def table_problems(
     _check_name(name)
     problems: list[str] = []
     metadata = table.schema.metadata or {}
-    version = metadata.get(VERSION_KEY)
-    if version is None:
+    version = file_version(table.schema)
+    if VERSION_KEY not in metadata:
         problems.append(f"no schema version in the file metadata (key {VERSION_KEY.decode()})")
-    elif version != str(SCHEMA_VERSION).encode():
+    elif version is None:
         problems.append(
-            f"schema version {version.decode()}, this software reads version {SCHEMA_VERSION}"
+            f"schema version {metadata[VERSION_KEY].decode()}, this software reads versions "
+            f"{', '.join(map(str, READABLE_VERSIONS))}"
         )
     recorded_name = metadata.get(TABLE_KEY)
     if recorded_name is not None and recorded_name != name.encode():
@@ -302,6 +328,8 @@ def table_problems(
         if columns is not None and column.name not in columns:
             continue
         if column.name not in table.column_names:
+            if version is not None and version < column.since:
+                continue  # added later: the reader fills it with nulls
             problems.append(f"column {column.name!r} is missing (expected {column.type})")
             continue
         values = table.column(column.name)
@@ -322,6 +350,22 @@ def table_problems(
     return problems
 
 
+def file_version(file_schema: pa.Schema) -> int | None:
+    """The format version a file's metadata names, if this software reads it (else None)."""
+    recorded = (file_schema.metadata or {}).get(VERSION_KEY, b"")
+    return next((v for v in READABLE_VERSIONS if str(v).encode() == recorded), None)
+
+
+def upgraded(name: str, table: pa.Table) -> pa.Table:
+    """``table`` (one file of table ``name``, validated) in the current format: the columns
+    added after its version as nulls, every column in order and type."""
+    target = schema(name)
+    for column in TABLES[name]:
+        if column.name not in table.column_names:
+            table = table.append_column(column.name, pa.nulls(table.num_rows, column.type))
+    return table.select(target.names).cast(target)
+
+
 def validate_table(name: str, table: pa.Table, *, source: str = "") -> None:
     """Raise :class:`SchemaError` naming ``source`` and every problem unless ``table`` matches."""
     problems = table_problems(name, table)
@@ -338,9 +382,11 @@ def session_problems(session: Mapping[str, Any]) -> list[str]:
             problems.append(f"key {key!r} is missing")
         elif not isinstance(session[key], json_type) or isinstance(session[key], bool):
             problems.append(f"key {key!r} has a {type(session[key]).__name__} value")
-    if session.get("schema_version") not in (None, SCHEMA_VERSION) and "schema_version" in session:
+    version = session.get("schema_version")
+    if isinstance(version, int) and version not in READABLE_VERSIONS:
         problems.append(
-            f"schema version {session['schema_version']}, this software reads {SCHEMA_VERSION}"
+            f"schema version {version}, this software reads versions "
+            f"{', '.join(map(str, READABLE_VERSIONS))}"
         )
     status = session.get("status")
     if isinstance(status, str) and status not in SESSION_STATUSES:

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from study.nav.geometry import Pose
 
-PROTOCOL_VERSION: Final = "1.4.0"
+PROTOCOL_VERSION: Final = "1.5.0"
 """The protocol this server speaks (semver); see the handshake's version rule."""
 
 MAX_FRAME_BYTES: Final = 65_536
@@ -113,8 +113,31 @@ class ClientInfo:
 
 
 @dataclass(frozen=True)
+class Presence:
+    """``presence`` (since 1.5.0): is the participant in VR, is the page or app visible.
+
+    ``in_vr`` None: a client that shows the study outside VR by design (desktop mode),
+    where only ``visible`` counts. Also carried by ``ready`` after every welcome.
+    """
+
+    in_vr: bool | None
+    visible: bool
+
+    @property
+    def present(self) -> bool:
+        """Whether the participant can see the scene: visible, and in VR unless by design not.
+
+        >>> Presence(in_vr=False, visible=True).present, Presence(None, True).present
+        (False, True)
+        """
+        return self.visible and self.in_vr is not False
+
+
+@dataclass(frozen=True)
 class Ready:
-    pass
+    presence: Presence | None = None
+    """Since 1.5.0: the participant's presence as of this (re)connect; None: an app that
+    does not report presence (the participant counts as present)."""
 
 
 @dataclass(frozen=True)
@@ -183,6 +206,7 @@ ClientMessage = (
     Hello
     | Ready
     | Heartbeat
+    | Presence
     | DemographicsAnswers
     | InstructionsDone
     | APress
@@ -208,6 +232,10 @@ def _integral(value: Any) -> Any:
     return int(value) if type(value) is float and value.is_integer() else value
 
 
+def _presence(d: Mapping[str, Any]) -> Presence:
+    return Presence(d["in_vr"], d["visible"])
+
+
 def _pose(d: Mapping[str, Any]) -> Pose:
     return Pose(float(d["x"]), float(d["y"]), float(d["yaw"]))
 
@@ -226,7 +254,11 @@ MESSAGES: Final[Mapping[str, tuple[type, Callable[[dict[str, Any]], ClientMessag
             m.get("session_secret"),
         ),
     ),
-    "ready": (Ready, lambda m: Ready()),
+    "ready": (
+        Ready,
+        lambda m: Ready(_presence(m["presence"]) if "presence" in m else None),
+    ),
+    "presence": (Presence, lambda m: _presence(m)),
     "heartbeat": (
         Heartbeat,
         lambda m: Heartbeat(float(m["t"]), None if m.get("rtt_ms") is None else float(m["rtt_ms"])),

@@ -25,7 +25,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -44,7 +44,7 @@ from study.sansio.handshake import RECONNECT_DELAYS_S
 from study.sim.errors import HeadsetRefusedError
 from study.sim.participant import SimulatedParticipant, TrialView
 
-PROTOCOL_VERSION = "1.4.0"
+PROTOCOL_VERSION = "1.5.0"
 APP_VERSION = "xvr-sim-0.1.0"
 CLIENT = {"mode": "sim", "user_agent": f"{APP_VERSION} (study.sim.headset, Python)"}
 """``hello.client`` of the virtual headset (recorded by the server)."""
@@ -85,6 +85,17 @@ class Send:
     @property
     def immediate(self) -> bool:
         return self.delay_s == 0 and self.wait_s == 0
+
+
+@dataclass(frozen=True)
+class Absence:
+    """A scripted absence: the participant leaves VR once, after ``at_step`` step replies of the
+    first attempt of ``trial_id``, and is back ``away_s`` participant seconds after the server
+    holds the trial (protocol 1.5.0, section 6 "Presence")."""
+
+    trial_id: str
+    at_step: int
+    away_s: float = 5.0
 
 
 @dataclass
@@ -135,8 +146,16 @@ class HeadsetCore:
         *,
         protocol: Protocol | None = None,
         settings: NavSettings | None = None,
+        reports_presence: bool = True,
+        absence: Absence | None = None,
     ) -> None:
         self.person = participant
+        self.reports_presence = reports_presence
+        """Whether the headset reports presence (False: as an app for protocol 1.4)."""
+        self.in_vr: bool | None = True
+        self.visible = True
+        self.absence = absence
+        self.absent_once = False
         self.protocol = protocol or load_protocol()
         self.settings = settings or self.protocol.nav
         self.session_id: str | None = None
@@ -187,6 +206,19 @@ class HeadsetCore:
             message["rtt_ms"] = round(self.stats.latencies_s[-1] * 1000.0, 3)
         return message
 
+    def presence(self) -> dict[str, Any]:
+        """The participant's presence as ``presence`` and ``ready`` report it."""
+        return {"in_vr": self.in_vr, "visible": self.visible}
+
+    def set_presence(self, *, in_vr: bool | None, visible: bool) -> list[Send]:
+        """The participant entered or left VR, or the app was hidden or shown: what to send."""
+        if (in_vr, visible) == (self.in_vr, self.visible):
+            return []
+        self.in_vr, self.visible = in_vr, visible
+        if not self.reports_presence:
+            return []
+        return [Send({"type": "presence", **self.presence()}, event=False)]
+
     def _acknowledge(self, ack: int) -> None:
         if ack > self.acked:
             self.acked = ack
@@ -233,7 +265,10 @@ class HeadsetCore:
         self._acknowledge(ack)
         resend = [Send(dict(e), event=False) for e in self.unacked]
         self.stats.resent += len(resend)
-        return [*resend, Send({"type": "ready"}, event=False)]
+        ready: dict[str, Any] = {"type": "ready"}
+        if self.reports_presence:
+            ready["presence"] = self.presence()
+        return [*resend, Send(ready, event=False)]
 
     def _on_refused(self, message: Mapping[str, Any]) -> list[Send]:
         if message.get("code") in RECONNECTABLE_REFUSALS:
@@ -320,6 +355,15 @@ class HeadsetCore:
         )
         trial.path.append(pose)
         trial.next_step += 1
+        absence = self.absence
+        if (
+            absence is not None
+            and not self.absent_once
+            and trial.key == (absence.trial_id, 1)
+            and trial.next_step == absence.at_step
+        ):
+            self.absent_once = True  # the participant leaves VR: the page sends no more states
+            return self.set_presence(in_vr=False, visible=self.visible)
         if trial.next_step >= trial.drive_steps:
             return []  # the halt follows
         return [self._state(trial, trial.dt)]
@@ -386,6 +430,10 @@ class HeadsetCore:
             self.device_id,
             message.get("reason") or "no reason",
         )
+        if message.get("reason_code") == "away" and self.absence is not None and not self.in_vr:
+            # The scripted absence ends: back in VR after away_s (counted from the hold).
+            (back,) = self.set_presence(in_vr=True, visible=self.visible)
+            return [replace(back, delay_s=self.absence.away_s)]
         return []
 
     def _on_done(self, message: Mapping[str, Any]) -> list[Send]:

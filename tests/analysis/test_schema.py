@@ -25,7 +25,7 @@ def test_empty_table_round_trips_through_parquet(name: str, tmp_path: Path) -> N
     pq.write_table(build_table(name, _empty_columns(name)), path)
     table = pq.read_table(path)
     validate_table(name, table)
-    assert table.schema.metadata[schema.VERSION_KEY] == b"1"
+    assert table.schema.metadata[schema.VERSION_KEY] == str(schema.SCHEMA_VERSION).encode()
     assert table.schema.metadata[schema.TABLE_KEY] == name.encode()
 
 
@@ -79,7 +79,7 @@ def test_problems_name_missing_column_wrong_type_null_length_and_version() -> No
     assert "column 'yaw' is missing (expected double)" in problems
     assert "column 'step' has type string, expected int64" in problems
     assert "column 'x' has 1 null values" in problems
-    assert "schema version 9, this software reads version 1" in problems
+    assert "schema version 9, this software reads versions 1, 2" in problems
     with pytest.raises(SchemaError, match=r"P001/steps\.parquet: .*'yaw' is missing"):
         validate_table("steps", bad, source="P001/steps.parquet")
 

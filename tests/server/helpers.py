@@ -236,12 +236,15 @@ def play(
     *,
     until: Callable[[dict[str, Any]], bool] | None = None,
     t0: float = 0.0,
+    presence: dict[str, Any] | None = None,
 ) -> PlayLog:
-    """Drive a sans-I/O session with the scripted headset from ``ready`` (no event loop)."""
+    """Drive a sans-I/O session with the scripted headset from ``ready`` (no event loop);
+    ``presence`` is the participant's as the ``ready`` reports it (None: not reported)."""
     from study.sansio.codec import server_validator
 
     log = PlayLog()
-    outbox = [json.dumps({"type": "ready"})]
+    ready = {"type": "ready"} if presence is None else {"type": "ready", "presence": presence}
+    outbox = [json.dumps(ready)]
     t = t0
     while outbox:
         frame = outbox.pop(0)

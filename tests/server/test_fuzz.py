@@ -85,6 +85,7 @@ TYPES = [
     "hello",
     "ready",
     "heartbeat",
+    "presence",
     "demographics",
     "instructions_done",
     "a_press",

@@ -15,11 +15,12 @@ from study.nav.worlds import random_scene
 from study.protocol import load_protocol
 from study.sansio.codec import SCHEMAS_DIR
 from study.sim.errors import HeadsetRefusedError
-from study.sim.headset import HeadsetCore, Send
+from study.sim.headset import Absence, HeadsetCore, Send
 from study.sim.participant import SimulatedParticipant, load_model
 
 PROTOCOL = load_protocol()
 SCHEMAS = SCHEMAS_DIR / "headset"
+IN_VR = {"in_vr": True, "visible": True}
 
 
 def check_schema(message: dict[str, Any]) -> None:
@@ -121,7 +122,7 @@ def test_reconnect_resends_exactly_the_unacknowledged_events() -> None:
         core.emit({"type": "instructions_done"})
     messages = sent(core, core.handle(welcome(resumed=True, ack=1)))
     assert [m.get("seq") for m in messages] == [2, 3, None]
-    assert messages[-1] == {"type": "ready"}
+    assert messages[-1] == {"type": "ready", "presence": IN_VR}
     assert core.stats.resent == 2
 
 
@@ -130,7 +131,7 @@ def test_a_restarted_server_session_restarts_the_sequence() -> None:
     sent(core, core.handle(welcome()))
     core.emit({"type": "instructions_done"})
     messages = sent(core, core.handle(welcome("demo/P007/2", resumed=False, ack=0)))
-    assert messages == [{"type": "ready"}]
+    assert messages == [{"type": "ready", "presence": IN_VR}]
     assert core.emit({"type": "instructions_done"})["seq"] == 1
 
 
@@ -208,3 +209,46 @@ def test_the_back_off_is_the_one_the_welcome_says() -> None:
     assert core.reconnect_delays_s == (0.5, 1.0, 2.0)  # a 1.3 server says none
     core.handle({**welcome(), "reconnect_delays_s": [0.25, 4.0]})
     assert core.reconnect_delays_s == (0.25, 4.0)
+
+
+def _driving(core: HeadsetCore) -> dict[str, Any]:
+    """Welcome, trial, A press and drive: the core has sent the state of step 0."""
+    sent(core, core.handle(welcome()))
+    trial = trial_message()
+    sent(core, core.handle(trial))
+    drive = {"type": "drive", "ack": 1, "trial_id": "B1-T03", "attempt": 1, "next_step": 0,
+             "pose": trial["scenario"]["start"]}  # fmt: skip
+    sent(core, core.handle(drive))
+    return trial
+
+
+def test_presence_goes_with_ready_and_on_every_change_and_not_for_an_older_app() -> None:
+    core = make_core()
+    assert sent(core, core.handle(welcome()))[-1]["presence"] == IN_VR
+    assert sent(core, core.set_presence(in_vr=False, visible=True)) == [
+        {"type": "presence", "in_vr": False, "visible": True}
+    ]
+    assert core.set_presence(in_vr=False, visible=True) == []  # no change, nothing sent
+    old = HeadsetCore(core.person, protocol=PROTOCOL, reports_presence=False)
+    assert sent(old, old.handle(welcome())) == [{"type": "ready"}]
+    assert old.set_presence(in_vr=False, visible=True) == []
+
+
+def test_a_scripted_absence_leaves_vr_mid_drive_and_comes_back_once_held() -> None:
+    person = SimulatedParticipant.create(load_model(), seed=1, number=7)
+    core = HeadsetCore(person, protocol=PROTOCOL, absence=Absence("B1-T03", at_step=4, away_s=3.0))
+    _driving(core)
+    for step in range(3):
+        assert [m["type"] for m in sent(core, core.handle(step_reply(step)))] == ["state"]
+    # after the 4th step reply the participant leaves: presence, and no further state
+    assert sent(core, core.handle(step_reply(3))) == [
+        {"type": "presence", "in_vr": False, "visible": True}
+    ]
+    paused = {"type": "paused", "ack": 5, "reason": "away", "reason_code": "away"}
+    (back,) = core.handle(paused)
+    assert back.message == {"type": "presence", "in_vr": True, "visible": True}
+    assert back.delay_s == 3.0 and not back.event
+    # the trial's next attempt is a new trial for the headset: A is pressed again
+    (press,) = sent(core, core.handle(trial_message(attempt=2)))
+    assert (press["type"], press["attempt"]) == ("a_press", 2)
+    assert core.handle(paused) == []  # the absence is scripted once

@@ -37,9 +37,18 @@ export function logLine(ev) {
       return { category: "progress", level: "info", source: "server", message: describeMilestone(ev) };
     case "takeover":
       return { category: "takeover", level: "warning", source: "headset", message: describeTakeover(ev) };
+    case "presence":
+      return { category: "connection", level: ev.present === false ? "warning" : "info", source: "headset", message: presenceWords(ev) ?? "participant back in VR" };
     default:
       return { category: ev.level === "error" ? "error" : "log", level: ev.level || "info", source: ev.source ?? "server", message: ev.message ?? "" };
   }
+}
+
+/** "participant out of VR" (or "page hidden") while the headset reports the participant away,
+ * else null; `h` is a presence event or the view's headset. */
+export function presenceWords(h) {
+  if (!h || h.present !== false) return null;
+  return h.visible === false ? "participant away: the page or app is hidden" : "participant out of VR";
 }
 
 function describeMilestone(ev) {

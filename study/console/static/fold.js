@@ -9,7 +9,7 @@ import { isTrainingTrial, trialBlock, trialNumber, trialPositions } from "./plan
 export const MAX_LOG = 20000; // a guard against a flood only: a whole session logs about 150
 
 // Kinds that are a line of the event log (phase milestones and takeovers are chosen below).
-const LOGGED_KINDS = new Set(["log", "control", "connection", "rejected", "ranking"]);
+const LOGGED_KINDS = new Set(["log", "control", "connection", "rejected", "ranking", "presence"]);
 // Phases logged when entered; trials are logged by the start of their block and their ranking.
 const MILESTONE_PHASES = new Set(["consent", "demographics", "instructions", "questionnaire", "freeform", "done", "aborted"]);
 export const FINAL_PHASES = new Set(["done", "aborted"]);
@@ -84,6 +84,9 @@ export function foldEvent(view, ev) {
       view.waitingHeadset = null; // it got a session
       view.headset = { ...view.headset, connected: Boolean(ev.connected), device_id: ev.device_id ?? view.headset.device_id };
       if (ev.connected) view.takeover = view.takeover.filter((k) => k.device_id !== ev.device_id);
+      break;
+    case "presence": // the participant left VR (or hid the page) or came back
+      view.headset = { ...view.headset, present: ev.present !== false, in_vr: ev.in_vr ?? null, visible: ev.visible ?? null };
       break;
     case "heartbeat":
       view.headset = { ...view.headset, connected: true, last_heartbeat: ev.received_at ?? null };

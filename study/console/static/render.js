@@ -5,7 +5,7 @@
 import { $, el } from "./dom.js";
 import { FINAL_PHASES } from "./fold.js";
 import { meanTauByCondition, phaseSteps, progress, stepStates, summary } from "./derive.js";
-import { logLine } from "./describe.js";
+import { logLine, presenceWords } from "./describe.js";
 import { clock, duration, fmt, stopwatch } from "./format.js";
 import { SceneView } from "./scene.js";
 
@@ -100,9 +100,10 @@ export function renderHeadset(app) {
     $("heartbeat").style.color = "";
     return;
   }
-  box.className = `status ${h.connected ? "status-ok" : "status-bad"}`;
+  const away = h.connected ? presenceWords(h) : null;
+  box.className = `status ${h.connected && !away ? "status-ok" : "status-bad"}`;
   const device = h.device_id ? ` (${h.device_id})` : "";
-  $("headset-text").textContent = h.connected ? `headset connected${device}` : "headset not connected";
+  $("headset-text").textContent = h.connected ? `headset connected${device}${away ? ` · ${away}` : ""}` : "headset not connected";
   $("latency").textContent = `RTT ${h.latency_ms != null ? `${fmt(h.latency_ms, 1)} ms` : "–"}`;
   renderHeartbeat(app);
 }

@@ -25,6 +25,7 @@ from study.sansio.records import (
 )
 from study.sansio.session.messages import describe, phase_messages, trial_keys, without_type
 from study.sansio.session.state import (
+    AWAY_TEXT,
     EXPECTED,
     Effects,
     Message,
@@ -153,7 +154,12 @@ def enter_item(
     if isinstance(planned, PlannedTrial):
         phase = Phase.TRIAL_READY
         attempt = state.next_attempts.get(planned.trial_id, 1)
-        trial = TrialProgress(attempt=attempt, t_shown=t, pose=planned.scenario.scene.start)
+        trial = TrialProgress(
+            attempt=attempt,
+            t_shown=t,
+            pose=planned.scenario.scene.start,
+            presence=() if state.presence is None else ((t, state.present),),
+        )
         records = (BeginTrial(trial_keys(planned, attempt), t),)
     elif isinstance(planned, PlannedQuestionnaire):
         phase = Phase.QUESTIONNAIRE
@@ -166,9 +172,22 @@ def enter_item(
     new_state = replace(
         state, phase=phase, item=item, trial=trial, paused_from=None, pause_reason=None
     )
+    if trial is not None and state.waits_for_participant:
+        new_state = away_pause(new_state)
     where = describe(ctx, new_state)
     event = EventRecord("server", "phase", where, t=t)
     messages = phase_messages(ctx, new_state)
     # The console draws the scenario the headset is shown (study.console).
     shown = tuple({"kind": "trial", **without_type(m)} for m in messages if m["type"] == "trial")
     return new_state, Effects(messages, (*records, event), ({"kind": "phase", **where}, *shown))
+
+
+def away_pause(state: SessionState) -> SessionState:
+    """The trial in ``state`` held until the participant is back (``paused``, code ``away``)."""
+    return replace(
+        state,
+        phase=Phase.PAUSED,
+        paused_from=state.phase,
+        pause_reason=AWAY_TEXT,
+        pause_code="away",
+    )

@@ -10,12 +10,13 @@ from dataclasses import replace
 
 from study.sansio.controls import NEEDS_REASON, ControlAction
 from study.sansio.records import (
-    EndTrial,
     EventRecord,
     FinishSession,
 )
+from study.sansio.session.attempts import end_attempt
 from study.sansio.session.core import enter, finish, report_rejections
 from study.sansio.session.messages import current_trial, describe, phase_messages
+from study.sansio.session.presence import hold_for_absence
 from study.sansio.session.state import (
     TRIAL_PHASES,
     Control,
@@ -68,7 +69,7 @@ def control_transition(ctx: SessionContext, state: SessionState, control: Contro
         )
     if action is ControlAction.CONSENT and state.consent_confirmed:
         return refuse("wrong_state", "consent is already confirmed for this session")
-    if action is ControlAction.PAUSE and state.phase is Phase.PAUSED:
+    if action is ControlAction.PAUSE and state.phase is Phase.PAUSED and state.pause_code != "away":
         return refuse(
             "wrong_state", "cannot pause in phase 'paused': the session is already paused"
         )
@@ -101,7 +102,7 @@ def control_transition(ctx: SessionContext, state: SessionState, control: Contro
         new_state = replace(
             state,
             phase=Phase.PAUSED,
-            paused_from=state.phase,
+            paused_from=effective,
             pause_reason=control.reason,
             pause_code=control.reason_code,
         )
@@ -114,10 +115,22 @@ def control_transition(ctx: SessionContext, state: SessionState, control: Contro
         )
     if action is ControlAction.RESUME:
         assert state.paused_from is not None
-        new_state = replace(state, phase=state.paused_from, paused_from=None, pause_reason=None)
+        # Resuming a session held for the participant's absence runs it on while they are
+        # away (a headset whose presence sensing fails); what they saw is still recorded.
+        new_state = replace(
+            state,
+            phase=state.paused_from,
+            paused_from=None,
+            pause_reason=None,
+            presence_override=state.presence_override or state.pause_code == "away",
+        )
+        new_state, held = hold_for_absence(ctx, new_state, t)
+        if held.messages:
+            return finish(new_state, log + held)
         return finish(
             new_state,
             log
+            + held
             + Effects(
                 phase_messages(ctx, new_state), (), ({"kind": "phase", **describe(ctx, new_state)},)
             ),
@@ -130,6 +143,7 @@ def control_transition(ctx: SessionContext, state: SessionState, control: Contro
             ControlAction.SKIP: "skipped",
             ControlAction.ABORT: "aborted",
         }[action],
+        t,
     )
     if action is ControlAction.ABORT:
         state, counts = report_rejections(state, t)
@@ -150,22 +164,3 @@ def control_transition(ctx: SessionContext, state: SessionState, control: Contro
         return finish(new_state, log + ended + effects)
     new_state, effects = enter(ctx, state, state.item + 1, t)
     return finish(new_state, log + ended + effects)
-
-
-def end_attempt(ctx: SessionContext, state: SessionState, status: str) -> Effects:
-    """Record the attempt in progress (if any) with ``status`` and whatever it reached."""
-    effective = state.paused_from if state.phase is Phase.PAUSED else state.phase
-    if effective not in TRIAL_PHASES:
-        return Effects()
-    _, progress = current_trial(ctx, state)
-    outcome = {
-        "status": status,
-        "revisions": 0,
-        "importance": list(progress.importance)
-        if progress.t_drive_end is not None and progress.importance
-        else None,
-        "t_shown": progress.t_shown,
-        "t_start": progress.t_start,
-        "t_drive_end": progress.t_drive_end,
-    }
-    return Effects(records=(EndTrial(outcome, progress.steps),))

@@ -41,6 +41,7 @@ from study.sansio.records import (
     Record,
     TrialTime,
 )
+from study.sansio.session.attempts import seen_fractions
 from study.sansio.session.core import enter
 from study.sansio.session.messages import (
     current_trial,
@@ -259,6 +260,7 @@ def _on_state(
         t_drive_end=t_drive_end,
         last_reply=(message.seq, replies),
         world=world,
+        steps_seen=progress.steps_seen + state.present,
     )
     new_state = replace(state, phase=phase, trial=progress)
     notices: tuple[Message, ...] = (notice,)
@@ -314,6 +316,7 @@ def _on_ranking(
         "t_hold_end": t_hold_end,
         "t_confirmed": t,
         "response_time_s": t - t_hold_end,
+        **seen_fractions(ctx, progress, t),
     }
     detail = {
         "trial_id": planned.trial_id,

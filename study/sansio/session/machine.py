@@ -42,6 +42,7 @@ from study.sansio.codec import (
     ErrorCode,
     Heartbeat,
     Hello,
+    Presence,
     ProtocolViolation,
     Ready,
     StateReport,
@@ -56,6 +57,7 @@ from study.sansio.session.core import duplicate, enter, finish, reject, wrong_st
 from study.sansio.session.experimenter import control_transition
 from study.sansio.session.headset import HANDLERS
 from study.sansio.session.messages import describe, outline, phase_messages
+from study.sansio.session.presence import on_presence
 from study.sansio.session.state import (
     Control,
     Effects,
@@ -130,7 +132,11 @@ def transition(ctx: SessionContext, state: SessionState, event: SessionEvent) ->
             state.fingerprints[message.seq] = b""
         return reject(state, message, t)
     if isinstance(message, Ready):
-        return finish(state, Effects(phase_messages(ctx, state)))
+        state, effects = on_presence(ctx, state, message.presence, t)
+        return finish(state, Effects(phase_messages(ctx, state), effects.records, effects.notices))
+    if isinstance(message, Presence):
+        state, effects = on_presence(ctx, state, message, t)
+        return finish(state, effects if effects.messages else effects + Effects(({"type": "ack"},)))
     if isinstance(message, Heartbeat):
         ack = {"type": "heartbeat_ack", "t": message.t, "server_t": t}
         notice: dict[str, Any] = {"kind": "heartbeat"}

@@ -20,6 +20,7 @@ from study.nav.world import World
 from study.protocol import Protocol
 from study.sansio.codec import (
     ClientMessage,
+    Presence,
     ProtocolViolation,
 )
 from study.sansio.controls import ControlAction
@@ -36,8 +37,11 @@ ABORTED_TEXT = "the experimenter has ended the session; thank you for taking par
 name the participant's state or a test) stays in the event log and the console."""
 
 
-PAUSE_CODES = ("consent", "experimenter", "disk_full", "takeover")
-"""``paused.reason_code`` values (protocol 1.3.0): why the session is held."""
+PAUSE_CODES = ("consent", "experimenter", "disk_full", "takeover", "away")
+"""``paused.reason_code`` values (protocol 1.3.0; ``away`` since 1.5.0): why the session is held."""
+
+AWAY_TEXT = "the participant is out of VR or the page is hidden: the trial starts again on return"
+"""The ``paused`` reason (``reason_code`` ``away``) while the session waits for the participant."""
 
 
 Message = dict[str, Any]
@@ -136,6 +140,11 @@ class TrialProgress:
     """The seq of the last state and the messages that answered it (resent on a duplicate)."""
     world: World | None = None
     """The trial's scene under the server's lidar (built at the first state)."""
+    steps_seen: int = 0
+    """Steps answered while the participant was present (all of them without presence reports)."""
+    presence: tuple[tuple[float, bool], ...] = ()
+    """``(t, present)`` when the attempt was shown and at every change since; empty when the
+    headset reports no presence (what the participant saw is then unknown)."""
 
 
 @dataclass(frozen=True)
@@ -159,11 +168,27 @@ class SessionState:
     :data:`REJECTIONS_LOGGED_PER_CODE`)."""
     rejected_reported: Mapping[str, int] = field(default_factory=dict)
     """``rejected`` as of the last ``rejected_counts`` event."""
+    presence: Presence | None = None
+    """The headset's last presence report (protocol 1.5.0); None: it reports none, and the
+    participant counts as present."""
+    presence_override: bool = False
+    """The experimenter resumed a session held for the participant's absence: it runs on
+    while they are away, until the headset reports them present again."""
     fingerprints: dict[int, bytes] = field(default_factory=dict, repr=False, compare=False)
     """Per processed seq, a digest of the event (``b""`` for a rejected frame): how a resend
     is told from another event under the same seq. Append-only and shared by the states of a
     session (copying it per event would cost O(n)); an entry above ``last_seq`` is one rolled
     back and is overwritten when that seq is processed again."""
+
+    @property
+    def present(self) -> bool:
+        """Whether the participant sees the scene (True while the headset reports nothing)."""
+        return self.presence is None or self.presence.present
+
+    @property
+    def waits_for_participant(self) -> bool:
+        """Whether a drive, a hold or an A press must wait for the participant's return."""
+        return not self.present and not self.presence_override
 
 
 @dataclass(frozen=True)

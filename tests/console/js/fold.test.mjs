@@ -4,7 +4,7 @@ import { test } from "node:test";
 import assert from "node:assert/strict";
 import { emptyView, foldEvent, foldSnapshot } from "../../../study/console/static/fold.js";
 import { meanTauByCondition, progress, stepStates, summary } from "../../../study/console/static/derive.js";
-import { logLine, statusWords } from "../../../study/console/static/describe.js";
+import { logLine, presenceWords, statusWords } from "../../../study/console/static/describe.js";
 import { trialPositions } from "../../../study/console/static/plan.js";
 
 const CONTROLS = { actions: ["pause", "resume", "repeat", "skip", "abort", "note", "consent", "allow_takeover"],
@@ -224,4 +224,20 @@ test("recorded states read as words", () => {
   assert.equal(statusWords("in_progress"), "in progress");
   assert.equal(statusWords(null), "nothing");
   assert.equal(statusWords("in progress"), "in progress");
+});
+
+test("the participant out of VR shows on the headset and in the log, and back again", () => {
+  const events = [at(0, "session", OUTLINE), at(1, "connection", { connected: true, device_id: "quest-a" }),
+    at(2, "phase", { phase: "driving", trial_id: "T1", attempt: 1, block: 0 })];
+  const away = at(3, "presence", { present: false, in_vr: false, visible: true, reported: true, phase: "driving", trial_id: "T1", attempt: 1 });
+  const view = fold([...events, away]);
+  assert.equal(view.headset.present, false);
+  assert.equal(presenceWords(view.headset), "participant out of VR");
+  assert.deepEqual(logLine(view.log.at(-1)), { category: "connection", level: "warning", source: "headset", message: "participant out of VR" });
+  const hidden = { ...away, in_vr: null, visible: false };
+  assert.equal(presenceWords(fold([...events, hidden]).headset), "participant away: the page or app is hidden");
+  const back = fold([...events, away, at(9, "presence", { present: true, in_vr: true, visible: true, reported: true, phase: "trial_ready" })]);
+  assert.equal(presenceWords(back.headset), null);
+  assert.equal(logLine(back.log.at(-1)).message, "participant back in VR");
+  assert.equal(presenceWords(fold(events).headset), null); // a headset that reports nothing: present
 });
