@@ -1,7 +1,9 @@
 """The session as a state machine (sans-I/O): see :mod:`study.sansio.session.machine`.
 
 Modules: ``state`` (types), ``messages`` (what is sent), ``core`` (acks, errors, plan
-items), ``headset`` (the headset's events), ``experimenter`` (the console's actions),
+items), ``attempts`` (how an attempt ends, what was seen of it), ``headset`` (the
+headset's events), ``presence`` (the participant away and back), ``experimenter`` (the
+console's actions),
 ``machine`` (:func:`transition`, :class:`Session`).
 """
 
