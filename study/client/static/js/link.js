@@ -5,9 +5,16 @@
 
 export const PROTOCOL_VERSION = '1.5.0';
 /** The older protocols the app greets an older server with, newest first (1.2: no `client`). */
-export const OLDER_PROTOCOL_VERSIONS = ['1.3.0', '1.2.0'];
+export const OLDER_PROTOCOL_VERSIONS = ['1.4.0', '1.3.0', '1.2.0'];
 export const FALLBACK_PROTOCOL_VERSION = OLDER_PROTOCOL_VERSIONS.at(-1);
 export const APP_VERSION = 'xvr-web-0.1.0';
+
+/** Whether protocol `version` ("MAJOR.MINOR.PATCH") is `since` or newer (same MAJOR). */
+export function speaks(version, since) {
+  const [major, minor] = String(version).split('.').map(Number);
+  const [sinceMajor, sinceMinor] = since.split('.').map(Number);
+  return major === sinceMajor && minor >= sinceMinor;
+}
 // The server says its back-off and silence rule in the welcome (since 1.4.0); these are
 // the protocol's values for the first connection and for a 1.3 server, which sends neither.
 export const DEFAULT_RECONNECT_DELAYS_S = [0.5, 1.0, 2.0];
@@ -76,7 +83,7 @@ export class Link {
       hello.client = { mode: this.o.mode, user_agent: String(this.o.userAgent).slice(0, 256) };
     }
     // since 1.4.0; an older server would refuse the field
-    if (this.version === PROTOCOL_VERSION) hello.session_secret = this.o.sessionSecret?.() ?? null;
+    if (speaks(this.version, '1.4.0')) hello.session_secret = this.o.sessionSecret?.() ?? null;
     return hello;
   }
 
@@ -114,8 +121,8 @@ export class Link {
     }
     if (message.type === 'refused') {
       this.refusal = message;
-      // An older server: greet it once more in the next older protocol (a 1.3 server
-      // refuses 1.4; a 1.2 server refuses the `client` field, or 1.3 itself).
+      // An older server: greet it once more in the next older protocol (a 1.4 server
+      // refuses 1.5, a 1.3 server 1.4; a 1.2 server refuses the `client` field, or 1.3 itself).
       let older = null;
       const chain = [PROTOCOL_VERSION, ...OLDER_PROTOCOL_VERSIONS];
       if (message.code === 'version_mismatch') older = chain[chain.indexOf(this.version) + 1] ?? null;
