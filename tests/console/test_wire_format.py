@@ -46,6 +46,7 @@ SESSION_KINDS = frozenset(
         "ranking",
         "questionnaire",
         "form",
+        "presence",
         "rejected",
         "control",
         "connection",
