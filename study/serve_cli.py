@@ -226,127 +226,136 @@ def run(args: argparse.Namespace) -> int:
     # Before anything is read or loaded: the port, and the study's owner (one process at a time).
     check_port(args.host, args.port, args.data_dir)
     lock = StudyLock.acquire(args.data_dir, study, host=args.host, port=args.port)
-    participant: int | None = None
-    source = (
-        "next in the order ledger (--participant next)"
-        if from_ledger
-        else "--participant on the command line"
-    )
-    skipped = None
-    if from_ledger:  # the console's rule: an interrupted session is resumed or aborted first
-        check_next(ledger.state(), study, args.skip_interrupted)
-        skipped = skip_note(ledger.state(), args.skip_interrupted)
-        source += "" if skipped is None else f"; {skipped}"
-    if args.participant is not None:
-        participant = (
-            ledger.state().next_participant()
+    # Released however this ends: a serve refused in-process (a test, a script) must not
+    # leave the study busy for the next start (a process that exits frees it anyway).
+    try:
+        participant: int | None = None
+        source = (
+            "next in the order ledger (--participant next)"
             if from_ledger
-            else parse_participant(args.participant)
+            else "--participant on the command line"
         )
-        # Refused before the policy loads; SessionLobby.start asks the same again when it starts.
-        early = candidate(
-            study,
-            ledger.state(),
-            participant,
-            lambda n: recorded_status(args.data_dir, study, n),
-            resume=args.resume,
-        )
-        if early.problem is not None:
-            raise_usage(early.problem)
+        skipped = None
+        if from_ledger:  # the console's rule: an interrupted session is resumed or aborted first
+            check_next(ledger.state(), study, args.skip_interrupted)
+            skipped = skip_note(ledger.state(), args.skip_interrupted)
+            source += "" if skipped is None else f"; {skipped}"
+        if args.participant is not None:
+            participant = (
+                ledger.state().next_participant()
+                if from_ledger
+                else parse_participant(args.participant)
+            )
+            # Refused before the policy loads; SessionLobby.start asks the same again at start.
+            early = candidate(
+                study,
+                ledger.state(),
+                participant,
+                lambda n: recorded_status(args.data_dir, study, n),
+                resume=args.resume,
+            )
+            if early.problem is not None:
+                raise_usage(early.problem)
 
-    clock_speed = check_clock_speed(args.clock_speed)
-    if clock_speed != 1.0:
-        print(
-            f"xvr serve: clock speed {clock_speed:g}: the robot and the hold run {clock_speed:g} x "
-            "real time (a test or pilot, recorded; not for a real study)",
-            flush=True,
-        )
-
-    async def serve() -> int:
-        # One way in: the console's Start and --participant both go through SessionLobby.start.
-        inputs = replace(load_inputs(study, **inputs_from), clock_speed=clock_speed)
-        console_token = kept_console_token(args.cert_dir or data_root.certificates())
-        server = await start_lobby_server(
-            inputs,
-            data_dir=args.data_dir,
-            ledger_path=ledger_path,
-            study_lock=lock,
-            console=add_console_routes,
-            client=add_client_routes,
-            console_token=console_token.token,
-            **network,
-        )
-        lobby = server.hub.lobby
-        assert lobby is not None  # start_lobby_server gives the hub its lobby
-        try:
-            if participant is not None:
-                started = await lobby.start(
-                    study,
-                    str(participant),
-                    resume=args.resume,
-                    source=source,
-                    by="server",
-                    ledger_reason=skipped,
-                )
-        except BaseException:
-            await server.stop()
-            raise
-        if participant is None:
-            print(f"xvr serve: study {study}; no session yet", flush=True)
-            proposal = lobby.describe()["proposal"]
+        clock_speed = check_clock_speed(args.clock_speed)
+        if clock_speed != 1.0:
             print(
-                f"  choose the participant in the console (proposed: {proposal['participant']}, "
-                f"{proposal['source']})"
-                if "participant" in proposal
-                else f"  the console cannot propose a participant: {proposal['problem']}",
+                f"xvr serve: clock speed {clock_speed:g}: the robot and the hold run "
+                f"{clock_speed:g} x real time (a test or pilot, recorded; not for a real study)",
                 flush=True,
             )
-            for waiting in proposal.get("interrupted", []):
+
+        async def serve() -> int:
+            # One way in: the console's Start and --participant both go through SessionLobby.start.
+            inputs = replace(load_inputs(study, **inputs_from), clock_speed=clock_speed)
+            console_token = kept_console_token(args.cert_dir or data_root.certificates())
+            server = await start_lobby_server(
+                inputs,
+                data_dir=args.data_dir,
+                ledger_path=ledger_path,
+                study_lock=lock,
+                console=add_console_routes,
+                client=add_client_routes,
+                console_token=console_token.token,
+                **network,
+            )
+            lobby = server.hub.lobby
+            assert lobby is not None  # start_lobby_server gives the hub its lobby
+            try:
+                if participant is not None:
+                    started = await lobby.start(
+                        study,
+                        str(participant),
+                        resume=args.resume,
+                        source=source,
+                        by="server",
+                        ledger_reason=skipped,
+                    )
+            except BaseException:
+                await server.stop()
+                raise
+            if participant is None:
+                print(f"xvr serve: study {study}; no session yet", flush=True)
+                proposal = lobby.describe()["proposal"]
                 print(
-                    f"  interrupted: {waiting['participant']} ({waiting['trials_done']} of "
-                    f"{waiting['trials_total']} trials recorded): Resume or Abort it in the "
-                    "console",
+                    f"  choose the participant in the console (proposed: "
+                    f"{proposal['participant']}, {proposal['source']})"
+                    if "participant" in proposal
+                    else f"  the console cannot propose a participant: {proposal['problem']}",
                     flush=True,
                 )
-        else:
-            if started["moved_aside"] is not None:
+                for waiting in proposal.get("interrupted", []):
+                    print(
+                        f"  interrupted: {waiting['participant']} ({waiting['trials_done']} of "
+                        f"{waiting['trials_total']} trials recorded): Resume or Abort it in the "
+                        "console",
+                        flush=True,
+                    )
+            else:
+                if started["moved_aside"] is not None:
+                    print(
+                        f"xvr serve: the aborted session of this number moved to "
+                        f"{started['moved_aside']}",
+                        flush=True,
+                    )
+                runtime = server.runtimes[0]
+                print(f"xvr serve: study {study}, participant {runtime.participant}", flush=True)
                 print(
-                    f"xvr serve: the aborted session of this number moved to "
-                    f"{started['moved_aside']}",
-                    flush=True,
+                    f"  block order: {', '.join(runtime.session.ctx.plan.block_order)}", flush=True
                 )
-            runtime = server.runtimes[0]
-            print(f"xvr serve: study {study}, participant {runtime.participant}", flush=True)
-            print(f"  block order: {', '.join(runtime.session.ctx.plan.block_order)}", flush=True)
-        print_addresses(server, args.host, certificate, adb=args.adb, console_token=console_token)
-        # A second xvr serve of this study names this console, as printed, in its refusal.
-        lock.update(port=server.port or 0, console=console_address(server, args.host))
-        if token.path is not None:
-            made = "a new one, " if token.created else ""
-            say(f"  pairing token kept in {token.path} ({made}reused at every start; "
-                "--new-token makes a new one)")  # fmt: skip
-        stop = asyncio.Event()
-        loop = asyncio.get_running_loop()
-        loop.add_signal_handler(signal.SIGTERM, stop.set)
-        waiters: list[asyncio.Future[Any]] = [asyncio.ensure_future(stop.wait())]
-        if adb is not None:
-            from study.client import CLIENT_PATH
-            from study.server.adb import AdbReverser
+            print_addresses(
+                server, args.host, certificate, adb=args.adb, console_token=console_token
+            )
+            # A second xvr serve of this study names this console, as printed, in its refusal.
+            lock.update(port=server.port or 0, console=console_address(server, args.host))
+            if token.path is not None:
+                made = "a new one, " if token.created else ""
+                say(f"  pairing token kept in {token.path} ({made}reused at every start; "
+                    "--new-token makes a new one)")  # fmt: skip
+            stop = asyncio.Event()
+            loop = asyncio.get_running_loop()
+            loop.add_signal_handler(signal.SIGTERM, stop.set)
+            waiters: list[asyncio.Future[Any]] = [asyncio.ensure_future(stop.wait())]
+            if adb is not None:
+                from study.client import CLIENT_PATH
+                from study.server.adb import AdbReverser
 
-            page = f"{server.origin_for('localhost')}{CLIENT_PATH}?token={server.token}"
-            reverser = AdbReverser(adb, server.port or 0, page, lambda m: say(f"adb: {m}"))
-            waiters.append(asyncio.ensure_future(reverser.run()))
-        if args.exit_when_done:
-            waiters.append(asyncio.ensure_future(server.wait_done()))
-        try:
-            await asyncio.wait(waiters, return_when=asyncio.FIRST_COMPLETED)
-        finally:
-            for waiter in waiters:
-                waiter.cancel()
-            await server.stop()
-        return 0
+                page = f"{server.origin_for('localhost')}{CLIENT_PATH}?token={server.token}"
+                reverser = AdbReverser(adb, server.port or 0, page, lambda m: say(f"adb: {m}"))
+                waiters.append(asyncio.ensure_future(reverser.run()))
+            if args.exit_when_done:
+                waiters.append(asyncio.ensure_future(server.wait_done()))
+            try:
+                await asyncio.wait(waiters, return_when=asyncio.FIRST_COMPLETED)
+            finally:
+                for waiter in waiters:
+                    waiter.cancel()
+                await server.stop()
+            return 0
 
-    return asyncio.run(serve())
+        return asyncio.run(serve())
+    finally:
+        lock.release()
 
 
 def pairing_token(args: argparse.Namespace, study: str) -> KeptToken:

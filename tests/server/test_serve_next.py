@@ -12,16 +12,14 @@ import pytest
 
 from study.cli import main
 from study.design.ledger import Ledger
+from study.server.ownership import live_holder
 
 
 def serve_next(tmp_path: Path, *extra: str) -> list[str]:
-    """Each call with a data folder of its own: a refused serve in this process keeps its
-    study lock until the process ends (a command line exits at once)."""
-    raw = tmp_path / f"raw{len(list(tmp_path.glob('raw*')))}"
-    raw.mkdir()
+    """One data folder for every call: a refused serve releases the study's lock."""
     return [
         "serve", "--study", "day1", "--participant", "next", "--port", "0",
-        "--data-dir", str(raw), "--ledger", str(tmp_path / "day1.jsonl"),
+        "--data-dir", str(tmp_path / "raw"), "--ledger", str(tmp_path / "day1.jsonl"),
         "--policy", str(tmp_path / "no-policy"), *extra,
     ]  # fmt: skip
 
@@ -59,3 +57,20 @@ def test_skip_interrupted_is_for_next_only(
     argv[argv.index("next")] = "4"
     assert main(argv) == 2
     assert "--skip-interrupted applies to --participant next only" in capsys.readouterr().err
+
+
+def test_a_refused_serve_frees_the_study_for_the_next_start_in_this_process(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Refused after it took the study's lock (the interrupted check, the loading): the
+    lock is released, so a script or test that starts again is not told the study is busy."""
+    Ledger(tmp_path / "day1.jsonl").assign(1)
+    for _ in range(2):
+        assert main(serve_next(tmp_path)) == 2
+        error = capsys.readouterr().err
+        assert "still in progress" in error and "already served" not in error
+    assert main(serve_next(tmp_path, "--skip-interrupted", "P001 returns at 3 pm")) == 2
+    assert "policy" in capsys.readouterr().err  # refused at the loading, after the lock
+    assert main(serve_next(tmp_path)) == 2
+    assert "already served" not in capsys.readouterr().err
+    assert live_holder(tmp_path / "raw", "day1") is None
