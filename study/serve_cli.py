@@ -180,9 +180,14 @@ def run(args: argparse.Namespace) -> int:
     from study.server.lobby import candidate, check_study_name, order_count, recorded_status
     from study.server.ownership import StudyLock
     from study.server.pairing import kept_console_token
+    from study.server.status_line import StatusLine, StatusLogHandler, follow
 
+    # Log records go above the status line (which headset waits), on stderr.
+    status = StatusLine(sys.stderr)
     logging.basicConfig(
-        level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
+        level=logging.INFO,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+        handlers=[StatusLogHandler(status)],
     )
     files = raise_file_limit()
     if files.after != files.before:
@@ -341,14 +346,18 @@ def run(args: argparse.Namespace) -> int:
                 from study.server.adb import AdbReverser
 
                 page = f"{server.origin_for('localhost')}{CLIENT_PATH}?token={server.token}"
-                reverser = AdbReverser(adb, server.port or 0, page, lambda m: say(f"adb: {m}"))
+                reverser = AdbReverser(
+                    adb, server.port or 0, page, lambda m: status.above(f"  adb: {m}")
+                )
                 waiters.append(asyncio.ensure_future(reverser.run()))
             if args.exit_when_done:
                 waiters.append(asyncio.ensure_future(server.wait_done()))
+            # After the start-up lines: from now on the terminal's last line is the status.
+            following = asyncio.ensure_future(follow(server.hub, status))
             try:
                 await asyncio.wait(waiters, return_when=asyncio.FIRST_COMPLETED)
             finally:
-                for waiter in waiters:
+                for waiter in [*waiters, following]:
                     waiter.cancel()
                 await server.stop()
             return 0

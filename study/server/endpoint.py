@@ -38,6 +38,9 @@ from study.server.runtime import SessionRuntime
 
 log = logging.getLogger("study.server")
 
+WAITING_REFUSALS = frozenset({RefusalCode.NOT_STARTED, RefusalCode.DEVICE_BUSY})
+"""Refusals of a headset that waits for the experimenter (a start, Allow) and knocks again."""
+
 FRAME_QUEUE = 256
 """Frames of one connection read but not yet processed; beyond it reading waits."""
 
@@ -87,8 +90,10 @@ class HeadsetEndpoint:
         await ws.prepare(request)
         connection_id = f"c{next(self._ids)}"
         clog = ConnectionLog(log, {"connection_id": connection_id})
-        clog.info("connected from %s", request.remote)
-        runtime = await self._handshake(ws, clog, connection_id)
+        # Per connection at DEBUG: a waiting headset connects every few seconds (xvr serve's
+        # status line shows it); the hello and the refusals name the peer.
+        clog.debug("connected from %s", request.remote)
+        runtime = await self._handshake(ws, clog, connection_id, request.remote)
         if runtime is None:
             return ws
         edge.settle(request)  # a paired headset: no longer counted against the idle caps
@@ -109,8 +114,9 @@ class HeadsetEndpoint:
         refusal: Refusal,
         *,
         level: int = logging.WARNING,
+        remote: str | None = None,
     ) -> None:
-        clog.log(level, "refused: %s (%s)", refusal.code.value, refusal.reason)
+        clog.log(level, "refused %s: %s (%s)", remote, refusal.code.value, refusal.reason)
         await ws.send_str(encode(refusal.message.wire()))
         await ws.close(code=refusal.code.close_code, message=refusal.code.value.encode())
 
@@ -119,12 +125,13 @@ class HeadsetEndpoint:
         ws: web.WebSocketResponse,
         clog: ConnectionLog,
         connection_id: str,
+        remote: str | None = None,
     ) -> SessionRuntime | None:
         try:
             frame = await ws.receive(timeout=self.config.timeout_s)
         except TimeoutError:
             refusal = Refusal(RefusalCode.TIMEOUT, "no hello within the timeout")
-            await self._refuse(ws, clog, refusal)
+            await self._refuse(ws, clog, refusal, remote=remote)
             return None
         if frame.type is not WSMsgType.TEXT:
             if frame.type in (
@@ -135,11 +142,11 @@ class HeadsetEndpoint:
             ):
                 return None
             refusal = Refusal(RefusalCode.HELLO_REQUIRED, "the first frame must be a text hello")
-            await self._refuse(ws, clog, refusal)
+            await self._refuse(ws, clog, refusal, remote=remote)
             return None
         hello = read_hello(self.codec.decode(frame.data), announced_protocol_version(frame.data))
         if isinstance(hello, Refusal):
-            await self._refuse(ws, clog, hello)
+            await self._refuse(ws, clog, hello, remote=remote)
             return None
         decision = accept(
             hello,
@@ -150,15 +157,18 @@ class HeadsetEndpoint:
             waiting_for_console=self.sessions_from_console,
         )
         if isinstance(decision, Refusal):
-            early = decision.code is RefusalCode.NOT_STARTED  # expected: the console shows it
-            if early:
+            if decision.code is RefusalCode.NOT_STARTED:  # expected: the console shows it
                 self.hub.publish(
                     {"kind": "headset_waiting", "participant": None, "device_id": hello.device_id}
                 )
             knocked = self.runtimes.get(decision.participant or "")
             if decision.knock is not None and knocked is not None:
                 await knocked.note_knock(decision.knock)
-            await self._refuse(ws, clog, decision, level=logging.INFO if early else logging.WARNING)
+            # A headset waiting for a start or for Allow knocks every few seconds: the console
+            # and xvr serve's status line show it, the log only at DEBUG.
+            waits = decision.code in WAITING_REFUSALS
+            level = logging.DEBUG if waits else logging.WARNING
+            await self._refuse(ws, clog, decision, level=level, remote=remote)
             return None
         runtime = self.runtimes[decision.participant]
         old, old_id = self._hand_over(runtime, ws, connection_id, decision)
@@ -170,8 +180,9 @@ class HeadsetEndpoint:
                 await old.close(code=RefusalCode.REPLACED.close_code, message=b"replaced")
         await ws.send_str(encode(decision.welcome.wire()))
         clog.info(
-            "hello from %s (app %s): participant %s, %s",
+            "hello from %s at %s (app %s): participant %s, %s",
             hello.device_id,
+            remote,
             hello.app_version,
             runtime.participant,
             "resumed" if decision.resumed else "new link",

@@ -118,14 +118,17 @@ def test_serve_adb_without_adb_exits_with_the_reason(tmp_path: Path) -> None:
 
 
 def serve_until_console_line(tmp_path: Path, env: dict[str, str], *extra: str) -> list[str]:
-    """Start ``xvr serve`` (console chooses the participant), read its start-up lines, stop it."""
+    """Start ``xvr serve`` (console chooses the participant), read its start-up lines, stop it.
+
+    Both streams, as a terminal shows them: the addresses go to stdout, the adb watcher's
+    lines to stderr with the log records (above the status line)."""
     command = [
         sys.executable, "-m", "study.cli", "serve", "--port", "0", "--token", "adb-pairing-token",
         "--data-dir", str(tmp_path / "raw"), "--ledger", str(tmp_path / "ledger.jsonl"),
         "--cert-dir", str(tmp_path / "certs"), *extra,
     ]  # fmt: skip
     process = subprocess.Popen(
-        command, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        command, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
     )
     lines: list[str] = []
     try:
@@ -135,7 +138,7 @@ def serve_until_console_line(tmp_path: Path, env: dict[str, str], *extra: str) -
             if line.strip().startswith("adb: headset"):  # the watcher's first word on the headset
                 break
         else:
-            raise AssertionError(f"stopped early: {lines}; {process.stderr.read()}")  # type: ignore[union-attr]
+            raise AssertionError(f"stopped early: {lines}")
     finally:
         process.terminate()
         process.wait(timeout=60)
