@@ -56,6 +56,16 @@ def add_parser(subparsers: Any) -> None:
         "--port", type=port_number, default=8765, help="port, 1-65535 (0: any free port)"
     )
     parser.add_argument(
+        "--allow-host",
+        action="append",
+        type=allowed_host,
+        default=[],
+        metavar="NAME",
+        help="a DNS name of this computer the OS does not know (the lab's DNS, a hosts entry "
+        "on the headset) that page, console and socket answer to; repeat for more "
+        "(default: none beyond loopback, --host and this computer's own names and addresses)",
+    )
+    parser.add_argument(
         "--resume", action="store_true", help="continue a recorded session after its last trial"
     )
     parser.add_argument(
@@ -152,6 +162,16 @@ def port_number(text: str) -> int:
     return port
 
 
+def allowed_host(text: str) -> str:
+    """``--allow-host``, checked as it is parsed: one DNS name (or address), lower case."""
+    from study.server.hosts import allowed_host_problem, host_name
+
+    problem = allowed_host_problem(text)
+    if problem is not None:
+        raise argparse.ArgumentTypeError(problem)
+    return host_name(text)
+
+
 def run(args: argparse.Namespace) -> int:
     args.data_dir = args.data_dir or data_root.raw()
     # The first line comes before the imports and the loading: seconds on a busy machine.
@@ -222,6 +242,7 @@ def run(args: argparse.Namespace) -> int:
         "port": args.port,
         "token": token.token,
         "ssl_context": None if certificate is None else certificate.ssl_context(),
+        "allowed_hosts": tuple(args.allow_host),
     }
     if args.participant is None and args.resume:
         raise_usage("--resume needs --participant: say whose session to continue")
@@ -331,6 +352,11 @@ def run(args: argparse.Namespace) -> int:
             print_addresses(
                 server, args.host, certificate, adb=args.adb, console_token=console_token
             )
+            for name in args.allow_host:
+                from study.client import CLIENT_PATH
+
+                say(f"also answers to {name} (--allow-host): "
+                    f"{server.origin_for(name)}{CLIENT_PATH}?token={server.token}")  # fmt: skip
             # A second xvr serve of this study names this console, as printed, in its refusal.
             lock.update(port=server.port or 0, console=console_address(server, args.host))
             if token.path is not None:
@@ -389,7 +415,8 @@ def serving_certificate(args: argparse.Namespace) -> ServerCertificate | None:
         return None
     from study.server.certificate import ensure_certificate
 
-    return ensure_certificate(args.cert_dir or data_root.certificates(), local_names(args.host))
+    names = (*local_names(args.host), *getattr(args, "allow_host", ()))
+    return ensure_certificate(args.cert_dir or data_root.certificates(), names)
 
 
 PLAIN_HTTP_WARNING = (

@@ -76,6 +76,9 @@ class ServerConfig:
     """TLS for page and socket (``xvr serve --https``): ``https://`` and ``wss://``."""
     console_token: str = field(default_factory=lambda: new_token())
     """What every experimenter console presents (a cookie after the first page load)."""
+    allowed_hosts: tuple[str, ...] = ()
+    """DNS names beyond this computer's own that a request's ``Host`` may name
+    (``xvr serve --allow-host``; :func:`study.server.hosts.host_allowed`)."""
 
 
 def new_token() -> str:

@@ -62,7 +62,8 @@ def build_app(
     Every request's ``Host`` must name this server (:mod:`study.server.edge`).
     """
     checked = edge.host_check(
-        local_names(config.host), every_interface=binds_every_interface(config.host)
+        (*local_names(config.host), *config.allowed_hosts),
+        every_interface=binds_every_interface(config.host),
     )
     app = web.Application(middlewares=[checked])
     app[HUB_KEY] = hub

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import ipaddress
+import re
 import socket
 from collections.abc import Iterable
 
@@ -82,12 +83,46 @@ def host_name(host_header: str) -> str:
     return text.rstrip(".")
 
 
+LABEL = r"[a-z0-9]([a-z0-9-]{0,61}[a-z0-9])?"
+DNS_NAME = re.compile(rf"(?=.{{1,253}}$){LABEL}(\.{LABEL})*")
+"""A DNS name as ``Host`` carries it, lower case, without port or trailing dot."""
+
+
+def allowed_host_problem(name: str) -> str | None:
+    """Why ``name`` cannot be an extra name the server answers to (``--allow-host``), or None.
+
+    A name only: no scheme, port, path or wildcard (each would widen what a rebinding
+    page may use); an IP address needs no ``--allow-host``.
+
+    >>> allowed_host_problem("Lab-PC.example.org."), allowed_host_problem("10.0.0.5")
+    (None, None)
+    >>> ["not a DNS name" in allowed_host_problem(n) for n in ("*.lab.org", "http://lab", "lab:80")]
+    [True, True, True]
+    """
+    text = name.strip().lower().rstrip(".")
+    if DNS_NAME.fullmatch(text) or _is_address(text):
+        return None
+    return (
+        f"{name!r} is not a DNS name: give one name (e.g. lab-pc.example.org), "
+        "without scheme, port, path or wildcard; repeat the option for more"
+    )
+
+
+def _is_address(text: str) -> bool:
+    try:
+        ipaddress.ip_address(text.strip("[]"))
+    except ValueError:
+        return False
+    return True
+
+
 def host_allowed(host_header: str | None, names: Iterable[str], *, every_interface: bool) -> bool:
     """Whether a request's ``Host`` names this server, so no DNS rebinding brought it here.
 
     A rebinding page reaches the server under the attacker's own name, so a
     *name* must be one of ``names`` (loopback names, ``--host``, this computer's
-    names and the addresses ``xvr serve`` prints: :func:`local_names`). An
+    names and the addresses ``xvr serve`` prints: :func:`local_names`; and the
+    names given with ``--allow-host``, for a DNS name the OS does not know). An
     *address* cannot be rebound: loopback and ``names`` always pass, and any
     address passes when the server listens on every interface (the OS may not
     list each address a lab network gives it). No ``Host`` at all (HTTP/1.0;

@@ -152,6 +152,7 @@ def network_config(
     timeout_s: float,
     ssl_context: ssl.SSLContext | None,
     console_token: str | None,
+    allowed_hosts: Sequence[str] = (),
 ) -> ServerConfig:
     """The server's network settings; a pairing or console token not given is made fresh."""
     return ServerConfig(
@@ -162,6 +163,7 @@ def network_config(
         timeout_s,
         ssl_context=ssl_context,
         console_token=console_token or new_token(),
+        allowed_hosts=tuple(allowed_hosts),
     )
 
 
@@ -204,8 +206,12 @@ async def start_lobby_server(
     console: ConsoleRoutes | None = None,
     client: PageRoutes | None = None,
     console_token: str | None = None,
+    allowed_hosts: Sequence[str] = (),
 ) -> StudyServer:
     """Listen with no session: the experimenter chooses and starts one in ``console``.
+
+    ``allowed_hosts``: DNS names beyond this computer's own that requests may name in
+    ``Host`` (``xvr serve --allow-host``).
 
     ``inputs.study`` is the study the console proposes first (any other may be
     typed in); see :mod:`study.server.lobby`. Headsets that connect before a
@@ -226,7 +232,7 @@ async def start_lobby_server(
             ledger_dir=ledger_dir,
         )
         config = network_config(
-            token, host, port, heartbeat_s, timeout_s, ssl_context, console_token
+            token, host, port, heartbeat_s, timeout_s, ssl_context, console_token, allowed_hosts
         )
         server = StudyServer(
             [],

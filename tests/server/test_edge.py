@@ -95,6 +95,31 @@ def test_the_names_of_this_server_are_answered() -> None:
     run(scenario())
 
 
+def test_a_dns_name_the_os_does_not_know_is_answered_once_allowed() -> None:
+    """``xvr serve --allow-host lab-pc.example.org``: the lab's DNS knows the name, this
+    computer does not (so ``local_names`` cannot list it); other names stay refused."""
+
+    async def scenario() -> None:
+        server = await serve(allowed_hosts=("lab-pc.example.org",))
+        async with aiohttp.ClientSession() as client:
+            for host, status in (
+                ("lab-pc.example.org", 200),
+                ("LAB-PC.example.org.", 200),
+                ("evil.example", 403),
+                ("example.org", 403),
+            ):
+                headers = {"Host": f"{host}:{server.port}"}
+                async with client.get(origin(server) + "/client/", headers=headers) as response:
+                    assert response.status == status, host
+            allowed = {"Host": f"lab-pc.example.org:{server.port}"}
+            async with client.ws_connect(server.url, headers=allowed) as ws:
+                await ws.send_str(hello())
+                assert json.loads((await ws.receive(timeout=30)).data)["type"] == "welcome"
+        await server.stop()
+
+    run(scenario())
+
+
 def test_on_loopback_the_console_needs_its_token_and_the_pairing_token_stays_hidden() -> None:
     async def scenario() -> None:
         server = await serve()

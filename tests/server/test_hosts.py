@@ -8,7 +8,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from study.serve_cli import print_addresses, serving_certificate
+from study.serve_cli import allowed_host, print_addresses, serving_certificate
 from study.server.hosts import binds_every_interface, is_loopback
 
 
@@ -64,3 +64,35 @@ def test_the_console_address_carries_the_console_token_on_loopback_too(
     assert "same network" in lab.out
     # Plain HTTP beyond loopback: the tokens go in clear and the Quest Browser refuses WebXR.
     assert "in clear" in lab.err and "WebXR" in lab.err
+
+
+def test_allow_host_takes_dns_names_and_refuses_the_rest_as_it_is_parsed(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from study.cli import main
+
+    assert allowed_host("Lab-PC.Example.org.") == "lab-pc.example.org"
+    assert allowed_host("10.0.0.5") == "10.0.0.5"
+    for bad in ("*.example.org", "https://lab-pc", "lab-pc:8765", "lab pc", ""):
+        with pytest.raises(SystemExit) as refused:  # before the loading, the imports
+            main(["serve", "--allow-host", bad, "--port", "0"])
+        assert refused.value.code == 2
+        (line,) = [s for s in capsys.readouterr().err.splitlines() if "error" in s]
+        assert line.endswith(
+            f"argument --allow-host: {bad!r} is not a DNS name: give one name (e.g. "
+            "lab-pc.example.org), without scheme, port, path or wildcard; repeat the option "
+            "for more"
+        )
+
+
+def test_the_certificate_names_the_allowed_hosts(tmp_path: Path) -> None:
+    from cryptography import x509
+
+    args = argparse.Namespace(
+        https=True, host="127.0.0.1", cert_dir=tmp_path, allow_host=["lab-pc.example.org"]
+    )
+    certificate = serving_certificate(args)
+    assert certificate is not None
+    loaded = x509.load_pem_x509_certificate(certificate.cert_path.read_bytes())
+    names = loaded.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    assert "lab-pc.example.org" in names.get_values_for_type(x509.DNSName)
