@@ -19,6 +19,7 @@ import pytest
 
 from study.recording.reader import read_table
 from study.recording.schema import read_session
+from tests.console.wire_schemas import check_event
 from tests.server.helpers import context, hello
 from tests.server.test_app import FAST, receive, run, serve
 
@@ -28,9 +29,11 @@ CLIENT = {"mode": "desktop", "user_agent": "Mozilla/5.0 (pytest) HeadlessChrome/
 
 
 async def next_of(queue: Any, kind: str, event: str | None = None) -> dict[str, Any]:
-    """The next hub event of ``kind`` (and ``event``), skipping the others."""
+    """The next hub event of ``kind`` (and ``event``), skipping the others; every event taken
+    is checked against its console schema (``protocols/schemas/console/events/``)."""
     while True:
         item = await queue.get()
+        check_event(item)
         if item["kind"] == kind and (event is None or item.get("event") == event):
             return dict(item)
 
@@ -83,8 +86,9 @@ def test_a_second_device_is_refused_until_the_experimenter_allows_that_device(
             while replaced["type"] != "refused":
                 replaced = await receive(participant)
             assert replaced["code"] == "replaced"
-            took = await next_of(events, "takeover", "takeover")
+            took = await next_of(events, "takeover", "takeover")  # its schema names all it says
             assert took["previous_device_id"] == "quest-a" and took["allowed_by"] == "console"
+            assert took["connection_id"] == server.runtimes[0].connection_id
             # the old secret no longer opens the session; an approval is used once
             back = await client.ws_connect(server.url)
             await back.send_str(hello(device_id="quest-a", session_secret=secret))
