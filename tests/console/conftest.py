@@ -268,6 +268,22 @@ class LiveStudy:
         )
         return self.loop_thread.submit(run_headset(core, options))
 
+    def heartbeats_answered(self, count: int) -> None:
+        """Return once the server has answered ``count`` more heartbeats of the headset (the
+        hub's ``heartbeat`` events), within a deadline scaled to the machine."""
+
+        async def answered() -> None:
+            events = self.server.hub.subscribe()
+            try:
+                async with asyncio.timeout(scaled(30)):
+                    seen = 0
+                    while seen < count:
+                        seen += (await events.get())["kind"] == "heartbeat"
+            finally:
+                self.server.hub.unsubscribe(events)
+
+        self.loop_thread.call(answered(), timeout=scaled(30) + 5)
+
     def session_snapshot(self) -> dict[str, Any]:
         """The server's own view of the session (read on its loop)."""
 

@@ -103,12 +103,14 @@ def test_a_live_session_seen_and_steered_from_the_console(
     wait_for(lambda: re.fullmatch(r"RTT [0-9.]+ ms", page.inner_text("#latency")), what="RTT")
     block_1 = live_study.session_snapshot()["condition"]
 
-    # Pause holds the session: the headset's next trial does not start until resume.
+    # Pause holds the session: the headset's next trial does not start until resume. Shown
+    # after round trips, not after a sleep: the server answers two more heartbeats of the
+    # headset, still linked and heard from since "paused" went out, and has not moved on.
     page.click("#btn-pause")
     page.wait_for_selector("#paused-banner:not([hidden])")
     held = live_study.session_snapshot()
     assert held["phase"] == "paused"
-    time.sleep(1.0)
+    live_study.heartbeats_answered(2)
     still = live_study.session_snapshot()
     assert (still["phase"], still.get("trial_id"), still["completed_trials"]) == (
         "paused", held.get("trial_id"), held["completed_trials"]

@@ -55,9 +55,11 @@ def test_page_and_its_files_are_served() -> None:
 def test_console_gets_the_snapshot_then_every_event() -> None:
     async def scenario(client: TestClient, hub: FakeHub) -> None:
         hub.publish(session_outline([], []))
-        await asyncio.sleep(0.05)  # the console's broadcaster folds it in
-        ws = await client.ws_connect(SOCKET)
-        snapshot = await receive(ws)
+        # A console that connects once the broadcaster has folded the outline in (it runs
+        # on its own task): connect until the snapshot holds an event, within the deadline.
+        async with asyncio.timeout(30):
+            while not (snapshot := await receive(ws := await client.ws_connect(SOCKET)))["events"]:
+                await ws.close()
         assert snapshot["kind"] == "snapshot" and snapshot["participant"] == "P007"
         assert [e["kind"] for e in snapshot["events"]] == ["session"]
         hub.publish(
