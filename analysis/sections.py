@@ -31,6 +31,8 @@ from analysis.robustness import SIMPLE_EFFECT_COLUMNS
 from analysis.tables import rows_of
 from study import __version__
 
+CLIPPED_NOTE = "(t-based 95% CI of M, cut at the ends of the scale; the CSV keeps it uncut)."
+"""How a descriptives table's caption says that its CIs are clipped to the scale."""
 REPORT_MAX_ROWS = 120
 """Longer per-participant lists stay in their CSV files; the report points to them."""
 
@@ -102,7 +104,7 @@ def results_markdown(
         "",
         tables.to_markdown(extended[0]),
         tables.to_markdown(extended[1]),
-        "## Ranking descriptives (Kendall's τ per condition)",
+        "## Ranking descriptives (Kendall's τ per condition; 95% CIs cut at τ's range, -1 to 1)",
         "",
         tables.descriptives_markdown(
             results.ranking_by_condition, "condition", bounded=True, limits=TAU_LIMITS
@@ -395,7 +397,7 @@ def report_sections(
             (
                 ("Table I: rmANOVA of the ranking performance (Kendall's τ).", t1_rows, t1_bold),
                 (
-                    "Kendall's τ per condition.",
+                    "Kendall's τ per condition " + CLIPPED_NOTE,
                     describe_rows(results.ranking_by_condition, "condition", True, TAU_LIMITS),
                     [],
                 ),
@@ -408,7 +410,7 @@ def report_sections(
             (
                 ("Table II: rmANOVAs of the post-block questionnaire.", t2_rows, t2_bold),
                 (
-                    "Questionnaire scores per condition.",
+                    "Questionnaire scores per condition " + CLIPPED_NOTE,
                     describe_rows(q_desc, "row", False, results.likert_range),
                     [],
                 ),

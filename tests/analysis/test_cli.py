@@ -64,6 +64,7 @@ def test_analyze_writes_tables_figures_results_and_report(
     assert "protocol hash" in pages[0] and "resumed sessions" in pages[0]
     assert "analysed by" in pages[0] and " UTC" in pages[0]
     assert "Cousineau-Morey" in text
+    assert " ".join(text.split()).count("cut at the ends of the scale") == 2  # both tables say so
     for figure in figures:  # every figure, wherever it is copied to, says so too
         assert (
             "SIMULATED DATA" in PdfReader(out / "figures" / f"{figure}.pdf").pages[0].extract_text()
