@@ -5,7 +5,8 @@ earlier runs. :func:`recorded_events` reads the participant folder and gives bac
 the hub published during those runs, in the hub's shapes (``protocols/schemas/console/``): the
 phase milestones, every control (applied and refused), link and drop, refused frame, ranking
 (with its ground truth from the ``trials`` table), questionnaire (answers from the
-``questionnaire`` table) and form, stamped with the time of day they were recorded. Each resume
+``questionnaire`` table) and form, the participant's presence and every attempt cut by their
+absence, stamped with the time of day they were recorded. Each resume
 adds a ``log`` line (``code: interrupted``) naming the attempt the stop cut short, which the
 recording keeps as aborted and the session presents again. The page folds these exactly like
 live events, so the console of a resumed session shows what a console that watched the whole
@@ -25,6 +26,7 @@ from study.recording.durable import read_json_lines
 from study.recording.events import EVENTS_LOG
 from study.recording.reader import read_table
 from study.sansio.plan import trial_id
+from study.sansio.session.presence import away_repeat_notice
 
 RESUMED = ("recorder", "session_resumed")
 """The record a resume writes first: what follows it is this server run's, published live."""
@@ -33,6 +35,7 @@ _SAME_KIND = {
     ("server", "phase"): "phase",
     ("server", "connection"): "connection",
     ("server", "rejected"): "rejected",
+    ("headset", "presence"): "presence",
 }
 
 
@@ -105,6 +108,8 @@ def _event(
         return {"kind": "form", "form": "demographics"}
     if (source, kind) == ("recorder", "freeform_recorded"):
         return {"kind": "form", "form": "freeform"}
+    if (source, kind) == ("server", "away_repeat"):
+        return away_repeat_notice(payload)
     if (source, kind) == RESUMED:
         interrupted = payload.get("interrupted")
         return _resumed(None if interrupted is None else by_key.get(_key(interrupted)))

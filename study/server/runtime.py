@@ -494,6 +494,7 @@ class SessionRuntime:
             "session_id": self.session_id,
             **describe(self.session.ctx, state),
             "paused_from": state.paused_from.value if state.paused_from else None,
+            "reason_code": state.pause_code if state.phase.value == "paused" else None,
             "consent": state.consent_confirmed,
             "consent_required": self.session.ctx.require_consent,
             "items": len(self.session.ctx.plan.items),
@@ -516,7 +517,7 @@ class SessionRuntime:
             },
             "disk_full": self.disk_full is not None,
             **(
-                {"phase": "paused", "paused_from": state.phase.value}
+                {"phase": "paused", "paused_from": state.phase.value, "reason_code": "disk_full"}
                 if self.disk_full is not None
                 else {}
             ),

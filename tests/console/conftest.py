@@ -247,17 +247,22 @@ class LiveStudy:
     def runtime(self) -> Any:
         return self.server.runtimes[0]
 
-    def start_headset(self, speed: float, drop_rate: float = 0.0) -> concurrent.futures.Future[Any]:
+    def start_headset(
+        self, speed: float, drop_rate: float = 0.0, absence: Any = None
+    ) -> concurrent.futures.Future[Any]:
         """The virtual headset with a simulated participant, ``speed`` times real time on an
         idle machine and that divided by :func:`machine_load` on a busy one, so the page (which
         draws every step) keeps pace with the session it is asked to steer; ``drop_rate``: the
-        chance it drops its link after a message (then it reconnects)."""
+        chance it drops its link after a message (then it reconnects); ``absence``: a
+        :class:`study.sim.headset.Absence` the participant plays (out of VR once)."""
         from study.sim.headset import HeadsetCore
         from study.sim.link import HeadsetOptions, run_headset
         from study.sim.participant import SimulatedParticipant, load_model
 
         person = SimulatedParticipant.create(load_model(), seed=0, number=1)
-        core = HeadsetCore(person, protocol=self.inputs.protocol, settings=self.inputs.settings)
+        core = HeadsetCore(
+            person, protocol=self.inputs.protocol, settings=self.inputs.settings, absence=absence
+        )
         options = HeadsetOptions(
             url=self.server.url,
             token=self.server.token,

@@ -76,6 +76,30 @@ RECORDS = [
         message_type=None,
     ),
     record(9, "recorder", "questionnaire_recorded", block=1),
+    record(
+        9,
+        "headset",
+        "presence",
+        in_vr=False,
+        visible=True,
+        present=False,
+        reported=True,
+        phase="driving",
+        item=5,
+        trial_id="B1-T02",
+        attempt=1,
+    ),
+    record(
+        9,
+        "server",
+        "away_repeat",
+        trial_id="B1-T02",
+        attempt=1,
+        next_attempt=2,
+        during="drive",
+        seen_drive_fraction=0.25,
+        seen_hold_fraction=0.0,
+    ),
     record(10, "recorder", "trial_begin", **ATTEMPT, attempt=1),
     record(
         11,
@@ -101,8 +125,13 @@ def test_the_earlier_runs_come_back_as_the_hubs_events_up_to_the_last_resume() -
     assert [(e["kind"], e.get("phase") or e.get("action") or e.get("code")) for e in events] == [
         ("phase", "consent"), ("control", "consent"), ("connection", None),
         ("form", None), ("phase", "trial_ready"), ("ranking", None), ("control", "resume"),
-        ("rejected", "malformed_json"), ("questionnaire", None), ("log", "interrupted"),
+        ("rejected", "malformed_json"), ("questionnaire", None), ("presence", "driving"),
+        ("log", "away_repeat"), ("log", "interrupted"),
     ]  # fmt: skip
+    assert events[9]["present"] is False
+    away = events[10]
+    assert (away["trial_id"], away["attempt"]) == ("B1-T02", 1)
+    assert "shown again as attempt 2" in away["message"]
     ranking = events[5]
     assert ranking["ground_truth"] == ["o2", "o1"]  # most important first
     assert ranking["importance"] == {"o1": 0.25, "o2": 0.75}

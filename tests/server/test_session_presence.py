@@ -98,6 +98,11 @@ def test_leaving_vr_mid_drive_holds_the_trial_and_repeats_it_on_return(
         "away_repeat",
     ]
     assert {"kind": "presence"}.items() <= left.notices[0].items()
+    # the console learns why the session waits, and which attempt it holds
+    kinds = [(n["kind"], n.get("code") or n.get("phase")) for n in left.notices]
+    assert ("log", "away_repeat") in kinds
+    (held,) = [n for n in left.notices if n["kind"] == "phase"]
+    assert (held["phase"], held["reason_code"], held["attempt"]) == ("paused", "away", 2)
     # no more steps while away: the next state of attempt 1 is refused, nothing recorded
     stale = answer(session, codec, headset, headset.state_message(), t + 0.1, log)
     assert stale.messages[0]["code"] == "wrong_state"

@@ -49,6 +49,7 @@ export function renderControls(app) {
   const final = FINAL_PHASES.has(p);
   $("btn-pause").hidden = view.paused;
   $("btn-resume").hidden = !view.paused;
+  $("btn-resume").textContent = view.pauseCode === "away" ? "Resume without the participant" : "Resume";
   $("btn-pause").disabled = !live || final || p === "consent"; // nothing runs before consent
   $("btn-resume").disabled = !live || final;
   $("btn-repeat").disabled = !live || !TRIAL_PHASES.has(p);

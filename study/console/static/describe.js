@@ -38,7 +38,7 @@ export function logLine(ev) {
     case "takeover":
       return { category: "takeover", level: "warning", source: "headset", message: describeTakeover(ev) };
     case "presence":
-      return { category: "connection", level: ev.present === false ? "warning" : "info", source: "headset", message: presenceWords(ev) ?? "participant back in VR" };
+      return { category: "connection", level: ev.present === false ? "warning" : "info", source: "headset", message: presenceLine(ev) };
     default:
       return { category: ev.level === "error" ? "error" : "log", level: ev.level || "info", source: ev.source ?? "server", message: ev.message ?? "" };
   }
@@ -49,6 +49,21 @@ export function logLine(ev) {
 export function presenceWords(h) {
   if (!h || h.present !== false) return null;
   return h.visible === false ? "participant away: the page or app is hidden" : "participant out of VR";
+}
+
+// The log line of a presence event: away (as presenceWords), back, or no longer reported.
+function presenceLine(ev) {
+  const away = presenceWords(ev);
+  if (away) return `${away}${ev.trial_id ? ` (${ev.trial_id}, ${ev.phase === "driving" ? "during the drive" : ev.phase})` : ""}`;
+  if (ev.reported === false) return "the headset reports no presence: the participant counts as present";
+  return ev.in_vr == null ? "participant back: the page is visible" : "participant back in VR";
+}
+
+/** The held trial in words, for the phase line and the banner (`hold` is the view's). */
+export function holdWords(hold) {
+  if (!hold) return null;
+  const again = hold.repeat ? `starts again as attempt ${hold.attempt}` : "starts";
+  return `${hold.trial_id} is held; it ${again} when the participant is back in VR`;
 }
 
 function describeMilestone(ev) {

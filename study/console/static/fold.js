@@ -24,6 +24,9 @@ export function emptyView() {
     headset: { connected: false },
     phase: { phase: "setup" },
     paused: false,
+    pauseCode: null, // while paused, why (the headset's paused.reason_code: experimenter, away, ...)
+    hold: null, // the trial held for the participant's absence: {trial_id, attempt, repeat}
+    awayCut: null, // the last attempt cut because the participant left its drive or hold
     finished: null,
     consent: false,
     trial: null, // the trial shown (its scene and what the condition shows)
@@ -109,6 +112,7 @@ export function foldEvent(view, ev) {
       break;
     case "log":
       if (ev.code === "interrupted") view.interrupted += 1;
+      if (ev.code === "away_repeat") view.awayCut = { trial_id: ev.trial_id, attempt: ev.attempt };
       break;
     case "headset_waiting":
       view.waitingHeadset = { device_id: ev.device_id, at: ev.received_at ?? null };
@@ -146,8 +150,28 @@ function foldPhase(view, ev, t) {
   }
   if (ev.phase === "paused") {
     view.paused = true; // keep what was paused: the page shows it under a PAUSED banner
+    view.pauseCode = ev.reason_code ?? null;
+    if (ev.reason_code === "away" && typeof ev.trial_id === "string") holdForAbsence(view, ev);
     return;
   }
+  view.pauseCode = null;
+  view.hold = null;
+  const p = trialPhase(view, ev);
+  view.phase = p;
+  view.paused = typeof ev.paused === "boolean" ? ev.paused : false;
+}
+
+// The trial the server holds until the participant is back in VR: the attempt shown when they
+// are back (a new one when their leaving cut the drive or hold), waiting for the A press.
+function holdForAbsence(view, ev) {
+  const cut = view.awayCut;
+  const repeat = Boolean(cut && cut.trial_id === ev.trial_id && cut.attempt + 1 === ev.attempt);
+  view.hold = { trial_id: ev.trial_id, attempt: ev.attempt ?? null, repeat };
+  view.phase = { ...trialPhase(view, { ...ev, phase: "trial_ready" }), step_name: "held: participant away" };
+}
+
+// A phase event in the console's terms (trial phases: training or trial, with step_name).
+function trialPhase(view, ev) {
   const p = { ...ev };
   if (ev.phase in SERVER_TRIAL_STEPS) {
     p.step_name = SERVER_TRIAL_STEPS[ev.phase];
@@ -156,8 +180,7 @@ function foldPhase(view, ev, t) {
     p.trials = p.phase === "training" ? ((view.session && view.session.training) || []).length : trialsInBlock(view.session, ev.block);
     view.trialConditions.set(ev.trial_id, ev.condition);
   }
-  view.phase = p;
-  view.paused = typeof ev.paused === "boolean" ? ev.paused : false;
+  return p;
 }
 
 function trialsInBlock(session, block) {
@@ -257,9 +280,11 @@ function mergeLive(view, live, snap) {
   if (live.finished) view.finished = live.finished;
   if (view.phase.phase === "setup" && live.phase) {
     const where = { ...live };
-    if (live.phase === "paused" && live.paused_from) foldPhase(view, { ...where, phase: live.paused_from }, null);
+    if (live.phase === "paused" && live.reason_code === "away") foldPhase(view, where, null);
+    else if (live.phase === "paused" && live.paused_from) foldPhase(view, { ...where, phase: live.paused_from }, null);
     else foldPhase(view, where, null);
     view.paused = live.phase === "paused";
+    if (view.paused) view.pauseCode = live.reason_code ?? view.pauseCode;
   }
   const request = live.takeover_request;
   if (request && !view.takeover.some((k) => k.device_id === request.device_id)) {

@@ -5,7 +5,7 @@
 import { $, el } from "./dom.js";
 import { FINAL_PHASES } from "./fold.js";
 import { meanTauByCondition, phaseSteps, progress, stepStates, summary } from "./derive.js";
-import { logLine, presenceWords } from "./describe.js";
+import { holdWords, logLine, presenceWords } from "./describe.js";
 import { clock, duration, fmt, stopwatch } from "./format.js";
 import { SceneView } from "./scene.js";
 
@@ -165,6 +165,15 @@ function renderPhase(app, setup) {
   $("phase-title").textContent = title;
   $("phase-detail").textContent = detail;
   $("paused-banner").hidden = !view.paused;
+  $("paused-banner").textContent = pausedWords(view);
+}
+
+// Why the session waits: the participant away (the trial starts again when they are back, or
+// at Resume without them), or a pause that only Resume ends.
+function pausedWords(view) {
+  if (view.pauseCode !== "away") return "PAUSED: the next trial waits for Resume";
+  const held = holdWords(view.hold) ?? "the session waits";
+  return `PARTICIPANT OUT OF VR: ${held}. Resume runs it on without them (recorded as not seen).`;
 }
 
 // What the experimenter does next before the session begins, given consent and the headset.

@@ -23,7 +23,12 @@ from study.sansio.records import (
     FinishSession,
     Record,
 )
-from study.sansio.session.messages import describe, phase_messages, trial_keys, without_type
+from study.sansio.session.messages import (
+    phase_event,
+    phase_messages,
+    trial_keys,
+    without_type,
+)
 from study.sansio.session.state import (
     AWAY_TEXT,
     EXPECTED,
@@ -174,7 +179,7 @@ def enter_item(
     )
     if trial is not None and state.waits_for_participant:
         new_state = away_pause(new_state)
-    where = describe(ctx, new_state)
+    where = phase_event(ctx, new_state)
     event = EventRecord("server", "phase", where, t=t)
     messages = phase_messages(ctx, new_state)
     # The console draws the scenario the headset is shown (study.console).

@@ -15,7 +15,7 @@ from study.sansio.records import (
 )
 from study.sansio.session.attempts import end_attempt
 from study.sansio.session.core import enter, finish, report_rejections
-from study.sansio.session.messages import current_trial, describe, phase_messages
+from study.sansio.session.messages import current_trial, describe, phase_event, phase_messages
 from study.sansio.session.presence import hold_for_absence
 from study.sansio.session.state import (
     TRIAL_PHASES,
@@ -110,7 +110,9 @@ def control_transition(ctx: SessionContext, state: SessionState, control: Contro
             new_state,
             log
             + Effects(
-                phase_messages(ctx, new_state), (), ({"kind": "phase", **describe(ctx, new_state)},)
+                phase_messages(ctx, new_state),
+                (),
+                ({"kind": "phase", **phase_event(ctx, new_state)},),
             ),
         )
     if action is ControlAction.RESUME:

@@ -1,8 +1,8 @@
 """What the session sends: the commands that put a headset into a phase, and descriptions.
 
 :func:`phase_messages` builds the message(s) of the current phase (sent on
-entering it and again after a reconnect), :func:`describe` and :func:`outline`
-what the console and the event log are told. Pure.
+entering it and again after a reconnect), :func:`describe`, :func:`phase_event`
+and :func:`outline` what the console and the event log are told. Pure.
 """
 
 from __future__ import annotations
@@ -52,6 +52,16 @@ def describe(ctx: SessionContext, state: SessionState) -> dict[str, Any]:
         )
     elif isinstance(planned, PlannedQuestionnaire):
         where.update(block=planned.block, condition=planned.condition.name)
+    return where
+
+
+def phase_event(ctx: SessionContext, state: SessionState) -> dict[str, Any]:
+    """The ``phase`` event's payload: :func:`describe`, and while paused the headset's
+    ``paused`` reason and ``reason_code`` (the console tells a hold for the participant's
+    absence from the experimenter's pause by it)."""
+    where = describe(ctx, state)
+    if state.phase is Phase.PAUSED:
+        where.update(reason=state.pause_reason, reason_code=state.pause_code)
     return where
 
 

@@ -14,12 +14,19 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import replace
+from typing import Any
 
 from study.sansio.codec import Presence
 from study.sansio.records import EventRecord
 from study.sansio.session.attempts import end_attempt, hold_end, seen_fractions
 from study.sansio.session.core import away_pause, enter
-from study.sansio.session.messages import current_trial, describe, phase_messages, without_type
+from study.sansio.session.messages import (
+    current_trial,
+    describe,
+    phase_event,
+    phase_messages,
+    without_type,
+)
 from study.sansio.session.state import (
     Effects,
     Phase,
@@ -88,7 +95,7 @@ def hold_for_absence(
     }
     ended = end_attempt(ctx, state, "repeated", t) + Effects(
         records=(EventRecord("server", "away_repeat", cut, t=t),),
-        notices=({"kind": "log", "level": "warning", "message": _away_message(cut)},),
+        notices=(away_repeat_notice(cut),),
     )
     attempts = {**state.next_attempts, planned.trial_id: progress.attempt + 1}
     held, entered = enter(ctx, replace(state, next_attempts=attempts), state.item, t)
@@ -108,12 +115,21 @@ def _announced(ctx: SessionContext, state: SessionState) -> Effects:
     """The phase's command for the headset; the phase (and the scenario shown) for the console."""
     messages = phase_messages(ctx, state)
     shown = tuple({"kind": "trial", **without_type(m)} for m in messages if m["type"] == "trial")
-    return Effects(messages, (), ({"kind": "phase", **describe(ctx, state)}, *shown))
+    return Effects(messages, (), ({"kind": "phase", **phase_event(ctx, state)}, *shown))
 
 
-def _away_message(cut: Mapping[str, object]) -> str:
-    return (
+def away_repeat_notice(cut: Mapping[str, Any]) -> dict[str, Any]:
+    """The console's log line of an ``away_repeat`` record (``cut`` is its payload)."""
+    message = (
         f"participant out of VR during the {cut['during']} of {cut['trial_id']} attempt "
         f"{cut['attempt']}: it is recorded as repeated and shown again as attempt "
         f"{cut['next_attempt']} when they are back"
     )
+    return {
+        "kind": "log",
+        "level": "warning",
+        "code": "away_repeat",
+        "trial_id": cut["trial_id"],
+        "attempt": cut["attempt"],
+        "message": message,
+    }

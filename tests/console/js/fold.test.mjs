@@ -4,7 +4,7 @@ import { test } from "node:test";
 import assert from "node:assert/strict";
 import { emptyView, foldEvent, foldSnapshot } from "../../../study/console/static/fold.js";
 import { meanTauByCondition, progress, stepStates, summary } from "../../../study/console/static/derive.js";
-import { logLine, presenceWords, statusWords } from "../../../study/console/static/describe.js";
+import { holdWords, logLine, presenceWords, statusWords } from "../../../study/console/static/describe.js";
 import { trialPositions } from "../../../study/console/static/plan.js";
 
 const CONTROLS = { actions: ["pause", "resume", "repeat", "skip", "abort", "note", "consent", "allow_takeover"],
@@ -233,11 +233,59 @@ test("the participant out of VR shows on the headset and in the log, and back ag
   const view = fold([...events, away]);
   assert.equal(view.headset.present, false);
   assert.equal(presenceWords(view.headset), "participant out of VR");
-  assert.deepEqual(logLine(view.log.at(-1)), { category: "connection", level: "warning", source: "headset", message: "participant out of VR" });
+  assert.deepEqual(logLine(view.log.at(-1)), { category: "connection", level: "warning", source: "headset", message: "participant out of VR (T1, during the drive)" });
   const hidden = { ...away, in_vr: null, visible: false };
   assert.equal(presenceWords(fold([...events, hidden]).headset), "participant away: the page or app is hidden");
   const back = fold([...events, away, at(9, "presence", { present: true, in_vr: true, visible: true, reported: true, phase: "trial_ready" })]);
   assert.equal(presenceWords(back.headset), null);
   assert.equal(logLine(back.log.at(-1)).message, "participant back in VR");
   assert.equal(presenceWords(fold(events).headset), null); // a headset that reports nothing: present
+});
+
+test("a trial held for the participant's absence: held, repeated as the next attempt, then shown again", () => {
+  const where = { trial_id: "B1-T01", block: 1, condition: "XAI" };
+  const events = [at(0, "session", OUTLINE), at(1, "connection", { connected: true, device_id: "quest-a" }),
+    at(2, "phase", { phase: "driving", attempt: 1, ...where }), trial(2, "B1-T01", 1, 1, "XAI"), step(3, "B1-T01", 1, 0.4),
+    at(4, "presence", { present: false, in_vr: false, visible: true, reported: true, phase: "driving", attempt: 1, ...where }),
+    at(4, "log", { level: "warning", code: "away_repeat", trial_id: "B1-T01", attempt: 1, message: "participant out of VR during the drive of B1-T01 attempt 1: ..." }),
+    at(4, "phase", { phase: "paused", attempt: 2, reason: "away", reason_code: "away", ...where })];
+  const held = fold(events);
+  assert.equal(held.paused, true);
+  assert.equal(held.pauseCode, "away");
+  assert.deepEqual(held.hold, { trial_id: "B1-T01", attempt: 2, repeat: true });
+  assert.equal(holdWords(held.hold), "B1-T01 is held; it starts again as attempt 2 when the participant is back in VR");
+  assert.equal(held.phase.phase, "trial");
+  assert.equal(held.phase.step_name, "held: participant away");
+  assert.deepEqual(held.log.map((e) => logLine(e).message).slice(-2), [
+    "participant out of VR (B1-T01, during the drive)", "participant out of VR during the drive of B1-T01 attempt 1: ..."]);
+  // back: the next attempt is shown and waits for the A press; the hold is over
+  const back = fold([...events, at(9, "presence", { present: true, in_vr: true, visible: true, reported: true, phase: "paused", attempt: 2, ...where }),
+    at(9, "phase", { phase: "trial_ready", attempt: 2, ...where }), trial(9, "B1-T01", 2, 1, "XAI")]);
+  assert.equal(back.paused, false);
+  assert.equal(back.pauseCode, null);
+  assert.equal(back.hold, null);
+  assert.equal(back.phase.step_name, "waiting for the A press");
+  assert.equal(back.trial.attempt, 2);
+  assert.deepEqual(back.path, []);
+  // away before the A press: held, not repeated; an experimenter's pause is no hold
+  const before = fold([at(0, "session", OUTLINE), at(2, "phase", { phase: "trial_ready", attempt: 1, ...where }),
+    at(3, "phase", { phase: "paused", attempt: 1, reason_code: "away", ...where })]);
+  assert.equal(holdWords(before.hold), "B1-T01 is held; it starts when the participant is back in VR");
+  const paused = fold([at(2, "phase", { phase: "driving", attempt: 1, ...where }), at(3, "phase", { phase: "paused", attempt: 1, reason_code: "experimenter", ...where })]);
+  assert.equal(paused.hold, null);
+  assert.equal(paused.phase.step_name, "robot driving");
+});
+
+test("a reconnecting console learns the hold from the server's description", () => {
+  const view = foldSnapshot({ participant: "P001", events: [], live: { participant: "P001", phase: "paused", paused_from: "trial_ready",
+    reason_code: "away", trial_id: "T1", attempt: 1, block: 0, connected: true, device_id: "quest-a" } });
+  assert.equal(view.pauseCode, "away");
+  assert.deepEqual(view.hold, { trial_id: "T1", attempt: 1, repeat: false });
+  assert.equal(view.phase.phase, "training");
+});
+
+test("presence lines: back with the page visible in desktop mode, a headset that stops reporting", () => {
+  assert.equal(logLine(at(1, "presence", { present: true, in_vr: null, visible: true, reported: true, phase: "questionnaire" })).message, "participant back: the page is visible");
+  assert.equal(logLine(at(1, "presence", { present: true, in_vr: null, visible: null, reported: false, phase: "driving" })).message, "the headset reports no presence: the participant counts as present");
+  assert.equal(logLine(at(1, "presence", { present: false, in_vr: null, visible: false, reported: true, phase: "questionnaire" })).message, "participant away: the page or app is hidden");
 });
