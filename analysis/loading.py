@@ -165,19 +165,44 @@ def _session_row(folder: Path, study: str) -> dict[str, object]:
         "started_at": session["started_at"],
         "ended_at": session["ended_at"],
         "xvr_version": str(session["software"].get("xvr", "")),
-        "clients": client_modes(session),
-        "resumed_at": ", ".join(session.get("resumed_at") or []),
+        "clients": client_modes(session, folder / SESSION_FILE),
+        "resumed_at": resume_times(session, folder / SESSION_FILE),
     }
 
 
-def client_modes(session: dict[str, object]) -> str:
+def client_modes(session: dict[str, object], where: Path) -> str:
     """The client modes that ran a session (``sim``, ``xr``, ``desktop + xr``), from
     ``session.json``'s ``headsets``; empty where none is recorded (a session recorded
     before xvr noted its headsets, or by an app before headset protocol 1.3)."""
     headsets = session.get("headsets") or []
-    assert isinstance(headsets, list)
-    modes = {h["client"]["mode"] for h in headsets if isinstance(h, dict) and h.get("client")}
+    if not isinstance(headsets, list) or not all(isinstance(h, dict) for h in headsets):
+        raise DataError(
+            f"{where}: headsets must be a list of objects, one per headset that ran the "
+            f"session, not {headsets!r}; restore it from a backup or remove the key"
+        )
+    modes = set()
+    for headset in headsets:
+        client = headset.get("client")
+        if client is None:  # an app before headset protocol 1.3
+            continue
+        if not isinstance(client, dict) or not isinstance(client.get("mode"), str):
+            raise DataError(
+                f"{where}: a headset's client must be null or an object with a text mode "
+                f"(xr, desktop, native, sim), not {client!r}; restore it from a backup"
+            )
+        modes.add(client["mode"])
     return " + ".join(sorted(modes))
+
+
+def resume_times(session: dict[str, object], where: Path) -> str:
+    """``session.json``'s ``resumed_at`` (the times a stopped session was continued), joined."""
+    times = session.get("resumed_at") or []
+    if not isinstance(times, list) or not all(isinstance(t, str) for t in times):
+        raise DataError(
+            f"{where}: resumed_at must be a list of times (text), not {times!r}; restore it "
+            "from a backup or remove the key"
+        )
+    return ", ".join(times)
 
 
 def _read_table(name: str, participants: list[Path], columns: Sequence[str] | None) -> pa.Table:

@@ -8,6 +8,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from analysis.errors import DataError
 from analysis.exclusions import ExclusionPolicy
 from analysis.loading import load_study
 from analysis.pipeline import analyse
@@ -116,3 +117,21 @@ def test_a_resumed_session_is_read_from_session_json(study_copy: Path) -> None:
         "SIMULATED DATA: all 8 sessions were run by virtual headsets (simulated "
         "participants, not people)."
     )
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "says"),
+    [
+        ("headsets", "sim", "headsets must be a list of objects"),
+        ("headsets", [{"client": {"mode": 3}}], "a headset's client must be null or an object"),
+        ("resumed_at", "2026-01-01T09:20:00Z", "resumed_at must be a list of times"),
+    ],
+)
+def test_a_mangled_headsets_or_resumed_at_is_named_not_a_traceback(
+    study_copy: Path, key: str, value: object, says: str
+) -> None:
+    path = study_copy / "P003" / "session.json"
+    session = json.loads(path.read_text(encoding="utf-8"))
+    path.write_text(json.dumps({**session, key: value}), encoding="utf-8")
+    with pytest.raises(DataError, match=f"P003/session.json: {says}"):
+        load_study(study_copy, with_steps=False)
