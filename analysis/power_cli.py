@@ -184,19 +184,20 @@ def _sim_model_power(args: argparse.Namespace, ns: list[int]) -> pd.DataFrame:
     from tqdm import tqdm
 
     from analysis.power import CELLS, significant_share
-    from study.sim.calibrate import default_material, simulate_numbers
+    from study.server.opening import load_inputs
+    from study.sim.calibrate import simulate_numbers
+    from study.sim.inprocess import PlannedStudy
     from study.sim.participant import load_model
 
     column = {"tau": "tau", "SIPA": "sipa", "Q7": "q7", "Q8": "q8"}[args.dv]
     model = load_model()
-    material, schedule = default_material(seed=args.seed)
+    inputs = load_inputs("power")
     rows = []
     for n in tqdm(ns, desc="simulated studies", disable=args.quiet, leave=False):
+        planned = PlannedStudy.of(inputs, n)
         samples = []
         for s in range(args.simulations):
-            cells = simulate_numbers(
-                model, material, participants=n, seed=args.seed * 100_003 + s, schedule=schedule
-            )
+            cells = simulate_numbers(model, planned, seed=args.seed * 100_003 + s)
             wide = cells.pivot_table(index="participant", columns=["xai", "lidar"], values=column)
             samples.append(wide.reindex(columns=pd.MultiIndex.from_tuples(CELLS)).to_numpy(float))
         rows += significant_share(np.stack(samples), args.alpha)

@@ -1,242 +1,183 @@
-"""Calibrating the simulated participants offline: a study's numbers in-process, no sockets.
+"""Calibrating the simulated participants to the paper's effect sizes, over many seeds.
 
-:func:`default_material` takes the trials from the scenario file
-(:func:`material_from_scenarios`: each scenario's expected drive and ground
-truth under the shipped policy) or, when there is none yet, rolls random
-five-object scenes out with a policy (:func:`material_from_rollouts`).
-:func:`simulate_numbers` runs N simulated participants through the
-counterbalanced design on that material (the same :class:`TrialView` and
-participant functions the virtual headset uses) and returns per-participant
-cell means; :func:`summarise` reduces them to the paper's comparison numbers.
-:func:`calibrate` bisects the two parameters that set the ranking scores
-(judgement noise for tau without XAI, then perception noise for tau with XAI).
+A 24-participant study matches a published pattern of significance only as
+often as its power allows, so the simulated participants are fitted to the
+paper's effect sizes instead (:data:`TARGETS`): for every effect of its
+Tables I and II the standardised contrast ``dz = t / sqrt(N) = sign sqrt(F / N)``
+(a 1-df within effect's F is the paired t squared), and the means and SDs the
+text gives (tau with and without XAI, SIPA per condition).
 
-``python -m study.sim.calibrate [--write]`` prints the fit and, with
-``--write``, stores the fitted values in ``participant.yaml``.
+The fit runs on many participants at once (a pool of simulated studies, the
+same seeds every time, so the numbers it compares move smoothly with a
+parameter): :func:`fit_questionnaire` sets each construct group's four latent
+levels so the pooled contrasts have the paper's dz (a fixed point in the
+levels' contrast space, which rounding and the scale's ends bend a little)
+and the SIPA grand mean, and the condition SDs so the SIPA cells have the
+paper's SDs; :func:`fit_ranking` sets the judgement noise (tau without XAI),
+the outline perception noise (tau with XAI) and the spread of the XAI uptake
+(dz of the XAI effect on tau) by secant steps, one parameter after the other.
+:func:`seed_distribution` then runs N seeds of the 24-participant study and
+reports each effect's dz and F beside the paper's and how many of the 12
+significance decisions match the paper's at each seed.
+
+Every study is the server's own plan answered in-process
+(:class:`study.sim.inprocess.PlannedStudy`): the answers ``xvr simulate``
+gives with the same seed.
+
+``python -m study.sim.calibrate [--write] [--seeds 20] [--record FILE]`` fits,
+prints the fit and the distribution over seeds, stores the fitted values in
+``participant.yaml`` with ``--write`` and the distribution in ``FILE``.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import re
 from collections.abc import Callable, Sequence
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
+from numpy.typing import NDArray
+from scipy import stats
 
-from study.nav.geometry import Pose, Scene
-from study.nav.world import World
-from study.protocol import Condition, Protocol, default_nav_settings, load_protocol
-from study.scoring import ranking_tau, ranks_of
+from study.protocol import Questionnaire
+from study.scoring import ranking_taus, ranks_of
+from study.sim.inprocess import AnsweredSession, PlannedStudy
 from study.sim.participant import (
     DEFAULT_MODEL_PATH,
+    ByVisualisation,
     ParticipantModel,
-    SimulatedParticipant,
-    TrialView,
     load_model,
 )
 
-TARGETS = {"tau_xai": 0.52, "tau_no_xai": 0.42}
-"""The paper's ranking means (``analysis.published``) the calibration aims at."""
+PAPER_N = 24
+PAPER_F: dict[tuple[str, str], float] = {
+    ("tau", "XAI"): 15.20,
+    ("tau", "Lidar"): 0.20,
+    ("tau", "XAI × Lidar"): 0.92,
+    ("sipa", "XAI"): 5.39,
+    ("sipa", "Lidar"): 4.43,
+    ("sipa", "XAI × Lidar"): 6.90,
+    ("q7", "XAI"): 1.62,
+    ("q7", "Lidar"): 1.72,
+    ("q7", "XAI × Lidar"): 0.80,
+    ("q8", "XAI"): 3.86,
+    ("q8", "Lidar"): 22.77,
+    ("q8", "XAI × Lidar"): 3.26,
+}
+"""F(1, 23) of the paper's Tables I and II (the same as ``analysis.published.PUBLISHED_F``,
+which a test checks; the study package does not import the analysis)."""
+
+PAPER_SIGNIFICANT = {key: f > stats.f.isf(0.05, 1, PAPER_N - 1) for key, f in PAPER_F.items()}
+"""Which of the 12 effects the paper found significant at alpha = .05."""
+
+SIGNS: dict[tuple[str, str], int] = {
+    **dict.fromkeys([("tau", "XAI"), ("tau", "Lidar"), ("tau", "XAI × Lidar")], 1),
+    ("sipa", "XAI"): 1,
+    ("sipa", "Lidar"): 1,
+    ("sipa", "XAI × Lidar"): -1,
+    ("q7", "XAI"): 1,
+    ("q7", "Lidar"): 1,
+    ("q7", "XAI × Lidar"): -1,
+    ("q8", "XAI"): 1,
+    ("q8", "Lidar"): 1,
+    ("q8", "XAI × Lidar"): -1,
+}
+"""The direction of each effect (F has none). From the paper's text where it gives one: tau
+better with XAI and best with both (so lidar and the interaction positive); SIPA None 4.6,
+XAI 5.5, Lidar 5.5, both 5.6 (each visualisation helps, together less than the sum: a
+negative interaction); trust and plausibility higher with any visualisation (Q7) and with
+lidar (Q8). Where the text is silent (Q7 and Q8's interactions, Q8's XAI effect) the
+direction of SIPA's: visualisations help, together less than their sum."""
+
+TARGETS_DZ = {key: SIGNS[key] * math.sqrt(f / PAPER_N) for key, f in PAPER_F.items()}
+"""The paper's dz of each effect: ``sign sqrt(F / N)``, N = 24."""
+
+TAU_BY_XAI = {True: (0.52, 0.11), False: (0.42, 0.12)}
+"""The paper's Kendall's tau with and without XAI: (M, SD)."""
+
+SIPA_BY_CONDITION = {
+    "None": (4.6, 1.4),
+    "XAI": (5.5, 1.0),
+    "Lidar": (5.5, 1.0),
+    "XAI+Lidar": (5.6, 1.0),
+}
+"""The paper's SIPA score per condition: (M, SD)."""
+
+MEASURES = ("tau", "sipa", "q7", "q8")
+"""The measures of the comparison: the trial score and the questionnaire's SIPA, Q7, Q8."""
+
+CELLS = ((False, False), (True, False), (False, True), (True, True))
+"""(xai, lidar) of the four cells, in the order of :data:`CONTRASTS`' entries."""
+
+CONTRASTS: dict[str, NDArray[np.float64]] = {
+    "XAI": np.array([-1.0, 1.0, -1.0, 1.0]) / 2,
+    "Lidar": np.array([-1.0, -1.0, 1.0, 1.0]) / 2,
+    "XAI × Lidar": np.array([1.0, -1.0, -1.0, 1.0]) / 2,
+}
+"""The 1-df effects of the 2 x 2 design as contrasts of the cells (``analysis.power``'s, which a
+test checks): each one's rmANOVA F is the one-sample t squared of the contrast scores."""
+
+GROUP_OF_MEASURE = {"sipa": "perception", "q7": "trust", "q8": "plausibility"}
+"""A construct of each questionnaire measure's group in ``participant.yaml``."""
+
+POOL_SEEDS = tuple(range(1000, 1010))
+"""The studies the ranking fit pools (10 x 24 participants), apart from the seeds reported."""
+QUESTIONNAIRE_POOL_SEEDS = tuple(range(1000, 1060))
+"""The studies the questionnaire fit pools (60 x 24: questionnaires are cheap)."""
 
 
-@dataclass(frozen=True)
-class TrialMaterial:
-    """One scenario as driven: the scene, the drive, the ground truth and the halt scan's hits."""
-
-    scenario_id: str
-    scene: Scene
-    path: tuple[Pose, ...]
-    importance: tuple[float, ...]
-    halt_hit_index: tuple[int, ...]
-
-    def view(self, *, xai: bool, lidar: bool) -> TrialView:
-        """What a participant sees in a condition showing ``xai`` / ``lidar``."""
-        return TrialView.of(
-            self.scene,
-            self.path,
-            halt_hit_index=self.halt_hit_index,
-            outline_widths=self.importance if xai else None,
-            lidar=lidar,
-        )
+# -- the numbers of a simulated study -------------------------------------------------------
 
 
-def material_from_scenarios(path: str | Path | None = None) -> list[TrialMaterial]:
-    """The 48 study scenarios of the scenario file with their expected drive."""
-    from study.design import DEFAULT_SCENARIOS_PATH, load_scenarios
+def default_study() -> PlannedStudy:
+    """The shipped protocol, scenario file and policy: plans of 24 participants, expected drives."""
+    from study.server.opening import load_inputs
 
-    scenarios = load_scenarios(path or DEFAULT_SCENARIOS_PATH)
-    material = []
-    for scenario in scenarios.study:
-        expected = scenario.expected
-        world = World(scenario.scene, default_nav_settings())
-        scan = world.scan(expected.path[expected.halt_step])
-        material.append(
-            TrialMaterial(
-                scenario.id,
-                scenario.scene,
-                tuple(expected.path),
-                tuple(expected.importance),
-                tuple(int(i) for i in scan.hit_index),
-            )
-        )
-    return material
+    return PlannedStudy.of(load_inputs("calibration"), PAPER_N)
 
 
-def material_from_rollouts(
-    count: int, *, seed: int, protocol: Protocol | None = None, policy_dir: Path | None = None
-) -> list[TrialMaterial]:
-    """``count`` random five-object scenes driven by the policy (a seeded random actor if none)."""
-    from study.nav.worlds import random_scene
-    from study.policy.network import load_policy, random_actor
-    from study.xai.live import Explainer
-    from study.xai.rollout import rollout
-
-    protocol = protocol or load_protocol()
-    settings = protocol.nav
-    if policy_dir is not None and (policy_dir / "actor.pt").is_file():
-        actor = load_policy(policy_dir).actor
-    else:
-        actor = random_actor(seed, state_size=settings.state_size)
-    explainer = Explainer(actor, settings, protocol.attribution)
-    rng = np.random.default_rng(seed)
-    material = []
-    for i in range(count):
-        scene = random_scene(rng, n_obstacles=protocol.design.objects_per_scenario)
-        world = World(scene, settings)
-        steps = list(rollout(explainer, world, protocol.timing.drive_steps, explain=True))
-        last = steps[-1]
-        assert last.explanation is not None and last.scan is not None
-        material.append(
-            TrialMaterial(
-                f"r{i:03d}",
-                scene,
-                (scene.start, *(s.next_pose for s in steps)),
-                tuple(float(v) for v in last.explanation.importance),
-                tuple(int(v) for v in last.scan.hit_index),
-            )
-        )
-    return material
-
-
-def default_material(seed: int = 0) -> tuple[list[TrialMaterial], Schedule | None]:
-    """The scenario file's material with the design's schedule if it exists, else 48 rollouts."""
-    from study.design import DEFAULT_SCENARIOS_PATH, load_scenarios
-    from study.policy.network import DEFAULT_POLICY_DIR
-
-    if DEFAULT_SCENARIOS_PATH.is_file():
-        material = material_from_scenarios(DEFAULT_SCENARIOS_PATH)
-        scenarios = load_scenarios(DEFAULT_SCENARIOS_PATH)
-        return material, design_schedule(material, scenarios, load_protocol())
-    return material_from_rollouts(48, seed=seed, policy_dir=DEFAULT_POLICY_DIR), None
-
-
-def trial_tau(
-    ranking: Sequence[str], object_ids: Sequence[str], importance: Sequence[float]
-) -> float:
-    """Kendall's tau-b of a ranking against the importance (agreement = +1; NaN if constant)."""
-    return ranking_tau(ranks_of(ranking, object_ids), importance)
-
-
-@dataclass(frozen=True)
-class Block:
-    """One block of a simulated participant: its position, condition and trials in order."""
-
-    position: int
-    condition: Condition
-    trials: tuple[TrialMaterial, ...]
-
-
-Schedule = Callable[[int], Sequence[Block]]
-"""Participant number -> that participant's blocks in session order."""
-
-
-def latin_square_schedule(material: Sequence[TrialMaterial], protocol: Protocol) -> Schedule:
-    """Material split in file order, one set per condition; ``p`` meets set ``(c + p) mod n``."""
-    conditions = protocol.conditions
-    per_set = len(material) // len(conditions)
-    sets = [tuple(material[k * per_set : (k + 1) * per_set]) for k in range(len(conditions))]
-
-    def blocks(p: int) -> list[Block]:
-        return [
-            Block(c + 1, condition, sets[(c + p) % len(conditions)])
-            for c, condition in enumerate(conditions)
-        ]
-
-    return blocks
-
-
-def design_schedule(
-    material: Sequence[TrialMaterial], scenarios: Any, protocol: Protocol
-) -> Schedule:
-    """The study design's own plan (block order, Latin-square sets, shuffled trials), as served."""
-    from study.design import participant_plan
-
-    by_id = {m.scenario_id: m for m in material}
-    names = tuple(c.name for c in protocol.conditions)
-
-    def blocks(p: int) -> list[Block]:
-        plan = participant_plan(p, scenarios, scenarios.seed, conditions=names)
-        return [
-            Block(
-                b.position, protocol.condition(b.condition), tuple(by_id[i] for i in b.scenario_ids)
-            )
-            for b in plan.blocks
-        ]
-
-    return blocks
-
-
-def simulate_numbers(
-    model: ParticipantModel,
-    material: Sequence[TrialMaterial],
-    *,
-    participants: int = 24,
-    seed: int = 0,
-    protocol: Protocol | None = None,
-    schedule: Schedule | None = None,
+def cells_of(
+    sessions: Sequence[AnsweredSession], questionnaire: Questionnaire, *, key: str = ""
 ) -> pd.DataFrame:
-    """Per participant x condition: mean tau, SIPA, Q7 and Q8, as the analysis computes them.
+    """Per participant x condition: mean tau of the study trials, SIPA, Q7, Q8 (scored).
 
-    ``schedule`` gives each participant's blocks (default: a Latin square over
-    ``material``); trials are numbered through the session as the server
-    numbers them, so with :func:`design_schedule` the answers are exactly the
-    ones the virtual headsets give in ``xvr simulate`` with the same seed.
+    ``key`` prefixes the participant (pooled studies reuse participant labels).
     """
-    protocol = protocol or load_protocol()
-    schedule = schedule or latin_square_schedule(material, protocol)
-    questionnaire = protocol.questionnaire
     sipa_items = next(s.items for s in questionnaire.scales if s.name == "SIPA")
     rows = []
-    for p in range(1, participants + 1):
-        person = SimulatedParticipant.create(model, seed=seed, number=p)
-        trial_index = 0
-        for block in schedule(p):
-            condition = block.condition
-            taus = []
-            for trial in block.trials:
-                trial_index += 1
-                view = trial.view(xai=condition.xai, lidar=condition.lidar)
-                answer = person.rank(view, phase="study", trial_index=trial_index, attempt=1)
-                taus.append(trial_tau(answer.ranking, view.object_ids, trial.importance))
-            answers = person.questionnaire(
-                questionnaire, block=block.position, xai=condition.xai, lidar=condition.lidar
+    for session in sessions:
+        participant = f"{key}{session.plan.participant}"
+        study = [t for t in session.trials if t.trial.phase == "study"]
+        taus: dict[str, list[float]] = {}
+        if study:
+            scores = ranking_taus(
+                [ranks_of(t.answer.ranking, t.trial.object_ids) for t in study],
+                [t.material.importance for t in study],
             )
+            for t, tau in zip(study, scores, strict=True):
+                taus.setdefault(t.trial.condition.name, []).append(float(tau))
+        for planned, answers in session.questionnaires:
+            condition = planned.condition
             scored = {
                 item: questionnaire.scale.reverse(a) if item in questionnaire.reverse_coded else a
                 for item, a in answers.items()
             }
             rows.append(
                 {
-                    "participant": p,
+                    "participant": participant,
                     "condition": condition.name,
                     "xai": condition.xai,
                     "lidar": condition.lidar,
-                    "tau": float(np.nanmean(taus)),
+                    "tau": float(np.nanmean(taus[condition.name]))
+                    if condition.name in taus
+                    else math.nan,
                     "sipa": float(np.mean([scored[i] for i in sipa_items])),
                     "q7": float(scored["Q7"]),
                     "q8": float(scored["Q8"]),
@@ -245,80 +186,329 @@ def simulate_numbers(
     return pd.DataFrame(rows)
 
 
-def summarise(cells: pd.DataFrame) -> dict[str, float]:
-    """The paper's comparison numbers from per-participant cells (as in ``analysis.published``)."""
-    by_xai = cells.groupby(["participant", "xai"])["tau"].mean().unstack()
-    summary = {
-        "tau_xai": float(by_xai[True].mean()),
-        "tau_xai_sd": float(by_xai[True].std()),
-        "tau_no_xai": float(by_xai[False].mean()),
-        "tau_no_xai_sd": float(by_xai[False].std()),
+def simulate_numbers(
+    model: ParticipantModel, planned: PlannedStudy, *, seed: int = 0, trials: bool = True
+) -> pd.DataFrame:
+    """:func:`cells_of` one simulated study of ``planned`` at ``seed``."""
+    return cells_of(
+        planned.answers(model, seed=seed, trials=trials), planned.protocol.questionnaire
+    )
+
+
+def pooled_cells(
+    model: ParticipantModel,
+    planned: PlannedStudy,
+    seeds: Sequence[int],
+    *,
+    trials: bool = True,
+    executor: Executor | None = None,
+) -> pd.DataFrame:
+    """The cells of one study per seed, participants kept apart by seed."""
+    jobs = [(model, planned, seed, trials) for seed in seeds]
+    mapper: Callable[..., Any] = executor.map if executor is not None else map
+    return pd.concat(list(mapper(_seed_cells, jobs)), ignore_index=True)
+
+
+def _seed_cells(job: tuple[ParticipantModel, PlannedStudy, int, bool]) -> pd.DataFrame:
+    model, planned, seed, trials = job
+    answers = planned.answers(model, seed=seed, trials=trials)
+    return cells_of(answers, planned.protocol.questionnaire, key=f"{seed}:")
+
+
+def contrast_scores(cells: pd.DataFrame, measure: str) -> dict[str, NDArray[np.float64]]:
+    """Each participant's score of every contrast of ``measure`` (complete participants)."""
+    wide = cells.pivot_table(index="participant", columns=["xai", "lidar"], values=measure)
+    data = wide.reindex(columns=pd.MultiIndex.from_tuples(CELLS)).dropna().to_numpy(float)
+    return {name: data @ c for name, c in CONTRASTS.items()}
+
+
+def effect_table(cells: pd.DataFrame, measures: Sequence[str] = MEASURES) -> pd.DataFrame:
+    """Per measure and effect: the contrast's mean, SD, dz, and its F and p (rmANOVA's)."""
+    rows = []
+    for measure in measures:
+        for effect, d in contrast_scores(cells, measure).items():
+            n, mean, sd = len(d), float(d.mean()), float(d.std(ddof=1))
+            f = n * mean**2 / sd**2 if sd > 0 else math.inf
+            rows.append(
+                {
+                    "measure": measure,
+                    "effect": effect,
+                    "n": n,
+                    "mean": mean,
+                    "sd": sd,
+                    "dz": mean / sd if sd > 0 else math.copysign(math.inf, mean),
+                    "F": f,
+                    "p": float(stats.f.sf(f, 1, n - 1)),
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def by_effect(table: pd.DataFrame, column: str) -> dict[tuple[str, str], float]:
+    """``column`` of an :func:`effect_table` by (measure, effect)."""
+    return {
+        (str(m), str(e)): float(v)
+        for m, e, v in zip(table["measure"], table["effect"], table[column], strict=True)
     }
-    for condition, sipa in cells.groupby("condition")["sipa"].mean().items():
-        summary[f"sipa_{condition}"] = float(sipa)
-    by_lidar = cells.groupby("lidar")["q8"].mean()
-    summary["q8_lidar"], summary["q8_no_lidar"] = float(by_lidar[True]), float(by_lidar[False])
+
+
+def cell_summary(cells: pd.DataFrame) -> dict[str, float]:
+    """Tau by XAI and SIPA per condition: M and SD over participants, as the paper reports."""
+    by_xai = cells.groupby(["participant", "xai"])["tau"].mean().unstack()
+    summary = {}
+    for level, label in ((True, "xai"), (False, "no_xai")):
+        summary[f"tau_{label}"] = float(by_xai[level].mean())
+        summary[f"tau_{label}_sd"] = float(by_xai[level].std())
+    for condition, values in cells.groupby("condition")["sipa"]:
+        summary[f"sipa_{condition}"] = float(values.mean())
+        summary[f"sipa_{condition}_sd"] = float(values.std())
     return summary
 
 
-def tau_anova(cells: pd.DataFrame) -> dict[str, float]:
-    """F of XAI, Lidar and their interaction in the rmANOVA of the cell mean tau (pingouin)."""
-    import pingouin as pg
-
-    table = pg.rm_anova(data=cells, dv="tau", within=["xai", "lidar"], subject="participant")
-    return {str(row.Source): float(row.F) for row in table.itertuples()}
+# -- the fit ---------------------------------------------------------------------------------
 
 
-def _bisect(function: Callable[[float], float], target: float, low: float, high: float) -> float:
-    """The x in [low, high] where a decreasing ``function`` meets ``target`` (10 halvings)."""
-    for _ in range(10):
-        middle = (low + high) / 2
-        if function(middle) > target:
-            low = middle
-        else:
-            high = middle
-    return (low + high) / 2
+def _with_ranking(model: ParticipantModel, **changes: Any) -> ParticipantModel:
+    return dataclasses.replace(model, ranking=dataclasses.replace(model.ranking, **changes))
 
 
-def calibrate(
+def _with_questionnaire(model: ParticipantModel, **changes: Any) -> ParticipantModel:
+    q = dataclasses.replace(model.questionnaire, **changes)
+    return dataclasses.replace(model, questionnaire=q)
+
+
+def levels_of(effects: dict[str, float], grand: float) -> tuple[float, float, float, float]:
+    """Latent levels (none, xai, lidar, both) with the grand mean and the 3 contrasts' means."""
+    x, lidar, both = effects["XAI"], effects["Lidar"], effects["XAI × Lidar"]
+    return (
+        grand - (x + lidar - both) / 2,
+        grand + (x - lidar - both) / 2,
+        grand + (-x + lidar - both) / 2,
+        grand + (x + lidar + both) / 2,
+    )
+
+
+def fit_questionnaire(
     model: ParticipantModel,
-    material: Sequence[TrialMaterial],
+    planned: PlannedStudy,
     *,
-    participants: int = 24,
-    seeds: Sequence[int] = (0, 1, 2),
-    schedule: Schedule | None = None,
+    seeds: Sequence[int] = QUESTIONNAIRE_POOL_SEEDS,
+    iterations: int = 6,
+    executor: Executor | None = None,
 ) -> ParticipantModel:
-    """Fit decision_sd to tau without XAI, then xai_perception_sd to tau with XAI.
+    """Latent levels per construct group to the paper's dz, condition SDs to SIPA's SDs.
 
-    Averages over ``seeds`` simulated studies so the fit is not one sample's luck.
+    Each iteration simulates the pool, then moves each group's latent contrast
+    by the gap between the paper's dz times the pooled contrast SD and the
+    pooled contrast mean, SIPA's grand mean to the paper's, and the variance of
+    the condition offsets by the gap between the paper's and the pooled SIPA
+    cell variances (None apart, the three others together).
     """
+    paper_grand = float(np.mean([m for m, _ in SIPA_BY_CONDITION.values()]))
+    for _ in range(iterations):
+        cells = pooled_cells(model, planned, seeds, trials=False, executor=executor)
+        table = effect_table(cells, ("sipa", "q7", "q8"))
+        means, sds = by_effect(table, "mean"), by_effect(table, "sd")
+        q = model.questionnaire
+        groups = list(q.constructs)
+        for measure, construct in GROUP_OF_MEASURE.items():
+            index = q.group(construct)
+            levels = groups[index]
+            current = [levels.none, levels.xai, levels.lidar, levels.both]
+            latent = {name: float(np.asarray(current) @ c) for name, c in CONTRASTS.items()}
+            moved = {
+                name: latent[name]
+                + TARGETS_DZ[(measure, name)] * sds[(measure, name)]
+                - means[(measure, name)]
+                for name in CONTRASTS
+            }
+            grand = float(np.mean(current))
+            if measure == "sipa":
+                grand += paper_grand - float(cells["sipa"].mean())
+            none, xai, lidar, both = (round(float(v), 3) for v in levels_of(moved, grand))
+            groups[index] = dataclasses.replace(levels, none=none, xai=xai, lidar=lidar, both=both)
+        sd = cells.groupby("condition")["sipa"].std()
+        others = float(np.sqrt(np.mean([sd[c] ** 2 for c in ("XAI", "Lidar", "XAI+Lidar")])))
+        condition_sd = q.condition_sd
 
-    def with_ranking(m: ParticipantModel, **changes: Any) -> ParticipantModel:
-        return dataclasses.replace(m, ranking=dataclasses.replace(m.ranking, **changes))
+        def moved_sd(current: float, simulated: float, paper: float) -> float:
+            return round(float(np.sqrt(max(0.01, current**2 + paper**2 - simulated**2))), 3)
 
-    def mean_of(m: ParticipantModel, key: str) -> float:
-        runs = [
-            summarise(
-                simulate_numbers(m, material, participants=participants, seed=s, schedule=schedule)
-            )[key]
-            for s in seeds
+        other_sd = moved_sd(condition_sd.xai, others, SIPA_BY_CONDITION["XAI"][1])
+        model = _with_questionnaire(
+            model,
+            constructs=tuple(groups),
+            condition_sd=ByVisualisation(
+                none=moved_sd(condition_sd.none, float(sd["None"]), SIPA_BY_CONDITION["None"][1]),
+                xai=other_sd,
+                lidar=other_sd,
+                both=other_sd,
+            ),
+        )
+    return model
+
+
+@dataclass(frozen=True)
+class RankingTarget:
+    """One ranking parameter, the number of the pool it sets and the paper's value of it."""
+
+    parameter: str
+    measure: Callable[[pd.DataFrame], float]
+    target: float
+    bounds: tuple[float, float]
+
+
+def _tau_mean(xai: bool) -> Callable[[pd.DataFrame], float]:
+    return lambda cells: float(cells.loc[cells["xai"] == xai, "tau"].mean())
+
+
+def _tau_sd(xai: bool) -> Callable[[pd.DataFrame], float]:
+    def sd(cells: pd.DataFrame) -> float:
+        by_participant = cells[cells["xai"] == xai].groupby("participant")["tau"].mean()
+        return float(by_participant.std())
+
+    return sd
+
+
+def _xai_dz(cells: pd.DataFrame) -> float:
+    d = contrast_scores(cells, "tau")["XAI"]
+    return float(d.mean() / d.std(ddof=1))
+
+
+RANKING_TARGETS = (
+    RankingTarget("decision_sd", _tau_mean(False), TAU_BY_XAI[False][0], (0.05, 5.0)),
+    RankingTarget("xai_perception_sd", _tau_mean(True), TAU_BY_XAI[True][0], (0.0, 3.0)),
+    RankingTarget("xai_uptake_sd", _xai_dz, TARGETS_DZ[("tau", "XAI")], (0.0, 4.0)),
+    RankingTarget("skill_sd", _tau_sd(False), TAU_BY_XAI[False][1], (0.0, 2.0)),
+)
+"""What :func:`fit_ranking` fits, in order: tau without XAI, tau with XAI, the XAI effect's dz,
+the SD of tau without XAI between participants."""
+
+
+def secant(
+    function: Callable[[float], float],
+    target: float,
+    start: float,
+    bounds: tuple[float, float],
+    *,
+    steps: int = 4,
+    tolerance: float = 0.005,
+) -> float:
+    """Where ``function`` meets ``target``, by secant steps from ``start`` kept inside ``bounds``.
+
+    A first step of 20 % finds the slope; a flat slope (a step that changed
+    nothing) stops at the better of the two points.
+    """
+    low, high = bounds
+    x0, f0 = start, function(start) - target
+    if abs(f0) <= tolerance:
+        return x0
+    x1 = min(high, max(low, x0 * 1.2 if x0 > 0 else 0.1 * (high - low)))
+    for _ in range(steps):
+        f1 = function(x1) - target
+        if abs(f1) <= tolerance or f1 == f0:
+            return x1 if abs(f1) < abs(f0) else x0
+        x0, x1, f0 = x1, min(high, max(low, x1 - f1 * (x1 - x0) / (f1 - f0))), f1
+    return x1
+
+
+def fit_ranking(
+    model: ParticipantModel,
+    planned: PlannedStudy,
+    *,
+    seeds: Sequence[int] = POOL_SEEDS,
+    rounds: int = 2,
+    executor: Executor | None = None,
+    log: Callable[[str], None] = print,
+) -> ParticipantModel:
+    """The :data:`RANKING_TARGETS` parameters, one after the other, ``rounds`` times over."""
+    for _ in range(rounds):
+        for goal in RANKING_TARGETS:
+
+            def measured(
+                value: float, goal: RankingTarget = goal, model: ParticipantModel = model
+            ) -> float:
+                changed = _with_ranking(model, **{goal.parameter: value})
+                cells = pooled_cells(changed, planned, seeds, executor=executor)
+                result = goal.measure(cells)
+                log(f"  {goal.parameter} = {value:.3f} -> {result:.3f}")
+                return result
+
+            start = float(getattr(model.ranking, goal.parameter))
+            value = secant(measured, goal.target, start, goal.bounds)
+            model = _with_ranking(model, **{goal.parameter: round(value, 3)})
+    return model
+
+
+# -- the distribution over seeds -------------------------------------------------------------
+
+
+def seed_distribution(
+    model: ParticipantModel,
+    planned: PlannedStudy,
+    seeds: Sequence[int],
+    *,
+    executor: Executor | None = None,
+) -> pd.DataFrame:
+    """Per seed and effect of the 24-participant study: dz, F, p and whether it matches the
+    paper's significance decision (alpha = .05)."""
+    frames = []
+    mapper: Callable[..., Any] = executor.map if executor is not None else map
+    jobs = [(model, planned, seed, True) for seed in seeds]
+    for seed, cells in zip(seeds, mapper(_seed_cells, jobs), strict=True):
+        table = effect_table(cells).assign(seed=seed)
+        significant = table["p"] < 0.05
+        paper = [
+            PAPER_SIGNIFICANT[(m, e)]
+            for m, e in zip(table["measure"], table["effect"], strict=True)
         ]
-        return float(np.mean(runs))
+        frames.append(table.assign(matches=significant == np.asarray(paper)))
+    return pd.concat(frames, ignore_index=True)
 
-    decision = _bisect(
-        lambda sd: mean_of(with_ranking(model, decision_sd=sd), "tau_no_xai"),
-        TARGETS["tau_no_xai"],
-        0.05,
-        5.0,
-    )
-    model = with_ranking(model, decision_sd=round(decision, 3))
-    perception = _bisect(
-        lambda sd: mean_of(with_ranking(model, xai_perception_sd=sd), "tau_xai"),
-        TARGETS["tau_xai"],
-        0.0,
-        2.0,
-    )
-    return with_ranking(model, xai_perception_sd=round(perception, 3))
+
+def distribution_markdown(distribution: pd.DataFrame, pooled: pd.DataFrame) -> str:
+    """The distribution over seeds as markdown: per effect, then the match counts."""
+    seeds = distribution["seed"].nunique()
+    lines = [
+        f"Per effect over {seeds} seeds of the 24-participant study (F(1, 23) of the rmANOVA "
+        "as the contrast's t squared; pooled: all seeds' participants together):",
+        "",
+        "| measure | effect | paper dz | pooled dz | dz median (range) | paper F | F median "
+        "(range) | significant | paper |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    pooled_dz = by_effect(pooled, "dz")
+    for (measure, effect), rows in distribution.groupby(["measure", "effect"], sort=False):
+        key = (str(measure), str(effect))
+        dz, f = rows["dz"], rows["F"]
+        lines.append(
+            f"| {measure} | {effect} | {TARGETS_DZ[key]:.2f} | {pooled_dz[key]:.2f} | "
+            f"{dz.median():.2f} ({dz.min():.2f} to {dz.max():.2f}) | {PAPER_F[key]:.2f} | "
+            f"{f.median():.2f} ({f.min():.2f}-{f.max():.2f}) | "
+            f"{int((rows['p'] < 0.05).sum())} of {seeds} | "
+            f"{'yes' if PAPER_SIGNIFICANT[key] else 'no'} |"
+        )
+    matches = distribution.groupby("seed")["matches"].sum().astype(int)
+    counts: dict[int, int] = {}
+    for value in matches:
+        counts[int(value)] = counts.get(int(value), 0) + 1
+    lines += [
+        "",
+        "Decisions (of 12) that match the paper's, per seed: "
+        + ", ".join(
+            f"{int(k)} at {int(v)} seed{'s' if v > 1 else ''}"
+            for k, v in sorted(counts.items(), reverse=True)
+        )
+        + f"; median {float(matches.median()):g}.",
+        "",
+        "| seed | " + " | ".join(str(s) for s in matches.index) + " |",
+        "| --- |" + " --- |" * len(matches),
+        "| matches | " + " | ".join(str(int(m)) for m in matches) + " |",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+# -- the model file --------------------------------------------------------------------------
 
 
 def write_ranking_values(path: Path, values: dict[str, float]) -> None:
@@ -333,45 +523,72 @@ def write_ranking_values(path: Path, values: dict[str, float]) -> None:
     path.write_text(text, encoding="utf-8")
 
 
+def write_questionnaire_values(path: Path, model: ParticipantModel) -> None:
+    """Replace the questionnaire's construct levels and condition SDs, keeping the comments."""
+    text = path.read_text(encoding="utf-8")
+    q = model.questionnaire
+
+    def levels(values: ByVisualisation) -> str:
+        return ", ".join(f"{v}: {values.of(v):g}" for v in ("none", "xai", "lidar", "both"))
+
+    replacements = [
+        (rf"(names: \[{', '.join(group.names)}\], )[^}}]*", rf"\g<1>{levels(group)}")
+        for group in q.constructs
+    ]
+    replacements.append((r"(condition_sd: \{)[^}]*", rf"\g<1>{levels(q.condition_sd)}"))
+    for pattern, replacement in replacements:
+        text, count = re.subn(pattern, replacement, text, count=1)
+        if count != 1:
+            raise KeyError(f"{path} has no line matching {pattern!r}")
+    path.write_text(text, encoding="utf-8")
+
+
+def write_model(path: Path, model: ParticipantModel) -> None:
+    """Store every value the fit sets in the model file."""
+    write_ranking_values(
+        path, {goal.parameter: getattr(model.ranking, goal.parameter) for goal in RANKING_TARGETS}
+    )
+    write_questionnaire_values(path, model)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    import concurrent.futures
+    import os
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", type=Path, default=DEFAULT_MODEL_PATH)
     parser.add_argument("--write", action="store_true", help="store the fit in the model file")
+    parser.add_argument("--no-fit", action="store_true", help="only the distribution over seeds")
+    parser.add_argument("--seeds", type=int, default=20, help="seeds 0..N-1 reported (20)")
+    parser.add_argument("--record", type=Path, help="write the distribution (markdown) here")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     args = parser.parse_args(argv)
-    material, schedule = default_material()
+    planned = default_study()
     model = load_model(args.model)
-    print("before:", _format(summarise(simulate_numbers(model, material, schedule=schedule))))
-    fitted = calibrate(model, material, schedule=schedule)
-    print(
-        f"fitted: decision_sd={fitted.ranking.decision_sd} "
-        f"xai_perception_sd={fitted.ranking.xai_perception_sd}"
-    )
-    after = summarise(simulate_numbers(fitted, material, schedule=schedule))
-    print("after: ", _format(after))
-    for key, target in TARGETS.items():
-        if abs(after[key] - target) > 0.03:
+    with concurrent.futures.ProcessPoolExecutor(args.workers) as executor:
+        if not args.no_fit:
+            model = fit_questionnaire(model, planned, executor=executor)
+            model = fit_ranking(model, planned, executor=executor)
+            r = model.ranking
             print(
-                f"warning: {key} = {after[key]:.2f} cannot reach {target} with this material: "
-                "the scene cues predict this policy's importance too weakly (or too well); "
-                "revisit the heuristic weights in the model file"
+                "fitted:",
+                ", ".join(f"{g.parameter}={getattr(r, g.parameter)}" for g in RANKING_TARGETS),
             )
-    for seed in range(5):
-        cells = simulate_numbers(fitted, material, seed=seed, schedule=schedule)
-        print(f"seed {seed}: tau rmANOVA F(1, {len(cells) // 4 - 1}) {_format(tau_anova(cells))}")
+            for group in model.questionnaire.constructs:
+                print(f"  {'/'.join(group.names)}: {group}")
+            print(f"  condition_sd: {model.questionnaire.condition_sd}")
+        pool = pooled_cells(model, planned, POOL_SEEDS, executor=executor)
+        summary = cell_summary(pool)
+        print("pooled:", ", ".join(f"{k}={v:.2f}" for k, v in summary.items()))
+        distribution = seed_distribution(model, planned, range(args.seeds), executor=executor)
+    text = distribution_markdown(distribution, effect_table(pool))
+    print(text)
+    if args.record:
+        args.record.write_text(text, encoding="utf-8")
     if args.write:
-        write_ranking_values(
-            args.model,
-            {
-                "decision_sd": fitted.ranking.decision_sd,
-                "xai_perception_sd": fitted.ranking.xai_perception_sd,
-            },
-        )
+        write_model(args.model, model)
         print(f"written to {args.model}")
     return 0
-
-
-def _format(summary: dict[str, float]) -> str:
-    return ", ".join(f"{k}={v:.2f}" for k, v in summary.items())
 
 
 if __name__ == "__main__":

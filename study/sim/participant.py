@@ -31,6 +31,7 @@ import math
 import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
+from functools import cached_property
 from pathlib import Path
 from typing import Literal
 
@@ -262,6 +263,11 @@ class TrialView:
             ray_hits=hits if lidar else None,
         )
 
+    @cached_property
+    def standard_cues(self) -> dict[str, FloatArray]:
+        """The scene cues z-scored over the trial's objects (computed once per view)."""
+        return {name: zscore(values) for name, values in scene_cues(self).items()}
+
 
 def scene_cues(view: TrialView) -> dict[str, FloatArray]:
     """The heuristic cues per object, larger = looks more important."""
@@ -353,8 +359,8 @@ def rank_objects(
     model: RankingModel, traits: Traits, view: TrialView, rng: np.random.Generator
 ) -> SimulatedRanking:
     """Rank the objects most important first from the cues the view offers."""
-    cues = scene_cues(view)
-    signal = sum(getattr(traits.heuristics, name) * zscore(v) for name, v in cues.items())
+    cues = view.standard_cues
+    signal = sum(getattr(traits.heuristics, name) * z for name, z in cues.items())
     if view.outline_widths is not None:
         perceived = view.outline_widths + rng.normal(0.0, model.xai_perception_sd, len(signal))
         signal = signal + traits.xai_uptake * model.xai_weight * zscore(np.maximum(perceived, 0))

@@ -11,11 +11,11 @@ ranking:
     path_proximity: 0.3     # nearer to the path the robot drove
     in_sight: 1.0           # in the robot's line of sight at the halt (not hidden behind another)
   xai_weight: 1.6           # weight of the perceived outline widths (XAI shown)
-  xai_perception_sd: 0.483   # noise on a perceived width, in importance units (0-1)
+  xai_perception_sd: 0.429   # noise on a perceived width, in importance units (0-1)
   lidar_weight: 0.15        # weight of "the rays hit it" (lidar shown)
-  decision_sd: 1.372          # per-object noise of the final judgement (z units)
-  skill_sd: 0.8             # participant random effect: log-sd of the signal-to-noise gain
-  xai_uptake_sd: 1.0        # participant random effect: log-sd of the XAI weight
+  decision_sd: 1.744          # per-object noise of the final judgement (z units)
+  skill_sd: 0.332             # participant random effect: log-sd of the signal-to-noise gain
+  xai_uptake_sd: 3.574        # participant random effect: log-sd of the XAI weight
   heuristic_sd: 0.5         # participant random effect: sd of each own heuristic weight
   revision_rate: 0.25       # chance per trial of one reset-and-redo of the ranking
   response_time_s: {mean: 7.0, sd: 2.5, min: 2.0}
@@ -24,12 +24,12 @@ questionnaire:
   # Latent agreement (1-7) by what the condition shows (none, xai only, lidar only, both),
   # per construct of the protocol's items; a construct not listed uses `other`.
   constructs:
-    - {names: [perception, understanding, prediction], none: 4.8, xai: 5.8, lidar: 5.6, both: 5.9}
-    - {names: [trust], none: 4.9, xai: 5.0, lidar: 5.0, both: 5.1}
-    - {names: [plausibility], none: 4.4, xai: 4.7, lidar: 5.7, both: 5.8}
+    - {names: [perception, understanding, prediction], none: 4.702, xai: 5.627, lidar: 5.64, both: 5.535}
+    - {names: [trust], none: 4.676, xai: 5.081, lidar: 5.062, both: 5.181}
+    - {names: [plausibility], none: 4.19, xai: 4.962, lidar: 5.738, both: 5.709}
   other: {none: 4.5, xai: 4.5, lidar: 4.5, both: 4.5}
   participant_sd: 0.75      # random intercept over all items
-  condition_sd: {none: 1.0, xai: 0.5, lidar: 0.5, both: 0.5}
+  condition_sd: {none: 1.278, xai: 0.728, lidar: 0.728, both: 0.728}
   item_sd: 0.6              # residual per item
   careless_fraction: 0.08   # share of participants who straight-line now and then
   careless_rate: 0.5        # chance a careless participant straight-lines one questionnaire

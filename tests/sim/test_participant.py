@@ -12,14 +12,9 @@ import pytest
 
 from study.nav.worlds import random_scene
 from study.protocol import load_protocol
-from study.sim.calibrate import (
-    TrialMaterial,
-    default_material,
-    material_from_rollouts,
-    simulate_numbers,
-    summarise,
-    trial_tau,
-)
+from study.scoring import ranking_tau, ranks_of
+from study.sim.calibrate import cell_summary, default_study, simulate_numbers
+from study.sim.material import TrialMaterial, material_from_rollouts
 from study.sim.participant import (
     Heuristics,
     ParticipantModel,
@@ -140,6 +135,10 @@ def test_demographics_and_freeform_fit_the_protocol_forms() -> None:
         assert set(freeform) == {"FQ1", "FQ2"} and all(freeform.values())
 
 
+def trial_tau(ranking: list[str], ids: list[str], importance: list[float]) -> float:
+    return ranking_tau(ranks_of(ranking, ids), importance)
+
+
 def test_trial_tau_is_kendalls_tau_b_with_agreement_positive() -> None:
     ids = ["o1", "o2", "o3", "o4", "o5"]
     importance = [0.9, 0.1, 0.5, 0.0, 0.3]
@@ -153,18 +152,25 @@ def test_trial_tau_is_kendalls_tau_b_with_agreement_positive() -> None:
 
 @pytest.mark.slow
 def test_a_simulated_study_shows_the_papers_pattern() -> None:
-    """On the study's own scenarios and schedule; on random worlds XAI still helps."""
-    material, schedule = default_material()
-    numbers = simulate_numbers(MODEL, material, participants=24, seed=11, schedule=schedule)
-    summary = summarise(numbers)
+    """On the study's own scenarios and plans; on random worlds XAI still helps."""
+    cells = simulate_numbers(MODEL, default_study(), seed=11)
+    summary = cell_summary(cells)
     assert summary["tau_xai"] > summary["tau_no_xai"] + 0.05
-    random_worlds = summarise(
-        simulate_numbers(MODEL, material_from_rollouts(48, seed=0), participants=24, seed=11)
-    )
-    assert random_worlds["tau_xai"] > random_worlds["tau_no_xai"]
     sipa = {c.name: summary[f"sipa_{c.name}"] for c in PROTOCOL.conditions}
     assert min(sipa, key=sipa.__getitem__) == "None"
-    assert summary["q8_lidar"] > summary["q8_no_lidar"]
+    by_lidar = cells.groupby("lidar")["q8"].mean()
+    assert by_lidar[True] > by_lidar[False]
+    taus: dict[bool, list[float]] = {False: [], True: []}
+    for number in range(1, 13):
+        person = SimulatedParticipant.create(MODEL, seed=11, number=number)
+        for i, trial in enumerate(material_from_rollouts(24, seed=0)):
+            for xai in (False, True):
+                answer = person.rank(trial.view(xai=xai, lidar=False), phase="study",
+                                     trial_index=i, attempt=1)  # fmt: skip
+                tau = trial_tau(list(answer.ranking), list(trial.scene.obstacle_ids),
+                                list(trial.importance))  # fmt: skip
+                taus[xai].append(tau)
+    assert np.nanmean(taus[True]) > np.nanmean(taus[False])
 
 
 def test_fitted_values_are_written_into_the_model_file_keeping_its_comments(
@@ -183,7 +189,9 @@ def test_fitted_values_are_written_into_the_model_file_keeping_its_comments(
         write_ranking_values(path, {"no_such_key": 1.0})
 
 
-def test_bisection_finds_where_a_decreasing_function_meets_its_target() -> None:
-    from study.sim.calibrate import _bisect
+def test_secant_steps_find_where_a_function_meets_its_target_inside_the_bounds() -> None:
+    from study.sim.calibrate import secant
 
-    assert _bisect(lambda x: 1.0 - x, 0.25, 0.0, 1.0) == pytest.approx(0.75, abs=1e-3)
+    assert secant(lambda x: 1.0 - x, 0.25, 0.5, (0.0, 1.0)) == pytest.approx(0.75, abs=5e-3)
+    assert secant(lambda x: x**2, 4.0, 1.0, (0.0, 1.5)) == 1.5  # held at the bound
+    assert secant(lambda x: 0.3, 0.5, 1.0, (0.0, 2.0)) == 1.0  # flat: the start stays
