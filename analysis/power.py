@@ -195,6 +195,30 @@ def significant_share(samples: NDArray[np.float64], alpha: float) -> list[dict[s
     return rows
 
 
+def wilson_interval(successes: int, trials: int, level: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (``proportion_confint(method="wilson")``).
+
+    Notes
+    -----
+    With ``p = k / n`` and ``z`` the two-sided normal quantile of ``level``, the
+    interval is ``(p + z^2 / 2n -+ z sqrt(p (1 - p) / n + z^2 / 4n^2)) / (1 + z^2 / n)``:
+    inside [0, 1] and not degenerate at k = 0 or k = n, unlike ``p -+ z SE``.
+
+    >>> [round(x, 3) for x in wilson_interval(1, 20)]
+    [0.009, 0.236]
+    """
+    if trials < 1 or not 0 <= successes <= trials:
+        raise AnalysisError(
+            f"need 0 <= successes <= trials and trials >= 1, got {successes}/{trials}"
+        )
+    z = float(stats.norm.isf((1 - level) / 2))
+    p = successes / trials
+    centre = p + z**2 / (2 * trials)
+    spread = z * np.sqrt(p * (1 - p) / trials + z**2 / (4 * trials**2))
+    denominator = 1 + z**2 / trials
+    return float((centre - spread) / denominator), float((centre + spread) / denominator)
+
+
 def smallest_n(table: pd.DataFrame, target: float) -> dict[str, int | None]:
     """Per effect, the smallest N *on the grid* of ``table`` reaching ``target`` (None if none).
 

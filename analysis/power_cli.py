@@ -5,7 +5,9 @@ covariance for ``--dv``) or are given (``--means`` of None, XAI, Lidar,
 XAI+Lidar with ``--sd`` and ``--r``). The analytic power is cross-checked by
 Monte-Carlo simulation, from a multivariate normal with the same means and
 covariance (``--model normal``) or from the simulated-participant model of
-:mod:`study.sim` (``--model sim``). See docs/analysis.md.
+:mod:`study.sim` (``--model sim``). ``--simulate N`` runs N whole simulated
+studies through the analysis instead (:mod:`analysis.power_sim_cli`). See
+docs/analysis.md.
 """
 
 from __future__ import annotations
@@ -79,6 +81,19 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     parser.add_argument("--seed", type=int, default=0, help="Monte-Carlo random seed (default: 0)")
     parser.add_argument(
+        "--simulate",
+        type=int,
+        metavar="STUDIES",
+        help="run this many whole simulated studies (seeds SEED, SEED+1, ...) through the "
+        "analysis instead: the rate each effect is significant, beside the analytic power",
+    )
+    parser.add_argument(
+        "--participants", type=int, default=24, help="participants per study (--simulate; 24)"
+    )
+    parser.add_argument(
+        "--workers", type=int, default=None, help="worker processes (--simulate; one per core)"
+    )
+    parser.add_argument(
         "--out", type=Path, default=None, help="output folder (default: reports/power)"
     )
     parser.add_argument("--quiet", action="store_true", help="no progress display")
@@ -89,6 +104,10 @@ def run(args: argparse.Namespace) -> int:
     from analysis.figures import save_figure
     from analysis.power import analytic_power, required_n, simulated_power, smallest_n
 
+    if args.simulate is not None:
+        from analysis.power_sim_cli import run_simulated
+
+        return run_simulated(args)
     effects = _effect_sizes(args)
     low, high, step = args.n
     if not 2 <= low <= high or step < 1:
