@@ -302,7 +302,11 @@ class Quest:
         click so that the next target is sought from the observer's view.
         """
         call = f"screenPoint({json.dumps(kind)}, {json.dumps(target_id)})"
+        # an object is seen in the 3-D view; the trial bar's buttons are in the strip below it
         size = self.page.viewport_size
+        if kind == "object":
+            rect = self.hooks("sceneRect")
+            size = {"width": rect["width"], "height": rect["height"]}
         margin = 20
         total_x = total_y = 0.0
         for attempt in range(8):

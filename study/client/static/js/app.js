@@ -23,7 +23,7 @@ const params = new URLSearchParams(location.search);
 const store = new PageStore(params.get('token') ?? '');
 const DOTS_MS = 600;
 
-const stage = createStage(document.getElementById('scene'));
+const stage = createStage(document.getElementById('scene'), document.getElementById('bar-strip'));
 const frameWork = new Samples(8192);
 const pointingWork = new Samples(8192);
 const stepRoundTrip = new Samples(4096);
@@ -89,10 +89,7 @@ function schedule(at) {
 function draw() {
   drawnVersion = view.version;
   shown = screenFor(view, { ...stage.panelSizes(), dots: dotsFrame(dots) });
-  for (const [panel, spec] of [[stage.big, shown.big], [stage.bar, shown.bar]]) {
-    panel.group.visible = Boolean(spec);
-    if (spec) panel.draw(spec);
-  }
+  stage.showPanels(shown.big, shown.bar, shown.scene);
   page.draw(view, shown, stage.inXR);
 }
 
@@ -164,13 +161,12 @@ async function enterVR() {
   const session = await navigator.xr.requestSession('immersive-vr', { optionalFeatures: ['local-floor'] });
   session.addEventListener('end', () => {
     logEvent('xr session ended');
-    stage.inXR = false;
-    stage.applyLook();
-    page.drawPage(view, false);
+    stage.setInXR(false);
+    draw();
+    setTimeout(() => stage.resize()); // once three has put back the size the page had before VR
   });
   await stage.renderer.xr.setSession(session);
-  stage.inXR = true;
-  stage.applyLook(); // the panels stand in the reference space again
+  stage.setInXR(true);
   draw();
 }
 

@@ -1,5 +1,6 @@
 // Desktop mode's mouse and keys: drag to look (yaw and pitch), click to press what is under
-// the pointer, hover to see what a click would press, and the scene's shortcut keys. A click
+// the pointer (in the 3-D view or on the trial bar in the strip below it), hover to see what
+// a click would press, and the scene's shortcut keys. A click
 // or a key counts on its release, with the time it went down (as a trigger does in VR), so
 // the questionnaire's guard against a double press holds here too. DOM and three.js only;
 // what a key presses is presses.js's, what a press does the core's.
@@ -20,6 +21,8 @@ export function setUpDesktop(stage, { pick, press, keyTarget, now = () => perfor
   const pointer = new THREE.Vector2();
 
   function pickAt(clientX, clientY) {
+    const inStrip = stage.stripAt(clientX, clientY);
+    if (inStrip) return inStrip.target;
     const rect = renderer.domElement.getBoundingClientRect();
     pointer.set(((clientX - rect.left) / rect.width) * 2 - 1, -((clientY - rect.top) / rect.height) * 2 + 1);
     camera.updateMatrixWorld(true);
@@ -54,6 +57,21 @@ export function setUpDesktop(stage, { pick, press, keyTarget, now = () => perfor
   el.addEventListener('pointerup', (e) => {
     if (drag && !drag.moved) press(pickAt(e.clientX, e.clientY), drag.at);
     drag = null;
+  });
+  // the trial bar in the strip: a click presses the button under it, on its release
+  const strip = stage.strip;
+  let stripDownAt = null;
+  strip.addEventListener('pointerdown', () => {
+    stripDownAt = now();
+  });
+  strip.addEventListener('pointerup', (e) => {
+    if (stripDownAt !== null) press(pickAt(e.clientX, e.clientY), stripDownAt);
+    stripDownAt = null;
+  });
+  strip.addEventListener('pointermove', (e) => {
+    const id = stage.stripAt(e.clientX, e.clientY)?.target?.id ?? null;
+    stage.bar.setHover(id);
+    strip.style.cursor = id ? 'pointer' : 'default';
   });
   const keysDown = new Map();
   // Keys are the scene's shortcuts only when no control has the focus: on a form field, a

@@ -23,6 +23,7 @@ export function testHooks(app) {
         list.push({ kind: 'button', id, world: { x: p.x, y: p.y, z: p.z } });
       }
     }
+    for (const { id, screen } of stage.stripButtons()) list.push({ kind: 'button', id, world: null, screen });
     const t = view.trial;
     const scene = app.trialView.scene;
     if (t && view.phase === 'ranking' && !t.rankingSent && scene) {
@@ -44,6 +45,7 @@ export function testHooks(app) {
       return { x: r.left + r.width / 2, y: r.top + r.height / 2 };
     }
     const target = targets().find((t) => t.kind === kind && t.id === id);
+    if (target?.screen) return target.screen; // the trial bar in the strip
     if (!target || !target.world) return null;
     stage.camera.updateMatrixWorld(true);
     const p = new THREE.Vector3(target.world.x, target.world.y, target.world.z).project(stage.camera);
@@ -68,6 +70,11 @@ export function testHooks(app) {
     get link() { return app.link(); },
     get pointing() { return app.pointing(); },
     get barPlacement() { return stage.barPlacement; },
+    /** The 3-D view's box on the page (CSS px): on a screen the strip below it holds the trial bar. */
+    get sceneRect() {
+      const r = stage.renderer.domElement.getBoundingClientRect();
+      return { left: r.left, top: r.top, width: r.width, height: r.height };
+    },
     get highlighted() { return app.trialView?.scene?.highlighted ?? null; },
     targets,
     pickAt: (x, y) => app.pickAt(x, y),

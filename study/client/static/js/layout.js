@@ -284,3 +284,88 @@ export function placeTrialBar(scenario, eyeHeight, panel = TRIAL_BAR) {
   }
   return best;
 }
+
+// -- desktop mode -------------------------------------------------------------------------
+//
+// On a screen the panels turn with the view, so no direction of a bar in the room is clear
+// in every scenario (where the robot's corridor passes close in front of the observer, it
+// fills the middle of the view down to its lower edge). So on a screen the trial bar is not
+// in the 3-D view at all: it has a strip of the page below it, and the view is tilted to
+// frame what the participant must see.
+
+/** The desktop page: the 3-D view's horizontal field of view, the bar's strip, the framing. */
+export const DESKTOP = Object.freeze({
+  // wider than the 90 degrees the scenarios place every object and the robot's path in
+  // (the scenario file's observer_fov_deg)
+  hfovDeg: 100,
+  // the strip below the view: a fifth of the page's height, between these bounds (CSS px)
+  stripFraction: 0.2,
+  stripMinPx: 96,
+  stripMaxPx: 220,
+  // the bar stands this far inside the strip's top and bottom (CSS px)
+  barInsetPx: 6,
+  // the view's pitch when the scene leaves it free to choose (a little down, at the scene)
+  preferredPitchDeg: -7,
+  // what must be seen stays this far inside the view's upper and lower edges
+  marginDeg: 1,
+});
+
+/**
+ * The page of `width` x `height` CSS px in desktop mode: `scene`, the 3-D view's box (the
+ * page above the strip), `strip`, the strip along the bottom, `bar`, the trial bar's box in
+ * it (its own aspect, centred, as tall as the strip less its inset), each {x, y, width,
+ * height}; and the view's vertical field of view `vfovDeg` for DESKTOP.hfovDeg across the
+ * scene's box. `withStrip` false (no trial on screen): the view takes the whole page.
+ */
+export function desktopLayout(width, height, withStrip = true, desktop = DESKTOP, panel = TRIAL_BAR) {
+  const stripHeight = withStrip ? Math.round(Math.min(desktop.stripMaxPx, Math.max(desktop.stripMinPx, desktop.stripFraction * height), height / 2)) : 0;
+  const sceneHeight = height - stripHeight;
+  const barWidth = Math.min(width, Math.round(((stripHeight - 2 * desktop.barInsetPx) * panel.width) / panel.height));
+  const barHeight = Math.round((barWidth * panel.height) / panel.width);
+  const aspect = width / sceneHeight;
+  const vfovDeg = (2 * Math.atan(Math.tan((desktop.hfovDeg * DEG) / 2) / aspect)) / DEG;
+  return {
+    scene: { x: 0, y: 0, width, height: sceneHeight },
+    strip: { x: 0, y: sceneHeight, width, height: stripHeight },
+    bar: { x: Math.round((width - barWidth) / 2), y: sceneHeight + Math.round((stripHeight - barHeight) / 2), width: barWidth, height: barHeight },
+    vfovDeg,
+  };
+}
+
+/**
+ * What the participant must see of `scenario` from the observer's eye, as participant-frame
+ * points: each object's middle and its rank label, the goal, the robot's start.
+ */
+export function sightPoints(scenario, extent = SCENE_EXTENT) {
+  const observer = scenario.observer;
+  const points = [];
+  for (const o of scenario.obstacles) {
+    points.push({ id: o.id, point: toParticipant(observer, o.x, o.y, o.height / 2) });
+    points.push({ id: `${o.id} label`, point: toParticipant(observer, o.x, o.y, o.height + extent.labelLift) });
+  }
+  points.push({ id: 'goal', point: toParticipant(observer, scenario.goal.x, scenario.goal.y, 0) });
+  points.push({ id: 'start', point: toParticipant(observer, scenario.start.x, scenario.start.y, 0) });
+  return points;
+}
+
+/** A participant-frame point's elevation above the eye's horizon (degrees). */
+export function elevationDeg(point, eyeHeight) {
+  return Math.atan2(point[1] - eyeHeight, Math.hypot(point[0], point[2])) / DEG;
+}
+
+/**
+ * The desktop view's pitch (degrees, down negative) for `scenario` seen from `eyeHeight`
+ * in a view `vfovDeg` tall: the preferred pitch if every sight point is in the view with
+ * the margin there, else the pitch that centres them; where they span more than the view,
+ * the highest (the rank labels) stays in it.
+ */
+export function desktopPitchDeg(scenario, eyeHeight, vfovDeg, desktop = DESKTOP) {
+  const elevations = sightPoints(scenario).map(({ point }) => elevationDeg(point, eyeHeight));
+  const low = Math.min(...elevations);
+  const high = Math.max(...elevations);
+  const half = vfovDeg / 2 - desktop.marginDeg;
+  const preferred = desktop.preferredPitchDeg;
+  if (preferred - half <= low && high <= preferred + half) return preferred;
+  if (high - low <= 2 * half) return (low + high) / 2;
+  return high - half;
+}

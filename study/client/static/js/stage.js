@@ -1,35 +1,26 @@
 // The three.js stage: renderer, camera, the room under a world root placed at the observer,
-// and the two panels (the big one and the trial bar) in the participant's frame.
+// and the two panels (the big one and the trial bar) in the participant's frame. On a
+// screen (desktop mode, or the xr page outside VR) the trial bar is drawn in a strip of the
+// page below the 3-D view instead (layout.js desktopLayout), so it never covers the scene.
 import * as THREE from 'three';
 import { Panel } from './text.js';
 import { buildRoom, toThree } from './world.js';
-import { TRIAL_BAR, placeTrialBar } from './layout.js';
+import { DESKTOP, TRIAL_BAR, desktopLayout, desktopPitchDeg, placeTrialBar } from './layout.js';
 
 const EYE_HEIGHT_M = 1.6;
-// Desktop view: a 100 degree horizontal field of view, wider than the 90 degrees the
-// scenarios place every object and the robot's path in (scenario file observer_fov_deg).
-const DESKTOP_HFOV_DEG = 100;
-// On a screen the panels turn with the view, so the bar must sit inside it: within 20
-// degrees of the middle (the bar is 53 degrees wide), never at the side as in VR.
-const DESKTOP_BAR = { ...TRIAL_BAR, azimuthLimitDeg: 20 };
-const DESKTOP_PITCH = -0.12; // rad: the desktop view looks a little down, at the scene
+const DEG = Math.PI / 180;
 
-function verticalFov(aspect) {
-  return (2 * Math.atan(Math.tan((DESKTOP_HFOV_DEG * Math.PI) / 360) / aspect) * 180) / Math.PI;
-}
-
-export function createStage(host) {
+/** host: the 3-D view's element; strip: the element of the page's strip below it. */
+export function createStage(host, strip) {
   const renderer = new THREE.WebGLRenderer({ antialias: true });
   renderer.setPixelRatio(Math.min(window.devicePixelRatio, 2));
-  renderer.setSize(window.innerWidth, window.innerHeight);
   renderer.outputColorSpace = THREE.SRGBColorSpace;
   renderer.xr.enabled = true;
   renderer.xr.setReferenceSpaceType('local-floor');
   host.append(renderer.domElement);
 
   const scene = new THREE.Scene();
-  const aspect = window.innerWidth / window.innerHeight;
-  const camera = new THREE.PerspectiveCamera(verticalFov(aspect), aspect, 0.05, 60);
+  const camera = new THREE.PerspectiveCamera(60, 1, 0.05, 60);
   camera.position.set(0, EYE_HEIGHT_M, 0);
   camera.rotation.order = 'YXZ';
   scene.add(camera);
@@ -44,17 +35,24 @@ export function createStage(host) {
   const big = new Panel(1.6, 1.0, 700);
   big.group.position.set(0, 1.45, -1.6);
   hud.add(big.group);
-  const bar = new Panel(1.1, 0.42, 700);
+  const bar = new Panel(TRIAL_BAR.width, TRIAL_BAR.height, 700);
   bar.group.position.set(0, 0.95, -1.1);
   bar.group.rotation.x = -0.5;
   hud.add(bar.group);
   big.group.visible = false;
   bar.group.visible = false;
+  // on a screen, the bar's own canvas is shown flat in the strip
+  bar.canvas.className = 'bar-canvas';
+  bar.canvas.hidden = true;
+  strip.append(bar.canvas);
 
   const scratch = new THREE.Vector3();
-  const look = { yaw: 0, pitch: DESKTOP_PITCH };
+  const look = { yaw: 0, pitch: DESKTOP.preferredPitchDeg * DEG };
+  let barSpec = null; // what the bar shows now (null: hidden)
+  let withStrip = false; // on a screen, whether the page keeps its strip (while a trial is on it)
+  let placedScenario = null;
   const stage = {
-    renderer, scene, camera, root, hud, big, bar, look, inXR: false,
+    renderer, scene, camera, root, hud, big, bar, strip, look, inXR: false,
     /** The world pose of the observer as three: position (x, 0, -y), yaw -> rotation yaw - pi/2. */
     placeObserver(observer) {
       const heading = observer.yaw - Math.PI / 2;
@@ -64,20 +62,63 @@ export function createStage(host) {
       root.updateMatrixWorld(true);
     },
     /**
-     * Put the trial bar where it covers nothing of `scenario` from the eye (layout.js); on
-     * a desktop, tilt the view down as far as the bar's lower edge needs.
+     * In VR, put the trial bar where it covers nothing of `scenario` from the eye
+     * (layout.js placeTrialBar); on a screen the bar is in the strip, and the view is
+     * tilted to frame what must be seen (desktopPitchDeg).
      */
     placeBar(scenario) {
+      placedScenario = scenario;
       const eyeHeight = stage.eyeHeight();
-      const placed = placeTrialBar(scenario, eyeHeight, stage.inXR ? TRIAL_BAR : DESKTOP_BAR);
+      if (!stage.inXR) {
+        look.pitch = desktopPitchDeg(scenario, eyeHeight, camera.fov) * DEG;
+        stage.applyLook();
+        stage.barPlacement = { strip: true, azimuthDeg: null, elevationDeg: null, pitchDeg: look.pitch / DEG, clear: true, covered: [], eyeHeight };
+        return;
+      }
+      const placed = placeTrialBar(scenario, eyeHeight, TRIAL_BAR);
       bar.group.position.set(placed.position.x, placed.position.y, placed.position.z);
       bar.group.rotation.set(placed.rotation.x, placed.rotation.y, 0, placed.rotation.order);
-      stage.barPlacement = { azimuthDeg: placed.azimuthDeg, elevationDeg: placed.elevationDeg, clear: placed.clear, covered: placed.covered, eyeHeight };
-      if (!stage.inXR) {
-        const lowerEdgeDeg = placed.elevationDeg - (Math.atan(placed.height / 2 / placed.distance) * 180) / Math.PI;
-        look.pitch = Math.min(DESKTOP_PITCH, ((lowerEdgeDeg + camera.fov / 2 - 2) * Math.PI) / 180);
-        stage.applyLook();
+      stage.barPlacement = { strip: false, azimuthDeg: placed.azimuthDeg, elevationDeg: placed.elevationDeg, clear: placed.clear, covered: placed.covered, eyeHeight };
+    },
+    /**
+     * Show the panels' specs (null: hidden): the big panel in the scene, the bar there in
+     * VR and in the strip on a screen; `sceneShown`: the trial's scene is on the screen
+     * (on a screen the strip stays below it, bar or not, so the view does not jump).
+     */
+    showPanels(bigSpec, nextBarSpec, sceneShown = false) {
+      const trialOnScreen = Boolean(nextBarSpec) || sceneShown;
+      if (trialOnScreen !== withStrip) {
+        withStrip = trialOnScreen;
+        stage.resize();
       }
+      big.group.visible = Boolean(bigSpec);
+      if (bigSpec) big.draw(bigSpec);
+      barSpec = nextBarSpec;
+      if (barSpec) bar.draw(barSpec);
+      bar.group.visible = Boolean(barSpec) && stage.inXR;
+      bar.canvas.hidden = !barSpec || stage.inXR;
+    },
+    /**
+     * What a click at (x, y) CSS px presses in the strip: {target: {kind, id} | null}, or
+     * null when the point is not in the strip.
+     */
+    stripAt(x, y) {
+      if (strip.hidden) return null;
+      const r = strip.getBoundingClientRect();
+      if (x < r.left || x > r.right || y < r.top || y > r.bottom) return null;
+      const c = bar.canvas.getBoundingClientRect();
+      if (!barSpec || c.width === 0) return { target: null };
+      const id = bar.buttonAt(((x - c.left) / c.width) * bar.canvas.width, ((y - c.top) / c.height) * bar.canvas.height);
+      return { target: id ? { kind: 'button', id } : null };
+    },
+    /** The bar's buttons shown in the strip now, each with its middle in CSS px. */
+    stripButtons() {
+      if (stage.inXR || !barSpec) return [];
+      const c = bar.canvas.getBoundingClientRect();
+      return bar.buttonIds().map((id) => {
+        const { u, v } = bar.buttonMiddle(id);
+        return { id, screen: { x: c.left + (u / bar.canvas.width) * c.width, y: c.top + (v / bar.canvas.height) * c.height } };
+      });
     },
     /** The eye's height above the floor (m): the headset's in VR, 1.6 m on a desktop. */
     eyeHeight() {
@@ -94,11 +135,26 @@ export function createStage(host) {
       hud.rotation.y = stage.inXR ? 0 : look.yaw;
       hud.updateMatrixWorld(true);
     },
+    /** Fit the 3-D view and the strip to the page (on a screen; in VR the headset sets the view). */
     resize() {
-      camera.aspect = window.innerWidth / window.innerHeight;
-      camera.fov = verticalFov(camera.aspect);
+      strip.hidden = stage.inXR || !withStrip;
+      if (renderer.xr.isPresenting) return;
+      const layout = desktopLayout(window.innerWidth, window.innerHeight, withStrip);
+      document.documentElement.style.setProperty('--strip', `${layout.strip.height}px`);
+      bar.canvas.style.width = `${layout.bar.width}px`;
+      bar.canvas.style.height = `${layout.bar.height}px`;
+      camera.aspect = layout.scene.width / layout.scene.height;
+      camera.fov = layout.vfovDeg;
       camera.updateProjectionMatrix();
-      renderer.setSize(window.innerWidth, window.innerHeight);
+      renderer.setSize(layout.scene.width, layout.scene.height);
+      if (placedScenario && !stage.inXR) stage.placeBar(placedScenario);
+    },
+    /** Entering or leaving VR: the bar moves between the scene and the strip. */
+    setInXR(inXR) {
+      stage.inXR = inXR;
+      stage.resize();
+      stage.applyLook(); // in VR the panels stand in the reference space again
+      stage.showPanels(big.group.visible ? big.spec : null, barSpec, withStrip);
     },
     /** Where the participant points from: the head (camera) in three world coordinates. */
     aimOrigin() {
@@ -110,5 +166,6 @@ export function createStage(host) {
       return { big: { W: big.canvas.width, H: big.canvas.height }, bar: { W: bar.canvas.width, H: bar.canvas.height } };
     },
   };
+  stage.resize();
   return stage;
 }

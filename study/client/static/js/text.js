@@ -198,6 +198,23 @@ export class Panel {
     }
   }
 
+  /** The button drawn at canvas pixel (u, v), or null (the panel drawn flat, as on a page). */
+  buttonAt(u, v) {
+    const button = (this.spec?.buttons ?? []).find((b) => u >= b.x && u <= b.x + b.w && v >= b.y && v <= b.y + b.h);
+    return button ? button.id : null;
+  }
+
+  /** The ids of the buttons drawn now. */
+  buttonIds() {
+    return (this.spec?.buttons ?? []).map((b) => b.id);
+  }
+
+  /** The middle of button `id` in canvas pixels, or null. */
+  buttonMiddle(id) {
+    const b = (this.spec?.buttons ?? []).find((button) => button.id === id);
+    return b ? { u: b.x + b.w / 2, v: b.y + b.h / 2 } : null;
+  }
+
   setHover(id) {
     if (this.hover === id) return;
     this.hover = id;
