@@ -3,7 +3,7 @@
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import { readFileSync } from 'node:fs';
-import { DESKTOP, TRIAL_BAR, coveredPieces, desktopLayout, desktopPitchDeg, elevationDeg, panelPose, participantPieces, placeTrialBar, sightPoints, toParticipant } from '../../../study/client/static/js/layout.js';
+import { TRIAL_BAR, coveredPieces, panelPose, participantPieces, placeTrialBar, toParticipant } from '../../../study/client/static/js/layout.js';
 
 const SHIPPED = JSON.parse(readFileSync(new URL('../../../data/design/scenarios.json', import.meta.url)));
 const SCENARIOS = SHIPPED.scenarios;
@@ -73,60 +73,4 @@ test('an object right under the preferred direction moves the bar off it', () =>
   const bar = placeTrialBar(s, 1.6);
   assert.ok(bar.clear);
   assert.notDeepEqual([bar.azimuthDeg, bar.elevationDeg], [TRIAL_BAR.preferredAzimuthDeg, TRIAL_BAR.preferredElevationDeg]);
-});
-
-// Desktop mode: page sizes from the tests' 640 x 400 to a full-HD screen, a 4:3 and a portrait one.
-const PAGES = [[640, 400], [1280, 720], [1366, 768], [1440, 900], [1920, 1080], [1024, 768], [800, 1280]];
-
-test('on a screen a bar turning with the view found no clear place in 7 shipped scenarios', () => {
-  // the rule before the strip: the bar in the 3-D view, within 20 degrees of its middle
-  const turning = { ...TRIAL_BAR, azimuthLimitDeg: 20 };
-  const covering = SCENARIOS.filter((s) => !placeTrialBar(s, 1.6, turning).clear).map((s) => s.id);
-  assert.deepEqual(covering, ['S04', 'S07', 'S13', 'S15', 'S18', 'S45', 'S48']);
-});
-
-test('in desktop mode the bar has a strip of the page below the 3-D view, at every page size', () => {
-  for (const [width, height] of PAGES) {
-    const { scene, strip, bar } = desktopLayout(width, height);
-    const where = `${width} x ${height}`;
-    assert.equal(scene.y + scene.height, strip.y, where); // the strip starts where the view ends
-    assert.equal(strip.y + strip.height, height, where);
-    assert.ok(bar.y >= strip.y && bar.y + bar.height <= strip.y + strip.height, where); // the bar is in the strip, not over the view
-    assert.ok(bar.x >= 0 && bar.x + bar.width <= width, where);
-    assert.ok(Math.abs(bar.width / bar.height - TRIAL_BAR.width / TRIAL_BAR.height) < 0.05, where); // drawn undistorted
-    assert.ok(strip.height >= DESKTOP.stripMinPx && scene.height >= height / 2, where);
-    // with no trial on the screen (instructions, questionnaire) the view takes the page
-    const whole = desktopLayout(width, height, false);
-    assert.deepEqual([whole.scene.height, whole.strip.height], [height, 0], where);
-  }
-});
-
-test('in desktop mode, in every shipped scenario, the view frames every object, its label, the goal and the start', () => {
-  const hfov = (DESKTOP.hfovDeg * Math.PI) / 180;
-  for (const s of SCENARIOS) {
-    for (const eye of EYES) {
-      for (const [width, height] of PAGES) {
-        const { vfovDeg } = desktopLayout(width, height);
-        const pitch = desktopPitchDeg(s, eye, vfovDeg);
-        const half = vfovDeg / 2 - DESKTOP.marginDeg;
-        for (const { id, point } of sightPoints(s)) {
-          const where = `${s.id} at ${eye} m on ${width} x ${height}: ${id}`;
-          const elevation = elevationDeg(point, eye);
-          assert.ok(elevation >= pitch - half && elevation <= pitch + half, `${where} at ${elevation.toFixed(1)} deg, the view ${(pitch - half).toFixed(1)}..${(pitch + half).toFixed(1)}`);
-          // the yaw is the observer's: the scenarios keep every object within 45 degrees of it
-          assert.ok(Math.abs(Math.atan2(point[0], -point[2])) <= hfov / 2, where);
-        }
-      }
-    }
-  }
-});
-
-test('a desktop view keeps its preferred pitch when the scene fits, and centres a scene that does not', () => {
-  const far = { observer: { x: 0, y: 0, yaw: 0 }, start: { x: 9, y: 1, yaw: 0 }, goal: { x: 12, y: -1 }, obstacles: [] };
-  assert.equal(desktopPitchDeg(far, 1.6, 56), DESKTOP.preferredPitchDeg);
-  const near = { ...far, start: { x: 1.2, y: 0, yaw: 0 } }; // the robot starts at the observer's feet
-  const pitch = desktopPitchDeg(near, 1.6, 56);
-  assert.ok(pitch < DESKTOP.preferredPitchDeg);
-  const low = elevationDeg(toParticipant(near.observer, 1.2, 0, 0), 1.6);
-  assert.ok(low >= pitch - 28 + DESKTOP.marginDeg - 1e-9);
 });

@@ -36,6 +36,8 @@ export const SCENE_EXTENT = Object.freeze({
   // centred 0.3 m above an object) are part of what must stay uncovered.
   signTop: 1.25 + 0.23,
   labelLift: 0.3 + 0.17,
+  // the robot's body with its lidar mast (world.js makeRobot)
+  robotTop: 0.4,
 });
 
 const CIRCLE = 16;
@@ -304,10 +306,14 @@ export const DESKTOP = Object.freeze({
   stripMaxPx: 220,
   // the bar stands this far inside the strip's top and bottom (CSS px)
   barInsetPx: 6,
-  // the view's pitch when the scene leaves it free to choose (a little down, at the scene)
+  // the view's pitch when the scene leaves it free to choose (a little down, at the scene),
+  // and the pitches it may take (on a 0.5 degree grid)
   preferredPitchDeg: -7,
-  // what must be seen stays this far inside the view's upper and lower edges
+  pitchRangeDeg: [-45, 10],
+  // what must be seen stays this far inside the view's edges
   marginDeg: 1,
+  // how tall the view may grow to frame a scene that does not fit (a wide angle beyond it)
+  maxVfovDeg: 80,
 });
 
 /**
@@ -333,39 +339,73 @@ export function desktopLayout(width, height, withStrip = true, desktop = DESKTOP
 }
 
 /**
- * What the participant must see of `scenario` from the observer's eye, as participant-frame
- * points: each object's middle and its rank label, the goal, the robot's start.
+ * What the participant must see of `scenario` on a screen, as participant-frame pieces
+ * ({kind, id, points}): every object with its rank label, the goal ring and the robot at
+ * its start (the corridor it drives lies between these and the observer's feet, so it is
+ * not asked to fit whole).
  */
-export function sightPoints(scenario, extent = SCENE_EXTENT) {
-  const observer = scenario.observer;
-  const points = [];
-  for (const o of scenario.obstacles) {
-    points.push({ id: o.id, point: toParticipant(observer, o.x, o.y, o.height / 2) });
-    points.push({ id: `${o.id} label`, point: toParticipant(observer, o.x, o.y, o.height + extent.labelLift) });
-  }
-  points.push({ id: 'goal', point: toParticipant(observer, scenario.goal.x, scenario.goal.y, 0) });
-  points.push({ id: 'start', point: toParticipant(observer, scenario.start.x, scenario.start.y, 0) });
-  return points;
-}
-
-/** A participant-frame point's elevation above the eye's horizon (degrees). */
-export function elevationDeg(point, eyeHeight) {
-  return Math.atan2(point[1] - eyeHeight, Math.hypot(point[0], point[2])) / DEG;
+export function sightPieces(scenario, extent = SCENE_EXTENT) {
+  const pieces = participantPieces(scenario, extent).filter((piece) => piece.kind !== 'path');
+  const { x, y } = scenario.start;
+  const robot = ring(x, y, extent.robotRadius, [0, extent.robotTop], []).map(([px, py, h]) => toParticipant(scenario.observer, px, py, h));
+  pieces.push({ kind: 'robot', id: 'robot', points: robot });
+  return pieces;
 }
 
 /**
- * The desktop view's pitch (degrees, down negative) for `scenario` seen from `eyeHeight`
- * in a view `vfovDeg` tall: the preferred pitch if every sight point is in the view with
- * the margin there, else the pitch that centres them; where they span more than the view,
- * the highest (the rank labels) stays in it.
+ * A participant-frame point seen by the desktop camera (at the eye, looking along -z
+ * pitched `pitch` radians up, as three.js's camera with rotation order YXZ and yaw 0) as
+ * normalised device coordinates [x, y] (-1..1 across the view), or null behind the eye.
  */
-export function desktopPitchDeg(scenario, eyeHeight, vfovDeg, desktop = DESKTOP) {
-  const elevations = sightPoints(scenario).map(({ point }) => elevationDeg(point, eyeHeight));
-  const low = Math.min(...elevations);
-  const high = Math.max(...elevations);
-  const half = vfovDeg / 2 - desktop.marginDeg;
-  const preferred = desktop.preferredPitchDeg;
-  if (preferred - half <= low && high <= preferred + half) return preferred;
-  if (high - low <= 2 * half) return (low + high) / 2;
-  return high - half;
+export function viewPoint(point, eyeHeight, pitch, tanHalfV, aspect) {
+  const y = point[1] - eyeHeight;
+  const c = Math.cos(pitch);
+  const s = Math.sin(pitch);
+  const up = c * y + s * point[2];
+  const ahead = s * y - c * point[2];
+  if (ahead <= 0.05) return null;
+  return [point[0] / ahead / (tanHalfV * aspect), up / ahead / tanHalfV];
+}
+
+/**
+ * The desktop view of `scenario` from `eyeHeight` in the 3-D view of `layout`
+ * (desktopLayout): {pitchDeg, vfovDeg}, the pitch nearest the preferred one at which every
+ * sight piece is whole in the view with the margin, at the layout's field of view; where
+ * no pitch frames them all, the view widens (1 degree at a time, up to maxVfovDeg) until
+ * one does, and at the widest the pitch that leaves the least outside.
+ */
+export function desktopView(scenario, eyeHeight, layout, desktop = DESKTOP) {
+  const points = sightPieces(scenario).flatMap((piece) => piece.points);
+  const aspect = layout.scene.width / layout.scene.height;
+  const pitches = [];
+  for (let step = 0; step <= 2 * (desktop.preferredPitchDeg - desktop.pitchRangeDeg[0]); step += 1) {
+    for (const pitch of [desktop.preferredPitchDeg - step / 2, desktop.preferredPitchDeg + step / 2]) {
+      if (pitch >= desktop.pitchRangeDeg[0] && pitch <= desktop.pitchRangeDeg[1] && !pitches.includes(pitch)) pitches.push(pitch);
+    }
+  }
+  const outside = (pitchDeg, vfovDeg) => {
+    const tanHalfV = Math.tan((vfovDeg * DEG) / 2);
+    const marginY = Math.tan(desktop.marginDeg * DEG) / tanHalfV;
+    const marginX = marginY / aspect;
+    let worst = 0;
+    for (const point of points) {
+      const p = viewPoint(point, eyeHeight, pitchDeg * DEG, tanHalfV, aspect);
+      if (!p) return Infinity;
+      worst = Math.max(worst, Math.abs(p[0]) - (1 - marginX), Math.abs(p[1]) - (1 - marginY));
+    }
+    return worst;
+  };
+  const fovs = [layout.vfovDeg];
+  for (let vfovDeg = Math.floor(layout.vfovDeg) + 1; vfovDeg <= desktop.maxVfovDeg; vfovDeg += 1) fovs.push(vfovDeg);
+  for (const vfovDeg of fovs) {
+    const pitchDeg = pitches.find((pitch) => outside(pitch, vfovDeg) <= 0);
+    if (pitchDeg !== undefined) return { pitchDeg, vfovDeg };
+  }
+  const vfovDeg = fovs[fovs.length - 1];
+  let best = { pitchDeg: desktop.preferredPitchDeg, outside: Infinity };
+  for (const pitchDeg of pitches) {
+    const out = outside(pitchDeg, vfovDeg);
+    if (out < best.outside) best = { pitchDeg, outside: out };
+  }
+  return { pitchDeg: best.pitchDeg, vfovDeg };
 }

@@ -5,7 +5,7 @@
 import * as THREE from 'three';
 import { Panel } from './text.js';
 import { buildRoom, toThree } from './world.js';
-import { DESKTOP, TRIAL_BAR, desktopLayout, desktopPitchDeg, placeTrialBar } from './layout.js';
+import { DESKTOP, TRIAL_BAR, desktopLayout, desktopView, placeTrialBar } from './layout.js';
 
 const EYE_HEIGHT_M = 1.6;
 const DEG = Math.PI / 180;
@@ -51,6 +51,21 @@ export function createStage(host, strip) {
   let barSpec = null; // what the bar shows now (null: hidden)
   let withStrip = false; // on a screen, whether the page keeps its strip (while a trial is on it)
   let placedScenario = null;
+  let layout = null; // on a screen, the page's layout (desktopLayout)
+
+  /**
+   * On a screen, the camera for the layout: with a trial on the page framed on its scenario,
+   * else at the preferred pitch (the big panel stands ahead, a little below the eye).
+   */
+  function frameView() {
+    const framed = placedScenario && withStrip ? desktopView(placedScenario, EYE_HEIGHT_M, layout) : null;
+    camera.aspect = layout.scene.width / layout.scene.height;
+    camera.fov = framed ? framed.vfovDeg : layout.vfovDeg;
+    camera.updateProjectionMatrix();
+    look.pitch = (framed ? framed.pitchDeg : DESKTOP.preferredPitchDeg) * DEG;
+    stage.applyLook();
+    if (framed) stage.barPlacement = { strip: true, azimuthDeg: null, elevationDeg: null, pitchDeg: framed.pitchDeg, vfovDeg: framed.vfovDeg, clear: true, covered: [], eyeHeight: EYE_HEIGHT_M };
+  }
   const stage = {
     renderer, scene, camera, root, hud, big, bar, strip, look, inXR: false,
     /** The world pose of the observer as three: position (x, 0, -y), yaw -> rotation yaw - pi/2. */
@@ -63,18 +78,18 @@ export function createStage(host, strip) {
     },
     /**
      * In VR, put the trial bar where it covers nothing of `scenario` from the eye
-     * (layout.js placeTrialBar); on a screen the bar is in the strip, and the view is
-     * tilted to frame what must be seen (desktopPitchDeg).
+     * (layout.js placeTrialBar); on a screen the bar is in the strip, and the view looks
+     * along the observer's yaw, pitched (and if need be widened) to show every object,
+     * the goal and the robot whole (desktopView).
      */
     placeBar(scenario) {
       placedScenario = scenario;
-      const eyeHeight = stage.eyeHeight();
       if (!stage.inXR) {
-        look.pitch = desktopPitchDeg(scenario, eyeHeight, camera.fov) * DEG;
-        stage.applyLook();
-        stage.barPlacement = { strip: true, azimuthDeg: null, elevationDeg: null, pitchDeg: look.pitch / DEG, clear: true, covered: [], eyeHeight };
+        look.yaw = 0;
+        frameView();
         return;
       }
+      const eyeHeight = stage.eyeHeight();
       const placed = placeTrialBar(scenario, eyeHeight, TRIAL_BAR);
       bar.group.position.set(placed.position.x, placed.position.y, placed.position.z);
       bar.group.rotation.set(placed.rotation.x, placed.rotation.y, 0, placed.rotation.order);
@@ -139,15 +154,12 @@ export function createStage(host, strip) {
     resize() {
       strip.hidden = stage.inXR || !withStrip;
       if (renderer.xr.isPresenting) return;
-      const layout = desktopLayout(window.innerWidth, window.innerHeight, withStrip);
+      layout = desktopLayout(window.innerWidth, window.innerHeight, withStrip);
       document.documentElement.style.setProperty('--strip', `${layout.strip.height}px`);
       bar.canvas.style.width = `${layout.bar.width}px`;
       bar.canvas.style.height = `${layout.bar.height}px`;
-      camera.aspect = layout.scene.width / layout.scene.height;
-      camera.fov = layout.vfovDeg;
-      camera.updateProjectionMatrix();
       renderer.setSize(layout.scene.width, layout.scene.height);
-      if (placedScenario && !stage.inXR) stage.placeBar(placedScenario);
+      if (!stage.inXR) frameView();
     },
     /** Entering or leaving VR: the bar moves between the scene and the strip. */
     setInXR(inXR) {
