@@ -11,7 +11,7 @@ import { createStage } from './stage.js';
 import { setUpControllers } from './controllers.js';
 import { setUpDesktop } from './desktop.js';
 import { Picking } from './picking.js';
-import { keyTarget, registered } from './presses.js';
+import { keyTarget, pressProgress, registered } from './presses.js';
 import { TrialView } from './trialview.js';
 import { PageView } from './pageview.js';
 import { PageStore } from './storage.js';
@@ -95,7 +95,7 @@ function draw() {
 
 /** Hand a press to the core; true when it registered (the controller then pulses). */
 function press(target, downAt) {
-  const before = view;
+  const before = pressProgress(view);
   const result = core.press(target, performance.now(), downAt);
   apply(result);
   return registered(before, result);

@@ -18,7 +18,11 @@ export function pressProgress(view) {
   return [view?.phase, view?.instructionsSent, t?.ranking?.length, t?.revisions, t?.rankingSent, q?.index, q?.sent, JSON.stringify(q?.answers ?? null)].join('|');
 }
 
-/** Whether the press that turned `before` (a view) into `result` (the core's answer) registered: it sent something or changed what a press can change. */
+/**
+ * Whether a press registered: `before` is pressProgress of the view before it (taken then:
+ * a view holds the live trial, which the press changes in place), `result` the core's
+ * answer to it. It did if it sent something or changed what a press can change.
+ */
 export function registered(before, result) {
-  return result.frames.length > 0 || pressProgress(result.view) !== pressProgress(before);
+  return result.frames.length > 0 || pressProgress(result.view) !== before;
 }
