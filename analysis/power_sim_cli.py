@@ -270,6 +270,11 @@ def run_simulated(args: argparse.Namespace) -> int:
         )
     if args.data_dir is not None or args.means is not None:
         raise AnalysisError("--simulate makes its own studies: give no DATA_DIR or --means")
+    if args.workers is not None and args.workers < 0:
+        raise AnalysisError(
+            f"--workers {args.workers}: give a number of worker processes, 0 to run the studies "
+            "in this process, or leave it out for one per core"
+        )
     workers = args.workers if args.workers is not None else os.cpu_count() or 1
     planned = PlannedStudy.of(load_inputs("power-simulation"), args.participants)
     model = load_model()

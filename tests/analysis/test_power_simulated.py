@@ -170,3 +170,10 @@ def test_simulate_refuses_a_study_too_small_to_analyse(
     assert main(["power", "--simulate", "2", "--participants", "1", "--out", str(tmp_path)]) == 2
     assert "need at least 1 study of at least 2 participants" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+def test_simulate_refuses_a_negative_worker_count(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["power", "--simulate", "2", "--workers", "-1", "--out", str(tmp_path)]) == 2
+    assert "--workers -1: give a number of worker processes" in capsys.readouterr().err
