@@ -10,6 +10,7 @@ Python loop over rays.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -37,6 +38,11 @@ class Pose:
     def as_dict(self) -> dict[str, float]:
         """``{"x", "y", "yaw"}``: as the headset protocol and the scenario file write a pose."""
         return {"x": self.x, "y": self.y, "yaw": self.yaw}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Pose:
+        """The pose ``{"x", "y", "yaw"}`` describes (the inverse of :meth:`as_dict`)."""
+        return cls(float(data["x"]), float(data["y"]), float(data["yaw"]))
 
 
 @dataclass(frozen=True)

@@ -334,7 +334,7 @@ class HeadsetCore:
         if trial is None:
             return []
         step = int(message["next_step"])
-        pose = _pose(message["pose"])
+        pose = Pose.from_dict(message["pose"])
         del trial.path[step:]
         trial.path.append(pose)
         trial.next_step = step
@@ -478,10 +478,6 @@ class HeadsetCore:
             "hit_ids": scan.hit_ids(trial.world.scene),
         }
         return Send(state, delay_s)
-
-
-def _pose(data: Mapping[str, Any]) -> Pose:
-    return Pose(float(data["x"]), float(data["y"]), float(data["yaw"]))
 
 
 def _scene(scenario: Mapping[str, Any]) -> Scene:
