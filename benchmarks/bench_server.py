@@ -104,7 +104,7 @@ async def start_server(count: int, *, server_times_ms: list[float] | None = None
     class TimedRuntime(SessionRuntime):
         async def receive(self, message: Any, received_at: float) -> Any:
             result = await super().receive(message, received_at)
-            first = result.messages[0]["type"] if result.messages else None
+            first = result.messages[0].TYPE if result.messages else None
             if server_times_ms is not None and first == "step":
                 server_times_ms.append((time.perf_counter() - received_at) * 1e3)
             return result
@@ -426,9 +426,10 @@ def test_state_sans_io(benchmark: Any) -> None:
             f'{{"type": "state", "seq": {headset.seq}, "trial_id": "T1", '
             f'"attempt": {headset.attempt}, "step": {headset.step}, "t": 0.0, ' + headset._tail
         )
-        messages = session.receive(codec.decode(frame), 0.0).messages
-        for message in messages:
+        result = session.receive(codec.decode(frame), 0.0)
+        for message in result.messages:
             encode(message)
+        messages = result.wire_messages
         assert messages[0]["type"] == "step", messages[0]
         headset.step += 1
         headset.follow(messages[0])

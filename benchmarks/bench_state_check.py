@@ -58,7 +58,7 @@ def collect_states(n_states: int) -> list[tuple[Session, StateReport]]:
             snapshot = Session(ctx, session.state)
             samples.append((snapshot, message))
         result = session.receive(message, t)
-        for reply in result.messages:
+        for reply in result.wire_messages:
             t += headset.wait_before(reply)
             outbox.extend(headset.respond(reply))
     return samples
@@ -100,7 +100,7 @@ def main() -> None:
         started = time.perf_counter()
         result = session.receive(state, 100.0)
         with_checks.append(time.perf_counter() - started)
-        assert result.messages[0]["type"] == "step", result.messages[0]
+        assert result.messages[0].TYPE == "step", result.messages[0]
         session.state = before
         with contextlib.ExitStack() as patches:
             for module, stand_ins in unchecked.items():

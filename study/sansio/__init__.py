@@ -6,7 +6,8 @@ console actions come in as arguments, and what to send, record and show goes
 out as data. The one file read is the shipped schemas, once, when the codec is
 built. :mod:`study.server` runs it over the network.
 
-- :mod:`study.sansio.messages`: the typed headset messages, both directions.
+- :mod:`study.sansio.messages`: the typed headset messages and the error and refusal codes.
+- :mod:`study.sansio.outgoing`: the typed server messages (``welcome``, the phase commands ...).
 - :mod:`study.sansio.schema_checks`, :mod:`study.sansio.codec`: frame text -> typed message
   or violation, and typed message -> frame text.
 - :mod:`study.sansio.handshake`: who may connect (``hello`` in, ``welcome`` or refusal out).

@@ -58,6 +58,7 @@ from study.sansio.messages import (
     announced_protocol_version,
     message_type,
 )
+from study.sansio.outgoing import ServerMessage
 from study.sansio.schema_checks import (
     ANNOTATIONS,
     BULK_ARRAYS,
@@ -355,6 +356,6 @@ class Codec:
         return state
 
 
-def encode(message: Mapping[str, Any]) -> str:
+def encode(message: ServerMessage) -> str:
     """One server message as compact JSON text (non-finite numbers are a bug, not sent)."""
-    return json.dumps(message, separators=(",", ":"), allow_nan=False)
+    return json.dumps(message.to_wire(), separators=(",", ":"), allow_nan=False)

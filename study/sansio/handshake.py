@@ -27,9 +27,8 @@ from study.sansio.messages import (
     Hello,
     ProtocolViolation,
     RefusalCode,
-    Refused,
-    Welcome,
 )
+from study.sansio.outgoing import Refused, Welcome
 
 RECONNECT_DELAYS_S: Final = (0.5, 1.0, 2.0)
 """The headset's back-off between reconnects, then every last one (protocol section 4).

@@ -4,14 +4,15 @@
 ``protocols/schemas/headset/`` the shapes; :data:`MESSAGES` says, per wire
 ``type``, which class a validated frame becomes and how. Decoding and checking
 a frame is :mod:`study.sansio.codec`; the schema checks it runs are
-:mod:`study.sansio.schema_checks`. Pure data, no I/O.
+:mod:`study.sansio.schema_checks`; what the server sends is
+:mod:`study.sansio.outgoing`. Pure data, no I/O.
 """
 
 from __future__ import annotations
 
 import json
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any, Final
 
@@ -236,10 +237,6 @@ def _presence(d: Mapping[str, Any]) -> Presence:
     return Presence(d["in_vr"], d["visible"])
 
 
-def _pose(d: Mapping[str, Any]) -> Pose:
-    return Pose(float(d["x"]), float(d["y"]), float(d["yaw"]))
-
-
 MESSAGES: Final[Mapping[str, tuple[type, Callable[[dict[str, Any]], ClientMessage]]]] = {
     "hello": (
         Hello,
@@ -279,7 +276,7 @@ MESSAGES: Final[Mapping[str, tuple[type, Callable[[dict[str, Any]], ClientMessag
             int(m["attempt"]),
             int(m["step"]),
             float(m["t"]),
-            _pose(m["pose"]),
+            Pose.from_dict(m["pose"]),
             (float(m["goal"]["x"]), float(m["goal"]["y"])),
             np.asarray(m["distances"], dtype=np.float64),
             tuple(m["hit_ids"]),
@@ -329,73 +326,3 @@ def announced_protocol_version(text: str | bytes) -> str | None:
         return None
     version = frame.get("protocol_version")
     return version if isinstance(version, str) else None
-
-
-# -- server -> headset ----------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Welcome:
-    """``welcome``: the handshake accepted (protocol section 2); :meth:`wire` is the frame."""
-
-    ack: int
-    session_id: str
-    resumed: bool
-    protocol_version: str
-    server_version: str
-    study: str
-    participant: str
-    connection_id: str
-    policy_hz: float
-    drive_steps: int
-    hold_s: float
-    lidar_rays: int
-    lidar_range_m: float
-    heartbeat_s: float
-    timeout_s: float
-    max_frame_bytes: int
-    clock_speed: float
-    reconnect_delays_s: tuple[float, ...]
-    """Since 1.4.0: the headset's back-off between reconnects, then every last one."""
-    server_silence_s: float
-    """Since 1.4.0: seconds without a frame from the server after which a headset reconnects."""
-    robot_radius_m: float
-    """Since 1.4.0: the robot's radius, for drawing it."""
-    session_secret: str = field(repr=False)
-    """Since 1.4.0: the headset's proof that it holds the session; required on reconnect."""
-
-    def wire(self) -> dict[str, Any]:
-        wire = {"type": "welcome", **asdict(self)}
-        wire["reconnect_delays_s"] = list(self.reconnect_delays_s)
-        return wire
-
-
-@dataclass(frozen=True)
-class Refused:
-    """``refused``: the handshake refused, or an older connection replaced; then the close."""
-
-    code: RefusalCode
-    reason: str
-
-    def wire(self) -> dict[str, Any]:
-        return {"type": "refused", "code": self.code.value, "reason": self.reason}
-
-
-ServerHandshakeMessage = Welcome | Refused
-"""The typed messages of the handshake (the session's phase commands are built per phase,
-by ``study.sansio.session.messages.phase_messages``)."""
-
-
-@dataclass(frozen=True)
-class ServerError:
-    """``error``: a frame or event not applied (protocol section 8); :meth:`wire` is the frame."""
-
-    ack: int
-    code: ErrorCode
-    reason: str
-    state: str
-    """The session's phase when the error happened."""
-    reply_to: int | None
-
-    def wire(self) -> dict[str, Any]:
-        return {"type": "error", **asdict(self), "code": self.code.value}

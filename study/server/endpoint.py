@@ -31,7 +31,7 @@ from study.sansio.codec import (
     encode,
 )
 from study.sansio.handshake import Accepted, Refusal, ServerConfig, accept, read_hello
-from study.sansio.messages import Refused, ServerError
+from study.sansio.outgoing import Refused, ServerError
 from study.server import edge
 from study.server.hub import SessionHub
 from study.server.runtime import SessionRuntime
@@ -117,7 +117,7 @@ class HeadsetEndpoint:
         remote: str | None = None,
     ) -> None:
         clog.log(level, "refused %s: %s (%s)", remote, refusal.code.value, refusal.reason)
-        await ws.send_str(encode(refusal.message.wire()))
+        await ws.send_str(encode(refusal.message))
         await ws.close(code=refusal.code.close_code, message=refusal.code.value.encode())
 
     async def _handshake(
@@ -176,9 +176,9 @@ class HeadsetEndpoint:
             clog.info("replaces connection %s of %s", old_id, runtime.participant)
             replaced = Refused(RefusalCode.REPLACED, "a newer connection took over this session")
             with contextlib.suppress(ConnectionError, RuntimeError):
-                await old.send_str(encode(replaced.wire()))
+                await old.send_str(encode(replaced))
                 await old.close(code=RefusalCode.REPLACED.close_code, message=b"replaced")
-        await ws.send_str(encode(decision.welcome.wire()))
+        await ws.send_str(encode(decision.welcome))
         clog.info(
             "hello from %s at %s (app %s): participant %s, %s",
             hello.device_id,
@@ -317,7 +317,7 @@ class HeadsetEndpoint:
                         state=runtime.session.state.phase.value,
                         reply_to=getattr(message, "seq", None),
                     )
-                    await ws.send_str(encode(failed.wire()))
+                    await ws.send_str(encode(failed))
                 continue
             if result.violation is not None and result.records:
                 # Past the session's per-code limit a rejection is only counted (no record).

@@ -28,6 +28,7 @@ from study.sansio.codec import (
 )
 from study.sansio.controls import ALLOW_TAKEOVER, CONTROL_ACTIONS, ControlAction
 from study.sansio.handshake import TAKEOVER_APPROVAL_S, Approval, SessionLink, SessionTiming
+from study.sansio.outgoing import Paused, Step
 from study.sansio.records import (
     EndTrial,
     EventRecord,
@@ -193,7 +194,7 @@ class SessionRuntime:
             before = self.session.state
             result = self.session.receive(message, self.clock())
             await self._commit_or_roll_back(result, before)
-            if result.messages and result.messages[0]["type"] == "step":
+            if result.messages and isinstance(result.messages[0], Step):
                 self.step_ms = (time.perf_counter() - received_at) * 1e3
             return result
 
@@ -374,13 +375,8 @@ class SessionRuntime:
         self.durable_state = result.state
         await self._announce(result)
 
-    def _disk_full_message(self) -> dict[str, Any]:
-        return {
-            "type": "paused",
-            "ack": self.durable_state.last_seq,
-            "reason": DISK_FULL_REASON,
-            "reason_code": "disk_full",
-        }
+    def _disk_full_message(self) -> Paused:
+        return Paused(DISK_FULL_REASON, "disk_full", ack=self.durable_state.last_seq)
 
     async def _hold_for_disk(self, held: DiskFull) -> None:
         """Pause for a full disk: the headset is sent ``paused`` (``disk_full``) and the

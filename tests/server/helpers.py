@@ -251,7 +251,7 @@ def play(
         t += 0.05
         result = session.receive(codec.decode(frame), t)
         log.records.extend(result.records)
-        for message in result.messages:
+        for message in result.wire_messages:
             server_validator(message["type"]).validate(message)
             log.messages.append(message)
             if until is not None and until(message):

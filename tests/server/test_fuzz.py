@@ -274,7 +274,7 @@ def fuzz_session(ctx: SessionContext, codec: Codec, root: Path, rng: random.Rand
                 frame = _renumber(frame, headset.seq)
             _, result = run.send(frame)
             if result.violation is None:
-                for message in result.messages:
+                for message in result.wire_messages:
                     outbox.extend(headset.respond(message))
                 continue
         # An applied mutant (or a correct frame it made stale): resynchronise.

@@ -34,9 +34,8 @@ from study.sansio.messages import (
     InstructionsDone,
     ProtocolViolation,
     RefusalCode,
-    Refused,
-    ServerError,
 )
+from study.sansio.outgoing import Refused, ServerError
 from study.sansio.schema_checks import server_validator
 
 TOKEN = "pairing-token-123"
@@ -66,7 +65,7 @@ def test_the_first_headset_of_a_session_is_welcomed_with_a_fresh_secret() -> Non
     assert isinstance(decision, Accepted)
     assert decision.secret == "fresh-secret-0000xxxx" and not decision.replaces
     assert decision.previous_device is None and not decision.resumed
-    wire = decision.welcome.wire()
+    wire = decision.welcome.to_wire()
     assert wire["type"] == "welcome" and wire["session_secret"] == decision.secret
     assert list(server_validator("welcome").iter_errors(wire)) == []
     assert decision.secret not in repr(decision.welcome)  # never shown in a log line
@@ -87,7 +86,7 @@ def test_version_token_and_pick_refuse_before_the_takeover_rules(
 ) -> None:
     decision = decide(hello(**changes), link())
     assert isinstance(decision, Refusal) and decision.code is code
-    assert list(server_validator("refused").iter_errors(decision.message.wire())) == []
+    assert list(server_validator("refused").iter_errors(decision.message.to_wire())) == []
 
 
 def test_before_any_session_a_console_server_says_not_started() -> None:
@@ -172,7 +171,7 @@ def test_a_generated_token_never_begins_with_a_dash_and_short_tokens_are_refused
 def test_the_typed_server_messages_are_what_the_schemas_say() -> None:
     """Welcome, refused and error are typed like the headset's messages; each frame is valid."""
     error = ServerError(4, ErrorCode.INTERNAL_ERROR, "the server failed", "driving", 5)
-    assert error.wire() == {
+    assert error.to_wire() == {
         "type": "error",
         "ack": 4,
         "code": "internal_error",
@@ -180,6 +179,6 @@ def test_the_typed_server_messages_are_what_the_schemas_say() -> None:
         "state": "driving",
         "reply_to": 5,
     }
-    assert list(server_validator("error").iter_errors(error.wire())) == []
+    assert list(server_validator("error").iter_errors(error.to_wire())) == []
     replaced = Refused(RefusalCode.REPLACED, "a newer connection took over this session")
-    assert list(server_validator("refused").iter_errors(replaced.wire())) == []
+    assert list(server_validator("refused").iter_errors(replaced.to_wire())) == []

@@ -120,7 +120,7 @@ def test_a_resent_event_is_acknowledged_not_applied_twice(
     assert len([r for r in first.records if isinstance(r, DemographicsRecord)]) == 1
     again = session.receive(codec.decode(frame), 2.0)
     assert again.records == ()
-    assert again.messages == ({"type": "ack", "ack": 1, "duplicate": 1},)
+    assert again.wire_messages == ({"type": "ack", "ack": 1, "duplicate": 1},)
     assert session.state.phase is Phase.INSTRUCTIONS
 
 
@@ -130,8 +130,8 @@ def test_a_resent_state_gets_its_original_step_and_is_not_recorded_twice(
     session, headset = fresh(ctx)
     drive = _advance_to(session, codec, headset, "drive")
     (state0,) = headset.respond(drive)
-    reply = session.receive(codec.decode(state0), 1.0).messages
-    resent = session.receive(codec.decode(state0), 1.1).messages
+    reply = session.receive(codec.decode(state0), 1.0).wire_messages
+    resent = session.receive(codec.decode(state0), 1.1).wire_messages
     assert resent[0]["type"] == "ack" and resent[0]["duplicate"] == json.loads(state0)["seq"]
     assert resent[1:] == reply
     assert session.state.trial is not None and len(session.state.trial.steps) == 1
@@ -144,7 +144,7 @@ def test_an_event_in_the_wrong_state_is_refused_naming_the_state(
     result = session.receive(
         codec.decode('{"type": "a_press", "seq": 1, "trial_id": "T1", "attempt": 1}'), 1.0
     )
-    (error,) = result.messages
+    (error,) = result.wire_messages
     assert error["type"] == "error" and error["code"] == "wrong_state"
     assert error["state"] == "demographics" and "'demographics'" in error["reason"]
     assert error["reply_to"] == 1
@@ -155,15 +155,15 @@ def test_an_event_in_the_wrong_state_is_refused_naming_the_state(
     headset.seq = 1
     form = play(session, codec, headset, until=until_type("demographics_form")).messages[-1]
     (frame,) = headset.respond(form)
-    assert session.receive(codec.decode(frame), 2.0).messages[0]["type"] == "instructions"
+    assert session.receive(codec.decode(frame), 2.0).wire_messages[0]["type"] == "instructions"
 
 
 def test_a_gap_in_seq_is_out_of_order_and_not_consumed(ctx: SessionContext, codec: Codec) -> None:
     session, _ = fresh(ctx)
     result = session.receive(codec.decode('{"type": "instructions_done", "seq": 5}'), 1.0)
     assert (
-        result.messages[0]["code"] == "out_of_order"
-        and "expected seq is 1" in result.messages[0]["reason"]
+        result.wire_messages[0]["code"] == "out_of_order"
+        and "expected seq is 1" in result.wire_messages[0]["reason"]
     )
     assert session.state.last_seq == 0
 
@@ -205,7 +205,7 @@ def test_bad_rankings_are_refused_and_the_trial_waits(
 ) -> None:
     session, headset, _ = _at_ranking(ctx, codec)
     result = session.receive(codec.decode(_ranking_frame(headset, ranking, **changes)), 9.0)
-    assert result.messages[0]["code"] == code and result.messages[0]["state"] == "ranking"
+    assert result.wire_messages[0]["code"] == code and result.wire_messages[0]["state"] == "ranking"
     assert not any(isinstance(r, EndTrial) for r in result.records)
     good = session.receive(
         codec.decode(_ranking_frame(headset, ["o5", "o4", "o3", "o2", "o1"])), 10.0
@@ -239,9 +239,9 @@ def test_bad_states_are_refused_and_the_drive_continues(
     headset.respond({"type": "drive", **{k: drive[k] for k in ("next_step", "pose")}})
     headset.seq -= 1
     result = session.receive(codec.decode(_state_frame(headset, **changes)), 5.0)
-    assert result.messages[0]["code"] == code and result.messages[0]["state"] == "driving"
+    assert result.wire_messages[0]["code"] == code and result.wire_messages[0]["state"] == "driving"
     ok = session.receive(codec.decode(_state_frame(headset)), 5.1)
-    assert ok.messages[0]["type"] == "step" and ok.messages[0]["step"] == 0
+    assert ok.wire_messages[0]["type"] == "step" and ok.wire_messages[0]["step"] == 0
 
 
 def test_form_answers_are_checked_against_the_protocol(ctx: SessionContext, codec: Codec) -> None:
@@ -261,7 +261,7 @@ def test_form_answers_are_checked_against_the_protocol(ctx: SessionContext, code
         result = session.receive(
             codec.decode(headset.event({"type": "demographics", "answers": answers})), 1.0
         )
-        assert result.messages[0]["code"] == "invalid_answer"
+        assert result.wire_messages[0]["code"] == "invalid_answer"
     assert session.state.phase is Phase.DEMOGRAPHICS
 
 
@@ -274,7 +274,7 @@ def test_the_session_and_the_recorder_refuse_bad_answers_in_the_same_words(
     q = ctx.protocol.questionnaire
     answers = {**dict.fromkeys(q.item_ids, q.scale.min), q.item_ids[-1]: q.scale.max + 3}
     frame = headset.event({"type": "questionnaire", "block": form["block"], "answers": answers})
-    (error,) = session.receive(codec.decode(frame), 1.0).messages
+    (error,) = session.receive(codec.decode(frame), 1.0).wire_messages
     assert error["code"] == "invalid_answer" and q.item_ids[-1] in error["reason"]
     recorder = SessionRecorder.open(tmp_path, "demo", "P001", info=example_info())
     keys = {"block": form["block"], "condition": form["condition"], "xai": True, "lidar": True}
@@ -290,7 +290,7 @@ def test_pause_refuses_events_and_resume_restores_the_phase(
     session, headset = fresh(ctx)
     drive = _advance_to(session, codec, headset, "drive")
     paused = session.control("pause", 3.0, reason="strap")
-    assert paused.messages[0] == {
+    assert paused.wire_messages[0] == {
         "type": "paused",
         "reason": "strap",
         "reason_code": "experimenter",
@@ -298,10 +298,13 @@ def test_pause_refuses_events_and_resume_restores_the_phase(
     }
     (state0,) = headset.respond(drive)
     refused = session.receive(codec.decode(state0), 3.5)
-    assert refused.messages[0]["code"] == "wrong_state" and refused.messages[0]["state"] == "paused"
+    assert (
+        refused.wire_messages[0]["code"] == "wrong_state"
+        and refused.wire_messages[0]["state"] == "paused"
+    )
     resumed = session.control("resume", 4.0)
-    assert [m["type"] for m in resumed.messages] == ["trial", "drive"]
-    assert resumed.messages[1]["next_step"] == 0
+    assert [m["type"] for m in resumed.wire_messages] == ["trial", "drive"]
+    assert resumed.wire_messages[1]["next_step"] == 0
     assert session.state.phase is Phase.DRIVING
 
 
@@ -319,7 +322,7 @@ def test_repeat_records_the_attempt_and_presents_the_trial_again(
     assert end.outcome["status"] == "repeated" and len(end.steps) == 1
     (begin,) = [r for r in result.records if isinstance(r, BeginTrial)]
     assert begin.keys["attempt"] == 2 and begin.keys["trial_index"] == 1
-    trial = result.messages[0]
+    trial = result.wire_messages[0]
     assert trial["type"] == "trial" and trial["attempt"] == 2 and trial["trial_id"] == "T1"
     control_log = [r for r in result.records if isinstance(r, EventRecord) and r.kind == "control"]
     assert control_log[0].payload["reason"] == "pressed A by mistake"
@@ -330,11 +333,11 @@ def test_skip_and_abort(ctx: SessionContext, codec: Codec) -> None:
     _advance_to(session, codec, headset, "trial")
     skipped = session.control("skip", 2.0, reason="tracking lost")
     assert [r.outcome["status"] for r in skipped.records if isinstance(r, EndTrial)] == ["skipped"]
-    assert skipped.messages[0]["trial_id"] == "T2"
+    assert skipped.wire_messages[0]["trial_id"] == "T2"
     aborted = session.control("abort", 3.0, reason="participant unwell")
     assert [r.outcome["status"] for r in aborted.records if isinstance(r, EndTrial)] == ["aborted"]
     assert FinishSession("aborted") in aborted.records
-    assert aborted.messages[0]["type"] == "aborted" and session.state.phase is Phase.ABORTED
+    assert aborted.wire_messages[0]["type"] == "aborted" and session.state.phase is Phase.ABORTED
     after = session.control("pause", 4.0)
     assert after.refusal is not None and "'aborted'" in after.refusal.reason
 
@@ -345,12 +348,12 @@ def test_the_abort_reason_stays_with_the_experimenter(ctx: SessionContext, codec
     _advance_to(session, codec, headset, "trial")
     reason = "UX test: abort from console"
     aborted = session.control("abort", 3.0, reason=reason)
-    [message] = [m for m in aborted.messages if m["type"] == "aborted"]
+    [message] = [m for m in aborted.wire_messages if m["type"] == "aborted"]
     assert "UX test" not in message["reason"] and "experimenter" in message["reason"]
     [logged] = [r for r in aborted.records if isinstance(r, EventRecord) and r.kind == "control"]
     assert logged.payload["reason"] == reason
     assert session.state.abort_reason == reason  # the ledger and the console keep it too
-    [again] = session.receive(codec.decode('{"type": "ready"}'), 4.0).messages
+    [again] = session.receive(codec.decode('{"type": "ready"}'), 4.0).wire_messages
     assert again == {**message, "ack": again["ack"]}  # a reconnect gets the same neutral text
 
 
@@ -370,7 +373,7 @@ def test_a_session_waits_for_consent_before_its_first_item(codec: Codec) -> None
     session = Session(ctx)
     started = session.start(0.0)
     assert session.state.phase is Phase.CONSENT
-    assert started.messages == (
+    assert started.wire_messages == (
         {"type": "paused", "reason": CONSENT_PENDING, "reason_code": "consent", "ack": 0},
     )
     assert [r.payload["phase"] for r in started.records if isinstance(r, EventRecord)] == [
@@ -379,7 +382,10 @@ def test_a_session_waits_for_consent_before_its_first_item(codec: Codec) -> None
     # Nothing is shown or accepted before consent: the form is refused, naming the phase.
     form = ScriptedHeadset().event({"type": "demographics", "answers": DEMOGRAPHICS})
     early = session.receive(codec.decode(form), 0.5)
-    assert early.messages[0]["code"] == "wrong_state" and early.messages[0]["state"] == "consent"
+    assert (
+        early.wire_messages[0]["code"] == "wrong_state"
+        and early.wire_messages[0]["state"] == "consent"
+    )
     assert not any(isinstance(r, DemographicsRecord) for r in early.records)
     for action in ("pause", "resume"):
         refused = session.control(action, 0.6)
@@ -390,7 +396,7 @@ def test_a_session_waits_for_consent_before_its_first_item(codec: Codec) -> None
     assert (control.kind, control.payload["action"], control.payload["note"]) == (
         "control", "consent", "signed form 0042"
     )  # fmt: skip
-    assert [m["type"] for m in confirmed.messages] == ["demographics_form"]
+    assert [m["type"] for m in confirmed.wire_messages] == ["demographics_form"]
     assert session.state.phase is Phase.DEMOGRAPHICS
     again = session.control("consent", 1.1)
     assert again.refusal is not None and "already confirmed" in again.refusal.reason
@@ -415,7 +421,7 @@ def test_a_resumed_session_waits_for_consent_only_if_none_was_recorded() -> None
         session = Session(ctx, state)
         session.start(2.0)
         assert session.state.phase is phase
-    assert session.control("consent", 3.0).messages[0]["type"] == "instructions"
+    assert session.control("consent", 3.0).wire_messages[0]["type"] == "instructions"
 
 
 def test_resume_starts_at_the_first_unfinished_item_with_the_next_attempt(
@@ -432,7 +438,7 @@ def test_resume_starts_at_the_first_unfinished_item_with_the_next_attempt(
     session = Session(ctx, state)
     result = session.start(5.0)
     assert session.state.phase is Phase.TRIAL_READY
-    trial = result.messages[0]
+    trial = result.wire_messages[0]
     assert (trial["trial_id"], trial["attempt"]) == (trials[2].trial_id, 2)
 
 
@@ -445,11 +451,11 @@ def test_a_second_a_press_in_the_same_attempt_changes_nothing(
     session.receive(codec.decode(press), 1.0)
     (again,) = headset.respond(trial)
     result = session.receive(codec.decode(again), 1.2)
-    assert result.messages == ({"type": "ack", "ack": json.loads(again)["seq"]},)
+    assert result.wire_messages == ({"type": "ack", "ack": json.loads(again)["seq"]},)
     assert session.state.phase is Phase.DRIVING and session.state.trial is not None
     assert session.state.trial.next_step == 0
     stale = headset.event({"type": "a_press", "trial_id": "T1", "attempt": 9})
-    assert session.receive(codec.decode(stale), 1.3).messages[0]["code"] == "wrong_trial"
+    assert session.receive(codec.decode(stale), 1.3).wire_messages[0]["code"] == "wrong_trial"
 
 
 def test_heartbeats_are_acknowledged_and_show_the_round_trip_to_the_console(
@@ -458,7 +464,7 @@ def test_heartbeats_are_acknowledged_and_show_the_round_trip_to_the_console(
     session, _ = fresh(ctx)
     plain = session.receive(codec.decode('{"type": "heartbeat", "t": 2.0}'), 1.0)
     timed = session.receive(codec.decode('{"type": "heartbeat", "t": 3.0, "rtt_ms": 4.5}'), 2.0)
-    assert plain.messages[0] == {"type": "heartbeat_ack", "ack": 0, "t": 2.0, "server_t": 1.0}
+    assert plain.wire_messages[0] == {"type": "heartbeat_ack", "ack": 0, "t": 2.0, "server_t": 1.0}
     assert plain.notices == ({"kind": "heartbeat"},)
     assert timed.notices == ({"kind": "heartbeat", "latency_ms": 4.5},)
     assert session.state.phase is Phase.DEMOGRAPHICS
@@ -499,7 +505,7 @@ def test_a_flood_of_rejected_frames_is_counted_not_logged_row_by_row(
         records += session.receive(codec.decode("{not json"), 1.0).records
         ahead = json.dumps({"type": "instructions_done", "seq": 10_000 + i})
         result = session.receive(codec.decode(ahead), 1.0)
-        assert result.messages[0]["code"] == "out_of_order"  # every frame is still answered
+        assert result.wire_messages[0]["code"] == "out_of_order"  # every frame is still answered
         records += result.records
     rejected = [r for r in records if isinstance(r, EventRecord) and r.kind == "rejected"]
     by_code = {

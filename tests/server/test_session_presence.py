@@ -37,7 +37,7 @@ def answer(
     """One frame in; the records and messages kept in ``log``."""  # fmt: skip
     result = session.receive(codec.decode(frame), t)
     log.records.extend(result.records)
-    log.messages.extend(result.messages)
+    log.messages.extend(result.wire_messages)
     return result
 
 
@@ -83,7 +83,7 @@ def test_leaving_vr_mid_drive_holds_the_trial_and_repeats_it_on_return(
     trial_id = log.messages[-1]["trial_id"]
     t = 10.0
     left = answer(session, codec, headset, presence(**AWAY), t, log)
-    (paused,) = left.messages
+    (paused,) = left.wire_messages
     assert paused["type"] == "paused" and paused["reason_code"] == "away"
     assert session.state.phase is Phase.PAUSED and session.state.paused_from is Phase.TRIAL_READY
     (cut,) = [r for r in left.records if isinstance(r, EndTrial)]
@@ -105,11 +105,11 @@ def test_leaving_vr_mid_drive_holds_the_trial_and_repeats_it_on_return(
     assert (held["phase"], held["reason_code"], held["attempt"]) == ("paused", "away", 2)
     # no more steps while away: the next state of attempt 1 is refused, nothing recorded
     stale = answer(session, codec, headset, headset.state_message(), t + 0.1, log)
-    assert stale.messages[0]["code"] == "wrong_state"
+    assert stale.wire_messages[0]["code"] == "wrong_state"
     assert not [r for r in stale.records if not isinstance(r, EventRecord)]
     # the participant is back: attempt 2 is shown and runs to its ranking, seen whole
     back = answer(session, codec, headset, presence(**BACK), t + 5.0, log)
-    (shown,) = back.messages
+    (shown,) = back.wire_messages
     assert (shown["type"], shown["trial_id"], shown["attempt"]) == ("trial", trial_id, 2)
     assert any(n["kind"] == "trial" for n in back.notices)
     rest = play_from(session, codec, headset, shown, t + 5.0)
@@ -128,7 +128,7 @@ def play_from(
         t += 0.05
         result = session.receive(codec.decode(outbox.pop(0)), t)
         log.records.extend(result.records)
-        for reply in result.messages:
+        for reply in result.wire_messages:
             log.messages.append(reply)
             t += headset.wait_before(reply)
             if reply["type"] in ("questionnaire_form", "trial"):
@@ -149,7 +149,7 @@ def test_leaving_during_the_hold_repeats_the_trial_with_the_hold_part_seen(
     assert cut.outcome["status"] == "repeated"
     assert cut.outcome["seen_drive_fraction"] == 1.0
     assert cut.outcome["seen_hold_fraction"] == pytest.approx(0.25 / ctx.protocol.timing.hold_s)
-    assert left.messages[0]["reason_code"] == "away"
+    assert left.wire_messages[0]["reason_code"] == "away"
 
 
 def test_leaving_after_the_hold_or_in_a_questionnaire_changes_nothing(
@@ -160,7 +160,7 @@ def test_leaving_after_the_hold_or_in_a_questionnaire_changes_nothing(
     halt = log.messages[-1]
     t = session.state.trial.t_drive_end + ctx.protocol.timing.hold_s + 0.5  # type: ignore[union-attr, operator]
     left = answer(session, codec, headset, presence(**AWAY), t, log)
-    assert [m["type"] for m in left.messages] == ["ack"]
+    assert [m["type"] for m in left.wire_messages] == ["ack"]
     assert session.state.phase is Phase.RANKING
     (ranking,) = headset.respond(halt)
     ranked = answer(session, codec, headset, ranking, t + 1.0, log)
@@ -169,7 +169,7 @@ def test_leaving_after_the_hold_or_in_a_questionnaire_changes_nothing(
     # the next trial waits for the participant: it is entered held
     assert session.state.phase is Phase.PAUSED and session.state.pause_code == "away"
     back = answer(session, codec, headset, presence(**BACK), t + 2.0, log)
-    assert back.messages[0]["type"] == "trial" and back.messages[0]["attempt"] == 1
+    assert back.wire_messages[0]["type"] == "trial" and back.wire_messages[0]["attempt"] == 1
 
 
 def test_a_reload_mid_drive_reports_the_participant_away_with_ready(
@@ -179,14 +179,14 @@ def test_a_reload_mid_drive_reports_the_participant_away_with_ready(
     session, headset = fresh(ctx)
     log = play(session, codec, headset, presence=BACK, until=until_states(5))
     reloaded = answer(session, codec, headset, ready(**AWAY), 9.0, log)
-    assert [m["type"] for m in reloaded.messages] == ["paused"]
+    assert [m["type"] for m in reloaded.wire_messages] == ["paused"]
     (cut,) = [r for r in reloaded.records if isinstance(r, EndTrial)]
     assert cut.outcome["seen_drive_fraction"] == pytest.approx(5 / ctx.drive_steps)
     # a plain reconnect still in VR goes on with the drive, as before
     session, headset = fresh(ctx)
     play(session, codec, headset, presence=BACK, until=until_states(5))
     resumed = session.receive(codec.decode(ready(**BACK)), 9.0)
-    assert [m["type"] for m in resumed.messages] == ["trial", "drive"]
+    assert [m["type"] for m in resumed.wire_messages] == ["trial", "drive"]
     assert not [r for r in resumed.records if isinstance(r, EndTrial)]
 
 
@@ -197,7 +197,7 @@ def test_a_hidden_page_in_desktop_mode_is_away_and_in_vr_null_is_present(
     play(session, codec, headset, presence={"in_vr": None, "visible": True}, until=until_states(3))
     assert session.state.phase is Phase.DRIVING
     left = session.receive(codec.decode(presence(in_vr=None, visible=False)), 5.0)
-    assert left.messages[0]["reason_code"] == "away"
+    assert left.wire_messages[0]["reason_code"] == "away"
 
 
 def test_an_a_press_waits_while_the_participant_is_away(ctx: SessionContext, codec: Codec) -> None:
@@ -208,9 +208,9 @@ def test_an_a_press_waits_while_the_participant_is_away(ctx: SessionContext, cod
     assert session.state.phase is Phase.PAUSED
     (press,) = headset.respond(trial)
     refused = session.receive(codec.decode(press), 1.1)
-    assert refused.messages[0]["code"] == "wrong_state"
+    assert refused.wire_messages[0]["code"] == "wrong_state"
     back = session.receive(codec.decode(presence(**BACK)), 2.0)
-    assert back.messages[0]["type"] == "trial" and back.messages[0]["attempt"] == 1
+    assert back.wire_messages[0]["type"] == "trial" and back.wire_messages[0]["attempt"] == 1
     assert not [r for r in back.records if isinstance(r, (EndTrial, BeginTrial))]
 
 
@@ -223,7 +223,7 @@ def test_the_experimenter_can_run_on_while_the_participant_is_away(
     play(session, codec, headset, presence=BACK, until=lambda m: m["type"] == "trial")
     session.receive(codec.decode(presence(**AWAY)), 1.0)
     resumed = session.control("resume", 2.0)
-    (trial,) = resumed.messages
+    (trial,) = resumed.wire_messages
     assert trial["type"] == "trial" and session.state.presence_override
     log = play_from(session, codec, headset, trial, 2.0)
     (end,) = [e for e in log.of(EndTrial)]
@@ -238,11 +238,11 @@ def test_an_experimenter_pause_is_kept_when_the_participant_returns(
     play(session, codec, headset, presence=BACK, until=until_states(4))
     session.control("pause", 1.0, reason="strap")
     left = session.receive(codec.decode(presence(**AWAY)), 1.5)
-    assert [m["type"] for m in left.messages] == ["ack"]
+    assert [m["type"] for m in left.wire_messages] == ["ack"]
     assert not [r for r in left.records if isinstance(r, EndTrial)]
     # resumed while the participant is still away: the drive they left is repeated
     resumed = session.control("resume", 2.0)
-    assert [m["type"] for m in resumed.messages] == ["paused"]
+    assert [m["type"] for m in resumed.wire_messages] == ["paused"]
     assert [r.outcome["status"] for r in resumed.records if isinstance(r, EndTrial)] == ["repeated"]
     back = session.receive(codec.decode(presence(**BACK)), 3.0)
-    assert back.messages[0]["attempt"] == 2
+    assert back.wire_messages[0]["attempt"] == 2

@@ -61,7 +61,7 @@ def test_a_relaunched_app_that_restarts_at_seq_1_is_refused_seq_conflict_not_dup
     t = halt_time(session) + 2.0
     stale = ranking_body(headset, 3, list(reversed(halt["object_ids"])))  # seq 3 was an a_press
     result = session.receive(codec.decode(frame(stale)), t)
-    (error,) = result.messages
+    (error,) = result.wire_messages
     assert error["code"] == "seq_conflict" and error["reply_to"] == 3
     assert error["ack"] == acked and f"next seq is {acked + 1}" in error["reason"]
     assert session.state.phase is Phase.RANKING and session.state.last_seq == acked
@@ -83,11 +83,13 @@ def test_an_identical_resend_is_still_a_duplicate_and_its_content_is_compared_by
     reordered = {**body, "answers": dict(reversed(list(body["answers"].items())))}
     reordered["answers"]["age"] = float(reordered["answers"]["age"])
     again = session.receive(codec.decode(frame(reordered)), 2.0)
-    assert again.messages == ({"type": "ack", "ack": 1, "duplicate": 1},)
+    assert again.wire_messages == ({"type": "ack", "ack": 1, "duplicate": 1},)
     changed = session.receive(
         codec.decode(frame({**body, "answers": {**body["answers"], "age": 25}})), 3.0
     )
-    assert changed.messages[0]["code"] == "seq_conflict" and changed.records[0].kind == "rejected"
+    assert (
+        changed.wire_messages[0]["code"] == "seq_conflict" and changed.records[0].kind == "rejected"
+    )
 
 
 def test_a_resent_seq_of_a_rejected_frame_with_other_content_is_a_conflict(
@@ -99,7 +101,7 @@ def test_a_resent_seq_of_a_rejected_frame_with_other_content_is_a_conflict(
     result = session.receive(
         codec.decode(frame({"type": "demographics", "seq": 1, "answers": DEMOGRAPHICS})), 2.0
     )
-    assert result.messages[0]["code"] == "seq_conflict"
+    assert result.wire_messages[0]["code"] == "seq_conflict"
     assert session.state.phase is Phase.DEMOGRAPHICS
 
 
@@ -123,7 +125,7 @@ def test_reply_to_is_the_frames_seq_and_only_the_next_expected_seq_is_used_up(
     ctx: SessionContext, codec: Codec, text: str, code: str, reply_to: int | None, uses_seq: bool
 ) -> None:
     session, _ = fresh(ctx)  # phase demographics, next expected seq 1
-    (error,) = session.receive(codec.decode(text), 1.0).messages
+    (error,) = session.receive(codec.decode(text), 1.0).wire_messages
     assert (error["code"], error["reply_to"]) == (code, reply_to)
     assert error["ack"] == session.state.last_seq == (1 if uses_seq else 0)
 
@@ -165,12 +167,12 @@ def test_a_state_off_the_servers_kinematics_or_lidar_is_refused(
     body = state_body(headset)
     change(body)
     result = session.receive(codec.decode(frame(body)), 5.0)
-    (error,) = result.messages
+    (error,) = result.wire_messages
     assert error["code"] == code and error["reply_to"] == body["seq"]
     assert session.state.trial is not None and session.state.trial.steps == ()
     # the same step, as the headset should have sent it, goes on (the rejected one used its seq)
     good = {**state_body(headset), "seq": body["seq"] + 1}
-    assert session.receive(codec.decode(frame(good)), 5.1).messages[0]["type"] == "step"
+    assert session.receive(codec.decode(frame(good)), 5.1).wire_messages[0]["type"] == "step"
 
 
 def hit_ray(body: dict[str, Any]) -> int:
@@ -185,7 +187,7 @@ def test_a_pose_within_the_tolerance_and_rounded_distances_are_accepted(
     headset.pose = Pose(headset.pose.x + 0.014, headset.pose.y - 0.014, headset.pose.yaw + 0.019)
     body = state_body(headset)  # the lidar cast at the (slightly off) reported pose
     body["distances"] = [round(d, 2) for d in body["distances"]]  # cm: within 0.01 m
-    (reply,) = session.receive(codec.decode(frame(body)), 5.0).messages
+    (reply,) = session.receive(codec.decode(frame(body)), 5.0).wire_messages
     assert reply["type"] == "step"
 
 
@@ -227,7 +229,7 @@ def test_a_ranking_before_the_hold_is_too_early_uses_its_seq_and_the_next_one_co
     early_at = halt_time(session) + 0.9 * hold
     order = list(reversed(halt["object_ids"]))
     early = ranking_body(headset, session.state.last_seq + 1, order)
-    (error,) = session.receive(codec.decode(frame(early)), early_at).messages
+    (error,) = session.receive(codec.decode(frame(early)), early_at).wire_messages
     assert error["code"] == "too_early" and error["reply_to"] == early["seq"]
     assert error["ack"] == early["seq"]  # it used up its seq
     assert session.state.phase is Phase.RANKING
@@ -275,7 +277,7 @@ def test_integral_numbers_are_integers_everywhere_and_fractions_are_refused(
     likert = {k: float(v) for k, v in QUESTIONNAIRE.items()}
     half = {**likert, "Q1": 4.5}
     body = {"type": "questionnaire", "seq": seq, "block": form["block"], "answers": half}
-    (error,) = session.receive(codec.decode(frame(body)), 50.0).messages
+    (error,) = session.receive(codec.decode(frame(body)), 50.0).wire_messages
     assert error["code"] == "schema_violation" and "Q1" in error["reason"]
     body = {**body, "seq": seq + 1, "answers": likert}
     recorded = session.receive(codec.decode(frame(body)), 51.0)
@@ -286,13 +288,15 @@ def test_integral_numbers_are_integers_everywhere_and_fractions_are_refused(
 def test_paused_carries_a_machine_readable_reason_code(codec: Codec) -> None:
     ctx = context(trials_per_block=1, require_consent=True)
     session = Session(ctx)
-    (waiting,) = session.start(0.0).messages
+    (waiting,) = session.start(0.0).wire_messages
     assert waiting["reason_code"] == "consent"
     session.control("consent", 1.0)
-    (paused,) = session.control("pause", 2.0, reason="strap").messages
+    (paused,) = session.control("pause", 2.0, reason="strap").wire_messages
     assert (paused["reason_code"], paused["reason"]) == ("experimenter", "strap")
     session.control("resume", 3.0)
-    (full,) = session.control("pause", 4.0, reason="disk full", reason_code="disk_full").messages
+    (full,) = session.control(
+        "pause", 4.0, reason="disk full", reason_code="disk_full"
+    ).wire_messages
     assert full["reason_code"] == "disk_full"
 
 

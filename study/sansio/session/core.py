@@ -15,7 +15,7 @@ from study.sansio.codec import (
     ProtocolViolation,
     StateReport,
 )
-from study.sansio.messages import ServerError
+from study.sansio.outgoing import Ack, ServerError, ServerMessage
 from study.sansio.plan import PlannedQuestionnaire, PlannedTrial
 from study.sansio.records import (
     BeginTrial,
@@ -26,14 +26,14 @@ from study.sansio.records import (
 from study.sansio.session.messages import (
     phase_event,
     phase_messages,
+    shown_scenarios,
     trial_keys,
-    without_type,
 )
 from study.sansio.session.state import (
     AWAY_TEXT,
     EXPECTED,
     Effects,
-    Message,
+    Notice,
     Phase,
     SessionContext,
     SessionState,
@@ -43,7 +43,7 @@ from study.sansio.session.state import (
 
 
 def finish(state: SessionState, effects: Effects) -> Transition:
-    messages = tuple({**m, "ack": state.last_seq} for m in effects.messages)
+    messages = tuple(m.with_ack(state.last_seq) for m in effects.messages)
     return Transition(state, messages, effects.records, effects.notices)
 
 
@@ -60,7 +60,7 @@ def reject(state: SessionState, violation: ProtocolViolation, t: float) -> Trans
     state = replace(state, rejected={**state.rejected, code: count})
     error = ServerError(
         state.last_seq, violation.code, violation.reason, state.phase.value, violation.seq
-    ).wire()
+    )
     payload = {
         "code": violation.code.value,
         "reason": violation.reason,
@@ -70,7 +70,7 @@ def reject(state: SessionState, violation: ProtocolViolation, t: float) -> Trans
     }
     if count > REJECTIONS_LOGGED_PER_CODE:
         return Transition(state, (error,), violation=violation)
-    notices: tuple[Message, ...] = ({"kind": "rejected", **payload},)
+    notices: tuple[Notice, ...] = ({"kind": "rejected", **payload},)
     if count == REJECTIONS_LOGGED_PER_CODE:
         notices += (
             {
@@ -109,15 +109,15 @@ def report_rejections(state: SessionState, t: float) -> tuple[SessionState, tupl
 
 
 def duplicate(state: SessionState, message: ClientMessage) -> Transition:
-    ack: Message = {"type": "ack", "ack": state.last_seq, "duplicate": message.seq}  # type: ignore[union-attr]
-    resend: tuple[Message, ...] = ()
+    ack = Ack(duplicate=message.seq, ack=state.last_seq)  # type: ignore[union-attr]
+    resend: tuple[ServerMessage, ...] = ()
     if (
         isinstance(message, StateReport)
         and state.trial is not None
         and state.trial.last_reply is not None
         and state.trial.last_reply[0] == message.seq
     ):
-        resend = tuple({**m, "ack": state.last_seq} for m in state.trial.last_reply[1])
+        resend = tuple(m.with_ack(state.last_seq) for m in state.trial.last_reply[1])
     return Transition(state, (ack, *resend))
 
 
@@ -182,9 +182,8 @@ def enter_item(
     where = phase_event(ctx, new_state)
     event = EventRecord("server", "phase", where, t=t)
     messages = phase_messages(ctx, new_state)
-    # The console draws the scenario the headset is shown (study.console).
-    shown = tuple({"kind": "trial", **without_type(m)} for m in messages if m["type"] == "trial")
-    return new_state, Effects(messages, (*records, event), ({"kind": "phase", **where}, *shown))
+    notices = ({"kind": "phase", **where}, *shown_scenarios(messages))
+    return new_state, Effects(messages, (*records, event), notices)
 
 
 def away_pause(state: SessionState) -> SessionState:

@@ -31,6 +31,7 @@ from study.sansio.codec import (
     StateReport,
 )
 from study.sansio.consistency import lidar_problem, pose_problem
+from study.sansio.outgoing import Ack, ServerMessage, Step
 from study.sansio.plan import PlannedQuestionnaire, PlannedTrial
 from study.sansio.records import (
     DemographicsRecord,
@@ -53,7 +54,7 @@ from study.sansio.session.messages import (
 from study.sansio.session.state import (
     Effects,
     HandlerResult,
-    Message,
+    Notice,
     Phase,
     SessionContext,
     SessionState,
@@ -148,7 +149,7 @@ def _on_a_press_again(
 ) -> HandlerResult:
     """A second A press in the same attempt (a double press, or a headset re-entering the
     trial after a reconnect) changes nothing: it is logged and answered with a plain ack."""
-    return state, Effects(({"type": "ack"},))
+    return state, Effects((Ack(),))
 
 
 @_of_the_current_trial
@@ -212,16 +213,15 @@ def _on_state(
     }
     shown = planned.condition.xai
     importance_map = dict(zip(scene.obstacle_ids, row["importance"], strict=True))
-    reply: Message = {
-        "type": "step",
-        "trial_id": planned.trial_id,
-        "attempt": progress.attempt,
-        "step": message.step,
-        "action": row["action"],
-        "velocity": {"v": v, "omega": omega},
-        "g_star": row["g_star"] if shown else None,
-        "importance": importance_map if shown else None,
-    }
+    reply = Step(
+        trial_id=planned.trial_id,
+        attempt=progress.attempt,
+        step=message.step,
+        action=tuple(row["action"]),
+        velocity={"v": v, "omega": omega},
+        g_star=tuple(row["g_star"]) if shown else None,
+        importance=importance_map if shown else None,
+    )
     next_step = message.step + 1
     notice = {
         "kind": "step",
@@ -235,7 +235,7 @@ def _on_state(
         "distances": message.distances.tolist(),
         "hit_ids": list(message.hit_ids),
     }
-    replies: tuple[Message, ...] = (reply,)
+    replies: tuple[ServerMessage, ...] = (reply,)
     records: tuple[Record, ...] = ()
     phase, t_drive_end = Phase.DRIVING, None
     if next_step >= ctx.drive_steps:
@@ -263,7 +263,7 @@ def _on_state(
         steps_seen=progress.steps_seen + state.present,
     )
     new_state = replace(state, phase=phase, trial=progress)
-    notices: tuple[Message, ...] = (notice,)
+    notices: tuple[Notice, ...] = (notice,)
     if phase is Phase.RANKING:
         notices += ({"kind": "phase", **describe(ctx, new_state)},)
     return new_state, Effects(replies, records, notices)

@@ -49,6 +49,7 @@ from study.sansio.codec import (
     message_type,
 )
 from study.sansio.controls import ControlAction
+from study.sansio.outgoing import Ack, HeartbeatAck
 from study.sansio.plan import PlannedTrial
 from study.sansio.records import (
     EventRecord,
@@ -136,9 +137,9 @@ def transition(ctx: SessionContext, state: SessionState, event: SessionEvent) ->
         return finish(state, Effects(phase_messages(ctx, state), effects.records, effects.notices))
     if isinstance(message, Presence):
         state, effects = on_presence(ctx, state, message, t)
-        return finish(state, effects if effects.messages else effects + Effects(({"type": "ack"},)))
+        return finish(state, effects if effects.messages else effects + Effects((Ack(),)))
     if isinstance(message, Heartbeat):
-        ack = {"type": "heartbeat_ack", "t": message.t, "server_t": t}
+        ack = HeartbeatAck(message.t, t)
         notice: dict[str, Any] = {"kind": "heartbeat"}
         if message.rtt_ms is not None:
             notice["latency_ms"] = message.rtt_ms

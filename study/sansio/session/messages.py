@@ -7,15 +7,29 @@ and :func:`outline` what the console and the event log are told. Pure.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
 from study.forms import MAX_ANSWER_BYTES
 from study.nav.geometry import Pose
+from study.sansio.outgoing import (
+    Aborted,
+    DemographicsForm,
+    Done,
+    Drive,
+    FreeformForm,
+    Halt,
+    Instructions,
+    Paused,
+    QuestionnaireForm,
+    ServerMessage,
+    Trial,
+)
 from study.sansio.plan import FormItem, PlannedQuestionnaire, PlannedTrial
 from study.sansio.session.state import (
     ABORTED_TEXT,
     CONSENT_PENDING,
-    Message,
+    Notice,
     Phase,
     SessionContext,
     SessionState,
@@ -23,7 +37,7 @@ from study.sansio.session.state import (
 )
 
 
-def outline(ctx: SessionContext) -> Message:
+def outline(ctx: SessionContext) -> Notice:
     """The participant's plan at a glance (a console notice): blocks, scenario sets, items."""
     questionnaire = ctx.protocol.questionnaire
     return {
@@ -79,62 +93,46 @@ def current_trial(ctx: SessionContext, state: SessionState) -> tuple[PlannedTria
     return planned, state.trial
 
 
-def phase_messages(ctx: SessionContext, state: SessionState) -> tuple[Message, ...]:
+def phase_messages(ctx: SessionContext, state: SessionState) -> tuple[ServerMessage, ...]:
     """The command(s) that put a (re)connected headset into the current phase (no ``ack``)."""
     protocol = ctx.protocol
     phase = state.phase
     if phase is Phase.PAUSED:
-        return ({"type": "paused", "reason": state.pause_reason, "reason_code": state.pause_code},)
+        return (Paused(state.pause_reason, state.pause_code),)
     if phase is Phase.CONSENT:
-        return ({"type": "paused", "reason": CONSENT_PENDING, "reason_code": "consent"},)
+        return (Paused(CONSENT_PENDING, "consent"),)
     if phase is Phase.DONE:
-        return ({"type": "done"},)
+        return (Done(),)
     if phase is Phase.ABORTED:
-        return ({"type": "aborted", "reason": ABORTED_TEXT},)
+        return (Aborted(ABORTED_TEXT),)
     if phase is Phase.DEMOGRAPHICS:
         fields = []
         for f in protocol.demographics:
-            entry: Message = {"id": f.id, "label": f.label, "type": f.type}
+            entry: dict[str, Any] = {"id": f.id, "label": f.label, "type": f.type}
             if f.type == "integer":
                 entry.update(min=f.min, max=f.max)
             if f.type == "choice":
                 entry["choices"] = list(f.choices or ())
             fields.append(entry)
-        return ({"type": "demographics_form", "fields": fields},)
+        return (DemographicsForm(tuple(fields)),)
     if phase is Phase.INSTRUCTIONS:
-        return (
-            {
-                "type": "instructions",
-                "training_trials": len([t for t in ctx.plan.trials if t.phase == "training"]),
-            },
-        )
+        return (Instructions(len([t for t in ctx.plan.trials if t.phase == "training"])),)
     if phase is Phase.QUESTIONNAIRE:
         planned = planned_item(ctx, state)
         assert isinstance(planned, PlannedQuestionnaire)
         q = protocol.questionnaire
-        return (
-            {
-                "type": "questionnaire_form",
-                "block": planned.block,
-                "condition": planned.condition.name,
-                "scale": {
-                    "min": q.scale.min,
-                    "max": q.scale.max,
-                    "labels": [{"value": s.value, "text": s.text} for s in q.scale.labels],
-                },
-                "items": [{"id": i.id, "text": i.text} for i in q.items],
-            },
-        )
+        scale = {
+            "min": q.scale.min,
+            "max": q.scale.max,
+            "labels": [{"value": s.value, "text": s.text} for s in q.scale.labels],
+        }
+        items = tuple({"id": i.id, "text": i.text} for i in q.items)
+        return (QuestionnaireForm(planned.block, planned.condition.name, scale, items),)
     if phase is Phase.FREEFORM:
-        return (
-            {
-                "type": "freeform_form",
-                "questions": [{"id": f.id, "text": f.text} for f in protocol.freeform],
-                "max_answer_bytes": MAX_ANSWER_BYTES,
-            },
-        )
+        questions = tuple({"id": f.id, "text": f.text} for f in protocol.freeform)
+        return (FreeformForm(questions, MAX_ANSWER_BYTES),)
     planned_trial, progress = current_trial(ctx, state)
-    messages: list[Message] = [trial_message(ctx, planned_trial, progress.attempt)]
+    messages: list[ServerMessage] = [trial_message(ctx, planned_trial, progress.attempt)]
     if phase is Phase.DRIVING:
         messages.append(drive_message(planned_trial, progress))
     elif phase is Phase.RANKING:
@@ -142,53 +140,40 @@ def phase_messages(ctx: SessionContext, state: SessionState) -> tuple[Message, .
     return tuple(messages)
 
 
-def drive_message(planned: PlannedTrial, progress: TrialProgress) -> Message:
+def drive_message(planned: PlannedTrial, progress: TrialProgress) -> Drive:
     """``drive``: the headset drives from ``progress.pose``, next reporting ``next_step``."""
-    return {
-        "type": "drive",
-        "trial_id": planned.trial_id,
-        "attempt": progress.attempt,
-        "next_step": progress.next_step,
-        "pose": progress.pose.as_dict(),
-    }
+    return Drive(planned.trial_id, progress.attempt, progress.next_step, progress.pose)
 
 
-def trial_message(ctx: SessionContext, planned: PlannedTrial, attempt: int) -> Message:
+def trial_message(ctx: SessionContext, planned: PlannedTrial, attempt: int) -> Trial:
     scenario = planned.scenario
     scene = scenario.scene.to_dict()
     timing = ctx.protocol.timing
-    return {
-        "type": "trial",
-        "trial_id": planned.trial_id,
-        "attempt": attempt,
-        "phase": planned.phase,
-        "block": planned.block,
-        "trial_in_block": planned.trial_in_block,
-        "trial_index": planned.trial_index,
-        "condition": planned.condition.name,
-        "visualisation": {"xai": planned.condition.xai, "lidar": planned.condition.lidar},
-        "drive_steps": ctx.drive_steps,
-        "policy_hz": timing.policy_hz,
-        "hold_s": timing.hold_s,
-        "scenario": {
+    return Trial(
+        trial_id=planned.trial_id,
+        attempt=attempt,
+        phase=planned.phase,
+        block=planned.block,
+        trial_in_block=planned.trial_in_block,
+        trial_index=planned.trial_index,
+        condition=planned.condition.name,
+        visualisation={"xai": planned.condition.xai, "lidar": planned.condition.lidar},
+        drive_steps=ctx.drive_steps,
+        policy_hz=timing.policy_hz,
+        hold_s=timing.hold_s,
+        scenario={
             "id": scenario.id,
             "observer": scenario.observer.as_dict(),
             "start": scene["start"],
             "goal": scene["goal"],
             "obstacles": scene["obstacles"],
         },
-    }
+    )
 
 
-def halt_message(ctx: SessionContext, planned: PlannedTrial, attempt: int, pose: Pose) -> Message:
-    return {
-        "type": "halt",
-        "trial_id": planned.trial_id,
-        "attempt": attempt,
-        "hold_s": ctx.protocol.timing.hold_s,
-        "pose": pose.as_dict(),
-        "object_ids": list(planned.object_ids),
-    }
+def halt_message(ctx: SessionContext, planned: PlannedTrial, attempt: int, pose: Pose) -> Halt:
+    hold_s = ctx.protocol.timing.hold_s
+    return Halt(planned.trial_id, attempt, hold_s, pose, tuple(planned.object_ids))
 
 
 def trial_keys(planned: PlannedTrial, attempt: int) -> dict[str, Any]:
@@ -207,5 +192,11 @@ def trial_keys(planned: PlannedTrial, attempt: int) -> dict[str, Any]:
     }
 
 
-def without_type(message: Message) -> Message:
-    return {k: v for k, v in message.items() if k != "type"}
+def shown_scenarios(messages: Iterable[ServerMessage]) -> tuple[Notice, ...]:
+    """The console's ``trial`` notice for each ``trial`` message: the console draws the
+    scenario the headset is shown (:mod:`study.console`)."""
+    return tuple(
+        {"kind": "trial", **{k: v for k, v in m.to_wire().items() if k != "type"}}
+        for m in messages
+        if isinstance(m, Trial)
+    )

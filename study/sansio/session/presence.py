@@ -25,7 +25,7 @@ from study.sansio.session.messages import (
     describe,
     phase_event,
     phase_messages,
-    without_type,
+    shown_scenarios,
 )
 from study.sansio.session.state import (
     Effects,
@@ -114,8 +114,8 @@ def _go_on(
 def _announced(ctx: SessionContext, state: SessionState) -> Effects:
     """The phase's command for the headset; the phase (and the scenario shown) for the console."""
     messages = phase_messages(ctx, state)
-    shown = tuple({"kind": "trial", **without_type(m)} for m in messages if m["type"] == "trial")
-    return Effects(messages, (), ({"kind": "phase", **phase_event(ctx, state)}, *shown))
+    notices = ({"kind": "phase", **phase_event(ctx, state)}, *shown_scenarios(messages))
+    return Effects(messages, (), notices)
 
 
 def away_repeat_notice(cut: Mapping[str, Any]) -> dict[str, Any]:

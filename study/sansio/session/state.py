@@ -24,6 +24,7 @@ from study.sansio.codec import (
     ProtocolViolation,
 )
 from study.sansio.controls import ControlAction
+from study.sansio.outgoing import ServerMessage
 from study.sansio.plan import SessionPlan
 from study.sansio.records import (
     Record,
@@ -44,7 +45,9 @@ AWAY_TEXT = "the participant is out of VR or the page is hidden: the trial start
 """The ``paused`` reason (``reason_code`` ``away``) while the session waits for the participant."""
 
 
-Message = dict[str, Any]
+Notice = dict[str, Any]
+"""A console notice (or a console event's fields); what the headset is sent is typed
+(:class:`study.sansio.outgoing.ServerMessage`)."""
 
 
 class Phase(StrEnum):
@@ -136,7 +139,7 @@ class TrialProgress:
     next_step: int = 0
     steps: tuple[Mapping[str, Any], ...] = ()
     importance: tuple[float, ...] | None = None
-    last_reply: tuple[int, tuple[Message, ...]] | None = None
+    last_reply: tuple[int, tuple[ServerMessage, ...]] | None = None
     """The seq of the last state and the messages that answered it (resent on a duplicate)."""
     world: World | None = None
     """The trial's scene under the server's lidar (built at the first state)."""
@@ -227,20 +230,26 @@ class Transition:
     """The result of one event; apply ``records`` before sending ``messages``."""
 
     state: SessionState
-    messages: tuple[Message, ...] = ()
+    messages: tuple[ServerMessage, ...] = ()
     records: tuple[Record, ...] = ()
-    notices: tuple[Message, ...] = ()
+    notices: tuple[Notice, ...] = ()
+    """What the console is told (``kind`` and fields, see ``protocols/schemas/console/``)."""
     violation: ProtocolViolation | None = None
     refusal: ControlRefusal | None = None
+
+    @property
+    def wire_messages(self) -> tuple[dict[str, Any], ...]:
+        """``messages`` as the JSON objects the headset receives."""
+        return tuple(message.to_wire() for message in self.messages)
 
 
 @dataclass(frozen=True)
 class Effects:
     """What a handler adds to a transition (messages without ``ack``)."""
 
-    messages: tuple[Message, ...] = ()
+    messages: tuple[ServerMessage, ...] = ()
     records: tuple[Record, ...] = ()
-    notices: tuple[Message, ...] = ()
+    notices: tuple[Notice, ...] = ()
 
     def __add__(self, other: Effects) -> Effects:
         return Effects(
