@@ -255,7 +255,7 @@ def run(args: argparse.Namespace) -> int:
     # Released however this ends: a serve refused in-process (a test, a script) must not
     # leave the study busy for the next start (a process that exits frees it anyway).
     try:
-        participant: int | None = None
+        number: int | None = None
         source = (
             "next in the order ledger (--participant next)"
             if from_ledger
@@ -267,16 +267,14 @@ def run(args: argparse.Namespace) -> int:
             skipped = skip_note(ledger.state(), args.skip_interrupted)
             source += "" if skipped is None else f"; {skipped}"
         if args.participant is not None:
-            participant = (
-                ledger.state().next_participant()
-                if from_ledger
-                else parse_participant(args.participant)
+            number = (
+                ledger.state().next_number() if from_ledger else parse_participant(args.participant)
             )
             # Refused before the policy loads; SessionLobby.start asks the same again at start.
             early = candidate(
                 study,
                 ledger.state(),
-                participant,
+                number,
                 lambda n: recorded_status(args.data_dir, study, n),
                 resume=args.resume,
             )
@@ -308,10 +306,10 @@ def run(args: argparse.Namespace) -> int:
             lobby = server.hub.lobby
             assert lobby is not None  # start_lobby_server gives the hub its lobby
             try:
-                if participant is not None:
+                if number is not None:
                     started = await lobby.start(
                         study,
-                        str(participant),
+                        str(number),
                         resume=args.resume,
                         source=source,
                         by="server",
@@ -320,7 +318,7 @@ def run(args: argparse.Namespace) -> int:
             except BaseException:
                 await server.stop()
                 raise
-            if participant is None:
+            if number is None:
                 print(f"xvr serve: study {study}; no session yet", flush=True)
                 proposal = lobby.describe()["proposal"]
                 print(

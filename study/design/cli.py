@@ -306,38 +306,38 @@ def run_ledger(args: argparse.Namespace) -> int:
     ledger = Ledger(args.ledger or default_ledger_path(study), order_count=order_count)
     action = args.ledger_action
     given = getattr(args, "participant", None)
-    participant = 0 if given is None else parse_participant_number(given)
+    number = 0 if given is None else parse_participant_number(given)
     if action == "assign":
         if given is None:
             if args.force:
                 raise DesignError("--force applies to --participant N only")
-            participant = ledger.assign_next(study=study, skip_interrupted=args.skip_interrupted)
+            number = ledger.assign_next(study=study, skip_interrupted=args.skip_interrupted)
         else:
             if args.skip_interrupted is not None:
                 raise DesignError(
                     "--skip-interrupted applies to the next number only, not --participant N"
                 )
-            participant = ledger.assign(participant, force=args.force, reason=args.reason)
-        order = " > ".join(block_order(participant, conditions))
-        print(f"participant {participant}: block order {order} (ledger {ledger.path})")
+            number = ledger.assign(number, force=args.force, reason=args.reason)
+        order = " > ".join(block_order(number, conditions))
+        print(f"participant {number}: block order {order} (ledger {ledger.path})")
     elif action == "complete":
-        ledger.mark_completed(participant)
-        print(f"participant {participant}: completed")
+        ledger.mark_completed(number)
+        print(f"participant {number}: completed")
     elif action == "abort":
-        ledger.mark_aborted(participant, args.reason)
-        if ledger.state().status(participant) is Status.COMPLETED:
+        ledger.mark_aborted(number, args.reason)
+        if ledger.state().status(number) is Status.COMPLETED:
             print(
-                f"participant {participant}: aborted; an earlier session of it completed, so "
+                f"participant {number}: aborted; an earlier session of it completed, so "
                 "the number stays completed and its order stays used (it is not free)"
             )
         else:
-            print(f"participant {participant}: aborted; the number is free again")
+            print(f"participant {number}: aborted; the number is free again")
     else:
         state = ledger.state()
         waiting = ", ".join(participant_label(p) for p in state.in_progress)
         verb = "is" if len(state.in_progress) == 1 else "are"
         after = f" (once {waiting}, in progress, {verb} resumed or aborted)" if waiting else ""
-        print(f"ledger {ledger.path}: next participant {state.next_participant()}{after}")
+        print(f"ledger {ledger.path}: next participant {state.next_number()}{after}")
         for p, record in sorted(state.records.items()):
             print(
                 f"  {p:4d}  {record.status.value:<12} assigned {record.assignments}x, "

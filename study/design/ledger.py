@@ -11,7 +11,7 @@ by replaying the trail (:func:`replay`); nothing is ever rewritten. Rules:
 - :meth:`Ledger.assign_next` hands out a number that is neither completed nor
   in progress, so only completed sessions use up an order and an aborted
   session frees its number for the next person: the smallest one whose block
-  order has the fewest completed sessions (:meth:`LedgerState.next_participant`).
+  order has the fewest completed sessions (:meth:`LedgerState.next_number`).
   A number left in progress by a crash thus has its order run by the first
   number of that order handed out later, not skipped: 24 completed sessions
   always cover the 24 orders.
@@ -35,12 +35,12 @@ import fcntl
 import json
 import os
 import re
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import IO, Literal
+from typing import IO, Any, Literal
 
 from study import data_root
 from study.design.errors import LedgerError
@@ -67,9 +67,29 @@ class LedgerEvent:
 
     time: str
     action: Action
-    participant: int
+    number: int
+    """The participant number (written as the line's ``participant``)."""
     reason: str | None = None
     forced: bool = False
+
+
+def event_line(event: LedgerEvent) -> dict[str, Any]:
+    """The trail's line for ``event``: the number is written as ``participant``, as always."""
+    return {
+        "time": event.time,
+        "action": event.action,
+        "participant": event.number,
+        "reason": event.reason,
+        "forced": event.forced,
+    }
+
+
+def event_from_line(line: Mapping[str, Any]) -> LedgerEvent:
+    """The event a trail line records (:func:`event_line` read back); ``KeyError`` or
+    ``TypeError`` when a key is missing or unknown."""
+    fields = dict(line)
+    number = fields.pop("participant")
+    return LedgerEvent(number=number, **fields)
 
 
 @dataclass(frozen=True)
@@ -91,8 +111,8 @@ class LedgerState:
     """How many counterbalanced block orders the study has; participant ``p`` runs order
     ``(p - 1) mod order_count``. 1: no orders known, the smallest free number is next."""
 
-    def status(self, participant: int) -> Status:
-        record = self.records.get(participant)
+    def status(self, number: int) -> Status:
+        record = self.records.get(number)
         return record.status if record else Status.FREE
 
     @property
@@ -103,7 +123,7 @@ class LedgerState:
     def in_progress(self) -> tuple[int, ...]:
         return tuple(sorted(p for p, r in self.records.items() if r.status is Status.IN_PROGRESS))
 
-    def next_participant(self) -> int:
+    def next_number(self) -> int:
         """The free number (neither completed nor in progress) that runs the block order with
         the fewest completed sessions; the smallest such number.
 
@@ -135,9 +155,9 @@ def replay(events: Iterable[LedgerEvent], *, order_count: int = 1) -> LedgerStat
     counts: dict[int, list[int]] = {}
     last: dict[int, Action] = {}
     for event in events:
-        tally = counts.setdefault(event.participant, [0, 0, 0])
+        tally = counts.setdefault(event.number, [0, 0, 0])
         tally[ACTIONS.index(event.action)] += 1
-        last[event.participant] = event.action
+        last[event.number] = event.action
     records = {}
     for p, (assignments, completions, aborts) in counts.items():
         if last[p] == "assign":
@@ -148,15 +168,15 @@ def replay(events: Iterable[LedgerEvent], *, order_count: int = 1) -> LedgerStat
     return LedgerState(records, order_count)
 
 
-def check_assign(state: LedgerState, participant: int, *, force: bool, reason: str | None) -> None:
-    """Raise :class:`LedgerError` unless ``participant`` may be assigned now."""
-    _check_participant(participant)
+def check_assign(state: LedgerState, number: int, *, force: bool, reason: str | None) -> None:
+    """Raise :class:`LedgerError` unless participant ``number`` may be assigned now."""
+    _check_number(number)
     if force and not (reason and reason.strip()):
         raise LedgerError("a forced assignment needs a reason (--reason TEXT) for the audit trail")
-    status = state.status(participant)
+    status = state.status(number)
     if status is not Status.FREE and not force:
         raise LedgerError(
-            f"participant {participant} is already {status.value}; pick another number, or "
+            f"participant {number} is already {status.value}; pick another number, or "
             f"if this is intended (e.g. re-running lost data) force it with a reason: "
             f"--force --reason TEXT"
         )
@@ -206,22 +226,22 @@ def skip_note(state: LedgerState, skip_interrupted: str | None) -> str | None:
     return f"skipped the interrupted {skipped}: {skip_interrupted.strip()}"
 
 
-def check_finish(state: LedgerState, participant: int, action: Action, reason: str | None) -> None:
-    """Raise :class:`LedgerError` unless ``participant`` may be completed or aborted now."""
-    _check_participant(participant)
+def check_finish(state: LedgerState, number: int, action: Action, reason: str | None) -> None:
+    """Raise :class:`LedgerError` unless participant ``number`` may be completed or aborted."""
+    _check_number(number)
     if action == "abort" and not (reason and reason.strip()):
         raise LedgerError("an abort needs a reason (--reason TEXT) for the audit trail")
-    status = state.status(participant)
+    status = state.status(number)
     if status is not Status.IN_PROGRESS:
         raise LedgerError(
-            f"cannot {action} participant {participant}: it is {status.value}, not in progress; "
+            f"cannot {action} participant {number}: it is {status.value}, not in progress; "
             "assign it first"
         )
 
 
-def _check_participant(participant: object) -> None:
-    if isinstance(participant, bool) or not isinstance(participant, int) or participant < 1:
-        raise LedgerError(f"a participant number is a whole number from 1, got {participant!r}")
+def _check_number(number: object) -> None:
+    if isinstance(number, bool) or not isinstance(number, int) or number < 1:
+        raise LedgerError(f"a participant number is a whole number from 1, got {number!r}")
 
 
 def study_name_problem(name: object) -> str | None:
@@ -300,7 +320,7 @@ class Ledger:
         return replay(self.events(), order_count=self.order_count)
 
     def assign_next(self, *, study: str = "", skip_interrupted: str | None = None) -> int:
-        """Assign and return the next participant number (:meth:`LedgerState.next_participant`).
+        """Assign and return the next participant number (:meth:`LedgerState.next_number`).
 
         Refused while a number is in progress, unless ``skip_interrupted`` gives the reason
         (recorded with the assignment); ``study`` names the study in the refusal.
@@ -310,37 +330,35 @@ class Ledger:
         with self._locked() as handle:
             state = replay(self._parse(handle), order_count=self.order_count)
             check_next(state, name, skip_interrupted)
-            participant = state.next_participant()
-            event = LedgerEvent(
-                self.clock(), "assign", participant, skip_note(state, skip_interrupted)
-            )
+            number = state.next_number()
+            event = LedgerEvent(self.clock(), "assign", number, skip_note(state, skip_interrupted))
             self._append(handle, event)
-        return participant
+        return number
 
-    def assign(self, participant: int, *, force: bool = False, reason: str | None = None) -> int:
+    def assign(self, number: int, *, force: bool = False, reason: str | None = None) -> int:
         """Assign a chosen participant number (an error if taken, unless forced with a reason)."""
-        check_assign(self.state(), participant, force=force, reason=reason)  # no file if refused
+        check_assign(self.state(), number, force=force, reason=reason)  # no file if refused
         with self._locked() as handle:
             state = replay(self._parse(handle), order_count=self.order_count)
-            check_assign(state, participant, force=force, reason=reason)
-            event = LedgerEvent(self.clock(), "assign", participant, reason, force)
+            check_assign(state, number, force=force, reason=reason)
+            event = LedgerEvent(self.clock(), "assign", number, reason, force)
             self._append(handle, event)
-        return participant
+        return number
 
-    def mark_completed(self, participant: int) -> None:
-        """Record that ``participant``'s session finished: its order is used up."""
-        self._finish(participant, "complete", None)
+    def mark_completed(self, number: int) -> None:
+        """Record that participant ``number``'s session finished: its order is used up."""
+        self._finish(number, "complete", None)
 
-    def mark_aborted(self, participant: int, reason: str) -> None:
-        """Record that ``participant``'s session was aborted: its number is free again."""
-        self._finish(participant, "abort", reason)
+    def mark_aborted(self, number: int, reason: str) -> None:
+        """Record that participant ``number``'s session was aborted: the number is free again."""
+        self._finish(number, "abort", reason)
 
-    def _finish(self, participant: int, action: Action, reason: str | None) -> None:
-        check_finish(self.state(), participant, action, reason)  # a refusal creates no file
+    def _finish(self, number: int, action: Action, reason: str | None) -> None:
+        check_finish(self.state(), number, action, reason)  # a refusal creates no file
         with self._locked() as handle:
             state = replay(self._parse(handle), order_count=self.order_count)
-            check_finish(state, participant, action, reason)
-            self._append(handle, LedgerEvent(self.clock(), action, participant, reason))
+            check_finish(state, number, action, reason)
+            self._append(handle, LedgerEvent(self.clock(), action, number, reason))
 
     @contextmanager
     def _locked(self) -> Iterator[IO[str]]:
@@ -354,22 +372,23 @@ class Ledger:
                 fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
 
     def _parse(self, lines: Iterable[str]) -> Iterator[LedgerEvent]:
-        for number, line in enumerate(lines, start=1):
+        for line_number, line in enumerate(lines, start=1):
             if not line.strip():
                 continue
             try:
-                data = json.loads(line)
-                event = LedgerEvent(**data)
-                valid = event.action in ACTIONS and isinstance(event.participant, int)
-            except (json.JSONDecodeError, TypeError) as exc:
-                raise self._damaged(number, str(exc)) from exc
+                event = event_from_line(json.loads(line))
+                valid = event.action in ACTIONS and isinstance(event.number, int)
+            except (json.JSONDecodeError, TypeError, KeyError) as exc:
+                raise self._damaged(line_number, str(exc)) from exc
             if not valid:
-                raise self._damaged(number, f"unknown action or participant in {line.strip()!r}")
+                raise self._damaged(
+                    line_number, f"unknown action or participant in {line.strip()!r}"
+                )
             yield event
 
-    def _damaged(self, number: int, problem: str) -> LedgerError:
+    def _damaged(self, line_number: int, problem: str) -> LedgerError:
         return LedgerError(
-            f"{self.path}: line {number} is damaged ({problem}); the file is an append-only "
+            f"{self.path}: line {line_number} is damaged ({problem}); the file is an append-only "
             "audit trail: fix or remove that line by hand (a crash can leave a torn last "
             "line), never delete the file"
         )
@@ -377,6 +396,6 @@ class Ledger:
     @staticmethod
     def _append(handle: IO[str], event: LedgerEvent) -> None:
         handle.seek(0, os.SEEK_END)
-        handle.write(json.dumps(asdict(event)) + "\n")
+        handle.write(json.dumps(event_line(event)) + "\n")
         handle.flush()
         os.fsync(handle.fileno())

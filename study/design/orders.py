@@ -62,7 +62,8 @@ class BlockPlan(NamedTuple):
 class ParticipantPlan:
     """What the session controller runs for one participant: training first, then the blocks."""
 
-    participant: int
+    number: int
+    """The participant number (7 for ``P007``)."""
     study_seed: int
     order_index: int
     training: tuple[str, ...]
@@ -139,9 +140,9 @@ def _check_positive_int(value: object, name: str) -> int:
     return int(value)
 
 
-def order_index(participant: int, n_conditions: int) -> int:
-    """Index into :func:`block_orders` of participant ``participant`` (from 1)."""
-    p = _check_positive_int(participant, "participant")
+def order_index(number: int, n_conditions: int) -> int:
+    """Index into :func:`block_orders` of participant ``number`` (from 1)."""
+    p = _check_positive_int(number, "participant number")
     return (p - 1) % math.factorial(n_conditions)
 
 
@@ -150,10 +151,11 @@ def _protocol_conditions() -> tuple[str, ...]:
     return tuple(c.name for c in load_protocol().conditions)
 
 
-def block_order(participant: int, conditions: tuple[str, ...] | None = None) -> tuple[str, ...]:
-    """Condition names in block order for ``participant`` (the shipped protocol's by default)."""
+def block_order(number: int, conditions: tuple[str, ...] | None = None) -> tuple[str, ...]:
+    """Condition names in block order for participant ``number`` (the shipped protocol's by
+    default)."""
     names = conditions or _protocol_conditions()
-    order = block_orders(len(names))[order_index(participant, len(names))]
+    order = block_orders(len(names))[order_index(number, len(names))]
     return tuple(names[c] for c in order)
 
 
@@ -203,29 +205,31 @@ def _search_square(
     return tuple(chosen) if extend() else None
 
 
-def set_assignment(participant: int, n_conditions: int) -> tuple[int, ...]:
-    """Scenario set number (from 1) of each condition index, for ``participant``."""
-    sets = set_square(n_conditions)[order_index(participant, n_conditions)]
+def set_assignment(number: int, n_conditions: int) -> tuple[int, ...]:
+    """Scenario set number (from 1) of each condition index, for participant ``number``."""
+    sets = set_square(n_conditions)[order_index(number, n_conditions)]
     return tuple(s + 1 for s in sets)
 
 
-def trial_rng(study_seed: int, participant: int) -> np.random.Generator:
-    """The generator that shuffles ``participant``'s trials: ``SeedSequence([study_seed, p])``."""
+def trial_rng(study_seed: int, number: int) -> np.random.Generator:
+    """The generator that shuffles participant ``number``'s trials:
+    ``SeedSequence([study_seed, number])``."""
     whole = isinstance(study_seed, int | np.integer) and not isinstance(study_seed, bool)
     if not whole or study_seed < 0:
         raise DesignError(f"the study seed must be a whole number >= 0, got {study_seed!r}")
-    p = _check_positive_int(participant, "participant")
+    p = _check_positive_int(number, "participant number")
     return np.random.default_rng(np.random.SeedSequence([int(study_seed), p]))
 
 
 def participant_plan(
-    participant: int,
+    number: int,
     scenario_set: ScenarioSet,
     study_seed: int,
     *,
     conditions: tuple[str, ...] | None = None,
 ) -> ParticipantPlan:
-    """``participant``'s session: training ids, then (position, condition, set, ids) per block."""
+    """Participant ``number``'s session: training ids, then (position, condition, set, ids)
+    per block."""
     names = conditions or _protocol_conditions()
     sets = scenario_set.sets
     if len(sets) != len(names):
@@ -233,17 +237,17 @@ def participant_plan(
             f"the scenario file has {len(sets)} sets but the protocol {len(names)} conditions; "
             "generate one set per condition"
         )
-    rng = trial_rng(study_seed, participant)
-    index = order_index(participant, len(names))
-    assignment = set_assignment(participant, len(names))
+    rng = trial_rng(study_seed, number)
+    index = order_index(number, len(names))
+    assignment = set_assignment(number, len(names))
     blocks = []
     for position, condition in enumerate(block_orders(len(names))[index], start=1):
-        number = assignment[condition]
-        ids = sorted(sets[number - 1])
+        set_number = assignment[condition]
+        ids = sorted(sets[set_number - 1])
         shuffled = tuple(ids[i] for i in rng.permutation(len(ids)))
-        blocks.append(BlockPlan(position, names[condition], number, shuffled))
+        blocks.append(BlockPlan(position, names[condition], set_number, shuffled))
     return ParticipantPlan(
-        participant=int(participant),
+        number=int(number),
         study_seed=int(study_seed),
         order_index=index,
         training=tuple(s.id for s in scenario_set.training),

@@ -158,7 +158,7 @@ def build_plan(
     items.append(FormItem("freeform"))
     return SessionPlan(
         study=study or protocol.name,
-        participant=participant_label(participant_plan.participant),
+        participant=participant_label(participant_plan.number),
         items=tuple(items),
         block_order=tuple(block.condition for block in participant_plan.blocks),
     )

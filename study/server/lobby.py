@@ -169,7 +169,7 @@ def candidate(
     ``resume`` True or False (``xvr serve --participant P [--resume]``) that is
     what is asked, and a session it does not fit gets a ``problem``.
     """
-    following = ledger.next_participant()
+    following = ledger.next_number()
     waiting = interrupted_numbers(ledger, recorded_of)
     if number is None and waiting:
         chosen, source = waiting[0], INTERRUPTED

@@ -170,14 +170,12 @@ def scenario_mismatches(protocol: Protocol, scenario_set: Any) -> list[str]:
     return [*problems, binding] if binding else problems
 
 
-def plan_for(inputs: StudyInputs, participant: int) -> SessionPlan:
-    """The participant's session plan from the design's counterbalancing."""
+def plan_for(inputs: StudyInputs, number: int) -> SessionPlan:
+    """Participant ``number``'s session plan from the design's counterbalancing."""
     from study.design import participant_plan
 
     conditions = tuple(c.name for c in inputs.protocol.conditions)
-    design = participant_plan(
-        participant, inputs.scenario_set, inputs.study_seed, conditions=conditions
-    )
+    design = participant_plan(number, inputs.scenario_set, inputs.study_seed, conditions=conditions)
     by_id = {s.id: s for s in (*inputs.scenario_set.training, *inputs.scenario_set.study)}
     return build_plan(inputs.protocol, design, by_id, study=inputs.study)
 
@@ -208,16 +206,17 @@ def resume_progress(ctx: SessionContext, resume_point: Any) -> SessionState:
 
 def open_runtime(
     inputs: StudyInputs,
-    participant: int,
+    number: int,
     hub: SessionHub,
     *,
     data_dir: str | Path | None,
     resume: bool,
     on_finish: Callable[[int, str, str | None], None] | None = None,
 ) -> SessionRuntime:
-    """One participant's session with its recorder (``data_dir=None``: nothing recorded)."""
-    plan = plan_for(inputs, participant)
-    label = participant_label(participant)
+    """Participant ``number``'s session with its recorder (``data_dir=None``: nothing
+    recorded)."""
+    plan = plan_for(inputs, number)
+    label = participant_label(number)
     ctx = SessionContext(
         inputs.protocol,
         plan,
@@ -238,7 +237,7 @@ def open_runtime(
             "scenario_set_hash": inputs.scenario_hash,
             "block_order": list(plan.block_order),
             "seeds": {"study_seed": inputs.study_seed, "scenario_seed": inputs.scenario_set.seed},
-            "participant_number": participant,
+            "participant_number": number,
             "headset_protocol": PROTOCOL_VERSION,
             "clock_speed": inputs.clock_speed,
         }
@@ -252,7 +251,7 @@ def open_runtime(
     runtime = SessionRuntime(session, recorder=recorder, hub=hub, clock=clock)
     if on_finish is not None:
         runtime.on_finish = lambda status: on_finish(
-            participant, status, runtime.session.state.abort_reason
+            number, status, runtime.session.state.abort_reason
         )
     hub.add_session(runtime)
     return runtime

@@ -27,8 +27,8 @@ def conditions_shown(page: Any) -> list[str]:
     return [rows.nth(i).locator("td").nth(1).inner_text() for i in range(rows.count())]
 
 
-def planned_conditions(inputs: Any, participant: int) -> list[str]:
-    return ["training"] + [b["condition"] for b in plan_for(inputs, participant).outline()["order"]]
+def planned_conditions(inputs: Any, number: int) -> list[str]:
+    return ["training"] + [b["condition"] for b in plan_for(inputs, number).outline()["order"]]
 
 
 def test_the_participant_is_chosen_and_started_in_the_console(

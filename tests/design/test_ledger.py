@@ -83,6 +83,23 @@ def test_audit_trail_records_time_action_participant_reason(ledger: Ledger) -> N
     ]
 
 
+def test_a_trail_written_before_the_code_said_number_reads_the_same(ledger: Ledger) -> None:
+    """The trail's key is ``participant`` (the number) since the first version; the code's
+    ``LedgerEvent.number`` is read from it and written back under it."""
+    ledger.path.parent.mkdir(parents=True, exist_ok=True)
+    ledger.path.write_text(
+        '{"time": "2026-12-13T09:00:00+00:00", "action": "assign", "participant": 3, '
+        '"reason": null, "forced": false}\n'
+        '{"time": "2026-12-13T09:05:00+00:00", "action": "complete", "participant": 3, '
+        '"reason": null, "forced": false}\n',
+        encoding="utf-8",
+    )
+    assert [(e.action, e.number) for e in ledger.events()] == [("assign", 3), ("complete", 3)]
+    assert ledger.state().status(3) is Status.COMPLETED
+    ledger.mark_aborted(ledger.assign(4), "no-show")
+    assert [line["participant"] for line in lines(ledger)] == [3, 3, 4, 4]
+
+
 def test_state_is_derived_from_the_file_alone(ledger: Ledger) -> None:
     ledger.assign_next()
     ledger.mark_completed(1)
@@ -183,7 +200,7 @@ def test_replay_is_pure_and_last_event_decides() -> None:
     ]
     state = replay(events)
     assert state.status(1) is Status.FREE and state.status(2) is Status.IN_PROGRESS
-    assert state.next_participant() == 1
+    assert state.next_number() == 1
 
 
 def test_default_location_is_the_data_roots_ledger_folder(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -242,7 +259,7 @@ def test_a_crashed_number_left_in_progress_has_its_order_run_by_a_later_number(
     assert handed_out == [*range(1, 25), 29]
     assert completed_orders(state) == Counter(range(24))  # each of the 24 orders once
     assert uncovered_orders(state, 24) == [] and state.in_progress == (5,)
-    assert state.next_participant() == 25  # the second round starts where it would
+    assert state.next_number() == 25  # the second round starts where it would
 
 
 def test_a_crashed_number_given_up_is_the_next_one_handed_out(tmp_path: Path) -> None:
@@ -258,10 +275,10 @@ def test_the_next_number_runs_the_order_with_the_fewest_completed_sessions() -> 
     def done(*numbers: int) -> list[LedgerEvent]:
         return [LedgerEvent("t", a, p) for p in numbers for a in ("assign", "complete")]
 
-    assert replay(done(1, 2, 3), order_count=24).next_participant() == 4
-    assert replay(done(*range(1, 25)), order_count=24).next_participant() == 25
+    assert replay(done(1, 2, 3), order_count=24).next_number() == 4
+    assert replay(done(*range(1, 25)), order_count=24).next_number() == 25
     # 1-23 and 25 completed, 24 free (aborted): 24 runs the one order not yet run.
     aborted = [LedgerEvent("t", "assign", 24), LedgerEvent("t", "abort", 24, "x")]
-    assert replay([*done(*range(1, 24), 25), *aborted], order_count=24).next_participant() == 24
+    assert replay([*done(*range(1, 24), 25), *aborted], order_count=24).next_number() == 24
     # Without orders (order_count 1) it is the smallest free number, as before.
-    assert replay(done(2, 3)).next_participant() == 1
+    assert replay(done(2, 3)).next_number() == 1

@@ -9,7 +9,14 @@ from pathlib import Path
 import pytest
 
 from study.cli import build_parser, main
-from study.design.ledger import Ledger, LedgerEvent, Status, replay, uncovered_orders
+from study.design.ledger import (
+    Ledger,
+    LedgerEvent,
+    Status,
+    event_line,
+    replay,
+    uncovered_orders,
+)
 
 
 def run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
@@ -69,7 +76,7 @@ def test_the_ledger_warns_about_orders_no_completed_session_covers(
     path = tmp_path / "l.jsonl"
     events = [LedgerEvent("t", "assign", p) for p in range(1, 26)]
     events += [LedgerEvent("t", "complete", p) for p in range(1, 26) if p != 24]
-    path.write_text("".join(json.dumps(e.__dict__) + "\n" for e in events))
+    path.write_text("".join(json.dumps(event_line(e)) + "\n" for e in events))
     state = replay(events)
     assert len(state.completed) == 24
     assert uncovered_orders(state, 24) == [(23, (24,))]  # 24 sessions, 23 orders
@@ -110,7 +117,7 @@ def test_a_reader_that_stops_early_gets_no_traceback(tmp_path: Path) -> None:
 
     path = tmp_path / "l.jsonl"
     events = [LedgerEvent("t", "assign", p) for p in range(1, 2000)]
-    path.write_text("".join(json.dumps(e.__dict__) + "\n" for e in events))
+    path.write_text("".join(json.dumps(event_line(e)) + "\n" for e in events))
     repository = Path(__file__).resolve().parents[2]
     process = subprocess.Popen(
         [sys.executable, "-m", "study.cli", "design", "ledger", "--ledger", str(path)],

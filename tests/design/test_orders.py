@@ -163,7 +163,7 @@ def test_set_count_must_match_conditions() -> None:
 def test_bad_participant_numbers_are_refused(
     participant: object, scenario_set: ScenarioSet
 ) -> None:
-    with pytest.raises(DesignError, match="participant must be a whole number"):
+    with pytest.raises(DesignError, match="participant number must be a whole number"):
         participant_plan(participant, scenario_set, 0)  # type: ignore[arg-type]
 
 

@@ -60,7 +60,7 @@ def scenarios(n_study: int, seed: int = 3) -> dict[str, FakeScenario]:
 
 
 def small_plan(
-    protocol: Protocol, trials_per_block: int = 2, participant: int = 1
+    protocol: Protocol, trials_per_block: int = 2, number: int = 1
 ) -> tuple[SessionPlan, dict[str, FakeScenario]]:
     """A plan with the protocol's 4 blocks but only ``trials_per_block`` trials each."""
     by_id = scenarios(4 * trials_per_block)
@@ -74,7 +74,7 @@ def small_plan(
         )
         for position, condition in enumerate(protocol.conditions, start=1)
     )
-    plan = ParticipantPlan(participant, 0, 0, ("t1", "t2"), blocks)
+    plan = ParticipantPlan(number, 0, 0, ("t1", "t2"), blocks)
     return build_plan(protocol, plan, dict(by_id)), by_id
 
 
@@ -85,7 +85,7 @@ def seeded_explainer(seed: int = 0) -> Explainer:
 def context(
     trials_per_block: int = 2,
     session_id: str = "test/P001/run1",
-    participant: int = 1,
+    number: int = 1,
     *,
     require_consent: bool = False,
     clock_speed: float = 1.0,
@@ -95,7 +95,7 @@ def context(
     ``clock_speed`` > 1 shortens the hold a real-socket test waits out (``hold_s / K``).
     """
     protocol = load_protocol()
-    plan, _ = small_plan(protocol, trials_per_block, participant)
+    plan, _ = small_plan(protocol, trials_per_block, number)
     return SessionContext(
         protocol,
         plan,

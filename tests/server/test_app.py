@@ -484,12 +484,8 @@ def test_a_failed_write_changes_nothing_and_the_event_can_be_sent_again() -> Non
 
 def test_two_sessions_on_one_server_are_chosen_by_participant() -> None:
     async def scenario() -> None:
-        first = context(
-            trials_per_block=1, clock_speed=FAST, session_id="test/P001/a", participant=1
-        )
-        second = context(
-            trials_per_block=1, clock_speed=FAST, session_id="test/P002/a", participant=2
-        )
+        first = context(trials_per_block=1, clock_speed=FAST, session_id="test/P001/a", number=1)
+        second = context(trials_per_block=1, clock_speed=FAST, session_id="test/P002/a", number=2)
         server = await serve([first, second])
         assert (await server.hub.control("pause"))["code"] == "participant_required"
         assert (await server.hub.control("pause", participant="P009"))["code"] == (
