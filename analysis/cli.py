@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 from analysis.errors import DataError
 from study import data_root
+from study.common_cli import add_protocol_option, add_scenarios_option
 from study.errors import StudyError
 
 if TYPE_CHECKING:
@@ -36,12 +37,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     parser.add_argument(
         "--out", type=Path, default=None, help="output folder (default reports/<study>)"
     )
-    parser.add_argument(
-        "--protocol",
-        type=Path,
-        default=None,
-        help="study protocol YAML (default: the shipped one)",
-    )
+    add_protocol_option(parser)
     parser.add_argument(
         "--exclusions", type=Path, default=None, metavar="FILE", help="exclusion policy YAML"
     )
@@ -78,12 +74,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         metavar="K",
         help="a condition mean of fewer scored trials counts as missing (default 1)",
     )
-    parser.add_argument(
-        "--scenarios",
-        type=Path,
-        default=None,
-        help="scenario set for the example scenes (default: the shipped set)",
-    )
+    add_scenarios_option(parser, what="scenario set for the example scenes")
     parser.add_argument("--no-report", action="store_true", help="skip report.pdf")
     parser.add_argument("--quiet", action="store_true", help="no progress display")
     parser.set_defaults(func=run)

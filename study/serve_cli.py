@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from study import data_root
+from study.common_cli import add_policy_option, add_protocol_option, add_scenarios_option
 from study.protocol import DEFAULT_PROTOCOL_PATH
 from study.server.hosts import LOOPBACK_NAMES, binds_every_interface, is_loopback, local_names
 
@@ -79,18 +80,9 @@ def add_parser(subparsers: Any) -> None:
     parser.add_argument(
         "--data-dir", type=Path, default=None, help="recorded data (default: DATA_ROOT/raw)"
     )
-    parser.add_argument(
-        "--policy", type=Path, default=None, help="policy folder (default: the shipped policy)"
-    )
-    parser.add_argument(
-        "--scenarios", type=Path, default=None, help="scenario file (default: the shipped set)"
-    )
-    parser.add_argument(
-        "--protocol",
-        type=Path,
-        default=DEFAULT_PROTOCOL_PATH,
-        help="study protocol YAML (default: the shipped one)",
-    )
+    add_policy_option(parser)
+    add_scenarios_option(parser)
+    add_protocol_option(parser, default=DEFAULT_PROTOCOL_PATH)
     parser.add_argument(
         "--token",
         default=None,

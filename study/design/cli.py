@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from study import data_root
+from study.common_cli import add_policy_option, add_protocol_option, add_scenarios_option
 from study.design.errors import DesignError
 from study.design.scenario_file import DEFAULT_SCENARIOS_PATH
 
@@ -29,12 +30,8 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     generate.add_argument(
         "--out", type=Path, default=None, help="output folder (default: DATA_ROOT/design)"
     )
-    generate.add_argument(
-        "--policy", type=Path, default=None, help="policy folder (default: the shipped policy)"
-    )
-    generate.add_argument(
-        "--protocol", type=Path, default=None, help="study protocol YAML (default: the shipped one)"
-    )
+    add_policy_option(generate)
+    add_protocol_option(generate)
     generate.add_argument("--min-gap", type=float, default=None, help="smallest importance gap")
     generate.add_argument("--fov", type=float, default=None, help="observer field of view, deg")
     generate.add_argument("--max-attempts", type=int, default=None, help="candidate budget")
@@ -58,12 +55,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     generate.set_defaults(func=run_generate)
 
     show = commands.add_parser("show", help="contact-sheet PDF of every scenario")
-    show.add_argument(
-        "--scenarios",
-        type=Path,
-        default=DEFAULT_SCENARIOS_PATH,
-        help="scenario file to draw (default: the shipped set)",
-    )
+    add_scenarios_option(show, default=DEFAULT_SCENARIOS_PATH, what="scenario file to draw")
     show.add_argument(
         "--out",
         type=Path,
@@ -78,18 +70,11 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     orders.add_argument(
         "--participants", type=int, default=24, help="how many participants' rows to write"
     )
-    orders.add_argument(
-        "--scenarios",
-        type=Path,
-        default=DEFAULT_SCENARIOS_PATH,
-        help="scenario file (default: the shipped set)",
-    )
+    add_scenarios_option(orders, default=DEFAULT_SCENARIOS_PATH)
     orders.add_argument(
         "--study-seed", default=None, help="trial-shuffle seed (default: the scenario file's seed)"
     )
-    orders.add_argument(
-        "--protocol", type=Path, default=None, help="study protocol YAML (default: the shipped one)"
-    )
+    add_protocol_option(orders)
     orders.add_argument(
         "--out", type=Path, default=None, help="CSV file (default: DATA_ROOT/design/orders.csv)"
     )
@@ -115,12 +100,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
             default=None,
             help="ledger file (default: DATA_ROOT/ledger/STUDY.jsonl)",
         )
-        sub.add_argument(
-            "--protocol",
-            type=Path,
-            default=None,
-            help="study protocol YAML (default: the shipped one)",
-        )
+        add_protocol_option(sub)
         if name == "assign":
             sub.add_argument(
                 "--participant",

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from study import data_root
+from study.common_cli import add_policy_option
 from study.errors import PolicyError
 from study.policy.config import DEFAULT_CONFIG_PATH
 from study.policy.files import ACTOR_FILE, DEFAULT_POLICY_DIR, METADATA_FILE
@@ -51,12 +52,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     train.set_defaults(func=run_train)
 
     evaluate = commands.add_parser("evaluate", help="evaluate a policy on held-out worlds")
-    evaluate.add_argument(
-        "--policy",
-        type=Path,
-        default=DEFAULT_POLICY_DIR,
-        help="policy folder (default: the shipped policy)",
-    )
+    add_policy_option(evaluate, default=DEFAULT_POLICY_DIR)
     evaluate.add_argument(
         "--config",
         type=Path,

@@ -15,6 +15,7 @@ import math
 from pathlib import Path
 
 from study import data_root
+from study.common_cli import add_policy_option, add_protocol_option, add_scenarios_option
 
 
 def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -45,9 +46,9 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     simulate.add_argument("--study", default="demo", help="study name (folder under the output)")
     simulate.add_argument("--participants", type=int, default=24, help="how many participants")
     simulate.add_argument("--out", type=Path, help="output folder (default DATA_ROOT/raw/<study>)")
-    simulate.add_argument("--protocol", type=Path, help="study protocol YAML (default: shipped)")
-    simulate.add_argument("--scenarios", type=Path, help="scenario file (default: shipped)")
-    simulate.add_argument("--policy", type=Path, help="policy folder (default: shipped)")
+    add_protocol_option(simulate)
+    add_scenarios_option(simulate)
+    add_policy_option(simulate)
     _common_options(simulate, default_speed=math.inf, default_seed=DEFAULT_SIMULATION_SEED)
     simulate.add_argument(
         "--clock-speed",

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from study import data_root
+from study.common_cli import add_policy_option
 from study.errors import StudyError
 
 
@@ -118,9 +119,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
 
 def _add_policy_options(parser: argparse.ArgumentParser) -> None:
     policy = parser.add_mutually_exclusive_group()
-    policy.add_argument(
-        "--policy", type=Path, default=None, help="policy folder (default: the shipped policy)"
-    )
+    add_policy_option(policy)
     policy.add_argument(
         "--random-actor",
         action="store_true",
