@@ -471,9 +471,8 @@ def test_a_failed_write_changes_nothing_and_the_event_can_be_sent_again() -> Non
         recorder = FlakyRecorder()
         async with ranking_sent(recorder) as (runtime, ws, ranking):
             error = await receive(ws)
-            assert (
-                error["code"] == "internal_error" and error["ack"] == json.loads(ranking)["seq"] - 1
-            )
+            seq = json.loads(ranking)["seq"]
+            assert error["code"] == "internal_error" and error["ack"] == seq - 1
             assert runtime.session.state.phase is Phase.RANKING and recorder.ended == []
             await ws.send_str(ranking)
             assert (await receive(ws))["type"] == "trial"
@@ -488,9 +487,8 @@ def test_two_sessions_on_one_server_are_chosen_by_participant() -> None:
         second = context(trials_per_block=1, clock_speed=FAST, session_id="test/P002/a", number=2)
         server = await serve([first, second])
         assert (await server.hub.control("pause"))["code"] == "participant_required"
-        assert (await server.hub.control("pause", participant="P009"))["code"] == (
-            "unknown_participant"
-        )
+        unknown = await server.hub.control("pause", participant="P009")
+        assert unknown["code"] == "unknown_participant"
         async with aiohttp.ClientSession() as client, client.ws_connect(server.url) as ws:
             await ws.send_str(hello(participant="P002"))
             assert (await receive(ws))["participant"] == "P002"
