@@ -27,7 +27,7 @@ import platform
 import queue
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -170,9 +170,8 @@ class BenchHeadset:
         }
         return json.dumps(body)[1:]
 
-    def follow(self, step: dict[str, Any]) -> None:
+    def follow(self, velocity: Mapping[str, float]) -> None:
         """Move the robot by a ``step`` reply's velocity; the next state reports the new pose."""
-        velocity = step["velocity"]
         self.pose = unicycle_step(self.pose, velocity["v"], velocity["omega"], self.settings.dt)
         self._tail = self._state_tail()
 
@@ -242,7 +241,7 @@ class BenchHeadset:
         if self.step == 30:
             await self._next_trial()
         else:
-            self.follow(json.loads(reply.data))
+            self.follow(json.loads(reply.data)["velocity"])
         return elapsed
 
     async def _next_trial(self) -> None:
@@ -398,6 +397,7 @@ def test_state_sans_io(benchmark: Any) -> None:
     """The server's own work per state, no sockets: decode, transition (policy, g*, importance),
     encode the step. A fresh attempt every 30 states keeps the trial's step list realistic."""
     from study.sansio.codec import Codec, encode
+    from study.sansio.outgoing import Step
     from study.sansio.session import Phase
 
     (session,) = make_sessions(1)
@@ -429,12 +429,41 @@ def test_state_sans_io(benchmark: Any) -> None:
         result = session.receive(codec.decode(frame), 0.0)
         for message in result.messages:
             encode(message)
-        messages = result.wire_messages
-        assert messages[0]["type"] == "step", messages[0]
+        step = result.messages[0]
+        assert isinstance(step, Step), step
         headset.step += 1
-        headset.follow(messages[0])
+        headset.follow(step.velocity)
 
     benchmark.pedantic(one_state, rounds=2000, warmup_rounds=50)
+
+
+def _typed_step() -> Any:
+    """A ``step`` as the session sends it: 15 floats of ``g_star``, five importances."""
+    from study.sansio.outgoing import Step
+
+    return Step(
+        trial_id="T1",
+        attempt=1,
+        step=3,
+        action=(0.1, -0.2),
+        velocity={"v": 0.3, "omega": 0.1},
+        g_star=tuple(0.01 * i for i in range(15)),
+        importance={f"o{i}": 0.1 * i for i in range(5)},
+    ).with_ack(12)
+
+
+def test_encode_typed_step(benchmark: Any) -> None:
+    """``encode`` of a typed ``step`` (``to_wire`` then compact JSON), once per state."""
+    from study.sansio.codec import encode
+
+    step = _typed_step()
+    assert benchmark(encode, step) == json.dumps(step.to_wire(), separators=(",", ":"))
+
+
+def test_encode_step_as_dict(benchmark: Any) -> None:
+    """The floor under it: ``json.dumps`` of the same step already a dict."""
+    wire = _typed_step().to_wire()
+    benchmark(json.dumps, wire, separators=(",", ":"), allow_nan=False)
 
 
 if __name__ == "__main__":

@@ -31,8 +31,25 @@ OMIT_WHEN_NONE: Final = {"omit_when_none": True}
 """Field metadata: the key is left off the wire when the value is ``None`` (else sent as null)."""
 
 
+_PLAIN: Final = frozenset({str, int, float, bool, type(None)})
+"""Types JSON takes as they are (checked by exact type: an enum is not plain)."""
+
+
 def wire_value(value: Any) -> Any:
-    """A field's value as JSON data: enums by value, poses as objects, tuples as lists."""
+    """A field's value as JSON data: enums by value, poses as objects, tuples as lists.
+
+    Plain values and lists of them are passed through first: a ``step`` (15 floats of
+    ``g_star``) is encoded for every state, so this is on the server's hot path.
+    """
+    kind = type(value)
+    if kind in _PLAIN:
+        return value
+    if kind is tuple or kind is list:
+        return [item if type(item) in _PLAIN else wire_value(item) for item in value]
+    if kind is dict:
+        return {
+            key: item if type(item) in _PLAIN else wire_value(item) for key, item in value.items()
+        }
     if isinstance(value, Enum):
         return value.value
     if isinstance(value, Pose):
@@ -59,6 +76,22 @@ def _from_wire_value(hint: Any, value: Any) -> Any:
     return value
 
 
+_WIRE_FIELDS: dict[type, tuple[tuple[str, bool], ...]] = {}
+
+
+def _wire_fields(cls: type) -> tuple[tuple[str, bool], ...]:
+    """Each field of a message class and whether a ``None`` in it is left off the wire
+    (``ack`` until the session stamps it, and fields marked :data:`OMIT_WHEN_NONE`);
+    worked out once per class."""
+    known = _WIRE_FIELDS.get(cls)
+    if known is None:
+        known = tuple(
+            (f.name, f.name == "ack" or bool(f.metadata.get("omit_when_none"))) for f in fields(cls)
+        )
+        _WIRE_FIELDS[cls] = known
+    return known
+
+
 class ServerMessage:
     """A server -> headset message: a frozen dataclass whose fields are its wire fields."""
 
@@ -68,11 +101,11 @@ class ServerMessage:
     def to_wire(self) -> dict[str, Any]:
         """The JSON object sent: ``type`` first, then every field (see :func:`wire_value`)."""
         wire: dict[str, Any] = {"type": self.TYPE}
-        for f in fields(self):  # type: ignore[arg-type]
-            value = getattr(self, f.name)
-            if value is None and (f.name == "ack" or f.metadata.get("omit_when_none")):
+        for name, omit_when_none in _wire_fields(type(self)):
+            value = getattr(self, name)
+            if value is None and omit_when_none:
                 continue
-            wire[f.name] = wire_value(value)
+            wire[name] = wire_value(value)
         return wire
 
     @classmethod

@@ -286,7 +286,7 @@ def test_an_interrupted_session_given_up_frees_its_number(tmp_path: Path, inputs
             ("P003", False),
         ]
         assert "nothing is recorded" in listed[1]["problem"]
-        assert (await server.hub.setup("abort", study="lobby", participant=3, reason="no"))["ok"]
+        assert (await server.hub.setup("abort", study="lobby", participant="3", reason="no"))["ok"]
         assert Ledger(ledger_file).state().status(3) is Status.FREE
         answer = await server.hub.setup(
             "abort", study="lobby", participant="P001", reason="participant left"
