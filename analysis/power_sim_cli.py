@@ -29,6 +29,8 @@ import pandas as pd
 from study import data_root
 
 if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
     from study.sim.inprocess import PlannedStudy
     from study.sim.participant import ParticipantModel
 
@@ -256,6 +258,36 @@ def markdown(
     return "\n".join(lines) + "\n"
 
 
+def rate_figure(table: pd.DataFrame, *, studies: int, participants: int) -> Figure:
+    """Per effect: the simulated rate with its Wilson interval beside both analytic powers."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(7.0, 3.4), constrained_layout=True)
+    x = np.arange(len(table))
+    ax.errorbar(
+        x,
+        table["rate"],
+        yerr=[table["rate"] - table["wilson_low"], table["wilson_high"] - table["rate"]],
+        fmt="o",
+        color="black",
+        capsize=3,
+        label=f"significant in {studies} simulated studies (Wilson 95% CI)",
+    )
+    ax.plot(x - 0.2, table["power_simulated"], "o", mfc="none", color="tab:blue",
+            label="analytic power, simulated participants' dz")  # fmt: skip
+    ax.plot(x + 0.2, table["power_paper"].astype(float), "x", color="tab:red",
+            label="analytic power, the paper's dz")  # fmt: skip
+    ax.set_xticks(x, [f"{m}\n{e}" for m, e in zip(table["measure"], table["effect"], strict=True)],
+                  fontsize=7)  # fmt: skip
+    for boundary in range(3, len(table), 3):
+        ax.axvline(boundary - 0.5, color="0.85", lw=0.8)
+    ax.set_ylim(0, 1.02)
+    ax.set_ylabel(f"power at N = {participants}")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.25), ncol=2, frameon=False)
+    return fig
+
+
 def run_simulated(args: argparse.Namespace) -> int:
     """``xvr power --simulate N``."""
     from analysis.errors import AnalysisError
@@ -294,6 +326,11 @@ def run_simulated(args: argparse.Namespace) -> int:
         matches=paper_matches(outcomes, args.alpha),
     )
     (out / "power_simulated.md").write_text(text, encoding="utf-8")
+    from analysis.figures import save_figure
+    from analysis.provenance import SIMULATED_MARK
+
+    figure = rate_figure(table, studies=len(seeds), participants=args.participants)
+    save_figure(figure, out / "power_simulated", mark=SIMULATED_MARK)
     print(text.split("\n", 2)[2], end="")
-    print(f"table -> {out / 'power_simulated.csv'}")
+    print(f"table -> {out / 'power_simulated.csv'}; figure -> {out / 'power_simulated.pdf'}")
     return 0

@@ -154,6 +154,8 @@ def test_xvr_power_simulate_runs_whole_studies_alike_in_a_pool_and_in_process(
     assert main([*args, "--seed", "7", "--out", str(out), "--quiet"]) == 0
     table = pd.read_csv(out / "power_simulated.csv")
     assert len(table) == 12 and set(table["studies"]) == {2}
+    assert (out / "power_simulated.png").stat().st_size > 0
+    assert (out / "power_simulated.pdf").stat().st_size > 0
     assert table["rate"].between(table["wilson_low"], table["wilson_high"]).all()
     assert "Of the paper's 12 significance decisions" in (out / "power_simulated.md").read_text(
         encoding="utf-8"
