@@ -6,8 +6,8 @@ Layout of ``OUT/`` (docs/analysis.md)::
     report.pdf                        everything below, typeset
     table1_ranking_anova.{csv,tex,md}           the paper's Table I
     table2_questionnaire_anova.{csv,tex,md}     the paper's Table II
-    table{1,2}_*_extended.{csv,tex,md}          plus Holm p and the 90% CI of np2
-    simple_effects.csv, attention_sensitivity.csv, wilcoxon_single_items.csv,
+    table{1,2}_*_extended.{csv,tex,md}          plus Holm p, the 90% CI of np2, sign-flip p
+    sign_flip_tests.csv, simple_effects.csv, attention_sensitivity.csv, wilcoxon_single_items.csv,
     mixed_model_coefficients.csv, mixed_model_variance.csv, timestamp_checks.csv
     descriptives_*.csv|md, survey_items.csv, reliability.csv
     ranking_cells.csv, questionnaire_cells.csv, trial_scores.csv
@@ -110,6 +110,7 @@ def write_outputs(
         "simple_effects": simple_effects_frame(results),
         "attention_sensitivity": results.sensitivity,
         "wilcoxon_single_items": results.wilcoxon,
+        "sign_flip_tests": results.sign_flip,
         "timestamp_checks": results.timestamps,
     }
     if results.mixed is not None:

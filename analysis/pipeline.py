@@ -37,6 +37,7 @@ from analysis.exclusions import (
     exclusion_frame,
 )
 from analysis.loading import StudyData
+from analysis.permutation import SIGN_FLIP_COLUMNS, sign_flip_effects
 from analysis.questionnaire import (
     cronbach_alpha,
 )
@@ -113,6 +114,9 @@ class Results:
     item_answers: pd.DataFrame = field(default_factory=pd.DataFrame)
     """``participant``, ``condition``, ``item``, raw ``answer`` of the analysed
     questionnaire blocks (the survey figure's participants)."""
+    sign_flip: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=SIGN_FLIP_COLUMNS))
+    """Every effect of Tables I and II (measure ``tau`` for Table I): the exact sign-flip
+    permutation test of its contrast scores beside the F test."""
 
 
 def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Results:
@@ -185,6 +189,9 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
         notes += mixed_notes
     else:
         mixed = None
+    analyses = [("tau", ranking_cells, ranking)] + [
+        (m.label, _complete(q_cells, a, kept), a) for m, a in zip(measures, anovas, strict=True)
+    ]
     return Results(
         study=data.folder.name,
         n_loaded=len(data.participants),
@@ -218,13 +225,8 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
         steps=steps,
         conditions=conditions,
         timestamps=timestamps,
-        simple_effects=_simple_effects(
-            [("tau", ranking_cells, ranking)]
-            + [
-                (m.label, _complete(q_cells, a, kept), a)
-                for m, a in zip(measures, anovas, strict=True)
-            ]
-        ),
+        simple_effects=_simple_effects(analyses),
+        sign_flip=_sign_flip(analyses),
         sensitivity=sensitivity,
         sensitivity_actions=actions,
         wilcoxon=_wilcoxon(q_analysed, q, measures, anovas),
@@ -361,6 +363,23 @@ def _simple_effects(
         if interaction < ALPHA:
             found[label] = simple_effects(wide_cells(cells, anova.dv))
     return found
+
+
+def _sign_flip(analyses: list[tuple[str, pd.DataFrame, AnovaResult]]) -> pd.DataFrame:
+    """The sign-flip test of every effect of every ANOVA that ran, in table order."""
+    frames = [
+        sign_flip_effects(
+            wide_cells(cells, anova.dv, anova.participants),
+            label,
+            anova.table["F"].tolist(),
+            anova.table["p"].tolist(),
+        )
+        for label, cells, anova in analyses
+        if anova.ran
+    ]
+    if not frames:
+        return pd.DataFrame(columns=SIGN_FLIP_COLUMNS)
+    return pd.concat(frames, ignore_index=True)
 
 
 def _wilcoxon(

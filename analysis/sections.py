@@ -38,11 +38,19 @@ REPORT_MAX_ROWS = 120
 
 
 def extended_tables(results: Results) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Tables I and II with Holm's p (over each table's family) and the 90% CI of np2."""
+    """Tables I and II with Holm's p (over each table's family), the 90% CI of np2 and the
+    sign-flip p."""
     labels = [m.label for m in results.measures]
+    flips = results.sign_flip
     return (
-        tables.extended(tables.table_one(results.ranking_anova, extra=True)),
-        tables.extended(tables.table_two(results.questionnaire_anovas, labels, extra=True)),
+        tables.extended(
+            tables.table_one(results.ranking_anova, extra=True),
+            flips[flips["measure"] == "tau"].drop(columns="measure"),
+        ),
+        tables.extended(
+            tables.table_two(results.questionnaire_anovas, labels, extra=True),
+            flips[flips["measure"] != "tau"],
+        ),
     )
 
 
@@ -98,9 +106,11 @@ def results_markdown(
         "## Table II: questionnaire rmANOVAs",
         "",
         tables.to_markdown(t2),
-        "## Tables I and II with Holm-adjusted p and the 90% CI of ηp²",
+        "## Tables I and II with Holm-adjusted p, the 90% CI of ηp² and the sign-flip p",
         "",
-        "Holm over each table's family (Table I: 3 effects; Table II: 9).",
+        "Holm over each table's family (Table I: 3 effects; Table II: 9). *p* (sign-flip): "
+        f"the permutation test of the effect's contrast scores; {tables.DISAGREES} where it "
+        "and the *F* test fall on different sides of α = .05.",
         "",
         tables.to_markdown(extended[0]),
         tables.to_markdown(extended[1]),
@@ -422,12 +432,14 @@ def report_sections(
             tuple(sentences["Robustness"]),
             (
                 (
-                    "Table I with Holm-adjusted p (over its 3 effects) and the 90% CI of ηp².",
+                    "Table I with Holm-adjusted p (over its 3 effects), the 90% CI of ηp² and "
+                    f"the sign-flip p ({tables.DISAGREES}: it disagrees with the F test at α).",
                     t1x_rows,
                     t1x_bold,
                 ),
                 (
-                    "Table II with Holm-adjusted p (over its 9 effects) and the 90% CI of ηp².",
+                    "Table II with Holm-adjusted p (over its 9 effects), the 90% CI of ηp² and "
+                    f"the sign-flip p ({tables.DISAGREES}: it disagrees with the F test at α).",
                     t2x_rows,
                     t2x_bold,
                 ),

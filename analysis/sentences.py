@@ -215,6 +215,7 @@ def _robustness_sentences(results: Results) -> list[str]:
     )
     if len(results.sensitivity):
         text.append(sensitivity_sentence(results.sensitivity, results.sensitivity_actions))
+    text += _sign_flip_sentence(results.sign_flip)
     mixed = results.mixed
     if mixed is not None:
         coefficients = "; ".join(
@@ -291,6 +292,37 @@ def sensitivity_sentence(sensitivity: pd.DataFrame, actions: tuple[str, str]) ->
         f"with {described[other]} (attention_sensitivity.csv): {verdict}. The ranking "
         "ANOVA does not use the questionnaire and is the same under both."
     )
+
+
+def _sign_flip_sentence(flips: pd.DataFrame) -> list[str]:
+    """Where the sign-flip permutation test and the F test disagree at alpha."""
+    if flips.empty:
+        return []
+    exact = flips["method"] == "exact"
+    how = (
+        "exact over all 2^N sign patterns"
+        if exact.all()
+        else f"a seeded Monte-Carlo of {int(flips['flips'].max()):,} sign patterns "
+        "(its standard error in sign_flip_tests.csv)"
+    )
+    disagree = flips[flips["disagree"]]
+    name = {"tau": "τ"}
+    verdict = (
+        f"they agree with the *F* test at α = {number(ALPHA, 2, bounded=True)} for every effect"
+        if disagree.empty
+        else "they disagree with the *F* test at α = "
+        f"{number(ALPHA, 2, bounded=True)} for "
+        + "; ".join(
+            f"{name.get(m, m)}: {e} (*F* test {apa_p(pf)}, sign-flip {apa_p(pp)})"
+            for m, e, pf, pp in rows_of(disagree, "measure", "effect", "p_F", "p_perm")
+        )
+        + " (the *F* test assumes normally distributed contrast scores, the sign-flip "
+        "test only that they are symmetric about 0 under the null hypothesis)"
+    )
+    return [
+        "Sign-flip permutation tests of each effect's per-participant contrast scores "
+        f"(two-sided, {how}; the *p* (sign-flip) column of Tables I and II): {verdict}."
+    ]
 
 
 def _sample_sentence(results: Results) -> str:

@@ -8,7 +8,9 @@ swap the two); in the CSV files ``df`` and ``df_error``.
 
 :func:`extended` adds, beside the paper's columns, the Holm-adjusted p over
 the table's family (Table I: its 3 effects; Table II: its 9) and the 90% CI of
-partial eta squared: ``table*_extended.{csv,tex,md}``. An ANOVA that could not
+partial eta squared: ``table*_extended.{csv,tex,md}``; given the sign-flip tests
+(:mod:`analysis.permutation`), also their p (``p_perm``) and whether they disagree with
+the F test at alpha (``perm_disagrees``; printed with a dagger). An ANOVA that could not
 run (a pilot) prints its statistics as en dashes.
 
 The LaTeX files hold only the ``tabular`` so they can be ``\\input`` inside a
@@ -30,6 +32,9 @@ from analysis.robustness import holm
 
 PAPER_COLUMNS = ["predictor", "df", "df_error", "F", "p", "np2"]
 EXTENDED_COLUMNS = [*PAPER_COLUMNS, "p_holm", "np2_ci90_low", "np2_ci90_high"]
+SIGN_FLIP_TABLE_COLUMNS = ["p_perm", "perm_disagrees"]
+DISAGREES = "†"
+"""Marks a sign-flip p on the other side of alpha from the F test's."""
 
 
 def table_one(ranking: AnovaResult, *, extra: bool = False) -> pd.DataFrame:
@@ -50,11 +55,25 @@ def table_two(
     return table[["measure", *[c for c in table.columns if c != "measure"]]]
 
 
-def extended(table: pd.DataFrame) -> pd.DataFrame:
-    """``table`` (with its CI columns) plus ``p_holm``: Holm over the whole table's family."""
+def extended(table: pd.DataFrame, sign_flip: pd.DataFrame | None = None) -> pd.DataFrame:
+    """``table`` (with its CI columns) plus ``p_holm``: Holm over the whole table's family.
+
+    ``sign_flip`` (rows ``measure``, ``effect``, ``p_perm``, ``disagree``; the measure is
+    ignored for a table without one) adds ``p_perm`` and ``perm_disagrees``.
+    """
     adjusted = table.assign(p_holm=holm(table["p"]))
     first = ["measure"] if "measure" in table else []
-    return adjusted[first + EXTENDED_COLUMNS]
+    if sign_flip is None:
+        return adjusted[first + EXTENDED_COLUMNS]
+    keys = [*first, "predictor"]
+    tests = sign_flip.rename(columns={"effect": "predictor", "disagree": "perm_disagrees"})[
+        [*keys, *SIGN_FLIP_TABLE_COLUMNS]
+    ]
+    merged = adjusted.merge(tests, on=keys, how="left")
+    merged["perm_disagrees"] = merged["perm_disagrees"].astype("boolean").fillna(False)
+    return merged[first + EXTENDED_COLUMNS + SIGN_FLIP_TABLE_COLUMNS].astype(
+        {"perm_disagrees": bool}
+    )
 
 
 def display_cells(row: pd.Series) -> list[str]:
@@ -76,6 +95,10 @@ def display_cells(row: pd.Series) -> list[str]:
             _p_cell(float(row["p_holm"])),
             ci_text(low, high, bounded=True) if np.isfinite(low) else MISSING,
         ]
+    if "p_perm" in row:
+        p_perm = float(row["p_perm"])
+        mark = f" {DISAGREES}" if bool(row["perm_disagrees"]) else ""
+        cells.append(_p_cell(p_perm) + (mark if np.isfinite(p_perm) else ""))
     return cells
 
 
@@ -87,6 +110,7 @@ def column_heads(table: pd.DataFrame) -> list[str]:
     """The column heads of a printed table (Markdown and the report)."""
     first = ["Item/Scale"] if "measure" in table else []
     extra = ["p (Holm)", "ηp² 90% CI"] if "p_holm" in table else []
+    extra += ["p (sign-flip)"] if "p_perm" in table else []
     return [*first, "Predictor", "df", "df error", "F", "p", "ηp²", *extra]
 
 
@@ -105,6 +129,9 @@ def to_latex(table: pd.DataFrame) -> str:
     if "p_holm" in table:
         head += [r"$p_{\mathrm{Holm}}$", r"$\eta^2_p$ 90\% CI"]
         spec += "cc"
+    if "p_perm" in table:
+        head += [r"$p_{\mathrm{perm}}$"]
+        spec += "c"
     if grouped:
         head.insert(0, r"\textit{\textbf{Item/Scale}}")
         spec = "l" + spec
@@ -136,7 +163,12 @@ def to_markdown(table: pd.DataFrame) -> str:
     """A Markdown pipe table with bold significant rows."""
     grouped = "measure" in table
     heads = [f"*{h}*" if h in ("df", "F", "p") else h for h in column_heads(table)]
-    heads = [h.replace("df error", "*df* error").replace("p (Holm)", "*p* (Holm)") for h in heads]
+    heads = [
+        h.replace("df error", "*df* error")
+        .replace("p (Holm)", "*p* (Holm)")
+        .replace("p (sign-flip)", "*p* (sign-flip)")
+        for h in heads
+    ]
     lines = ["| " + " | ".join(heads) + " |", "|" + " --- |" * len(heads)]
     for _, row in table.iterrows():
         cells = display_cells(row)
@@ -200,7 +232,13 @@ def _latex_escape(text: str) -> str:
     text = text.replace("\\", r"\textbackslash{}")
     for char in "&%$#_{}":
         text = text.replace(char, "\\" + char)
-    for char, math in (("×", r"\times"), ("α", r"\alpha"), ("τ", r"\tau"), ("η", r"\eta")):
+    for char, math in (
+        ("×", r"\times"),
+        ("α", r"\alpha"),
+        ("τ", r"\tau"),
+        ("η", r"\eta"),
+        (DISAGREES, r"\dagger"),
+    ):
         text = text.replace(char, rf"\( {math} \)")
     return text.replace("²", r"\textsuperscript{2}")
 
