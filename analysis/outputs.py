@@ -114,7 +114,9 @@ def write_outputs(
         "timestamp_checks": results.timestamps,
     }
     if results.mixed is not None:
-        csvs["mixed_model_coefficients"] = results.mixed.coefficients
+        csvs["mixed_model_coefficients"] = results.mixed.coefficients.assign(
+            random_effects=results.mixed.structure, fallback=results.mixed.fallback
+        )
         csvs["mixed_model_variance"] = variance_frame(results)
     for stem, frame in csvs.items():
         path = out / f"{stem}.csv"

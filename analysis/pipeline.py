@@ -37,17 +37,19 @@ from analysis.exclusions import (
     exclusion_frame,
 )
 from analysis.loading import StudyData
+from analysis.mixed import (
+    MIXED_MODEL_MAX_TRIALS,
+    MixedModelResult,
+    mixed_model,
+    mixed_model_frame,
+)
 from analysis.permutation import SIGN_FLIP_COLUMNS, sign_flip_effects
 from analysis.questionnaire import (
     cronbach_alpha,
 )
 from analysis.ranking import cell_means
 from analysis.robustness import (
-    MIXED_MODEL_MAX_TRIALS,
-    MixedModelResult,
     mean_ci,
-    mixed_model,
-    mixed_model_frame,
     simple_effects,
     wide_cells,
     wilcoxon_contrasts,
@@ -61,9 +63,6 @@ from analysis.trials import (
 )
 from study.protocol import Protocol, Questionnaire
 
-BOUNDARY_WARNINGS = ("on the boundary", "Hessian matrix")
-"""statsmodels' warnings when a variance component is estimated at 0; the results sentence
-says so, so they are not repeated as notes."""
 DEGENERATE_F = 1e10
 """An F above this comes from an error variance that is 0 up to rounding (a pilot of two
 participants with the same contrast); the notes say so."""
@@ -461,7 +460,7 @@ def _mixed_model(
     if len(frame) > MIXED_MODEL_MAX_TRIALS:
         return None, [
             f"mixed model skipped: {len(frame)} trials, more than {MIXED_MODEL_MAX_TRIALS} "
-            "(statsmodels fits crossed random effects with a dense trials x trials covariance)"
+            "(its random-effect columns grow with the participants, its cost with their cube)"
         ]
     if frame["participant"].nunique() < 2 or frame["scenario"].nunique() < 2:
         return None, ["mixed model not fitted: it needs at least 2 participants and 2 scenarios"]
@@ -469,11 +468,7 @@ def _mixed_model(
         result = mixed_model(frame)
     except np.linalg.LinAlgError as exc:
         return None, [f"mixed model not fitted: {exc} (a design without every condition?)"]
-    return result, [
-        f"mixed model: statsmodels warned: {w}"
-        for w in result.warnings
-        if not any(expected in w for expected in BOUNDARY_WARNINGS)
-    ]
+    return result, [f"mixed model: {w}" for w in result.warnings]
 
 
 def _check_conditions(table: str, frame: pd.DataFrame, protocol: Protocol) -> None:

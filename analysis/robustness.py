@@ -9,9 +9,7 @@ Pure functions on the cell and trial frames of :mod:`analysis.pipeline`:
 - :func:`mean_ci`: the t-based 95% CI of a mean across participants;
 - :func:`wilcoxon_contrasts`: the Wilcoxon signed-rank test of each effect's
   per-participant contrast score (ordinal robustness for single Likert items);
-- :func:`mixed_model`: the trial-level linear mixed model ``tau ~ XAI * Lidar``
-  with a random intercept per participant and a variance component per
-  scenario (crossed; statsmodels ``MixedLM``).
+- the trial-level linear mixed model is :mod:`analysis.mixed`'s.
 
 Contrast scores of a participant (cells ``(xai, lidar)``): XAI = mean of the
 two XAI cells minus the mean of the two without; Lidar likewise; XAI x Lidar =
@@ -22,9 +20,7 @@ with Lidar.
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -34,16 +30,6 @@ from scipy import stats
 from analysis.errors import AnalysisError
 
 CI_LEVEL = 0.95
-MIXED_MODEL_MAX_TRIALS = 2500
-"""Above this many trials the crossed mixed model is skipped: statsmodels fits crossed
-effects as one group with a dense trials x trials covariance (time and memory grow
-with its square); the note says so."""
-
-FIT_METHODS = ("nm", "powell", "lbfgs")
-"""REML is maximised by the first that converges (Nelder-Mead and Powell are derivative-free:
-fast, and they cope with a variance component on its boundary at 0, where statsmodels'
-default bfgs stalls); if none converges, the highest likelihood of them wins."""
-
 EXACT_MAX_N = 50
 """Wilcoxon p is exact up to this many pairs without ties or zeros, else the normal
 approximation with tie correction (scipy's permutation fallback is slow and random)."""
@@ -188,94 +174,3 @@ def wilcoxon_contrasts(wide: pd.DataFrame, measure: str) -> pd.DataFrame:
     table = pd.DataFrame(rows)
     table["p_holm"] = holm(table["p"])
     return table[WILCOXON_COLUMNS]
-
-
-@dataclass(frozen=True)
-class MixedModelResult:
-    """Fixed effects and variance components of the trial-level mixed model.
-
-    ``coefficients``: term, estimate, SE, z, p, ci95_low, ci95_high.
-    ``variance``: component (participant, scenario, residual), variance.
-    ``n_trials``, ``n_participants``, ``n_scenarios``: what it was fitted on;
-    ``warnings``: statsmodels' convergence warnings, if any.
-    """
-
-    coefficients: pd.DataFrame
-    variance: pd.DataFrame
-    n_trials: int
-    n_participants: int
-    n_scenarios: int
-    warnings: tuple[str, ...] = ()
-
-    def variance_of(self, component: str) -> float:
-        found = self.variance.loc[self.variance["component"] == component, "variance"]
-        return float(found.iloc[0])
-
-
-def mixed_model_frame(trials: pd.DataFrame, participants: Sequence[str]) -> pd.DataFrame:
-    """The model's input: one row per scored trial of ``participants``, xai and lidar coded 0/1."""
-    data = trials[trials["participant"].isin(participants) & trials["tau"].notna()]
-    return pd.DataFrame(
-        {
-            "tau": data["tau"].astype(float).to_numpy(),
-            "xai": data["xai"].astype(int).to_numpy(),
-            "lidar": data["lidar"].astype(int).to_numpy(),
-            "participant": data["participant"].astype(str).to_numpy(),
-            "scenario": data["scenario_id"].astype(str).to_numpy(),
-        }
-    )
-
-
-def mixed_model(frame: pd.DataFrame) -> MixedModelResult:
-    """Fit ``tau ~ xai * lidar`` + (1 | participant) + (1 | scenario) by REML (statsmodels).
-
-    Crossed random effects are fitted the way statsmodels documents them: one
-    group holding every trial, each random factor a variance component.
-    """
-    import statsmodels.formula.api as smf
-
-    if frame["participant"].nunique() < 2 or frame["scenario"].nunique() < 2:
-        raise AnalysisError("the mixed model needs at least 2 participants and 2 scenarios")
-    model = smf.mixedlm(
-        "tau ~ xai * lidar",
-        frame,
-        groups=np.zeros(len(frame)),
-        re_formula="0",
-        vc_formula={"participant": "0 + C(participant)", "scenario": "0 + C(scenario)"},
-    )
-    fits = []
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        for method in FIT_METHODS:
-            fits.append(model.fit(reml=True, method=[method]))
-            if fits[-1].converged:
-                break
-    fit = max(fits, key=lambda f: f.llf)
-    names = {"Intercept": "Intercept", "xai": "XAI", "lidar": "Lidar", "xai:lidar": "XAI × Lidar"}
-    ci = fit.conf_int(alpha=1 - CI_LEVEL)
-    coefficients = pd.DataFrame(
-        {
-            "term": [names[k] for k in names],
-            "estimate": [float(fit.fe_params[k]) for k in names],
-            "SE": [float(fit.bse_fe[k]) for k in names],
-            "z": [float(fit.tvalues[k]) for k in names],
-            "p": [float(fit.pvalues[k]) for k in names],
-            "ci95_low": [float(ci.loc[k, 0]) for k in names],
-            "ci95_high": [float(ci.loc[k, 1]) for k in names],
-        }
-    )
-    vc = dict(zip(model.exog_vc.names, np.asarray(fit.vcomp, float), strict=True))
-    variance = pd.DataFrame(
-        {
-            "component": ["participant", "scenario", "residual"],
-            "variance": [vc["participant"], vc["scenario"], float(fit.scale)],
-        }
-    )
-    return MixedModelResult(
-        coefficients,
-        variance,
-        len(frame),
-        int(frame["participant"].nunique()),
-        int(frame["scenario"].nunique()),
-        tuple(sorted({str(w.message).splitlines()[0] for w in caught})),
-    )

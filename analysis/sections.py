@@ -200,7 +200,8 @@ def robustness_tables(results: Results) -> list[tuple[str, str, pd.DataFrame]]:
         found.append(
             (
                 "mixed_model_coefficients",
-                "Mixed model: fixed effects (tau ~ XAI * Lidar, 0/1 coding)",
+                "Mixed model: fixed effects (tau ~ XAI * Lidar, ±1/2 coding, "
+                f"{results.mixed.structure}; Satterthwaite df)",
                 pd.DataFrame(
                     {
                         "term": c["term"],
@@ -209,7 +210,9 @@ def robustness_tables(results: Results) -> list[tuple[str, str, pd.DataFrame]]:
                             for b, lo, hi in rows_of(c, "estimate", "ci95_low", "ci95_high")
                         ],
                         "SE": c["SE"].map(lambda v: number(v, 3)),
-                        "z": c["z"].map(number),
+                        "t(df)": [
+                            f"{number(t)} ({number(df, 1)})" for t, df in rows_of(c, "t", "df")
+                        ],
                         "p": c["p"].map(p_text),
                     }
                 ),

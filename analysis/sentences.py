@@ -24,6 +24,7 @@ from analysis.apa import (
     format_p,
     number,
 )
+from analysis.mixed import SLOPES, MixedModelResult
 from analysis.pipeline import Results
 from analysis.robustness import holm
 from analysis.tables import rows_of
@@ -216,32 +217,8 @@ def _robustness_sentences(results: Results) -> list[str]:
     if len(results.sensitivity):
         text.append(sensitivity_sentence(results.sensitivity, results.sensitivity_actions))
     text += _sign_flip_sentence(results.sign_flip)
-    mixed = results.mixed
-    if mixed is not None:
-        coefficients = "; ".join(
-            f"{term} *b* = {number(b, 3)}, *SE* = {number(se, 3)}, *z* = {number(z)}, {apa_p(p)}"
-            for term, b, se, z, p in rows_of(
-                mixed.coefficients.iloc[1:], "term", "estimate", "SE", "z", "p"
-            )
-        )
-        participant = mixed.variance_of("participant")
-        scenario = mixed.variance_of("scenario")
-        residual = mixed.variance_of("residual")
-        ratio = (
-            f", {number(scenario / participant, 1)} times the participant variance"
-            if participant > BOUNDARY_SHARE * residual
-            else " (the participant variance is estimated at its boundary, 0)"
-        )
-        text.append(
-            f"Trial-level mixed model (robustness; statsmodels MixedLM, REML): τ ~ XAI × Lidar "
-            f"with a random intercept per participant and a variance component per scenario, "
-            f"{mixed.n_trials} trials of {mixed.n_participants} participants and "
-            f"{mixed.n_scenarios} scenarios (0/1 coding, so XAI and Lidar are simple effects "
-            f"at the other's absence): {coefficients}. Variance components: participant "
-            f"{number(participant, VARIANCE_DECIMALS)}, scenario "
-            f"{number(scenario, VARIANCE_DECIMALS)}{ratio}, residual "
-            f"{number(residual, VARIANCE_DECIMALS)}."
-        )
+    if results.mixed is not None:
+        text.append(_mixed_sentence(results.mixed))
     if len(results.wilcoxon):
         text.append(
             "Ordinal robustness for the single Likert items (Wilcoxon signed-rank test of each "
@@ -291,6 +268,40 @@ def sensitivity_sentence(sensitivity: pd.DataFrame, actions: tuple[str, str]) ->
         f"Sensitivity: every questionnaire rmANOVA as analysed ({described[analysed]}) and "
         f"with {described[other]} (attention_sensitivity.csv): {verdict}. The ranking "
         "ANOVA does not use the questionnaire and is the same under both."
+    )
+
+
+def _mixed_sentence(mixed: MixedModelResult) -> str:
+    """The mixed model's fixed effects, its random structure (and any fallback), variances."""
+    coefficients = "; ".join(
+        f"{term} *b* = {number(b, 3)}, *SE* = {number(se, 3)}, *t*({number(df, 1)}) = "
+        f"{number(t)}, {apa_p(p)}"
+        for term, b, se, df, t, p in rows_of(
+            mixed.coefficients.iloc[1:], "term", "estimate", "SE", "df", "t", "p"
+        )
+    )
+    if mixed.slopes == SLOPES:
+        slopes = f"uncorrelated participant random slopes for each of {', '.join(SLOPES)}"
+    else:
+        kept = (
+            f"uncorrelated participant random slopes for {', '.join(mixed.slopes)} only"
+            if mixed.slopes
+            else "participant random intercepts only, no slopes"
+        )
+        slopes = f"{kept} (the maximal model has all three slopes; {mixed.fallback})"
+    residual = mixed.variance_of("residual")
+    components = ", ".join(
+        f"{c} {number(v, VARIANCE_DECIMALS)}"
+        + (" (at its boundary, 0)" if v <= BOUNDARY_SHARE * residual else "")
+        for c, v in rows_of(mixed.variance, "component", "variance")
+    )
+    return (
+        "Trial-level mixed model (robustness; REML with lme4's criterion, Satterthwaite "
+        f"degrees of freedom as lmerTest's): τ ~ XAI × Lidar + {mixed.structure}, with "
+        f"{slopes}; {mixed.n_trials} trials of {mixed.n_participants} "
+        f"participants and {mixed.n_scenarios} scenarios (factors coded ±1/2, so each fixed "
+        f"effect is the rmANOVA's contrast): {coefficients}. Variance components: "
+        f"{components}."
     )
 
 

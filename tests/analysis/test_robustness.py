@@ -12,12 +12,11 @@ from statsmodels.stats.weightstats import DescrStatsW
 
 from analysis.anova import partial_eta_squared_ci, rm_anova_two_way
 from analysis.errors import DataError
+from analysis.mixed import mixed_model, mixed_model_frame
 from analysis.robustness import (
     contrast_scores,
     holm,
     mean_ci,
-    mixed_model,
-    mixed_model_frame,
     paired_t,
     simple_effects,
     wide_cells,
@@ -184,7 +183,7 @@ def test_mixed_model_inputs_and_its_variance_components() -> None:
     assert frame["participant"].nunique() == 15 and frame["scenario"].nunique() == 24
     result = mixed_model(frame)
     assert (result.n_trials, result.n_participants, result.n_scenarios) == (len(frame), 15, 24)
-    # statsmodels MixedLM is the reference; the estimates recover the generating values
+    # the estimates recover the generating values (lme4's numbers: tests/analysis/test_mixed.py)
     assert result.variance_of("scenario") > 5 * result.variance_of("participant")
     assert result.variance_of("residual") == pytest.approx(0.01, rel=0.25)
     estimates = result.coefficients.set_index("term")["estimate"]
