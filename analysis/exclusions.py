@@ -22,7 +22,9 @@ docs/analysis.md):
   ``min_failed_pairs`` of the item pairs (each reverse-coded item with the
   other item of its subscale), the two scored answers differ by at least
   ``max_pair_difference``; ``report`` keeps it (listed), ``exclude_block``
-  drops that block's answers, ``exclude_participant`` all of the participant's.
+  drops that block's answers, ``exclude_participant`` all of the participant's;
+- ``careless_responding``: the thresholds at which a block's long-string and IRV
+  flag it (:mod:`analysis.careless`); reported only, never excluding.
 
 >>> ExclusionPolicy().attention_check.action
 'report'
@@ -36,6 +38,7 @@ from typing import Literal
 
 import pandas as pd
 
+from analysis.careless import CarelessResponding
 from analysis.errors import ExclusionPolicyError
 from study.config import build, read_yaml_mapping
 from study.errors import ProtocolError
@@ -69,6 +72,7 @@ class ExclusionPolicy:
     min_trials_per_cell: int = 1
     attention_check: AttentionCheck = field(default_factory=AttentionCheck)
     not_seen_whole: Literal["exclude", "keep"] = "exclude"
+    careless_responding: CarelessResponding = field(default_factory=CarelessResponding)
 
     def __post_init__(self) -> None:
         if self.min_trials_per_cell < 1:
@@ -79,6 +83,12 @@ class ExclusionPolicy:
         if check.max_pair_difference < 1 or check.min_failed_pairs < 1:
             raise ExclusionPolicyError(
                 "attention_check: max_pair_difference and min_failed_pairs must be >= 1"
+            )
+        careless = self.careless_responding
+        if careless.min_longstring < 2 or careless.max_irv < 0:
+            raise ExclusionPolicyError(
+                "careless_responding: min_longstring must be >= 2 and max_irv >= 0, got "
+                f"{careless.min_longstring} and {careless.max_irv}"
             )
 
 

@@ -11,7 +11,7 @@ Layout of ``OUT/`` (docs/analysis.md)::
     mixed_model_coefficients.csv, mixed_model_variance.csv, timestamp_checks.csv
     descriptives_*.csv|md, survey_items.csv, reliability.csv
     ranking_cells.csv, questionnaire_cells.csv, trial_scores.csv
-    exclusions.csv, attention_checks.csv, demographics.csv, freeform.csv,
+    exclusions.csv, attention_checks.csv, response_quality.csv, demographics.csv, freeform.csv,
     comparison_with_paper.csv
     figures/{ranking,questionnaire,survey,attribution_distribution,example_scenes}.{pdf,png}
 """
@@ -103,6 +103,7 @@ def write_outputs(
         "trial_scores": _trial_scores(results.trials),
         "exclusions": results.exclusions,
         "attention_checks": results.attention,
+        "response_quality": results.response_quality,
         "demographics": results.demographics,
         "freeform": results.freeform,
         "comparison_with_paper": comparison(results),

@@ -26,6 +26,7 @@ from analysis.answers import (
     scored_questionnaire,
 )
 from analysis.apa import ALPHA
+from analysis.careless import QUALITY_COLUMNS, CarelessResponding, response_quality
 from analysis.checks import event_log_problems, timestamp_violations, violation_notes
 from analysis.demographics import demographics_summary, freeform_answers
 from analysis.errors import DataError, ExclusionPolicyError, TooFewParticipantsError
@@ -106,6 +107,12 @@ class Results:
     wilcoxon: pd.DataFrame = field(default_factory=pd.DataFrame)
     mixed: MixedModelResult | None = None
     attention_rule: AttentionCheck = field(default_factory=AttentionCheck)
+    response_quality: pd.DataFrame = field(
+        default_factory=lambda: pd.DataFrame(columns=QUALITY_COLUMNS)
+    )
+    """Long-string and IRV of every questionnaire block of the kept participants, flagged
+    (:mod:`analysis.careless`); reported, never excluding."""
+    careless_rule: CarelessResponding = field(default_factory=CarelessResponding)
     likert_range: tuple[float, float] = (1.0, 7.0)
     """The questionnaire scale's lowest and highest answer (CIs are clipped to it)."""
     sessions: pd.DataFrame = field(default_factory=pd.DataFrame)
@@ -156,6 +163,7 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
     scored_all, score_notes = scored_questionnaire(data.questionnaire, q, kept)
     notes += score_notes
     attention = attention_failures(scored_all, q, policy.attention_check)
+    quality = response_quality(scored_all, q, policy.careless_responding, attention)
     scored, failed = apply_attention(scored_all, attention, policy)
     exclusions += failed
     measures = questionnaire_measures(protocol)
@@ -231,6 +239,8 @@ def analyse(data: StudyData, protocol: Protocol, policy: ExclusionPolicy) -> Res
         wilcoxon=_wilcoxon(q_analysed, q, measures, anovas),
         mixed=mixed,
         attention_rule=policy.attention_check,
+        response_quality=quality,
+        careless_rule=policy.careless_responding,
         likert_range=(float(q.scale.min), float(q.scale.max)),
         sessions=data.sessions,
         item_answers=q_scored[["participant", "condition", "item", "answer"]],

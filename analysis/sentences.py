@@ -24,6 +24,7 @@ from analysis.apa import (
     format_p,
     number,
 )
+from analysis.careless import CarelessResponding
 from analysis.mixed import SLOPES, MixedModelResult
 from analysis.pipeline import Results
 from analysis.robustness import holm
@@ -214,6 +215,8 @@ def _robustness_sentences(results: Results) -> list[str]:
         f"the other item of its subscale the two scored answers differ by "
         f"{rule.max_pair_difference} or more; {len(results.attention)} block(s) failed."
     )
+    if len(results.response_quality):
+        text.append(careless_sentence(results.response_quality, results.careless_rule))
     if len(results.sensitivity):
         text.append(sensitivity_sentence(results.sensitivity, results.sensitivity_actions))
     text += _sign_flip_sentence(results.sign_flip)
@@ -268,6 +271,42 @@ def sensitivity_sentence(sensitivity: pd.DataFrame, actions: tuple[str, str]) ->
         f"Sensitivity: every questionnaire rmANOVA as analysed ({described[analysed]}) and "
         f"with {described[other]} (attention_sensitivity.csv): {verdict}. The ranking "
         "ANOVA does not use the questionnaire and is the same under both."
+    )
+
+
+def careless_sentence(quality: pd.DataFrame, rule: CarelessResponding) -> str:
+    """How many blocks long-string and IRV flag, which, and how many the attention check missed.
+
+    >>> frame = pd.DataFrame({"participant": ["P001", "P002"], "block": [2, 1],
+    ...     "items": [8, 8], "longstring": [8, 2], "irv": [0.0, 1.9],
+    ...     "attention_failed": [False, False], "longstring_flag": [True, False],
+    ...     "irv_flag": [True, False]})
+    >>> careless_sentence(frame, CarelessResponding()).split("Flagged: ")[1][:80]
+    'long-string 6 or more in 1 of 2 blocks, IRV 0.50 or less in 1 (P001 block 2: lon'
+    """
+    flagged = quality[quality["longstring_flag"] | quality["irv_flag"]]
+    listed = "; ".join(
+        f"{p} block {b}: long-string {s}, IRV {number(v)}"
+        for p, b, s, v in rows_of(flagged, "participant", "block", "longstring", "irv")
+    )
+    caught = int(flagged["attention_failed"].sum())
+    verdict = (
+        f"the attention check failed {caught} of the {len(flagged)} flagged block(s)"
+        if caught
+        else "the attention check failed none of the flagged blocks"
+    )
+    counts = (
+        f"long-string {rule.min_longstring} or more in {int(quality['longstring_flag'].sum())} "
+        f"of {len(quality)} blocks, IRV {number(rule.max_irv)} "
+        f"or less in {int(quality['irv_flag'].sum())}"
+    )
+    detail = f" ({listed}); {verdict}" if len(flagged) else ""
+    return (
+        "Straight-lining indices of the raw answers, in the order the form shows the items "
+        "(response_quality.csv; reported, no block is excluded by them): long-string is the "
+        "longest run of one answer, IRV the SD of a block's answers; the attention check "
+        "misses a participant who answers the scale's middle throughout. Flagged: "
+        f"{counts}{detail}."
     )
 
 

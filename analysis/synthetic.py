@@ -44,6 +44,10 @@ class SyntheticEffects:
     ``ranking_noise``: SD of the noise added to the importance before the
     simulated participant sorts the objects (smaller = better tau).
     ``sipa``, ``trust``, ``plausibility``: latent mean answers (1-7).
+    ``inattentive_block_rate``: share of blocks answered as if no item were reverse-coded
+    (the attention check's case); ``mid_scale_block_rate``: share answered with the scale's
+    middle for every item (straight-lining the attention check cannot see; drawn only
+    when above 0, so studies without it keep their random stream).
     """
 
     ranking_noise: dict[str, float] = field(
@@ -63,6 +67,7 @@ class SyntheticEffects:
     constant_truth_rate: float = 0.02
     repeat_rate: float = 0.02
     inattentive_block_rate: float = 0.0
+    mid_scale_block_rate: float = 0.0
 
 
 def write_synthetic_study(
@@ -290,6 +295,9 @@ def _questionnaire(
     answer = np.where(reverse, q.scale.reverse(scored), scored)  # type: ignore[arg-type]
     inattentive = rng.random(len(order)) < effects.inattentive_block_rate
     answer[inattentive] = np.where(reverse, scored[inattentive], answer[inattentive])
+    if effects.mid_scale_block_rate > 0:
+        middle = rng.random(len(order)) < effects.mid_scale_block_rate
+        answer[middle] = (q.scale.min + q.scale.max) // 2
     flags = {c.name: (c.xai, c.lidar) for c in protocol.conditions}
     n = answer.size
     block_cond = np.repeat(np.asarray(order, dtype=object), len(items))

@@ -9,27 +9,14 @@ import pytest
 from analysis.exclusions import AttentionCheck, attention_failures, attention_pairs
 from analysis.questionnaire import cronbach_alpha, scale_scores, score_answers
 from study.protocol import load_protocol
+from tests.analysis.helpers import questionnaire_block
 
 Q = load_protocol().questionnaire
 SIPA = ("Q1", "Q2", "Q3", "Q4", "Q5", "Q6")
 
 
-def _block(participant: str, block: int, answers: list[int]) -> pd.DataFrame:
-    return pd.DataFrame(
-        {
-            "participant": participant,
-            "block": block,
-            "condition": "XAI",
-            "xai": True,
-            "lidar": False,
-            "item": [f"Q{i}" for i in range(1, 9)],
-            "answer": answers,
-        }
-    )
-
-
 def test_reverse_coding_and_sipa_mean_by_hand() -> None:
-    answers = _block("P001", 1, [7, 2, 6, 1, 5, 3, 4, 6])
+    answers = questionnaire_block("P001", 1, [7, 2, 6, 1, 5, 3, 4, 6])
     scored = score_answers(answers, Q)
     # Q2, Q4, Q6 are reverse-coded: 8 - 2 = 6, 8 - 1 = 7, 8 - 3 = 5
     assert scored["score"].tolist() == [7, 6, 6, 7, 5, 5, 4, 6]
@@ -39,7 +26,7 @@ def test_reverse_coding_and_sipa_mean_by_hand() -> None:
 
 
 def test_a_block_missing_an_item_has_no_sipa_score() -> None:
-    answers = _block("P001", 1, [7, 2, 6, 1, 5, 3, 4, 6]).iloc[1:]
+    answers = questionnaire_block("P001", 1, [7, 2, 6, 1, 5, 3, 4, 6]).iloc[1:]
     assert np.isnan(scale_scores(score_answers(answers, Q), SIPA, "SIPA")["SIPA"].iloc[0])
 
 
@@ -47,7 +34,9 @@ def test_cronbach_alpha_matches_its_formula() -> None:
     # Source: alpha = k / (k - 1) * (1 - sum of item variances / variance of the sum).
     rng = np.random.default_rng(0)
     frames = [
-        _block(f"P{p:03d}", b, list(rng.integers(1, 8, 8))) for p in range(1, 7) for b in (1, 2)
+        questionnaire_block(f"P{p:03d}", b, list(rng.integers(1, 8, 8)))
+        for p in range(1, 7)
+        for b in (1, 2)
     ]
     scored = score_answers(pd.concat(frames, ignore_index=True), Q)
     wide = scored.pivot_table(index=["participant", "block"], columns="item", values="score")[
@@ -65,8 +54,9 @@ def test_attention_pairs_come_from_the_subscales() -> None:
 
 
 def test_attention_check_flags_blocks_that_agree_with_reversed_items() -> None:
-    attentive = _block("P001", 1, [6, 2, 6, 2, 5, 3, 4, 6])
-    careless = _block("P002", 1, [7, 7, 7, 7, 6, 2, 7, 7])  # two pairs differ by 6 after reversal
+    attentive = questionnaire_block("P001", 1, [6, 2, 6, 2, 5, 3, 4, 6])
+    # two pairs differ by 6 after reversal
+    careless = questionnaire_block("P002", 1, [7, 7, 7, 7, 6, 2, 7, 7])
     scored = score_answers(pd.concat([attentive, careless], ignore_index=True), Q)
     failures = attention_failures(scored, Q, AttentionCheck())
     assert failures[["participant", "block", "failed_pairs"]].values.tolist() == [["P002", 1, 2]]
@@ -77,6 +67,6 @@ def test_attention_check_flags_blocks_that_agree_with_reversed_items() -> None:
 def test_alpha_of_a_single_block_is_nan_not_an_error() -> None:
     """Before: pingouin's assertion "At least two raters/subjects are required" stopped
     ``xvr analyze`` on a study whose only participant stopped in block 2."""
-    scored = score_answers(_block("P001", 1, [5, 2, 6, 3, 5, 2, 4, 6]), Q)
+    scored = score_answers(questionnaire_block("P001", 1, [5, 2, 6, 3, 5, 2, 4, 6]), Q)
     alpha, (low, high) = cronbach_alpha(scored, SIPA)
     assert np.isnan(alpha) and np.isnan(low) and np.isnan(high)
