@@ -34,9 +34,10 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
+from scipy import stats
 
 from analysis.apa import ALPHA
-from analysis.robustness import contrast_scores
+from analysis.robustness import contrast_scores, wilcoxon_contrasts
 
 EXACT_MAX_N = 30
 """Up to this many participants every sign pattern is counted (2 x 2^15 sums at most)."""
@@ -133,6 +134,11 @@ SIGN_FLIP_COLUMNS = [
     "method",
     "flips",
     "disagree",
+    "n_negative",
+    "n_positive",
+    "shapiro_p",
+    "p_signed_rank",
+    "rank_disagrees",
 ]
 
 
@@ -145,12 +151,23 @@ def sign_flip_effects(
     (:func:`analysis.robustness.wide_cells`); ``f`` and ``p_f`` are the rmANOVA's F and p
     of the effects XAI, Lidar, XAI x Lidar in that order. ``disagree`` is true where one
     test is significant at :data:`~analysis.apa.ALPHA` and the other is not.
+
+    Beside them, what the two share and a rank test does not: the F and the sign-flip test
+    ask whether the mean contrast is 0, the Wilcoxon signed-rank test
+    (:func:`analysis.robustness.wilcoxon_contrasts`, ``p_signed_rank``) whether the typical
+    participant's is; with skewed scores (``shapiro_p``, the Shapiro-Wilk test of
+    normality; ``n_negative`` and ``n_positive`` contrasts) the answers can differ, and
+    ``rank_disagrees`` marks where the signed-rank test and the F test fall on different
+    sides of alpha.
     """
+    ranks = wilcoxon_contrasts(wide, measure).set_index("effect")["p"]
     rows = []
     for (effect, scores), f_value, p_value in zip(
         contrast_scores(wide).items(), f, p_f, strict=True
     ):
-        result = sign_flip_test(scores.to_numpy(float))
+        values = scores.to_numpy(float)
+        result = sign_flip_test(values)
+        p_rank = float(ranks[effect])
         rows.append(
             {
                 "measure": measure,
@@ -162,12 +179,27 @@ def sign_flip_effects(
                 "p_perm_se": result.se,
                 "method": result.method,
                 "flips": result.flips,
-                "disagree": bool((p_value < ALPHA) != (result.p < ALPHA))
-                if np.isfinite(p_value) and np.isfinite(result.p)
-                else False,
+                "disagree": _sides_differ(p_value, result.p),
+                "n_negative": int((values < 0).sum()),
+                "n_positive": int((values > 0).sum()),
+                "shapiro_p": _shapiro_p(values),
+                "p_signed_rank": p_rank,
+                "rank_disagrees": _sides_differ(p_value, p_rank),
             }
         )
     return pd.DataFrame(rows, columns=SIGN_FLIP_COLUMNS)
+
+
+def _sides_differ(p: float, q: float) -> bool:
+    """One p below alpha and the other not (False if either is missing)."""
+    return bool((p < ALPHA) != (q < ALPHA)) if np.isfinite(p) and np.isfinite(q) else False
+
+
+def _shapiro_p(values: NDArray[np.float64]) -> float:
+    """Shapiro-Wilk's p (NaN below 3 scores or when they are all equal)."""
+    if len(values) < 3 or np.ptp(values) == 0:
+        return float("nan")
+    return float(stats.shapiro(values).pvalue)
 
 
 __all__ = [

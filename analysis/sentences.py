@@ -369,10 +369,42 @@ def _sign_flip_sentence(flips: pd.DataFrame) -> list[str]:
         + " (the *F* test assumes normally distributed contrast scores, the sign-flip "
         "test only that they are symmetric about 0 under the null hypothesis)"
     )
-    return [
+    text = [
         "Sign-flip permutation tests of each effect's per-participant contrast scores "
         f"(two-sided, {how}; the *p* (sign-flip) column of Tables I and II): {verdict}."
     ]
+    ranked = flips[flips["rank_disagrees"]]
+    if len(ranked):
+        listed = "; ".join(
+            f"{name.get(m, m)}: {e} (*F* test {apa_p(pf)}, sign-flip {apa_p(pp)}, "
+            f"signed-rank {apa_p(pr)}; {neg} of {n} contrasts negative, {pos} positive, "
+            f"Shapiro-Wilk {apa_p(sw)}: "
+            + (
+                "the typical participant's contrast differs from 0, the mean not reliably)"
+                if pr < ALPHA
+                else "the mean contrast differs from 0, the typical participant's not reliably)"
+            )
+            for m, e, pf, pp, pr, neg, pos, n, sw in rows_of(
+                ranked,
+                "measure",
+                "effect",
+                "p_F",
+                "p_perm",
+                "p_signed_rank",
+                "n_negative",
+                "n_positive",
+                "n",
+                "shapiro_p",
+            )
+        )
+        text.append(
+            "The *F* and sign-flip tests ask whether the mean contrast is 0, the Wilcoxon "
+            "signed-rank test of the same scores whether the typical participant's is, and "
+            f"for skewed scores the answers differ. They differ at α = "
+            f"{number(ALPHA, 2, bounded=True)} for {listed}; neither test alone settles "
+            "such an effect (sign_flip_tests.csv)."
+        )
+    return text
 
 
 def _sample_sentence(results: Results) -> str:

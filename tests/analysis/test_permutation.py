@@ -97,3 +97,51 @@ def test_effects_use_each_effects_contrast_and_flag_disagreement() -> None:
     expected = ((frame["p_F"] < 0.05) != (frame["p_perm"] < 0.05)).tolist()
     assert frame["disagree"].tolist() == expected
     assert frame["disagree"].iloc[2]  # F says .04, the contrasts are noise
+
+
+def _skewed_interaction_wide(n: int = 24) -> pd.DataFrame:
+    # 18 of 24 interaction contrasts negative, 5 small positive ones and one far out: the
+    # outlier holds the mean near 0 (F and sign-flip not significant), while the typical
+    # participant's contrast is negative (the signed-rank test is)
+    generator = np.random.default_rng(7)
+    contrast = -generator.uniform(0.05, 0.15, n)
+    contrast[18:23] = generator.uniform(0.005, 0.02, 5)
+    contrast[23] = 2.0
+    base = np.repeat(generator.normal(0.5, 0.05, (n, 1)), 4, axis=1)
+    base[:, 3] += contrast  # the XAI and Lidar cell carries the interaction
+    return _wide(base)
+
+
+def _skewed_interaction_tests() -> tuple[np.ndarray, pd.DataFrame]:
+    """The interaction's contrast scores and the tests of every effect, with its real F."""
+    wide = _skewed_interaction_wide()
+    scores = contrast_scores(wide)["XAI × Lidar"].to_numpy()
+    t = stats.ttest_1samp(scores, 0.0)
+    f, p = [1.0, 1.0, float(t.statistic) ** 2], [0.5, 0.5, float(t.pvalue)]
+    return scores, sign_flip_effects(wide, "tau", f, p)
+
+
+def test_the_signed_rank_test_and_normality_stand_beside_it() -> None:
+    scores, frame = _skewed_interaction_tests()
+    row = frame.iloc[2]
+    assert row["p_signed_rank"] == pytest.approx(stats.wilcoxon(scores).pvalue, rel=1e-12)
+    assert row["shapiro_p"] == pytest.approx(stats.shapiro(scores).pvalue, rel=1e-12)
+    assert (row["n_negative"], row["n_positive"]) == (
+        int((scores < 0).sum()),
+        int((scores > 0).sum()),
+    )
+    assert row["p_F"] > 0.05 and row["p_perm"] > 0.05 and row["p_signed_rank"] < 0.05
+    assert bool(row["rank_disagrees"]) and not bool(row["disagree"])
+
+
+def test_the_report_says_where_the_rank_test_disagrees() -> None:
+    from analysis.sentences import _sign_flip_sentence
+
+    scores, frame = _skewed_interaction_tests()
+    agree, disagree = _sign_flip_sentence(frame)
+    assert "they agree with the *F* test at α = .05 for every effect" in agree
+    assert "τ: XAI × Lidar (*F* test *p* = " in disagree
+    assert f"{int((scores < 0).sum())} of 24 contrasts negative" in disagree
+    assert "the typical participant's contrast differs from 0, the mean not reliably" in disagree
+    frame["rank_disagrees"] = False
+    assert len(_sign_flip_sentence(frame)) == 1
