@@ -149,7 +149,7 @@ def rejection_table(
     sizes of all studies' participants pooled; ``power_paper``: at the paper's dz.
     """
     from analysis.power import EffectSizes, analytic_power, contrast_power, wilson_interval
-    from study.sim.calibrate import TARGETS_DZ
+    from study.sim.targets import TARGETS_DZ
 
     effects = pd.concat([o.effects for o in outcomes], ignore_index=True)
     cells = pd.concat([o.cells for o in outcomes], ignore_index=True)

@@ -2,7 +2,7 @@
 
 A 24-participant study matches a published pattern of significance only as
 often as its power allows, so the simulated participants are fitted to the
-paper's effect sizes instead (:data:`TARGETS`): for every effect of its
+paper's effect sizes instead (:mod:`study.sim.targets`): for every effect of its
 Tables I and II the standardised contrast ``dz = t / sqrt(N) = sign sqrt(F / N)``
 (a 1-df within effect's F is the paired t squared), and the means and SDs the
 text gives (tau with and without XAI, SIPA per condition).
@@ -24,9 +24,10 @@ Every study is the server's own plan answered in-process
 (:class:`study.sim.inprocess.PlannedStudy`): the answers ``xvr simulate``
 gives with the same seed.
 
-``python -m study.sim.calibrate [--write] [--seeds 20] [--record FILE]`` fits,
-prints the fit and the distribution over seeds, stores the fitted values in
-``participant.yaml`` with ``--write`` and the distribution in ``FILE``.
+``python -m study.sim.calibrate [--write] [--no-fit] [--seeds 20] [--record FILE]
+[--figure STEM]`` fits, prints the fit and the distribution over seeds
+(:mod:`study.sim.seeds_report`), stores the fitted values in ``participant.yaml``
+with ``--write``, the distribution in ``FILE`` and its figure in ``STEM.pdf/.png``.
 """
 
 from __future__ import annotations
@@ -55,60 +56,14 @@ from study.sim.participant import (
     ParticipantModel,
     load_model,
 )
-
-PAPER_N = 24
-PAPER_F: dict[tuple[str, str], float] = {
-    ("tau", "XAI"): 15.20,
-    ("tau", "Lidar"): 0.20,
-    ("tau", "XAI × Lidar"): 0.92,
-    ("sipa", "XAI"): 5.39,
-    ("sipa", "Lidar"): 4.43,
-    ("sipa", "XAI × Lidar"): 6.90,
-    ("q7", "XAI"): 1.62,
-    ("q7", "Lidar"): 1.72,
-    ("q7", "XAI × Lidar"): 0.80,
-    ("q8", "XAI"): 3.86,
-    ("q8", "Lidar"): 22.77,
-    ("q8", "XAI × Lidar"): 3.26,
-}
-"""F(1, 23) of the paper's Tables I and II (the same as ``analysis.published.PUBLISHED_F``,
-which a test checks; the study package does not import the analysis)."""
-
-PAPER_SIGNIFICANT = {key: f > stats.f.isf(0.05, 1, PAPER_N - 1) for key, f in PAPER_F.items()}
-"""Which of the 12 effects the paper found significant at alpha = .05."""
-
-SIGNS: dict[tuple[str, str], int] = {
-    **dict.fromkeys([("tau", "XAI"), ("tau", "Lidar"), ("tau", "XAI × Lidar")], 1),
-    ("sipa", "XAI"): 1,
-    ("sipa", "Lidar"): 1,
-    ("sipa", "XAI × Lidar"): -1,
-    ("q7", "XAI"): 1,
-    ("q7", "Lidar"): 1,
-    ("q7", "XAI × Lidar"): -1,
-    ("q8", "XAI"): 1,
-    ("q8", "Lidar"): 1,
-    ("q8", "XAI × Lidar"): -1,
-}
-"""The direction of each effect (F has none). From the paper's text where it gives one: tau
-better with XAI and best with both (so lidar and the interaction positive); SIPA None 4.6,
-XAI 5.5, Lidar 5.5, both 5.6 (each visualisation helps, together less than the sum: a
-negative interaction); trust and plausibility higher with any visualisation (Q7) and with
-lidar (Q8). Where the text is silent (Q7 and Q8's interactions, Q8's XAI effect) the
-direction of SIPA's: visualisations help, together less than their sum."""
-
-TARGETS_DZ = {key: SIGNS[key] * math.sqrt(f / PAPER_N) for key, f in PAPER_F.items()}
-"""The paper's dz of each effect: ``sign sqrt(F / N)``, N = 24."""
-
-TAU_BY_XAI = {True: (0.52, 0.11), False: (0.42, 0.12)}
-"""The paper's Kendall's tau with and without XAI: (M, SD)."""
-
-SIPA_BY_CONDITION = {
-    "None": (4.6, 1.4),
-    "XAI": (5.5, 1.0),
-    "Lidar": (5.5, 1.0),
-    "XAI+Lidar": (5.6, 1.0),
-}
-"""The paper's SIPA score per condition: (M, SD)."""
+from study.sim.targets import (
+    PAPER_N,
+    PAPER_SIGNIFICANT,
+    SIPA_BY_CONDITION,
+    TARGETS_DZ,
+    TAU_BY_XAI,
+    by_effect,
+)
 
 MEASURES = ("tau", "sipa", "q7", "q8")
 """The measures of the comparison: the trial score and the questionnaire's SIPA, Q7, Q8."""
@@ -242,14 +197,6 @@ def effect_table(cells: pd.DataFrame, measures: Sequence[str] = MEASURES) -> pd.
                 }
             )
     return pd.DataFrame(rows)
-
-
-def by_effect(table: pd.DataFrame, column: str) -> dict[tuple[str, str], float]:
-    """``column`` of an :func:`effect_table` by (measure, effect)."""
-    return {
-        (str(m), str(e)): float(v)
-        for m, e, v in zip(table["measure"], table["effect"], table[column], strict=True)
-    }
 
 
 def cell_summary(cells: pd.DataFrame) -> dict[str, float]:
@@ -466,48 +413,6 @@ def seed_distribution(
     return pd.concat(frames, ignore_index=True)
 
 
-def distribution_markdown(distribution: pd.DataFrame, pooled: pd.DataFrame) -> str:
-    """The distribution over seeds as markdown: per effect, then the match counts."""
-    seeds = distribution["seed"].nunique()
-    lines = [
-        f"Per effect over {seeds} seeds of the 24-participant study (F(1, 23) of the rmANOVA "
-        "as the contrast's t squared; pooled: all seeds' participants together):",
-        "",
-        "| measure | effect | paper dz | pooled dz | dz median (range) | paper F | F median "
-        "(range) | significant | paper |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
-    ]
-    pooled_dz = by_effect(pooled, "dz")
-    for (measure, effect), rows in distribution.groupby(["measure", "effect"], sort=False):
-        key = (str(measure), str(effect))
-        dz, f = rows["dz"], rows["F"]
-        lines.append(
-            f"| {measure} | {effect} | {TARGETS_DZ[key]:.2f} | {pooled_dz[key]:.2f} | "
-            f"{dz.median():.2f} ({dz.min():.2f} to {dz.max():.2f}) | {PAPER_F[key]:.2f} | "
-            f"{f.median():.2f} ({f.min():.2f}-{f.max():.2f}) | "
-            f"{int((rows['p'] < 0.05).sum())} of {seeds} | "
-            f"{'yes' if PAPER_SIGNIFICANT[key] else 'no'} |"
-        )
-    matches = distribution.groupby("seed")["matches"].sum().astype(int)
-    counts: dict[int, int] = {}
-    for value in matches:
-        counts[int(value)] = counts.get(int(value), 0) + 1
-    lines += [
-        "",
-        "Decisions (of 12) that match the paper's, per seed: "
-        + ", ".join(
-            f"{int(k)} at {int(v)} seed{'s' if v > 1 else ''}"
-            for k, v in sorted(counts.items(), reverse=True)
-        )
-        + f"; median {float(matches.median()):g}.",
-        "",
-        "| seed | " + " | ".join(str(s) for s in matches.index) + " |",
-        "| --- |" + " --- |" * len(matches),
-        "| matches | " + " | ".join(str(int(m)) for m in matches) + " |",
-    ]
-    return "\n".join(lines) + "\n"
-
-
 # -- the model file --------------------------------------------------------------------------
 
 
@@ -561,6 +466,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-fit", action="store_true", help="only the distribution over seeds")
     parser.add_argument("--seeds", type=int, default=20, help="seeds 0..N-1 reported (20)")
     parser.add_argument("--record", type=Path, help="write the distribution (markdown) here")
+    parser.add_argument("--figure", type=Path, help="draw the dz over seeds to FILE.pdf/.png")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     args = parser.parse_args(argv)
     planned = default_study()
@@ -581,10 +487,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         summary = cell_summary(pool)
         print("pooled:", ", ".join(f"{k}={v:.2f}" for k, v in summary.items()))
         distribution = seed_distribution(model, planned, range(args.seeds), executor=executor)
+    from study.sim.seeds_report import distribution_markdown, seed_figure
+
     text = distribution_markdown(distribution, effect_table(pool))
     print(text)
     if args.record:
         args.record.write_text(text, encoding="utf-8")
+    if args.figure:
+        seed_figure(distribution, effect_table(pool), args.figure)
     if args.write:
         write_model(args.model, model)
         print(f"written to {args.model}")

@@ -103,11 +103,11 @@ def test_a_null_effect_is_rejected_at_about_alpha() -> None:
 def test_the_simulations_targets_are_the_papers_values_the_analysis_compares_with() -> None:
     """study.sim may not import the analysis, so it keeps its own copy: the same numbers."""
     from analysis import power, published
-    from study.sim import calibrate
+    from study.sim import calibrate, targets
 
-    assert {(m.lower(), e): f for (m, e), f in published.PUBLISHED_F.items()} == calibrate.PAPER_F
-    assert calibrate.TAU_BY_XAI == published.PUBLISHED_TAU_BY_XAI
-    assert calibrate.SIPA_BY_CONDITION == published.PUBLISHED_SIPA
+    assert {(m.lower(), e): f for (m, e), f in published.PUBLISHED_F.items()} == targets.PAPER_F
+    assert targets.TAU_BY_XAI == published.PUBLISHED_TAU_BY_XAI
+    assert targets.SIPA_BY_CONDITION == published.PUBLISHED_SIPA
     assert calibrate.CELLS == power.CELLS
     for name, contrast in power.CONTRASTS.items():
         np.testing.assert_array_equal(calibrate.CONTRASTS[name], contrast)
