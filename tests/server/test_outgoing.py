@@ -16,7 +16,13 @@ import pytest
 
 from study.nav.geometry import Pose
 from study.sansio.codec import Codec, load_schemas
-from study.sansio.messages import MESSAGES, ProtocolViolation, message_type
+from study.sansio.messages import (
+    MESSAGES,
+    ErrorCode,
+    ProtocolViolation,
+    RefusalCode,
+    message_type,
+)
 from study.sansio.outgoing import (
     SERVER_MESSAGES,
     Drive,
@@ -25,6 +31,7 @@ from study.sansio.outgoing import (
     wire_value,
 )
 from study.sansio.schema_checks import server_validator
+from study.sansio.session import PAUSE_CODES
 from tests.server.test_protocol_doc import _with_placeholders_expanded, examples
 
 
@@ -59,6 +66,18 @@ def test_there_is_one_class_per_server_schema_with_the_schemas_fields() -> None:
         # fewer (a field added in a minor version is optional there, for older servers).
         assert set(schema["required"]) <= {"type", *(names - left_off)}, name
         assert not left_off & set(schema["required"]), name
+
+
+def test_the_codes_the_server_sends_are_the_schemas_enums() -> None:
+    """A code added on one side only would be refused by the other's schema check."""
+    schemas = load_schemas()["server"]
+
+    def enum(name: str, key: str) -> list[str]:
+        return list(schemas[name]["properties"][key]["enum"])
+
+    assert enum("error", "code") == [c.value for c in ErrorCode]
+    assert enum("refused", "code") == [c.value for c in RefusalCode]
+    assert enum("paused", "reason_code") == list(PAUSE_CODES)
 
 
 @pytest.mark.parametrize("example", examples(), ids=lambda m: str(m["type"]))
