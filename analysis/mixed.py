@@ -53,7 +53,7 @@ MIXED_MODEL_MAX_TRIALS = 10_000
 """Above this many trials the mixed model is skipped (the note says so): the random-effect
 columns grow with the participants (four each) and each evaluation of the deviance with
 their cube. 200 participants x 48 trials (9,600, 848 columns) took 17 s on the 2-core VM at
-load 11, 24 x 48 took 0.4 s."""
+load 11; 24 x 48 take 0.55 s (benchmarks/bench_robustness.py)."""
 SLOPES = ("XAI", "Lidar", "XAI × Lidar")
 """The participant random slopes of the maximal model, in the order they are dropped from
 the end when a fit does not converge."""
