@@ -169,6 +169,27 @@ def robustness_tables(results: Results) -> list[tuple[str, str, pd.DataFrame]]:
                 ),
             )
         )
+    quality = results.response_quality
+    flagged = quality[quality["longstring_flag"] | quality["irv_flag"]]
+    if len(flagged):
+        found.append(
+            (
+                "straight_lining",
+                "Straight-lined questionnaire blocks (long-string or IRV flag; none excluded)",
+                pd.DataFrame(
+                    {
+                        "participant": flagged["participant"],
+                        "block": flagged["block"].astype(str),
+                        "condition": flagged["condition"],
+                        "long-string": flagged["longstring"].astype(str),
+                        "IRV": flagged["irv"].map(number),
+                        "attention check": flagged["attention_failed"].map(
+                            {True: "failed", False: "passed"}
+                        ),
+                    }
+                ),
+            )
+        )
     sens = results.sensitivity
     if len(sens):
         a, b = results.sensitivity_actions

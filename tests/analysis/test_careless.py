@@ -114,6 +114,7 @@ def test_a_policy_file_sets_the_thresholds(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_flagged_blocks_are_reported_and_nothing_is_excluded(tmp_path: Path) -> None:
+    from analysis.sections import robustness_tables
     from analysis.sentences import results_sentences
     from analysis.synthetic import SyntheticEffects, write_synthetic_study
 
@@ -135,3 +136,11 @@ def test_flagged_blocks_are_reported_and_nothing_is_excluded(tmp_path: Path) -> 
     first = flat.iloc[0]
     assert f"{first['participant']} block {first['block']}: long-string 8, IRV 0.00" in text
     assert "no block is excluded by them" in text
+    printed = {stem: frame for stem, _, frame in robustness_tables(results)}["straight_lining"]
+    assert printed["participant"].tolist() == _flagged_names(quality)
+    assert set(printed.loc[printed["IRV"] == "0.00", "long-string"]) == {"8"}
+    assert set(printed["attention check"]) == {"passed"}  # a mid-scale block passes it
+
+
+def _flagged_names(quality: pd.DataFrame) -> list[str]:
+    return quality.loc[quality["longstring_flag"] | quality["irv_flag"], "participant"].tolist()
