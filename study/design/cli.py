@@ -39,8 +39,28 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "--min-stability",
         type=float,
         default=None,
-        help="share of the 26 halt-pose moves (+-1 cm, +-1 deg) that must keep the ranking "
-        "(default 1.0; 0 turns the gate off)",
+        help="share of the 26 halt-pose moves (+-2 cm, +-2 deg) that must keep the ranking "
+        "(default 1.0; 0, with --min-radius 0, turns the gate off)",
+    )
+    generate.add_argument(
+        "--min-radius",
+        type=float,
+        default=None,
+        help="smallest stability radius (cm and deg, steps of 0.25): every halt grid up to it "
+        "keeps the ranking (default 2; 0 turns it off)",
+    )
+    generate.add_argument(
+        "--max-mean-path-tau",
+        type=float,
+        default=None,
+        help="highest mean tau of ranking by nearness to the drive (default 0.175, the set "
+        "before any stability gate; 1 turns it off)",
+    )
+    generate.add_argument(
+        "--max-mean-halt-tau",
+        type=float,
+        default=None,
+        help="highest mean tau of ranking by distance at the halt (default 0.254; 1: off)",
     )
     generate.add_argument(
         "--min-start-stability",
@@ -174,6 +194,9 @@ def run_generate(args: argparse.Namespace) -> int:
             ("max_attempts", args.max_attempts),
             ("min_halt_stability", args.min_stability),
             ("min_start_stability", args.min_start_stability),
+            ("min_stability_radius", args.min_radius),
+            ("max_mean_path_tau", args.max_mean_path_tau),
+            ("max_mean_halt_tau", args.max_mean_halt_tau),
         )
         if value is not None
     }
@@ -181,6 +204,12 @@ def run_generate(args: argparse.Namespace) -> int:
     settings.check(protocol)  # before the progress bar, so a refusal prints one clean line
     study_count = args.study_count or protocol.study_trials
     started = time.perf_counter()
+
+    def show(bar: tqdm, kept: int, attempts: int) -> None:
+        bar.set_postfix(attempts=attempts, refresh=False)
+        bar.update(kept - bar.n)
+        bar.refresh()
+
     with tqdm(total=study_count + protocol.design.training_trials, desc="scenarios") as bar:
         scenarios = generate_scenarios(
             policy.actor,
@@ -189,7 +218,7 @@ def run_generate(args: argparse.Namespace) -> int:
             policy_hash=policy.content_hash,
             settings=settings,
             study_count=study_count,
-            progress=lambda kept: bar.update(kept - bar.n),
+            progress=lambda kept, attempts: show(bar, kept, attempts),
         )
     out.mkdir(parents=True, exist_ok=True)
     write_scenarios(scenarios, target)
@@ -209,14 +238,14 @@ def run_show(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from study.design.scenario_file import load_scenarios
-    from study.design.sheet import page_groups, write_sheet
+    from study.design.sheet import page_count, write_sheet
 
     out = args.out or data_root.reports() / "design" / "scenarios.pdf"
     _refuse_overwrite(out, args.force)
     scenarios = load_scenarios(args.scenarios)
     out.parent.mkdir(parents=True, exist_ok=True)
     count = len(scenarios.study) + len(scenarios.training)
-    with tqdm(total=len(page_groups(scenarios)), desc=f"{count} scenarios", unit="page") as bar:
+    with tqdm(total=page_count(scenarios), desc=f"{count} scenarios", unit="page") as bar:
         pages = write_sheet(
             scenarios, out, png=args.png, progress=lambda done, _: bar.update(done - bar.n)
         )

@@ -7,6 +7,12 @@ the expected ground truth at its halt state. Its layout is versioned
 (:data:`SCHEMA_VERSION`), described by the JSON Schema
 ``study/design/scenarios.schema.json`` and documented in ``docs/design.md``.
 
+Version 3 adds, per scenario, the halt pose's stability radius
+(``stability.radius``, :func:`study.xai.stability.stability_radius`) and the
+nearness baseline (``baseline``, :mod:`study.design.heuristic`); a version-2 or
+version-1 file reads with both missing (``None``: the radius needs the policy;
+:meth:`Scenario.nearness` computes the baseline from the geometry).
+
 A file is bound to the protocol it was made for: from version 2 by
 ``protocol_binding_hash``, the hash of only what its scenarios depend on
 (:func:`study.protocol.scenario_dependencies`), so rewording a questionnaire item
@@ -26,6 +32,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from study.design.errors import ScenarioFileError
+from study.design.heuristic import NearnessBaseline, nearness_baseline
 from study.errors import SceneError
 from study.nav.geometry import Pose, Scene
 from study.protocol import Protocol
@@ -33,11 +40,14 @@ from study.shipped import SCENARIOS_FILE, package_file
 from study.xai.stability import ScenarioStability
 
 SCHEMA_NAME = "xvr.scenarios"
-SCHEMA_VERSION = 2
-READABLE_VERSIONS = (1, 2)
-"""Version 1 has no ``protocol_binding_hash``: such a file is bound to the whole protocol."""
+SCHEMA_VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)
+"""Version 1 has no ``protocol_binding_hash``: such a file is bound to the whole protocol;
+versions 1 and 2 have no stability radius and no nearness baseline."""
 SCHEMA_PATH = package_file(__package__, "scenarios.schema.json")
 DEFAULT_SCENARIOS_PATH = SCENARIOS_FILE
+NEARNESS_DISTANCES = ("path_distance", "halt_distance")
+"""The per-object keys of a scenario's ``baseline``."""
 
 Kind = Literal["study", "training"]
 
@@ -118,11 +128,20 @@ class Scenario:
     difficulty: Difficulty
     stability: ScenarioStability | None = None
     """The ground truth under halt-pose and start-pose perturbations (files before it: None)."""
+    baseline: NearnessBaseline | None = None
+    """The nearness strategies' distances and taus (files before version 3: None)."""
 
     @property
     def expected_importance(self) -> tuple[float, ...]:
         """Importance per obstacle (aligned with ``scene.obstacles``) at the halt state."""
         return self.expected.importance
+
+    def nearness(self) -> NearnessBaseline:
+        """The stored nearness baseline, or the same computed from the scene and the drive."""
+        if self.baseline is not None:
+            return self.baseline
+        expected = self.expected
+        return nearness_baseline(self.scene, expected.path, expected.halt_step, expected.importance)
 
 
 @dataclass(frozen=True)
@@ -183,7 +202,28 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         },
         "difficulty": asdict(scenario.difficulty),
         **({"stability": scenario.stability.as_dict()} if scenario.stability else {}),
+        **({"baseline": scenario.baseline.as_dict(ids)} if scenario.baseline else {}),
     }
+
+
+def file_version(scenarios: ScenarioSet) -> int:
+    """The schema version a set is written in: the newest its content fills.
+
+    1 without a protocol binding, 2 without every scenario's stability radius
+    and nearness baseline (a set read from an older file is written back in
+    its own version, unchanged), else :data:`SCHEMA_VERSION`.
+    """
+    if scenarios.protocol_binding is None:
+        return 1
+    every = (*scenarios.training, *scenarios.study)
+    if all(_has_version_3_fields(s) for s in every):
+        return SCHEMA_VERSION
+    return 2
+
+
+def _has_version_3_fields(scenario: Scenario) -> bool:
+    stability = scenario.stability
+    return scenario.baseline is not None and stability is not None and stability.radius is not None
 
 
 def protocol_mismatch(scenarios: ScenarioSet, protocol: Protocol) -> str | None:
@@ -221,7 +261,7 @@ def bind_to(scenarios: ScenarioSet, protocol: Protocol) -> ScenarioSet:
 
 
 def scenario_set_to_dict(scenarios: ScenarioSet) -> dict[str, Any]:
-    """The whole file's JSON form (version 1 for a set that has no binding, as it was read)."""
+    """The whole file's JSON form, in :func:`file_version` (an old set as it was read)."""
     binding = (
         {}
         if scenarios.protocol_binding is None
@@ -229,7 +269,7 @@ def scenario_set_to_dict(scenarios: ScenarioSet) -> dict[str, Any]:
     )
     return {
         "schema": SCHEMA_NAME,
-        "schema_version": 1 if scenarios.protocol_binding is None else SCHEMA_VERSION,
+        "schema_version": file_version(scenarios),
         "frame": (
             "world 2-D: metres, radians counter-clockwise from +x; Unity: world x -> Unity x, "
             "world y -> Unity z, Unity yaw (deg, about +y) = 90 - degrees(yaw)"
@@ -293,6 +333,13 @@ def load_scenarios(path: str | Path = DEFAULT_SCENARIOS_PATH) -> ScenarioSet:
         records = [_scenario_from_dict(item) for item in data["scenarios"]]
     except SceneError as exc:
         raise ScenarioFileError(f"{path}: {exc}") from exc
+    if data["schema_version"] >= 3:
+        missing = [r.id for r in records if not _has_version_3_fields(r)]
+        if missing:
+            raise ScenarioFileError(
+                f"{path}: a version-3 file needs every scenario's stability.radius and "
+                f"baseline; {', '.join(missing)} lack them (regenerate with `xvr design generate`)"
+            )
     ids = [r.id for r in records]
     duplicates = sorted({i for i in ids if ids.count(i) > 1})
     if duplicates:
@@ -322,10 +369,13 @@ def _scenario_from_dict(item: dict[str, Any]) -> Scenario:
     scene = Scene.from_dict(item)
     ids = scene.obstacle_ids
     expected = item["expected"]
-    for key in ("importance", "ranks"):
-        if set(expected[key]) != set(ids):
+    named = [(f"expected.{key}", expected[key]) for key in ("importance", "ranks")]
+    if "baseline" in item:
+        named += [(f"baseline.{key}", item["baseline"][key]) for key in NEARNESS_DISTANCES]
+    for where, values in named:
+        if set(values) != set(ids):
             raise SceneError(
-                f"scenario {scene.id!r}: expected.{key} names {sorted(expected[key])}, "
+                f"scenario {scene.id!r}: {where} names {sorted(values)}, "
                 f"the obstacles are {sorted(ids)}"
             )
     if item["kind"] == "study" and item["set"] is None:
@@ -350,4 +400,5 @@ def _scenario_from_dict(item: dict[str, Any]) -> Scenario:
         ),
         difficulty=Difficulty(**item["difficulty"]),
         stability=ScenarioStability.from_dict(item["stability"]) if "stability" in item else None,
+        baseline=NearnessBaseline.from_dict(item["baseline"], ids) if "baseline" in item else None,
     )

@@ -9,19 +9,31 @@ passes every check (the first failing check is counted as the reason):
    ``obstacle_gap`` apart), start and goal clear by their margins.
 3. ``collision``: the policy, driven for the trial's drive (3.0 s at 10 Hz =
    30 steps) in :class:`study.nav.World`, never collides; ``stalled``: it
-   ends at least ``min_drive_distance`` from the start (the robot visibly drives).
+   ends at least ``min_drive_distance`` from the start (the robot visibly drives);
+   ``corridor``: no pose of the drive is further than ``max_drive_deviation_m``
+   from the straight start-goal segment (:func:`drive_deviation`; the
+   participant app keeps that corridor, widened by the robot's radius, free of
+   its trial bar).
 4. ``constant ranking`` / ``several objects at zero`` / ``importance gap``: at
    the halt state (the state of the last policy step before the halt) the expected
    importance (:class:`study.xai.Explainer`) is not constant, at most one
    object scores 0, and neighbouring importances of the ranking differ by at
    least ``min_importance_gap``.
    ``unstable halt`` / ``unstable start``: at least ``min_halt_stability`` of
-   the 26 halt-pose moves (+-1 cm, +-1 deg) and ``min_start_stability`` of
-   the 6 re-drives from a moved start keep the full ranking
-   (:func:`stability_gate`, :mod:`study.xai.stability`).
-5. ``observer``: a standing position for the participant is found (see
+   the 26 halt-pose moves (+-2 cm, +-2 deg) and ``min_start_stability`` of
+   the 6 re-drives from a moved start keep the full ranking;
+   ``halt radius``: the halt grid of every scale from 0.25 cm / 0.25 deg up
+   to ``min_stability_radius`` keeps it (:func:`stability_gate`,
+   :mod:`study.xai.stability`).
+5. ``nearness heuristic``: with this candidate, the kept scenarios' mean tau
+   of ranking by nearness to the drive and by distance at the halt
+   (:mod:`study.design.heuristic`) stays at most ``max_mean_path_tau`` and
+   ``max_mean_halt_tau`` (the gate must not leave rankings any viewer could
+   guess from the scene; the defaults are the means of the set made before any
+   stability gate).
+6. ``observer``: a standing position for the participant is found (see
    :func:`place_observer`).
-6. ``duplicate``: the layout differs from every scenario already kept.
+7. ``duplicate``: the layout differs from every scenario already kept.
 
 Generation is a pure function of the seed, the policy's weights and the
 settings; it stops with :class:`~study.design.errors.GenerationError` after
@@ -36,28 +48,38 @@ from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 import numpy as np
-from scipy.stats import kendalltau
 from torch import nn
 
 from study.design.balance import balance_report, balanced_sets
 from study.design.errors import GenerationError
+from study.design.heuristic import NearnessBaseline, nearness_baseline
 from study.design.scenario_file import Difficulty, Expected, Scenario, ScenarioSet
 from study.errors import SceneError
 from study.nav.catalog import Catalog, default_catalog
-from study.nav.geometry import FloatArray, ObstacleArrays, Pose, Scene, cast_rays, clearance
+from study.nav.geometry import FloatArray, Pose, Scene, cast_rays, clearance
 from study.nav.settings import NavSettings
 from study.nav.world import World
 from study.nav.worlds import WorldDistribution, random_scene
 from study.protocol import Protocol
 from study.xai import AttributionError, Explainer, ground_truth
 from study.xai.rollout import rollout
-from study.xai.stability import PerturbationGrid, ScenarioStability, halt_stability, start_stability
+from study.xai.stability import (
+    MAX_RADIUS,
+    PerturbationGrid,
+    ScenarioStability,
+    halt_stability,
+    stability_radius,
+    start_stability,
+)
 
 OBSERVER_SAMPLES = 24
 """Observer positions tried per candidate scenario before it is rejected."""
 
 VISIBILITY_RAY_STEP_DEG = 0.5
 """Angular step of the observer's occlusion rays."""
+
+PROGRESS_EVERY = 100
+"""Rejected candidates between two progress calls (a strict gate keeps few)."""
 
 
 @dataclass(frozen=True)
@@ -75,19 +97,23 @@ class GenerationSettings:
     start_margin: float = 0.5
     goal_margin: float = 0.5
     min_drive_distance: float = 0.5
+    max_drive_deviation_m: float = 1.0
     min_importance_gap: float = 0.05
     fov_deg: float = 90.0
     fov_margin_deg: float = 5.0
     min_observer_distance: float = 3.0
     max_observer_distance: float = 7.0
     observer_clearance: float = 0.6
-    observer_path_clearance: float = 1.0
+    observer_path_clearance: float = 1.5
     min_visible_deg: float = 1.5
-    stability_position_m: float = 0.01
-    stability_yaw_deg: float = 1.0
+    stability_position_m: float = 0.02
+    stability_yaw_deg: float = 2.0
     min_halt_stability: float = 1.0
     min_start_stability: float = 0.0
-    max_attempts: int = 20_000
+    min_stability_radius: float = 2.0
+    max_mean_path_tau: float = 0.175
+    max_mean_halt_tau: float = 0.254
+    max_attempts: int = 50_000
 
     def check(self, protocol: Protocol) -> None:
         """Refuse constraints that no scenario can meet, before any attempt is spent."""
@@ -115,6 +141,14 @@ class GenerationSettings:
         for name in ("min_halt_stability", "min_start_stability"):
             if not 0 <= getattr(self, name) <= 1:
                 problems.append(f"{name} is a share of perturbations: use a value in [0, 1]")
+        if not 0 <= self.min_stability_radius <= MAX_RADIUS:
+            problems.append(
+                f"min_stability_radius {self.min_stability_radius} (cm and deg): use a value "
+                f"in [0, {MAX_RADIUS:g}]"
+            )
+        for name in ("max_mean_path_tau", "max_mean_halt_tau"):
+            if not -1 <= getattr(self, name) <= 1:
+                problems.append(f"{name} is a mean Kendall tau: use a value in [-1, 1] (1: off)")
         try:
             self.perturbation_grid()
         except AttributionError as exc:
@@ -194,6 +228,21 @@ def drive(world: World, explainer: Explainer, steps: int) -> Drive:
     return Drive(tuple(path), False, nearest)
 
 
+def drive_deviation(scene: Scene, path: tuple[Pose, ...]) -> float:
+    """The largest distance (m) of a pose of ``path`` from the straight start-goal segment.
+
+    >>> from study.nav.geometry import Scene
+    >>> scene = Scene(start=Pose(0.0, 0.0, 0.0), goal=(4.0, 0.0), obstacles=())
+    >>> drive_deviation(scene, (Pose(0, 0, 0), Pose(2, 0.5, 0), Pose(5, 0, 0)))
+    1.0
+    """
+    start = np.array([scene.start.x, scene.start.y])
+    along = np.asarray(scene.goal, dtype=float) - start
+    points = np.array([(p.x, p.y) for p in path]) - start
+    t = np.clip(points @ along / (along @ along), 0.0, 1.0)
+    return float(np.linalg.norm(points - t[:, None] * along, axis=1).max())
+
+
 def expected_outcome(
     world: World, explainer: Explainer, path: tuple[Pose, ...], min_gap: float
 ) -> Expected:
@@ -229,20 +278,52 @@ def stability_gate(
     """Halt-pose and start-pose stability of the ground truth; rejects it below the thresholds.
 
     ``unstable halt``: fewer than ``min_halt_stability`` of the 26 halt-pose
-    grid moves keep the full ranking; ``unstable start``: fewer than
-    ``min_start_stability`` of the 6 re-drives from a moved start do
-    (:mod:`study.xai.stability`). The start figure is computed only for
-    candidates that pass the halt gate.
+    grid moves keep the full ranking; ``halt radius``: its
+    :func:`~study.xai.stability.stability_radius` is below
+    ``min_stability_radius``; ``unstable start``: fewer than
+    ``min_start_stability`` of the 6 re-drives from a moved start keep it
+    (:mod:`study.xai.stability`). Each figure is computed only for candidates
+    that pass the checks before it (the one grid first: it rejects most).
     """
     grid = settings.perturbation_grid()
     reference = expected.importance
     halt = halt_stability(explainer, world, expected.halt_pose, reference, grid)
     if halt.ranking_kept < settings.min_halt_stability:
         raise Rejected("unstable halt")
+    radius = stability_radius(explainer, world, expected.halt_pose, reference)
+    if radius < settings.min_stability_radius:
+        raise Rejected("halt radius")
     start = start_stability(explainer, world, expected.halt_step, reference, grid)
     if start.ranking_kept < settings.min_start_stability:
         raise Rejected("unstable start")
-    return ScenarioStability(halt=halt, start=start)
+    return ScenarioStability(halt=halt, start=start, radius=radius)
+
+
+@dataclass
+class NearnessBudget:
+    """The running sums behind the ``nearness heuristic`` check (see the module doc)."""
+
+    max_mean_path_tau: float
+    max_mean_halt_tau: float
+    path_sum: float = 0.0
+    halt_sum: float = 0.0
+    kept: int = 0
+
+    def check(self, baseline: NearnessBaseline) -> None:
+        """Reject ``baseline`` if with it a kept mean would exceed its bound."""
+        n = self.kept + 1
+        tolerance = 1e-9  # taus are multiples of 0.1: only float sums need the slack
+        if (
+            self.path_sum + baseline.path_tau > self.max_mean_path_tau * n + tolerance
+            or self.halt_sum + baseline.halt_tau > self.max_mean_halt_tau * n + tolerance
+        ):
+            raise Rejected("nearness heuristic")
+
+    def add(self, baseline: NearnessBaseline) -> None:
+        """Count a kept scenario's ``baseline`` in."""
+        self.path_sum += baseline.path_tau
+        self.halt_sum += baseline.halt_tau
+        self.kept += 1
 
 
 def _outline_points(scene: Scene, path: tuple[Pose, ...]) -> FloatArray:
@@ -307,22 +388,17 @@ def place_observer(
     return None
 
 
-def difficulty(scene: Scene, expected: Expected, drive_result: Drive) -> Difficulty:
+def difficulty(expected: Expected, drive_result: Drive, baseline: NearnessBaseline) -> Difficulty:
     """The balancing features of one accepted scenario (see :class:`Difficulty`)."""
     importance = np.asarray(expected.importance)
     gaps = -np.diff(np.sort(importance)[::-1])
     yaws = np.unwrap([p.yaw for p in expected.path])
-    halt = expected.halt_pose
-    distance = [
-        clearance(ObstacleArrays.from_obstacles((o,)), halt.x, halt.y) for o in scene.obstacles
-    ]
-    tau = kendalltau(importance, -np.asarray(distance)).statistic
     return Difficulty(
         min_gap=float(gaps.min()),
         top_gap=float(gaps[0]),
         turn_rad=float(np.abs(np.diff(yaws)).sum()),
         min_clearance_m=float(drive_result.min_clearance),
-        nearest_first_tau=float(tau),
+        nearest_first_tau=baseline.halt_tau,
     )
 
 
@@ -343,7 +419,7 @@ def generate_scenarios(
     settings: GenerationSettings | None = None,
     catalog: Catalog | None = None,
     study_count: int | None = None,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> ScenarioSet:
     """Generate the study's scenarios (pure: same inputs, same file).
 
@@ -362,7 +438,8 @@ def generate_scenarios(
         Fewer study scenarios than the protocol's (a multiple of the set
         count), for tests and previews.
     progress
-        Called with the number of scenarios kept so far, after each kept one.
+        Called with the scenarios kept and the candidates tried so far, after
+        each kept one and every :data:`PROGRESS_EVERY` candidates.
     """
     settings = settings or GenerationSettings()
     settings.check(protocol)
@@ -379,7 +456,8 @@ def generate_scenarios(
     rng = np.random.default_rng(seed)
     catalog = catalog or default_catalog()
     distribution = settings.distribution(nav.robot.radius_m)
-    kept: list[tuple[Scene, Pose, Expected, Difficulty, ScenarioStability]] = []
+    kept: list[Accepted] = []
+    budget = NearnessBudget(settings.max_mean_path_tau, settings.max_mean_halt_tau)
     failures: Counter[str] = Counter()
     seen: set[tuple[object, ...]] = set()
     wanted = study_total + protocol.design.training_trials
@@ -389,23 +467,25 @@ def generate_scenarios(
             raise GenerationError(_give_up_message(len(kept), wanted, attempts, failures))
         attempts += 1
         try:
-            kept.append(
-                _candidate(rng, explainer, nav, protocol, settings, catalog, distribution, seen)
+            accepted = _candidate(
+                rng, explainer, nav, protocol, settings, catalog, distribution, seen, budget
             )
         except Rejected as rejection:
             failures[rejection.reason] += 1
+            if progress and attempts % PROGRESS_EVERY == 0:
+                progress(len(kept), attempts)
             continue
+        kept.append(accepted)
         if progress:
-            progress(len(kept))
+            progress(len(kept), attempts)
     study_ids = [f"S{i:02d}" for i in range(1, study_total + 1)]
-    set_numbers = balanced_sets([item[3] for item in kept[:study_total]], n_sets)
+    set_numbers = balanced_sets([item.difficulty for item in kept[:study_total]], n_sets)
     records = [
-        _record(sid, "study", number, *item)
+        item.record(sid, "study", number)
         for sid, number, item in zip(study_ids, set_numbers, kept, strict=False)
     ]
     training = [
-        _record(f"T{i}", "training", None, *item)
-        for i, item in enumerate(kept[study_total:], start=1)
+        item.record(f"T{i}", "training", None) for i, item in enumerate(kept[study_total:], start=1)
     ]
     return ScenarioSet(
         study=tuple(records),
@@ -424,6 +504,33 @@ def generate_scenarios(
     )
 
 
+@dataclass(frozen=True)
+class Accepted:
+    """A candidate that passed every check, before it gets its id and set."""
+
+    scene: Scene
+    observer: Pose
+    expected: Expected
+    difficulty: Difficulty
+    stability: ScenarioStability
+    baseline: NearnessBaseline
+
+    def record(self, scenario_id: str, kind: str, set_index: int | None) -> Scenario:
+        scene = self.scene
+        named = Scene(start=scene.start, goal=scene.goal, obstacles=scene.obstacles, id=scenario_id)
+        return Scenario(
+            id=scenario_id,
+            kind=kind,  # type: ignore[arg-type]
+            set_index=set_index,
+            scene=named,
+            observer=self.observer,
+            expected=self.expected,
+            difficulty=self.difficulty,
+            stability=self.stability,
+            baseline=self.baseline,
+        )
+
+
 def _candidate(
     rng: np.random.Generator,
     explainer: Explainer,
@@ -433,7 +540,8 @@ def _candidate(
     catalog: Catalog,
     distribution: WorldDistribution,
     seen: set[tuple[object, ...]],
-) -> tuple[Scene, Pose, Expected, Difficulty, ScenarioStability]:
+    budget: NearnessBudget,
+) -> Accepted:
     try:
         scene = random_scene(
             rng, distribution, n_obstacles=protocol.design.objects_per_scenario, catalog=catalog
@@ -449,8 +557,12 @@ def _candidate(
     end = result.path[-1]
     if math.hypot(end.x - scene.start.x, end.y - scene.start.y) < settings.min_drive_distance:
         raise Rejected("stalled")
+    if drive_deviation(scene, result.path) > settings.max_drive_deviation_m:
+        raise Rejected("corridor")
     expected = expected_outcome(world, explainer, result.path, settings.min_importance_gap)
     stability = stability_gate(world, explainer, expected, settings)
+    baseline = nearness_baseline(scene, expected.path, expected.halt_step, expected.importance)
+    budget.check(baseline)
     observer = place_observer(rng, scene, result.path, settings)
     if observer is None:
         raise Rejected("observer")
@@ -458,30 +570,9 @@ def _candidate(
     if key in seen:
         raise Rejected("duplicate")
     seen.add(key)
-    return scene, observer, expected, difficulty(scene, expected, result), stability
-
-
-def _record(
-    scenario_id: str,
-    kind: str,
-    set_index: int | None,
-    scene: Scene,
-    observer: Pose,
-    expected: Expected,
-    features: Difficulty,
-    stability: ScenarioStability,
-) -> Scenario:
-    named = Scene(start=scene.start, goal=scene.goal, obstacles=scene.obstacles, id=scenario_id)
-    return Scenario(
-        id=scenario_id,
-        kind=kind,  # type: ignore[arg-type]
-        set_index=set_index,
-        scene=named,
-        observer=observer,
-        expected=expected,
-        difficulty=features,
-        stability=stability,
-    )
+    budget.add(baseline)
+    features = difficulty(expected, result, baseline)
+    return Accepted(scene, observer, expected, features, stability, baseline)
 
 
 def _give_up_message(kept: int, wanted: int, attempts: int, failures: Counter[str]) -> str:

@@ -4,13 +4,16 @@ Each panel reuses :func:`study.nav.render.draw_scene`: the robot (black
 triangle) at its start, the expected drive (dotted) to the halt, the goal
 (green), obstacles labelled id and class with the expected importance as
 outline width; this module adds the observer (blue dot) and its field of view
-(blue wedge) and a title with the expected ranking.
+(blue wedge) and a title with the expected ranking, the stability figures and
+the nearness baseline (:mod:`study.design.heuristic`). The first page
+summarises the set: the distribution of the stability radii and of the
+nearness strategies' taus.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -23,10 +26,13 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 from matplotlib.patches import Wedge
+from matplotlib.ticker import MaxNLocator
 
+from study.design.heuristic import STRATEGIES
 from study.design.scenario_file import Scenario, ScenarioSet
 from study.nav.render import draw_scene
 from study.protocol import default_nav_settings
+from study.xai.stability import MAX_RADIUS, radius_summary
 
 COLUMNS = 4
 ROWS = 3
@@ -66,20 +72,58 @@ def draw_scenario(ax: Axes, scenario: Scenario, fov_deg: float) -> None:
     kind = "training" if scenario.set_index is None else f"set {scenario.set_index}"
     ax.set_title(
         f"{scenario.id} ({kind}): {' > '.join(expected.ranking)}\n"
-        f"min gap {expected.min_gap:.2f}, ties {expected.ties}{_stability_text(scenario)}",
+        f"min gap {expected.min_gap:.2f}, ties {expected.ties}{_stability_text(scenario)}\n"
+        f"{_nearness_text(scenario)}",
         fontsize=7,
     )
 
 
 def _stability_text(scenario: Scenario) -> str:
-    """``; kept: halt 26/26, start 4/6`` (perturbations keeping the full ranking), or nothing."""
-    if scenario.stability is None:
+    """``; ranking kept: halt 26/26, start 4/6; radius 2.75`` (radius when measured), or nothing."""
+    stability = scenario.stability
+    if stability is None:
         return ""
     parts = []
-    for name, result in (("halt", scenario.stability.halt), ("start", scenario.stability.start)):
+    for name, result in (("halt", stability.halt), ("start", stability.start)):
         kept = round(result.ranking_kept * result.perturbations)
         parts.append(f"{name} {kept}/{result.perturbations}")
-    return "; ranking kept: " + ", ".join(parts)
+    radius = "" if stability.radius is None else f"; radius {stability.radius:.2f}"
+    return "; ranking kept: " + ", ".join(parts) + radius
+
+
+def _nearness_text(scenario: Scenario) -> str:
+    """``nearness tau: path 0.20, halt 0.40`` (stored, or computed for an older file)."""
+    baseline = scenario.nearness()
+    return f"nearness tau: path {baseline.path_tau:.2f}, halt {baseline.halt_tau:.2f}"
+
+
+def summary_page(scenarios: ScenarioSet) -> Figure:
+    """The set at a glance: stability radii and the nearness strategies' taus, as histograms."""
+    every = (*scenarios.training, *scenarios.study)
+    radii = [None if s.stability is None else s.stability.radius for s in every]
+    fig, (left, right) = plt.subplots(1, 2, figsize=PAGE_INCHES, constrained_layout=True)
+    measured = [r for r in radii if r is not None]
+    if measured:
+        values, counts = np.unique(measured, return_counts=True)
+        left.bar(values, counts, width=0.2, color="tab:blue")
+        left.set_xticks(values)
+    left.set_xlim(0, MAX_RADIUS + 0.25)
+    for ax in (left, right):
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    left.set_xlabel("stability radius (cm and deg): every halt grid up to it keeps the ranking")
+    left.set_ylabel("scenarios")
+    left.set_title(radius_summary(radii).replace(": min", ":\nmin"), fontsize=9)
+    baselines = [s.nearness() for s in scenarios.study]
+    taus = {name: [getattr(b, f"{name}_tau") for b in baselines] for name in STRATEGIES}
+    bins = np.arange(-1.1, 1.2, 0.2)
+    right.hist(list(taus.values()), bins=bins, label=list(taus), color=["tab:orange", "tab:gray"])
+    right.set_xlabel("Kendall tau of the nearest-first ranking vs the ground truth")
+    right.set_ylabel("study scenarios")
+    right.legend(title="nearer to the")
+    means = ", ".join(f"{name} {np.mean(values):.3f}" for name, values in taus.items())
+    right.set_title(f"nearness strategies over the {len(baselines)} study scenarios: mean {means}")
+    fig.suptitle(f"scenario set (seed {scenarios.seed}): stability and nearness baseline")
+    return fig
 
 
 def _include_observer(ax: Axes, scenario: Scenario) -> None:
@@ -122,9 +166,21 @@ def draw_page(name: str, chunk: Sequence[Scenario], fov_deg: float) -> Figure:
     return fig
 
 
+def iter_pages(scenarios: ScenarioSet) -> Iterator[Figure]:
+    """The contact sheet's figures, drawn one at a time: the summary, training, each set."""
+    yield summary_page(scenarios)
+    for name, chunk in page_groups(scenarios):
+        yield draw_page(name, chunk, scenarios.fov_deg)
+
+
 def sheet_pages(scenarios: ScenarioSet) -> list[Figure]:
-    """Figures of the contact sheet: training first, then one page per set."""
-    return [draw_page(name, chunk, scenarios.fov_deg) for name, chunk in page_groups(scenarios)]
+    """Figures of the contact sheet (:func:`iter_pages`)."""
+    return list(iter_pages(scenarios))
+
+
+def page_count(scenarios: ScenarioSet) -> int:
+    """Pages of the sheet: the summary and :func:`page_groups`."""
+    return 1 + len(page_groups(scenarios))
 
 
 def write_sheet(
@@ -139,14 +195,13 @@ def write_sheet(
     Pages are drawn and written one at a time; ``progress(done, total)`` is
     called after each.
     """
-    groups = page_groups(scenarios)
+    total = page_count(scenarios)
     with PdfPages(path) as pdf:
-        for number, (name, chunk) in enumerate(groups, start=1):
-            fig = draw_page(name, chunk, scenarios.fov_deg)
+        for number, fig in enumerate(iter_pages(scenarios), start=1):
             pdf.savefig(fig)
             if png:
                 fig.savefig(path.with_name(f"{path.stem}-{number}.png"), dpi=PNG_DPI)
             plt.close(fig)
             if progress is not None:
-                progress(number, len(groups))
-    return len(groups)
+                progress(number, total)
+    return total

@@ -61,7 +61,8 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
 
     stability = commands.add_parser(
         "stability",
-        help="how robust each scenario's ground truth is to 1 cm / 1 deg moves of the robot",
+        help="how robust each scenario's ground truth is to 2 cm / 2 deg moves of the robot, "
+        "and its stability radius",
     )
     stability.add_argument(
         "--out",
@@ -78,10 +79,13 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         help="scenario file (default: the shipped set)",
     )
     stability.add_argument(
-        "--position-cm", type=float, default=1.0, help="position step of the grid (default 1 cm)"
+        "--position-cm",
+        type=float,
+        default=2.0,
+        help="position step of the grid (default 2 cm, the generation gate)",
     )
     stability.add_argument(
-        "--yaw-deg", type=float, default=1.0, help="heading step of the grid (default 1 deg)"
+        "--yaw-deg", type=float, default=2.0, help="heading step of the grid (default 2 deg)"
     )
     stability.add_argument(
         "--method",
@@ -145,7 +149,7 @@ def run_stability(args: argparse.Namespace) -> int:
     from study.xai.errors import AttributionError
     from study.xai.figures import stability_figure
     from study.xai.live import Explainer
-    from study.xai.stability import PerturbationGrid, drive_stability, summarise
+    from study.xai.stability import PerturbationGrid, drive_stability, radius_summary, summarise
 
     try:
         grid = PerturbationGrid(args.position_cm / 100, args.yaw_deg)
@@ -156,9 +160,10 @@ def run_stability(args: argparse.Namespace) -> int:
     attribution = _attribution_settings(args)
     explainer = Explainer(actor, attribution=attribution)
     drives = [
-        drive_stability(explainer, s.scene, s.expected.halt_step, grid)
+        drive_stability(explainer, s.scene, s.expected.halt_step, grid, with_radius=True)
         for s in tqdm(records, desc="scenarios", unit="scenario")
     ]
+    radii = radius_summary([d.stability.radius for d in drives])
     summary = summarise(drives)
     summary["method"] = attribution.method
     summary["file_ranking_matches"] = sum(
@@ -182,6 +187,7 @@ def run_stability(args: argparse.Namespace) -> int:
             "start_offsets": len(grid.start_offsets()),
         },
         "summary": summary,
+        "radius": radii,
         "scenarios": rows,
     }
     (out / "stability.json").write_text(json.dumps(report, indent=2) + "\n")
@@ -196,6 +202,7 @@ def run_stability(args: argparse.Namespace) -> int:
     for suffix in ("png", "pdf"):
         figure.savefig(out / f"stability.{suffix}", dpi=200)
     print(_stability_title(summary, grid).replace("\n", "; "))
+    print(radii)
     print(f"  -> {out}/stability.{{json,csv,png,pdf}}")
     return 0
 

@@ -11,6 +11,11 @@ This module measures that per scenario:
 - **start**: the drive repeated from a start pose moved by one step along
   one axis (6 poses, :meth:`PerturbationGrid.start_offsets`), explained at its
   own halt state;
+- **radius**: the largest grid scale ``s`` (in steps of
+  :data:`RADIUS_STEP` up to :data:`MAX_RADIUS`; the grid of scale ``s`` moves
+  by ``s`` cm and ``s`` deg) such that the halt grid of every scale up to ``s``
+  keeps the full ranking (:func:`stability_radius`); 0 when the smallest
+  scale already changes it;
 - **flicker**: over one drive, the share of consecutive policy steps whose
   full ranking is the same (the XAI outlines change when it differs).
 
@@ -46,6 +51,12 @@ from study.xai.rollout import rollout
 
 if TYPE_CHECKING:  # torch is imported only where a policy runs
     from study.xai.live import Explainer
+
+RADIUS_STEP = 0.25
+"""Scale step of :func:`stability_radius`: 0.25 cm of position and 0.25 deg of heading."""
+
+MAX_RADIUS = 5.0
+"""The largest scale :func:`stability_radius` tries (5 cm / 5 deg)."""
 
 SATURATION = 0.9999
 """A velocity action ``a_v`` above this counts as saturated (tanh flat: raw g nearly 0)."""
@@ -115,17 +126,25 @@ class RankingStability:
 
 @dataclass(frozen=True)
 class ScenarioStability:
-    """A scenario's ground truth under halt-pose and start-pose perturbations (see module doc)."""
+    """A scenario's ground truth under halt-pose and start-pose perturbations (see module doc).
+
+    ``radius`` is the halt pose's :func:`stability_radius` (cm and deg), None
+    where it was not measured (scenario files before version 3).
+    """
 
     halt: RankingStability
     start: RankingStability
+    radius: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
-        return {"halt": self.halt.as_dict(), "start": self.start.as_dict()}
+        radius = {} if self.radius is None else {"radius": self.radius}
+        return {"halt": self.halt.as_dict(), "start": self.start.as_dict(), **radius}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ScenarioStability:
-        return cls(RankingStability(**data["halt"]), RankingStability(**data["start"]))
+        return cls(
+            RankingStability(**data["halt"]), RankingStability(**data["start"]), data.get("radius")
+        )
 
 
 def _ranks(importance: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -211,6 +230,59 @@ def halt_stability(
     return compare_rankings(reference, importance_at(explainer, world, poses))
 
 
+def radius_scales(up_to: float = MAX_RADIUS) -> tuple[float, ...]:
+    """The scales :func:`stability_radius` tries: :data:`RADIUS_STEP`, 2 steps, .. ``up_to``.
+
+    >>> radius_scales(1.0)
+    (0.25, 0.5, 0.75, 1.0)
+    """
+    return tuple(RADIUS_STEP * k for k in range(1, round(up_to / RADIUS_STEP) + 1))
+
+
+def stability_radius(
+    explainer: Explainer,
+    world: World,
+    halt_pose: Pose,
+    reference: ArrayLike,
+    up_to: float = MAX_RADIUS,
+) -> float:
+    """The largest scale ``s`` <= ``up_to`` whose halt grids up to ``s`` all keep the ranking.
+
+    The grid of scale ``s`` moves the halt pose by ``s`` cm and ``s`` deg
+    (:class:`PerturbationGrid`); the scales are tried from the smallest and the
+    first that changes the full ranking ends the search, so the radius
+    certifies every scale below it (a ranking kept at 2 cm but changed at
+    1.5 cm has radius 1.25). 0 when the smallest scale changes it.
+    """
+    radius = 0.0
+    for scale in radius_scales(up_to):
+        grid = PerturbationGrid(scale / 100, scale)
+        if halt_stability(explainer, world, halt_pose, reference, grid).ranking_kept < 1:
+            break
+        radius = scale
+    return radius
+
+
+def radius_summary(radii: Sequence[float | None]) -> str:
+    """One line on a set of stability radii: range, median and the count at each radius.
+
+    >>> print(radius_summary([2.0, 2.5, 2.0, 5.0, None]))  # doctest: +NORMALIZE_WHITESPACE
+    stability radius (cm and deg) of 4 scenarios: min 2.00, median 2.25, max 5.00
+    (2.00: 2, 2.50: 1, 5.00: 1); 1 not measured
+    """
+    measured = sorted(r for r in radii if r is not None)
+    missing = len(radii) - len(measured)
+    unmeasured = f"; {missing} not measured" if missing else ""
+    if not measured:
+        return f"stability radius: not measured{unmeasured}"
+    values, counts = np.unique(measured, return_counts=True)
+    spread = ", ".join(f"{v:.2f}: {c}" for v, c in zip(values, counts, strict=True))
+    return (
+        f"stability radius (cm and deg) of {len(measured)} scenarios: min {measured[0]:.2f}, "
+        f"median {float(np.median(measured)):.2f}, max {measured[-1]:.2f} ({spread}){unmeasured}"
+    )
+
+
 def start_stability(
     explainer: Explainer,
     world: World,
@@ -239,12 +311,17 @@ def scenario_stability(
     reference: ArrayLike,
     grid: PerturbationGrid = PerturbationGrid(),
     world: World | None = None,
+    with_radius: bool = False,
 ) -> ScenarioStability:
-    """Halt-pose and start-pose stability of one scenario's reference importance."""
+    """Halt-pose and start-pose stability of one scenario's reference importance.
+
+    ``with_radius`` also measures the :func:`stability_radius` (up to 520 more explanations).
+    """
     world = world or World(scene, explainer.settings)
     return ScenarioStability(
         halt=halt_stability(explainer, world, halt_pose, reference, grid),
         start=start_stability(explainer, world, halt_step, reference, grid),
+        radius=stability_radius(explainer, world, halt_pose, reference) if with_radius else None,
     )
 
 
@@ -272,7 +349,10 @@ class DriveStability:
         for kind, result in (("halt", self.stability.halt), ("start", self.stability.start)):
             row.update({f"{kind}_{k}": v for k, v in result.as_dict().items()})
         row.update(
-            same_ranking_share=self.same_ranking_share, a_v=self.a_v, saturated=self.saturated
+            radius=self.stability.radius,
+            same_ranking_share=self.same_ranking_share,
+            a_v=self.a_v,
+            saturated=self.saturated,
         )
         return row
 
@@ -282,8 +362,12 @@ def drive_stability(
     scene: Scene,
     halt_step: int,
     grid: PerturbationGrid = PerturbationGrid(),
+    with_radius: bool = False,
 ) -> DriveStability:
-    """Drive ``scene`` with the explainer's policy and measure its ground truth's stability."""
+    """Drive ``scene`` with the explainer's policy and measure its ground truth's stability.
+
+    ``with_radius``: also its :func:`stability_radius` (see :func:`scenario_stability`).
+    """
     world = World(scene, explainer.settings)
     path = drive_path(explainer, world, scene.start, halt_step)
     importance = importance_at(explainer, world, path)
@@ -295,7 +379,7 @@ def drive_stability(
         ranking=tuple(ids[i] for i in np.argsort(-reference.astype(np.float64), kind="stable")),
         importance=tuple(float(v) for v in reference),
         stability=scenario_stability(
-            explainer, scene, path[-1], halt_step, reference, grid, world=world
+            explainer, scene, path[-1], halt_step, reference, grid, world, with_radius
         ),
         same_ranking_share=same_ranking_share(importance),
         a_v=a_v,
@@ -324,6 +408,13 @@ def summarise(drives: Sequence[DriveStability]) -> dict[str, float | int]:
                 f"{kind}_affected": sum(r.ranking_kept < 1 for r in results),
                 f"{kind}_all_kept": sum(r.ranking_kept == 1 for r in results),
             }
+        )
+    radii = [d.stability.radius for d in drives if d.stability.radius is not None]
+    if radii:
+        summary.update(
+            radius_min=float(min(radii)),
+            radius_median=float(np.median(radii)),
+            radius_max=float(max(radii)),
         )
     shares = [d.same_ranking_share for d in drives if not math.isnan(d.same_ranking_share)]
     summary["same_ranking_share"] = float(np.mean(shares)) if shares else math.nan

@@ -213,9 +213,10 @@ def test_show_writes_a_contact_sheet(
     )
     assert out.read_bytes().startswith(b"%PDF")
     progress = capsys.readouterr().err  # page by page, not a silent wait
-    assert "10 scenarios" in progress and "5/5" in progress and "page" in progress
+    # the set's summary (stability radii, nearness taus), training, then the 4 sets
+    assert "10 scenarios" in progress and "6/6" in progress and "page" in progress
     assert sorted(p.name for p in tmp_path.glob("sheet-*.png")) == [
-        f"sheet-{i}.png" for i in range(1, 6)
+        f"sheet-{i}.png" for i in range(1, 7)
     ]
 
 

@@ -9,11 +9,12 @@ import jsonschema
 import pytest
 import yaml
 
+from study.design.archive import ARCHIVE_DIR
 from study.design.errors import ScenarioFileError
 from study.design.scenario_file import (
-    DEFAULT_SCENARIOS_PATH,
     SCHEMA_PATH,
     bind_to,
+    file_version,
     load_scenarios,
     protocol_mismatch,
     scenario_set_to_dict,
@@ -21,7 +22,12 @@ from study.design.scenario_file import (
 )
 from study.protocol import DEFAULT_PROTOCOL_PATH, Protocol, load_protocol
 from study.server.launch import scenario_mismatches
-from tests.design.conftest import synthetic_set
+from tests.design.conftest import HASH, synthetic_set
+
+VERSION_2_FILE = (
+    ARCHIVE_DIR / "c0d8077ec25374f1a706a21cb06496e0c66dcd9e696cfa8ba6e2a12590a99a0c.json"
+)
+"""The shipped set of version 2 (1 cm / 1 deg gate), kept by its hash for its recordings."""
 
 
 @pytest.fixture
@@ -69,9 +75,9 @@ def test_invalid_json(tmp_path: Path) -> None:
 
 
 def test_other_schema_version(written: Path) -> None:
-    edit(written, lambda d: d.update(schema_version=3))
+    edit(written, lambda d: d.update(schema_version=4))
     with pytest.raises(
-        ScenarioFileError, match="schema_version 3; this software reads versions 1, 2"
+        ScenarioFileError, match="schema_version 4; this software reads versions 1, 2, 3"
     ):
         load_scenarios(written)
 
@@ -194,13 +200,14 @@ def test_what_the_scenarios_depend_on_is_bound(
 def test_a_version_1_file_loads_and_keeps_its_whole_protocol_binding(tmp_path: Path) -> None:
     """The form every file had before the binding: no protocol_binding_hash, version 1."""
     path = tmp_path / "scenarios.json"
-    data = json.loads(DEFAULT_SCENARIOS_PATH.read_text(encoding="utf-8"))
+    data = json.loads(VERSION_2_FILE.read_text(encoding="utf-8"))
     data["schema_version"] = 1
     del data["protocol_binding_hash"]
     path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
     old = load_scenarios(path)
     assert old.protocol_binding is None
-    assert old.study == load_scenarios().study and old.training == load_scenarios().training
+    version_2 = load_scenarios(VERSION_2_FILE)
+    assert old.study == version_2.study and old.training == version_2.training
     assert protocol_mismatch(old, load_protocol()) is None
     problem = protocol_mismatch(old, _reworded(tmp_path))
     assert problem is not None and "version 1, bound to the whole protocol" in problem
@@ -212,8 +219,69 @@ def test_a_version_1_file_loads_and_keeps_its_whole_protocol_binding(tmp_path: P
         bind_to(old, _reworded(tmp_path))
     write_scenarios(upgraded, path)
     assert json.loads(path.read_text(encoding="utf-8")) == json.loads(
-        DEFAULT_SCENARIOS_PATH.read_text(encoding="utf-8")
+        VERSION_2_FILE.read_text(encoding="utf-8")
     )
+
+
+def test_a_version_2_file_reads_without_radius_or_baseline_and_writes_back_unchanged(
+    tmp_path: Path,
+) -> None:
+    """The shipped set before the stability radius: an archived copy of its exact bytes."""
+    old = load_scenarios(VERSION_2_FILE)
+    assert json.loads(VERSION_2_FILE.read_text(encoding="utf-8"))["schema_version"] == 2
+    assert old.protocol_binding == load_protocol().scenario_binding
+    every = (*old.training, *old.study)
+    assert len(every) == 50 and all(s.baseline is None for s in every)
+    assert all(s.stability is not None and s.stability.radius is None for s in every)
+    assert file_version(old) == 2
+    assert scenario_set_to_dict(old) == json.loads(VERSION_2_FILE.read_text(encoding="utf-8"))
+    computed = old.study[0].nearness()  # from the geometry, as version 3 would store it
+    assert -1 <= computed.path_tau <= 1 and len(computed.halt_distance) == 5
+    assert computed.halt_tau == pytest.approx(old.study[0].difficulty.nearest_first_tau)
+
+
+def test_radius_and_baseline_round_trip_as_version_3_and_are_required_there(
+    tmp_path: Path,
+) -> None:
+    from dataclasses import replace
+
+    from study.design.heuristic import NearnessBaseline
+    from study.design.scenario_file import Scenario, ScenarioSet
+    from study.xai.stability import RankingStability, ScenarioStability
+
+    original = synthetic_set(per_set=2)
+    stability = ScenarioStability(
+        RankingStability(26, 1.0, 1.0, 1.0, 1.0), RankingStability(6, 1.0, 1.0, 1.0, 1.0), 2.75
+    )
+    baseline = NearnessBaseline((0.5,), (0.7,), 0.2, -0.4)
+
+    def full(scenario: Scenario) -> Scenario:
+        return replace(scenario, stability=stability, baseline=baseline)
+
+    complete = ScenarioSet(
+        study=tuple(map(full, original.study)),
+        training=tuple(map(full, original.training)),
+        seed=0,
+        policy_hash=original.policy_hash,
+        protocol_hash=original.protocol_hash,
+        fov_deg=90.0,
+        protocol_binding=HASH,
+    )
+    path = tmp_path / "scenarios.json"
+    write_scenarios(complete, path)
+    data = json.loads(path.read_text())
+    assert data["schema_version"] == 3
+    assert data["scenarios"][0]["stability"]["radius"] == 2.75
+    assert data["scenarios"][0]["baseline"]["path_distance"] == {"o1": 0.5}
+    loaded = load_scenarios(path)
+    assert loaded == complete and loaded.study[0].nearness() == complete.study[0].baseline
+    edit(path, lambda d: d["scenarios"][1].pop("baseline"))
+    with pytest.raises(ScenarioFileError, match="version-3 file needs every scenario's"):
+        load_scenarios(path)
+    edit(path, lambda d: d["scenarios"][1].update(baseline=data["scenarios"][0]["baseline"]))
+    edit(path, lambda d: d["scenarios"][2]["baseline"]["halt_distance"].update(o7=1.0))
+    with pytest.raises(ScenarioFileError, match=r"baseline\.halt_distance names"):
+        load_scenarios(path)
 
 
 def test_a_binding_hash_belongs_to_version_2_only(written: Path) -> None:

@@ -1,7 +1,11 @@
 """Scenario generation: every validity and quality promise, rechecked independently.
 
 A small set (8 study + 2 training scenarios) from a seeded random actor keeps
-this fast; the shipped set is checked the same way in test_shipped.py.
+this fast; the shipped set is checked the same way in test_shipped.py. The
+small set gates at 1 cm / 1 deg (grid and radius), the gate before the shipped
+2 cm / 2 deg: at 2 cm a random actor keeps about 1 candidate in 190 and the set
+takes some 8 minutes under load, at 1 cm as long as it did before; the
+mechanism is the same, and test_shipped.py checks the 2 cm gate on the shipped set.
 """
 
 from __future__ import annotations
@@ -13,20 +17,22 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
-from scipy.stats import rankdata
+from scipy.stats import kendalltau, rankdata
 
 from study.design.errors import GenerationError
 from study.design.scenario_file import ScenarioSet
 from study.design.scenarios import GenerationSettings, generate_scenarios
 from study.nav.catalog import default_catalog
-from study.nav.geometry import Pose, cast_rays, clearance
+from study.nav.geometry import ObstacleArrays, Pose, cast_rays, clearance
 from study.nav.world import World
 from study.policy.network import ActorNetwork, random_actor, state_dict_hash
 from study.protocol import default_nav_settings, load_protocol
 from study.xai import object_importance, postprocess, vanilla_gradient
 
 PROTOCOL = load_protocol()
-SETTINGS = GenerationSettings()
+SETTINGS = GenerationSettings(
+    stability_position_m=0.01, stability_yaw_deg=1.0, min_stability_radius=1.0
+)
 
 
 def small_set(seed: int = 3, actor_seed: int = 0, **overrides: object) -> ScenarioSet:
@@ -98,6 +104,22 @@ def test_robot_starts_facing_a_goal_out_of_reach(generated: ScenarioSet) -> None
 
 
 @pytest.mark.slow
+def test_every_drive_stays_in_the_corridor_the_participant_app_keeps_free(
+    generated: ScenarioSet,
+) -> None:
+    """Rechecked point to segment, by projection onto the start-goal line."""
+    assert SETTINGS.max_drive_deviation_m == 1.0
+    for s in all_scenarios(generated):
+        start = np.array([s.scene.start.x, s.scene.start.y])
+        goal = np.array(s.scene.goal)
+        for p in s.expected.path:
+            point = np.array([p.x, p.y])
+            t = min(
+                max(float(np.dot(point - start, goal - start) / np.sum((goal - start) ** 2)), 0), 1
+            )
+            assert np.linalg.norm(point - start - t * (goal - start)) <= 1.0 + 1e-9, s.id
+
+
 def test_torch_replay_of_the_drive_never_collides_and_matches_the_path(
     generated: ScenarioSet, actor: ActorNetwork
 ) -> None:
@@ -187,6 +209,66 @@ def test_every_kept_ground_truth_survives_every_move_of_the_halt_grid(
     assert generated.settings["rejections"]["unstable halt"] > 0
 
 
+def grid_moves(scale: float) -> list[tuple[float, float, float]]:
+    """The 26 halt moves of scale ``scale`` (``scale`` cm and ``scale`` deg), as offsets."""
+    return [
+        (a * scale / 100, b * scale / 100, c * math.radians(scale))
+        for a, b, c in itertools.product((-1, 0, 1), repeat=3)
+        if (a, b, c) != (0, 0, 0)
+    ]
+
+
+@pytest.mark.slow
+def test_the_radius_is_the_largest_scale_up_to_which_every_halt_grid_keeps_the_ranking(
+    generated: ScenarioSet, actor: ActorNetwork
+) -> None:
+    """Rechecked with torch autograd at every 0.25 cm / 0.25 deg scale up to one past the radius."""
+    assert SETTINGS.min_stability_radius == 1.0
+    for s in all_scenarios(generated)[:4]:
+        assert s.stability is not None and s.stability.radius is not None
+        radius = s.stability.radius
+        assert SETTINGS.min_stability_radius <= radius <= 5.0 and (radius * 4).is_integer()
+        world = World(s.scene, default_nav_settings())
+        halt = s.expected.halt_pose
+        for k in range(1, int(radius * 4) + 1):
+            for offset in grid_moves(k / 4):
+                assert torch_ranks_at(world, actor, moved(halt, *offset)) == s.expected.ranks
+        if radius < 5.0:
+            beyond = [
+                torch_ranks_at(world, actor, moved(halt, *o)) for o in grid_moves(radius + 0.25)
+            ]
+            assert any(ranks != s.expected.ranks for ranks in beyond), s.id
+
+
+@pytest.mark.slow
+def test_the_nearness_baseline_is_stored_and_its_running_means_stay_in_bounds(
+    generated: ScenarioSet,
+) -> None:
+    """Distances rechecked by clearance; with each kept scenario the means stay in the bounds."""
+    path_sum = halt_sum = 0.0
+    kept = [*generated.study, *generated.training]  # the order they were kept in
+    for n, s in enumerate(kept, start=1):
+        baseline = s.baseline
+        assert baseline is not None
+        halt = s.expected.halt_pose
+        for o, near_path, near_halt in zip(
+            s.scene.obstacles, baseline.path_distance, baseline.halt_distance, strict=True
+        ):
+            single = ObstacleArrays.from_obstacles((o,))
+            assert near_halt == pytest.approx(clearance(single, halt.x, halt.y))
+            assert near_path == pytest.approx(
+                min(clearance(single, p.x, p.y) for p in s.expected.path)
+            )
+        importance = np.asarray(s.expected.importance)
+        for distance, tau in ((baseline.path_distance, baseline.path_tau),
+                              (baseline.halt_distance, baseline.halt_tau)):  # fmt: skip
+            assert tau == pytest.approx(kendalltau(importance, -np.asarray(distance)).statistic)
+        assert s.difficulty.nearest_first_tau == baseline.halt_tau
+        path_sum, halt_sum = path_sum + baseline.path_tau, halt_sum + baseline.halt_tau
+        assert path_sum / n <= SETTINGS.max_mean_path_tau + 1e-9
+        assert halt_sum / n <= SETTINGS.max_mean_halt_tau + 1e-9
+
+
 @pytest.mark.slow
 def test_the_start_figure_is_the_share_of_redrives_keeping_the_ranking(
     generated: ScenarioSet, actor: ActorNetwork
@@ -210,10 +292,15 @@ def test_the_start_figure_is_the_share_of_redrives_keeping_the_ranking(
 
 @pytest.mark.slow
 def test_the_gate_off_keeps_unstable_ground_truths_and_records_them() -> None:
-    ungated = small_set(min_halt_stability=0.0)
-    assert "unstable halt" not in ungated.settings["rejections"]
+    ungated = small_set(
+        min_halt_stability=0.0, min_stability_radius=0.0, max_mean_path_tau=1, max_mean_halt_tau=1
+    )
+    rejections = ungated.settings["rejections"]
+    assert not {"unstable halt", "halt radius", "nearness heuristic"} & set(rejections)
     kept = [s.stability.halt.ranking_kept for s in all_scenarios(ungated) if s.stability]
     assert len(kept) == 10 and min(kept) < 1.0
+    radii = [s.stability.radius for s in all_scenarios(ungated) if s.stability]
+    assert min(r for r in radii if r is not None) < 2.0
 
 
 @pytest.mark.slow
@@ -279,6 +366,8 @@ def test_gives_up_after_bounded_attempts_naming_the_failed_checks() -> None:
         ({"min_halt_stability": 1.5}, "min_halt_stability is a share"),
         ({"min_start_stability": -0.1}, "min_start_stability is a share"),
         ({"stability_position_m": -0.01}, "perturbation steps must be >= 0"),
+        ({"min_stability_radius": 5.5}, "min_stability_radius 5.5"),
+        ({"max_mean_halt_tau": 1.5}, "max_mean_halt_tau is a mean Kendall tau"),
     ],
 )
 def test_impossible_settings_are_refused_up_front(override: dict, message: str) -> None:

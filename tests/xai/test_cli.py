@@ -55,15 +55,19 @@ def test_stability_command_writes_table_summary_and_plot(tmp_path: Path, capsys)
     report = json.loads((out / "stability.json").read_text())
     assert [row["scenario"] for row in report["scenarios"]] == ["T1", "S01"]
     assert report["grid"] == {
-        "position_m": 0.01, "yaw_deg": 1.0, "halt_offsets": 26, "start_offsets": 6
+        "position_m": 0.02, "yaw_deg": 2.0, "halt_offsets": 26, "start_offsets": 6
     }  # fmt: skip
+    radii = [row["radius"] for row in report["scenarios"]]
+    assert all(r in [k / 4 for k in range(21)] for r in radii)
+    assert report["radius"].startswith("stability radius (cm and deg) of 2 scenarios")
     summary = report["summary"]
     assert summary["scenarios"] == 2 and summary["halt_perturbations"] == 52
     assert 0 <= summary["halt_ranking_changed"] <= 1
     assert summary["halt_all_kept"] + summary["halt_affected"] == 2
     assert (out / "stability.csv").read_text().count("\n") == 3
     assert (out / "stability.png").stat().st_size > 1000
-    assert "halt pose moved by 26 grid points" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "halt pose moved by 26 grid points" in printed and report["radius"] in printed
 
 
 def test_stability_command_refuses_bad_grids_and_unknown_ids(capsys) -> None:
