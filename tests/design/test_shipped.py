@@ -10,6 +10,7 @@ import csv
 import itertools
 import math
 from collections import Counter
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ import torch
 from scipy.stats import rankdata
 
 from study.design import DEFAULT_SCENARIOS_PATH, ScenarioSet, load_scenarios, participant_plan
+from study.design.heuristic import STRATEGIES
 from study.nav.geometry import Pose
 from study.nav.world import World
 from study.policy.network import LoadedPolicy, load_policy
@@ -75,39 +77,103 @@ def test_drives_replay_without_collision_and_ground_truth_matches(
         assert np.count_nonzero(np.array(s.expected_importance) == 0) <= 1
 
 
-def test_every_ground_truth_keeps_its_ranking_under_every_move_of_the_halt_grid(
+def torch_ranks(policy: LoadedPolicy, world: World, poses: list[Pose]) -> np.ndarray:
+    """Average ranks (P, 5) of the importance at each pose, by torch autograd."""
+    scans = [world.scan(p) for p in poses]
+    states = np.stack([world.state(p, scan) for p, scan in zip(poses, scans, strict=True)])
+    g_star, _ = postprocess(vanilla_gradient(policy.actor, states)[:, :15])
+    importance = object_importance(
+        g_star,
+        np.stack([scan.distances for scan in scans]),
+        np.stack([scan.hit_index for scan in scans]),
+        5,
+    )
+    return np.asarray(rankdata(-importance.astype(np.float64), method="average", axis=1))
+
+
+def halt_grid(halt: Pose, scale: float) -> list[Pose]:
+    """The 26 moves of the halt pose by ``scale`` cm and ``scale`` deg (robot frame)."""
+    step, turn = scale / 100, math.radians(scale)
+    c, si = math.cos(halt.yaw), math.sin(halt.yaw)
+    return [
+        Pose(
+            halt.x + (c * a - si * b) * step, halt.y + (si * a + c * b) * step, halt.yaw + t * turn
+        )
+        for a, b, t in itertools.product((-1, 0, 1), repeat=3)
+        if (a, b, t) != (0, 0, 0)
+    ]
+
+
+def test_every_ground_truth_keeps_its_ranking_up_to_its_radius_of_at_least_2_cm_and_2_deg(
     shipped: ScenarioSet, policy: LoadedPolicy
 ) -> None:
-    """The gate's goal, rechecked by torch autograd: 26 moves of +-1 cm, +-1 deg per halt pose."""
-    step, turn = 0.01, math.radians(1.0)
-    grid = [o for o in itertools.product((-1, 0, 1), repeat=3) if o != (0, 0, 0)]
+    """The gate's goal, rechecked by torch autograd: the 26-move halt grid at every scale
+    from 0.25 cm / 0.25 deg up to the stored radius (at least 2) keeps the full ranking,
+    and the next scale changes it (or the radius is the 5 cm / 5 deg cap)."""
     assert shipped.settings["min_halt_stability"] == 1.0
-    assert shipped.settings["stability_position_m"] == step
+    assert shipped.settings["min_stability_radius"] == 2.0
+    assert (shipped.settings["stability_position_m"], shipped.settings["stability_yaw_deg"]) == (
+        0.02,
+        2.0,
+    )
     for s in (*shipped.training, *shipped.study):
+        assert s.stability is not None and s.stability.radius is not None, s.id
+        radius = s.stability.radius
+        assert 2.0 <= radius <= 5.0, s.id
         world = World(s.scene, default_nav_settings())
         halt = s.expected.halt_pose
-        c, si = math.cos(halt.yaw), math.sin(halt.yaw)
-        poses = [
-            Pose(
-                halt.x + (c * a - si * b) * step,
-                halt.y + (si * a + c * b) * step,
-                halt.yaw + t * turn,
-            )
-            for a, b, t in grid
-        ]
-        scans = [world.scan(p) for p in poses]
-        states = np.stack([world.state(p, scan) for p, scan in zip(poses, scans, strict=True)])
-        g_star, _ = postprocess(vanilla_gradient(policy.actor, states)[:, :15])
-        importance = object_importance(
-            g_star,
-            np.stack([scan.distances for scan in scans]),
-            np.stack([scan.hit_index for scan in scans]),
-            5,
-        )
-        ranks = rankdata(-importance.astype(np.float64), method="average", axis=1)
+        scales = [k / 4 for k in range(1, round(radius * 4) + 1)]
+        poses = [p for scale in scales for p in halt_grid(halt, scale)]
+        ranks = torch_ranks(policy, world, poses)
         assert (ranks == np.array(s.expected.ranks)).all(), s.id
-        assert s.stability is not None and s.stability.halt.ranking_kept == 1.0, s.id
+        if radius < 5.0:
+            beyond = torch_ranks(policy, world, halt_grid(halt, radius + 0.25))
+            assert not (beyond == np.array(s.expected.ranks)).all(), s.id
+        assert s.stability.halt.ranking_kept == 1.0, s.id
         assert s.stability.start.perturbations == 6
+
+
+BEFORE_ANY_GATE = {"path": 0.175, "halt": 0.254}
+"""Mean nearness taus of the 48 study scenarios of the set made before the first stability
+gate (same seed 2026, policy and protocol; the file of commit 2ba3cd0): path 0.175, halt 0.2542."""
+
+
+def test_the_gate_does_not_make_the_task_easier_than_before_any_gate(shipped: ScenarioSet) -> None:
+    """Ranking by nearness (to the drive, or to the robot at the halt) does no better on the
+    gated set than on the set before any gate; the stored baseline is the geometry's."""
+    for strategy, before in BEFORE_ANY_GATE.items():
+        taus = [getattr(s.baseline, f"{strategy}_tau") for s in shipped.study if s.baseline]
+        assert len(taus) == 48 and np.mean(taus) <= before + 1e-9, strategy
+    for s in (*shipped.training, *shipped.study):
+        recomputed = replace(s, baseline=None).nearness()
+        assert s.baseline is not None
+        np.testing.assert_allclose(s.baseline.path_distance, recomputed.path_distance)
+        assert (s.baseline.path_tau, s.baseline.halt_tau) == (
+            recomputed.path_tau,
+            recomputed.halt_tau,
+        )
+
+
+def test_the_contact_sheet_opens_with_the_radius_and_nearness_distributions(
+    shipped: ScenarioSet,
+) -> None:
+    import matplotlib.pyplot as plt
+
+    from study.design.sheet import summary_page
+    from study.xai.stability import radius_summary
+
+    every = (*shipped.training, *shipped.study)
+    radii = [s.stability.radius for s in every if s.stability]
+    figure = summary_page(shipped)
+    left, right = figure.axes
+    bars = {round(p.get_x() + p.get_width() / 2, 2): p.get_height() for p in left.patches}
+    assert bars == Counter(radii) and min(bars) >= 2.0
+    assert left.get_title().replace("\n", " ") == radius_summary(radii)
+    counts = [p.get_height() for p in right.patches]
+    assert sum(counts) == 2 * 48  # both strategies' taus of the 48 study scenarios
+    means = [np.mean([getattr(s.baseline, f"{k}_tau") for s in shipped.study]) for k in STRATEGIES]
+    assert f"mean path {means[0]:.3f}, halt {means[1]:.3f}" in right.get_title()
+    plt.close(figure)
 
 
 def test_sets_are_balanced_for_difficulty(shipped: ScenarioSet) -> None:

@@ -168,6 +168,8 @@ def test_the_wheel_ships_every_file_the_program_reads_as_the_repository_has_it(
     for name in ("actor.pt", "policy.json", "evaluation.json"):
         expected[f"policy/{name}"] = sha256(REPO / "data" / "policy" / name)
     expected["design/scenarios.json"] = sha256(REPO / "data" / "design" / "scenarios.json")
+    for archived in sorted((REPO / "data" / "design" / "archive").glob("*.json")):
+        expected[f"design/archive/{archived.name}"] = sha256(archived)  # for old recordings
     assert shipped == expected
 
 
