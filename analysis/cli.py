@@ -19,8 +19,11 @@ from study.common_cli import add_protocol_option, add_scenarios_option
 from study.errors import StudyError
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from analysis.outputs import ScenarioLookup
     from analysis.pipeline import Results
+    from study.design.scenario_file import ScenarioSet
     from study.nav.geometry import Scene
 
 STAGES = ("load", "analyse", "tables", "figures", "report")
@@ -74,7 +77,11 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         metavar="K",
         help="a condition mean of fewer scored trials counts as missing (default 1)",
     )
-    add_scenarios_option(parser, what="scenario set for the example scenes")
+    add_scenarios_option(
+        parser,
+        what="scenario file the sessions were recorded with, if neither the shipped file nor "
+        "an archived earlier one (each session's set is found by the hash it recorded)",
+    )
     parser.add_argument("--no-report", action="store_true", help="skip report.pdf")
     parser.add_argument("--quiet", action="store_true", help="no progress display")
     parser.set_defaults(func=run)
@@ -85,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
 
     from analysis.exclusions import ExclusionPolicy, load_exclusion_policy, with_overrides
     from analysis.loading import load_study, study_folder
+    from analysis.nearness import NEARNESS_FILE, nearness_baseline, summary_lines
     from analysis.outputs import write_outputs
     from analysis.pipeline import analyse
     from study.protocol import DEFAULT_PROTOCOL_PATH, load_protocol
@@ -126,17 +134,24 @@ def run(args: argparse.Namespace) -> int:
             f"analysed with {protocol.content_hash} ({protocol.source})"
         ]
     )
+    sets, set_notes = _recorded_sets(data.sessions, args.scenarios)
+    nearness = nearness_baseline(results.trials, data.sessions, results.conditions, sets)
     written = write_outputs(
         results,
         out,
         protocol,
-        scenario_lookup=_scenario_lookup(args.scenarios),
+        scenario_lookup=_scenario_lookup(args.scenarios, data.sessions, sets),
+        nearness=nearness,
+        notes=set_notes,
         report=not args.no_report,
         step=step,
     )
     bar.update(len(STAGES) - bar.n)
     bar.close()
     _summary(results, out, [*protocol_note, *written.skipped], skipped_report=args.no_report)
+    if nearness.table is not None:
+        print(f"participants vs ranking by nearness ({out / NEARNESS_FILE}):")
+        print("\n".join(f"  {line}" for line in summary_lines(nearness.table)))
     return 0
 
 
@@ -158,19 +173,57 @@ def _exclusions_file(exclusions: Path | None, old_spelling: Path | None) -> Path
     return old_spelling
 
 
-def _scenario_lookup(path: Path | None) -> ScenarioLookup | None:
-    """A scenario-id -> Scene lookup from the design's scenario set.
+def _recorded_sets(
+    sessions: pd.DataFrame, named: Path | None
+) -> tuple[dict[str, ScenarioSet], list[str]]:
+    """The scenario set of each hash the sessions recorded, and notes on those not at hand.
 
-    Without ``--scenarios`` a missing default file only skips the example scenes;
-    an explicit path that does not load is an error.
+    Looked up in ``--scenarios``, the shipped file and the archive of earlier
+    shipped files (:mod:`study.design.archive`); a recorded value that is no
+    SHA-256 (a synthetic study's) is not looked up.
+    """
+    from study.design.archive import scenario_sets_for
+
+    hashes = [h for h in sessions["scenario_set_hash"].astype(str) if h.startswith("sha256:")]
+    found, missing = scenario_sets_for(hashes, [named] if named else [])
+    where = "the shipped file, the archive" + (f" or {named}" if named else "")
+    notes = [
+        f"scenario set {h} (recorded by {int((sessions['scenario_set_hash'] == h).sum())} "
+        f"session(s)) is not in {where}: pass the file they were recorded with as --scenarios"
+        for h in missing
+    ]
+    return found, notes
+
+
+def _scenario_lookup(
+    path: Path | None, sessions: pd.DataFrame, sets: dict[str, ScenarioSet]
+) -> ScenarioLookup | None:
+    """A (participant, scenario id) -> Scene lookup in the set each session recorded.
+
+    A session whose set is not in ``sets`` falls back to ``--scenarios`` or the
+    shipped file, as when sets were not looked up by hash; without either a
+    missing default file only skips the example scenes, and an explicit path
+    that does not load is an error.
     """
     from study.design.scenario_file import DEFAULT_SCENARIOS_PATH, load_scenarios
 
-    if path is None and not DEFAULT_SCENARIOS_PATH.is_file():
+    set_of = {
+        str(p): sets[h]
+        for p, h in zip(sessions["participant"], sessions["scenario_set_hash"], strict=True)
+        if h in sets
+    }
+    fallback = None
+    if path is not None:
+        fallback = load_scenarios(path)
+    elif len(set_of) < len(sessions) and DEFAULT_SCENARIOS_PATH.is_file():
+        fallback = load_scenarios(DEFAULT_SCENARIOS_PATH)
+    if not set_of and fallback is None:
         return None
-    scenarios = load_scenarios(path or DEFAULT_SCENARIOS_PATH)
 
-    def lookup(scenario_id: str) -> Scene | None:
+    def lookup(participant: str, scenario_id: str) -> Scene | None:
+        scenarios = set_of.get(participant, fallback)
+        if scenarios is None:
+            return None
         try:
             return scenarios.by_id(scenario_id).scene
         except (KeyError, StudyError):

@@ -13,13 +13,14 @@ Layout of ``OUT/`` (docs/analysis.md)::
     ranking_cells.csv, questionnaire_cells.csv, trial_scores.csv
     exclusions.csv, attention_checks.csv, response_quality.csv, demographics.csv, freeform.csv,
     comparison_with_paper.csv
+    nearness_baseline.csv             participants' tau beside ranking by nearness
     figures/{ranking,questionnaire,survey,attribution_distribution,example_scenes}.{pdf,png}
 """
 
 from __future__ import annotations
 
 import datetime as dt
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import cast
@@ -29,6 +30,7 @@ import pandas as pd
 
 from analysis import figures, tables
 from analysis.apa import number
+from analysis.nearness import NEARNESS_FILE, Nearness, nearness_markdown, nearness_section
 from analysis.pipeline import Results
 from analysis.provenance import simulated_label, simulated_notice
 from analysis.published import comparison
@@ -49,7 +51,8 @@ from study.protocol import Protocol
 from study.xai.figures import ExamplePanel, attribution_distribution_figure, example_scene_figure
 from study.xai.sampling import in_robot_frame
 
-ScenarioLookup = Callable[[str], Scene | None]
+ScenarioLookup = Callable[[str, str], Scene | None]
+"""(participant, scenario id) -> the scene that participant's session was served, or None."""
 EXAMPLE_SCENES = 4
 
 
@@ -67,6 +70,8 @@ def write_outputs(
     protocol: Protocol,
     *,
     scenario_lookup: ScenarioLookup | None = None,
+    nearness: Nearness | None = None,
+    notes: Sequence[str] = (),
     report: bool = True,
     step: Callable[[str], None] = lambda _: None,
     analysed_at: str | None = None,
@@ -76,12 +81,16 @@ def write_outputs(
     A study a virtual headset ran any session of is marked ``SIMULATED DATA`` on every
     figure, in ``results.md`` and on the report's pages; ``analysed_at`` is the date the
     report prints (default: now, UTC).
+
+    ``nearness`` adds the participants-vs-nearness-heuristic table (CSV, a
+    section of both); ``notes`` join the notes of ``results.md`` and the report.
     """
     mark = simulated_label(results.sessions)
     out.mkdir(parents=True, exist_ok=True)
     (out / "figures").mkdir(exist_ok=True)
     files: list[Path] = []
-    skipped: list[str] = []
+    skipped: list[str] = [*notes, *(nearness.notes if nearness else ())]
+    near = nearness.table if nearness else None
     step("tables")
     t1 = tables.table_one(results.ranking_anova)
     t2 = tables.table_two(results.questionnaire_anovas, [m.label for m in results.measures])
@@ -119,6 +128,8 @@ def write_outputs(
             random_effects=results.mixed.structure, fallback=results.mixed.fallback
         )
         csvs["mixed_model_variance"] = variance_frame(results)
+    if near is not None:
+        csvs[NEARNESS_FILE.removesuffix(".csv")] = near
     for stem, frame in csvs.items():
         path = out / f"{stem}.csv"
         frame.to_csv(path, index=False)
@@ -173,7 +184,16 @@ def write_outputs(
     sentences = results_sentences(results)
     path = out / "results.md"
     path.write_text(
-        results_markdown(results, sentences, t1, t2, (t1x, t2x), skipped), encoding="utf-8"
+        results_markdown(
+            results,
+            sentences,
+            t1,
+            t2,
+            (t1x, t2x),
+            skipped,
+            [] if near is None else [(nearness_section(near).heading, nearness_markdown(near))],
+        ),
+        encoding="utf-8",
     )
     files.append(path)
     if report:
@@ -182,6 +202,8 @@ def write_outputs(
         sections = report_sections(
             results, sentences, t1, t2, (t1x, t2x), figure_paths, skipped, analysed_at=when
         )
+        if near is not None:
+            sections.insert(1, nearness_section(near))  # after the ranking
         title = f"Study {results.study}: results"
         notice = simulated_notice(results.sessions)
         files.append(build_report(out / "report.pdf", title, sections, mark=notice))
@@ -233,7 +255,7 @@ def _example_panels(
     ).to_pandas()
     panels = []
     for pick in picks.itertuples():
-        scene = lookup(str(pick.scenario_id))
+        scene = lookup(str(pick.participant), str(pick.scenario_id))
         if scene is None:
             continue
         mask = (

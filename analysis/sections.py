@@ -8,6 +8,7 @@ sentences come from :mod:`analysis.sentences`, writing the files is
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -87,7 +88,9 @@ def results_markdown(
     t2: pd.DataFrame,
     extended: tuple[pd.DataFrame, pd.DataFrame],
     skipped: list[str],
+    more: Sequence[tuple[str, str]] = (),
 ) -> str:
+    """``results.md``; ``more`` (heading, body) sections follow the ranking descriptives."""
     lines = [f"# Results: {results.study}", ""]
     notice = simulated_notice(results.sessions)
     if notice:
@@ -120,6 +123,8 @@ def results_markdown(
             results.ranking_by_condition, "condition", bounded=True, limits=TAU_LIMITS
         ),
     ]
+    for heading, body in more:
+        lines += [f"## {heading}", "", body]
     for _, title, frame in robustness_tables(results):
         lines += [f"## {title}", "", frame_markdown(frame)]
     lines += [

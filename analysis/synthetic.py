@@ -80,12 +80,16 @@ def write_synthetic_study(
     protocol: Protocol | None = None,
     with_steps: bool = True,
     scenarios: ScenarioSet | None = None,
+    scenario_set_hash: str = "synthetic",
 ) -> Path:
     """Write ``n_participants`` synthetic participants under ``root/<study>/``; return it.
 
     With ``scenarios`` the trials use its scenario ids (set ``(block + p) mod 4`` in
     block ``block``) and the robot drives straight from each scenario's start, so
     example scenes can be drawn; otherwise ids are ``s01``.. and poses start at 0.
+    ``scenario_set_hash`` is what ``session.json`` records: the file hash of
+    ``scenarios`` (:func:`study.design.archive.file_hash`) lets the analysis
+    find the set, as for a real session.
     """
     protocol = protocol or load_protocol()
     names = _ScenarioNames.of(scenarios, protocol)
@@ -113,7 +117,8 @@ def write_synthetic_study(
         for name, columns in tables.items():
             pq.write_table(build_table(name, columns), folder / table_file(name))
         (folder / SESSION_FILE).write_text(
-            json.dumps(_session(protocol, study, participant, order, seed)), encoding="utf-8"
+            json.dumps(_session(protocol, study, participant, order, seed, scenario_set_hash)),
+            encoding="utf-8",
         )
     return Path(root) / study
 
@@ -362,7 +367,12 @@ def _events(study: str, participant: str) -> dict[str, object]:
 
 
 def _session(
-    protocol: Protocol, study: str, participant: str, order: tuple[str, ...], seed: int
+    protocol: Protocol,
+    study: str,
+    participant: str,
+    order: tuple[str, ...],
+    seed: int,
+    scenario_set_hash: str,
 ) -> dict[str, object]:
     return {
         "schema_version": SCHEMA_VERSION,
@@ -370,7 +380,7 @@ def _session(
         "participant": participant,
         "protocol_hash": protocol.content_hash,
         "policy_hash": "synthetic",
-        "scenario_set_hash": "synthetic",
+        "scenario_set_hash": scenario_set_hash,
         "block_order": list(order),
         "seeds": {"synthetic_seed": seed},
         "software": {"xvr": "synthetic"},

@@ -29,13 +29,20 @@ import pytest
 
 from analysis.synthetic import write_synthetic_study
 from study.cli import main
-from study.design.scenario_file import load_scenarios
+from study.design.archive import file_hash
+from study.design.scenario_file import DEFAULT_SCENARIOS_PATH, load_scenarios
 
 XVR = Path(sys.executable).with_name("xvr")
 
 
 def _study(root: Path, participants: int) -> Path:
-    return write_synthetic_study(root, participants, seed=1, scenarios=load_scenarios())
+    return write_synthetic_study(
+        root,
+        participants,
+        seed=1,
+        scenarios=load_scenarios(),
+        scenario_set_hash=file_hash(DEFAULT_SCENARIOS_PATH),  # as a real session records it
+    )
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 
 from analysis.synthetic import write_synthetic_study
-from study.design.scenario_file import load_scenarios
+from study.design.archive import file_hash
+from study.design.scenario_file import DEFAULT_SCENARIOS_PATH, load_scenarios
 
 N_PARTICIPANTS = 8
 
@@ -17,7 +18,11 @@ N_PARTICIPANTS = 8
 def synthetic_study(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A read-only synthetic study folder (copy it with ``study_copy`` before changing it)."""
     return write_synthetic_study(
-        tmp_path_factory.mktemp("raw"), N_PARTICIPANTS, seed=11, scenarios=load_scenarios()
+        tmp_path_factory.mktemp("raw"),
+        N_PARTICIPANTS,
+        seed=11,
+        scenarios=load_scenarios(),
+        scenario_set_hash=file_hash(DEFAULT_SCENARIOS_PATH),
     )
 
 

@@ -54,10 +54,17 @@ def _regenerate() -> None:
     import tempfile
 
     from analysis.synthetic import write_synthetic_study
-    from study.design.scenario_file import load_scenarios
+    from study.design.archive import file_hash
+    from study.design.scenario_file import DEFAULT_SCENARIOS_PATH, load_scenarios
 
     with tempfile.TemporaryDirectory() as folder:
-        study = write_synthetic_study(Path(folder) / "raw", 8, seed=11, scenarios=load_scenarios())
+        study = write_synthetic_study(
+            Path(folder) / "raw",
+            8,
+            seed=11,
+            scenarios=load_scenarios(),
+            scenario_set_hash=file_hash(DEFAULT_SCENARIOS_PATH),
+        )
         out = Path(folder) / "out"
         _write(study, out)
         for old in GOLDEN.iterdir():
