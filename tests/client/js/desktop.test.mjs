@@ -15,7 +15,7 @@ const EYE = 1.6; // a desktop's eye height (stage.js)
 // the browser tests' page (tests/client/conftest.py VIEWPORT), then common screens, 4:3 and portrait
 const TESTS_PAGE = [640, 400];
 const PAGES = [TESTS_PAGE, [1280, 720], [1366, 768], [1440, 900], [1920, 1080], [1024, 768], [800, 1280]];
-const COVERING_BEFORE = ['S04', 'S07', 'S13', 'S15', 'S18', 'S45', 'S48'];
+const COVERING_BEFORE = ['T1', 'S05', 'S11', 'S15', 'S20', 'S23', 'S24', 'S28', 'S33', 'S38', 'S41', 'S47'];
 
 /** three.js's camera as stage.js sets it on a screen: at the eye, yaw 0, rotation order YXZ. */
 function cameraFor(rect, vfovDeg, pitchDeg) {
@@ -91,7 +91,7 @@ function coveredOnPage({ bar, pieces }) {
   return pieces.filter((p) => p.seen.left < p.seen.right && p.seen.top < p.seen.bottom && meet(p.seen, bar)).map((p) => p.id);
 }
 
-test('before the strip, the bar in the view covered the scene on the tests\' page in 7 shipped scenarios', () => {
+test('before the strip, the bar in the view covered the scene on the tests\' page in 12 shipped scenarios', () => {
   const covering = SCENARIOS.filter((s) => coveredOnPage(inViewLayout(s, TESTS_PAGE)).length > 0).map((s) => s.id);
   assert.deepEqual(covering, COVERING_BEFORE);
 });
