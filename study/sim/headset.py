@@ -98,6 +98,13 @@ class Absence:
     away_s: float = 5.0
 
 
+def speaks_presence(welcome: Mapping[str, Any]) -> bool:
+    """Whether the server of ``welcome`` takes presence reports (protocol 1.5.0 or newer)."""
+    version = str(welcome.get("protocol_version", "0.0"))
+    major, minor = (int(part) for part in version.split(".")[:2])
+    return major == 1 and minor >= 5
+
+
 @dataclass
 class _Trial:
     """The trial the headset has loaded."""
@@ -152,6 +159,8 @@ class HeadsetCore:
         self.person = participant
         self.reports_presence = reports_presence
         """Whether the headset reports presence (False: as an app for protocol 1.4)."""
+        self.tells_presence = False
+        """Whether this connection's server is told (reports_presence, and a 1.5+ welcome)."""
         self.in_vr: bool | None = True
         self.visible = True
         self.absence = absence
@@ -210,12 +219,17 @@ class HeadsetCore:
         """The participant's presence as ``presence`` and ``ready`` report it."""
         return {"in_vr": self.in_vr, "visible": self.visible}
 
+    @property
+    def drives(self) -> bool:
+        """Whether the drive goes on: the participant present, or a server not told of it."""
+        return (self.visible and self.in_vr is not False) or not self.tells_presence
+
     def set_presence(self, *, in_vr: bool | None, visible: bool) -> list[Send]:
         """The participant entered or left VR, or the app was hidden or shown: what to send."""
         if (in_vr, visible) == (self.in_vr, self.visible):
             return []
         self.in_vr, self.visible = in_vr, visible
-        if not self.reports_presence:
+        if not self.tells_presence:
             return []
         return [Send({"type": "presence", **self.presence()}, event=False)]
 
@@ -266,7 +280,8 @@ class HeadsetCore:
         resend = [Send(dict(e), event=False) for e in self.unacked]
         self.stats.resent += len(resend)
         ready: dict[str, Any] = {"type": "ready"}
-        if self.reports_presence:
+        self.tells_presence = self.reports_presence and speaks_presence(message)
+        if self.tells_presence:
             ready["presence"] = self.presence()
         return [*resend, Send(ready, event=False)]
 
@@ -364,8 +379,8 @@ class HeadsetCore:
         ):
             self.absent_once = True  # the participant leaves VR: the page sends no more states
             return self.set_presence(in_vr=False, visible=self.visible)
-        if trial.next_step >= trial.drive_steps:
-            return []  # the halt follows
+        if trial.next_step >= trial.drive_steps or not self.drives:
+            return []  # the halt follows, or the participant is away: no more states
         return [self._state(trial, trial.dt)]
 
     def _on_halt(self, message: Mapping[str, Any]) -> list[Send]:

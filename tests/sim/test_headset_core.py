@@ -41,10 +41,12 @@ def make_core() -> HeadsetCore:
     return HeadsetCore(person, protocol=PROTOCOL)
 
 
-def welcome(session_id: str = "demo/P007/1", *, resumed: bool = False, ack: int = 0) -> dict:
+def welcome(
+    session_id: str = "demo/P007/1", *, resumed: bool = False, ack: int = 0, version: str = "1.5.0"
+) -> dict:
     return {
         "type": "welcome", "ack": ack, "session_id": session_id, "resumed": resumed,
-        "protocol_version": "1.0.0", "server_version": "0.1.0", "study": "demo",
+        "protocol_version": version, "server_version": "0.1.0", "study": "demo",
         "participant": "P007", "connection_id": "c1", "policy_hz": 10.0, "drive_steps": 30,
         "hold_s": 1.0, "lidar_rays": 360, "lidar_range_m": 6.0, "heartbeat_s": 1.0,
         "timeout_s": 10.0, "max_frame_bytes": 65536,
@@ -232,6 +234,11 @@ def test_presence_goes_with_ready_and_on_every_change_and_not_for_an_older_app()
     old = HeadsetCore(core.person, protocol=PROTOCOL, reports_presence=False)
     assert sent(old, old.handle(welcome())) == [{"type": "ready"}]
     assert old.set_presence(in_vr=False, visible=True) == []
+    # a 1.4 server is told nothing: its ready has no presence, the drive goes on while away
+    older = make_core()
+    assert sent(older, older.handle(welcome(version="1.4.0"))) == [{"type": "ready"}]
+    assert older.set_presence(in_vr=False, visible=True) == []
+    assert older.drives
 
 
 def test_a_scripted_absence_leaves_vr_mid_drive_and_comes_back_once_held() -> None:

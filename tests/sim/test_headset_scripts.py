@@ -60,6 +60,8 @@ def test_the_virtual_headset_plays_the_shared_script(script: dict[str, Any]) -> 
     held: list[Send] = []
     for index, step in enumerate(script["steps"], start=1):
         now: list[Send] = []
+        if "presence" in step:
+            now.extend(core.set_presence(**step["presence"]))
         if step.get("server") is not None:
             for send in core.handle(step["server"]):
                 (now if send.immediate else held).append(send)

@@ -13,6 +13,7 @@ function play(script, core = new HeadsetCore({ mode: 'xr' })) {
   core.connection('connected', null, now);
   for (const [index, step] of script.steps.entries()) {
     const frames = [];
+    if (step.presence) frames.push(...core.presenceChanged(step.presence, now).frames);
     if (step.server) frames.push(...core.receive(step.server, now).frames);
     for (const target of step.participant ?? []) {
       now += PARTICIPANT_PAUSE_MS;
@@ -163,4 +164,25 @@ test('one phase name: the link replaces the session screen only while it is down
   core.receive({ type: 'paused', ack: 0, reason: 'consent', reason_code: 'consent' }, 0);
   assert.equal(core.view(0).phase, 'paused');
   assert.equal(core.connection('refused', { code: 'replaced', reason: 'a newer connection took over this session' }, 0).view.phase, 'refused');
+});
+
+test('away, the drive sends no state and the hold does not end; a 1.4 server is told nothing and the drive goes on', () => {
+  const drive = scripts.trial.steps.find((s) => s.server?.type === 'drive').server;
+  const step = (n, ack) => ({ ...scripts.trial.steps.find((s) => s.server?.type === 'step').server, step: n, ack });
+  for (const [version, told] of [['1.5.0', true], ['1.4.0', false]]) {
+    const core = new HeadsetCore({ mode: 'xr' });
+    core.presenceChanged({ in_vr: true, visible: true }, 0);
+    core.connection('connected', null, 0);
+    const ready = core.receive({ ...WELCOME, protocol_version: version }, 0).frames.at(-1);
+    assert.deepEqual(ready, told ? { type: 'ready', presence: { in_vr: true, visible: true } } : { type: 'ready' });
+    core.receive(scripts.trial.steps[1].server, 0);
+    core.press({ kind: 'key', id: 'a' }, 1000, 920);
+    core.receive({ ...drive, ack: 1 }, 1000);
+    core.receive(step(0, 2), 1010);
+    // the page is hidden (the headset taken off): told, the presence goes at once
+    const hidden = core.presenceChanged({ in_vr: true, visible: false }, 1020).frames;
+    assert.deepEqual(hidden, told ? [{ type: 'presence', in_vr: true, visible: false }] : []);
+    const later = core.tick(3000).frames;
+    assert.deepEqual(later.map((f) => f.type), told ? [] : ['state']);
+  }
 });

@@ -96,3 +96,25 @@ test('after the study the 2-D page no longer offers Enter VR', () => {
   assert.equal(page.showEnter, false);
   assert.match(page.status, /complete/);
 });
+
+test('left VR mid-drive: the page asks to enter VR again, and the trial comes back with a welcome', () => {
+  const away = { type: 'paused', ack: 2, reason: 'the participant is out of VR', reason_code: 'away' };
+  for (const [mode, hint] of [['xr', /Put on the headset and press Enter VR: the drive starts again/], ['desktop', /The trial waits for you/]]) {
+    const core = coreAt(mode, 'trial_ready');
+    core.receive(away, 0);
+    const held = core.view(0);
+    assert.match(pageFor(held, false).status, hint);
+    assert.equal(screenFor(held, CTX).big.kicker, 'Welcome back');
+    const back = core.receive({ ...message('trial'), attempt: 2 }, 0).view;
+    assert.equal(back.welcomeBack, true);
+    const bar = screenFor(back, CTX).bar;
+    assert.equal(bar.kicker, 'Welcome back · Block 1 · trial 3 · the drive starts again');
+    assert.match(bar.title, mode === 'xr' ? /^Press A/ : /^Press Space/);
+    const next = core.receive({ ...message('trial'), trial_id: 'B1-T04' }, 0).view;
+    assert.equal(next.welcomeBack, false); // the next trial is a trial as any
+  }
+  // an experimenter's pause is no away hold: the trial after it is not a welcome back
+  const core = coreAt('xr', 'trial_ready');
+  core.receive({ type: 'paused', ack: 0, reason: null, reason_code: 'experimenter' }, 0);
+  assert.equal(core.receive({ ...message('trial'), attempt: 2 }, 0).view.welcomeBack, false);
+});

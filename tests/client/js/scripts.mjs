@@ -14,7 +14,7 @@ export function loadScripts() {
   return doc.scripts.map((script) => ({ ...script, steps: script.steps.map((step) => ({ ...step, server: resolve(step.server) })) }));
 }
 
-/** Whether `frame` has every field `expected` lists, with equal values. */
+/** Whether `frame` has every field `expected` lists, with equal values (null: also left out). */
 export function matches(frame, expected) {
-  return Object.entries(expected).every(([k, v]) => JSON.stringify(frame?.[k]) === JSON.stringify(v));
+  return Object.entries(expected).every(([k, v]) => JSON.stringify(frame?.[k] ?? null) === JSON.stringify(v));
 }

@@ -47,6 +47,7 @@ let lastError = null;
 let pointing = []; // XR: what each controller points at, this frame
 let barPlacedFor = null; // the trial (and XR or not) the trial bar was placed for
 let firstFrame = true;
+let xrSession = null; // the immersive session while the page is in VR
 
 function logEvent(text) {
   log.push(`${(performance.now() / 1000).toFixed(3)} ${text}`);
@@ -161,13 +162,32 @@ async function enterVR() {
   const session = await navigator.xr.requestSession('immersive-vr', { optionalFeatures: ['local-floor'] });
   session.addEventListener('end', () => {
     logEvent('xr session ended');
+    xrSession = null;
     stage.setInXR(false);
     draw();
     setTimeout(() => stage.resize()); // once three has put back the size the page had before VR
+    reportPresence();
   });
+  session.addEventListener('visibilitychange', reportPresence); // headset off or asleep, system menu
   await stage.renderer.xr.setSession(session);
+  xrSession = session;
   stage.setInXR(true);
   draw();
+  reportPresence();
+}
+
+/** Whether the participant is in VR (xr mode; null in desktop mode) and sees the page or scene:
+ * the page visible and, in VR, the session visible (not hidden by sleep, not behind the system menu). */
+function presenceNow() {
+  const pageVisible = document.visibilityState === 'visible';
+  if (core.mode !== 'xr') return { in_vr: null, visible: pageVisible };
+  return { in_vr: xrSession !== null, visible: pageVisible && (xrSession === null || xrSession.visibilityState === 'visible') };
+}
+
+function reportPresence() {
+  const now = presenceNow();
+  if (core.presence.inVR !== now.in_vr || core.presence.visible !== now.visible) logEvent(`presence in_vr=${now.in_vr} visible=${now.visible}`);
+  apply(core.presenceChanged(now, performance.now()));
 }
 
 // -- start ------------------------------------------------------------------------------
@@ -207,6 +227,7 @@ async function main() {
     log,
     lastError: () => lastError,
     xrFrames: () => xrFrames,
+    presence: () => ({ ...core.presence.fields(), present: core.presence.present }),
     pointing: () => pointing,
     stats: () => ({ frameWorkMs: frameWork.summary(), pointingMs: pointingWork.summary(), stepRoundTripMs: stepRoundTrip.summary(), rttMs: link ? link.lastRttMs : null }),
   });
@@ -238,6 +259,8 @@ async function main() {
     },
     onStatus: ({ status, refusal }) => apply(core.connection(status, refusal, performance.now())),
   });
+  document.addEventListener('visibilitychange', reportPresence);
+  reportPresence(); // before the first ready, which carries it
   apply(core.tick(performance.now()));
   stage.renderer.setAnimationLoop(frame);
   link.start();

@@ -10,6 +10,7 @@
 // questionnaire.js, the 2-D page forms in pageform.js, the outbox in outbox.js.
 import { Outbox } from './outbox.js';
 import { PageForm } from './pageform.js';
+import { Presence } from './presence.js';
 import { Questionnaire } from './questionnaire.js';
 import { Trial, trialKey } from './trialstate.js';
 
@@ -30,6 +31,7 @@ export class HeadsetCore {
    */
   constructor({ mode = 'desktop', saved = null } = {}) {
     this.mode = mode;
+    this.presence = new Presence(mode); // in VR with the page visible (protocol 1.5.0)
     // (a page of an earlier version stored the outbox alone)
     this.outbox = new Outbox(saved?.outbox ?? (Array.isArray(saved?.events) ? saved : null));
     this.progress = saved?.progress ?? {}; // questionnaire answers given, by study/participant/block
@@ -90,6 +92,13 @@ export class HeadsetCore {
     return this.result([], now);
   }
 
+  /** The participant entered or left VR, or the page was hidden or shown: {in_vr, visible}. */
+  presenceChanged(report, now) {
+    const { changed, frames } = this.presence.update(report, this.link === 'connected');
+    if (changed) this.changed();
+    return this.result(frames, now);
+  }
+
   /**
    * The participant pressed `target` (released it at `now`; it went down at `downAt`):
    * {kind: 'button', id} a panel button, {kind: 'object', id} a scene object,
@@ -108,7 +117,7 @@ export class HeadsetCore {
   tick(now) {
     const frames = [];
     const before = this.version;
-    if (this.trial && this.phase() !== 'paused' && this.trial.advance(now, frames)) this.changed();
+    if (this.trial && this.phase() !== 'paused' && this.presence.drives && this.trial.advance(now, frames)) this.changed();
     if (this.questionnaire?.tick(now)) this.changed();
     if (this.version === before && frames.length === 0) return { frames, view: this.cachedView ?? this.view(now) };
     return this.result(frames, now);
@@ -129,7 +138,7 @@ export class HeadsetCore {
       this.form = null;
     }
     this.session = this.session === 'done' || this.session === 'aborted' ? 'connecting' : this.session;
-    frames.push(...this.outbox.welcome(message), { type: 'ready' });
+    frames.push(...this.outbox.welcome(message), this.presence.ready(message));
   }
 
   on_refused(message) {
@@ -138,6 +147,7 @@ export class HeadsetCore {
 
   on_paused(message) {
     this.pause = message;
+    this.presence.paused(message);
     this.session = 'paused';
   }
 
@@ -162,6 +172,7 @@ export class HeadsetCore {
   }
 
   on_trial(message) {
+    this.presence.shown(trialKey(message));
     if (!this.trial || this.trial.key !== trialKey(message)) this.trial = new Trial(message, this.welcome, this.clockSpeed, (event) => this.emit(event));
     this.trial.shown = true;
     this.session = 'trial';
@@ -356,6 +367,7 @@ export class HeadsetCore {
       robotRadiusM: this.welcome?.robot_radius_m ?? null, // (a 1.3 server sends none)
       instructionsSent: this.instructionsSent || this.outbox.pending('instructions_done'),
       trial: t && t.shown ? t : null,
+      welcomeBack: Boolean(t && this.presence.welcomeBack === t.key), // shown again after the participant was away
       questionnaire: q && (phase === 'questionnaire' || behind === 'questionnaire') ? q.view(!this.outbox.pending('questionnaire', { block: q.block }), now) : null,
       form: this.form ? this.form.view(!this.outbox.pending(this.form.kind)) : null,
       lastError: this.lastError,

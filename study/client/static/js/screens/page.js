@@ -19,6 +19,11 @@ export function pageFor(view, inXR) {
   return { status: statusText(view), problem: showForm ? form.problem : '', showEnter, showForm, showPage: showForm || showEnter || Boolean(form) || (view.mode === 'xr' && !inXR) };
 }
 
+const PAUSED_TEXT = {
+  consent: () => 'Waiting for the experimenter to confirm consent.',
+  away: (mode) => (mode === 'xr' ? 'The trial waits for you. Put on the headset and press Enter VR: the drive starts again from the beginning.' : 'The trial waits for you: the drive starts again from the beginning.'),
+};
+
 function statusText(view) {
   const phase = view.phase;
   if (phase === 'refused') {
@@ -34,7 +39,7 @@ function statusText(view) {
     connecting: 'Connecting to the study server\u2026',
     reconnecting: 'Reconnecting to the study server\u2026',
     waiting: 'Waiting for the experimenter to start the session.',
-    paused: view.pause?.reason_code === 'consent' ? 'Waiting for the experimenter to confirm consent.' : `Paused: ${view.pause?.reason ?? ''}`,
+    paused: PAUSED_TEXT[view.pause?.reason_code]?.(view.mode) ?? `Paused: ${view.pause?.reason ?? ''}`,
     done: 'The study is complete. Thank you! Please take off the headset.',
     aborted: `The session was ended. ${view.endReason}`,
   };

@@ -14,7 +14,8 @@ export function trialScreen(view, ctx) {
   return {
     scene: true,
     bar: {
-      kicker: trialLabel(t.message),
+      // back after leaving VR (or hiding the page) during the drive: the drive starts over
+      kicker: view.welcomeBack ? `Welcome back \u00b7 ${trialLabel(t.message)} \u00b7 the drive starts again` : trialLabel(t.message),
       title: t.starting ? 'Starting\u2026' : w.startTitle,
       titleSize: 40,
       buttons: t.starting ? [] : [{ id: 'start', label: w.start, x: W - 40 - 280, y: H - 40 - 88, w: 280, h: 88, style: 'primary' }],
