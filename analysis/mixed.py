@@ -63,6 +63,9 @@ BOUNDARY = 1e-4
 boundary, 0: its variance is under 10^-8 of the residual's."""
 PROBES = (0.01, 0.03, 0.1, 0.3, 1.0)
 """Where a theta that ends at 0 is tried again (:func:`_minimise`)."""
+EIGEN_TOLERANCE = 1e-8
+"""Eigenvalues of the deviance's Hessian at most this are left out of its inverse
+(lmerTest's tolerance)."""
 STEP = 1e-3
 """Relative step of the central differences in the variance parameters. At 1e-4 the
 second differences of a flat deviance (a theta near 0, as the scenario's in a small
@@ -260,11 +263,15 @@ def _variance_parameters(fit: _Fit) -> NDArray[np.float64]:
     return np.append(fit.theta**2 * sigma2, sigma2)
 
 
-def satterthwaite(fit: _Fit) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The SE and Satterthwaite df of each fixed effect of ``fit`` (module docstring).
+def satterthwaite(
+    fit: _Fit,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], tuple[str, ...]]:
+    """The SE and Satterthwaite df of each fixed effect of ``fit`` (module docstring), and
+    warnings about the Hessian.
 
     Differentiated, as lmerTest does, in (theta, sigma): the relative SDs not at their
-    boundary and the residual SD.
+    boundary and the residual SD; the Hessian inverted on its positive eigenvalues
+    (:func:`positive_inverse`).
     """
     free = np.flatnonzero(fit.theta > 0)
     centre = np.append(fit.theta[free], np.sqrt(fit.solution.sigma2))
@@ -295,13 +302,43 @@ def satterthwaite(fit: _Fit) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
                 + at({i: -1, j: -1}).deviance
             )
             hessian[i, j] = hessian[j, i] = corners / (4 * steps[i] * steps[j])
-    covariance = 2 * np.linalg.inv(hessian)
+    inverse, warnings = positive_inverse(hessian)
+    covariance = 2 * inverse
     gradient = np.column_stack(
         [(phi_diagonal({i: 1}) - phi_diagonal({i: -1})) / (2 * steps[i]) for i in range(m)]
     )
     phi = phi_diagonal({})
     df = 2 * phi**2 / np.einsum("ji,ik,jk->j", gradient, covariance, gradient)
-    return np.sqrt(phi), df
+    return np.sqrt(phi), df, warnings
+
+
+def positive_inverse(
+    hessian: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], tuple[str, ...]]:
+    """The inverse of ``hessian`` on its eigenvalues above :data:`EIGEN_TOLERANCE`, as
+    lmerTest inverts it, and a warning for each kind of eigenvalue left out.
+
+    A negative eigenvalue means the REML fit is not at a minimum, one near 0 that a
+    variance parameter is not determined by the data; either way the df of the effects
+    that depend on it are doubtful, and the warning says so.
+    """
+    values, vectors = np.linalg.eigh(hessian)
+    kept = values > EIGEN_TOLERANCE
+    inverse = (vectors[:, kept] / values[kept]) @ vectors[:, kept].T
+    warnings = []
+    negative = values < -EIGEN_TOLERANCE
+    if negative.any():
+        warnings.append(
+            f"the Hessian of the REML deviance has {int(negative.sum())} negative "
+            "eigenvalue(s): the fit may not have converged; its Satterthwaite df are doubtful"
+        )
+    if (~kept & ~negative).any():
+        warnings.append(
+            f"the Hessian of the REML deviance has {int((~kept & ~negative).sum())} "
+            "eigenvalue(s) near 0: a variance parameter is not determined by the data; "
+            "its Satterthwaite df are doubtful"
+        )
+    return inverse, tuple(warnings)
 
 
 def mixed_model(frame: pd.DataFrame, *, slopes: tuple[str, ...] = SLOPES) -> MixedModelResult:
@@ -335,7 +372,7 @@ def _mixed_model(frame: pd.DataFrame, slopes: tuple[str, ...]) -> MixedModelResu
             slopes = tuple(s for s in slopes if s not in at_zero)
             continue
         break
-    se, df = satterthwaite(fit)
+    se, df, hessian_warnings = satterthwaite(fit)
     beta = fit.solution.beta
     t = beta / se
     half = stats.t.ppf(0.5 + CI_LEVEL / 2, df) * se
@@ -365,7 +402,8 @@ def _mixed_model(frame: pd.DataFrame, slopes: tuple[str, ...]) -> MixedModelResu
         "; ".join(steps),
         fit.converged,
         fit.solution.deviance,
-        () if fit.converged else ("the REML optimiser did not report convergence",),
+        (() if fit.converged else ("the REML optimiser did not report convergence",))
+        + hessian_warnings,
     )
 
 
@@ -375,5 +413,6 @@ __all__ = [
     "MixedModelResult",
     "mixed_model",
     "mixed_model_frame",
+    "positive_inverse",
     "satterthwaite",
 ]

@@ -20,7 +20,7 @@ import pytest
 
 from analysis import mixed
 from analysis.anova import rm_anova_two_way
-from analysis.mixed import SLOPES, MixedModelResult, mixed_model
+from analysis.mixed import SLOPES, MixedModelResult, mixed_model, positive_inverse
 from analysis.robustness import contrast_scores, wide_cells
 
 FIXTURES = Path(__file__).parents[1] / "fixtures" / "r"
@@ -177,3 +177,26 @@ def test_fixed_effects_are_the_rmanova_contrasts_in_a_balanced_design(
     estimates = mixed_model(trials).coefficients.set_index("term")["estimate"]
     for effect, scores in contrasts.items():
         assert estimates[effect] == pytest.approx(scores.mean(), abs=0.01)
+
+
+def test_the_hessian_is_inverted_on_its_positive_eigenvalues_as_lmertest_does() -> None:
+    generator = np.random.default_rng(3)
+    basis = np.linalg.qr(generator.normal(size=(3, 3)))[0]
+    definite = basis @ np.diag([4.0, 2.0, 0.5]) @ basis.T
+    inverse, warnings = positive_inverse(definite)
+    np.testing.assert_allclose(inverse, np.linalg.inv(definite), rtol=1e-10)
+    assert warnings == ()
+    flat = basis @ np.diag([4.0, 2.0, 1e-12]) @ basis.T  # one parameter undetermined
+    inverse, warnings = positive_inverse(flat)
+    np.testing.assert_allclose(inverse, np.linalg.pinv(flat, rcond=1e-9, hermitian=True))
+    assert len(warnings) == 1 and "1 eigenvalue(s) near 0" in warnings[0]
+    saddle = basis @ np.diag([4.0, 2.0, -0.5]) @ basis.T  # not a minimum
+    inverse, warnings = positive_inverse(saddle)
+    positive_part = basis @ np.diag([4.0, 2.0, 0.0]) @ basis.T
+    np.testing.assert_allclose(inverse, np.linalg.pinv(positive_part, hermitian=True), atol=1e-12)
+    assert len(warnings) == 1 and "1 negative eigenvalue(s)" in warnings[0]
+
+
+def test_the_r_fixture_fits_have_no_warnings(trials: pd.DataFrame) -> None:
+    assert mixed_model(trials).warnings == ()
+    assert mixed_model(pd.read_csv(FIXTURES / "trials_boundary.csv")).warnings == ()
