@@ -64,6 +64,7 @@ from study.protocol import Protocol
 from study.xai import AttributionError, Explainer, ground_truth
 from study.xai.rollout import rollout
 from study.xai.stability import (
+    GATE_RADIUS,
     MAX_RADIUS,
     PerturbationGrid,
     ScenarioStability,
@@ -110,7 +111,7 @@ class GenerationSettings:
     stability_yaw_deg: float = 2.0
     min_halt_stability: float = 1.0
     min_start_stability: float = 0.0
-    min_stability_radius: float = 2.0
+    min_stability_radius: float = GATE_RADIUS
     max_mean_path_tau: float = 0.175
     max_mean_halt_tau: float = 0.254
     max_attempts: int = 50_000
@@ -138,6 +139,8 @@ class GenerationSettings:
             problems.append("observer distances must be positive with min <= max")
         if self.max_attempts < 1:
             problems.append("max_attempts must be at least 1")
+        if self.max_drive_deviation_m <= 0:
+            problems.append("max_drive_deviation_m must be > 0 (m from the start-goal segment)")
         for name in ("min_halt_stability", "min_start_stability"):
             if not 0 <= getattr(self, name) <= 1:
                 problems.append(f"{name} is a share of perturbations: use a value in [0, 1]")

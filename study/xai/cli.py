@@ -149,7 +149,13 @@ def run_stability(args: argparse.Namespace) -> int:
     from study.xai.errors import AttributionError
     from study.xai.figures import stability_figure
     from study.xai.live import Explainer
-    from study.xai.stability import PerturbationGrid, drive_stability, radius_summary, summarise
+    from study.xai.stability import (
+        GATE_RADIUS,
+        PerturbationGrid,
+        drive_stability,
+        radius_summary,
+        summarise,
+    )
 
     try:
         grid = PerturbationGrid(args.position_cm / 100, args.yaw_deg)
@@ -197,6 +203,8 @@ def run_stability(args: argparse.Namespace) -> int:
         [d.stability.start.ranking_kept for d in drives],
         [d.same_ranking_share for d in drives],
         halt_top_kept=[d.stability.halt.top_kept for d in drives],
+        radius=[d.stability.radius for d in drives],
+        radius_gate=GATE_RADIUS,
         title=_stability_title(summary, grid),
     )
     for suffix in ("png", "pdf"):

@@ -146,17 +146,21 @@ def stability_figure(
     same_ranking_share: ArrayLike,
     *,
     halt_top_kept: ArrayLike | None = None,
+    radius: Sequence[float | None] | None = None,
+    radius_gate: float | None = None,
     title: str = "",
 ) -> Figure:
     """Per scenario: (a) share of halt-pose / start-pose perturbations keeping the full ranking
-    (bars; dots: the top object), (b) share of consecutive drive steps with one full ranking.
+    (bars; dots: the top object), (b) share of consecutive drive steps with one full ranking,
+    and with ``radius`` (c) the stability radius (cm and deg; a dashed line at ``radius_gate``).
 
     All arrays are aligned with ``scenario_ids``; shares in [0, 1].
     """
     ids = list(scenario_ids)
     x = np.arange(len(ids))
-    fig = Figure(figsize=(max(7.0, 0.17 * len(ids) + 1.5), 5.0), layout="constrained")
-    ax_kept, ax_flicker = fig.subplots(2, 1, sharex=True)
+    rows = 2 if radius is None else 3
+    fig = Figure(figsize=(max(7.0, 0.17 * len(ids) + 1.5), 2.5 * rows), layout="constrained")
+    ax_kept, ax_flicker, *ax_radius = fig.subplots(rows, 1, sharex=True)
     width = 0.4
     ax_kept.bar(x - width / 2, halt_kept, width, color=LIDAR_COLOUR, label="halt pose moved")
     ax_kept.bar(x + width / 2, start_kept, width, color="tab:orange", label="start pose moved")
@@ -176,10 +180,27 @@ def stability_figure(
         loc="left",
         fontsize=9,
     )
-    ax_flicker.set_xticks(x, ids, rotation=90, fontsize=6)
+    if radius is not None:
+        _radius_panel(ax_radius[0], x, radius, radius_gate)
+    (ax_radius[0] if ax_radius else ax_flicker).set_xticks(x, ids, rotation=90, fontsize=6)
     if title:
         fig.suptitle(title, fontsize=8)
     return fig
+
+
+def _radius_panel(
+    ax: Axes, x: np.ndarray, radius: Sequence[float | None], gate: float | None
+) -> None:
+    values = np.array([np.nan if r is None else r for r in radius], dtype=float)
+    ax.bar(x, values, 0.7, color="tab:purple")
+    if gate is not None:
+        label = f"generation gate {gate:g}"
+        ax.axhline(gate, color="k", linestyle="--", linewidth=0.8, label=label)
+        ax.legend(frameon=False, fontsize=7, loc="lower right", bbox_to_anchor=(1.0, 1.0))
+    ax.set_ylim(0, 5.2)
+    ax.set_ylabel("cm and deg")
+    title = "c) stability radius: every halt grid up to it keeps the full ranking"
+    ax.set_title(title, loc="left", fontsize=9)
 
 
 def methods_figure(

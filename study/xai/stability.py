@@ -58,6 +58,10 @@ RADIUS_STEP = 0.25
 MAX_RADIUS = 5.0
 """The largest scale :func:`stability_radius` tries (5 cm / 5 deg)."""
 
+GATE_RADIUS = 2.0
+"""The smallest radius scenario generation keeps by default (2 cm / 2 deg: moves no
+participant can see must not change a ground truth)."""
+
 SATURATION = 0.9999
 """A velocity action ``a_v`` above this counts as saturated (tanh flat: raw g nearly 0)."""
 

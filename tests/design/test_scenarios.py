@@ -367,6 +367,7 @@ def test_gives_up_after_bounded_attempts_naming_the_failed_checks() -> None:
         ({"min_start_stability": -0.1}, "min_start_stability is a share"),
         ({"stability_position_m": -0.01}, "perturbation steps must be >= 0"),
         ({"min_stability_radius": 5.5}, "min_stability_radius 5.5"),
+        ({"max_drive_deviation_m": 0.0}, "max_drive_deviation_m must be > 0"),
         ({"max_mean_halt_tau": 1.5}, "max_mean_halt_tau is a mean Kendall tau"),
     ],
 )

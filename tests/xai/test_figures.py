@@ -46,3 +46,19 @@ def test_example_scene_figure_colours_the_15_pooled_rays_by_g_star() -> None:
 def test_example_scene_figure_needs_a_panel() -> None:
     with pytest.raises(ValueError, match="at least one panel"):
         example_scene_figure([], settings=default_nav_settings())
+
+
+def test_the_stability_figure_draws_the_radius_with_the_gate() -> None:
+    from study.xai.figures import stability_figure
+
+    radius = [2.0, 3.25, None]
+    figure = stability_figure(
+        ["T1", "S01", "S02"], [1, 1, 0.5], [1, 0.5, 0], [0.2, 0.3, 0.1], radius=radius,
+        radius_gate=2.0,
+    )  # fmt: skip
+    panel = figure.axes[2]
+    heights = [p.get_height() for p in panel.patches]
+    assert heights[:2] == [2.0, 3.25] and np.isnan(heights[2])
+    assert [line.get_ydata()[0] for line in panel.get_lines()] == [2.0]
+    assert [t.get_text() for t in panel.get_xticklabels()] == ["T1", "S01", "S02"]
+    assert len(stability_figure(["T1"], [1], [1], [0.2]).axes) == 2  # without radius, as before

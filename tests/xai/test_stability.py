@@ -145,6 +145,27 @@ def test_the_hand_built_ranking_flips_exactly_where_the_robot_moves_1_cm_ahead()
     )
 
 
+@pytest.mark.parametrize("back_cm", [0.0, 1.0, 3.0])
+def test_the_radius_is_the_last_scale_short_of_the_kink(back_cm: float) -> None:
+    """The kink lies 0.5 cm ahead of the start; from ``back_cm`` behind it, the grid of
+    scale s (s cm ahead) keeps the ranking while s stays below back_cm + 0.5."""
+    from study.xai.stability import stability_radius
+
+    explainer, scene = Explainer(kinked_actor()), kinked_scene()
+    world = World(scene, default_nav_settings())
+    halt = Pose(-back_cm / 100, 0.0, 0.0)
+    reference = importance_at(explainer, world, [halt])[0]
+    radius = stability_radius(explainer, world, halt, reference)
+    assert radius == back_cm + 0.25
+    for scale, kept in ((radius, True), (radius + 0.25, False)):
+        grid = PerturbationGrid(scale / 100, scale)
+        assert (halt_stability(explainer, world, halt, reference, grid).ranking_kept == 1) is kept
+    assert stability_radius(explainer, world, halt, reference, up_to=0.25) == 0.25
+    far = Pose(-0.2, 0.0, 0.0)  # 20.5 cm short of the kink: capped at 5 cm / 5 deg
+    far_reference = importance_at(explainer, world, [far])[0]
+    assert stability_radius(explainer, world, far, far_reference) == 5.0
+
+
 def test_start_stability_redrives_from_each_moved_start() -> None:
     explainer, scene = Explainer(kinked_actor()), kinked_scene()
     world = World(scene, default_nav_settings())
