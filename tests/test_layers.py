@@ -40,7 +40,14 @@ MAY_IMPORT: dict[str, frozenset[str]] = {
     "study.policy": BASE | {"study.config", "study.nav", "study.protocol"},
     "study.xai": BASE | {"study.nav", "study.policy", "study.protocol", "study.scoring"},
     "study.design": BASE
-    | {"study.nav", "study.participants", "study.policy", "study.protocol", "study.xai"},
+    | {
+        "study.nav",
+        "study.participants",
+        "study.policy",
+        "study.protocol",
+        "study.scoring",  # the nearness baseline is scored as a trial is
+        "study.xai",
+    },
     "study.recording": BASE | {"study.forms", "study.participants", "study.protocol"},
     "study.client": BASE,
     # The study as it runs, sans I/O: the server runs it, it never imports the server.
