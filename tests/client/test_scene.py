@@ -64,8 +64,10 @@ def test_pointing_feedback_the_bar_and_the_look_in_vr(
     # the drive and the hold, photographed (training: rays and outlines both shown)
     quest.wait_frames(20)
     quest.shot("look-driving-xr")
-    quest.wait_phase("hold")
-    quest.shot("look-hold-xr")
+    # The hold lasts one real second: on a busy machine the drive's screenshot can outlast
+    # it (the page is then ranking), so the hold is photographed only while it is on.
+    if quest.wait_phase("hold", "ranking") == "hold":
+        quest.shot("look-hold-xr")
     quest.wait_phase("ranking")
 
     # an object under the ray is boxed; a trigger pull ranks it and pulses
