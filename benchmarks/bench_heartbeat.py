@@ -18,6 +18,10 @@ trial's records were being written, and the write times. Script::
 
     .venv/bin/python benchmarks/bench_heartbeat.py [--burners 2] [--heartbeat-s 0.05]
 
+``--clock-speed K`` runs the server's clock K x real time (``xvr serve --clock-speed``),
+so the 50 holds take 1/K of their second each; the figures in ``benchmarks/README.md``
+are at the default, 1 (``make test`` runs it at 20 only to show that it still runs).
+
 ``--code DIR`` runs the server from another checkout's ``study`` package
 for an A/B: export ``study``, ``protocols`` and ``data`` of that commit
 (``git archive COMMIT study protocols data | tar -x -C DIR``; the package
@@ -53,7 +57,9 @@ def _burn(stop: Any) -> None:
             pass
 
 
-def _serve(code: str | None, data_dir: str, requests: Any, results: Any) -> None:
+def _serve(
+    code: str | None, data_dir: str, requests: Any, results: Any, clock_speed: float
+) -> None:
     """The server process: port and token first, then on ``"stop"`` the write intervals."""
     if code:
         sys.path.insert(0, code)
@@ -88,8 +94,10 @@ def _serve(code: str | None, data_dir: str, requests: Any, results: Any) -> None
         app.SessionRuntime._write = timed_write  # type: ignore[method-assign]
         if heartbeat is not None:
             app.SessionRuntime.heartbeat = timed_heartbeat  # type: ignore[method-assign]
+        # Real time unless asked (a --code checkout from before --clock-speed has no such knob).
+        speed = {} if clock_speed == 1.0 else {"clock_speed": clock_speed}
         server = await start_study_server(
-            "bench-heartbeat", [1], data_dir=data_dir, token="bench", timeout_s=60.0
+            "bench-heartbeat", [1], data_dir=data_dir, token="bench", timeout_s=60.0, **speed
         )
         await confirm_consent(server, "consent scripted by benchmarks/bench_heartbeat.py")
         results.put((server.port, server.token))
@@ -139,6 +147,9 @@ def main() -> None:
     parser.add_argument("--heartbeat-s", type=float, default=0.05, help="heartbeat interval")
     parser.add_argument("--code", help="a checkout whose study package the server runs")
     parser.add_argument("--dump", help="write the raw times (monotonic seconds) to this JSON file")
+    parser.add_argument(
+        "--clock-speed", type=float, default=1.0, help="the server's clock, times real time"
+    )
     args = parser.parse_args()
     context = multiprocessing.get_context("spawn")
     (REPO / "reports").mkdir(parents=True, exist_ok=True)
@@ -146,7 +157,9 @@ def main() -> None:
     stop = context.Event()
     burners = [context.Process(target=_burn, args=(stop,)) for _ in range(args.burners)]
     requests, results = context.Queue(), context.Queue()
-    server = context.Process(target=_serve, args=(args.code, data_dir, requests, results))
+    server = context.Process(
+        target=_serve, args=(args.code, data_dir, requests, results, args.clock_speed)
+    )
     server.start()
     try:
         port, token = results.get(timeout=300)
@@ -179,6 +192,7 @@ def main() -> None:
     ]
     print(
         f"python {platform.python_version()}, {os.cpu_count()} cores, {args.burners} burners, "
+        f"clock speed {args.clock_speed:g}, "
         f"load average {load_before:.1f} -> {load_after:.1f}, session {stats.finished} "
         f"in {elapsed:.0f} s, {stats.trials_ranked} rankings, {stats.connections} connection(s), "
         f"{len(stats.errors)} server errors"
