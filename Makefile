@@ -16,10 +16,12 @@ demo: $(STAMP)
 	$(VENV)/bin/xvr demo
 
 # Two workers for the two cores; each test file stays on one worker (--dist loadfile),
-# so a file's module-scoped browser is one (timings: benchmarks/README.md).
+# so a file's module-scoped browser is one. Files go out in the order collected
+# (--no-loadscope-reorder), which tests/conftest.py makes longest first, so that no long
+# file is left for one core at the end (timings: benchmarks/README.md).
 # Lint first (make lint): a lint error fails make test, and so CI, like a failing test.
 test: lint browser $(NODE_STAMP)
-	$(PYTHON) -m pytest -q -n 2 --dist loadfile
+	$(PYTHON) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 	node --test tests/client/js/ tests/console/js/
 
 # The fast tier: every test and doctest not marked slow, network or subprocess
