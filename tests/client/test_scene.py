@@ -85,11 +85,14 @@ def test_pointing_feedback_the_bar_and_the_look_in_vr(
     head = quest.page.evaluate(
         "() => { const p = window.__iwer.position; return [p.x, p.y, p.z]; }"
     )
+    # aim() puts the controller 0.3 m before the aimed point: aim near the head, up and ahead,
+    # so the controller stays by the participant (aiming 28 m away put it 20 m up and 20 m
+    # ahead, and the ray's length then depended on where the scenario puts the observer)
     for hand in ("left", "right"):
-        quest.aim({"x": head[0] + 0.1, "y": head[1] + 20.0, "z": head[2] - 20.0}, hand)
+        quest.aim({"x": head[0] + 0.05, "y": head[1] + 1.0, "z": head[2] - 1.0}, hand)
     quest.wait_frames(2)
     right = next(p for p in quest.hooks("pointing") if p["hand"] == "right")
-    assert right["target"] is None and right["length"] > 20, right
+    assert right["target"] is None and right["length"] > 20, right  # the room's radius is 30 m
     assert quest.hooks("highlighted") is None
     # a trigger pull at nothing registers nothing, and does not pulse
     quest.press("trigger")
