@@ -186,7 +186,7 @@ function presenceNow() {
 
 function reportPresence() {
   const now = presenceNow();
-  if (core.presence.inVR !== now.in_vr || core.presence.visible !== now.visible) logEvent(`presence in_vr=${now.in_vr} visible=${now.visible}`);
+  if (view?.presence.in_vr !== now.in_vr || view?.presence.visible !== now.visible) logEvent(`presence in_vr=${now.in_vr} visible=${now.visible}`);
   apply(core.presenceChanged(now, performance.now()));
 }
 
@@ -227,7 +227,6 @@ async function main() {
     log,
     lastError: () => lastError,
     xrFrames: () => xrFrames,
-    presence: () => ({ ...core.presence.fields(), present: core.presence.present }),
     pointing: () => pointing,
     stats: () => ({ frameWorkMs: frameWork.summary(), pointingMs: pointingWork.summary(), stepRoundTripMs: stepRoundTrip.summary(), rttMs: link ? link.lastRttMs : null }),
   });

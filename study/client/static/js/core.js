@@ -368,6 +368,7 @@ export class HeadsetCore {
       instructionsSent: this.instructionsSent || this.outbox.pending('instructions_done'),
       trial: t && t.shown ? t : null,
       welcomeBack: Boolean(t && this.presence.welcomeBack === t.key), // shown again after the participant was away
+      presence: Object.freeze({ ...this.presence.fields(), present: this.presence.present }),
       questionnaire: q && (phase === 'questionnaire' || behind === 'questionnaire') ? q.view(!this.outbox.pending('questionnaire', { block: q.block }), now) : null,
       form: this.form ? this.form.view(!this.outbox.pending(this.form.kind)) : null,
       lastError: this.lastError,

@@ -5,7 +5,7 @@ import * as THREE from 'three';
 
 /**
  * app: {view(), stage, trialView, page (pageview.js), pickAt(x, y), link(), log,
- * lastError(), xrFrames(), presence(), pointing(), stats()}. Returns the hooks object.
+ * lastError(), xrFrames(), pointing(), stats()}. Returns the hooks object.
  */
 export function testHooks(app) {
   const { stage } = app;
@@ -58,7 +58,7 @@ export function testHooks(app) {
     get phase() { return app.view()?.phase ?? 'connecting'; },
     get mode() { return app.view()?.mode ?? 'desktop'; },
     get inXR() { return stage.inXR; },
-    get presence() { return app.presence(); },
+    get presence() { return app.view()?.presence ?? null; },
     get xrFrames() { return app.xrFrames(); },
     get trial() {
       const t = app.view()?.trial;
