@@ -167,7 +167,7 @@ def pooled_cells(
 def _seed_cells(job: tuple[ParticipantModel, PlannedStudy, int, bool]) -> pd.DataFrame:
     model, planned, seed, trials = job
     answers = planned.answers(model, seed=seed, trials=trials)
-    return cells_of(answers, planned.protocol.questionnaire, key=f"{seed}:")
+    return cells_of(answers, planned.protocol.questionnaire, key=f"{seed}:").assign(seed=seed)
 
 
 def contrast_scores(cells: pd.DataFrame, measure: str) -> dict[str, NDArray[np.float64]]:
@@ -390,20 +390,12 @@ def fit_ranking(
 # -- the distribution over seeds -------------------------------------------------------------
 
 
-def seed_distribution(
-    model: ParticipantModel,
-    planned: PlannedStudy,
-    seeds: Sequence[int],
-    *,
-    executor: Executor | None = None,
-) -> pd.DataFrame:
-    """Per seed and effect of the 24-participant study: dz, F, p and whether it matches the
-    paper's significance decision (alpha = .05)."""
+def seed_distribution(cells: pd.DataFrame) -> pd.DataFrame:
+    """Per seed of :func:`pooled_cells` and effect: dz, F, p and whether it matches the paper's
+    significance decision (alpha = .05)."""
     frames = []
-    mapper: Callable[..., Any] = executor.map if executor is not None else map
-    jobs = [(model, planned, seed, True) for seed in seeds]
-    for seed, cells in zip(seeds, mapper(_seed_cells, jobs), strict=True):
-        table = effect_table(cells).assign(seed=seed)
+    for seed, study in cells.groupby("seed", sort=True):
+        table = effect_table(study).assign(seed=seed)
         significant = table["p"] < 0.05
         paper = [
             PAPER_SIGNIFICANT[(m, e)]
@@ -485,16 +477,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"  condition_sd: {model.questionnaire.condition_sd}")
         pool = pooled_cells(model, planned, POOL_SEEDS, executor=executor)
         summary = cell_summary(pool)
-        print("pooled:", ", ".join(f"{k}={v:.2f}" for k, v in summary.items()))
-        distribution = seed_distribution(model, planned, range(args.seeds), executor=executor)
+        print("fit pool:", ", ".join(f"{k}={v:.2f}" for k, v in summary.items()))
+        reported = pooled_cells(model, planned, range(args.seeds), executor=executor)
     from study.sim.seeds_report import distribution_markdown, seed_figure
 
-    text = distribution_markdown(distribution, effect_table(pool))
+    distribution = seed_distribution(reported)
+    summary = cell_summary(reported)
+    print(f"seeds 0-{args.seeds - 1}:", ", ".join(f"{k}={v:.2f}" for k, v in summary.items()))
+    text = distribution_markdown(distribution, effect_table(reported))
     print(text)
     if args.record:
         args.record.write_text(text, encoding="utf-8")
     if args.figure:
-        seed_figure(distribution, effect_table(pool), args.figure)
+        seed_figure(distribution, effect_table(reported), args.figure)
     if args.write:
         write_model(args.model, model)
         print(f"written to {args.model}")

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 from study.sim.seeds_report import distribution_markdown, seed_figure
 from study.sim.targets import PAPER_F, PAPER_SIGNIFICANT
@@ -46,3 +47,23 @@ def test_the_figure_is_written_as_pdf_and_png(tmp_path: Path) -> None:
     assert [p.name for p in paths] == ["seeds.pdf", "seeds.png"]
     assert paths[1].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert paths[0].read_bytes()[:5] == b"%PDF-"
+
+
+@pytest.mark.slow
+def test_the_distribution_splits_the_pooled_studies_by_seed() -> None:
+    """Pooling two seeds and splitting them gives each seed's own study, and its matches."""
+    from study.sim.calibrate import default_study, effect_table, pooled_cells, seed_distribution
+    from study.sim.participant import load_model
+
+    model, planned = load_model(), default_study()
+    distribution = seed_distribution(pooled_cells(model, planned, [3, 4]))
+    assert sorted(distribution["seed"].unique()) == [3, 4]
+    for seed in (3, 4):
+        alone = effect_table(pooled_cells(model, planned, [seed]))
+        ours = distribution[distribution["seed"] == seed].reset_index(drop=True)
+        pd.testing.assert_frame_equal(ours[list(alone.columns)], alone)
+        significant = ours["p"] < 0.05
+        paper = [
+            PAPER_SIGNIFICANT[(m, e)] for m, e in zip(ours["measure"], ours["effect"], strict=True)
+        ]
+        assert list(ours["matches"]) == list(significant == pd.Series(paper))
