@@ -11,11 +11,11 @@ ranking:
     path_proximity: 0.3     # nearer to the path the robot drove
     in_sight: 1.0           # in the robot's line of sight at the halt (not hidden behind another)
   xai_weight: 1.6           # weight of the perceived outline widths (XAI shown)
-  xai_perception_sd: 0.429   # noise on a perceived width, in importance units (0-1)
+  xai_perception_sd: 0.387   # noise on a perceived width, in importance units (0-1)
   lidar_weight: 0.15        # weight of "the rays hit it" (lidar shown)
-  decision_sd: 1.744          # per-object noise of the final judgement (z units)
-  skill_sd: 0.332             # participant random effect: log-sd of the signal-to-noise gain
-  xai_uptake_sd: 3.574        # participant random effect: log-sd of the XAI weight
+  decision_sd: 0.455          # per-object noise of the final judgement (z units)
+  skill_sd: 1.126             # participant random effect: log-sd of the signal-to-noise gain
+  xai_uptake_sd: 3.887        # participant random effect: log-sd of the XAI weight
   heuristic_sd: 0.5         # participant random effect: sd of each own heuristic weight
   revision_rate: 0.25       # chance per trial of one reset-and-redo of the ranking
   response_time_s: {mean: 7.0, sd: 2.5, min: 2.0}
@@ -26,7 +26,7 @@ questionnaire:
   constructs:
     - {names: [perception, understanding, prediction], none: 4.702, xai: 5.627, lidar: 5.64, both: 5.535}
     - {names: [trust], none: 4.676, xai: 5.081, lidar: 5.062, both: 5.181}
-    - {names: [plausibility], none: 4.19, xai: 4.962, lidar: 5.738, both: 5.709}
+    - {names: [plausibility], none: 4.189, xai: 4.964, lidar: 5.738, both: 5.708}
   other: {none: 4.5, xai: 4.5, lidar: 4.5, both: 4.5}
   participant_sd: 0.75      # random intercept over all items
   condition_sd: {none: 1.278, xai: 0.728, lidar: 0.728, both: 0.728}
