@@ -195,3 +195,22 @@ def test_secant_steps_find_where_a_function_meets_its_target_inside_the_bounds()
     assert secant(lambda x: 1.0 - x, 0.25, 0.5, (0.0, 1.0)) == pytest.approx(0.75, abs=5e-3)
     assert secant(lambda x: x**2, 4.0, 1.0, (0.0, 1.5)) == 1.5  # held at the bound
     assert secant(lambda x: 0.3, 0.5, 1.0, (0.0, 2.0)) == 1.0  # flat: the start stays
+
+
+@pytest.mark.slow
+def test_the_shipped_model_is_calibrated_to_the_shipped_scenarios() -> None:
+    """A regenerated scenario set needs `python -m study.sim.calibrate --write`: this says so.
+
+    On the fit's own pool (10 studies of 24) the fitted targets hold to within
+    the fit's tolerance plus pool noise; with the values fitted on the set
+    before the last regeneration tau without XAI was 0.32, far outside.
+    """
+    from study.sim.calibrate import POOL_SEEDS, contrast_scores, pooled_cells
+    from study.sim.targets import TARGETS_DZ, TAU_BY_XAI
+
+    cells = pooled_cells(MODEL, default_study(), POOL_SEEDS)
+    summary = cell_summary(cells)
+    assert summary["tau_no_xai"] == pytest.approx(TAU_BY_XAI[False][0], abs=0.03)
+    assert summary["tau_xai"] == pytest.approx(TAU_BY_XAI[True][0], abs=0.03)
+    xai = contrast_scores(cells, "tau")["XAI"]
+    assert xai.mean() / xai.std(ddof=1) == pytest.approx(TARGETS_DZ[("tau", "XAI")], abs=0.1)
