@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
+from analysis.apa import number
 from analysis.errors import AnalysisError
 from study import data_root
 
@@ -145,15 +146,16 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _reach_text(exact: int | None, grid: int | None, dz: float, args: argparse.Namespace) -> str:
-    """``power 0.80 reached at N = 13 (exact search; on the grid 10-60 step 10: N = 20)``."""
+    """``power .80 reached at N = 13 (exact search; on the grid 10-60 step 10: N = 20)``."""
     low, high, step = args.n
+    target = number(args.target, bounded=True)
     if exact is None:
         if dz == 0:
-            return f"power {args.target:.2f} is never reached (no effect, power stays at alpha)"
-        return f"power {args.target:.2f} not reached by N = {_search_limit(args):,}"
+            return f"power {target} is never reached (no effect, power stays at alpha)"
+        return f"power {target} not reached by N = {_search_limit(args):,}"
     grid_text = f"N = {grid}" if grid else f"not reached by N = {high}"
     return (
-        f"power {args.target:.2f} reached at N = {exact} (exact search; on the grid "
+        f"power {target} reached at N = {exact} (exact search; on the grid "
         f"{low}-{high} step {step}: {grid_text})"
     )
 
@@ -235,7 +237,8 @@ def _markdown(
         "",
         f"Effect sizes: {effects.source}. alpha = {args.alpha}.",
         "",
-        "| effect | dz | smallest N for power " + f"{args.target:.2f} (exact) | on the grid |",
+        f"| effect | dz | smallest N for power {number(args.target, bounded=True)} (exact) "
+        "| on the grid |",
         "| --- | --- | --- | --- |",
     ]
     low, high, _ = args.n
@@ -257,9 +260,14 @@ def _markdown(
         "| --- | --- | --- |" + (" --- |" if has_mc else ""),
     ]
     for row in table.itertuples():
-        mc = f" {row.power_mc:.3f} ({row.se_mc:.3f}) |" if has_mc else ""
-        lines.append(f"| {row.effect} | {row.n} | {row.power:.3f} |{mc}")
+        mc = f" {_power(row.power_mc)} ({_power(row.se_mc)}) |" if has_mc else ""
+        lines.append(f"| {row.effect} | {row.n} | {_power(row.power)} |{mc}")
     return "\n".join(lines) + "\n"
+
+
+def _power(value: Any) -> str:
+    """A power (or its standard error) as APA prints a value that cannot exceed 1: ``.803``."""
+    return number(float(value), 3, bounded=True)
 
 
 def _curve(table: pd.DataFrame, target: float) -> Figure:

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
+from analysis.apa import number
 from study import data_root
 
 if TYPE_CHECKING:
@@ -240,12 +241,14 @@ def markdown(
     ]
     for row in table.itertuples():
         paper = (
-            "-" if pd.isna(row.power_paper) else f"{row.power_paper:.2f} (dz {row.dz_paper:.2f})"
+            "-"
+            if pd.isna(row.power_paper)
+            else f"{_share(row.power_paper)} (dz {row.dz_paper:.2f})"
         )
         lines.append(
             f"| {row.measure} | {row.effect} | {row.significant} of {row.studies} | "
-            f"{row.rate:.2f} ({row.wilson_low:.2f}-{row.wilson_high:.2f}) | "
-            f"{row.power_simulated:.2f} (dz {row.dz_simulated:.2f}) | {paper} |"
+            f"{_share(row.rate)} ({_share(row.wilson_low)}-{_share(row.wilson_high)}) | "
+            f"{_share(row.power_simulated)} (dz {row.dz_simulated:.2f}) | {paper} |"
         )
     if matches:
         lines += [
@@ -256,6 +259,11 @@ def markdown(
             f"{expected_matches(participants, alpha):.1f} on average.",
         ]
     return "\n".join(lines) + "\n"
+
+
+def _share(value: Any) -> str:
+    """A rate or power as APA prints a value that cannot exceed 1: ``.85``."""
+    return number(float(value), 2, bounded=True)
 
 
 def rate_figure(table: pd.DataFrame, *, studies: int, participants: int) -> Figure:

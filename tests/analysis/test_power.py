@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -108,7 +109,10 @@ def test_power_command_writes_table_and_curve(tmp_path: Path) -> None:
     assert set(table.columns) >= {"effect", "n", "power", "power_mc", "se_mc"}
     assert len(table) == 3 * 5
     assert (out / "power_curve.pdf").stat().st_size > 0
-    assert "| XAI |" in (out / "power.md").read_text(encoding="utf-8")
+    markdown = (out / "power.md").read_text(encoding="utf-8")
+    assert "| XAI |" in markdown
+    # a power cannot exceed 1: printed as APA does, without a leading zero
+    assert re.search(r"\| XAI \| \d+ \| \.\d{3} \| \.\d{3} \(\.\d{3}\) \|", markdown)
 
 
 def test_power_command_without_effect_sizes_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
@@ -198,7 +202,7 @@ def test_power_command_says_the_exact_n_beside_the_grid(
     args += ["--n", "10", "60", "10", "--simulations", "0", "--out", str(tmp_path), "--quiet"]
     assert main(args) == 0
     out = capsys.readouterr().out
-    assert "XAI: dz = 1.24; power 0.80 reached at N = 8 (exact search; on the grid" in out
+    assert "XAI: dz = 1.24; power .80 reached at N = 8 (exact search; on the grid" in out
     assert "10-60 step 10: N = 10)" in out
 
 
@@ -227,7 +231,7 @@ def test_power_beyond_the_largest_n_is_not_reached(
     args += ["--simulations", "0", "--out", str(tmp_path), "--quiet"]
     assert main(args) == 0
     out = capsys.readouterr().out
-    assert "Lidar: dz = 0.01; power 0.80 not reached by N = 1,000\n" in out
+    assert "Lidar: dz = 0.01; power .80 not reached by N = 1,000\n" in out
     assert "not reached by N = 1,000 |" in (tmp_path / "power.md").read_text(encoding="utf-8")
     assert "nan" not in (tmp_path / "power.md").read_text(encoding="utf-8")
 

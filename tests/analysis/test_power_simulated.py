@@ -157,9 +157,9 @@ def test_xvr_power_simulate_runs_whole_studies_alike_in_a_pool_and_in_process(
     assert (out / "power_simulated.png").stat().st_size > 0
     assert (out / "power_simulated.pdf").stat().st_size > 0
     assert table["rate"].between(table["wilson_low"], table["wilson_high"]).all()
-    assert "Of the paper's 12 significance decisions" in (out / "power_simulated.md").read_text(
-        encoding="utf-8"
-    )
+    markdown = (out / "power_simulated.md").read_text(encoding="utf-8")
+    assert "Of the paper's 12 significance decisions" in markdown
+    assert "| 0." not in markdown and "(0." not in markdown  # rates and powers as APA prints them
     planned = PlannedStudy.of(load_inputs("power-simulation"), 4)
     alone = simulate_studies(planned, load_model(), [7, 8], workers=0, progress=False)
     again = rejection_table(alone, 4, 0.05)
