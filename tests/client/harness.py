@@ -476,6 +476,18 @@ def play_until(
             answer_questionnaire(quest, played, rng)
 
 
+def drive_into(quest: Quest, played: Played, trial_id: str, steps: int) -> None:
+    """Play on to ``trial_id``, start it and wait until the page has had ``steps`` of its drive."""
+    play_until(
+        quest,
+        lambda q, p: q.phase == "trial_ready" and q.hooks("trial.trial_id") == trial_id,
+        played,
+    )
+    steps_before = quest.hooks("stats().stepRoundTripMs.n")
+    quest.press_a()
+    quest.wait_until("x.stats().stepRoundTripMs.n >= arg", steps_before + steps)
+
+
 def check_recorded(folder: Path, played: Played, *, mode: str = "xr", ended: bool = True) -> None:
     """Every ranking and answer the test gave is recorded exactly once, as given.
 

@@ -18,7 +18,7 @@ import pytest
 
 from study.recording.reader import read_table
 from tests.client.conftest import serving
-from tests.client.harness import ClientStudy, Played, Quest, check_recorded, play_until
+from tests.client.harness import ClientStudy, Played, Quest, check_recorded, drive_into, play_until
 
 pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.timeout(900)]
 
@@ -29,18 +29,6 @@ STEPS_SEEN = 5
 def study(tmp_path: Path) -> Iterator[ClientStudy]:
     with serving(tmp_path, 2, clock_speed=2.0) as study:
         yield study
-
-
-def start_and_drive(quest: Quest, played: Played, trial_id: str) -> None:
-    """Play on to ``trial_id``, start it and wait for its fifth step."""
-    play_until(
-        quest,
-        lambda q, p: q.phase == "trial_ready" and q.hooks("trial.trial_id") == trial_id,
-        played,
-    )
-    steps_before = quest.hooks("stats().stepRoundTripMs.n")
-    quest.press_a()
-    quest.wait_until("x.stats().stepRoundTripMs.n >= arg", steps_before + STEPS_SEEN)
 
 
 def held_away(quest: Quest, study: ClientStudy) -> None:
@@ -65,7 +53,7 @@ def test_asleep_or_reloaded_mid_drive_the_trial_waits_and_comes_again(
     played = Played()
 
     # the headset asleep (or taken off): its XR session hidden
-    start_and_drive(quest, played, "T1")
+    drive_into(quest, played, "T1", STEPS_SEEN)
     quest.page.evaluate("() => window.__iwer.updateVisibilityState('hidden')")
     held_away(quest, study)
     assert quest.hooks("presence") == {"in_vr": True, "visible": False, "present": False}
@@ -73,7 +61,7 @@ def test_asleep_or_reloaded_mid_drive_the_trial_waits_and_comes_again(
     welcomed_back(quest, "T1")
 
     # a reload: the page comes back out of VR, and Enter VR brings the trial again
-    start_and_drive(quest, played, "T2")
+    drive_into(quest, played, "T2", STEPS_SEEN)
     quest.page.reload()
     held_away(quest, study)
     assert quest.hooks("presence") == {"in_vr": False, "visible": True, "present": False}

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from tests.client.conftest import serving
-from tests.client.harness import ClientStudy, Played, Quest, check_recorded, play_until
+from tests.client.harness import ClientStudy, Played, Quest, check_recorded, drive_into, play_until
 
 pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.timeout(900)]
 
@@ -27,18 +27,6 @@ pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.timeout(900)]
 def study(tmp_path: Path) -> Iterator[ClientStudy]:
     with serving(tmp_path, 2, clock_speed=2.0) as study:
         yield study
-
-
-def drive_into(quest: Quest, played: Played, trial_id: str) -> None:
-    """Play on to ``trial_id``, start it and wait until its eighth step."""
-    play_until(
-        quest,
-        lambda q, p: q.phase == "trial_ready" and q.hooks("trial.trial_id") == trial_id,
-        played,
-    )
-    steps_before = quest.hooks("stats().stepRoundTripMs.n")
-    quest.press_a()
-    quest.wait_until("x.stats().stepRoundTripMs.n >= arg", steps_before + 8)
 
 
 def phases_logged(quest: Quest) -> list[str]:
@@ -53,13 +41,13 @@ def test_a_dropped_socket_and_a_server_restart_mid_trial(
     study.confirm_consent()
     played = Played()
 
-    drive_into(quest, played, "B1-T01")
+    drive_into(quest, played, "B1-T01", 8)
     study.drop_link()
     quest.wait_until("x.log.some(line => line.endsWith(' phase reconnecting'))")
     phases = phases_logged(quest)
     assert phases[phases.index("reconnecting") - 1] == "driving", phases
 
-    drive_into(quest, played, "B1-T02")
+    drive_into(quest, played, "B1-T02", 8)
     study.stop()
     quest.wait_phase("reconnecting")
     quest.shot("reconnecting-xr")
